@@ -1,0 +1,47 @@
+# honeycut — the two commands of the quick start are `make demo` and `make test`.
+# Both install the system packages they need (Debian/apt) when missing.
+
+CARGO ?= cargo
+# A target directory outside the repo survives fresh clones on the same machine; it holds
+# only build outputs, never installed packages, so it cannot hide a missing install step.
+export CARGO_TARGET_DIR ?= $(HOME)/.cache/honeycut-target
+# System packages: fonts for the text in PNG pictures.
+APT_PACKAGES := fonts-dejavu-core
+
+.PHONY: all deps demo test bench stress lint fmt check-deps clean
+
+all: test
+
+deps:
+	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing system packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+demo: deps
+	$(CARGO) run --release --quiet -- demo --out demo-out
+
+test: deps check-deps
+	$(CARGO) test --workspace
+
+bench: deps
+	$(CARGO) bench --bench foundation
+
+# Longer randomised runs than `make test` (later issues add physics stress here).
+stress: deps
+	HONEYCUT_STRESS=1 $(CARGO) test --workspace --release -- --include-ignored
+
+check-deps:
+	@sh scripts/check-deps.sh
+
+lint:
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --workspace --all-targets -- -D warnings
+
+fmt:
+	$(CARGO) fmt --all
+
+clean:
+	rm -rf demo-out

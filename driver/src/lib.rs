@@ -1,0 +1,1 @@
+//! driver: see ARCHITECTURE.md. Filled in by its own issue.

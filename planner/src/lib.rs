@@ -1,0 +1,1 @@
+//! planner: see ARCHITECTURE.md. Filled in by its own issue.

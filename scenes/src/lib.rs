@@ -1,0 +1,20 @@
+//! # scenes — the world honeycut works on
+//!
+//! Honeycomb block maps ([`block::Block`]), their procedural generator ([`generate`]),
+//! the cells of a map ([`cells`]) and its statistics ([`stats`]), and the parts to cut
+//! ([`pattern`]) with the paper's bundled test shapes ([`shapes`]).
+//!
+//! This crate does no I/O beyond reading and writing the files it is asked to, and depends
+//! on no other honeycut crate: everything else builds on it.
+
+pub mod block;
+pub mod cells;
+pub mod generate;
+pub mod geom;
+pub mod index;
+pub mod pattern;
+pub mod shapes;
+pub mod stats;
+
+pub use block::{Block, BlockError, BlockProblem, Material, Wall};
+pub use geom::Vec2;

@@ -1,0 +1,1 @@
+//! sim: see ARCHITECTURE.md. Filled in by its own issue.

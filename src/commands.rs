@@ -1,0 +1,512 @@
+//! One function per subcommand.
+
+use crate::output::Output;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use scenes::generate::{generate as gen_block, GeneratorParams, Preset};
+use scenes::geom::Vec2;
+use scenes::pattern::{LoadOptions, Pattern};
+use scenes::stats::{BlockStats, Distribution};
+use scenes::Block;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+#[derive(Args)]
+pub struct GenerateArgs {
+    /// Parameter preset: regular, typical or harsh.
+    #[arg(long, default_value = "typical")]
+    preset: Preset,
+    /// Random seed: the same seed gives the same block, byte for byte.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Block size WIDTHxHEIGHT in mm.
+    #[arg(long, default_value = "1000x800", value_parser = parse_size)]
+    size: (f64, f64),
+    /// JSON file of generator parameters that replace the preset's (every field; see
+    /// `honeycut generate --print-params`).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Print the preset's parameters as JSON and exit.
+    #[arg(long)]
+    print_params: bool,
+    /// Where to write the block map.
+    #[arg(short, long, required_unless_present = "print_params")]
+    output: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct PatternArgs {
+    /// End points closer than this chain together, mm.
+    #[arg(long, default_value_t = 0.01)]
+    chain_tol: f64,
+    /// Bridge gaps in contours up to this size, mm.
+    #[arg(long, default_value_t = 0.0)]
+    close_gaps: f64,
+    /// SVG user units per inch (96 by the SVG rule; 90 for old Inkscape files, 72 for
+    /// Illustrator's points).
+    #[arg(long, default_value_t = 96.0)]
+    svg_dpi: f64,
+}
+
+impl PatternArgs {
+    fn options(&self) -> Result<LoadOptions> {
+        for (name, v) in [
+            ("--chain-tol", self.chain_tol),
+            ("--close-gaps", self.close_gaps),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("{name} {v}: must be zero or a positive number of mm");
+            }
+        }
+        Ok(LoadOptions {
+            chain_tolerance_mm: self.chain_tol,
+            close_gaps_mm: self.close_gaps,
+            svg_dpi: self.svg_dpi,
+            ..LoadOptions::default()
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct InspectArgs {
+    /// A block map (.json) or a pattern (.dxf, .svg, .json, or builtin:NAME).
+    file: String,
+    #[command(flatten)]
+    pattern: PatternArgs,
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// Block map to draw.
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Pattern to draw over it (.dxf, .svg, .json or builtin:NAME).
+    #[arg(long)]
+    pattern: Option<String>,
+    /// Where the pattern's lower-left bounding-box corner goes in the block frame, X,Y
+    /// in mm (default: centred on the block).
+    #[arg(long, value_parser = parse_point)]
+    at: Option<Vec2>,
+    /// Turn the pattern by this angle (degrees, counter-clockwise) before placing it.
+    #[arg(long, default_value_t = 0.0)]
+    rotate: f64,
+    #[command(flatten)]
+    pattern_opts: PatternArgs,
+    /// Picture resolution, pixels per mm.
+    #[arg(long, default_value_t = 2.0)]
+    px_per_mm: f64,
+    /// Output file: .svg or .png (repeat for both).
+    #[arg(short, long, required = true)]
+    output: Vec<PathBuf>,
+}
+
+fn parse_size(s: &str) -> Result<(f64, f64), String> {
+    let (w, h) = s
+        .split_once(['x', 'X', '×'])
+        .ok_or_else(|| format!("{s:?}: give the size as WIDTHxHEIGHT in mm, e.g. 1000x800"))?;
+    let w: f64 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("{w:?} is not a number of mm"))?;
+    let h: f64 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("{h:?} is not a number of mm"))?;
+    if !(w.is_finite() && h.is_finite() && w > 0.0 && h > 0.0) {
+        return Err(format!("{s:?}: both sides must be positive"));
+    }
+    Ok((w, h))
+}
+
+fn parse_point(s: &str) -> Result<Vec2, String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("{s:?}: give a point as X,Y in mm, e.g. 20,30"))?;
+    let x: f64 = x
+        .trim()
+        .parse()
+        .map_err(|_| format!("{x:?} is not a number of mm"))?;
+    let y: f64 = y
+        .trim()
+        .parse()
+        .map_err(|_| format!("{y:?} is not a number of mm"))?;
+    if !(x.is_finite() && y.is_finite()) {
+        return Err(format!("{s:?} is not a finite point"));
+    }
+    Ok(Vec2::new(x, y))
+}
+
+#[derive(Serialize)]
+struct GenerateReport<'a> {
+    output: &'a Path,
+    preset: String,
+    seed: u64,
+    size_mm: [f64; 2],
+    dents: usize,
+    stats: &'a BlockStats,
+}
+
+fn dist_line(name: &str, d: &Distribution, unit: &str) -> String {
+    format!(
+        "  {name:<12} mean {:>7.2} {unit}  sd {:>6.2}  min {:>7.2}  p5 {:>7.2}  median {:>7.2}  p95 {:>7.2}  max {:>7.2}\n",
+        d.mean, d.std, d.min, d.p05, d.p50, d.p95, d.max
+    )
+}
+
+fn stats_text(s: &BlockStats) -> String {
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "  {} nodes, {} walls ({} double: {:.1} %), {} cells, {} crushed cells",
+        s.nodes,
+        s.walls,
+        s.double_walls,
+        100.0 * s.double_wall_fraction,
+        s.cells,
+        s.crushed_cells
+    );
+    let _ = writeln!(
+        t,
+        "  nodes joining 1/2/3 walls: {}/{}/{}; outline {:.0} × {:.0} mm, {:.3} m², {} clean edge(s)",
+        s.node_degree_counts[1],
+        s.node_degree_counts[2],
+        s.node_degree_counts[3],
+        s.bbox_mm[2] - s.bbox_mm[0],
+        s.bbox_mm[3] - s.bbox_mm[1],
+        s.outline_area_mm2 * 1e-6,
+        s.clean_edges
+    );
+    t.push_str(&dist_line("cell area", &s.cell_area_mm2, "mm²"));
+    t.push_str(&dist_line("cell angle", &s.cell_angle_deg, "°  "));
+    t
+}
+
+pub fn generate(a: &GenerateArgs, out: &Output) -> Result<()> {
+    let params: GeneratorParams = match &a.params {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read", p.display()))?;
+            serde_json::from_str(&text).map_err(|e| {
+                anyhow::anyhow!(
+                    "{}: line {}, column {}: not valid generator parameters: {e}",
+                    p.display(),
+                    e.line(),
+                    e.column()
+                )
+            })?
+        }
+        None => a.preset.params(),
+    };
+    if a.print_params {
+        println!("{}", serde_json::to_string_pretty(&params)?);
+        return Ok(());
+    }
+    let Some(path) = &a.output else {
+        bail!("give an output file with -o")
+    };
+    let pb = out.step("generating block");
+    let g = gen_block(&params, a.size.0, a.size.1, a.seed)
+        .map_err(|e| anyhow::anyhow!("cannot generate: {e}"))?;
+    pb.set_message("checking block");
+    let problems = g.block.problems();
+    if !problems.is_empty() {
+        bail!(
+            "the generator made an invalid block (a bug; please report the preset, seed and size): {}",
+            problems[0]
+        );
+    }
+    pb.set_message("writing block");
+    g.block.save(path)?;
+    let stats = BlockStats::of(&g.block);
+    pb.finish_and_clear();
+    let preset = if a.params.is_some() {
+        "custom".to_string()
+    } else {
+        a.preset.to_string()
+    };
+    out.report(
+        &GenerateReport {
+            output: path,
+            preset: preset.clone(),
+            seed: a.seed,
+            size_mm: [a.size.0, a.size.1],
+            dents: g.dents.len(),
+            stats: &stats,
+        },
+        || {
+            format!(
+                "generated {preset} block {} × {} mm (seed {}) → {}\n  {} dent(s)\n{}",
+                a.size.0,
+                a.size.1,
+                a.seed,
+                path.display(),
+                g.dents.len(),
+                stats_text(&stats)
+            )
+        },
+    )
+}
+
+/// Is this a block map file? (A `.json` whose `format` says so.)
+fn is_block_file(path: &str) -> bool {
+    if !path.to_ascii_lowercase().ends_with(".json") {
+        return false;
+    }
+    #[derive(serde::Deserialize)]
+    struct Head {
+        format: Option<String>,
+    }
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Head>(&t).ok())
+        .and_then(|h| h.format)
+        .is_some_and(|f| f == scenes::block::BLOCK_FORMAT)
+}
+
+#[derive(Serialize)]
+struct ContourReport {
+    hole: bool,
+    depth: usize,
+    area_mm2: f64,
+    perimeter_mm: f64,
+    points: usize,
+    bbox_mm: [f64; 4],
+    start_mm: [f64; 2],
+    origin: String,
+}
+
+#[derive(Serialize)]
+struct PatternReport<'a> {
+    source: &'a str,
+    units: &'a str,
+    outers: usize,
+    holes: usize,
+    net_area_mm2: f64,
+    bbox_mm: Option<[f64; 4]>,
+    contours: Vec<ContourReport>,
+    issues: Vec<String>,
+    ignored: &'a std::collections::BTreeMap<String, usize>,
+}
+
+fn pattern_report(p: &Pattern) -> PatternReport<'_> {
+    PatternReport {
+        source: &p.source,
+        units: &p.units,
+        outers: p.outers().count(),
+        holes: p.holes().count(),
+        net_area_mm2: p.net_area_mm2(),
+        bbox_mm: p.bbox().map(|(lo, hi)| [lo.x, lo.y, hi.x, hi.y]),
+        contours: p
+            .contours
+            .iter()
+            .map(|c| {
+                let (lo, hi) = c.bbox();
+                ContourReport {
+                    hole: c.hole,
+                    depth: c.depth,
+                    area_mm2: c.area_mm2(),
+                    perimeter_mm: c.perimeter_mm(),
+                    points: c.points.len(),
+                    bbox_mm: [lo.x, lo.y, hi.x, hi.y],
+                    start_mm: [c.points[0].x, c.points[0].y],
+                    origin: c.origin.clone(),
+                }
+            })
+            .collect(),
+        issues: p.issues.iter().map(|i| i.to_string()).collect(),
+        ignored: &p.ignored,
+    }
+}
+
+pub fn inspect(a: &InspectArgs, out: &Output) -> Result<()> {
+    if is_block_file(&a.file) {
+        let block = Block::load(Path::new(&a.file))?;
+        let stats = BlockStats::of(&block);
+        return out.report(&stats, || {
+            format!("block map {}\n{}", a.file, stats_text(&stats))
+        });
+    }
+    let p = scenes::shapes::load_any(&a.file, &a.pattern.options()?)?;
+    let report = pattern_report(&p);
+    out.report(&report, || {
+        let mut t = format!(
+            "pattern {} (units: {})\n  {} outer contour(s), {} hole(s), net area {:.2} mm²\n",
+            p.source, p.units, report.outers, report.holes, report.net_area_mm2
+        );
+        for c in p.contours.iter().take(40) {
+            let _ = writeln!(
+                t,
+                "  {c}  start ({:.3}, {:.3})",
+                c.points[0].x, c.points[0].y
+            );
+        }
+        if p.contours.len() > 40 {
+            let _ = writeln!(
+                t,
+                "  … and {} more contours (see --json)",
+                p.contours.len() - 40
+            );
+        }
+        for (k, n) in &p.ignored {
+            let _ = writeln!(t, "  ignored: {n} × {k} (no geometry to cut)");
+        }
+        for i in &p.issues {
+            let _ = writeln!(t, "  problem: {i}");
+        }
+        t
+    })
+}
+
+/// Places a pattern on a block: rotated, then its bounding box's lower-left at `at` (or
+/// centred on the block's outline).
+fn place(p: &Pattern, block: Option<&Block>, at: Option<Vec2>, rotate_deg: f64) -> Result<Pattern> {
+    let r = rotate_deg.to_radians();
+    let turned = p.transformed(|q| q.rotated(r));
+    let (lo, hi) = turned
+        .bbox()
+        .context("the pattern has no contour to place")?;
+    let target = match (at, block) {
+        (Some(at), _) => at,
+        (None, Some(b)) => {
+            let (blo, bhi) =
+                scenes::geom::bounding_box(b.outline.iter().copied()).unwrap_or_default();
+            (blo + bhi) * 0.5 - (hi - lo) * 0.5
+        }
+        (None, None) => lo,
+    };
+    Ok(turned.transformed(|q| q - lo + target))
+}
+
+pub fn render(a: &RenderArgs, out: &Output) -> Result<()> {
+    if a.block.is_none() && a.pattern.is_none() {
+        bail!("nothing to draw: give --block, --pattern or both");
+    }
+    if !(a.px_per_mm.is_finite() && a.px_per_mm > 0.0 && a.px_per_mm <= 50.0) {
+        bail!(
+            "--px-per-mm {}: choose a value between 0 and 50",
+            a.px_per_mm
+        );
+    }
+    let block = a.block.as_deref().map(Block::load).transpose()?;
+    let pattern = match &a.pattern {
+        Some(spec) => Some(scenes::shapes::load_any(spec, &a.pattern_opts.options()?)?),
+        None => None,
+    };
+    let mut pic = render::Picture::new("honeycut");
+    if let Some(b) = &block {
+        let s = BlockStats::of(b);
+        pic.note(format!(
+            "block {}: {} cells, {} walls, {:.1} % double, cell angle {:.1}° ± {:.1}°",
+            a.block
+                .as_deref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+            s.cells,
+            s.walls,
+            100.0 * s.double_wall_fraction,
+            s.cell_angle_deg.mean,
+            s.cell_angle_deg.std
+        ));
+        pic.block(b);
+    }
+    if let Some(p) = &pattern {
+        let placed = place(p, block.as_ref(), a.at, a.rotate)?;
+        pic.note(format!(
+            "part {}: {} outer, {} hole(s), {:.0} mm², turned {}°",
+            p.source,
+            p.outers().count(),
+            p.holes().count(),
+            p.net_area_mm2(),
+            a.rotate
+        ));
+        pic.pattern(&placed);
+    }
+    let pb = out.step("drawing");
+    for path in &a.output {
+        pb.set_message(format!("drawing {}", path.display()));
+        pic.save(path, a.px_per_mm)?;
+    }
+    pb.finish_and_clear();
+    #[derive(Serialize)]
+    struct R<'a> {
+        written: &'a [PathBuf],
+    }
+    out.report(&R { written: &a.output }, || {
+        a.output
+            .iter()
+            .map(|p| format!("wrote {}\n", p.display()))
+            .collect()
+    })
+}
+
+pub fn shapes(out: &Output) -> Result<()> {
+    #[derive(Serialize)]
+    struct S {
+        name: &'static str,
+        outers: usize,
+        holes: usize,
+        net_area_mm2: f64,
+        size_mm: [f64; 2],
+    }
+    let mut list = Vec::new();
+    for name in scenes::shapes::names() {
+        let p = scenes::shapes::builtin(name)?;
+        let (lo, hi) = p.bbox().unwrap_or_default();
+        list.push(S {
+            name,
+            outers: p.outers().count(),
+            holes: p.holes().count(),
+            net_area_mm2: p.net_area_mm2(),
+            size_mm: [hi.x - lo.x, hi.y - lo.y],
+        });
+    }
+    out.report(&list, || {
+        list.iter()
+            .map(|s| {
+                format!(
+                    "builtin:{:<14} {:>4.0} × {:<4.0} mm  {:.3} m²  {} hole(s)\n",
+                    s.name,
+                    s.size_mm[0],
+                    s.size_mm[1],
+                    s.net_area_mm2 * 1e-6,
+                    s.holes
+                )
+            })
+            .collect()
+    })
+}
+
+pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{}: cannot create the demo folder", dir.display()))?;
+    let block_path = dir.join("block.json");
+    generate(
+        &GenerateArgs {
+            preset: Preset::Typical,
+            seed,
+            size: (1000.0, 800.0),
+            params: None,
+            print_params: false,
+            output: Some(block_path.clone()),
+        },
+        out,
+    )?;
+    let shape = format!("builtin:{}", scenes::shapes::DEFAULT_SHAPE);
+    render(
+        &RenderArgs {
+            block: Some(block_path),
+            pattern: Some(shape),
+            at: Some(Vec2::new(40.0, 40.0)),
+            rotate: 0.0,
+            pattern_opts: PatternArgs {
+                chain_tol: 0.01,
+                close_gaps: 0.0,
+                svg_dpi: 96.0,
+            },
+            px_per_mm: 2.0,
+            output: vec![dir.join("block.svg"), dir.join("block.png")],
+        },
+        out,
+    )
+}

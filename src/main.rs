@@ -1,0 +1,59 @@
+//! `honeycut`: the command line. It parses arguments, wires the library crates together
+//! and prints; every capability lives in a crate (see ARCHITECTURE.md).
+
+mod commands;
+mod output;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "honeycut", version, about = "Cut precise shapes out of irregular honeycomb core", long_about = None)]
+struct Cli {
+    /// Print the figures as JSON on stdout (for scripts) instead of text.
+    #[arg(long, global = true)]
+    json: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Generate an irregular honeycomb block map (HOBE process) and save it as JSON.
+    Generate(commands::GenerateArgs),
+    /// Statistics of a block map, or the contours, areas and errors of a pattern.
+    Inspect(commands::InspectArgs),
+    /// Draw a block (and optionally a part placed on it) to SVG or PNG.
+    Render(commands::RenderArgs),
+    /// List the bundled test shapes (use them as `builtin:NAME`).
+    Shapes,
+    /// Run the pipeline as far as it reaches today on an embedded default, into a folder.
+    Demo {
+        /// Folder for the demo's files.
+        #[arg(long, default_value = "demo-out")]
+        out: PathBuf,
+        /// Seed of the generated block.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let out = output::Output { json: cli.json };
+    let result = match cli.command {
+        Command::Generate(a) => commands::generate(&a, &out),
+        Command::Inspect(a) => commands::inspect(&a, &out),
+        Command::Render(a) => commands::render(&a, &out),
+        Command::Shapes => commands::shapes(&out),
+        Command::Demo { out: dir, seed } => commands::demo(&dir, seed, &out),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,10 @@
+//! Integration tests, one binary (see ARCHITECTURE.md, "Tests").
+#![allow(clippy::field_reassign_with_default)]
+
+mod util;
+
+mod block_loader;
+mod cli;
+mod generator;
+mod patterns;
+mod render;
