@@ -27,7 +27,7 @@ test: deps check-deps
 	$(CARGO) test --workspace
 
 bench: deps
-	$(CARGO) bench --bench foundation
+	$(CARGO) bench --bench foundation --bench planner
 
 # Longer randomised runs than `make test` (later issues add physics stress here).
 stress: deps

@@ -84,6 +84,9 @@ pub struct RenderArgs {
     /// Pattern to draw over it (.dxf, .svg, .json or builtin:NAME).
     #[arg(long)]
     pattern: Option<String>,
+    /// A plan to draw over the block (from `honeycut plan -o`).
+    #[arg(long, conflicts_with = "pattern")]
+    plan: Option<PathBuf>,
     /// Where the pattern's lower-left bounding-box corner goes in the block frame, X,Y
     /// in mm (default: centred on the block).
     #[arg(long, value_parser = parse_point)]
@@ -379,8 +382,8 @@ fn place(p: &Pattern, block: Option<&Block>, at: Option<Vec2>, rotate_deg: f64) 
 }
 
 pub fn render(a: &RenderArgs, out: &Output) -> Result<()> {
-    if a.block.is_none() && a.pattern.is_none() {
-        bail!("nothing to draw: give --block, --pattern or both");
+    if a.block.is_none() && a.pattern.is_none() && a.plan.is_none() {
+        bail!("nothing to draw: give --block, --pattern, --plan or a combination");
     }
     if !(a.px_per_mm.is_finite() && a.px_per_mm > 0.0 && a.px_per_mm <= 50.0) {
         bail!(
@@ -421,6 +424,16 @@ pub fn render(a: &RenderArgs, out: &Output) -> Result<()> {
             a.rotate
         ));
         pic.pattern(&placed);
+    }
+    if let Some(p) = &a.plan {
+        let plan = planner::plan::Plan::load(p)?;
+        pic.note(format!(
+            "plan {}: {} cuts, {} problem point(s)",
+            p.display(),
+            plan.cuts.len(),
+            plan.problems.len()
+        ));
+        render::plan_layer(&mut pic, &plan);
     }
     let pb = out.step("drawing");
     for path in &a.output {
@@ -493,9 +506,36 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
         out,
     )?;
     let shape = format!("builtin:{}", scenes::shapes::DEFAULT_SHAPE);
+    let plan_path = dir.join("plan.json");
+    plan(
+        &PlanArgs {
+            block: block_path.clone(),
+            pattern: shape.clone(),
+            pattern_opts: PatternArgs {
+                chain_tol: 0.01,
+                close_gaps: 0.0,
+                svg_dpi: 96.0,
+            },
+            settings: None,
+            print_settings: false,
+            knife_angle_limit: None,
+            node_clearance: None,
+            max_deviation: None,
+            no_rotate: false,
+            dialect: None,
+            output: Some(plan_path),
+            gcode: Some(dir.join("part.nc")),
+            picture: vec![dir.join("plan.svg"), dir.join("plan.png")],
+            // Double walls that no placement avoids are reported problem points; the demo
+            // shows them rather than stopping.
+            allow_problems: true,
+        },
+        out,
+    )?;
     render(
         &RenderArgs {
             block: Some(block_path),
+            plan: None,
             pattern: Some(shape),
             at: Some(Vec2::new(40.0, 40.0)),
             rotate: 0.0,
@@ -509,4 +549,190 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
         },
         out,
     )
+}
+
+#[derive(Args)]
+pub struct PlanArgs {
+    /// Block map (.json).
+    #[arg(long)]
+    block: PathBuf,
+    /// Part pattern (.dxf, .svg, .json or builtin:NAME).
+    #[arg(long)]
+    pattern: String,
+    #[command(flatten)]
+    pattern_opts: PatternArgs,
+    /// Planner settings (TOML); see `honeycut plan --print-settings`.
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// Print the settings in force as TOML and exit.
+    #[arg(long)]
+    print_settings: bool,
+    /// Override the knife angle limit, degrees.
+    #[arg(long)]
+    knife_angle_limit: Option<f64>,
+    /// Override the node clearance, mm.
+    #[arg(long)]
+    node_clearance: Option<f64>,
+    /// Override the maximum deviation, mm.
+    #[arg(long)]
+    max_deviation: Option<f64>,
+    /// Keep the drawing's orientation (no rotation search).
+    #[arg(long)]
+    no_rotate: bool,
+    /// G-code dialect: grblhal or linuxcnc.
+    #[arg(long)]
+    dialect: Option<String>,
+    /// Where to write the plan (JSON).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Where to write the G-code.
+    #[arg(long)]
+    gcode: Option<PathBuf>,
+    /// Pictures of the plan (.svg or .png, repeatable).
+    #[arg(long)]
+    picture: Vec<PathBuf>,
+    /// Write the plan and exit 0 even when problem points remain.
+    #[arg(long)]
+    allow_problems: bool,
+}
+
+fn plan_settings(a: &PlanArgs) -> Result<planner::Settings> {
+    let mut s = match &a.settings {
+        Some(p) => planner::Settings::load(p)?,
+        None => planner::Settings::default(),
+    };
+    if let Some(v) = a.knife_angle_limit {
+        s.cut.knife_angle_limit_deg = v;
+    }
+    if let Some(v) = a.node_clearance {
+        s.cut.node_clearance_mm = v;
+    }
+    if let Some(v) = a.max_deviation {
+        s.cut.max_deviation_mm = v;
+    }
+    if a.no_rotate {
+        s.search.rotate = false;
+    }
+    if let Some(d) = &a.dialect {
+        s.machine.dialect = match d.as_str() {
+            "grblhal" => planner::settings::Dialect::Grblhal,
+            "linuxcnc" => planner::settings::Dialect::Linuxcnc,
+            other => bail!("--dialect {other:?}: choose grblhal or linuxcnc"),
+        };
+    }
+    s.check()?;
+    Ok(s)
+}
+
+#[derive(Serialize)]
+struct PlanReport<'a> {
+    cuts: usize,
+    problems: &'a [planner::plan::Problem],
+    placement: &'a planner::plan::Placement,
+    objective: &'a Option<planner::plan::ObjectiveRecord>,
+    order: &'a planner::plan::OrderStats,
+    double_walls_cut: usize,
+    max_deviation_mm: f64,
+    evaluations: usize,
+    seconds: f64,
+    written: Vec<PathBuf>,
+}
+
+pub fn plan(a: &PlanArgs, out: &Output) -> Result<()> {
+    let settings = plan_settings(a)?;
+    if a.print_settings {
+        print!("{}", settings.to_toml());
+        return Ok(());
+    }
+    let block = Block::load(&a.block)?;
+    let pattern = scenes::shapes::load_any(&a.pattern, &a.pattern_opts.options()?)?;
+    let pb = out.step("planning (placement search)");
+    let t = std::time::Instant::now();
+    let scorer = planner::scorer::GeometricScorer {
+        optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
+    };
+    let plan = planner::plan(&block, &pattern, &settings, &scorer)?;
+    let seconds = t.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    let mut written = Vec::new();
+    if let Some(p) = &a.output {
+        std::fs::write(p, plan.to_json_string() + "\n")
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+        written.push(p.clone());
+    }
+    if let Some(p) = &a.gcode {
+        let (text, _) = planner::gcode::write(&plan, &settings.machine)?;
+        std::fs::write(p, text).with_context(|| format!("{}: cannot write", p.display()))?;
+        written.push(p.clone());
+    }
+    if !a.picture.is_empty() {
+        let mut pic = render::Picture::new("honeycut plan");
+        pic.note(format!(
+            "{} on {}: {} cuts, {} problem point(s)",
+            pattern.source,
+            a.block.display(),
+            plan.cuts.len(),
+            plan.problems.len()
+        ));
+        pic.block(&block);
+        render::plan_layer(&mut pic, &plan);
+        for p in &a.picture {
+            pic.save(p, 2.0)?;
+            written.push(p.clone());
+        }
+    }
+    let report = PlanReport {
+        cuts: plan.cuts.len(),
+        problems: &plan.problems,
+        placement: &plan.placement,
+        objective: &plan.objective,
+        order: &plan.order,
+        double_walls_cut: plan.cuts.iter().filter(|c| c.double).count(),
+        max_deviation_mm: plan.as_cut.max_deviation_mm,
+        evaluations: plan.evaluations,
+        seconds,
+        written: written.clone(),
+    };
+    out.report(&report, || {
+        let mut t = format!(
+            "planned {} on {}: {} cuts ({} on double walls), {} problem point(s)\n  placement x {:.2} mm, y {:.2} mm, angle {:.2}°  ({} placements evaluated, {:.2} s)\n  largest deviation {:.2} mm; travel {:.0} mm, rotation {:.0}°\n",
+            pattern.source,
+            a.block.display(),
+            report.cuts,
+            report.double_walls_cut,
+            plan.problems.len(),
+            plan.placement.x_mm,
+            plan.placement.y_mm,
+            plan.placement.angle_deg,
+            plan.evaluations,
+            seconds,
+            plan.as_cut.max_deviation_mm,
+            plan.order.travel_mm,
+            plan.order.rotation_deg
+        );
+        if let Some(o) = &plan.objective {
+            let _ = writeln!(t, "  objective: {} problems, {} double walls, max deviation {:.2} mm, mean node error {:.3} mm, material {:.3} m²", o.problem_points, o.double_walls_cut, o.max_deviation_mm, o.mean_node_error_mm, o.material_mm2 * 1e-6);
+        }
+        // Double walls no placement avoids are listed briefly; every other problem in full.
+        let doubles: Vec<_> = plan.problems.iter().filter(|p| p.reason == "double_wall").collect();
+        if !doubles.is_empty() {
+            let walls: Vec<String> = doubles.iter().take(12).map(|p| p.wall.map_or("?".into(), |w| w.to_string())).collect();
+            let more = if doubles.len() > 12 { format!(" and {} more", doubles.len() - 12) } else { String::new() };
+            let _ = writeln!(t, "  problem: {} cut(s) on double walls no placement avoids (walls {}{more}; see the plan's \"problems\")", doubles.len(), walls.join(", "));
+        }
+        for p in plan.problems.iter().filter(|p| p.reason != "double_wall") {
+            let _ = writeln!(t, "  problem at ({:.2}, {:.2}): {}", p.x_mm, p.y_mm, p.message);
+        }
+        for w in &written {
+            let _ = writeln!(t, "wrote {}", w.display());
+        }
+        t
+    })?;
+    if !plan.problems.is_empty() && !a.allow_problems {
+        bail!(
+            "{} problem point(s) remain (listed above); the plan was still written — check them, then pass --allow-problems to accept them",
+            plan.problems.len()
+        );
+    }
+    Ok(())
 }

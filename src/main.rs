@@ -24,8 +24,10 @@ enum Command {
     Generate(commands::GenerateArgs),
     /// Statistics of a block map, or the contours, areas and errors of a pattern.
     Inspect(commands::InspectArgs),
-    /// Draw a block (and optionally a part placed on it) to SVG or PNG.
+    /// Draw a block (and optionally a part placed on it, or a plan) to SVG or PNG.
     Render(commands::RenderArgs),
+    /// Place a part on a block map, choose every cut and knife angle, write G-code.
+    Plan(commands::PlanArgs),
     /// List the bundled test shapes (use them as `builtin:NAME`).
     Shapes,
     /// Run the pipeline as far as it reaches today on an embedded default, into a folder.
@@ -46,6 +48,7 @@ fn main() -> ExitCode {
         Command::Generate(a) => commands::generate(&a, &out),
         Command::Inspect(a) => commands::inspect(&a, &out),
         Command::Render(a) => commands::render(&a, &out),
+        Command::Plan(a) => commands::plan(&a, &out),
         Command::Shapes => commands::shapes(&out),
         Command::Demo { out: dir, seed } => commands::demo(&dir, seed, &out),
     };

@@ -170,7 +170,7 @@ fn bad_input_fails_with_a_message_and_no_panic() {
 
 #[test]
 fn help_on_every_command() {
-    for cmd in ["generate", "inspect", "render", "shapes", "demo"] {
+    for cmd in ["generate", "inspect", "render", "plan", "shapes", "demo"] {
         let (code, out, _) = honeycut(&[cmd, "--help"]);
         assert_eq!(code, 0);
         assert!(out.contains("Usage"), "{cmd}: {out}");
@@ -179,4 +179,124 @@ fn help_on_every_command() {
     assert_eq!(code, 0);
     let v: Value = serde_json::from_str(&out).expect("json");
     assert_eq!(v.as_array().expect("list").len(), 7);
+}
+
+#[test]
+fn plan_writes_plan_gcode_and_pictures() {
+    let dir = scratch("cliplan");
+    let b = dir.join("b.json");
+    let b = b.to_str().expect("utf8");
+    let (code, _, err) = honeycut(&[
+        "generate", "--preset", "regular", "--seed", "1", "--size", "400x300", "-o", b,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let plan = dir.join("p.json");
+    let nc = dir.join("p.nc");
+    let png = dir.join("p.png");
+    let args = [
+        "plan",
+        "--block",
+        b,
+        "--pattern",
+        "builtin:window_frame",
+        "--no-rotate",
+        "--allow-problems",
+        "--json",
+        "-o",
+        plan.to_str().expect("utf8"),
+        "--gcode",
+        nc.to_str().expect("utf8"),
+        "--picture",
+        png.to_str().expect("utf8"),
+    ];
+    // The bundled frame (560 × 360 mm) does not fit a 400 × 300 mm block: a clear error.
+    let (code, _, err) = honeycut(&args);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("does not fit") && err.contains("560.0 × 360.0 mm"),
+        "{err}"
+    );
+    // A smaller part from a JSON pattern file.
+    let part = dir.join("part.json");
+    std::fs::write(&part, r#"{"format": "honeycut-pattern", "version": 1, "contours": [{"points": [[0,0],[120,0],[120,80],[0,80]]}, {"points": [[40,40,1],[80,40,1]]}]}"#).expect("write");
+    let mut args = args.to_vec();
+    args[4] = part.to_str().expect("utf8");
+    let (code, out, err) = honeycut(&args);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).expect("plan --json");
+    assert!(v["cuts"].as_u64().expect("cuts") > 20);
+    assert!(std::fs::read_to_string(&nc)
+        .expect("nc")
+        .contains("G21 G90 G17"));
+    assert!(std::fs::metadata(&png).expect("png").len() > 1000);
+    let svg = dir.join("r.svg");
+    let (code, _, err) = honeycut(&[
+        "render",
+        "--block",
+        b,
+        "--plan",
+        plan.to_str().expect("utf8"),
+        "-o",
+        svg.to_str().expect("utf8"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read_to_string(&svg)
+        .expect("svg")
+        .contains("knife footprint"));
+    // Without --allow-problems, remaining problem points make the command fail (the hole
+    // cuts double walls here), saying so.
+    let (code, _, err) = honeycut(&[
+        "plan",
+        "--block",
+        b,
+        "--pattern",
+        part.to_str().expect("utf8"),
+        "--no-rotate",
+    ]);
+    if v["problems"].as_array().is_some_and(|p| !p.is_empty()) {
+        assert_ne!(code, 0);
+        assert!(
+            err.contains("problem point(s) remain") && err.contains("--allow-problems"),
+            "{err}"
+        );
+    } else {
+        assert_eq!(code, 0, "{err}");
+    }
+}
+
+#[test]
+fn plan_settings_print_parse_and_refuse_bad_values() {
+    let dir = scratch("clisettings");
+    let (code, out, _) = honeycut(&["plan", "--block", "x", "--pattern", "y", "--print-settings"]);
+    assert_eq!(code, 0);
+    assert!(
+        out.contains("knife_width_mm = 5.0") && out.contains("[machine]"),
+        "{out}"
+    );
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[cut]\nknife_widht_mm = 4.0\n").expect("write");
+    let (code, _, err) = honeycut(&[
+        "plan",
+        "--block",
+        "x",
+        "--pattern",
+        "y",
+        "--settings",
+        bad.to_str().expect("utf8"),
+    ]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("bad.toml") && err.contains("knife_widht_mm"),
+        "{err}"
+    );
+    let (code, _, err) = honeycut(&[
+        "plan",
+        "--block",
+        "x",
+        "--pattern",
+        "y",
+        "--max-deviation=-2",
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("cut.max_deviation_mm"), "{err}");
 }

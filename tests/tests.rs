@@ -7,4 +7,5 @@ mod block_loader;
 mod cli;
 mod generator;
 mod patterns;
+mod planning;
 mod render;

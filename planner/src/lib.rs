@@ -1,1 +1,244 @@
-//! planner: see ARCHITECTURE.md. Filled in by its own issue.
+//! # planner — from a block map and a part to a plan and G-code
+//!
+//! [`plan`] checks that the part fits, searches a placement ([`placement`]) under an explicit
+//! objective, chooses every cut and knife angle ([`cuts`], [`knife`]) ranked by a
+//! [`scorer::CutScorer`], checks on the wall graph that the part comes free
+//! ([`separation`]), orders the cuts ([`order`]) and writes the plan ([`plan`]); [`gcode`]
+//! turns it into a program. The planner does no I/O beyond reading its settings file.
+
+pub mod cuts;
+pub mod gcode;
+pub mod index;
+pub mod knife;
+pub mod order;
+pub mod placement;
+pub mod plan;
+pub mod scorer;
+pub mod separation;
+pub mod settings;
+
+use cuts::ProblemKind;
+use index::BlockIndex;
+use plan::{
+    AsCut, ObjectiveRecord, OrderStats, Placement, Plan, PlanContour, PlanCut, PlanSettings,
+    Problem,
+};
+use scenes::geom::{bounding_box, Vec2};
+use scenes::pattern::Pattern;
+use scenes::Block;
+pub use settings::Settings;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("the block has no walls: nothing to cut (is the block map empty?)")]
+    EmptyBlock,
+    #[error("{0}")]
+    Pattern(#[from] scenes::pattern::PatternError),
+    #[error("the part ({part_w:.1} × {part_h:.1} mm) does not fit the block ({block_w:.1} × {block_h:.1} mm) at any position and rotation, keeping {margin:.1} mm from its edge for the cuts")]
+    DoesNotFit {
+        part_w: f64,
+        part_h: f64,
+        block_w: f64,
+        block_h: f64,
+        margin: f64,
+    },
+    #[error("{0}")]
+    Settings(#[from] settings::SettingsError),
+}
+
+/// Plans `pattern` on `block`.
+pub fn plan(
+    block: &Block,
+    pattern: &Pattern,
+    settings: &Settings,
+    scorer: &dyn scorer::CutScorer,
+) -> Result<Plan, PlanError> {
+    settings.check()?;
+    pattern.require_clean()?;
+    if block.walls.is_empty() {
+        return Err(PlanError::EmptyBlock);
+    }
+    let index = BlockIndex::new(block);
+    // Fit check first: the part's smallest bounding box over rotations against the block's.
+    let margin = settings.cut.max_deviation_mm + 1.0;
+    let (blo, bhi) = bounding_box(block.outline.iter().copied()).unwrap_or_default();
+    let (plo, phi) = pattern.bbox().unwrap_or_default();
+    let mut search = placement::Search {
+        index: &index,
+        pattern,
+        settings,
+        scorer,
+        evaluations: 0,
+        bound: None,
+    };
+    let fits_somewhere = (0..36).any(|i| {
+        let a = std::f64::consts::PI * i as f64 / 36.0;
+        let pts: Vec<Vec2> = pattern
+            .outers()
+            .flat_map(|c| c.points.iter().map(move |p| p.rotated(a)))
+            .collect();
+        let (lo, hi) = bounding_box(pts).unwrap_or_default();
+        hi.x - lo.x + 2.0 * margin <= bhi.x - blo.x && hi.y - lo.y + 2.0 * margin <= bhi.y - blo.y
+    });
+    let best = if fits_somewhere { search.run() } else { None };
+    let Some(best) = best else {
+        return Err(PlanError::DoesNotFit {
+            part_w: phi.x - plo.x,
+            part_h: phi.y - plo.y,
+            block_w: bhi.x - blo.x,
+            block_h: bhi.y - blo.y,
+            margin,
+        });
+    };
+    // Order.
+    let pts: Vec<(Vec2, f64)> = best
+        .cuts
+        .iter()
+        .map(|c| {
+            (
+                c.candidate.point,
+                c.knife_rad.to_degrees().rem_euclid(180.0),
+            )
+        })
+        .collect();
+    let m = &settings.machine;
+    let route = order::order(&pts, (blo, 0.0), m.rapid_xy_mm_min, m.rapid_a_deg_min);
+    let mut travel = 0.0;
+    let mut rotation = 0.0;
+    let mut prev = (blo, 0.0);
+    for &i in &route {
+        travel += prev.0.dist(pts[i].0);
+        rotation += order::fold_delta_deg(prev.1, pts[i].1);
+        prev = pts[i];
+    }
+    let cuts: Vec<PlanCut> = route
+        .iter()
+        .map(|&i| {
+            let c = &best.cuts[i];
+            PlanCut {
+                x_mm: c.candidate.point.x,
+                y_mm: c.candidate.point.y,
+                knife_deg: c.knife_rad.to_degrees().rem_euclid(180.0),
+                wall: c.candidate.wall,
+                double: c.candidate.double,
+                node_distance_mm: c.candidate.node_distance_mm,
+                deviation_mm: c.candidate.deviation_mm,
+                clearance_mm: c.candidate.clearance_mm,
+                angle_offset_deg: c.candidate.angle_offset_deg,
+                relocated: c.relocated,
+                problems: c.problems.clone(),
+                contour: c.contour,
+            }
+        })
+        .collect();
+    let mut problems: Vec<Problem> = cuts
+        .iter()
+        .flat_map(|c| {
+            c.problems.iter().map(move |p| Problem {
+                x_mm: c.x_mm,
+                y_mm: c.y_mm,
+                wall: Some(c.wall),
+                reason: serde_json::to_value(p)
+                    .ok()
+                    .and_then(|v| v.as_str().map(String::from))
+                    .unwrap_or_default(),
+                message: match p {
+                    ProblemKind::NodeZone => format!(
+                        "wall {}: no place outside the part is {:.2} mm from every node",
+                        c.wall, settings.cut.node_clearance_mm
+                    ),
+                    ProblemKind::DoubleWall => format!(
+                        "wall {} is a double wall; no placement found avoids cutting it",
+                        c.wall
+                    ),
+                    ProblemKind::KnifeBlocked => format!(
+                        "wall {}: no knife angle within ±{}° clears the other walls",
+                        c.wall, settings.cut.knife_angle_limit_deg
+                    ),
+                    ProblemKind::TooFar => format!(
+                        "wall {}: the cut is {:.2} mm from the contour, over the {:.1} mm allowed",
+                        c.wall, c.deviation_mm, settings.cut.max_deviation_mm
+                    ),
+                },
+            })
+        })
+        .collect();
+    if let Some(a) = &best.attached {
+        problems.push(Problem {
+            x_mm: a.at.x,
+            y_mm: a.at.y,
+            wall: Some(a.wall),
+            reason: "attached".into(),
+            message: format!("the part is still joined to the block: node {} at ({:.2}, {:.2}) reaches part material on wall {}", a.node, a.at.x, a.at.y, a.wall),
+        });
+    }
+    // As-cut outline per contour: its cut points in order along the contour.
+    let mut outlines = Vec::new();
+    for (ci, c) in best.part.contours.iter().enumerate() {
+        let mut along: Vec<(f64, Vec2)> = cuts
+            .iter()
+            .filter(|k| k.contour == ci)
+            .map(|k| {
+                let p = Vec2::new(k.x_mm, k.y_mm);
+                (contour_param(&c.points, p), p)
+            })
+            .collect();
+        along.sort_by(|a, b| a.0.total_cmp(&b.0));
+        outlines.push(along.into_iter().map(|(_, p)| p).collect());
+    }
+    let max_dev = cuts.iter().map(|c| c.deviation_mm).fold(0.0, f64::max);
+    Ok(Plan {
+        format: plan::PLAN_FORMAT.into(),
+        version: plan::PLAN_VERSION,
+        placement: Placement {
+            x_mm: best.translation.x,
+            y_mm: best.translation.y,
+            angle_deg: best.angle_rad.to_degrees(),
+        },
+        contours_mm: best
+            .part
+            .contours
+            .iter()
+            .map(|c| PlanContour {
+                points: c.points.clone(),
+                hole: c.hole,
+            })
+            .collect(),
+        cuts,
+        problems,
+        settings: PlanSettings {
+            cut: settings.cut.clone(),
+            search: settings.search.clone(),
+            machine: settings.machine.clone(),
+        },
+        as_cut: AsCut {
+            outlines,
+            max_deviation_mm: max_dev,
+        },
+        order: OrderStats {
+            travel_mm: travel,
+            rotation_deg: rotation,
+        },
+        objective: Some(ObjectiveRecord::from(&best.objective)),
+        scorer: scorer.name().into(),
+        evaluations: search.evaluations,
+        block_height_mm: block.height_mm,
+        pattern_source: pattern.source.clone(),
+    })
+}
+
+/// Arc-length parameter of the point of a closed polygon nearest to `p`.
+fn contour_param(points: &[Vec2], p: Vec2) -> f64 {
+    let n = points.len();
+    let mut acc = 0.0;
+    let mut best = (f64::INFINITY, 0.0);
+    for i in 0..n {
+        let (a, b) = (points[i], points[(i + 1) % n]);
+        let (d, t) = scenes::geom::point_segment_distance(p, a, b);
+        if d < best.0 {
+            best = (d, acc + t * a.dist(b));
+        }
+        acc += a.dist(b);
+    }
+    best.1
+}

@@ -19,6 +19,8 @@ pub mod palette {
     pub const PART_OUTER: &str = "#d7191c";
     pub const PART_HOLE: &str = "#e66101";
     pub const START: &str = "#7b3294";
+    pub const KNIFE: &str = "#111111";
+    pub const PROBLEM: &str = "#ff00aa";
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -333,4 +335,61 @@ pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, RenderError> {
     pixmap
         .encode_png()
         .map_err(|e| RenderError::Raster(e.to_string()))
+}
+
+/// Draws a plan over a picture: the placed contours, every cut with its knife footprint
+/// (and its number in cutting order), and the problem points.
+pub fn plan_layer(pic: &mut Picture, plan: &planner::plan::Plan) {
+    let mut d = String::new();
+    let mut extent = Vec::new();
+    for c in &plan.contours_mm {
+        path_data(&mut d, &c.points, true);
+        extent.extend(c.points.iter().copied());
+    }
+    let mut svg = format!(
+        "<path d=\"{d}\" fill=\"{}\" fill-opacity=\"0.10\" fill-rule=\"evenodd\" stroke=\"{}\" stroke-width=\"0.8\"/>\n",
+        palette::PART_OUTER,
+        palette::PART_OUTER
+    );
+    let (hw, ht) = (
+        0.5 * plan.settings.cut.knife_width_mm,
+        0.5 * plan.settings.cut.knife_thickness_mm,
+    );
+    for c in &plan.cuts {
+        let p = Vec2::new(c.x_mm, c.y_mm);
+        let u = Vec2::from_angle(c.knife_deg.to_radians());
+        let v = u.perp();
+        let corners = [
+            p + u * hw + v * ht,
+            p - u * hw + v * ht,
+            p - u * hw - v * ht,
+            p + u * hw - v * ht,
+        ];
+        let mut q = String::new();
+        path_data(&mut q, &corners, true);
+        let colour = if !c.problems.is_empty() {
+            palette::PROBLEM
+        } else if c.double {
+            palette::DOUBLE_WALL
+        } else {
+            palette::KNIFE
+        };
+        let _ = writeln!(
+            svg,
+            "<path d=\"{q}\" fill=\"{colour}\" fill-opacity=\"0.85\" stroke=\"none\"/>"
+        );
+    }
+    for pr in &plan.problems {
+        let _ = writeln!(
+            svg,
+            "<circle cx=\"{:.3}\" cy=\"{:.3}\" r=\"4\" fill=\"none\" stroke=\"{}\" stroke-width=\"1.2\"/>",
+            pr.x_mm,
+            pr.y_mm,
+            palette::PROBLEM
+        );
+    }
+    pic.raw(&svg, &extent);
+    pic.legend("part contour (placed)", palette::PART_OUTER, 2.0);
+    pic.legend("knife footprint at a cut", palette::KNIFE, 4.0);
+    pic.legend("problem point", palette::PROBLEM, 4.0);
 }

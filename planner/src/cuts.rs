@@ -1,0 +1,412 @@
+//! Which walls must be cut for a placed part to come free, and where on each the knife
+//! plunges.
+//!
+//! A wall that crosses the part's contours is split at the crossings into intervals that
+//! alternate inside/outside. Every outside interval that joins a node to an inside interval
+//! needs one cut: on it, outside the part (or on its contour), at least the clearance from
+//! every node, within the maximum deviation of the contour, as near the optimal node
+//! distance as possible, with a knife angle that clears every other wall. When no place on
+//! the wall works, the cut is relocated onto the other walls of the outside node, within
+//! the relocation radius; failing that it stays, marked as a problem point.
+
+use crate::index::{BlockIndex, PlacedPart};
+use crate::knife;
+use crate::scorer::{Candidate, CutScorer};
+use crate::settings::CutSettings;
+use scenes::geom::{segment_intersection, SegmentHit, Vec2};
+use serde::{Deserialize, Serialize};
+
+/// Why a cut is a problem point.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProblemKind {
+    /// No place on the wall outside the part is far enough from every node.
+    NodeZone,
+    /// The wall is a double wall (two bonded foils).
+    DoubleWall,
+    /// No knife angle within the limit clears the other walls.
+    KnifeBlocked,
+    /// The only places are further than the maximum deviation from the contour.
+    TooFar,
+}
+
+/// A chosen cut.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cut {
+    pub candidate: Candidate,
+    pub knife_rad: f64,
+    /// Arc length from the wall's node `a`, mm.
+    pub along_mm: f64,
+    pub problems: Vec<ProblemKind>,
+    /// Placed by relocation onto a neighbouring wall.
+    pub relocated: bool,
+    /// The contour it belongs to.
+    pub contour: usize,
+}
+
+/// A wall's intervals between crossings.
+#[derive(Clone, Debug)]
+pub struct WallCrossing {
+    pub wall: usize,
+    /// Arc lengths of the crossings from node `a`, sorted.
+    pub crossings: Vec<(f64, usize)>,
+    pub a_inside: bool,
+    pub length: f64,
+}
+
+impl WallCrossing {
+    /// Whether the material at arc length `s` is inside the part.
+    pub fn inside_at(&self, s: f64) -> bool {
+        let passed = self.crossings.iter().filter(|(c, _)| *c < s).count();
+        self.a_inside ^ (passed % 2 == 1)
+    }
+}
+
+/// Point and unit tangent at arc length `s` along a polyline.
+pub fn point_at(points: &[Vec2], s: f64) -> (Vec2, Vec2) {
+    let mut left = s.max(0.0);
+    for w in points.windows(2) {
+        let l = w[0].dist(w[1]);
+        if left <= l {
+            let t = if l > 0.0 { left / l } else { 0.0 };
+            return (w[0].lerp(w[1], t), (w[1] - w[0]).normalized());
+        }
+        left -= l;
+    }
+    let n = points.len();
+    (
+        points[n - 1],
+        (points[n - 1] - points[n.saturating_sub(2)]).normalized(),
+    )
+}
+
+/// Every wall that crosses the part's contours, with its crossings.
+pub fn crossings(index: &BlockIndex, part: &PlacedPart) -> Vec<WallCrossing> {
+    use std::collections::BTreeMap;
+    let block = index.block;
+    // Candidate wall segments: near any contour segment.
+    let mut hits: BTreeMap<usize, Vec<(f64, usize)>> = BTreeMap::new();
+    let mut seg_start = Vec::with_capacity(index.segments.len());
+    {
+        // Arc length at the start of each wall segment.
+        let mut acc = 0.0;
+        let mut last_wall = usize::MAX;
+        for (si, &(a, b)) in index.segments.iter().enumerate() {
+            if index.segment_wall[si] != last_wall {
+                acc = 0.0;
+                last_wall = index.segment_wall[si];
+            }
+            seg_start.push(acc);
+            acc += a.dist(b);
+        }
+    }
+    for (ci_seg, &(p, q)) in part.rings.segments.iter().enumerate() {
+        let lo = Vec2::new(p.x.min(q.x), p.y.min(q.y));
+        let hi = Vec2::new(p.x.max(q.x), p.y.max(q.y));
+        for si in index.segments_near(lo, hi, 0.0) {
+            let (a, b) = index.segments[si];
+            if let Some(SegmentHit::Point { t, .. }) = segment_intersection(a, b, p, q) {
+                let s = seg_start[si] + t * a.dist(b);
+                hits.entry(index.segment_wall[si])
+                    .or_default()
+                    .push((s, part.rings.segment_ring[ci_seg]));
+            }
+        }
+    }
+    hits.into_iter()
+        .map(|(w, mut cs)| {
+            cs.sort_by(|x, y| x.0.total_cmp(&y.0));
+            // A crossing exactly at a segment joint is found twice.
+            cs.dedup_by(|x, y| (x.0 - y.0).abs() < 1e-9);
+            let wall = &block.walls[w];
+            WallCrossing {
+                wall: w,
+                crossings: cs,
+                a_inside: part.contains(block.nodes[wall.a]),
+                length: wall.length_mm(),
+            }
+        })
+        .collect()
+}
+
+/// An outside interval that must be cut: from the node at `node_end` (0 or the wall's
+/// length) to the crossing at `cross_s`.
+#[derive(Clone, Debug)]
+pub struct Required {
+    pub wall: usize,
+    pub node: usize,
+    pub node_s: f64,
+    pub cross_s: f64,
+    pub contour: usize,
+}
+
+pub fn required_cuts(index: &BlockIndex, x: &WallCrossing) -> Vec<Required> {
+    let wall = &index.block.walls[x.wall];
+    let mut out = Vec::new();
+    if x.crossings.is_empty() {
+        return out;
+    }
+    // Interval at node a: [0, first crossing]; outside when a is outside.
+    let (first, c_first) = x.crossings[0];
+    if !x.a_inside {
+        out.push(Required {
+            wall: x.wall,
+            node: wall.a,
+            node_s: 0.0,
+            cross_s: first,
+            contour: c_first,
+        });
+    }
+    let (last, c_last) = x.crossings[x.crossings.len() - 1];
+    let b_inside = x.inside_at(x.length + 1.0);
+    if !b_inside {
+        out.push(Required {
+            wall: x.wall,
+            node: wall.b,
+            node_s: x.length,
+            cross_s: last,
+            contour: c_last,
+        });
+    }
+    // Both ends outside with nothing inside between (the wall touches the contour twice
+    // from outside, e.g. grazing a corner): no material of the part on it.
+    if !x.a_inside
+        && !b_inside
+        && !(0..x.crossings.len().saturating_sub(1)).any(|i| {
+            let mid = 0.5 * (x.crossings[i].0 + x.crossings[i + 1].0);
+            x.inside_at(mid)
+        })
+    {
+        out.clear();
+    }
+    out
+}
+
+/// Builds a candidate at arc length `s` of `wall`, or `None` when it breaks a hard rule.
+fn candidate(
+    index: &BlockIndex,
+    part: &PlacedPart,
+    s_cfg: &CutSettings,
+    wall: usize,
+    s: f64,
+) -> Option<(Candidate, knife::KnifeFit)> {
+    let w = &index.block.walls[wall];
+    let (p, t) = point_at(&w.points, s);
+    let node_distance = index.nearest_node(p).map_or(f64::INFINITY, |(_, d)| d);
+    let deviation = part.distance_to_contour(p, s_cfg.max_deviation_mm * 4.0 + 10.0);
+    let optimal = t.perp().angle();
+    // A place that already breaks the node or deviation rule is not worth an angle
+    // search; its clearance square to the wall is enough to rank it.
+    let ruled_out = node_distance < s_cfg.node_clearance_mm || deviation > s_cfg.max_deviation_mm;
+    let fit = if ruled_out {
+        let c = knife::clearance(index, s_cfg, wall, p, optimal);
+        knife::KnifeFit {
+            angle_rad: optimal,
+            offset_rad: 0.0,
+            clearance_mm: c,
+            clear: c >= s_cfg.clearance_margin_mm(),
+        }
+    } else {
+        knife::fit(index, s_cfg, wall, p, optimal)
+    };
+    Some((
+        Candidate {
+            wall,
+            point: p,
+            tangent: t,
+            node_distance_mm: node_distance,
+            deviation_mm: deviation,
+            angle_offset_deg: fit.offset_rad.to_degrees().abs(),
+            clearance_mm: fit.clearance_mm,
+            double: w.double,
+        },
+        fit,
+    ))
+}
+
+fn problems_of(c: &Candidate, fit: &knife::KnifeFit, s: &CutSettings) -> Vec<ProblemKind> {
+    let mut p = Vec::new();
+    if c.node_distance_mm < s.node_clearance_mm - 1e-9 {
+        p.push(ProblemKind::NodeZone);
+    }
+    if c.deviation_mm > s.max_deviation_mm + 1e-9 {
+        p.push(ProblemKind::TooFar);
+    }
+    if c.double {
+        p.push(ProblemKind::DoubleWall);
+    }
+    if !fit.clear {
+        p.push(ProblemKind::KnifeBlocked);
+    }
+    p
+}
+
+/// Chooses the cut for one required interval.
+/// `thorough`: rank every candidate place with the scorer; otherwise stop at the first
+/// place that breaks no rule (the placement search uses that).
+pub fn choose(
+    index: &BlockIndex,
+    part: &PlacedPart,
+    s: &CutSettings,
+    scorer: &dyn CutScorer,
+    r: &Required,
+    thorough: bool,
+) -> Cut {
+    let dir = if r.cross_s >= r.node_s { 1.0 } else { -1.0 };
+    let span = (r.cross_s - r.node_s).abs();
+    let opt = s.optimal_node_distance_mm();
+    // Distance to the contour at `u` from the node; it falls toward the crossing.
+    let dev_at = |u: f64| {
+        let (p, _) = point_at(&index.block.walls[r.wall].points, r.node_s + dir * u);
+        part.distance_to_contour(p, s.max_deviation_mm * 4.0 + 10.0)
+    };
+    // Start at the optimum, or at the nearest point to the node within the deviation
+    // (bisection); then step outward toward the crossing in 0.25 mm steps.
+    let mut start = opt.min(span);
+    if dev_at(start) > s.max_deviation_mm {
+        let (mut lo, mut hi) = (start, span);
+        for _ in 0..14 {
+            let mid = 0.5 * (lo + hi);
+            if dev_at(mid) > s.max_deviation_mm {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        start = hi;
+    }
+    let mut us: Vec<f64> = Vec::new();
+    let mut u = start;
+    while u <= span + 1e-9 && us.len() < 16 {
+        us.push(u);
+        u += 0.25;
+    }
+    us.push(span);
+    if opt > span {
+        us.push(s.node_clearance_mm.min(span));
+    }
+    let mut best: Option<(f64, Cut)> = None;
+    for &u in &us {
+        let sa = r.node_s + dir * u;
+        let Some((c, fit)) = candidate(index, part, s, r.wall, sa) else {
+            continue;
+        };
+        let problems = problems_of(&c, &fit, s);
+        // Hard rules first (fewest problems), then the scorer.
+        let hard = problems
+            .iter()
+            .filter(|p| **p != ProblemKind::DoubleWall)
+            .count();
+        let key = hard as f64 * 1e6 + scorer.score(&c);
+        if best.as_ref().is_none_or(|(k, _)| key < *k) {
+            best = Some((
+                key,
+                Cut {
+                    candidate: c,
+                    knife_rad: fit.angle_rad,
+                    along_mm: sa,
+                    problems,
+                    relocated: false,
+                    contour: r.contour,
+                },
+            ));
+        }
+        if hard == 0 && !thorough {
+            break;
+        }
+    }
+    // `us` is never empty, so best is set; fall back to the crossing point if it were not.
+    best.map(|(_, c)| c).unwrap_or_else(|| {
+        let (p, t) = point_at(&index.block.walls[r.wall].points, r.cross_s);
+        Cut {
+            candidate: Candidate {
+                wall: r.wall,
+                point: p,
+                tangent: t,
+                node_distance_mm: 0.0,
+                deviation_mm: 0.0,
+                angle_offset_deg: 0.0,
+                clearance_mm: 0.0,
+                double: index.block.walls[r.wall].double,
+            },
+            knife_rad: t.perp().angle(),
+            along_mm: r.cross_s,
+            problems: vec![ProblemKind::KnifeBlocked],
+            relocated: false,
+            contour: r.contour,
+        }
+    })
+}
+
+/// Tries to sever the connection at the outside node of `r` instead: cut the node's other
+/// walls that lie wholly outside the part, near the node, so the node rides along with the
+/// part. Each such cut must be free of problems (or only on a double wall, when `original`
+/// has a worse problem), outside the part and within the relocation radius of `original`.
+#[allow(clippy::too_many_arguments)]
+pub fn relocate(
+    index: &BlockIndex,
+    part: &PlacedPart,
+    s: &CutSettings,
+    scorer: &dyn CutScorer,
+    r: &Required,
+    original: &Cut,
+    crossing_walls: &std::collections::BTreeSet<usize>,
+    thorough: bool,
+) -> Option<Vec<Cut>> {
+    let block = index.block;
+    let node = r.node;
+    let hard_original = original
+        .problems
+        .iter()
+        .any(|p| *p != ProblemKind::DoubleWall);
+    let mut cuts = Vec::new();
+    for &wi in &index.node_walls[node] {
+        let w = &block.walls[wi];
+        if wi == r.wall {
+            continue;
+        }
+        // A wall at the node that also crosses the contour rides along with the node (its
+        // far end has its own required cut); only wholly outside walls are cut.
+        if crossing_walls.contains(&wi) {
+            continue;
+        }
+        let len = w.length_mm();
+        let from_a = w.a == node;
+        let opt = s.optimal_node_distance_mm();
+        let mut best: Option<(f64, Cut)> = None;
+        let mut u = opt;
+        while u < len * 0.5 && u <= opt + 2.0 {
+            let sa = if from_a { u } else { len - u };
+            if let Some((c, fit)) = candidate(index, part, s, wi, sa) {
+                let problems = problems_of(&c, &fit, s);
+                let far = c.point.dist(original.candidate.point) > s.relocation_radius_mm;
+                // A double wall is acceptable in place of a hard problem, not of a double.
+                let acceptable = problems
+                    .iter()
+                    .all(|p| *p == ProblemKind::DoubleWall && hard_original);
+                if acceptable && !far && !part.contains(c.point) {
+                    let k = scorer.score(&c);
+                    if best.as_ref().is_none_or(|(b, _)| k < *b) {
+                        best = Some((
+                            k,
+                            Cut {
+                                candidate: c,
+                                knife_rad: fit.angle_rad,
+                                along_mm: sa,
+                                problems,
+                                relocated: true,
+                                contour: r.contour,
+                            },
+                        ));
+                    }
+                    if !thorough {
+                        break;
+                    }
+                }
+            }
+            u += 0.25;
+        }
+        cuts.push(best?.1);
+    }
+    (!cuts.is_empty()).then_some(cuts)
+}

@@ -1,0 +1,187 @@
+//! Spatial indexes the planner queries many times: the block's wall segments and nodes
+//! (built once per plan) and a placed part's contour segments (once per placement).
+
+use rstar::primitives::GeomWithData;
+use rstar::RTree;
+use scenes::geom::{point_segment_distance, Vec2};
+use scenes::index::{aabb, segment_tree, SegmentEnvelope};
+use scenes::pattern::Contour;
+use scenes::Block;
+
+/// The block's walls and nodes, indexed.
+pub struct BlockIndex<'b> {
+    pub block: &'b Block,
+    /// Every wall segment, and the wall it belongs to.
+    pub segments: Vec<(Vec2, Vec2)>,
+    pub segment_wall: Vec<usize>,
+    tree: RTree<SegmentEnvelope>,
+    nodes: RTree<GeomWithData<[f64; 2], usize>>,
+    /// Walls meeting at each node.
+    pub node_walls: Vec<Vec<usize>>,
+    /// The block outline, indexed.
+    pub outline: Rings,
+}
+
+impl<'b> BlockIndex<'b> {
+    pub fn new(block: &'b Block) -> Self {
+        let mut segments = Vec::new();
+        let mut segment_wall = Vec::new();
+        for (i, w) in block.walls.iter().enumerate() {
+            for s in w.points.windows(2) {
+                segments.push((s[0], s[1]));
+                segment_wall.push(i);
+            }
+        }
+        let tree = segment_tree(&segments, 0.0);
+        let nodes = RTree::bulk_load(
+            block
+                .nodes
+                .iter()
+                .enumerate()
+                .map(|(i, p)| GeomWithData::new([p.x, p.y], i))
+                .collect(),
+        );
+        let mut node_walls = vec![Vec::new(); block.nodes.len()];
+        for (i, w) in block.walls.iter().enumerate() {
+            if let Some(l) = node_walls.get_mut(w.a) {
+                l.push(i);
+            }
+            if w.b != w.a {
+                if let Some(l) = node_walls.get_mut(w.b) {
+                    l.push(i);
+                }
+            }
+        }
+        let outline = Rings::new(std::slice::from_ref(&block.outline));
+        BlockIndex {
+            block,
+            segments,
+            segment_wall,
+            tree,
+            nodes,
+            node_walls,
+            outline,
+        }
+    }
+
+    /// Segments whose boxes come within `r` of the box `lo..hi`.
+    pub fn segments_near(&self, lo: Vec2, hi: Vec2, r: f64) -> impl Iterator<Item = usize> + '_ {
+        let env = aabb(lo - Vec2::new(r, r), hi + Vec2::new(r, r));
+        self.tree
+            .locate_in_envelope_intersecting(&env)
+            .map(|g| g.data)
+    }
+
+    /// Nodes within `r` of `p`.
+    pub fn nodes_within(&self, p: Vec2, r: f64) -> impl Iterator<Item = usize> + '_ {
+        self.nodes
+            .locate_within_distance([p.x, p.y], r * r)
+            .map(|g| g.data)
+    }
+
+    /// Distance from `p` to the nearest node.
+    pub fn nearest_node(&self, p: Vec2) -> Option<(usize, f64)> {
+        self.nodes
+            .nearest_neighbor(&[p.x, p.y])
+            .map(|g| (g.data, self.block.nodes[g.data].dist(p)))
+    }
+}
+
+/// Closed rings (polygon boundaries) with an R-tree over their edges: even-odd
+/// containment by a ray cast and distance to the boundary, each about log n.
+pub struct Rings {
+    pub segments: Vec<(Vec2, Vec2)>,
+    pub segment_ring: Vec<usize>,
+    tree: RTree<SegmentEnvelope>,
+    x_max: f64,
+}
+
+impl Rings {
+    pub fn new(rings: &[Vec<Vec2>]) -> Self {
+        let mut segments = Vec::new();
+        let mut segment_ring = Vec::new();
+        let mut x_max = f64::NEG_INFINITY;
+        for (ri, r) in rings.iter().enumerate() {
+            let n = r.len();
+            for i in 0..n {
+                segments.push((r[i], r[(i + 1) % n]));
+                segment_ring.push(ri);
+                x_max = x_max.max(r[i].x);
+            }
+        }
+        let tree = segment_tree(&segments, 0.0);
+        Rings {
+            segments,
+            segment_ring,
+            tree,
+            x_max,
+        }
+    }
+
+    /// Inside an odd number of rings (the same rule as [`scenes::geom::point_in_polygon`],
+    /// counting crossings of a ray to +x).
+    pub fn contains(&self, p: Vec2) -> bool {
+        if p.x > self.x_max {
+            return false;
+        }
+        let env = aabb(p, Vec2::new(self.x_max + 1.0, p.y));
+        let mut inside = false;
+        for g in self.tree.locate_in_envelope_intersecting(&env) {
+            let (a, b) = self.segments[g.data];
+            if (a.y > p.y) != (b.y > p.y) {
+                let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
+                if p.x < x {
+                    inside = !inside;
+                }
+            }
+        }
+        inside
+    }
+
+    /// Distance to the nearest edge (searching up to `limit`; beyond: `limit`).
+    pub fn distance(&self, p: Vec2, limit: f64) -> f64 {
+        let env = aabb(p - Vec2::new(limit, limit), p + Vec2::new(limit, limit));
+        self.tree
+            .locate_in_envelope_intersecting(&env)
+            .map(|g| {
+                let (a, b) = self.segments[g.data];
+                point_segment_distance(p, a, b).0
+            })
+            .fold(limit, f64::min)
+    }
+
+    /// Edges whose boxes meet the box `lo..hi`.
+    pub fn near(&self, lo: Vec2, hi: Vec2) -> impl Iterator<Item = usize> + '_ {
+        self.tree
+            .locate_in_envelope_intersecting(&aabb(lo, hi))
+            .map(|g| g.data)
+    }
+}
+
+/// A part's contours where the placement puts them, indexed.
+pub struct PlacedPart {
+    pub contours: Vec<Contour>,
+    pub rings: Rings,
+}
+
+impl PlacedPart {
+    pub fn new(contours: Vec<Contour>) -> Self {
+        let rings = Rings::new(
+            &contours
+                .iter()
+                .map(|c| c.points.clone())
+                .collect::<Vec<_>>(),
+        );
+        PlacedPart { contours, rings }
+    }
+
+    /// Inside the part's material: inside an odd number of its contours.
+    pub fn contains(&self, p: Vec2) -> bool {
+        self.rings.contains(p)
+    }
+
+    /// Distance to the nearest contour (searching up to `limit`; beyond: `limit`).
+    pub fn distance_to_contour(&self, p: Vec2, limit: f64) -> f64 {
+        self.rings.distance(p, limit)
+    }
+}

@@ -1,0 +1,170 @@
+//! The plan as other tools read it (JSON).
+
+use crate::cuts::ProblemKind;
+use crate::placement::Objective;
+use crate::settings::{CutSettings, MachineSettings, SearchSettings};
+use scenes::geom::Vec2;
+use serde::{Deserialize, Serialize};
+
+pub const PLAN_FORMAT: &str = "honeycut-plan";
+pub const PLAN_VERSION: u32 = 1;
+
+/// Where the part sits: `block_from_pattern = translate(x, y) ∘ rotate(angle)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    pub x_mm: f64,
+    pub y_mm: f64,
+    pub angle_deg: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanContour {
+    pub points: Vec<Vec2>,
+    pub hole: bool,
+}
+
+/// One knife plunge, in cutting order. Positions in the block frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanCut {
+    pub x_mm: f64,
+    pub y_mm: f64,
+    /// Direction of the blade's long axis, degrees in [0, 180) (the knife is symmetric).
+    pub knife_deg: f64,
+    /// Index into the block's walls.
+    pub wall: usize,
+    pub double: bool,
+    pub node_distance_mm: f64,
+    pub deviation_mm: f64,
+    /// Face-to-face distance from the blade to the nearest other wall (10 = none near).
+    pub clearance_mm: f64,
+    /// Turn from the optimal angle (square across the wall), degrees.
+    pub angle_offset_deg: f64,
+    /// Moved off its wall onto the outside node's other walls.
+    pub relocated: bool,
+    pub problems: Vec<ProblemKind>,
+    pub contour: usize,
+}
+
+/// A problem point left in the plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Problem {
+    pub x_mm: f64,
+    pub y_mm: f64,
+    pub wall: Option<usize>,
+    pub reason: String,
+    pub message: String,
+}
+
+/// The part's outline as it will be cut: through the cut points of each contour.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AsCut {
+    pub outlines: Vec<Vec<Vec2>>,
+    /// Largest distance of a cut point from the drawn contour, mm.
+    pub max_deviation_mm: f64,
+}
+
+/// Totals of the cutting order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OrderStats {
+    /// Knife-tip travel between cuts, mm.
+    pub travel_mm: f64,
+    /// Rotation of the head between cuts, degrees.
+    pub rotation_deg: f64,
+}
+
+/// The settings a plan was made with (cut rules flat, as other tools expect).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanSettings {
+    #[serde(flatten)]
+    pub cut: CutSettings,
+    pub search: SearchSettings,
+    pub machine: MachineSettings,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    pub format: String,
+    pub version: u32,
+    pub placement: Placement,
+    pub contours_mm: Vec<PlanContour>,
+    pub cuts: Vec<PlanCut>,
+    pub problems: Vec<Problem>,
+    pub settings: PlanSettings,
+    pub as_cut: AsCut,
+    pub order: OrderStats,
+    pub objective: Option<ObjectiveRecord>,
+    pub scorer: String,
+    /// Placements evaluated by the search.
+    pub evaluations: usize,
+    pub block_height_mm: f64,
+    pub pattern_source: String,
+}
+
+/// The objective's terms as saved.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObjectiveRecord {
+    pub problem_points: usize,
+    pub double_walls_cut: usize,
+    pub max_deviation_mm: f64,
+    pub mean_node_error_mm: f64,
+    pub material_mm2: f64,
+}
+
+impl From<&Objective> for ObjectiveRecord {
+    fn from(o: &Objective) -> Self {
+        ObjectiveRecord {
+            problem_points: o.problem_points,
+            double_walls_cut: o.double_walls_cut,
+            max_deviation_mm: o.max_deviation_mm,
+            mean_node_error_mm: o.mean_node_error_mm,
+            material_mm2: o.material_mm2,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlanFileError {
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: line {line}, column {column}: not a valid plan: {message}")]
+    Parse {
+        path: std::path::PathBuf,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("{path}: {message}")]
+    Invalid {
+        path: std::path::PathBuf,
+        message: String,
+    },
+}
+
+impl Plan {
+    pub fn to_json_string(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    pub fn load(path: &std::path::Path) -> Result<Plan, PlanFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| PlanFileError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let plan: Plan = serde_json::from_str(&text).map_err(|e| PlanFileError::Parse {
+            path: path.to_path_buf(),
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        })?;
+        if plan.format != PLAN_FORMAT || plan.version != PLAN_VERSION {
+            return Err(PlanFileError::Invalid {
+                path: path.to_path_buf(),
+                message: format!("format {:?} version {} is not a plan this build reads ({PLAN_FORMAT:?} version {PLAN_VERSION})", plan.format, plan.version),
+            });
+        }
+        Ok(plan)
+    }
+}

@@ -1,0 +1,48 @@
+//! Ranking candidate cuts. The planner asks a [`CutScorer`] which of the feasible places
+//! on a wall is best; this crate's scorer is geometric, the physics twin (sim) adds one
+//! that ranks by simulated damage through the same trait.
+
+use scenes::geom::Vec2;
+
+/// One place the knife could plunge to sever a wall.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Candidate {
+    pub wall: usize,
+    pub point: Vec2,
+    /// Direction along the wall at the point (unit).
+    pub tangent: Vec2,
+    /// Distance to the nearest node, mm.
+    pub node_distance_mm: f64,
+    /// Distance to the drawn contour, mm.
+    pub deviation_mm: f64,
+    /// Knife angle turned away from the optimal one, degrees (absolute).
+    pub angle_offset_deg: f64,
+    /// Face-to-face distance from the blade to the nearest other wall, mm.
+    pub clearance_mm: f64,
+    pub double: bool,
+}
+
+/// Lower is better.
+pub trait CutScorer: Sync {
+    fn name(&self) -> &'static str;
+    fn score(&self, c: &Candidate) -> f64;
+}
+
+/// Node distance off the optimum dominates (a wall cut far from its junction deforms),
+/// then the knife's turn away from square to the wall, then a little reward for clearance.
+#[derive(Clone, Debug)]
+pub struct GeometricScorer {
+    pub optimal_node_distance_mm: f64,
+}
+
+impl CutScorer for GeometricScorer {
+    fn name(&self) -> &'static str {
+        "geometric"
+    }
+    fn score(&self, c: &Candidate) -> f64 {
+        let node = (c.node_distance_mm - self.optimal_node_distance_mm).abs();
+        node + 0.05 * c.angle_offset_deg
+            + 0.02 * (1.0 - c.clearance_mm.min(1.0))
+            + 0.01 * c.deviation_mm
+    }
+}

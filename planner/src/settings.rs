@@ -1,0 +1,283 @@
+//! Every number of the planner is a setting with the paper's default, read from TOML and
+//! overridable on the command line.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Knife and cutting rules (paper, sections 2 and 4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CutSettings {
+    /// Blade width, across the wall, mm.
+    pub knife_width_mm: f64,
+    /// Blade thickness, along the wall, mm.
+    pub knife_thickness_mm: f64,
+    /// A cut point is at least this far from every node, mm.
+    pub node_clearance_mm: f64,
+    /// Cut points lie outside the part at most this far from its contour, mm.
+    pub max_deviation_mm: f64,
+    /// With problem points, other cut places are searched within this radius, mm.
+    pub relocation_radius_mm: f64,
+    /// The knife may turn this far from the optimal angle (across the wall), degrees.
+    pub knife_angle_limit_deg: f64,
+    /// Resolution of the knife angle search (the rotary head's step), degrees.
+    pub knife_angle_step_deg: f64,
+    /// Positioning error of the machine, mm: the blade clears other walls by this.
+    pub positioning_error_mm: f64,
+    /// Angular error of the rotary head, degrees.
+    pub angle_error_deg: f64,
+}
+
+impl Default for CutSettings {
+    fn default() -> Self {
+        CutSettings {
+            knife_width_mm: 5.0,
+            knife_thickness_mm: 0.3,
+            node_clearance_mm: 0.5,
+            max_deviation_mm: 5.0,
+            relocation_radius_mm: 5.0,
+            knife_angle_limit_deg: 30.0,
+            knife_angle_step_deg: 0.1,
+            positioning_error_mm: 0.1,
+            angle_error_deg: 0.1,
+        }
+    }
+}
+
+impl CutSettings {
+    /// The node distance a cut aims for: the clearance, plus half the blade so its face
+    /// stays outside the node zone, plus the positioning error.
+    pub fn optimal_node_distance_mm(&self) -> f64 {
+        self.node_clearance_mm + 0.5 * self.knife_thickness_mm + self.positioning_error_mm
+    }
+    /// Margin the blade keeps from walls other than its own: the positioning error plus
+    /// what the angle error sweeps at the blade's ends.
+    pub fn clearance_margin_mm(&self) -> f64 {
+        self.positioning_error_mm
+            + 0.5 * self.knife_width_mm * self.angle_error_deg.to_radians().sin()
+    }
+}
+
+/// How hard the placement search works.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SearchSettings {
+    /// Rotations tried besides the heuristic ones, evenly over 180°.
+    pub rotations: usize,
+    /// Translation samples per lattice period along each axis.
+    pub shifts: usize,
+    /// Refinement rounds around the best placement.
+    pub refine_rounds: usize,
+    /// Allow any rotation (false: keep the drawing's orientation).
+    pub rotate: bool,
+}
+
+impl Default for SearchSettings {
+    fn default() -> Self {
+        SearchSettings {
+            rotations: 6,
+            shifts: 6,
+            refine_rounds: 2,
+            rotate: true,
+        }
+    }
+}
+
+/// G-code flavour.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Dialect {
+    /// grblHAL with an A axis.
+    Grblhal,
+    /// LinuxCNC (same X Y Z A words, `%` delimited).
+    Linuxcnc,
+}
+
+/// The gantry, its rotary head and its travel.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MachineSettings {
+    pub dialect: Dialect,
+    /// Knife centre relative to the rotary axis at A = 0, mm (machine frame).
+    pub knife_offset_mm: [f64; 2],
+    /// Camera centre relative to the rotary axis at A = 0, mm.
+    pub camera_offset_mm: [f64; 2],
+    /// Where the block map's origin lies in the machine frame (after Home), mm.
+    pub block_origin_mm: [f64; 2],
+    /// Travel of X and Y, mm (from 0).
+    pub travel_mm: [f64; 2],
+    /// Lowest Z the knife can reach, mm (negative: below the block top at Z = 0).
+    pub z_min_mm: f64,
+    /// Safe height for travel, above the block top, mm.
+    pub safe_z_mm: f64,
+    /// How far below the block's underside the knife goes (into the backing), mm.
+    pub backing_depth_mm: f64,
+    /// Block height when the block map does not say, mm (it does: `height_mm`).
+    pub plunge_feed_mm_min: f64,
+    pub retract_feed_mm_min: f64,
+    /// Rapid rates for the time estimate, mm/min and deg/min.
+    pub rapid_xy_mm_min: f64,
+    pub rapid_a_deg_min: f64,
+}
+
+impl Default for MachineSettings {
+    fn default() -> Self {
+        MachineSettings {
+            dialect: Dialect::Grblhal,
+            knife_offset_mm: [40.0, 0.0],
+            camera_offset_mm: [-40.0, 0.0],
+            block_origin_mm: [50.0, 50.0],
+            travel_mm: [1500.0, 1200.0],
+            z_min_mm: -50.0,
+            safe_z_mm: 5.0,
+            backing_depth_mm: 2.0,
+            plunge_feed_mm_min: 90_000.0,
+            retract_feed_mm_min: 90_000.0,
+            rapid_xy_mm_min: 20_000.0,
+            rapid_a_deg_min: 36_000.0,
+        }
+    }
+}
+
+/// All planner settings (`honeycut.toml`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    pub cut: CutSettings,
+    pub search: SearchSettings,
+    pub machine: MachineSettings,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SettingsError {
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("setting {name} = {value}: {why}")]
+    Range {
+        name: &'static str,
+        value: f64,
+        why: &'static str,
+    },
+}
+
+impl Settings {
+    pub fn load(path: &Path) -> Result<Settings, SettingsError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SettingsError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let s: Settings = toml::from_str(&text).map_err(|e| SettingsError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().replace('\n', " "),
+        })?;
+        s.check()?;
+        Ok(s)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Checks ranges, naming the first setting that is off.
+    pub fn check(&self) -> Result<(), SettingsError> {
+        let c = &self.cut;
+        let m = &self.machine;
+        let positive = [
+            ("cut.knife_width_mm", c.knife_width_mm),
+            ("cut.knife_thickness_mm", c.knife_thickness_mm),
+            ("cut.max_deviation_mm", c.max_deviation_mm),
+            ("cut.knife_angle_step_deg", c.knife_angle_step_deg),
+            ("machine.safe_z_mm", m.safe_z_mm),
+            ("machine.plunge_feed_mm_min", m.plunge_feed_mm_min),
+            ("machine.retract_feed_mm_min", m.retract_feed_mm_min),
+            ("machine.rapid_xy_mm_min", m.rapid_xy_mm_min),
+            ("machine.rapid_a_deg_min", m.rapid_a_deg_min),
+            ("machine.travel_mm[0]", m.travel_mm[0]),
+            ("machine.travel_mm[1]", m.travel_mm[1]),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SettingsError::Range {
+                    name,
+                    value,
+                    why: "must be a positive number",
+                });
+            }
+        }
+        let non_negative = [
+            ("cut.node_clearance_mm", c.node_clearance_mm),
+            ("cut.relocation_radius_mm", c.relocation_radius_mm),
+            ("cut.positioning_error_mm", c.positioning_error_mm),
+            ("cut.angle_error_deg", c.angle_error_deg),
+            ("machine.backing_depth_mm", m.backing_depth_mm),
+        ];
+        for (name, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(SettingsError::Range {
+                    name,
+                    value,
+                    why: "must be zero or positive",
+                });
+            }
+        }
+        if !(c.knife_angle_limit_deg.is_finite() && (0.0..=90.0).contains(&c.knife_angle_limit_deg))
+        {
+            return Err(SettingsError::Range {
+                name: "cut.knife_angle_limit_deg",
+                value: c.knife_angle_limit_deg,
+                why: "must be within 0..90",
+            });
+        }
+        for (name, value) in [
+            (
+                "machine.knife_offset_mm",
+                m.knife_offset_mm[0] + m.knife_offset_mm[1],
+            ),
+            (
+                "machine.camera_offset_mm",
+                m.camera_offset_mm[0] + m.camera_offset_mm[1],
+            ),
+            (
+                "machine.block_origin_mm",
+                m.block_origin_mm[0] + m.block_origin_mm[1],
+            ),
+            ("machine.z_min_mm", m.z_min_mm),
+        ] {
+            if !value.is_finite() {
+                return Err(SettingsError::Range {
+                    name,
+                    value,
+                    why: "must be finite",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_and_round_trip_through_toml() {
+        let s = Settings::default();
+        assert_eq!(s.cut.knife_width_mm, 5.0);
+        assert_eq!(s.cut.knife_thickness_mm, 0.3);
+        assert_eq!(s.cut.node_clearance_mm, 0.5);
+        assert_eq!(s.cut.max_deviation_mm, 5.0);
+        assert_eq!(s.cut.relocation_radius_mm, 5.0);
+        let back: Settings = toml::from_str(&s.to_toml()).expect("parse");
+        assert_eq!(back, s);
+        let partial: Settings =
+            toml::from_str("[cut]\nknife_angle_limit_deg = 20.0\n").expect("parse");
+        assert_eq!(partial.cut.knife_angle_limit_deg, 20.0);
+        assert_eq!(partial.cut.knife_width_mm, 5.0);
+        assert!(toml::from_str::<Settings>("[cut]\nknife_widht_mm = 4\n").is_err());
+    }
+}
