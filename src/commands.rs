@@ -518,6 +518,7 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
             },
             settings: None,
             print_settings: false,
+            set: Vec::new(),
             knife_angle_limit: None,
             node_clearance: None,
             max_deviation: None,
@@ -567,6 +568,9 @@ pub struct PlanArgs {
     /// Print the settings in force as TOML and exit.
     #[arg(long)]
     print_settings: bool,
+    /// Override any setting: `--set cut.knife_width_mm=4 --set machine.dialect=linuxcnc`.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
     /// Override the knife angle limit, degrees.
     #[arg(long)]
     knife_angle_limit: Option<f64>,
@@ -601,6 +605,7 @@ fn plan_settings(a: &PlanArgs) -> Result<planner::Settings> {
         Some(p) => planner::Settings::load(p)?,
         None => planner::Settings::default(),
     };
+    s = s.with_overrides(&a.set)?;
     if let Some(v) = a.knife_angle_limit {
         s.cut.knife_angle_limit_deg = v;
     }

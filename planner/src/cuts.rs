@@ -86,20 +86,7 @@ pub fn crossings(index: &BlockIndex, part: &PlacedPart) -> Vec<WallCrossing> {
     let block = index.block;
     // Candidate wall segments: near any contour segment.
     let mut hits: BTreeMap<usize, Vec<(f64, usize)>> = BTreeMap::new();
-    let mut seg_start = Vec::with_capacity(index.segments.len());
-    {
-        // Arc length at the start of each wall segment.
-        let mut acc = 0.0;
-        let mut last_wall = usize::MAX;
-        for (si, &(a, b)) in index.segments.iter().enumerate() {
-            if index.segment_wall[si] != last_wall {
-                acc = 0.0;
-                last_wall = index.segment_wall[si];
-            }
-            seg_start.push(acc);
-            acc += a.dist(b);
-        }
-    }
+    let seg_start = &index.segment_start;
     for (ci_seg, &(p, q)) in part.rings.segments.iter().enumerate() {
         let lo = Vec2::new(p.x.min(q.x), p.y.min(q.y));
         let hi = Vec2::new(p.x.max(q.x), p.y.max(q.y));

@@ -14,22 +14,32 @@ pub struct BlockIndex<'b> {
     /// Every wall segment, and the wall it belongs to.
     pub segments: Vec<(Vec2, Vec2)>,
     pub segment_wall: Vec<usize>,
+    /// Arc length along its wall at the start of each segment.
+    pub segment_start: Vec<f64>,
     tree: RTree<SegmentEnvelope>,
     nodes: RTree<GeomWithData<[f64; 2], usize>>,
     /// Walls meeting at each node.
     pub node_walls: Vec<Vec<usize>>,
     /// The block outline, indexed.
     pub outline: Rings,
+    /// A box wholly inside the outline (its bounding box shrunk by the deepest inward reach
+    /// of an outline vertex, kept only if no outline edge enters it): points in it need no
+    /// query.
+    pub outline_inner_box: Option<(Vec2, Vec2)>,
 }
 
 impl<'b> BlockIndex<'b> {
     pub fn new(block: &'b Block) -> Self {
         let mut segments = Vec::new();
         let mut segment_wall = Vec::new();
+        let mut segment_start = Vec::new();
         for (i, w) in block.walls.iter().enumerate() {
+            let mut acc = 0.0;
             for s in w.points.windows(2) {
                 segments.push((s[0], s[1]));
                 segment_wall.push(i);
+                segment_start.push(acc);
+                acc += s[0].dist(s[1]);
             }
         }
         let tree = segment_tree(&segments, 0.0);
@@ -53,14 +63,17 @@ impl<'b> BlockIndex<'b> {
             }
         }
         let outline = Rings::new(std::slice::from_ref(&block.outline));
+        let outline_inner_box = inner_box(&block.outline);
         BlockIndex {
             block,
             segments,
             segment_wall,
+            segment_start,
             tree,
             nodes,
             node_walls,
             outline,
+            outline_inner_box,
         }
     }
 
@@ -85,6 +98,38 @@ impl<'b> BlockIndex<'b> {
             .nearest_neighbor(&[p.x, p.y])
             .map(|g| (g.data, self.block.nodes[g.data].dist(p)))
     }
+}
+
+/// See [`BlockIndex::outline_inner_box`].
+fn inner_box(outline: &[Vec2]) -> Option<(Vec2, Vec2)> {
+    let (lo, hi) = scenes::geom::bounding_box(outline.iter().copied())?;
+    let reach = outline
+        .iter()
+        .map(|p| (p.x - lo.x).min(hi.x - p.x).min(p.y - lo.y).min(hi.y - p.y))
+        .fold(0.0, f64::max)
+        + 1e-6;
+    let (blo, bhi) = (lo + Vec2::new(reach, reach), hi - Vec2::new(reach, reach));
+    if blo.x >= bhi.x
+        || blo.y >= bhi.y
+        || !scenes::geom::point_in_polygon(blo.lerp(bhi, 0.5), outline)
+    {
+        return None;
+    }
+    let corners = [blo, Vec2::new(bhi.x, blo.y), bhi, Vec2::new(blo.x, bhi.y)];
+    let n = outline.len();
+    for i in 0..n {
+        let (a, b) = (outline[i], outline[(i + 1) % n]);
+        let inside = |p: Vec2| p.x > blo.x && p.x < bhi.x && p.y > blo.y && p.y < bhi.y;
+        if inside(a)
+            || inside(b)
+            || (0..4).any(|k| {
+                scenes::geom::segment_intersection(a, b, corners[k], corners[(k + 1) % 4]).is_some()
+            })
+        {
+            return None;
+        }
+    }
+    Some((blo, bhi))
 }
 
 /// Closed rings (polygon boundaries) with an R-tree over their edges: even-odd
@@ -183,5 +228,42 @@ impl PlacedPart {
     /// Distance to the nearest contour (searching up to `limit`; beyond: `limit`).
     pub fn distance_to_contour(&self, p: Vec2, limit: f64) -> f64 {
         self.rings.distance(p, limit)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inner_box_of_a_ragged_rectangle_and_none_for_a_notched_outline() {
+        let rect = vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(50.0, 3.0),
+            Vec2::new(100.0, 0.0),
+            Vec2::new(100.0, 80.0),
+            Vec2::new(0.0, 80.0),
+        ];
+        let (lo, hi) = inner_box(&rect).expect("box");
+        assert!(
+            lo.y >= 3.0 && hi.x <= 100.0 && hi.y <= 80.0,
+            "{lo:?} {hi:?}"
+        );
+        // A C shape: the shrunk box would cover the notch, so there is none.
+        let c = vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(100.0, 0.0),
+            Vec2::new(100.0, 40.0),
+            Vec2::new(30.0, 40.0),
+            Vec2::new(30.0, 60.0),
+            Vec2::new(100.0, 60.0),
+            Vec2::new(100.0, 100.0),
+            Vec2::new(0.0, 100.0),
+        ];
+        assert_eq!(inner_box(&c), None);
+        let rings = Rings::new(&[c]);
+        assert!(!rings.contains(Vec2::new(50.0, 50.0)));
+        assert!(rings.contains(Vec2::new(50.0, 20.0)));
+        assert!((rings.distance(Vec2::new(50.0, 50.0), 100.0) - 10.0).abs() < 1e-12);
     }
 }

@@ -99,10 +99,18 @@ impl<'a> Search<'a> {
     pub fn fits(&self, contours: &[Contour]) -> bool {
         let outline = &self.index.outline;
         let margin = self.margin();
+        // Points well inside the outline's safe box need no query.
+        let safe = self.index.outline_inner_box.map(|(lo, hi)| {
+            (
+                lo + Vec2::new(margin, margin),
+                hi - Vec2::new(margin, margin),
+            )
+        });
         contours.iter().filter(|c| !c.hole).all(|c| {
-            c.points
-                .iter()
-                .all(|p| outline.contains(*p) && outline.distance(*p, margin) >= margin)
+            c.points.iter().all(|p| {
+                safe.is_some_and(|(lo, hi)| p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y)
+                    || (outline.contains(*p) && outline.distance(*p, margin) >= margin)
+            })
         })
     }
 

@@ -157,6 +157,8 @@ pub enum SettingsError {
     },
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
+    #[error("--set {item}: {message}")]
+    Override { item: String, message: String },
     #[error("setting {name} = {value}: {why}")]
     Range {
         name: &'static str,
@@ -175,6 +177,64 @@ impl Settings {
             path: path.to_path_buf(),
             message: e.to_string().trim_end().replace('\n', " "),
         })?;
+        s.check()?;
+        Ok(s)
+    }
+
+    /// Applies `section.key=value` overrides (value in TOML syntax, e.g. `cut.knife_width_mm=4`
+    /// or `machine.dialect="linuxcnc"`), through the same schema as the file.
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<Settings, SettingsError> {
+        if overrides.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut tree: toml::Table =
+            toml::from_str(&self.to_toml()).map_err(|e| SettingsError::Override {
+                item: String::new(),
+                message: e.to_string(),
+            })?;
+        for item in overrides {
+            let bad = |message: String| SettingsError::Override {
+                item: item.clone(),
+                message,
+            };
+            let (key, value) = item.split_once('=').ok_or_else(|| {
+                bad("write it as section.key=value, e.g. cut.knife_width_mm=4".into())
+            })?;
+            let (section, name) = key.trim().split_once('.').ok_or_else(|| {
+                bad("the key needs its section: cut., search. or machine.".into())
+            })?;
+            // Parse the value as TOML; a bare word is taken as a string (dialect names).
+            let parsed: toml::Value =
+                toml::from_str::<toml::Table>(&format!("v = {}", value.trim()))
+                    .ok()
+                    .and_then(|mut t| t.remove("v"))
+                    .unwrap_or_else(|| toml::Value::String(value.trim().to_string()));
+            let table = tree
+                .get_mut(section)
+                .and_then(|v| v.as_table_mut())
+                .ok_or_else(|| {
+                    bad(format!(
+                        "there is no settings section {section:?}; use cut, search or machine"
+                    ))
+                })?;
+            if !table.contains_key(name) {
+                return Err(bad(format!(
+                    "{section} has no setting {name:?} (see --print-settings)"
+                )));
+            }
+            // Integers are accepted where floats are expected.
+            let parsed = match (&table[name], parsed) {
+                (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+                (_, v) => v,
+            };
+            table.insert(name.to_string(), parsed);
+        }
+        let s: Settings = toml::Value::Table(tree)
+            .try_into()
+            .map_err(|e: toml::de::Error| SettingsError::Override {
+                item: overrides.join(" "),
+                message: e.to_string().trim_end().replace('\n', " "),
+            })?;
         s.check()?;
         Ok(s)
     }
@@ -279,5 +339,25 @@ mod tests {
         assert_eq!(partial.cut.knife_angle_limit_deg, 20.0);
         assert_eq!(partial.cut.knife_width_mm, 5.0);
         assert!(toml::from_str::<Settings>("[cut]\nknife_widht_mm = 4\n").is_err());
+        let o = s
+            .with_overrides(&[
+                "cut.knife_width_mm=4".into(),
+                "machine.dialect=linuxcnc".into(),
+                "search.shifts=2".into(),
+            ])
+            .expect("overrides");
+        assert_eq!(o.cut.knife_width_mm, 4.0);
+        assert_eq!(o.machine.dialect, Dialect::Linuxcnc);
+        assert_eq!(o.search.shifts, 2);
+        for bad in [
+            "cut.knife_widht_mm=4",
+            "knife_width_mm=4",
+            "cut.knife_width_mm",
+            "tool.x=1",
+            "cut.knife_width_mm=-1",
+            "cut.knife_width_mm=\"wide\"",
+        ] {
+            assert!(s.with_overrides(&[bad.to_string()]).is_err(), "{bad}");
+        }
     }
 }
