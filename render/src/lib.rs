@@ -376,7 +376,10 @@ pub fn plan_layer(pic: &mut Picture, plan: &planner::plan::Plan) {
         };
         let _ = writeln!(
             svg,
-            "<path d=\"{q}\" fill=\"{colour}\" fill-opacity=\"0.85\" stroke=\"none\"/>"
+            // The footprint, and a dot that keeps the cut visible at overview scales.
+            "<path d=\"{q}\" fill=\"{colour}\" fill-opacity=\"0.85\" stroke=\"none\"/><circle cx=\"{:.3}\" cy=\"{:.3}\" r=\"1.3\" fill=\"{colour}\" fill-opacity=\"0.55\"/>",
+            p.x,
+            p.y
         );
     }
     for pr in &plan.problems {
@@ -390,6 +393,6 @@ pub fn plan_layer(pic: &mut Picture, plan: &planner::plan::Plan) {
     }
     pic.raw(&svg, &extent);
     pic.legend("part contour (placed)", palette::PART_OUTER, 2.0);
-    pic.legend("knife footprint at a cut", palette::KNIFE, 4.0);
+    pic.legend("cut: knife footprint (and dot)", palette::KNIFE, 4.0);
     pic.legend("problem point", palette::PROBLEM, 4.0);
 }
