@@ -29,9 +29,10 @@ test: deps check-deps
 bench: deps
 	$(CARGO) bench --bench foundation --bench planner
 
-# Longer randomised runs than `make test` (later issues add physics stress here).
+# Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes
+# × 3 presets (later issues add physics stress here).
 stress: deps
-	HONEYCUT_STRESS=1 $(CARGO) test --workspace --release -- --include-ignored
+	HONEYCUT_PLAN_SEEDS=500 $(CARGO) test --release --test integration -- planning::plans_keep
 
 check-deps:
 	@sh scripts/check-deps.sh

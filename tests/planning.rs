@@ -572,3 +572,56 @@ fn bad_input_gives_clear_errors() {
         .to_string();
     assert!(e.contains("cut.knife_width_mm"), "{e}");
 }
+
+#[test]
+fn a_straight_side_is_offered_to_a_clean_edge_away_from_the_corner() {
+    // Only the right edge is clean: the frames put the part's longest side along it, the
+    // deviation margin inside.
+    let mut p = Preset::Typical.params();
+    p.clean_edges = vec![scenes::generate::Side::Right];
+    let block = generate(&p, 900.0, 700.0, 2).expect("generate").block;
+    let pattern = scenes::shapes::builtin("l_bracket").expect("shape");
+    let s = Settings::default();
+    let sc = scorer(&s);
+    let index = planner::index::BlockIndex::new(&block);
+    let search = planner::placement::Search {
+        index: &index,
+        pattern: &pattern,
+        settings: &s,
+        scorer: &sc,
+        evaluations: 0,
+        bound: None,
+    };
+    let frames = search.clean_edge_frames();
+    assert_eq!(frames.len(), 2, "both ways round");
+    let side = planner::placement::longest_straight(&pattern, 10.0).expect("straight side");
+    let margin = s.cut.max_deviation_mm + 1.0;
+    let mut on_edge = 0;
+    for (angle, t, along, _) in frames {
+        // The turned side runs along the edge (vertical here).
+        let d = Vec2::from_angle(side + angle);
+        assert!(d.cross(along).abs() < 1e-9, "side not parallel to the edge");
+        let xs: Vec<f64> = pattern
+            .outers()
+            .flat_map(|c| c.points.iter().map(move |q| (q.rotated(angle) + t).x))
+            .collect();
+        let x_max = xs.iter().copied().fold(f64::MIN, f64::max);
+        assert!(
+            (x_max - (900.0 - margin)).abs() < 1e-6,
+            "part's right side at {x_max}"
+        );
+        // In one of the two orientations the longest side itself is the one on the edge.
+        let c = pattern.outers().next().expect("outer");
+        let n = c.points.len();
+        on_edge += (0..n)
+            .filter(|&i| {
+                let (a, b) = (
+                    c.points[i].rotated(angle) + t,
+                    c.points[(i + 1) % n].rotated(angle) + t,
+                );
+                (a.x - x_max).abs() < 1e-6 && (b.x - x_max).abs() < 1e-6 && a.dist(b) > 100.0
+            })
+            .count();
+    }
+    assert!(on_edge >= 1);
+}

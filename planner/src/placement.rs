@@ -275,6 +275,56 @@ impl<'a> Search<'a> {
         blo + Vec2::new(self.margin(), self.margin()) - plo
     }
 
+    /// Placements that put the part's longest straight side on a clean straight edge of
+    /// the block (the deviation margin inside it), starting at the edge's first corner:
+    /// (angle, translation, along-edge axis, inward axis).
+    pub fn clean_edge_frames(&self) -> Vec<(f64, Vec2, Vec2, Vec2)> {
+        let block = self.index.block;
+        let Some(side) = longest_straight(self.pattern, block.cell_mm) else {
+            return Vec::new();
+        };
+        if !self.settings.search.rotate {
+            return Vec::new();
+        }
+        let outline = &block.outline;
+        let ccw = scenes::geom::signed_area(outline) > 0.0;
+        let m = self.margin();
+        let mut out = Vec::new();
+        for &e in &block.clean_edges {
+            let (a, b) = (outline[e % outline.len()], outline[(e + 1) % outline.len()]);
+            let edge = (b - a).normalized();
+            let inward = if ccw { edge.perp() } else { -edge.perp() };
+            // Start from the end nearer the block's lower-left corner (least material). An
+            // edge that starts at that corner is already covered by the corner frames.
+            let lo = bounding_box(outline.iter().copied()).map_or(a, |(l, _)| l);
+            let (a, dir) = if a.dist(lo) <= b.dist(lo) {
+                (a, edge)
+            } else {
+                (b, -edge)
+            };
+            if a.dist(lo) < 1.0 {
+                continue;
+            }
+            for flip in [0.0, std::f64::consts::PI] {
+                let angle = (dir.angle() - side + flip).rem_euclid(std::f64::consts::TAU);
+                let pts: Vec<Vec2> = self
+                    .pattern
+                    .outers()
+                    .flat_map(|c| c.points.iter().map(move |p| p.rotated(angle)))
+                    .collect();
+                let Some(n_min) = pts.iter().map(|p| p.dot(inward)).reduce(f64::min) else {
+                    continue;
+                };
+                let Some(u_min) = pts.iter().map(|p| p.dot(dir)).reduce(f64::min) else {
+                    continue;
+                };
+                let t = inward * (a.dot(inward) + m - n_min) + dir * (a.dot(dir) + m - u_min);
+                out.push((angle, t, dir, inward));
+            }
+        }
+        out
+    }
+
     /// Evaluates under the current bound; returns the objective key if not pruned.
     fn probe(
         &mut self,
@@ -299,14 +349,28 @@ impl<'a> Search<'a> {
         let k = self.settings.search.shifts.max(1);
         let mut best = None;
         let mut pool: Vec<Scored> = Vec::new();
-        for angle in self.rotations() {
-            let c = self.corner(angle);
+        // Start frames: (angle, translation, shift axes). From the block's lower-left
+        // corner at every candidate rotation, and with the part's longest straight side
+        // on each clean straight edge of the block.
+        let mut frames: Vec<(f64, Vec2, Vec2, Vec2)> = self
+            .rotations()
+            .into_iter()
+            .map(|angle| {
+                (
+                    angle,
+                    self.corner(angle),
+                    Vec2::new(1.0, 0.0),
+                    Vec2::new(0.0, 1.0),
+                )
+            })
+            .collect();
+        frames.extend(self.clean_edge_frames());
+        for (angle, c, u, v) in frames {
             for i in 0..k {
                 for j in 0..k {
-                    let t = c + Vec2::new(
-                        period.x * i as f64 / k as f64,
-                        period.y * j as f64 / k as f64,
-                    );
+                    let t = c
+                        + u * (period.x * i as f64 / k as f64)
+                        + v * (period.y * j as f64 / k as f64);
                     if let Some(key) = self.probe(angle, t, &mut best) {
                         pool.push((key, angle, t));
                     }
