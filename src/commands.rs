@@ -70,7 +70,7 @@ impl PatternArgs {
 
 #[derive(Args)]
 pub struct InspectArgs {
-    /// A block map (.json) or a pattern (.dxf, .svg, .json, or builtin:NAME).
+    /// A block map or plan (.json), or a pattern (.dxf, .svg, .json, or builtin:NAME).
     file: String,
     #[command(flatten)]
     pattern: PatternArgs,
@@ -251,10 +251,10 @@ pub fn generate(a: &GenerateArgs, out: &Output) -> Result<()> {
     )
 }
 
-/// Is this a block map file? (A `.json` whose `format` says so.)
-fn is_block_file(path: &str) -> bool {
+/// The `format` field of a `.json` file, if it has one.
+fn json_format(path: &str) -> Option<String> {
     if !path.to_ascii_lowercase().ends_with(".json") {
-        return false;
+        return None;
     }
     #[derive(serde::Deserialize)]
     struct Head {
@@ -264,7 +264,11 @@ fn is_block_file(path: &str) -> bool {
         .ok()
         .and_then(|t| serde_json::from_str::<Head>(&t).ok())
         .and_then(|h| h.format)
-        .is_some_and(|f| f == scenes::block::BLOCK_FORMAT)
+}
+
+/// Is this a block map file? (A `.json` whose `format` says so.)
+fn is_block_file(path: &str) -> bool {
+    json_format(path).as_deref() == Some(scenes::block::BLOCK_FORMAT)
 }
 
 #[derive(Serialize)]
@@ -323,6 +327,44 @@ fn pattern_report(p: &Pattern) -> PatternReport<'_> {
 }
 
 pub fn inspect(a: &InspectArgs, out: &Output) -> Result<()> {
+    if json_format(&a.file).as_deref() == Some(planner::plan::PLAN_FORMAT) {
+        let plan = planner::plan::Plan::load(Path::new(&a.file))?;
+        #[derive(Serialize)]
+        struct P<'a> {
+            cuts: usize,
+            double_walls_cut: usize,
+            problems: &'a [planner::plan::Problem],
+            placement: &'a planner::plan::Placement,
+            as_cut_max_deviation_mm: f64,
+            order: &'a planner::plan::OrderStats,
+            objective: &'a Option<planner::plan::ObjectiveRecord>,
+        }
+        let r = P {
+            cuts: plan.cuts.len(),
+            double_walls_cut: plan.cuts.iter().filter(|c| c.double).count(),
+            problems: &plan.problems,
+            placement: &plan.placement,
+            as_cut_max_deviation_mm: plan.as_cut.max_deviation_mm,
+            order: &plan.order,
+            objective: &plan.objective,
+        };
+        return out.report(&r, || {
+            format!(
+                "plan {} ({}): {} cuts ({} on double walls), {} problem point(s)\n  placement x {:.2} mm, y {:.2} mm, angle {:.2}°; largest deviation {:.2} mm; travel {:.0} mm, rotation {:.0}°\n",
+                a.file,
+                plan.pattern_source,
+                r.cuts,
+                r.double_walls_cut,
+                plan.problems.len(),
+                plan.placement.x_mm,
+                plan.placement.y_mm,
+                plan.placement.angle_deg,
+                r.as_cut_max_deviation_mm,
+                plan.order.travel_mm,
+                plan.order.rotation_deg
+            )
+        });
+    }
     if is_block_file(&a.file) {
         let block = Block::load(Path::new(&a.file))?;
         let stats = BlockStats::of(&block);

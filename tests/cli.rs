@@ -229,6 +229,10 @@ fn plan_writes_plan_gcode_and_pictures() {
         .expect("nc")
         .contains("G21 G90 G17"));
     assert!(std::fs::metadata(&png).expect("png").len() > 1000);
+    let (code, out, err) = honeycut(&["inspect", plan.to_str().expect("utf8"), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let i: Value = serde_json::from_str(&out).expect("inspect plan --json");
+    assert_eq!(i["cuts"], v["cuts"]);
     let svg = dir.join("r.svg");
     let (code, _, err) = honeycut(&[
         "render",

@@ -44,6 +44,13 @@ pub fn knife_for_head(head: Vec2, a_deg: f64, m: &MachineSettings) -> Vec2 {
     head + Vec2::new(m.knife_offset_mm[0], m.knife_offset_mm[1]).rotated(a_deg.to_radians())
 }
 
+/// Head X/Y that puts the camera's centre over `camera_in_machine` at head angle `a_deg`
+/// (for scanning: the camera sits on the other side of the rotary plate).
+pub fn head_for_camera(camera_in_machine: Vec2, a_deg: f64, m: &MachineSettings) -> Vec2 {
+    camera_in_machine
+        - Vec2::new(m.camera_offset_mm[0], m.camera_offset_mm[1]).rotated(a_deg.to_radians())
+}
+
 /// One programmed cut, as written.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WrittenCut {
@@ -126,4 +133,34 @@ pub fn write(plan: &Plan, m: &MachineSettings) -> Result<(String, Vec<WrittenCut
         out.push_str("%\n");
     }
     Ok((out, written))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn head_kinematics_invert_and_rotate_the_offsets() {
+        let m = MachineSettings {
+            knife_offset_mm: [40.0, 0.0],
+            camera_offset_mm: [-40.0, 5.0],
+            ..MachineSettings::default()
+        };
+        let p = Vec2::new(300.0, 200.0);
+        // At A = 90° the knife offset (40, 0) points along +y: the head sits 40 mm below.
+        let h = head_for_knife(p, 90.0, &m);
+        assert!(
+            (h.x - 300.0).abs() < 1e-9 && (h.y - 160.0).abs() < 1e-9,
+            "{h:?}"
+        );
+        for a in [0.0, 33.3, 180.0, -725.0] {
+            assert!(knife_for_head(head_for_knife(p, a, &m), a, &m).dist(p) < 1e-9);
+        }
+        // The camera at A = 0 is 40 mm on the other side and 5 mm up.
+        let c = head_for_camera(p, 0.0, &m);
+        assert!(
+            (c.x - 340.0).abs() < 1e-9 && (c.y - 195.0).abs() < 1e-9,
+            "{c:?}"
+        );
+    }
 }
