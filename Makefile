@@ -27,7 +27,7 @@ test: deps check-deps
 	$(CARGO) test --workspace
 
 bench: deps
-	$(CARGO) bench --bench foundation --bench planner
+	$(CARGO) bench --bench foundation --bench planner --bench twin
 
 # Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes
 # × 3 presets (later issues add physics stress here).

@@ -682,6 +682,8 @@ struct PlanReport<'a> {
     max_deviation_mm: f64,
     evaluations: usize,
     seconds: f64,
+    /// The machine twin's estimate for the written program, s.
+    cycle_time_s: Option<f64>,
     written: Vec<PathBuf>,
 }
 
@@ -707,8 +709,11 @@ pub fn plan(a: &PlanArgs, out: &Output) -> Result<()> {
             .with_context(|| format!("{}: cannot write", p.display()))?;
         written.push(p.clone());
     }
+    let mut cycle_time_s = None;
     if let Some(p) = &a.gcode {
         let (text, _) = planner::gcode::write(&plan, &settings.machine)?;
+        let motion = sim::machine::MotionSettings::for_machine(&settings.machine);
+        cycle_time_s = Some(sim::machine::run(&text, &motion, &settings.machine)?.cycle_time_s);
         std::fs::write(p, text).with_context(|| format!("{}: cannot write", p.display()))?;
         written.push(p.clone());
     }
@@ -738,6 +743,7 @@ pub fn plan(a: &PlanArgs, out: &Output) -> Result<()> {
         max_deviation_mm: plan.as_cut.max_deviation_mm,
         evaluations: plan.evaluations,
         seconds,
+        cycle_time_s,
         written: written.clone(),
     };
     out.report(&report, || {
@@ -770,6 +776,9 @@ pub fn plan(a: &PlanArgs, out: &Output) -> Result<()> {
         for p in plan.problems.iter().filter(|p| p.reason != "double_wall") {
             let _ = writeln!(t, "  problem at ({:.2}, {:.2}): {}", p.x_mm, p.y_mm, p.message);
         }
+        if let Some(c) = cycle_time_s {
+            let _ = writeln!(t, "  estimated cycle time {:.1} s (machine twin, with acceleration)", c);
+        }
         for w in &written {
             let _ = writeln!(t, "wrote {}", w.display());
         }
@@ -782,4 +791,85 @@ pub fn plan(a: &PlanArgs, out: &Output) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// The program to run.
+    #[arg(long)]
+    gcode: PathBuf,
+    /// A plan to compare the plunges with (from `honeycut plan -o`).
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Machine settings (the `[machine]` part of a planner settings file).
+    #[arg(long)]
+    settings: Option<PathBuf>,
+}
+
+pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
+    let settings = match &a.settings {
+        Some(p) => planner::Settings::load(p)?,
+        None => planner::Settings::default(),
+    };
+    let text = std::fs::read_to_string(&a.gcode)
+        .with_context(|| format!("{}: cannot read", a.gcode.display()))?;
+    let motion = sim::machine::MotionSettings::for_machine(&settings.machine);
+    let t = std::time::Instant::now();
+    let run = sim::machine::run(&text, &motion, &settings.machine)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.gcode.display()))?;
+    let wall_s = t.elapsed().as_secs_f64();
+    let mut worst = None;
+    if let Some(p) = &a.plan {
+        let plan = planner::plan::Plan::load(p)?;
+        if plan.cuts.len() != run.plunges.len() {
+            bail!(
+                "{} has {} cuts but the program plunges {} times",
+                p.display(),
+                plan.cuts.len(),
+                run.plunges.len()
+            );
+        }
+        worst = Some(
+            plan.cuts
+                .iter()
+                .zip(&run.plunges)
+                .map(|(c, k)| k.knife_in_block.dist(Vec2::new(c.x_mm, c.y_mm)))
+                .fold(0.0, f64::max),
+        );
+    }
+    #[derive(Serialize)]
+    struct R {
+        moves: usize,
+        plunges: usize,
+        cycle_time_s: f64,
+        xy_travel_mm: f64,
+        rotation_deg: f64,
+        speed_up: f64,
+        worst_plunge_error_mm: Option<f64>,
+    }
+    let r = R {
+        moves: run.moves.len(),
+        plunges: run.plunges.len(),
+        cycle_time_s: run.cycle_time_s,
+        xy_travel_mm: run.xy_travel_mm,
+        rotation_deg: run.rotation_deg,
+        speed_up: run.cycle_time_s / wall_s.max(1e-9),
+        worst_plunge_error_mm: worst,
+    };
+    out.report(&r, || {
+        let mut t = format!(
+            "ran {} on the machine twin: {} moves, {} plunges, cycle time {:.1} s ({:.0}× faster than real time)\n  head travel {:.0} mm, rotation {:.0}°\n",
+            a.gcode.display(),
+            r.moves,
+            r.plunges,
+            r.cycle_time_s,
+            r.speed_up,
+            r.xy_travel_mm,
+            r.rotation_deg
+        );
+        if let Some(w) = worst {
+            let _ = writeln!(t, "  every plunge within {w:.4} mm of its planned cut");
+        }
+        t
+    })
 }

@@ -28,6 +28,8 @@ enum Command {
     Render(commands::RenderArgs),
     /// Place a part on a block map, choose every cut and knife angle, write G-code.
     Plan(commands::PlanArgs),
+    /// Run a G-code program on the machine twin: cycle time, plunges (faster than real time).
+    Simulate(commands::SimulateArgs),
     /// List the bundled test shapes (use them as `builtin:NAME`).
     Shapes,
     /// Run the pipeline as far as it reaches today on an embedded default, into a folder.
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Command::Inspect(a) => commands::inspect(&a, &out),
         Command::Render(a) => commands::render(&a, &out),
         Command::Plan(a) => commands::plan(&a, &out),
+        Command::Simulate(a) => commands::simulate(&a, &out),
         Command::Shapes => commands::shapes(&out),
         Command::Demo { out: dir, seed } => commands::demo(&dir, seed, &out),
     };

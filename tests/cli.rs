@@ -170,7 +170,9 @@ fn bad_input_fails_with_a_message_and_no_panic() {
 
 #[test]
 fn help_on_every_command() {
-    for cmd in ["generate", "inspect", "render", "plan", "shapes", "demo"] {
+    for cmd in [
+        "generate", "inspect", "render", "plan", "simulate", "shapes", "demo",
+    ] {
         let (code, out, _) = honeycut(&[cmd, "--help"]);
         assert_eq!(code, 0);
         assert!(out.contains("Usage"), "{cmd}: {out}");
@@ -229,6 +231,30 @@ fn plan_writes_plan_gcode_and_pictures() {
         .expect("nc")
         .contains("G21 G90 G17"));
     assert!(std::fs::metadata(&png).expect("png").len() > 1000);
+    let (code, out, err) = honeycut(&[
+        "simulate",
+        "--gcode",
+        nc.to_str().expect("utf8"),
+        "--plan",
+        plan.to_str().expect("utf8"),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let sim: Value = serde_json::from_str(&out).expect("simulate --json");
+    assert_eq!(sim["plunges"], v["cuts"]);
+    assert!(sim["worst_plunge_error_mm"].as_f64().expect("error") <= 1e-3);
+    assert!(sim["cycle_time_s"].as_f64().expect("time") > 0.0);
+    assert!(
+        (sim["cycle_time_s"].as_f64().expect("time")
+            - v["cycle_time_s"].as_f64().expect("estimate"))
+        .abs()
+            < 1e-6
+    );
+    let broken = dir.join("arc.nc");
+    std::fs::write(&broken, "G21 G90\nG1 X10 F100\nG2 X20 Y10 I5 J0\n").expect("write");
+    let (code, _, err) = honeycut(&["simulate", "--gcode", broken.to_str().expect("utf8")]);
+    assert_ne!(code, 0);
+    assert!(err.contains("arc.nc: line 3: G2 is not supported"), "{err}");
     let (code, out, err) = honeycut(&["inspect", plan.to_str().expect("utf8"), "--json"]);
     assert_eq!(code, 0, "{err}");
     let i: Value = serde_json::from_str(&out).expect("inspect plan --json");

@@ -9,3 +9,4 @@ mod generator;
 mod patterns;
 mod planning;
 mod render;
+mod twin;

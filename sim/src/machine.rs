@@ -1,0 +1,444 @@
+//! The machine twin: executes G-code as a GRBL-family controller does.
+//!
+//! Model (GRBL 1.1 / grblHAL planner): every line is a straight move in (X, Y, Z, A) with
+//! the rotary axis counted like a linear one (degrees as millimetres), as GRBL does for
+//! its block length. A move's nominal rate is its feed (or the rapid rate), capped so no
+//! axis exceeds its `$11x` maximum rate; its acceleration is the largest that keeps every
+//! axis within its `$12x`. At each junction the speed is limited by the junction deviation
+//! (`$11`): `v² = a·δ·sin(θ/2)/(1 − sin(θ/2))`, θ the angle between the moves (a reversal
+//! stops). A backward and a forward pass over the *whole* program give every move its
+//! entry and exit speed; each move then runs a trapezoidal (or triangular) profile.
+//!
+//! Known differences from a real controller: GRBL plans over a buffer of 16 (grblHAL: up
+//! to 32) moves rather than the whole program, so on very long runs of tiny moves it is a
+//! little slower than this estimate; acceleration is not jerk-limited; no override,
+//! feed-hold or dwell timing; arcs (`G2`/`G3`) are refused (honeycut writes straight moves).
+
+use planner::settings::MachineSettings;
+use scenes::geom::Vec2;
+use serde::Serialize;
+
+/// One axis' limits, GRBL `$110…` (rate), `$120…` (acceleration), `$130…` (travel).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Axis {
+    /// Units per minute (mm or degrees).
+    pub max_rate: f64,
+    /// Units per second squared.
+    pub accel: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+/// The controller's motion settings.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MotionSettings {
+    /// X, Y, Z, A.
+    pub axes: [Axis; 4],
+    /// `$11`, mm.
+    pub junction_deviation_mm: f64,
+}
+
+impl MotionSettings {
+    /// Defaults for the paper's gantry: a fast knife drive (1500 mm/s) and a rotary head,
+    /// with X/Y travel from the planner's machine settings.
+    pub fn for_machine(m: &MachineSettings) -> Self {
+        MotionSettings {
+            axes: [
+                Axis {
+                    max_rate: 20_000.0,
+                    accel: 1_000.0,
+                    min: 0.0,
+                    max: m.travel_mm[0],
+                },
+                Axis {
+                    max_rate: 20_000.0,
+                    accel: 1_000.0,
+                    min: 0.0,
+                    max: m.travel_mm[1],
+                },
+                Axis {
+                    max_rate: 90_000.0,
+                    accel: 10_000.0,
+                    min: m.z_min_mm,
+                    max: 100.0,
+                },
+                Axis {
+                    max_rate: 36_000.0,
+                    accel: 3_600.0,
+                    min: -1.0e7,
+                    max: 1.0e7,
+                },
+            ],
+            junction_deviation_mm: 0.01,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TwinError {
+    #[error("line {line}: {axis} {value:.3} is outside the machine's travel {min}..{max}")]
+    OutOfTravel {
+        line: usize,
+        axis: char,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+    #[error("line {line}: G{code} is not supported by the machine twin ({why})")]
+    Unsupported {
+        line: usize,
+        code: String,
+        why: &'static str,
+    },
+    #[error("line {line}: a feed move without a feed rate (give F)")]
+    NoFeed { line: usize },
+}
+
+/// One planned move.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Move {
+    /// 1-based program line.
+    pub line: usize,
+    pub from: [f64; 4],
+    pub to: [f64; 4],
+    pub rapid: bool,
+    /// Length in (X, Y, Z, A) units.
+    pub length: f64,
+    /// Nominal, entry and exit speeds, units/s.
+    pub nominal: f64,
+    pub entry: f64,
+    pub exit: f64,
+    pub accel: f64,
+    /// Start and duration, s.
+    pub start_s: f64,
+    pub duration_s: f64,
+}
+
+/// A plunge: the knife at the bottom of a downward feed move.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Plunge {
+    pub line: usize,
+    /// Time the knife reaches the bottom, s.
+    pub time_s: f64,
+    /// Head position and angle.
+    pub head: [f64; 2],
+    pub a_deg: f64,
+    pub z_mm: f64,
+    /// Where the knife is, in the block frame.
+    pub knife_in_block: Vec2,
+}
+
+/// The result of running a program.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Run {
+    pub moves: Vec<Move>,
+    pub plunges: Vec<Plunge>,
+    pub cycle_time_s: f64,
+    /// X/Y travel of the head, mm, and rotation, degrees.
+    pub xy_travel_mm: f64,
+    pub rotation_deg: f64,
+}
+
+fn nominal_and_accel(unit: [f64; 4], feed_per_min: Option<f64>, s: &MotionSettings) -> (f64, f64) {
+    let mut rate = f64::INFINITY;
+    let mut accel = f64::INFINITY;
+    for (i, u) in unit.iter().enumerate() {
+        if u.abs() > 1e-12 {
+            rate = rate.min(s.axes[i].max_rate / u.abs());
+            accel = accel.min(s.axes[i].accel / u.abs());
+        }
+    }
+    if let Some(f) = feed_per_min {
+        rate = rate.min(f);
+    }
+    (rate / 60.0, accel)
+}
+
+/// Time of a move of length `l` from `v0` to `v1` with nominal `v` and acceleration `a`.
+pub fn profile_time(l: f64, v0: f64, v1: f64, v: f64, a: f64) -> f64 {
+    let d_acc = (v * v - v0 * v0) / (2.0 * a);
+    let d_dec = (v * v - v1 * v1) / (2.0 * a);
+    if d_acc + d_dec <= l {
+        (v - v0) / a + (v - v1) / a + (l - d_acc - d_dec) / v
+    } else {
+        let vp = ((2.0 * a * l + v0 * v0 + v1 * v1) / 2.0).sqrt();
+        (vp - v0) / a + (vp - v1) / a
+    }
+}
+
+/// Runs a program on the twin.
+pub fn run(
+    program: &str,
+    motion: &MotionSettings,
+    machine: &MachineSettings,
+) -> Result<Run, TwinError> {
+    let mut pos = [0.0f64; 4];
+    let (mut absolute, mut inches, mut rapid) = (true, false, true);
+    let mut feed: Option<f64> = None;
+    // (line, from, to, rapid, feed per minute)
+    type RawMove = (usize, [f64; 4], [f64; 4], bool, Option<f64>);
+    let mut raw: Vec<RawMove> = Vec::new();
+    for code in gcode::parse(program) {
+        let line = code.span().line + 1;
+        if code.mnemonic() == gcode::Mnemonic::General {
+            {
+                let major = code.major_number();
+                match major {
+                    0 | 1 => rapid = major == 0,
+                    2 | 3 => {
+                        return Err(TwinError::Unsupported {
+                            line,
+                            code: major.to_string(),
+                            why: "arcs; write straight moves",
+                        })
+                    }
+                    20 => inches = true,
+                    21 => inches = false,
+                    90 => absolute = true,
+                    91 => absolute = false,
+                    17 | 94 => {}
+                    other => {
+                        return Err(TwinError::Unsupported {
+                            line,
+                            code: other.to_string(),
+                            why: "only G0 G1 G17 G20 G21 G90 G91 G94",
+                        })
+                    }
+                }
+                if code.arguments().is_empty() {
+                    continue;
+                }
+                let scale = if inches { 25.4 } else { 1.0 };
+                if let Some(f) = code.value_for('F') {
+                    feed = Some(f as f64 * scale);
+                }
+                let mut target = pos;
+                for (i, letter) in ['X', 'Y', 'Z', 'A'].into_iter().enumerate() {
+                    if let Some(v) = code.value_for(letter) {
+                        let v = v as f64 * if i < 3 { scale } else { 1.0 };
+                        target[i] = if absolute { v } else { pos[i] + v };
+                        let ax = motion.axes[i];
+                        if target[i] < ax.min - 1e-9 || target[i] > ax.max + 1e-9 {
+                            return Err(TwinError::OutOfTravel {
+                                line,
+                                axis: letter,
+                                value: target[i],
+                                min: ax.min,
+                                max: ax.max,
+                            });
+                        }
+                    }
+                }
+                if !(major == 0 || major == 1) {
+                    continue;
+                }
+                if !rapid && feed.is_none() {
+                    return Err(TwinError::NoFeed { line });
+                }
+                raw.push((line, pos, target, rapid, if rapid { None } else { feed }));
+                pos = target;
+            }
+        }
+    }
+    // Plan: geometry and limits of each move.
+    let mut moves: Vec<Move> = Vec::with_capacity(raw.len());
+    let mut units: Vec<[f64; 4]> = Vec::with_capacity(raw.len());
+    for (line, from, to, rapid, feed) in raw {
+        let d = [
+            to[0] - from[0],
+            to[1] - from[1],
+            to[2] - from[2],
+            to[3] - from[3],
+        ];
+        let length = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if length < 1e-9 {
+            continue;
+        }
+        let unit = d.map(|x| x / length);
+        let (nominal, accel) = nominal_and_accel(unit, feed, motion);
+        moves.push(Move {
+            line,
+            from,
+            to,
+            rapid,
+            length,
+            nominal,
+            entry: 0.0,
+            exit: 0.0,
+            accel,
+            start_s: 0.0,
+            duration_s: 0.0,
+        });
+        units.push(unit);
+    }
+    let n = moves.len();
+    // Junction limits.
+    let mut junction = vec![0.0f64; n];
+    for k in 1..n {
+        let (p, u) = (units[k - 1], units[k]);
+        let cos = -(p[0] * u[0] + p[1] * u[1] + p[2] * u[2] + p[3] * u[3]);
+        let cap = moves[k - 1].nominal.min(moves[k].nominal);
+        junction[k] = if cos > 0.999_999 {
+            0.0
+        } else if cos < -0.999_999 {
+            cap
+        } else {
+            let sin_half = (0.5 * (1.0 - cos)).sqrt();
+            let a = moves[k].accel.min(moves[k - 1].accel);
+            (a * motion.junction_deviation_mm * sin_half / (1.0 - sin_half))
+                .sqrt()
+                .min(cap)
+        };
+    }
+    // Backward pass: each move must be able to slow to the next one's entry.
+    let mut entry = junction.clone();
+    let mut next_entry = 0.0;
+    for k in (0..n).rev() {
+        let reach = (next_entry * next_entry + 2.0 * moves[k].accel * moves[k].length).sqrt();
+        entry[k] = entry[k].min(reach);
+        next_entry = entry[k];
+    }
+    // Forward pass: and able to speed up from its own entry.
+    let mut v = 0.0;
+    for k in 0..n {
+        let e = entry[k].min(v);
+        moves[k].entry = e;
+        let reach = (e * e + 2.0 * moves[k].accel * moves[k].length).sqrt();
+        let exit = if k + 1 < n {
+            entry[k + 1].min(reach)
+        } else {
+            0.0
+        };
+        moves[k].exit = exit;
+        v = exit;
+    }
+    // Times, plunges, totals.
+    let origin = Vec2::new(machine.block_origin_mm[0], machine.block_origin_mm[1]);
+    let mut t = 0.0;
+    let mut plunges = Vec::new();
+    let (mut xy, mut rot) = (0.0, 0.0);
+    for m in &mut moves {
+        m.start_s = t;
+        m.duration_s = profile_time(m.length, m.entry, m.exit, m.nominal, m.accel);
+        t += m.duration_s;
+        xy += (m.to[0] - m.from[0]).hypot(m.to[1] - m.from[1]);
+        rot += (m.to[3] - m.from[3]).abs();
+        let only_down = m.to[2] < m.from[2]
+            && (0..2).all(|i| (m.to[i] - m.from[i]).abs() < 1e-9)
+            && (m.to[3] - m.from[3]).abs() < 1e-9;
+        if !m.rapid && only_down {
+            let head = Vec2::new(m.to[0], m.to[1]);
+            let knife = planner::gcode::knife_for_head(head, m.to[3], machine) - origin;
+            plunges.push(Plunge {
+                line: m.line,
+                time_s: t,
+                head: [m.to[0], m.to[1]],
+                a_deg: m.to[3],
+                z_mm: m.to[2],
+                knife_in_block: knife,
+            });
+        }
+    }
+    Ok(Run {
+        moves,
+        plunges,
+        cycle_time_s: t,
+        xy_travel_mm: xy,
+        rotation_deg: rot,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings() -> (MotionSettings, MachineSettings) {
+        let m = MachineSettings::default();
+        (MotionSettings::for_machine(&m), m)
+    }
+
+    #[test]
+    fn a_long_move_is_a_trapezoid_and_a_short_one_a_triangle() {
+        let (s, m) = settings();
+        // X only: 20 000 mm/min = 333.3 mm/s, 1000 mm/s².
+        let r = run("G21 G90\nG1 X500 F20000\n", &s, &m).expect("run");
+        let v = 20_000.0 / 60.0;
+        let exact = 500.0 / v + v / 1000.0;
+        assert!(
+            (r.cycle_time_s - exact).abs() < 1e-9,
+            "{} vs {exact}",
+            r.cycle_time_s
+        );
+        let r = run("G1 X10 F20000\n", &s, &m).expect("run");
+        let exact = 2.0 * (10.0 / 1000.0f64).sqrt();
+        assert!((r.cycle_time_s - exact).abs() < 1e-9);
+    }
+
+    #[test]
+    fn collinear_moves_do_not_slow_and_a_reversal_stops() {
+        let (s, m) = settings();
+        let one = run("G1 X400 F20000\n", &s, &m).expect("run").cycle_time_s;
+        let two = run("G1 X100 F20000\nG1 X400\n", &s, &m)
+            .expect("run")
+            .cycle_time_s;
+        assert!((one - two).abs() < 1e-9, "{one} vs {two}");
+        let back = run("G1 X200 F20000\nG1 X0\n", &s, &m).expect("run");
+        assert_eq!(back.moves[0].exit, 0.0);
+        let each = profile_time(200.0, 0.0, 0.0, 20_000.0 / 60.0, 1000.0);
+        assert!((back.cycle_time_s - 2.0 * each).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_right_angle_corner_follows_the_junction_deviation_formula() {
+        let (s, m) = settings();
+        let r = run("G1 X300 F20000\nG1 Y300\n", &s, &m).expect("run");
+        // θ = 90°: sin(θ/2) = √½; v² = a δ s/(1 − s).
+        let sh = 0.5f64.sqrt();
+        let vj = (1000.0 * 0.01 * sh / (1.0 - sh)).sqrt();
+        assert!((r.moves[0].exit - vj).abs() < 1e-9 && (r.moves[1].entry - vj).abs() < 1e-9);
+        let v = 20_000.0 / 60.0;
+        let exact = 2.0 * profile_time(300.0, 0.0, vj, v, 1000.0);
+        assert!((r.cycle_time_s - exact).abs() < 1e-9);
+    }
+
+    #[test]
+    fn axis_limits_shape_diagonal_moves_and_rapids() {
+        let (s, m) = settings();
+        // A rapid in Z alone runs at Z's own rate (1500 mm/s) and acceleration.
+        let r = run("G0 Z-40\n", &s, &m).expect("run");
+        assert!(
+            (r.moves[0].nominal - 1500.0).abs() < 1e-9
+                && (r.moves[0].accel - 10_000.0).abs() < 1e-9
+        );
+        // A move turning the head only is limited by A.
+        let r = run("G0 A90\n", &s, &m).expect("run");
+        assert!((r.moves[0].nominal - 600.0).abs() < 1e-9);
+        // Diagonal X/Y: each axis at its limit, so the path runs √2 faster.
+        let r = run("G0 X100 Y100\n", &s, &m).expect("run");
+        assert!((r.moves[0].nominal - 20_000.0 / 60.0 * 2f64.sqrt()).abs() < 1e-6);
+    }
+
+    #[test]
+    #[allow(clippy::unwrap_used)]
+    fn bad_programs_are_refused_with_the_line() {
+        let (s, m) = settings();
+        assert_eq!(
+            run("G21\nG1 X5000 F100\n", &s, &m).unwrap_err(),
+            TwinError::OutOfTravel {
+                line: 2,
+                axis: 'X',
+                value: 5000.0,
+                min: 0.0,
+                max: 1500.0
+            }
+        );
+        assert!(matches!(
+            run("G2 X10 Y10 I5 J0 F100\n", &s, &m),
+            Err(TwinError::Unsupported { line: 1, .. })
+        ));
+        assert_eq!(
+            run("G1 X10\n", &s, &m).unwrap_err(),
+            TwinError::NoFeed { line: 1 }
+        );
+    }
+}
