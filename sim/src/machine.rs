@@ -166,6 +166,80 @@ pub fn profile_time(l: f64, v0: f64, v1: f64, v: f64, a: f64) -> f64 {
     }
 }
 
+/// Distance covered `t` seconds into a move's profile.
+pub fn profile_distance(t: f64, l: f64, v0: f64, v1: f64, v: f64, a: f64) -> f64 {
+    let d_acc = (v * v - v0 * v0) / (2.0 * a);
+    let d_dec = (v * v - v1 * v1) / (2.0 * a);
+    let (vp, t_acc, t_cruise) = if d_acc + d_dec <= l {
+        (v, (v - v0) / a, (l - d_acc - d_dec) / v)
+    } else {
+        let vp = ((2.0 * a * l + v0 * v0 + v1 * v1) / 2.0).sqrt();
+        (vp, (vp - v0) / a, 0.0)
+    };
+    let t = t.max(0.0);
+    if t <= t_acc {
+        return v0 * t + 0.5 * a * t * t;
+    }
+    let s_acc = v0 * t_acc + 0.5 * a * t_acc * t_acc;
+    if t <= t_acc + t_cruise {
+        return s_acc + vp * (t - t_acc);
+    }
+    let td = t - t_acc - t_cruise;
+    let t_dec = (vp - v1) / a;
+    let td = td.min(t_dec);
+    (s_acc + vp * t_cruise + vp * td - 0.5 * a * td * td).min(l)
+}
+
+impl Run {
+    /// Where the axes (X, Y, Z, A) are `t` seconds into the run.
+    pub fn state_at(&self, t: f64) -> [f64; 4] {
+        let Some(first) = self.moves.first() else {
+            return [0.0; 4];
+        };
+        if t <= first.start_s {
+            return first.from;
+        }
+        // The move running at t (moves are in time order).
+        let k = self.moves.partition_point(|m| m.start_s + m.duration_s < t);
+        let Some(m) = self.moves.get(k) else {
+            return self.moves.last().map_or([0.0; 4], |m| m.to);
+        };
+        let s = profile_distance(t - m.start_s, m.length, m.entry, m.exit, m.nominal, m.accel);
+        let f = (s / m.length).clamp(0.0, 1.0);
+        std::array::from_fn(|i| m.from[i] + (m.to[i] - m.from[i]) * f)
+    }
+
+    /// Plays the run back paced to the wall clock (`speed` × real time), calling `frame`
+    /// with (machine time, axes) `fps` times a second and once at the end. For live display.
+    pub fn play(&self, speed: f64, fps: f64, mut frame: impl FnMut(f64, [f64; 4])) {
+        let speed = if speed.is_finite() && speed > 0.0 {
+            speed
+        } else {
+            1.0
+        };
+        let dt = 1.0
+            / if fps.is_finite() && fps > 0.0 {
+                fps
+            } else {
+                30.0
+            };
+        let start = std::time::Instant::now();
+        let mut wall = 0.0;
+        loop {
+            let t = (wall * speed).min(self.cycle_time_s);
+            frame(t, self.state_at(t));
+            if t >= self.cycle_time_s {
+                break;
+            }
+            wall += dt;
+            let ahead = wall - start.elapsed().as_secs_f64();
+            if ahead > 0.0 {
+                std::thread::sleep(std::time::Duration::from_secs_f64(ahead));
+            }
+        }
+    }
+}
+
 /// Runs a program on the twin.
 pub fn run(
     program: &str,
@@ -416,6 +490,48 @@ mod tests {
         // Diagonal X/Y: each axis at its limit, so the path runs √2 faster.
         let r = run("G0 X100 Y100\n", &s, &m).expect("run");
         assert!((r.moves[0].nominal - 20_000.0 / 60.0 * 2f64.sqrt()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn state_follows_the_profile_and_playback_keeps_time() {
+        let (s, m) = settings();
+        let r = run("G1 X500 F20000\nG0 Y100\n", &s, &m).expect("run");
+        assert_eq!(r.state_at(0.0), [0.0; 4]);
+        let end = r.state_at(r.cycle_time_s + 1.0);
+        assert!((end[0] - 500.0).abs() < 1e-9 && (end[1] - 100.0).abs() < 1e-9);
+        // A lone move is a symmetric trapezoid from rest to rest: at half its time it is
+        // half way; after the acceleration time t = v/a it has covered v²/(2a).
+        let r1 = run("G1 X500 F20000\n", &s, &m).expect("run");
+        let m0 = &r1.moves[0];
+        let half = r1.state_at(0.5 * m0.duration_s);
+        assert!((half[0] - 250.0).abs() < 1e-6, "{half:?}");
+        let v = 20_000.0 / 60.0;
+        let acc = r1.state_at(v / 1000.0);
+        assert!((acc[0] - v * v / 2000.0).abs() < 1e-6, "{acc:?}");
+        // Monotone progress.
+        let mut last = -1.0;
+        for i in 0..=100 {
+            let x = r.state_at(r.cycle_time_s * i as f64 / 100.0)[0];
+            assert!(x >= last - 1e-12);
+            last = x;
+        }
+        // Playback at 20× real time takes about cycle / 20 of wall time.
+        let t0 = std::time::Instant::now();
+        let mut frames = 0;
+        let mut last_t = -1.0;
+        r.play(20.0, 50.0, |t, _| {
+            assert!(t >= last_t);
+            last_t = t;
+            frames += 1;
+        });
+        let wall = t0.elapsed().as_secs_f64();
+        let want = r.cycle_time_s / 20.0;
+        assert!(
+            wall >= 0.9 * want && wall < want + 0.5,
+            "{wall} s for {want} s"
+        );
+        assert_eq!(last_t, r.cycle_time_s);
+        assert!(frames > 3);
     }
 
     #[test]
