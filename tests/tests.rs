@@ -9,4 +9,5 @@ mod generator;
 mod patterns;
 mod planning;
 mod render;
+mod robustness;
 mod twin;

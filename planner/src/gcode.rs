@@ -79,11 +79,23 @@ pub fn write(plan: &Plan, m: &MachineSettings) -> Result<(String, Vec<WrittenCut
     if m.dialect == Dialect::Linuxcnc {
         out.push_str("%\n");
     }
+    // Comments stay plain ASCII (controllers and senders expect it): other characters of
+    // the pattern's name become '?', and parentheses would end the comment.
+    let name: String = plan
+        .pattern_source
+        .chars()
+        .map(|c| {
+            if c.is_ascii() && c != '(' && c != ')' && !c.is_ascii_control() {
+                c
+            } else {
+                '?'
+            }
+        })
+        .collect();
     let _ = writeln!(
         out,
-        "(honeycut plan: {} cuts, part {})",
-        plan.cuts.len(),
-        plan.pattern_source.replace(['(', ')'], "")
+        "(honeycut plan: {} cuts, part {name})",
+        plan.cuts.len()
     );
     let _ = writeln!(
         out,

@@ -92,6 +92,12 @@ pub enum TwinError {
     },
     #[error("line {line}: a feed move without a feed rate (give F)")]
     NoFeed { line: usize },
+    #[error("line {line}: {ch:?} is not G-code (G-code is ASCII; only comments may hold other characters)")]
+    NotAscii { line: usize, ch: char },
+    #[error("line {line}: {message}")]
+    Syntax { line: usize, message: String },
+    #[error("the G-code parser failed on this program: {0}")]
+    Parser(String),
 }
 
 /// One planned move.
@@ -240,19 +246,113 @@ impl Run {
     }
 }
 
+/// Checks the program before the parser sees it (the `gcode` crate assumes well-formed
+/// ASCII and panics on some malformed numbers): outside comments only words (a letter and
+/// a number), blanks and `%` lines; characters other than ASCII inside comments become
+/// `?`. Anything else is an error naming the line.
+fn check_program(program: &str) -> Result<std::borrow::Cow<'_, str>, TwinError> {
+    let mut out = String::with_capacity(program.len());
+    let mut changed = false;
+    for (i, line) in program.split('\n').enumerate() {
+        let n = i + 1;
+        if i > 0 {
+            out.push('\n');
+        }
+        let trimmed = line.trim();
+        if trimmed == "%" {
+            out.push_str(line);
+            continue;
+        }
+        let bad = |message: String| TwinError::Syntax { line: n, message };
+        let chars: Vec<char> = line.chars().collect();
+        let mut k = 0;
+        while k < chars.len() {
+            let ch = chars[k];
+            if ch == '(' {
+                // Comment to the closing parenthesis.
+                let end = chars[k..]
+                    .iter()
+                    .position(|&c| c == ')')
+                    .map(|e| k + e)
+                    .ok_or_else(|| bad("a comment '(' is not closed on its line".into()))?;
+                for &c in &chars[k..=end] {
+                    if c.is_ascii() {
+                        out.push(c);
+                    } else {
+                        out.push('?');
+                        changed = true;
+                    }
+                }
+                k = end + 1;
+                continue;
+            }
+            if ch == ';' {
+                for &c in &chars[k..] {
+                    out.push(if c.is_ascii() { c } else { '?' });
+                }
+                changed |= !chars[k..].iter().all(char::is_ascii);
+                break;
+            }
+            if ch.is_ascii_whitespace() {
+                out.push(ch);
+                k += 1;
+                continue;
+            }
+            if !ch.is_ascii_alphabetic() {
+                return Err(if ch.is_ascii() {
+                    bad(format!("{ch:?} is not G-code here"))
+                } else {
+                    TwinError::NotAscii { line: n, ch }
+                });
+            }
+            // A word: letter, optional blanks, a number.
+            out.push(ch);
+            k += 1;
+            let start = k;
+            while k < chars.len()
+                && (chars[k].is_ascii_digit() || matches!(chars[k], '.' | '+' | '-' | ' '))
+            {
+                k += 1;
+            }
+            let number: String = chars[start..k].iter().filter(|c| **c != ' ').collect();
+            if number.parse::<f64>().map_or(true, |v| !v.is_finite()) {
+                return Err(bad(format!("the word {ch}{number} needs a number")));
+            }
+            out.push_str(&chars[start..k].iter().collect::<String>());
+        }
+    }
+    Ok(if changed {
+        std::borrow::Cow::Owned(out)
+    } else {
+        std::borrow::Cow::Borrowed(program)
+    })
+}
+
 /// Runs a program on the twin.
 pub fn run(
     program: &str,
     motion: &MotionSettings,
     machine: &MachineSettings,
 ) -> Result<Run, TwinError> {
+    let program = check_program(program)?;
+    let program: &str = &program;
     let mut pos = [0.0f64; 4];
     let (mut absolute, mut inches, mut rapid) = (true, false, true);
     let mut feed: Option<f64> = None;
     // (line, from, to, rapid, feed per minute)
     type RawMove = (usize, [f64; 4], [f64; 4], bool, Option<f64>);
     let mut raw: Vec<RawMove> = Vec::new();
-    for code in gcode::parse(program) {
+    // The checks above keep the parser on safe ground; should it still panic, say so.
+    let codes: Vec<gcode::GCode> = std::panic::catch_unwind(|| gcode::parse(program).collect())
+        .map_err(|e| {
+            TwinError::Parser(
+                e.downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_default(),
+            )
+        })?;
+    for code in codes {
         let line = code.span().line + 1;
         if code.mnemonic() == gcode::Mnemonic::General {
             {
@@ -556,5 +656,23 @@ mod tests {
             run("G1 X10\n", &s, &m).unwrap_err(),
             TwinError::NoFeed { line: 1 }
         );
+        assert_eq!(
+            run("G21\nG1 X1Ø F100\n", &s, &m).unwrap_err(),
+            TwinError::NotAscii { line: 2, ch: 'Ø' }
+        );
+        // Other characters are fine in comments.
+        assert!(run("(part Ø40 — ok)\nG1 X10 F100 ; naïve\n", &s, &m).is_ok());
+        for bad in [
+            "G1 X- F100\n",
+            "G1 X1.2.3 F100\n",
+            "G1 X10 F\n",
+            "G1 X10 # F100\n",
+            "G1 (open comment\n",
+        ] {
+            assert!(
+                matches!(run(bad, &s, &m), Err(TwinError::Syntax { line: 1, .. })),
+                "{bad:?}"
+            );
+        }
     }
 }
