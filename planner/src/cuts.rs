@@ -176,7 +176,7 @@ fn candidate(
     s_cfg: &CutSettings,
     wall: usize,
     s: f64,
-) -> Option<(Candidate, knife::KnifeFit)> {
+) -> (Candidate, knife::KnifeFit) {
     let w = &index.block.walls[wall];
     let (p, t) = point_at(&w.points, s);
     let node_distance = index.nearest_node(p).map_or(f64::INFINITY, |(_, d)| d);
@@ -196,7 +196,7 @@ fn candidate(
     } else {
         knife::fit(index, s_cfg, wall, p, optimal)
     };
-    Some((
+    (
         Candidate {
             wall,
             point: p,
@@ -208,7 +208,7 @@ fn candidate(
             double: w.double,
         },
         fit,
-    ))
+    )
 }
 
 fn problems_of(c: &Candidate, fit: &knife::KnifeFit, s: &CutSettings) -> Vec<ProblemKind> {
@@ -226,6 +226,36 @@ fn problems_of(c: &Candidate, fit: &knife::KnifeFit, s: &CutSettings) -> Vec<Pro
         p.push(ProblemKind::KnifeBlocked);
     }
     p
+}
+
+/// The cut at arc length `sa` of `wall`: place, knife angle and problems.
+fn cut_at(
+    index: &BlockIndex,
+    part: &PlacedPart,
+    s: &CutSettings,
+    wall: usize,
+    sa: f64,
+    contour: usize,
+    relocated: bool,
+) -> Cut {
+    let (c, fit) = candidate(index, part, s, wall, sa);
+    let problems = problems_of(&c, &fit, s);
+    Cut {
+        candidate: c,
+        knife_rad: fit.angle_rad,
+        along_mm: sa,
+        problems,
+        relocated,
+        contour,
+    }
+}
+
+/// Problems other than a double wall (which is reported but may stand).
+fn hard_problems(c: &Cut) -> usize {
+    c.problems
+        .iter()
+        .filter(|p| **p != ProblemKind::DoubleWall)
+        .count()
 }
 
 /// Chooses the cut for one required interval.
@@ -272,57 +302,25 @@ pub fn choose(
     if opt > span {
         us.push(s.node_clearance_mm.min(span));
     }
-    let mut best: Option<(f64, Cut)> = None;
-    for &u in &us {
-        let sa = r.node_s + dir * u;
-        let Some((c, fit)) = candidate(index, part, s, r.wall, sa) else {
-            continue;
-        };
-        let problems = problems_of(&c, &fit, s);
-        // Hard rules first (fewest problems), then the scorer.
-        let hard = problems
-            .iter()
-            .filter(|p| **p != ProblemKind::DoubleWall)
-            .count();
-        let key = hard as f64 * 1e6 + scorer.score(&c);
-        if best.as_ref().is_none_or(|(k, _)| key < *k) {
-            best = Some((
-                key,
-                Cut {
-                    candidate: c,
-                    knife_rad: fit.angle_rad,
-                    along_mm: sa,
-                    problems,
-                    relocated: false,
-                    contour: r.contour,
-                },
-            ));
-        }
-        if hard == 0 && !thorough {
+    // Hard rules first (fewest problems), then the scorer. `us` always holds the crossing.
+    let place = |u: f64| {
+        let cut = cut_at(index, part, s, r.wall, r.node_s + dir * u, r.contour, false);
+        (
+            hard_problems(&cut) as f64 * 1e6 + scorer.score(&cut.candidate),
+            cut,
+        )
+    };
+    let mut best = place(us[0]);
+    for &u in &us[1..] {
+        if hard_problems(&best.1) == 0 && !thorough {
             break;
         }
-    }
-    // `us` is never empty, so best is set; fall back to the crossing point if it were not.
-    best.map(|(_, c)| c).unwrap_or_else(|| {
-        let (p, t) = point_at(&index.block.walls[r.wall].points, r.cross_s);
-        Cut {
-            candidate: Candidate {
-                wall: r.wall,
-                point: p,
-                tangent: t,
-                node_distance_mm: 0.0,
-                deviation_mm: 0.0,
-                angle_offset_deg: 0.0,
-                clearance_mm: 0.0,
-                double: index.block.walls[r.wall].double,
-            },
-            knife_rad: t.perp().angle(),
-            along_mm: r.cross_s,
-            problems: vec![ProblemKind::KnifeBlocked],
-            relocated: false,
-            contour: r.contour,
+        let next = place(u);
+        if next.0 < best.0 {
+            best = next;
         }
-    })
+    }
+    best.1
 }
 
 /// Tries to sever the connection at the outside node of `r` instead: cut the node's other
@@ -364,31 +362,20 @@ pub fn relocate(
         let mut u = opt;
         while u < len * 0.5 && u <= opt + 2.0 {
             let sa = if from_a { u } else { len - u };
-            if let Some((c, fit)) = candidate(index, part, s, wi, sa) {
-                let problems = problems_of(&c, &fit, s);
-                let far = c.point.dist(original.candidate.point) > s.relocation_radius_mm;
-                // A double wall is acceptable in place of a hard problem, not of a double.
-                let acceptable = problems
-                    .iter()
-                    .all(|p| *p == ProblemKind::DoubleWall && hard_original);
-                if acceptable && !far && !part.contains(c.point) {
-                    let k = scorer.score(&c);
-                    if best.as_ref().is_none_or(|(b, _)| k < *b) {
-                        best = Some((
-                            k,
-                            Cut {
-                                candidate: c,
-                                knife_rad: fit.angle_rad,
-                                along_mm: sa,
-                                problems,
-                                relocated: true,
-                                contour: r.contour,
-                            },
-                        ));
-                    }
-                    if !thorough {
-                        break;
-                    }
+            let cut = cut_at(index, part, s, wi, sa, r.contour, true);
+            let far = cut.candidate.point.dist(original.candidate.point) > s.relocation_radius_mm;
+            // A double wall is acceptable in place of a hard problem, not of a double.
+            let acceptable = cut
+                .problems
+                .iter()
+                .all(|p| *p == ProblemKind::DoubleWall && hard_original);
+            if acceptable && !far && !part.contains(cut.candidate.point) {
+                let k = scorer.score(&cut.candidate);
+                if best.as_ref().is_none_or(|(b, _)| k < *b) {
+                    best = Some((k, cut));
+                }
+                if !thorough {
+                    break;
                 }
             }
             u += 0.25;

@@ -85,13 +85,6 @@ impl<'b> BlockIndex<'b> {
             .map(|g| g.data)
     }
 
-    /// Nodes within `r` of `p`.
-    pub fn nodes_within(&self, p: Vec2, r: f64) -> impl Iterator<Item = usize> + '_ {
-        self.nodes
-            .locate_within_distance([p.x, p.y], r * r)
-            .map(|g| g.data)
-    }
-
     /// Distance from `p` to the nearest node.
     pub fn nearest_node(&self, p: Vec2) -> Option<(usize, f64)> {
         self.nodes
@@ -193,13 +186,6 @@ impl Rings {
                 point_segment_distance(p, a, b).0
             })
             .fold(limit, f64::min)
-    }
-
-    /// Edges whose boxes meet the box `lo..hi`.
-    pub fn near(&self, lo: Vec2, hi: Vec2) -> impl Iterator<Item = usize> + '_ {
-        self.tree
-            .locate_in_envelope_intersecting(&aabb(lo, hi))
-            .map(|g| g.data)
     }
 }
 

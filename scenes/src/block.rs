@@ -56,13 +56,6 @@ impl Wall {
     pub fn length_mm(&self) -> f64 {
         polyline_length(&self.points)
     }
-    /// Straight distance between the two end nodes.
-    pub fn chord_mm(&self) -> f64 {
-        match (self.points.first(), self.points.last()) {
-            (Some(p), Some(q)) => p.dist(*q),
-            _ => 0.0,
-        }
-    }
 }
 
 /// A honeycomb block map.
