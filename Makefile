@@ -28,11 +28,13 @@ test: deps check-deps
 
 bench: deps
 	$(CARGO) bench --bench foundation --bench planner --bench twin
+	HONEYCUT_BENCH_COMPRESS=1 $(CARGO) bench --bench physics
 
 # Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes
-# × 3 presets (later issues add physics stress here).
+# × 3 presets, and 1,000 random plunges (250 blocks × 4) on the physics model.
 stress: deps
 	HONEYCUT_PLAN_SEEDS=500 $(CARGO) test --release --test integration -- planning::plans_keep
+	HONEYCUT_PHYSICS_SEEDS=250 $(CARGO) test --release --test integration -- physics::plunges_on_random_blocks
 
 check-deps:
 	@sh scripts/check-deps.sh

@@ -572,6 +572,18 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
             // Double walls that no placement avoids are reported problem points; the demo
             // shows them rather than stopping.
             allow_problems: true,
+            scorer: "geometric".into(),
+        },
+        out,
+    )?;
+    score(
+        &ScoreArgs {
+            block: block_path.clone(),
+            plan: dir.join("plan.json"),
+            worst: 3,
+            model: "local".into(),
+            compare: 0,
+            csv: Some(dir.join("scores.csv")),
         },
         out,
     )?;
@@ -640,6 +652,10 @@ pub struct PlanArgs {
     /// Write the plan and exit 0 even when problem points remain.
     #[arg(long)]
     allow_problems: bool,
+    /// How candidate cut places are ranked: geometric (fast), or physics (each place's
+    /// plunge simulated on the final placement; slower).
+    #[arg(long, default_value = "geometric", value_parser = ["geometric", "physics"])]
+    scorer: String,
 }
 
 fn plan_settings(a: &PlanArgs) -> Result<planner::Settings> {
@@ -697,10 +713,17 @@ pub fn plan(a: &PlanArgs, out: &Output) -> Result<()> {
     let pattern = scenes::shapes::load_any(&a.pattern, &a.pattern_opts.options()?)?;
     let pb = out.step("planning (placement search)");
     let t = std::time::Instant::now();
-    let scorer = planner::scorer::GeometricScorer {
+    let geometric = planner::scorer::GeometricScorer {
         optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
     };
-    let plan = planner::plan(&block, &pattern, &settings, &scorer)?;
+    let physics;
+    let scorer: &dyn planner::scorer::CutScorer = if a.scorer == "physics" {
+        physics = sim::physics::scorer::PhysicsScorer::new(&block, knife_spec(&settings));
+        &physics
+    } else {
+        &geometric
+    };
+    let plan = planner::plan(&block, &pattern, &settings, scorer)?;
     let seconds = t.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let mut written = Vec::new();
@@ -869,6 +892,356 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         );
         if let Some(w) = worst {
             let _ = writeln!(t, "  every plunge within {w:.4} mm of its planned cut");
+        }
+        t
+    })
+}
+
+fn knife_spec(s: &planner::Settings) -> sim::physics::plunge::KnifeSpec {
+    sim::physics::plunge::KnifeSpec {
+        width_mm: s.cut.knife_width_mm,
+        thickness_mm: s.cut.knife_thickness_mm,
+        ..Default::default()
+    }
+}
+
+#[derive(Args)]
+pub struct ScoreArgs {
+    /// Block map (.json) the plan was made on.
+    #[arg(long)]
+    block: PathBuf,
+    /// Plan (.json) from `honeycut plan -o`.
+    #[arg(long)]
+    plan: PathBuf,
+    /// How many of the worst cuts to list.
+    #[arg(long, default_value_t = 10)]
+    worst: usize,
+    /// Model: local (fast, the scorer's) or patch (three rings of cells; slow).
+    #[arg(long, default_value = "local", value_parser = ["local", "patch"])]
+    model: String,
+    /// Also run this many cuts (spread over the plan) on both models and report how far
+    /// the local model is from the patch model.
+    #[arg(long, default_value_t = 0)]
+    compare: usize,
+    /// Write every cut's result as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+}
+
+/// Scores every cut of a plan by simulating its plunge.
+pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
+    use sim::physics::region::RegionOptions;
+    use sim::physics::scorer::{compare, CutScore, PhysicsScorer};
+    let block = Block::load(&a.block)?;
+    let plan = planner::plan::Plan::load(&a.plan)?;
+    let settings = planner::Settings {
+        cut: plan.settings.cut.clone(),
+        search: plan.settings.search.clone(),
+        machine: plan.settings.machine.clone(),
+    };
+    for (i, c) in plan.cuts.iter().enumerate() {
+        if c.wall >= block.walls.len() {
+            bail!(
+                "{}: cut {} names wall {}, but {} has {} walls: was the plan made on this block?",
+                a.plan.display(),
+                i + 1,
+                c.wall,
+                a.block.display(),
+                block.walls.len()
+            );
+        }
+    }
+    let scorer = PhysicsScorer::new(&block, knife_spec(&settings));
+    let opts = if a.model == "patch" {
+        RegionOptions::patch()
+    } else {
+        RegionOptions::local()
+    };
+    let pb = out.bar(plan.cuts.len() as u64, "simulating plunges");
+    let t = std::time::Instant::now();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<Option<Result<CutScore, String>>> = vec![None; plan.cuts.len()];
+    let slots = std::sync::Mutex::new(&mut results);
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(c) = plan.cuts.get(i) else { break };
+                let r = scorer
+                    .simulate(
+                        c.wall,
+                        Vec2::new(c.x_mm, c.y_mm),
+                        c.knife_deg.to_radians(),
+                        &opts,
+                    )
+                    .map_err(|e| e.to_string());
+                if let Ok(mut s) = slots.lock() {
+                    s[i] = Some(r);
+                }
+                pb.inc(1);
+            });
+        }
+    });
+    pb.finish_and_clear();
+    let seconds = t.elapsed().as_secs_f64();
+    let mut scored: Vec<(usize, CutScore)> = Vec::new();
+    let mut failed: Vec<(usize, String)> = Vec::new();
+    for (i, r) in results.into_iter().enumerate() {
+        match r {
+            Some(Ok(s)) => scored.push((i + 1, s)),
+            Some(Err(e)) => failed.push((i + 1, e)),
+            None => failed.push((i + 1, "not simulated".into())),
+        }
+    }
+    let unconverged = scored.iter().filter(|(_, s)| !s.result.converged).count();
+    let finite: Vec<f64> = scored
+        .iter()
+        .map(|(_, s)| s.damage)
+        .filter(|d| d.is_finite())
+        .collect();
+    let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+    let max = finite.iter().copied().fold(0.0, f64::max);
+    let mut order: Vec<usize> = (0..scored.len()).collect();
+    order.sort_by(|&x, &y| {
+        let (dx, dy) = (scored[x].1.damage, scored[y].1.damage);
+        // Unconverged first (they need a look), then by damage.
+        dy.is_nan()
+            .cmp(&dx.is_nan())
+            .then(dy.partial_cmp(&dx).unwrap_or(std::cmp::Ordering::Equal))
+    });
+    if let Some(p) = &a.csv {
+        let mut csv = String::from("cut,wall,x_mm,y_mm,knife_deg,damage,converged,peak_deflection_mm,residual_deflection_mm,node_a,node_a_force_n,node_a_moment_n_mm,node_b,node_b_force_n,node_b_moment_n_mm,collateral_n,energy_mj\n");
+        for (i, s) in &scored {
+            let r = &s.result;
+            let _ = writeln!(
+                csv,
+                "{i},{},{:.4},{:.4},{:.2},{:.5},{},{:.5},{:.5},{},{:.5},{:.5},{},{:.5},{:.5},{:.5},{:.6}",
+                s.wall, s.x_mm, s.y_mm, s.knife_deg, s.damage, r.converged, r.peak_deflection_mm,
+                r.residual_deflection_mm, r.node_loads[0].node, r.node_loads[0].force_n,
+                r.node_loads[0].moment_n_mm, r.node_loads[1].node, r.node_loads[1].force_n,
+                r.node_loads[1].moment_n_mm, r.max_collateral_n(), r.energy_mj
+            );
+        }
+        std::fs::write(p, csv).with_context(|| format!("{}: cannot write", p.display()))?;
+    }
+    let agreement = if a.compare > 0 && !plan.cuts.is_empty() {
+        let n = a.compare.min(plan.cuts.len());
+        let sample: Vec<(usize, Vec2, f64)> = (0..n)
+            .map(|k| {
+                let c = &plan.cuts[k * plan.cuts.len() / n];
+                (c.wall, Vec2::new(c.x_mm, c.y_mm), c.knife_deg.to_radians())
+            })
+            .collect();
+        let pb = out.step(&format!("comparing local and patch models on {n} cuts"));
+        let ag = compare(&scorer, &sample);
+        pb.finish_and_clear();
+        Some(ag)
+    } else {
+        None
+    };
+    #[derive(Serialize)]
+    struct Worst<'a> {
+        cut: usize,
+        #[serde(flatten)]
+        score: &'a CutScore,
+    }
+    #[derive(Serialize)]
+    struct R<'a> {
+        model: &'a str,
+        cuts: usize,
+        simulated: usize,
+        unconverged: usize,
+        failed: Vec<(usize, String)>,
+        mean_damage: f64,
+        max_damage: f64,
+        seconds: f64,
+        cuts_per_second: f64,
+        worst: Vec<Worst<'a>>,
+        agreement: Option<sim::physics::scorer::Agreement>,
+    }
+    let r = R {
+        model: &a.model,
+        cuts: plan.cuts.len(),
+        simulated: scored.len(),
+        unconverged,
+        failed,
+        mean_damage: mean,
+        max_damage: max,
+        seconds,
+        cuts_per_second: scored.len() as f64 / seconds.max(1e-9),
+        worst: order
+            .iter()
+            .take(a.worst)
+            .map(|&k| Worst {
+                cut: scored[k].0,
+                score: &scored[k].1,
+            })
+            .collect(),
+        agreement,
+    };
+    out.report(&r, || {
+        let mut t = format!(
+            "scored {} cuts of {} on the {} model in {:.1} s ({:.0} cuts/s): mean damage {:.3}, worst {:.3}; {} did not converge, {} could not be simulated\n",
+            r.simulated, a.plan.display(), r.model, r.seconds, r.cuts_per_second, r.mean_damage, r.max_damage, r.unconverged, r.failed.len()
+        );
+        for (i, e) in &r.failed {
+            let _ = writeln!(t, "  cut {i}: {e}");
+        }
+        if !r.worst.is_empty() {
+            let _ = writeln!(t, "  worst cuts (damage = bond utilisation + set/0.1 mm + collateral/1 N):");
+            for w in &r.worst {
+                let s = w.score;
+                let x = &s.result;
+                let _ = writeln!(
+                    t,
+                    "  cut {:>4} wall {:>6} at ({:.2}, {:.2}) knife {:.1}°: damage {}{}, peak {:.3} mm, set {:.4} mm, nodes {:.2} N / {:.2} N·mm and {:.2} N / {:.2} N·mm, collateral {:.2} N",
+                    w.cut, s.wall, s.x_mm, s.y_mm, s.knife_deg,
+                    if s.damage.is_finite() { format!("{:.3}", s.damage) } else { "—".into() },
+                    if x.converged { "" } else { " (did not converge)" },
+                    x.peak_deflection_mm, x.residual_deflection_mm,
+                    x.node_loads[0].force_n, x.node_loads[0].moment_n_mm,
+                    x.node_loads[1].force_n, x.node_loads[1].moment_n_mm, x.max_collateral_n()
+                );
+            }
+        }
+        if let Some(g) = &r.agreement {
+            let _ = writeln!(
+                t,
+                "  local vs patch model over {} cuts ({} both converged): peak deflection median {:.1} % (worst {:.1} %), node load median {:.1} % (worst {:.1} %); {:.0} % of cuts within 10 % on both",
+                g.cuts, g.compared, 100.0 * g.deflection_median, 100.0 * g.deflection_worst,
+                100.0 * g.node_load_median, 100.0 * g.node_load_worst, 100.0 * g.within_10_percent
+            );
+        }
+        t
+    })
+}
+
+#[derive(Args)]
+pub struct CompressArgs {
+    /// Block map (.json); without it, a regular aluminium block (10 mm cells, 0.1 mm foil).
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Loading direction: L (along the ribbon) or W (across it).
+    #[arg(long, default_value = "W", value_parser = ["L", "W", "l", "w"])]
+    axis: String,
+    /// Patch size in cells across the loading axis.
+    #[arg(long, default_value_t = 6)]
+    cells_across: usize,
+    /// Patch size in cells along the loading axis.
+    #[arg(long, default_value_t = 7)]
+    cells_along: usize,
+    /// Bending segments per wall.
+    #[arg(long, default_value_t = 4)]
+    segments: usize,
+    /// Largest nominal strain.
+    #[arg(long, default_value_t = 0.004)]
+    max_strain: f64,
+    /// Write the force–displacement curve as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Write the curve as a plot (.svg or .png).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+/// In-plane compression test of a patch of core.
+pub fn compress(a: &CompressArgs, out: &Output) -> Result<()> {
+    use sim::physics::compress::{compress as run, Axis, CompressionOptions};
+    let block = match &a.block {
+        Some(p) => Block::load(p)?,
+        None => {
+            gen_block(&Preset::Regular.params(), 200.0, 200.0, 1)
+                .map_err(anyhow::Error::msg)?
+                .block
+        }
+    };
+    if !(a.max_strain.is_finite() && a.max_strain > 0.0 && a.max_strain <= 0.05) {
+        bail!(
+            "--max-strain {}: must be above 0 and at most 0.05 (the model is for small strains)",
+            a.max_strain
+        );
+    }
+    if a.cells_across < 2 || a.cells_along < 2 || a.segments < 2 || a.segments > 40 {
+        bail!("--cells-across and --cells-along must be at least 2, --segments from 2 to 40");
+    }
+    let opt = CompressionOptions {
+        axis: if a.axis.eq_ignore_ascii_case("L") {
+            Axis::L
+        } else {
+            Axis::W
+        },
+        cells_across: a.cells_across,
+        cells_along: a.cells_along,
+        wall_segments: a.segments,
+        max_strain: a.max_strain,
+        ..Default::default()
+    };
+    let pb = out.bar(opt.increments as u64, "compressing (load increments)");
+    let t = std::time::Instant::now();
+    let r = run(&block, &opt, |i, _| pb.set_position(i as u64))?;
+    pb.finish_and_clear();
+    let seconds = t.elapsed().as_secs_f64();
+    if let Some(p) = &a.csv {
+        let mut csv = String::from("displacement_mm,force_n,strain,stress_mpa,steps,converged\n");
+        for c in &r.curve {
+            let _ = writeln!(
+                csv,
+                "{:.6e},{:.6e},{:.6e},{:.6e},{},{}",
+                c.displacement_mm, c.force_n, c.strain, c.stress_mpa, c.steps, c.converged
+            );
+        }
+        std::fs::write(p, csv).with_context(|| format!("{}: cannot write", p.display()))?;
+    }
+    if let Some(p) = &a.plot {
+        let mut sim_pts = vec![(0.0, 0.0)];
+        sim_pts.extend(
+            r.curve
+                .iter()
+                .map(|c| (c.strain * 100.0, c.stress_mpa * 1000.0)),
+        );
+        let smax = r.curve.last().map_or(0.0, |c| c.strain);
+        let ga = vec![
+            (0.0, 0.0),
+            (smax * 100.0, r.gibson_ashby_mpa * smax * 1000.0),
+        ];
+        let svg = render::plot::line_plot_svg(
+            &format!("In-plane compression along {:?}: {} walls", r.axis, r.walls),
+            "strain, %",
+            "stress, kPa",
+            &[
+                ("rapier2d patch", "#d7191c", sim_pts),
+                ("Gibson–Ashby", "#1f5fbf", ga),
+            ],
+        );
+        if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+            std::fs::write(p, render::svg_to_png(&svg)?)
+        } else {
+            std::fs::write(p, svg)
+        }
+        .with_context(|| format!("{}: cannot write", p.display()))?;
+    }
+    #[derive(Serialize)]
+    struct R<'a> {
+        #[serde(flatten)]
+        result: &'a sim::physics::compress::CompressionResult,
+        seconds: f64,
+    }
+    out.report(&R { result: &r, seconds }, || {
+        let mut t = format!(
+            "compression along {:?} of a {:.0} × {:.0} mm patch ({} walls, {} nodes, {} degrees of freedom) in {:.1} s\n",
+            r.axis, r.patch_width_mm, r.patch_length_mm, r.walls, r.nodes, r.dofs, seconds
+        );
+        for c in &r.curve {
+            let _ = writeln!(t, "  force {:.3} N → displacement {:.4} mm (strain {:.3} %){}", c.force_n, c.displacement_mm, c.strain * 100.0, if c.converged { "" } else { "  did not converge" });
+        }
+        match r.modulus_mpa {
+            Some(e) => {
+                let _ = writeln!(t, "  effective modulus {:.4} MPa; Gibson–Ashby {:.4} MPa ({:+.1} %)", e, r.gibson_ashby_mpa, (e / r.gibson_ashby_mpa - 1.0) * 100.0);
+            }
+            None => {
+                let _ = writeln!(t, "  no modulus: a load increment did not reach equilibrium (Gibson–Ashby {:.4} MPa)", r.gibson_ashby_mpa);
+            }
         }
         t
     })

@@ -30,6 +30,10 @@ enum Command {
     Plan(commands::PlanArgs),
     /// Run a G-code program on the machine twin: cycle time, plunges (faster than real time).
     Simulate(commands::SimulateArgs),
+    /// Simulate every cut of a plan (knife plunge on a physical model) and list the worst.
+    Score(commands::ScoreArgs),
+    /// In-plane compression test of a patch of core: curve and effective modulus.
+    Compress(commands::CompressArgs),
     /// List the bundled test shapes (use them as `builtin:NAME`).
     Shapes,
     /// Run the pipeline as far as it reaches today on an embedded default, into a folder.
@@ -52,6 +56,8 @@ fn main() -> ExitCode {
         Command::Render(a) => commands::render(&a, &out),
         Command::Plan(a) => commands::plan(&a, &out),
         Command::Simulate(a) => commands::simulate(&a, &out),
+        Command::Score(a) => commands::score(&a, &out),
+        Command::Compress(a) => commands::compress(&a, &out),
         Command::Shapes => commands::shapes(&out),
         Command::Demo { out: dir, seed } => commands::demo(&dir, seed, &out),
     };

@@ -39,4 +39,19 @@ impl Output {
         pb.enable_steady_tick(Duration::from_millis(100));
         pb
     }
+
+    /// A progress bar on stderr for `len` items (hidden in JSON mode).
+    pub fn bar(&self, len: u64, message: &str) -> ProgressBar {
+        let pb = if self.json {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::new(len)
+        };
+        pb.set_style(
+            ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {elapsed} (eta {eta})")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb.set_message(message.to_string());
+        pb
+    }
 }

@@ -589,6 +589,7 @@ fn a_straight_side_is_offered_to_a_clean_edge_away_from_the_corner() {
         pattern: &pattern,
         settings: &s,
         scorer: &sc,
+        final_scorer: &sc,
         evaluations: 0,
         bound: None,
     };

@@ -7,6 +7,7 @@ mod block_loader;
 mod cli;
 mod generator;
 mod patterns;
+mod physics;
 mod planning;
 mod render;
 mod robustness;

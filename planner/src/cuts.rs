@@ -206,6 +206,8 @@ fn candidate(
             angle_offset_deg: fit.offset_rad.to_degrees().abs(),
             clearance_mm: fit.clearance_mm,
             double: w.double,
+            knife_rad: fit.angle_rad,
+            along_mm: s,
         },
         fit,
     )

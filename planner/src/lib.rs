@@ -63,11 +63,15 @@ pub fn plan(
     let margin = settings.cut.max_deviation_mm + 1.0;
     let (blo, bhi) = bounding_box(block.outline.iter().copied()).unwrap_or_default();
     let (plo, phi) = pattern.bbox().unwrap_or_default();
+    let geometric = scorer::GeometricScorer {
+        optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
+    };
     let mut search = placement::Search {
         index: &index,
         pattern,
         settings,
-        scorer,
+        scorer: if scorer.cheap() { scorer } else { &geometric },
+        final_scorer: scorer,
         evaluations: 0,
         bound: None,
     };

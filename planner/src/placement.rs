@@ -56,7 +56,11 @@ pub struct Search<'a> {
     pub index: &'a BlockIndex<'a>,
     pub pattern: &'a Pattern,
     pub settings: &'a Settings,
+    /// Ranks cut places during the search.
     pub scorer: &'a dyn CutScorer,
+    /// Ranks the final placement's cut places (the same as `scorer` unless that one is
+    /// too expensive for the search).
+    pub final_scorer: &'a dyn CutScorer,
     pub evaluations: usize,
     /// While searching: give up on a placement once its problem points and double walls
     /// (which only grow as cuts are added) exceed these.
@@ -138,7 +142,12 @@ impl<'a> Search<'a> {
         let mut chosen: Vec<Cut> = Vec::with_capacity(required.len());
         let (mut hard, mut doubles) = (0usize, 0usize);
         for r in &required {
-            let c = cuts::choose(self.index, &part, s, self.scorer, r, thorough);
+            let scorer = if thorough {
+                self.final_scorer
+            } else {
+                self.scorer
+            };
+            let c = cuts::choose(self.index, &part, s, scorer, r, thorough);
             let added: Vec<Cut> = if c.problems.is_empty() {
                 vec![c]
             } else {
@@ -146,7 +155,7 @@ impl<'a> Search<'a> {
                     self.index,
                     &part,
                     s,
-                    self.scorer,
+                    scorer,
                     r,
                     &c,
                     &crossing_walls,

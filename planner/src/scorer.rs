@@ -20,12 +20,22 @@ pub struct Candidate {
     /// Face-to-face distance from the blade to the nearest other wall, mm.
     pub clearance_mm: f64,
     pub double: bool,
+    /// Direction of the blade's long axis, radians (block frame).
+    pub knife_rad: f64,
+    /// Arc length of the point along its wall, mm.
+    pub along_mm: f64,
 }
 
 /// Lower is better.
 pub trait CutScorer: Sync {
     fn name(&self) -> &'static str;
     fn score(&self, c: &Candidate) -> f64;
+    /// Whether the scorer is cheap enough for the placement search (thousands of
+    /// placements). An expensive one (a simulation) ranks only the final placement's cuts;
+    /// the search then ranks with the geometric scorer.
+    fn cheap(&self) -> bool {
+        true
+    }
 }
 
 /// Node distance off the optimum dominates (a wall cut far from its junction deforms),

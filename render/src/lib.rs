@@ -10,6 +10,8 @@ use scenes::Block;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+pub mod plot;
+
 /// Colours, one place.
 pub mod palette {
     pub const SINGLE_WALL: &str = "#4d4d4d";

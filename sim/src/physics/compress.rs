@@ -1,0 +1,316 @@
+//! In-plane uniaxial compression of a patch of core between two plates: the
+//! force–displacement curve and the effective Young's modulus, in L or W.
+//!
+//! The patch is every wall wholly inside a window of `cells_across × cells_along` cells at
+//! the block's centre (dangling walls pruned). The bottom plate holds the nodes nearest
+//! it along the axis (free to slide along the plate; one is pinned so the patch cannot
+//! drift); the top plate presses the nodes nearest it with equal forces (uniform pressure,
+//! frictionless). Stress = force / (block height × patch width); strain = mean top-node
+//! displacement / patch length.
+
+use super::material::Material;
+use super::network::{uniform_segments, Network, NetworkSpec, NodeSpec, Support, WallSpec};
+use scenes::block::Block;
+use scenes::geom::Vec2;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Axis {
+    /// Along the ribbon (the double walls).
+    L,
+    /// Across the ribbon (expansion direction).
+    W,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CompressionOptions {
+    pub axis: Axis,
+    /// Patch size in cells, across and along the loading axis.
+    pub cells_across: usize,
+    pub cells_along: usize,
+    /// Bending segments per wall.
+    pub wall_segments: usize,
+    /// Load increments up to the largest strain.
+    pub increments: usize,
+    /// Largest nominal strain (estimated from Gibson–Ashby for the force), e.g. 0.005.
+    pub max_strain: f64,
+    /// Steps allowed per increment to reach equilibrium.
+    pub max_steps_per_increment: usize,
+    /// Relative change of the mean displacement between steps that counts as settled.
+    pub tolerance: f64,
+}
+
+impl Default for CompressionOptions {
+    fn default() -> Self {
+        CompressionOptions {
+            axis: Axis::W,
+            cells_across: 6,
+            cells_along: 7,
+            wall_segments: 4,
+            increments: 4,
+            max_strain: 0.004,
+            max_steps_per_increment: 80,
+            tolerance: 2e-4,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurvePoint {
+    pub displacement_mm: f64,
+    pub force_n: f64,
+    pub strain: f64,
+    pub stress_mpa: f64,
+    pub steps: usize,
+    pub converged: bool,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CompressionResult {
+    pub axis: Axis,
+    pub walls: usize,
+    pub nodes: usize,
+    pub dofs: usize,
+    pub patch_length_mm: f64,
+    pub patch_width_mm: f64,
+    pub curve: Vec<CurvePoint>,
+    /// Secant modulus at the largest load (least squares through the origin), MPa.
+    /// `None` when a load increment did not converge.
+    pub modulus_mpa: Option<f64>,
+    /// Gibson–Ashby's modulus for a regular hexagonal core of this cell, foil and
+    /// material, MPa (the closed form the patch is checked against).
+    pub gibson_ashby_mpa: f64,
+    pub converged: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CompressionError {
+    #[error("the patch of {cells_across} × {cells_along} cells does not fit in the block ({width:.0} × {height:.0} mm); use a smaller patch or a larger block")]
+    TooSmall {
+        cells_across: usize,
+        cells_along: usize,
+        width: f64,
+        height: f64,
+    },
+    #[error("the patch window holds no connected walls")]
+    Empty,
+    #[error(transparent)]
+    Network(#[from] super::network::NetworkError),
+}
+
+/// Runs the compression test; `progress(i, n)` after each increment.
+pub fn compress(
+    block: &Block,
+    opt: &CompressionOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<CompressionResult, CompressionError> {
+    let material = Material::of(block.material);
+    let a = block.cell_mm;
+    // Loading axis in the block frame.
+    let l_dir = Vec2::from_angle(block.ribbon_deg.to_radians());
+    let w_dir = l_dir.perp();
+    let (axis_dir, across_dir) = match opt.axis {
+        Axis::L => (l_dir, w_dir),
+        Axis::W => (w_dir, l_dir),
+    };
+    // Cell pitches of a regular hexagon with its double walls along L.
+    let pitch_w = 2.0 * a * 30f64.to_radians().cos();
+    let pitch_l = a * (1.0 + 30f64.to_radians().sin());
+    let (p_along, p_across) = match opt.axis {
+        Axis::L => (pitch_l, pitch_w),
+        Axis::W => (pitch_w, pitch_l),
+    };
+    let len_along = p_along * opt.cells_along as f64;
+    let len_across = p_across * opt.cells_across as f64;
+    let (lo, hi) = scenes::geom::bounding_box(block.outline.iter().copied()).unwrap_or_default();
+    let centre = scenes::geom::centroid(&block.outline);
+    let inside = |p: Vec2| {
+        let d = p - centre;
+        d.dot(axis_dir).abs() <= 0.5 * len_along && d.dot(across_dir).abs() <= 0.5 * len_across
+    };
+    let fits = [
+        centre + axis_dir * (0.5 * len_along) + across_dir * (0.5 * len_across),
+        centre - axis_dir * (0.5 * len_along) - across_dir * (0.5 * len_across),
+        centre + axis_dir * (0.5 * len_along) - across_dir * (0.5 * len_across),
+        centre - axis_dir * (0.5 * len_along) + across_dir * (0.5 * len_across),
+    ]
+    .iter()
+    .all(|&p| scenes::geom::point_in_polygon(p, &block.outline));
+    if !fits {
+        return Err(CompressionError::TooSmall {
+            cells_across: opt.cells_across,
+            cells_along: opt.cells_along,
+            width: hi.x - lo.x,
+            height: hi.y - lo.y,
+        });
+    }
+    let mut walls: Vec<usize> = (0..block.walls.len())
+        .filter(|&w| block.walls[w].points.iter().all(|&p| inside(p)))
+        .collect();
+    // Prune dangling walls (a node of degree 1) until none is left.
+    loop {
+        let mut degree: BTreeMap<usize, usize> = BTreeMap::new();
+        for &w in &walls {
+            *degree.entry(block.walls[w].a).or_default() += 1;
+            *degree.entry(block.walls[w].b).or_default() += 1;
+        }
+        let before = walls.len();
+        walls.retain(|&w| degree[&block.walls[w].a] > 1 && degree[&block.walls[w].b] > 1);
+        if walls.len() == before {
+            break;
+        }
+    }
+    if walls.is_empty() {
+        return Err(CompressionError::Empty);
+    }
+    let mut node_of: BTreeMap<usize, usize> = BTreeMap::new();
+    let mut block_nodes: Vec<usize> = Vec::new();
+    for &w in &walls {
+        for n in [block.walls[w].a, block.walls[w].b] {
+            node_of.entry(n).or_insert_with(|| {
+                block_nodes.push(n);
+                block_nodes.len() - 1
+            });
+        }
+    }
+    let coord = |n: usize| (block.nodes[n] - centre).dot(axis_dir);
+    let lat = |n: usize| (block.nodes[n] - centre).dot(across_dir);
+    let min_c = block_nodes
+        .iter()
+        .map(|&n| coord(n))
+        .fold(f64::INFINITY, f64::min);
+    let max_c = block_nodes
+        .iter()
+        .map(|&n| coord(n))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let tol = 0.25 * a;
+    let bottom: Vec<usize> = (0..block_nodes.len())
+        .filter(|&i| coord(block_nodes[i]) <= min_c + tol)
+        .collect();
+    let top: Vec<usize> = (0..block_nodes.len())
+        .filter(|&i| coord(block_nodes[i]) >= max_c - tol)
+        .collect();
+    let pinned = bottom.iter().copied().min_by(|&x, &y| {
+        lat(block_nodes[x])
+            .abs()
+            .total_cmp(&lat(block_nodes[y]).abs())
+    });
+    let nodes: Vec<NodeSpec> = block_nodes
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| NodeSpec {
+            position: block.nodes[n] - centre,
+            support: if Some(i) == pinned {
+                Support::Pinned
+            } else if bottom.contains(&i) {
+                Support::Slider { axis: across_dir }
+            } else {
+                Support::Free
+            },
+        })
+        .collect();
+    let specs: Vec<WallSpec> = walls
+        .iter()
+        .map(|&w| {
+            let o = &block.walls[w];
+            let points: Vec<Vec2> = o.points.iter().map(|p| *p - centre).collect();
+            let l = scenes::geom::polyline_length(&points);
+            WallSpec {
+                a: node_of[&o.a],
+                b: node_of[&o.b],
+                points,
+                double: o.double,
+                segments: uniform_segments(l, opt.wall_segments),
+                cut_at: None,
+                tag: w,
+            }
+        })
+        .collect();
+    let spec = NetworkSpec {
+        nodes,
+        walls: specs,
+        material: material.clone(),
+        foil_mm: block.foil_mm,
+        height_mm: block.height_mm,
+    };
+    let mut net = Network::build(spec)?;
+    let patch_length = max_c - min_c;
+    let width = len_across;
+    let (ga_w, ga_l) = super::beam::gibson_ashby_moduli(block.foil_mm / a, 1.0, 30f64.to_radians());
+    let ga = material.youngs_modulus_mpa
+        * match opt.axis {
+            Axis::W => ga_w,
+            Axis::L => ga_l,
+        };
+    let f_max = ga * opt.max_strain * block.height_mm * width;
+    let mut curve = Vec::new();
+    let mut all_converged = true;
+    let n_inc = opt.increments.max(1);
+    for i in 1..=n_inc {
+        let f = f_max * i as f64 / n_inc as f64;
+        let per = f / top.len().max(1) as f64;
+        let mut prev = f64::NAN;
+        let mut steps = 0;
+        let mut converged = false;
+        let mut disp = 0.0;
+        for _ in 0..opt.max_steps_per_increment {
+            net.clear_loads();
+            for &t in &top {
+                let h = net.node_bodies[t];
+                if let Some(b) = net.world.bodies.get_mut(h) {
+                    b.add_force(super::network::v(axis_dir * (-per)), true);
+                }
+            }
+            net.step();
+            steps += 1;
+            if !net.is_finite() {
+                break;
+            }
+            disp = top
+                .iter()
+                .map(|&t| -net.node_displacement(t).dot(axis_dir))
+                .sum::<f64>()
+                / top.len().max(1) as f64;
+            if prev.is_finite() && (disp - prev).abs() <= opt.tolerance * disp.abs().max(1e-9) {
+                converged = true;
+                break;
+            }
+            prev = disp;
+        }
+        all_converged &= converged;
+        let strain = disp / patch_length;
+        curve.push(CurvePoint {
+            displacement_mm: disp,
+            force_n: f,
+            strain,
+            stress_mpa: f / (block.height_mm * width),
+            steps,
+            converged,
+        });
+        progress(i, n_inc);
+        if !net.is_finite() {
+            break;
+        }
+    }
+    let modulus = if all_converged && !curve.is_empty() {
+        let (sxy, sxx) = curve.iter().fold((0.0, 0.0), |(a, b), p| {
+            (a + p.strain * p.stress_mpa, b + p.strain * p.strain)
+        });
+        (sxx > 0.0).then(|| sxy / sxx)
+    } else {
+        None
+    };
+    Ok(CompressionResult {
+        axis: opt.axis,
+        walls: walls.len(),
+        nodes: block_nodes.len(),
+        dofs: net.dofs,
+        patch_length_mm: patch_length,
+        patch_width_mm: width,
+        curve,
+        modulus_mpa: modulus,
+        gibson_ashby_mpa: ga,
+        converged: all_converged,
+    })
+}

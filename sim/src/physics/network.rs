@@ -1,0 +1,742 @@
+//! A network of walls as a rapier2d world: every wall an elastic beam, every node a
+//! bonded junction, the region's boundary held by supports.
+//!
+//! Discretisation (PHYSICS-NOTES): a wall's arc length is split into bending segments;
+//! a revolute joint with its own implicit spring (k = EI/Δs) sits at each segment's
+//! midpoint, and the rigid pieces between springs are bodies. The half segments at the
+//! ends are fused into the node bodies, so a node is one rigid junction of all its walls.
+//! The whole network is one reduced-coordinate multibody over a spanning tree; each wall
+//! that would close a loop (a cell) is split at a segment boundary inside it and closed
+//! there with an impulse weld. Walls are inextensible: a honeycomb's in-plane response is
+//! bending-dominated (axial strain is (t/l)² smaller), and a clamped wall needs one end
+//! free to slide axially, as beam theory assumes.
+//!
+//! Every body starts unrotated, so joint frames carry no initial rotation and the rapier
+//! solve starts from the drawn shape. Coordinates are in a local frame chosen by the
+//! caller (near the origin: rapier is f32).
+
+use super::material::{Material, Section};
+use rapier2d::prelude::*;
+use scenes::geom::Vec2;
+
+/// How the surroundings hold a node.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Support {
+    Free,
+    /// Position and rotation held.
+    Clamped,
+    /// Position held, rotation free.
+    Pinned,
+    /// Rotation held, free to slide along `axis` (unit), held across it.
+    Roller {
+        axis: Vec2,
+    },
+    /// Free to slide along `axis` and to rotate, held across it.
+    Slider {
+        axis: Vec2,
+    },
+}
+
+#[derive(Clone, Debug)]
+pub struct NodeSpec {
+    pub position: Vec2,
+    pub support: Support,
+}
+
+#[derive(Clone, Debug)]
+pub struct WallSpec {
+    pub a: usize,
+    pub b: usize,
+    /// Centre line from node `a` to node `b`.
+    pub points: Vec<Vec2>,
+    pub double: bool,
+    /// Arc-length boundaries of the bending segments: 0 first, the length last,
+    /// increasing, at least two segments.
+    pub segments: Vec<f64>,
+    /// Severed at this segment boundary (an index into `segments`, strictly inside).
+    pub cut_at: Option<usize>,
+    /// The caller's name for the wall (its index in the block).
+    pub tag: usize,
+}
+
+#[derive(Clone, Debug)]
+pub struct NetworkSpec {
+    pub nodes: Vec<NodeSpec>,
+    pub walls: Vec<WallSpec>,
+    pub material: Material,
+    pub foil_mm: f64,
+    pub height_mm: f64,
+}
+
+/// Why a network cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NetworkError {
+    #[error("wall {tag}: {message}")]
+    BadWall { tag: usize, message: String },
+    #[error("node {node}: {message}")]
+    BadNode { node: usize, message: String },
+}
+
+/// One spring (a bending hinge) of the discretised network.
+#[derive(Clone, Debug)]
+pub struct Spring {
+    /// Index into the spec's walls.
+    pub wall: usize,
+    /// Arc length of the hinge along its wall.
+    pub s_mm: f64,
+    pub k_n_mm_per_rad: f64,
+    pub plastic_moment_n_mm: f64,
+    /// Rest angle; moves when the hinge yields (permanent set), radians.
+    pub rest_rad: f64,
+    handle: MultibodyJointHandle,
+}
+
+/// A rigid piece of a wall: arc `[s0, s1]` carried by `body`.
+#[derive(Clone, Debug)]
+pub struct Piece {
+    pub wall: usize,
+    pub s0: f64,
+    pub s1: f64,
+    pub body: RigidBodyHandle,
+    /// The piece's centre line, in the body's frame (the body starts at `origin`).
+    pub local: Vec<Vec2>,
+    pub origin: Vec2,
+    pub colliders: Vec<ColliderHandle>,
+}
+
+/// Collision groups: walls touch only tools (knife, plates), never each other.
+pub const WALL_GROUP: Group = Group::GROUP_1;
+pub const TOOL_GROUP: Group = Group::GROUP_2;
+
+/// The built world and the map from its bodies back to the spec.
+pub struct Network {
+    pub world: PhysicsWorld,
+    pub spec: NetworkSpec,
+    pub ground: RigidBodyHandle,
+    pub node_bodies: Vec<RigidBodyHandle>,
+    pub springs: Vec<Spring>,
+    pub pieces: Vec<Piece>,
+    /// Collider → index into `pieces`.
+    pub collider_piece: std::collections::HashMap<ColliderHandle, usize>,
+    /// Degrees of freedom of the multibody (what its cost grows with).
+    pub dofs: usize,
+}
+
+/// Uniform segment boundaries: `n` segments over `length`.
+pub fn uniform_segments(length_mm: f64, n: usize) -> Vec<f64> {
+    let n = n.max(2);
+    (0..=n).map(|i| length_mm * i as f64 / n as f64).collect()
+}
+
+/// Segment boundaries no longer than `coarse_mm`, refined to `fine_mm` within `zone_mm`
+/// of each focus arc length (a load or a cut); every focus becomes a boundary.
+pub fn graded_segments(
+    length_mm: f64,
+    focus: &[f64],
+    fine_mm: f64,
+    coarse_mm: f64,
+    zone_mm: f64,
+) -> Vec<f64> {
+    let fine = fine_mm.max(1e-3);
+    let coarse = coarse_mm.max(fine);
+    let mut fixed: Vec<f64> = vec![0.0, length_mm];
+    for &f in focus {
+        if f > 0.0 && f < length_mm {
+            fixed.push(f);
+        }
+    }
+    fixed.sort_by(f64::total_cmp);
+    fixed.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    let size_at = |s: f64| {
+        let d = focus
+            .iter()
+            .map(|f| (s - f).abs())
+            .fold(f64::INFINITY, f64::min);
+        if d <= zone_mm {
+            fine
+        } else {
+            // Grow by half the distance beyond the zone: a smooth grading.
+            (fine + 0.5 * (d - zone_mm)).min(coarse)
+        }
+    };
+    let mut out = vec![0.0];
+    for w in fixed.windows(2) {
+        let (lo, hi) = (w[0], w[1]);
+        let mut s = lo;
+        let mut inner = Vec::new();
+        while s < hi {
+            let step = size_at(s).min(size_at((s + size_at(s)).min(hi)));
+            s += step;
+            if s < hi - 0.3 * step {
+                inner.push(s);
+            }
+        }
+        out.extend(inner);
+        out.push(hi);
+    }
+    if out.len() < 3 {
+        out = uniform_segments(length_mm, 2);
+    }
+    out
+}
+
+/// Point and unit tangent at arc length `s` of a polyline.
+pub fn point_at(points: &[Vec2], s: f64) -> (Vec2, Vec2) {
+    let mut acc = 0.0;
+    for w in points.windows(2) {
+        let l = w[0].dist(w[1]);
+        if acc + l >= s || std::ptr::eq(w, points.windows(2).last().unwrap_or(w)) {
+            let t = if l > 0.0 {
+                ((s - acc) / l).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            return (w[0].lerp(w[1], t), (w[1] - w[0]).normalized());
+        }
+        acc += l;
+    }
+    let p = points.last().copied().unwrap_or(Vec2::ZERO);
+    (p, Vec2::new(1.0, 0.0))
+}
+
+/// The sub-polyline between arc lengths `s0` and `s1`.
+pub fn sub_polyline(points: &[Vec2], s0: f64, s1: f64) -> Vec<Vec2> {
+    let mut out = vec![point_at(points, s0).0];
+    let mut acc = 0.0;
+    for w in points.windows(2) {
+        acc += w[0].dist(w[1]);
+        if acc > s0 + 1e-9 && acc < s1 - 1e-9 {
+            out.push(w[1]);
+        }
+    }
+    out.push(point_at(points, s1).0);
+    out
+}
+
+pub(crate) fn v(p: Vec2) -> Vector {
+    Vector::new(p.x as f32, p.y as f32)
+}
+pub(crate) fn p2(p: Vector) -> Vec2 {
+    Vec2::new(p.x as f64, p.y as f64)
+}
+
+enum EdgeKind {
+    Spring { spring: usize },
+    Weld,
+    Support(Support),
+}
+
+struct Edge {
+    /// Body indices (0 = ground).
+    b1: usize,
+    b2: usize,
+    at: Vec2,
+    kind: EdgeKind,
+}
+
+struct PendingSpring {
+    wall: usize,
+    s: f64,
+    k: f64,
+    mp: f64,
+}
+
+impl Network {
+    pub fn build(spec: NetworkSpec) -> Result<Network, NetworkError> {
+        for (i, n) in spec.nodes.iter().enumerate() {
+            if !n.position.is_finite() {
+                return Err(NetworkError::BadNode {
+                    node: i,
+                    message: "position is not finite".into(),
+                });
+            }
+        }
+        for w in &spec.walls {
+            let bad = |m: &str| NetworkError::BadWall {
+                tag: w.tag,
+                message: m.into(),
+            };
+            if w.a >= spec.nodes.len() || w.b >= spec.nodes.len() {
+                return Err(bad("names a node that is not in the network"));
+            }
+            if w.points.len() < 2 || w.points.iter().any(|p| !p.is_finite()) {
+                return Err(bad("needs at least two finite points"));
+            }
+            let len = scenes::geom::polyline_length(&w.points);
+            if w.segments.len() < 3
+                || w.segments[0] != 0.0
+                || (w.segments[w.segments.len() - 1] - len).abs() > 1e-6 * len.max(1.0)
+                || w.segments.windows(2).any(|p| p[1] - p[0] <= 1e-6)
+            {
+                return Err(bad(
+                    "segments must run from 0 to the wall's length, increasing, at least two",
+                ));
+            }
+            if let Some(c) = w.cut_at {
+                if c == 0 || c + 1 >= w.segments.len() {
+                    return Err(bad("a cut must lie strictly inside the wall, at a segment boundary between two others"));
+                }
+            }
+        }
+
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::ZERO;
+        world.integration_parameters.dt = 1.0; // ms
+                                               // One solver iteration a step: the hinge springs are implicit (exact in one step),
+                                               // contacts and welds converge over the steps of a quasi-static load.
+        world.integration_parameters.num_solver_iterations = 1;
+        // Cheap inner iterations resolve the blade's contacts (measured: 1 and 4 leave
+        // them half resolved, 16 gives the same answer as 30 steps more).
+        world.integration_parameters.num_internal_pgs_iterations = 16;
+        world.integration_parameters.contact_clustering = false;
+        world.integration_parameters.contact_recycling = false;
+        world.integration_parameters.normalized_allowed_linear_error = 1e-4;
+        world.integration_parameters.normalized_prediction_distance = 0.02;
+
+        // Bodies: 0 = ground, 1..=nodes, then pieces.
+        let mut handles: Vec<RigidBodyHandle> = Vec::new();
+        let ground = world.insert_body(RigidBodyBuilder::fixed());
+        handles.push(ground);
+        let mut node_bodies = Vec::new();
+        for n in &spec.nodes {
+            let h = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .translation(v(n.position))
+                    .can_sleep(false),
+            );
+            handles.push(h);
+            node_bodies.push(h);
+        }
+        let mut pieces: Vec<Piece> = Vec::new();
+        let mut edges: Vec<Edge> = Vec::new();
+        let mut pending: Vec<PendingSpring> = Vec::new();
+
+        for (i, n) in spec.nodes.iter().enumerate() {
+            if n.support != Support::Free {
+                edges.push(Edge {
+                    b1: 0,
+                    b2: i + 1,
+                    at: n.position,
+                    kind: EdgeKind::Support(n.support),
+                });
+            }
+        }
+
+        for (wi, w) in spec.walls.iter().enumerate() {
+            let sec = Section::of(&spec.material, spec.foil_mm, spec.height_mm, w.double);
+            let b = &w.segments;
+            let m = b.len() - 1;
+            let mids: Vec<f64> = (1..=m).map(|j| 0.5 * (b[j - 1] + b[j])).collect();
+            // Rigid arcs between hinges: [0, mid1] (node a), [mid_j, mid_j+1], [mid_m, L] (node b).
+            // Split an interior piece at a boundary: the cut, or a weld in the middle.
+            let split_at = w.cut_at.unwrap_or(m / 2);
+            let split_piece = split_at; // piece j (1-based among interior) holds boundary b[j]
+                                        // Each interior arc with what joins it to the previous body: a hinge (index
+                                        // into `mids`) or the split.
+            let mut arcs: Vec<(f64, f64, Option<usize>)> = Vec::new();
+            for j in 1..m {
+                let (s0, s1) = (mids[j - 1], mids[j]);
+                if j == split_piece {
+                    arcs.push((s0, b[j], Some(j - 1)));
+                    arcs.push((b[j], s1, None));
+                } else {
+                    arcs.push((s0, s1, Some(j - 1)));
+                }
+            }
+            let radius = (0.5 * sec.thickness_mm) as f32;
+            let groups = InteractionGroups::new(WALL_GROUP, TOOL_GROUP, InteractionTestMode::And);
+            let add_colliders = |world: &mut PhysicsWorld,
+                                 body: RigidBodyHandle,
+                                 origin: Vec2,
+                                 s0: f64,
+                                 s1: f64|
+             -> (Vec<Vec2>, Vec<ColliderHandle>) {
+                let pts = sub_polyline(&w.points, s0, s1);
+                let local: Vec<Vec2> = pts.iter().map(|p| *p - origin).collect();
+                let mut cs = Vec::new();
+                for seg in local.windows(2) {
+                    let l = seg[0].dist(seg[1]);
+                    if l <= 1e-9 {
+                        continue;
+                    }
+                    // A flat-ended box: a severed end's face meets the blade's face.
+                    let mid = seg[0].lerp(seg[1], 0.5);
+                    let ang = (seg[1] - seg[0]).angle();
+                    let c = ColliderBuilder::cuboid((0.5 * l) as f32, radius)
+                        .position(Pose::new(v(mid), ang as f32))
+                        .mass((sec.mass_per_mm * l) as f32)
+                        .friction(0.0)
+                        .collision_groups(groups);
+                    cs.push(world.insert_collider(c, Some(body)));
+                }
+                (local, cs)
+            };
+            // Node halves.
+            for (node, s0, s1) in [(w.a, 0.0, mids[0]), (w.b, mids[m - 1], b[m])] {
+                let origin = spec.nodes[node].position;
+                let body = handles[node + 1];
+                let (local, colliders) = add_colliders(&mut world, body, origin, s0, s1);
+                pieces.push(Piece {
+                    wall: wi,
+                    s0,
+                    s1,
+                    body,
+                    local,
+                    origin,
+                    colliders,
+                });
+            }
+            // Interior pieces, in order along the wall, each joined to the one before.
+            let sec_k = |h: usize| sec.ei_n_mm2 / (b[h + 1] - b[h]);
+            let mut prev = w.a + 1;
+            let mut joins: Vec<(usize, usize, Option<usize>)> = Vec::new();
+            for &(s0, s1, join) in &arcs {
+                let origin = point_at(&w.points, s0).0;
+                let body = world.insert_body(
+                    RigidBodyBuilder::dynamic()
+                        .translation(v(origin))
+                        .can_sleep(false),
+                );
+                handles.push(body);
+                let bi = handles.len() - 1;
+                let (local, colliders) = add_colliders(&mut world, body, origin, s0, s1);
+                pieces.push(Piece {
+                    wall: wi,
+                    s0,
+                    s1,
+                    body,
+                    local,
+                    origin,
+                    colliders,
+                });
+                joins.push((prev, bi, join));
+                prev = bi;
+            }
+            joins.push((prev, w.b + 1, Some(m - 1)));
+            for (b1, b2, join) in joins {
+                match join {
+                    Some(h) => {
+                        pending.push(PendingSpring {
+                            wall: wi,
+                            s: mids[h],
+                            k: sec_k(h),
+                            mp: sec.plastic_moment_n_mm,
+                        });
+                        edges.push(Edge {
+                            b1,
+                            b2,
+                            at: point_at(&w.points, mids[h]).0,
+                            kind: EdgeKind::Spring {
+                                spring: pending.len() - 1,
+                            },
+                        });
+                    }
+                    None if w.cut_at.is_none() => edges.push(Edge {
+                        b1,
+                        b2,
+                        at: point_at(&w.points, b[split_at]).0,
+                        kind: EdgeKind::Weld,
+                    }),
+                    None => {}
+                }
+            }
+        }
+
+        // Spanning forest: supports, then hinges, then welds; what closes a loop is an
+        // impulse joint (only welds and supports can).
+        let nb = handles.len();
+        let mut parent: Vec<usize> = (0..nb).collect();
+        fn find(p: &mut [usize], mut x: usize) -> usize {
+            while p[x] != x {
+                p[x] = p[p[x]];
+                x = p[x];
+            }
+            x
+        }
+        let rank = |e: &Edge| match e.kind {
+            EdgeKind::Support(_) => 0,
+            EdgeKind::Spring { .. } => 1,
+            EdgeKind::Weld => 2,
+        };
+        let mut order: Vec<usize> = (0..edges.len()).collect();
+        order.sort_by_key(|&i| rank(&edges[i]));
+        let mut tree = vec![false; edges.len()];
+        for &i in &order {
+            let (r1, r2) = (
+                find(&mut parent, edges[i].b1),
+                find(&mut parent, edges[i].b2),
+            );
+            if r1 != r2 {
+                parent[r1] = r2;
+                tree[i] = true;
+            } else if matches!(edges[i].kind, EdgeKind::Spring { .. }) {
+                return Err(NetworkError::BadWall {
+                    tag: spec.walls[pending_wall(&edges[i], &pending)].tag,
+                    message: "a hinge closes a loop (two walls join the same nodes without a node between them)".into(),
+                });
+            }
+        }
+        // Orient the tree from the ground (or any root of a floating part) outward.
+        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); nb];
+        for (i, e) in edges.iter().enumerate() {
+            if tree[i] {
+                adj[e.b1].push(i);
+                adj[e.b2].push(i);
+            }
+        }
+        let body_origin =
+            |world: &PhysicsWorld, bi: usize| p2(world.bodies[handles[bi]].translation());
+        let mut seen = vec![false; nb];
+        let mut spring_handles: Vec<Option<MultibodyJointHandle>> = vec![None; pending.len()];
+        let mut queue = std::collections::VecDeque::new();
+        for root in 0..nb {
+            if seen[root] {
+                continue;
+            }
+            seen[root] = true;
+            queue.push_back(root);
+            while let Some(x) = queue.pop_front() {
+                for &ei in &adj[x] {
+                    let e = &edges[ei];
+                    let y = if e.b1 == x { e.b2 } else { e.b1 };
+                    if seen[y] {
+                        continue;
+                    }
+                    seen[y] = true;
+                    queue.push_back(y);
+                    let a1 = e.at - body_origin(&world, x);
+                    let a2 = e.at - body_origin(&world, y);
+                    let joint: GenericJoint = joint_of(&e.kind, a1, a2);
+                    let h = world
+                        .insert_multibody_joint(handles[x], handles[y], joint)
+                        .ok_or_else(|| NetworkError::BadNode {
+                            node: 0,
+                            message: "rapier refused a multibody joint".into(),
+                        })?;
+                    if let EdgeKind::Spring { spring } = e.kind {
+                        spring_handles[spring] = Some(h);
+                    }
+                }
+            }
+        }
+        for (i, e) in edges.iter().enumerate() {
+            if tree[i] {
+                continue;
+            }
+            let a1 = e.at - body_origin(&world, e.b1);
+            let a2 = e.at - body_origin(&world, e.b2);
+            let joint = joint_of(&e.kind, a1, a2);
+            world.insert_impulse_joint(handles[e.b1], handles[e.b2], joint);
+        }
+        let mut springs = Vec::with_capacity(pending.len());
+        for (i, p) in pending.iter().enumerate() {
+            let Some(handle) = spring_handles[i] else {
+                return Err(NetworkError::BadWall {
+                    tag: spec.walls[p.wall].tag,
+                    message: "hinge left out of the multibody".into(),
+                });
+            };
+            if let Some((mb, link)) = world.multibody_joints.get_mut(handle) {
+                if let Some(l) = mb.link_mut(link) {
+                    l.joint.set_spring(2, p.k as f32, 0.0);
+                }
+                // The multibody default damping (0.1) would bias a static solve.
+                mb.damping_mut().fill(0.0);
+            }
+            springs.push(Spring {
+                wall: p.wall,
+                s_mm: p.s,
+                k_n_mm_per_rad: p.k,
+                plastic_moment_n_mm: p.mp,
+                rest_rad: 0.0,
+                handle,
+            });
+        }
+        let mut dofs = 0;
+        for mb in world.multibody_joints.multibodies() {
+            dofs += mb.ndofs();
+        }
+        let mut collider_piece = std::collections::HashMap::new();
+        for (i, p) in pieces.iter().enumerate() {
+            for c in &p.colliders {
+                collider_piece.insert(*c, i);
+            }
+        }
+        Ok(Network {
+            world,
+            spec,
+            ground,
+            node_bodies,
+            springs,
+            pieces,
+            collider_piece,
+            dofs,
+        })
+    }
+
+    /// Current world position of a point given in a piece's body frame.
+    pub fn piece_point(&self, piece: usize, local: Vec2) -> Vec2 {
+        let p = &self.pieces[piece];
+        let pose = self.world.bodies[p.body].position();
+        p2(pose.transform_point(v(local)))
+    }
+
+    /// Largest displacement of any vertex of `wall`'s pieces from the drawn shape, mm.
+    pub fn wall_deflection_mm(&self, wall: usize) -> f64 {
+        let mut worst = 0.0f64;
+        for (i, p) in self.pieces.iter().enumerate() {
+            if p.wall != wall {
+                continue;
+            }
+            for &l in &p.local {
+                let now = self.piece_point(i, l);
+                worst = worst.max(now.dist(p.origin + l));
+            }
+        }
+        worst
+    }
+
+    /// Displacement of a node from its drawn position, mm.
+    pub fn node_displacement(&self, node: usize) -> Vec2 {
+        let b = &self.world.bodies[self.node_bodies[node]];
+        p2(b.translation()) - self.spec.nodes[node].position
+    }
+
+    /// Bending moment in each hinge, N·mm: k·(θ − rest).
+    pub fn hinge_moments(&self) -> Vec<f64> {
+        self.springs
+            .iter()
+            .map(|s| s.k_n_mm_per_rad * (self.hinge_angle(s) - s.rest_rad))
+            .collect()
+    }
+
+    fn hinge_angle(&self, s: &Spring) -> f64 {
+        self.world
+            .multibody_joints
+            .get(s.handle)
+            .and_then(|(mb, link)| mb.link(link))
+            .map(|l| l.joint.coords()[2] as f64)
+            .unwrap_or(0.0)
+    }
+
+    /// Elastic energy stored in the hinges, N·mm (= mJ).
+    pub fn elastic_energy(&self) -> f64 {
+        self.springs
+            .iter()
+            .map(|s| {
+                let d = self.hinge_angle(s) - s.rest_rad;
+                0.5 * s.k_n_mm_per_rad * d * d
+            })
+            .sum()
+    }
+
+    /// Lets hinges beyond their plastic moment take a permanent set (elastic–perfectly
+    /// plastic). Returns how many yielded.
+    pub fn yield_hinges(&mut self) -> usize {
+        let mut yielded = 0;
+        for i in 0..self.springs.len() {
+            let q = self.hinge_angle(&self.springs[i]);
+            let s = &mut self.springs[i];
+            let m = s.k_n_mm_per_rad * (q - s.rest_rad);
+            if m.abs() > s.plastic_moment_n_mm {
+                s.rest_rad = q - m.signum() * s.plastic_moment_n_mm / s.k_n_mm_per_rad;
+                yielded += 1;
+                let (k, r, h) = (s.k_n_mm_per_rad as f32, s.rest_rad as f32, s.handle);
+                if let Some((mb, link)) = self.world.multibody_joints.get_mut(h) {
+                    if let Some(l) = mb.link_mut(link) {
+                        l.joint.set_spring(2, k, r);
+                    }
+                }
+            }
+        }
+        yielded
+    }
+
+    /// Permanent rotation of the hinges, radians (largest).
+    pub fn max_plastic_rotation(&self) -> f64 {
+        self.springs
+            .iter()
+            .map(|s| s.rest_rad.abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Clears user forces and torques on every body.
+    pub fn clear_loads(&mut self) {
+        for (_, b) in self.world.bodies.iter_mut() {
+            b.reset_forces(false);
+            b.reset_torques(false);
+        }
+    }
+
+    /// Adds a force (N) at a world point on a piece.
+    pub fn push_piece(&mut self, piece: usize, at: Vec2, force: Vec2) {
+        let h = self.pieces[piece].body;
+        if let Some(b) = self.world.bodies.get_mut(h) {
+            b.add_force_at_point(v(force), v(at), true);
+        }
+    }
+
+    /// Whether every body's state is finite.
+    pub fn is_finite(&self) -> bool {
+        self.world.bodies.iter().all(|(_, b)| {
+            let t = b.translation();
+            t.x.is_finite() && t.y.is_finite() && b.rotation().angle().is_finite()
+        })
+    }
+
+    /// Largest body speed, mm/ms (how far from equilibrium the solve is).
+    pub fn max_speed(&self) -> f64 {
+        self.world
+            .bodies
+            .iter()
+            .map(|(_, b)| b.linvel().length() as f64)
+            .fold(0.0, f64::max)
+    }
+
+    pub fn step(&mut self) {
+        self.world.step();
+    }
+}
+
+fn pending_wall(e: &Edge, pending: &[PendingSpring]) -> usize {
+    match e.kind {
+        EdgeKind::Spring { spring } => pending[spring].wall,
+        _ => 0,
+    }
+}
+
+fn joint_of(kind: &EdgeKind, a1: Vec2, a2: Vec2) -> GenericJoint {
+    match kind {
+        EdgeKind::Spring { .. } => RevoluteJointBuilder::new()
+            .local_anchor1(v(a1))
+            .local_anchor2(v(a2))
+            .build()
+            .into(),
+        EdgeKind::Weld | EdgeKind::Support(Support::Clamped) | EdgeKind::Support(Support::Free) => {
+            FixedJointBuilder::new()
+                .local_anchor1(v(a1))
+                .local_anchor2(v(a2))
+                .build()
+                .into()
+        }
+        EdgeKind::Support(Support::Pinned) => RevoluteJointBuilder::new()
+            .local_anchor1(v(a1))
+            .local_anchor2(v(a2))
+            .build()
+            .into(),
+        EdgeKind::Support(Support::Roller { axis }) => PrismaticJointBuilder::new(v(*axis))
+            .local_anchor1(v(a1))
+            .local_anchor2(v(a2))
+            .build()
+            .into(),
+        EdgeKind::Support(Support::Slider { axis }) => {
+            let mut j: GenericJoint = PrismaticJointBuilder::new(v(*axis))
+                .local_anchor1(v(a1))
+                .local_anchor2(v(a2))
+                .build()
+                .into();
+            j.locked_axes = JointAxesMask::LIN_Y;
+            j
+        }
+    }
+}

@@ -1,0 +1,241 @@
+//! The knife's plunge: a kinematic blade footprint at the cut point and angle, whose
+//! thickness grows from nothing to the blade's, severs its wall and pushes the cut ends
+//! apart, touching whatever neighbouring wall is in its way; then it withdraws and the
+//! walls settle to what stays bent.
+
+use super::network::{p2, v, Network, TOOL_GROUP, WALL_GROUP};
+use rapier2d::prelude::*;
+use scenes::geom::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// The blade and the stepping of the quasi-static plunge.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KnifeSpec {
+    pub width_mm: f64,
+    pub thickness_mm: f64,
+    /// Steps over which the blade's thickness grows to full (1 ms each).
+    pub grow_steps: usize,
+    /// Steps held at full thickness (equilibrium check).
+    pub hold_steps: usize,
+    /// Steps after withdrawal (what stays bent).
+    pub relax_steps: usize,
+    /// Largest change of the cut wall's deflection over the last hold step, relative to
+    /// the deflection, that counts as equilibrium.
+    pub settle_tolerance: f64,
+}
+
+impl Default for KnifeSpec {
+    fn default() -> Self {
+        KnifeSpec {
+            width_mm: 5.0,
+            thickness_mm: 0.3,
+            grow_steps: 12,
+            hold_steps: 12,
+            relax_steps: 6,
+            settle_tolerance: 1e-2,
+        }
+    }
+}
+
+/// Load a node takes from the severed wall's piece attached to it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NodeLoad {
+    /// Network node index (the caller maps it back to the block).
+    pub node: usize,
+    pub force_n: f64,
+    pub moment_n_mm: f64,
+    /// Force over the bond strength, or moment over the peel strength, whichever is worse
+    /// (1 = the bond opens).
+    pub utilisation: f64,
+}
+
+/// Contact force of the blade on a wall other than the one it cuts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Collateral {
+    /// The wall's tag (its block index).
+    pub wall: usize,
+    pub force_n: f64,
+}
+
+/// What one plunge did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlungeResult {
+    /// Largest displacement of the cut wall with the blade in, mm.
+    pub peak_deflection_mm: f64,
+    /// What stays after the blade withdraws (permanent set), mm.
+    pub residual_deflection_mm: f64,
+    pub node_loads: [NodeLoad; 2],
+    pub collateral: Vec<Collateral>,
+    /// Elastic energy in the walls with the blade in, mJ (N·mm).
+    pub energy_mj: f64,
+    /// Hinges that yielded.
+    pub yielded_hinges: usize,
+    /// Whether the solve reached equilibrium (and stayed finite). When false the numbers
+    /// are the last state reached, not an answer.
+    pub converged: bool,
+    pub steps: usize,
+}
+
+impl PlungeResult {
+    pub fn max_bond_utilisation(&self) -> f64 {
+        self.node_loads
+            .iter()
+            .map(|n| n.utilisation)
+            .fold(0.0, f64::max)
+    }
+    pub fn max_collateral_n(&self) -> f64 {
+        self.collateral
+            .iter()
+            .map(|c| c.force_n)
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Plunges the blade at `at` (network frame) with its long axis at `angle_rad` into wall
+/// `cut_wall` (an index into the network's walls), which the network must model as cut.
+pub fn plunge(
+    net: &mut Network,
+    cut_wall: usize,
+    at: Vec2,
+    angle_rad: f64,
+    knife: &KnifeSpec,
+) -> PlungeResult {
+    let half_w = (0.5 * knife.width_mm) as f32;
+    let half_t = 0.5 * knife.thickness_mm;
+    let blade = net.world.insert_body(
+        RigidBodyBuilder::kinematic_position_based()
+            .translation(v(at))
+            .rotation(angle_rad as f32),
+    );
+    let groups = InteractionGroups::new(TOOL_GROUP, WALL_GROUP, InteractionTestMode::And);
+    let collider = net.world.insert_collider(
+        ColliderBuilder::cuboid(half_w, 1e-4)
+            .friction(0.0)
+            .collision_groups(groups),
+        Some(blade),
+    );
+    let spec = &net.spec.walls[cut_wall];
+    let (node_a, node_b, cut_s) = (
+        spec.a,
+        spec.b,
+        spec.cut_at.map(|c| spec.segments[c]).unwrap_or(0.0),
+    );
+    let height = net.spec.height_mm;
+    let mat = net.spec.material.clone();
+    let mut finite = true;
+    let mut peak = 0.0f64;
+    let mut loads = [(Vec2::ZERO, 0.0), (Vec2::ZERO, 0.0)];
+    let mut collateral: std::collections::BTreeMap<usize, f64> = Default::default();
+    let mut energy = 0.0;
+    let mut steps = 0;
+    let mut last_change = f64::INFINITY;
+    let mut prev_deflection = f64::NAN;
+    let total = knife.grow_steps.max(1) + knife.hold_steps;
+    for i in 1..=total {
+        let frac = (i as f64 / knife.grow_steps.max(1) as f64).min(1.0);
+        let h = (half_t * frac).max(1e-4) as f32;
+        if let Some(c) = net.world.colliders.get_mut(collider) {
+            c.set_shape(SharedShape::cuboid(half_w, h));
+        }
+        net.step();
+        net.yield_hinges();
+        steps += 1;
+        if !net.is_finite() {
+            finite = false;
+            break;
+        }
+        let deflection = net.wall_deflection_mm(cut_wall);
+        peak = peak.max(deflection);
+        last_change = (deflection - prev_deflection).abs() / deflection.max(1e-6);
+        prev_deflection = deflection;
+        if i == total {
+            energy = net.elastic_energy();
+            // Contact forces at full thickness.
+            let dt = net.world.integration_parameters.dt as f64;
+            loads = [(Vec2::ZERO, 0.0), (Vec2::ZERO, 0.0)];
+            for pair in net.world.narrow_phase.contact_pairs_with(collider) {
+                let knife_first = pair.collider1 == collider;
+                let other = if knife_first {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                let Some(&pi) = net.collider_piece.get(&other) else {
+                    continue;
+                };
+                let piece = &net.pieces[pi];
+                let Some(rigid) = pair.rigid() else { continue };
+                let c1 = match net.world.colliders.get(pair.collider1) {
+                    Some(c) => *c.position(),
+                    None => continue,
+                };
+                for m in rigid.solver_manifolds() {
+                    let n = p2(m.data.normal);
+                    for pt in &m.points {
+                        let imp = pt.data.impulse as f64;
+                        if imp <= 0.0 {
+                            continue;
+                        }
+                        // The impulse pushes collider2 along the normal.
+                        let on_wall = if knife_first {
+                            n * (imp / dt)
+                        } else {
+                            n * (-imp / dt)
+                        };
+                        let at_w = p2(c1.transform_point(pt.local_p1));
+                        if piece.wall == cut_wall {
+                            let (k, node) = if piece.s1 <= cut_s + 1e-9 {
+                                (0, node_a)
+                            } else {
+                                (1, node_b)
+                            };
+                            let arm = at_w
+                                - (net.spec.nodes[node].position + net.node_displacement(node));
+                            loads[k].0 = loads[k].0 + on_wall;
+                            loads[k].1 += arm.cross(on_wall);
+                        } else {
+                            *collateral
+                                .entry(net.spec.walls[piece.wall].tag)
+                                .or_default() += on_wall.norm();
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Withdraw and let the walls settle.
+    net.world.remove_collider(collider);
+    if finite {
+        for _ in 0..knife.relax_steps {
+            net.step();
+            steps += 1;
+        }
+        finite = net.is_finite();
+    }
+    let residual = if finite {
+        net.wall_deflection_mm(cut_wall)
+    } else {
+        f64::NAN
+    };
+    let bond_f = mat.bond_strength_n_per_mm * height;
+    let bond_m = mat.bond_peel_n_mm_per_mm * height;
+    let node_load = |k: usize, node: usize| NodeLoad {
+        node,
+        force_n: loads[k].0.norm(),
+        moment_n_mm: loads[k].1.abs(),
+        utilisation: (loads[k].0.norm() / bond_f).max(loads[k].1.abs() / bond_m),
+    };
+    PlungeResult {
+        peak_deflection_mm: peak,
+        residual_deflection_mm: residual,
+        node_loads: [node_load(0, node_a), node_load(1, node_b)],
+        collateral: collateral
+            .into_iter()
+            .map(|(wall, force_n)| Collateral { wall, force_n })
+            .collect(),
+        energy_mj: energy,
+        yielded_hinges: net.springs.iter().filter(|s| s.rest_rad != 0.0).count(),
+        converged: finite && last_change <= knife.settle_tolerance,
+        steps,
+    }
+}

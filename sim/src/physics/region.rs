@@ -1,0 +1,217 @@
+//! Cutting a region out of a block map as a wall network: the walls within a number of
+//! rings of junctions around a cut (the local model and the larger patch model), the
+//! walls the blade could reach, and the boundary held as the surrounding cells hold it.
+
+use super::material::Material;
+use super::network::{graded_segments, uniform_segments, NetworkSpec, NodeSpec, Support, WallSpec};
+use planner::index::BlockIndex;
+use scenes::geom::{polyline_length, Vec2};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// How finely walls are split, and how far the region reaches.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RegionOptions {
+    /// Rings of walls around the cut wall's two nodes (1: the walls meeting them).
+    pub rings: usize,
+    /// Bending segments of a wall without a cut or load on it.
+    pub wall_segments: usize,
+    /// Largest segment near a cut, mm (also at most a quarter of the node distance).
+    pub fine_mm: f64,
+    /// Largest segment on the cut wall away from the cut, mm.
+    pub coarse_mm: f64,
+    /// How the region's outer nodes are held.
+    pub boundary: Support,
+}
+
+impl RegionOptions {
+    /// The fast local model: the cut wall and two rings of walls around its nodes, the
+    /// outer ends clamped. (One ring is not enough: two inextensible walls clamped at their
+    /// far ends fix their shared node, so the blade would push against a locked node.)
+    pub fn local() -> RegionOptions {
+        RegionOptions {
+            rings: 2,
+            wall_segments: 2,
+            fine_mm: 0.2,
+            coarse_mm: 2.5,
+            boundary: Support::Clamped,
+        }
+    }
+    /// The reference patch model: three rings of cells around the cut.
+    pub fn patch() -> RegionOptions {
+        RegionOptions {
+            rings: 3,
+            wall_segments: 6,
+            fine_mm: 0.1,
+            coarse_mm: 1.0,
+            boundary: Support::Clamped,
+        }
+    }
+}
+
+/// A region of the block as a network, in a frame centred on `origin` (block frame).
+#[derive(Clone, Debug)]
+pub struct Region {
+    pub spec: NetworkSpec,
+    pub origin: Vec2,
+    /// Block node index of each network node.
+    pub block_nodes: Vec<usize>,
+    /// Index (into `spec.walls`) of the wall being cut.
+    pub cut_wall: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RegionError {
+    #[error("wall {wall} is not in the block (it has {count} walls)")]
+    NoSuchWall { wall: usize, count: usize },
+    #[error("wall {wall}: the cut at {s_mm:.3} mm along it is {reason}")]
+    BadCut {
+        wall: usize,
+        s_mm: f64,
+        reason: String,
+    },
+}
+
+/// Arc length of the point on `points` nearest `p`.
+pub fn arc_length_of(points: &[Vec2], p: Vec2) -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    let mut acc = 0.0;
+    for w in points.windows(2) {
+        let l = w[0].dist(w[1]);
+        let (d, t) = scenes::geom::point_segment_distance(p, w[0], w[1]);
+        if d < best.0 {
+            best = (d, acc + t * l);
+        }
+        acc += l;
+    }
+    best.1
+}
+
+/// The region around a cut of `wall` at arc length `cut_s_mm`; `reach` adds every wall
+/// within that distance of `cut_point` (the blade's reach) with its nodes.
+pub fn around_cut(
+    index: &BlockIndex,
+    material: &Material,
+    wall: usize,
+    cut_s_mm: f64,
+    reach_mm: f64,
+    opt: &RegionOptions,
+) -> Result<Region, RegionError> {
+    let block = index.block;
+    let Some(w) = block.walls.get(wall) else {
+        return Err(RegionError::NoSuchWall {
+            wall,
+            count: block.walls.len(),
+        });
+    };
+    let len = polyline_length(&w.points);
+    let node_d = cut_s_mm.min(len - cut_s_mm);
+    if !(cut_s_mm.is_finite()) || node_d < 0.02 {
+        return Err(RegionError::BadCut {
+            wall,
+            s_mm: cut_s_mm,
+            reason: format!("within {node_d:.3} mm of a node: too close to model a severed end"),
+        });
+    }
+    let (cut_point, _) = super::network::point_at(&w.points, cut_s_mm);
+    // Walls by rings of junctions.
+    let mut walls: BTreeSet<usize> = BTreeSet::new();
+    walls.insert(wall);
+    let mut frontier: BTreeSet<usize> = [w.a, w.b].into_iter().collect();
+    let mut seen_nodes: BTreeSet<usize> = frontier.clone();
+    for _ in 0..opt.rings {
+        let mut next = BTreeSet::new();
+        for &n in &frontier {
+            for &wi in &index.node_walls[n] {
+                if walls.insert(wi) {
+                    let o = &block.walls[wi];
+                    for m in [o.a, o.b] {
+                        if seen_nodes.insert(m) {
+                            next.insert(m);
+                        }
+                    }
+                }
+            }
+        }
+        frontier = next;
+    }
+    for si in index.segments_near(cut_point, cut_point, reach_mm) {
+        let wi = index.segment_wall[si];
+        let (a, b) = index.segments[si];
+        if scenes::geom::point_segment_distance(cut_point, a, b).0 <= reach_mm {
+            walls.insert(wi);
+        }
+    }
+    // Nodes: every end of a chosen wall; held where one of its walls is left out.
+    let mut node_of: BTreeMap<usize, usize> = BTreeMap::new();
+    let mut block_nodes = Vec::new();
+    for &wi in &walls {
+        let o = &block.walls[wi];
+        for m in [o.a, o.b] {
+            node_of.entry(m).or_insert_with(|| {
+                block_nodes.push(m);
+                block_nodes.len() - 1
+            });
+        }
+    }
+    let nodes = block_nodes
+        .iter()
+        .map(|&m| {
+            let complete = index.node_walls[m].iter().all(|x| walls.contains(x));
+            NodeSpec {
+                position: block.nodes[m] - cut_point,
+                support: if complete {
+                    Support::Free
+                } else {
+                    opt.boundary
+                },
+            }
+        })
+        .collect();
+    let mut specs = Vec::new();
+    let mut cut_wall = 0;
+    for &wi in &walls {
+        let o = &block.walls[wi];
+        let points: Vec<Vec2> = o.points.iter().map(|p| *p - cut_point).collect();
+        let l = polyline_length(&points);
+        let (segments, cut_at) = if wi == wall {
+            cut_wall = specs.len();
+            let fine = opt.fine_mm.min(0.25 * node_d).max(0.005);
+            let segs = graded_segments(l, &[cut_s_mm], fine, opt.coarse_mm, 2.0 * fine);
+            let c = segs
+                .iter()
+                .position(|s| (s - cut_s_mm).abs() < 1e-9)
+                .filter(|&c| c > 0 && c + 1 < segs.len());
+            let Some(c) = c else {
+                return Err(RegionError::BadCut {
+                    wall,
+                    s_mm: cut_s_mm,
+                    reason: "not inside the wall".into(),
+                });
+            };
+            (segs, Some(c))
+        } else {
+            (uniform_segments(l, opt.wall_segments), None)
+        };
+        specs.push(WallSpec {
+            a: node_of[&o.a],
+            b: node_of[&o.b],
+            points,
+            double: o.double,
+            segments,
+            cut_at,
+            tag: wi,
+        });
+    }
+    Ok(Region {
+        spec: NetworkSpec {
+            nodes,
+            walls: specs,
+            material: material.clone(),
+            foil_mm: block.foil_mm,
+            height_mm: block.height_mm,
+        },
+        origin: cut_point,
+        block_nodes,
+        cut_wall,
+    })
+}

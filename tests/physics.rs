@@ -1,0 +1,478 @@
+//! The honeycomb physics (sim::physics) against closed forms, and its reliability.
+
+use planner::index::BlockIndex;
+use scenes::generate::{generate, params::Preset};
+use scenes::geom::Vec2;
+use sim::physics::network::{graded_segments, uniform_segments};
+use sim::physics::plunge::{plunge, KnifeSpec};
+use sim::physics::region::{around_cut, RegionOptions};
+use sim::physics::*;
+
+/// A straight wall of span `l` from (-l/2, 0) to (l/2, 0): node a clamped, node b held in
+/// rotation and across but free to slide along the wall (beam theory's clamped-clamped).
+fn clamped_wall(l: f64, segments: Vec<f64>) -> Network {
+    Network::build(NetworkSpec {
+        nodes: vec![
+            NodeSpec {
+                position: Vec2::new(-l / 2.0, 0.0),
+                support: Support::Clamped,
+            },
+            NodeSpec {
+                position: Vec2::new(l / 2.0, 0.0),
+                support: Support::Roller {
+                    axis: Vec2::new(1.0, 0.0),
+                },
+            },
+        ],
+        walls: vec![WallSpec {
+            a: 0,
+            b: 1,
+            points: vec![Vec2::new(-l / 2.0, 0.0), Vec2::new(l / 2.0, 0.0)],
+            double: false,
+            segments,
+            cut_at: None,
+            tag: 0,
+        }],
+        material: Material::aluminium(),
+        foil_mm: 0.1,
+        height_mm: 40.0,
+    })
+    .expect("build")
+}
+
+/// Deflection at distance `a` from node a under a point load `p` (N), after `steps`.
+fn deflection_under_load(net: &mut Network, l: f64, a: f64, p: f64, steps: usize) -> f64 {
+    let at = Vec2::new(-l / 2.0 + a, 0.0);
+    let pi = net
+        .pieces
+        .iter()
+        .position(|q| q.s0 <= a && a <= q.s1 && q.s1 > q.s0)
+        .expect("piece at the load");
+    let local = at - net.pieces[pi].origin;
+    for _ in 0..steps {
+        net.clear_loads();
+        let here = net.piece_point(pi, local);
+        net.push_piece(pi, here, Vec2::new(0.0, -p));
+        net.step();
+    }
+    -net.piece_point(pi, local).y
+}
+
+fn ei() -> f64 {
+    Section::of(&Material::aluminium(), 0.1, 40.0, false).ei_n_mm2
+}
+
+#[test]
+fn clamped_wall_mid_span_load_matches_euler_bernoulli_and_converges() {
+    let (l, p) = (10.0, 0.2);
+    let exact = beam::clamped_clamped_deflection_at_load(p, 5.0, l, ei());
+    let mut errors = Vec::new();
+    for n in [6, 12, 24] {
+        let mut net = clamped_wall(l, uniform_segments(l, n));
+        let got = deflection_under_load(&mut net, l, 5.0, p, 4);
+        errors.push((got / exact - 1.0).abs());
+    }
+    assert!(errors[2] < 0.02, "N = 24: {:.3} % off", errors[2] * 100.0);
+    assert!(
+        errors[0] > errors[1] && errors[1] > errors[2],
+        "error falls with refinement: {errors:?}"
+    );
+    // Second order: halving the segments divides the error by about four.
+    assert!(
+        errors[0] / errors[1] > 3.0 && errors[1] / errors[2] > 3.0,
+        "{errors:?}"
+    );
+}
+
+#[test]
+fn clamped_wall_load_one_mm_from_a_node_matches_euler_bernoulli() {
+    let (l, p) = (10.0, 0.2);
+    let exact = beam::clamped_clamped_deflection_at_load(p, 1.0, l, ei());
+    let mut errors = Vec::new();
+    for fine in [0.5, 0.25, 0.1] {
+        let segs = graded_segments(l, &[1.0], fine, 1.0, 1.0);
+        let mut net = clamped_wall(l, segs);
+        let got = deflection_under_load(&mut net, l, 1.0, p, 4);
+        errors.push((got / exact - 1.0).abs());
+    }
+    assert!(errors[2] < 0.02, "finest: {:.3} % off", errors[2] * 100.0);
+    assert!(
+        errors[0] > errors[2],
+        "error falls with refinement: {errors:?}"
+    );
+}
+
+#[test]
+fn network_rejects_bad_specs_naming_the_wall() {
+    let mut spec = NetworkSpec {
+        nodes: vec![
+            NodeSpec {
+                position: Vec2::new(0.0, 0.0),
+                support: Support::Clamped,
+            },
+            NodeSpec {
+                position: Vec2::new(10.0, 0.0),
+                support: Support::Free,
+            },
+        ],
+        walls: vec![WallSpec {
+            a: 0,
+            b: 7,
+            points: vec![Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0)],
+            double: false,
+            segments: uniform_segments(10.0, 4),
+            cut_at: None,
+            tag: 42,
+        }],
+        material: Material::aluminium(),
+        foil_mm: 0.1,
+        height_mm: 40.0,
+    };
+    let e = Network::build(spec.clone())
+        .err()
+        .expect("dangling node")
+        .to_string();
+    assert!(e.contains("wall 42"), "{e}");
+    spec.walls[0].b = 1;
+    spec.walls[0].segments = vec![0.0, 3.0, 2.0, 10.0];
+    let e = Network::build(spec.clone())
+        .err()
+        .expect("unordered segments")
+        .to_string();
+    assert!(e.contains("wall 42") && e.contains("increasing"), "{e}");
+    spec.walls[0].segments = uniform_segments(10.0, 4);
+    spec.walls[0].cut_at = Some(0);
+    assert!(Network::build(spec).is_err(), "a cut at the node");
+}
+
+fn sample_block(preset: Preset, seed: u64) -> scenes::Block {
+    generate(&preset.params(), 120.0, 100.0, seed)
+        .expect("generate")
+        .block
+}
+
+/// A single wall well inside the block, its cut at `d` from node a.
+fn inner_single_wall(block: &scenes::Block) -> usize {
+    let c = Vec2::new(60.0, 50.0);
+    (0..block.walls.len())
+        .filter(|&w| !block.walls[w].double && block.walls[w].length_mm() > 6.0)
+        .min_by(|&x, &y| {
+            block.walls[x].points[0]
+                .dist(c)
+                .total_cmp(&block.walls[y].points[0].dist(c))
+        })
+        .expect("a single wall")
+}
+
+#[test]
+fn a_square_blade_pushes_the_cut_ends_apart_by_its_thickness() {
+    let block = sample_block(Preset::Regular, 1);
+    let index = BlockIndex::new(&block);
+    let w = inner_single_wall(&block);
+    let wall = &block.walls[w];
+    let d = 0.75;
+    let (_, t) = sim::physics::network::point_at(&wall.points, d);
+    let region = around_cut(
+        &index,
+        &Material::aluminium(),
+        w,
+        d,
+        3.0,
+        &RegionOptions::local(),
+    )
+    .expect("region");
+    let mut net = Network::build(region.spec.clone()).expect("network");
+    let knife = KnifeSpec {
+        relax_steps: 0,
+        ..Default::default()
+    };
+    // Run the plunge up to the hold, then check where the two cut ends are.
+    let r = plunge(
+        &mut net,
+        region.cut_wall,
+        Vec2::ZERO,
+        t.perp().angle(),
+        &knife,
+    );
+    assert!(r.converged, "{r:?}");
+    // The blade is gone after the plunge (relax 0): the ends sit where it left them.
+    let mut gap_ends = Vec::new();
+    for (i, p) in net.pieces.iter().enumerate() {
+        if p.wall != region.cut_wall {
+            continue;
+        }
+        for (end_s, local) in [(p.s0, p.local[0]), (p.s1, *p.local.last().expect("point"))] {
+            if (end_s - d).abs() < 1e-9 {
+                gap_ends.push(net.piece_point(i, local));
+            }
+        }
+    }
+    assert_eq!(gap_ends.len(), 2, "two cut ends");
+    let gap = (gap_ends[0] - gap_ends[1]).dot(t).abs();
+    assert!(
+        (gap - 0.3).abs() < 0.02,
+        "cut ends {gap:.4} mm apart along the wall; the blade is 0.3 mm"
+    );
+    // Both nodes carry the push; nothing else is touched.
+    assert!(r.node_loads.iter().all(|n| n.force_n > 0.0), "{r:?}");
+    assert!(r.collateral.is_empty(), "{r:?}");
+}
+
+#[test]
+fn obliquity_bends_the_stub_and_loads_the_node_in_moment() {
+    let block = sample_block(Preset::Regular, 1);
+    let index = BlockIndex::new(&block);
+    let w = inner_single_wall(&block);
+    let (_, t) = sim::physics::network::point_at(&block.walls[w].points, 2.0);
+    let run = |off_deg: f64| {
+        let region = around_cut(
+            &index,
+            &Material::aluminium(),
+            w,
+            2.0,
+            3.0,
+            &RegionOptions::local(),
+        )
+        .expect("region");
+        let mut net = Network::build(region.spec.clone()).expect("network");
+        plunge(
+            &mut net,
+            region.cut_wall,
+            Vec2::ZERO,
+            t.perp().angle() + off_deg.to_radians(),
+            &KnifeSpec::default(),
+        )
+    };
+    let square = run(0.0);
+    let oblique = run(25.0);
+    assert!(square.converged && oblique.converged);
+    assert!(
+        oblique.node_loads[0].moment_n_mm > 3.0 * square.node_loads[0].moment_n_mm,
+        "square {:.3} N·mm, oblique {:.3} N·mm",
+        square.node_loads[0].moment_n_mm,
+        oblique.node_loads[0].moment_n_mm
+    );
+}
+
+#[test]
+fn a_blade_that_touches_a_neighbour_reports_collateral_force() {
+    // Turn the blade at a cut 0.75 mm from a node until (by the planner's own clearance
+    // query) its face overlaps a neighbouring wall: the plunge must then push that wall.
+    let block = sample_block(Preset::Regular, 1);
+    let index = BlockIndex::new(&block);
+    let w = inner_single_wall(&block);
+    let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
+    let cut = planner::settings::CutSettings::default();
+    let square = t.perp().angle();
+    let first_overlap = (1..=60)
+        .map(|k| square + (2.0 * k as f64).to_radians())
+        .find(|&a| planner::knife::clearance(&index, &cut, w, p, a) < 0.0)
+        .expect("an angle at which the blade overlaps a neighbour");
+    let run = |angle: f64| {
+        let region = around_cut(
+            &index,
+            &Material::aluminium(),
+            w,
+            0.75,
+            3.0,
+            &RegionOptions::local(),
+        )
+        .expect("region");
+        let mut net = Network::build(region.spec.clone()).expect("network");
+        plunge(
+            &mut net,
+            region.cut_wall,
+            Vec2::ZERO,
+            angle,
+            &KnifeSpec::default(),
+        )
+    };
+    let clear = run(square);
+    assert!(
+        clear.collateral.iter().all(|c| c.force_n < 1e-3),
+        "{clear:?}"
+    );
+    // Within 12° past the first overlap the blade presses the neighbour (the first
+    // degrees only graze it: the neighbour's node gives way).
+    let hit = (0..=6)
+        .map(|k| run(first_overlap + (2.0 * k as f64).to_radians()))
+        .find(|r| r.max_collateral_n() > 0.01);
+    assert!(hit.is_some(), "no collateral force past the overlap");
+}
+
+#[test]
+fn compression_of_a_regular_patch_is_near_gibson_ashby() {
+    let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
+        .expect("generate")
+        .block;
+    let opt = compress::CompressionOptions {
+        wall_segments: 2,
+        ..Default::default()
+    };
+    let r = compress::compress(&block, &opt, |_, _| {}).expect("compress");
+    assert!(r.converged, "{r:?}");
+    let e = r.modulus_mpa.expect("modulus");
+    let rel = e / r.gibson_ashby_mpa - 1.0;
+    assert!(
+        rel.abs() < 0.15,
+        "E = {e:.4} MPa vs Gibson–Ashby {:.4} ({:+.1} %)",
+        r.gibson_ashby_mpa,
+        rel * 100.0
+    );
+    // Nearly linear at small strain: each increment's secant within 6 % of the last one's
+    // (measured: 4.5 % softening from 0.1 % to 0.4 % strain).
+    let last = r.curve.last().expect("curve");
+    let sec = |p: &compress::CurvePoint| p.stress_mpa / p.strain;
+    for p in &r.curve {
+        assert!((sec(p) / sec(last) - 1.0).abs() < 0.06, "{:?}", r.curve);
+    }
+}
+
+#[test]
+fn plunges_on_random_blocks_stay_finite_and_say_when_they_do_not_settle() {
+    let n: usize = std::env::var("HONEYCUT_PHYSICS_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(12);
+    let mut converged = 0;
+    for seed in 0..n as u64 {
+        let preset = [Preset::Regular, Preset::Typical, Preset::Harsh][seed as usize % 3];
+        let block = sample_block(preset, seed);
+        let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..4 {
+            let w = rng.random_range(0..block.walls.len());
+            let wall = &block.walls[w];
+            let l = wall.length_mm();
+            let s = rng.random_range(0.3..(l - 0.3).max(0.31));
+            let (p, t) = sim::physics::network::point_at(&wall.points, s.min(l - 0.05));
+            let angle = t.perp().angle() + rng.random_range(-0.6..0.6);
+            match sc.simulate(w, p, angle, &RegionOptions::local()) {
+                Ok(r) => {
+                    let x = &r.result;
+                    if x.converged {
+                        converged += 1;
+                        assert!(r.damage.is_finite(), "seed {seed} wall {w}: {r:?}");
+                        assert!(
+                            x.peak_deflection_mm.is_finite() && x.peak_deflection_mm < 5.0,
+                            "seed {seed} wall {w}: {x:?}"
+                        );
+                    } else {
+                        assert!(
+                            r.damage.is_nan(),
+                            "an unsettled plunge gives no damage number"
+                        );
+                    }
+                }
+                Err(e) => assert!(!e.to_string().is_empty()),
+            }
+        }
+    }
+    assert!(
+        converged * 10 >= n * 4 * 8,
+        "{converged} of {} settled",
+        n * 4
+    );
+}
+
+#[test]
+fn the_same_plunge_gives_the_same_digest() {
+    let block = sample_block(Preset::Typical, 5);
+    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let digest = || {
+        let mut h: u64 = 0xcbf29ce484222325;
+        for w in (0..block.walls.len())
+            .step_by(block.walls.len() / 8 + 1)
+            .take(8)
+        {
+            let wall = &block.walls[w];
+            let (p, t) = sim::physics::network::point_at(&wall.points, 0.75);
+            if let Ok(r) = sc.simulate(w, p, t.perp().angle(), &RegionOptions::local()) {
+                let j = serde_json::to_string(&r).expect("json");
+                for b in j.bytes() {
+                    h = (h ^ b as u64).wrapping_mul(0x100000001b3);
+                }
+            }
+        }
+        h
+    };
+    assert_eq!(digest(), digest());
+}
+
+#[test]
+fn physics_scorer_plans_a_part() {
+    let block = generate(&Preset::Typical.params(), 260.0, 200.0, 3)
+        .expect("generate")
+        .block;
+    let pattern = scenes::shapes::builtin("panel_rounded").expect("shape");
+    let settings = planner::Settings::default();
+    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    // The bundled shapes are ~0.17 m²; scale this one down to fit the small block.
+    let small = pattern.transformed(|p| p * 0.3);
+    let plan = planner::plan(&block, &small, &settings, &sc).expect("plan");
+    assert_eq!(plan.scorer, "physics");
+    assert!(!plan.cuts.is_empty());
+}
+
+#[test]
+fn score_and_compress_commands_report_and_refuse_bad_input() {
+    use crate::util::{honeycut, scratch};
+    let dir = scratch("score");
+    let block = dir.join("block.json");
+    let plan = dir.join("plan.json");
+    let b = block.to_str().expect("path");
+    let p = plan.to_str().expect("path");
+    let (code, _, err) = honeycut(&[
+        "generate", "--preset", "typical", "--size", "700x600", "--seed", "3", "-o", b,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = honeycut(&[
+        "plan",
+        "--block",
+        b,
+        "--pattern",
+        "builtin:l_bracket",
+        "-o",
+        p,
+        "--allow-problems",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let csv = dir.join("scores.csv");
+    let (code, out, err) = honeycut(&[
+        "--json",
+        "score",
+        "--block",
+        b,
+        "--plan",
+        p,
+        "--worst",
+        "3",
+        "--csv",
+        csv.to_str().expect("path"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    let cuts = v["cuts"].as_u64().expect("cuts");
+    assert_eq!(v["simulated"].as_u64(), Some(cuts));
+    assert!(v["worst"].as_array().expect("worst").len() <= 3);
+    let rows = std::fs::read_to_string(&csv).expect("csv").lines().count();
+    assert_eq!(rows as u64, cuts + 1, "a header and a row per cut");
+    // A plan made on another block names walls this one does not have.
+    let other = dir.join("other.json");
+    let o = other.to_str().expect("path");
+    let (code, _, _) = honeycut(&[
+        "generate", "--preset", "regular", "--size", "40x40", "-o", o,
+    ]);
+    assert_eq!(code, 0);
+    let (code, _, err) = honeycut(&["score", "--block", o, "--plan", p]);
+    assert_eq!(code, 1);
+    assert!(err.contains("was the plan made on this block"), "{err}");
+    // Compression: a patch larger than the block is refused with both sizes.
+    let (code, _, err) = honeycut(&["compress", "--block", o, "--axis", "W"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("does not fit"), "{err}");
+    let (code, _, err) = honeycut(&["compress", "--max-strain", "2"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--max-strain"), "{err}");
+}
