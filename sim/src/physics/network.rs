@@ -345,12 +345,12 @@ impl Network {
             }
             let radius = (0.5 * sec.thickness_mm) as f32;
             let groups = InteractionGroups::new(WALL_GROUP, TOOL_GROUP, InteractionTestMode::And);
-            let add_colliders = |world: &mut PhysicsWorld,
-                                 body: RigidBodyHandle,
-                                 origin: Vec2,
-                                 s0: f64,
-                                 s1: f64|
-             -> (Vec<Vec2>, Vec<ColliderHandle>) {
+            let add_piece = |world: &mut PhysicsWorld,
+                             body: RigidBodyHandle,
+                             origin: Vec2,
+                             s0: f64,
+                             s1: f64|
+             -> Piece {
                 let pts = sub_polyline(&w.points, s0, s1);
                 let local: Vec<Vec2> = pts.iter().map(|p| *p - origin).collect();
                 let mut cs = Vec::new();
@@ -369,22 +369,21 @@ impl Network {
                         .collision_groups(groups);
                     cs.push(world.insert_collider(c, Some(body)));
                 }
-                (local, cs)
-            };
-            // Node halves.
-            for (node, s0, s1) in [(w.a, 0.0, mids[0]), (w.b, mids[m - 1], b[m])] {
-                let origin = spec.nodes[node].position;
-                let body = handles[node + 1];
-                let (local, colliders) = add_colliders(&mut world, body, origin, s0, s1);
-                pieces.push(Piece {
+                Piece {
                     wall: wi,
                     s0,
                     s1,
                     body,
                     local,
                     origin,
-                    colliders,
-                });
+                    colliders: cs,
+                }
+            };
+            // Node halves.
+            for (node, s0, s1) in [(w.a, 0.0, mids[0]), (w.b, mids[m - 1], b[m])] {
+                let origin = spec.nodes[node].position;
+                let body = handles[node + 1];
+                pieces.push(add_piece(&mut world, body, origin, s0, s1));
             }
             // Interior pieces, in order along the wall, each joined to the one before.
             let sec_k = |h: usize| sec.ei_n_mm2 / (b[h + 1] - b[h]);
@@ -399,16 +398,7 @@ impl Network {
                 );
                 handles.push(body);
                 let bi = handles.len() - 1;
-                let (local, colliders) = add_colliders(&mut world, body, origin, s0, s1);
-                pieces.push(Piece {
-                    wall: wi,
-                    s0,
-                    s1,
-                    body,
-                    local,
-                    origin,
-                    colliders,
-                });
+                pieces.push(add_piece(&mut world, body, origin, s0, s1));
                 joins.push((prev, bi, join));
                 prev = bi;
             }
@@ -602,14 +592,6 @@ impl Network {
         p2(b.translation()) - self.spec.nodes[node].position
     }
 
-    /// Bending moment in each hinge, N·mm: k·(θ − rest).
-    pub fn hinge_moments(&self) -> Vec<f64> {
-        self.springs
-            .iter()
-            .map(|s| s.k_n_mm_per_rad * (self.hinge_angle(s) - s.rest_rad))
-            .collect()
-    }
-
     fn hinge_angle(&self, s: &Spring) -> f64 {
         self.world
             .multibody_joints
@@ -652,14 +634,6 @@ impl Network {
         yielded
     }
 
-    /// Permanent rotation of the hinges, radians (largest).
-    pub fn max_plastic_rotation(&self) -> f64 {
-        self.springs
-            .iter()
-            .map(|s| s.rest_rad.abs())
-            .fold(0.0, f64::max)
-    }
-
     /// Clears user forces and torques on every body.
     pub fn clear_loads(&mut self) {
         for (_, b) in self.world.bodies.iter_mut() {
@@ -682,15 +656,6 @@ impl Network {
             let t = b.translation();
             t.x.is_finite() && t.y.is_finite() && b.rotation().angle().is_finite()
         })
-    }
-
-    /// Largest body speed, mm/ms (how far from equilibrium the solve is).
-    pub fn max_speed(&self) -> f64 {
-        self.world
-            .bodies
-            .iter()
-            .map(|(_, b)| b.linvel().length() as f64)
-            .fold(0.0, f64::max)
     }
 
     pub fn step(&mut self) {
