@@ -5,8 +5,13 @@ CARGO ?= cargo
 # A target directory outside the repo survives fresh clones on the same machine; it holds
 # only build outputs, never installed packages, so it cannot hide a missing install step.
 export CARGO_TARGET_DIR ?= $(HOME)/.cache/honeycut-target
-# System packages: fonts for the text in PNG pictures.
-APT_PACKAGES := fonts-dejavu-core
+# System packages: fonts for the text in PNG pictures; Python for the official Rerun CLI.
+APT_PACKAGES := fonts-dejavu-core python3 python3-venv
+# The official Rerun CLI of the SDK version the recordings are written with (driver/src/record.rs):
+# the tests read recordings back with it. Viewers: `pip install rerun-sdk==$(RERUN_VERSION)`.
+RERUN_VERSION := 0.36.3
+RERUN_VENV ?= $(HOME)/.cache/honeycut-venv
+export HONEYCUT_RERUN ?= $(RERUN_VENV)/bin/rerun
 
 .PHONY: all deps demo test bench stress lint fmt check-deps clean
 
@@ -19,6 +24,11 @@ deps:
 	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
 	fi
+	@if ! "$(HONEYCUT_RERUN)" --version 2>/dev/null | grep -q "$(RERUN_VERSION)"; then \
+	  echo "installing rerun-sdk==$(RERUN_VERSION) into $(RERUN_VENV) (the official Rerun CLI)"; \
+	  python3 -m venv "$(RERUN_VENV)" && "$(RERUN_VENV)/bin/pip" install -q "rerun-sdk==$(RERUN_VERSION)" && \
+	  "$(HONEYCUT_RERUN)" analytics disable >/dev/null 2>&1 || true; \
+	fi
 
 demo: deps
 	$(CARGO) run --release --quiet -- demo --out demo-out
@@ -27,7 +37,7 @@ test: deps check-deps
 	$(CARGO) test --workspace
 
 bench: deps
-	$(CARGO) bench --bench foundation --bench planner --bench twin
+	$(CARGO) bench --bench foundation --bench planner --bench twin --bench driver
 	HONEYCUT_BENCH_COMPRESS=1 $(CARGO) bench --bench physics
 
 # Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes

@@ -587,6 +587,21 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
         },
         out,
     )?;
+    // The part on the twin, through the same job runner as a real machine, recorded.
+    simulate(
+        &SimulateArgs {
+            gcode: dir.join("part.nc"),
+            plan: Some(dir.join("plan.json")),
+            settings: None,
+            block: Some(block_path.clone()),
+            scores: Some(dir.join("scores.csv")),
+            record: crate::machine_commands::RecordArgs {
+                save: Some(dir.join("run.rrd")),
+                ..Default::default()
+            },
+        },
+        out,
+    )?;
     render(
         &RenderArgs {
             block: Some(block_path),
@@ -827,6 +842,14 @@ pub struct SimulateArgs {
     /// Machine settings (the `[machine]` part of a planner settings file).
     #[arg(long)]
     settings: Option<PathBuf>,
+    /// The block being cut (its walls severed by the plunges; drawn in the recording).
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Damage scores to add to the recording (the CSV of `honeycut score --csv`).
+    #[arg(long, value_name = "CSV")]
+    scores: Option<PathBuf>,
+    #[command(flatten)]
+    record: crate::machine_commands::RecordArgs,
 }
 
 pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
@@ -842,8 +865,12 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.gcode.display()))?;
     let wall_s = t.elapsed().as_secs_f64();
     let mut worst = None;
-    if let Some(p) = &a.plan {
-        let plan = planner::plan::Plan::load(p)?;
+    let plan = a
+        .plan
+        .as_ref()
+        .map(|p| planner::plan::Plan::load(p))
+        .transpose()?;
+    if let (Some(p), Some(plan)) = (&a.plan, &plan) {
         if plan.cuts.len() != run.plunges.len() {
             bail!(
                 "{} has {} cuts but the program plunges {} times",
@@ -869,8 +896,34 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         rotation_deg: f64,
         speed_up: f64,
         worst_plunge_error_mm: Option<f64>,
+        recorded_cuts: Option<usize>,
+        /// Walls the recorded run's plunges severed (with --block).
+        severed_walls: Option<usize>,
+        recording: Option<PathBuf>,
     }
+    let block = a
+        .block
+        .as_ref()
+        .map(|p| Block::load(p).with_context(|| format!("{}: cannot load the block", p.display())))
+        .transpose()?;
+    let mut journal = a.gcode.clone().into_os_string();
+    journal.push(".sim-journal.json");
+    let recorded = crate::machine_commands::record_simulation(
+        crate::machine_commands::Recording {
+            gcode: &a.gcode,
+            text: &text,
+            machine: &settings.machine,
+            block,
+            plan: plan.as_ref(),
+            scores: a.scores.as_deref(),
+            journal: Path::new(&journal),
+        },
+        &a.record,
+    )?;
     let r = R {
+        recorded_cuts: recorded.map(|r| r.0),
+        severed_walls: recorded.filter(|_| a.block.is_some()).map(|r| r.1),
+        recording: recorded.and(a.record.save.clone()),
         moves: run.moves.len(),
         plunges: run.plunges.len(),
         cycle_time_s: run.cycle_time_s,
@@ -892,6 +945,18 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         );
         if let Some(w) = worst {
             let _ = writeln!(t, "  every plunge within {w:.4} mm of its planned cut");
+        }
+        if let (Some(n), Some(p)) = (r.recorded_cuts, &r.recording) {
+            let severed = r
+                .severed_walls
+                .map(|s| format!(", {s} walls severed"))
+                .unwrap_or_default();
+            let _ = writeln!(
+                t,
+                "  recorded {n} cuts through the job runner{severed} to {} (view: rerun {})",
+                p.display(),
+                p.display()
+            );
         }
         t
     })

@@ -2,6 +2,7 @@
 //! and prints; every capability lives in a crate (see ARCHITECTURE.md).
 
 mod commands;
+mod machine_commands;
 mod output;
 
 use clap::{Parser, Subcommand};
@@ -30,6 +31,10 @@ enum Command {
     Plan(commands::PlanArgs),
     /// Run a G-code program on the machine twin: cycle time, plunges (faster than real time).
     Simulate(commands::SimulateArgs),
+    /// Run a program on the twin or a GRBL/grblHAL controller: journal, safe stop, resume.
+    Run(machine_commands::RunArgs),
+    /// Serve the machine twin on a pseudo-terminal as a grblHAL controller (for any sender).
+    TwinServe(machine_commands::TwinServeArgs),
     /// Simulate every cut of a plan (knife plunge on a physical model) and list the worst.
     Score(commands::ScoreArgs),
     /// In-plane compression test of a patch of core: curve and effective modulus.
@@ -56,6 +61,8 @@ fn main() -> ExitCode {
         Command::Render(a) => commands::render(&a, &out),
         Command::Plan(a) => commands::plan(&a, &out),
         Command::Simulate(a) => commands::simulate(&a, &out),
+        Command::Run(a) => machine_commands::run(&a, &out),
+        Command::TwinServe(a) => machine_commands::twin_serve(&a, &out),
         Command::Score(a) => commands::score(&a, &out),
         Command::Compress(a) => commands::compress(&a, &out),
         Command::Shapes => commands::shapes(&out),

@@ -78,7 +78,22 @@ fn mutated_inputs_never_panic() {
                     );
                 }
                 "nc" => {
-                    let _ = sim::machine::run(&String::from_utf8_lossy(&bytes), &motion, &m);
+                    let text = String::from_utf8_lossy(&bytes);
+                    let _ = sim::machine::run(&text, &motion, &m);
+                    // The driver's reading of a program, and the emulated controller (and
+                    // the protocol parser) fed it line by line.
+                    let _ = driver::job::Job::parse("fuzz.nc", &text, &motion, [0.0; 4]);
+                    let mut cfg = driver::emulator::ControllerConfig::new(&m);
+                    cfg.homing_required = false;
+                    let mut c = driver::emulator::Controller::new(cfg, Default::default());
+                    for line in text.lines() {
+                        let _ = c.line(line);
+                        c.advance(1.0);
+                        for reply in c.take_output() {
+                            let _ = driver::grbl::Reply::parse(&reply);
+                        }
+                        let _ = driver::grbl::Reply::parse(line);
+                    }
                 }
                 ext => {
                     let path = dir.join(format!("case{k}.{ext}"));

@@ -1,1 +1,17 @@
-//! driver: see ARCHITECTURE.md. Filled in by its own issue.
+//! driver: honeycut's hardware side (see ARCHITECTURE.md). One [`Machine`] interface for
+//! the in-process twin and for GRBL-family controllers on a serial port; an emulated
+//! grblHAL controller that serves the twin behind a pseudo-terminal; jobs, journals and
+//! resume; Rerun recordings. Only this crate links serial ports and Rerun.
+
+pub mod emulator;
+pub mod grbl;
+pub mod job;
+pub mod journal;
+pub mod machine;
+pub mod pty;
+pub mod record;
+pub mod runner;
+pub mod serial;
+pub mod twin;
+
+pub use machine::{Machine, MachineError};

@@ -145,7 +145,13 @@ pub struct Run {
     pub rotation_deg: f64,
 }
 
-fn nominal_and_accel(unit: [f64; 4], feed_per_min: Option<f64>, s: &MotionSettings) -> (f64, f64) {
+/// Nominal speed (units/s) and acceleration of a move along `unit`: every axis within its
+/// `$11x` rate and `$12x` acceleration, and the feed (units/min) if given.
+pub fn nominal_and_accel(
+    unit: [f64; 4],
+    feed_per_min: Option<f64>,
+    s: &MotionSettings,
+) -> (f64, f64) {
     let mut rate = f64::INFINITY;
     let mut accel = f64::INFINITY;
     for (i, u) in unit.iter().enumerate() {
@@ -328,96 +334,203 @@ fn check_program(program: &str) -> Result<std::borrow::Cow<'_, str>, TwinError> 
     })
 }
 
+/// A straight move read from one line, before planning.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct LineMove {
+    /// 1-based program line.
+    pub line: usize,
+    pub from: [f64; 4],
+    pub to: [f64; 4],
+    pub rapid: bool,
+    /// Feed rate of a G1 move, units per minute.
+    pub feed_per_min: Option<f64>,
+}
+
+impl LineMove {
+    /// Length in (X, Y, Z, A) units, as GRBL counts a block.
+    pub fn length(&self) -> f64 {
+        (0..4)
+            .map(|i| (self.to[i] - self.from[i]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// A knife plunge: a feed move straight down (no X, Y or A motion).
+    pub fn is_plunge(&self) -> bool {
+        !self.rapid
+            && self.to[2] < self.from[2]
+            && (0..2).all(|i| (self.to[i] - self.from[i]).abs() < 1e-9)
+            && (self.to[3] - self.from[3]).abs() < 1e-9
+    }
+
+    /// A move that raises the knife.
+    pub fn raises(&self) -> bool {
+        self.to[2] > self.from[2] + 1e-9
+    }
+
+    /// Too short to become a planner block (GRBL drops moves without steps).
+    pub fn is_empty(&self) -> bool {
+        self.length() < 1e-9
+    }
+}
+
+/// The G-code modal state (units, distance mode, motion mode, feed) and position, read
+/// line by line: the twin's program runner and the emulated controller share it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Interpreter {
+    pub pos: [f64; 4],
+    absolute: bool,
+    inches: bool,
+    rapid: bool,
+    feed: Option<f64>,
+}
+
+impl Interpreter {
+    /// Power-on state (G21 G90 G0, no feed) at `pos`.
+    pub fn new(pos: [f64; 4]) -> Self {
+        Interpreter {
+            pos,
+            absolute: true,
+            inches: false,
+            rapid: true,
+            feed: None,
+        }
+    }
+
+    /// Reads one line (`line_no` 1-based, for errors). Returns the move it makes, if any
+    /// (zero-length moves included: see [`LineMove::is_empty`]). A refused line leaves
+    /// the state as it was.
+    pub fn line(
+        &mut self,
+        text: &str,
+        line_no: usize,
+        motion: &MotionSettings,
+    ) -> Result<Option<LineMove>, TwinError> {
+        let fix = |e: TwinError| renumber(e, line_no);
+        if text.contains('\n') {
+            return Err(TwinError::Syntax {
+                line: line_no,
+                message: "one line at a time".into(),
+            });
+        }
+        let checked = check_program(text).map_err(fix)?;
+        let checked: &str = &checked;
+        // The check keeps the parser on safe ground; should it still panic, say so.
+        let codes: Vec<gcode::GCode> = std::panic::catch_unwind(|| gcode::parse(checked).collect())
+            .map_err(|e| {
+                TwinError::Parser(
+                    e.downcast_ref::<String>()
+                        .cloned()
+                        .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                        .unwrap_or_default(),
+                )
+            })?;
+        let mut next = self.clone();
+        let mut made = None;
+        for code in codes {
+            let line = line_no;
+            if code.mnemonic() != gcode::Mnemonic::General {
+                continue;
+            }
+            let major = code.major_number();
+            match major {
+                0 | 1 => next.rapid = major == 0,
+                2 | 3 => {
+                    return Err(TwinError::Unsupported {
+                        line,
+                        code: major.to_string(),
+                        why: "arcs; write straight moves",
+                    })
+                }
+                20 => next.inches = true,
+                21 => next.inches = false,
+                90 => next.absolute = true,
+                91 => next.absolute = false,
+                17 | 94 => {}
+                other => {
+                    return Err(TwinError::Unsupported {
+                        line,
+                        code: other.to_string(),
+                        why: "only G0 G1 G17 G20 G21 G90 G91 G94",
+                    })
+                }
+            }
+            if code.arguments().is_empty() {
+                continue;
+            }
+            let scale = if next.inches { 25.4 } else { 1.0 };
+            if let Some(f) = code.value_for('F') {
+                next.feed = Some(f as f64 * scale);
+            }
+            let mut target = next.pos;
+            for (i, letter) in ['X', 'Y', 'Z', 'A'].into_iter().enumerate() {
+                if let Some(v) = code.value_for(letter) {
+                    let v = v as f64 * if i < 3 { scale } else { 1.0 };
+                    target[i] = if next.absolute { v } else { next.pos[i] + v };
+                    let ax = motion.axes[i];
+                    if target[i] < ax.min - 1e-9 || target[i] > ax.max + 1e-9 {
+                        return Err(TwinError::OutOfTravel {
+                            line,
+                            axis: letter,
+                            value: target[i],
+                            min: ax.min,
+                            max: ax.max,
+                        });
+                    }
+                }
+            }
+            if !(major == 0 || major == 1) {
+                continue;
+            }
+            if !next.rapid && next.feed.is_none() {
+                return Err(TwinError::NoFeed { line });
+            }
+            made = Some(LineMove {
+                line,
+                from: next.pos,
+                to: target,
+                rapid: next.rapid,
+                feed_per_min: if next.rapid { None } else { next.feed },
+            });
+            next.pos = target;
+        }
+        *self = next;
+        Ok(made)
+    }
+}
+
+fn renumber(e: TwinError, line: usize) -> TwinError {
+    match e {
+        TwinError::Syntax { message, .. } => TwinError::Syntax { line, message },
+        TwinError::NotAscii { ch, .. } => TwinError::NotAscii { line, ch },
+        other => other,
+    }
+}
+
 /// Runs a program on the twin.
 pub fn run(
     program: &str,
     motion: &MotionSettings,
     machine: &MachineSettings,
 ) -> Result<Run, TwinError> {
-    let program = check_program(program)?;
-    let program: &str = &program;
-    let mut pos = [0.0f64; 4];
-    let (mut absolute, mut inches, mut rapid) = (true, false, true);
-    let mut feed: Option<f64> = None;
-    // (line, from, to, rapid, feed per minute)
-    type RawMove = (usize, [f64; 4], [f64; 4], bool, Option<f64>);
-    let mut raw: Vec<RawMove> = Vec::new();
-    // The checks above keep the parser on safe ground; should it still panic, say so.
-    let codes: Vec<gcode::GCode> = std::panic::catch_unwind(|| gcode::parse(program).collect())
-        .map_err(|e| {
-            TwinError::Parser(
-                e.downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
-                    .unwrap_or_default(),
-            )
-        })?;
-    for code in codes {
-        let line = code.span().line + 1;
-        if code.mnemonic() == gcode::Mnemonic::General {
-            {
-                let major = code.major_number();
-                match major {
-                    0 | 1 => rapid = major == 0,
-                    2 | 3 => {
-                        return Err(TwinError::Unsupported {
-                            line,
-                            code: major.to_string(),
-                            why: "arcs; write straight moves",
-                        })
-                    }
-                    20 => inches = true,
-                    21 => inches = false,
-                    90 => absolute = true,
-                    91 => absolute = false,
-                    17 | 94 => {}
-                    other => {
-                        return Err(TwinError::Unsupported {
-                            line,
-                            code: other.to_string(),
-                            why: "only G0 G1 G17 G20 G21 G90 G91 G94",
-                        })
-                    }
-                }
-                if code.arguments().is_empty() {
-                    continue;
-                }
-                let scale = if inches { 25.4 } else { 1.0 };
-                if let Some(f) = code.value_for('F') {
-                    feed = Some(f as f64 * scale);
-                }
-                let mut target = pos;
-                for (i, letter) in ['X', 'Y', 'Z', 'A'].into_iter().enumerate() {
-                    if let Some(v) = code.value_for(letter) {
-                        let v = v as f64 * if i < 3 { scale } else { 1.0 };
-                        target[i] = if absolute { v } else { pos[i] + v };
-                        let ax = motion.axes[i];
-                        if target[i] < ax.min - 1e-9 || target[i] > ax.max + 1e-9 {
-                            return Err(TwinError::OutOfTravel {
-                                line,
-                                axis: letter,
-                                value: target[i],
-                                min: ax.min,
-                                max: ax.max,
-                            });
-                        }
-                    }
-                }
-                if !(major == 0 || major == 1) {
-                    continue;
-                }
-                if !rapid && feed.is_none() {
-                    return Err(TwinError::NoFeed { line });
-                }
-                raw.push((line, pos, target, rapid, if rapid { None } else { feed }));
-                pos = target;
-            }
+    let mut interp = Interpreter::new([0.0; 4]);
+    let mut raw: Vec<LineMove> = Vec::new();
+    for (i, text) in program.split('\n').enumerate() {
+        if let Some(m) = interp.line(text, i + 1, motion)? {
+            raw.push(m);
         }
     }
     // Plan: geometry and limits of each move.
     let mut moves: Vec<Move> = Vec::with_capacity(raw.len());
     let mut units: Vec<[f64; 4]> = Vec::with_capacity(raw.len());
-    for (line, from, to, rapid, feed) in raw {
+    for LineMove {
+        line,
+        from,
+        to,
+        rapid,
+        feed_per_min: feed,
+    } in raw
+    {
         let d = [
             to[0] - from[0],
             to[1] - from[1],
@@ -497,10 +610,14 @@ pub fn run(
         t += m.duration_s;
         xy += (m.to[0] - m.from[0]).hypot(m.to[1] - m.from[1]);
         rot += (m.to[3] - m.from[3]).abs();
-        let only_down = m.to[2] < m.from[2]
-            && (0..2).all(|i| (m.to[i] - m.from[i]).abs() < 1e-9)
-            && (m.to[3] - m.from[3]).abs() < 1e-9;
-        if !m.rapid && only_down {
+        let as_read = LineMove {
+            line: m.line,
+            from: m.from,
+            to: m.to,
+            rapid: m.rapid,
+            feed_per_min: None,
+        };
+        if as_read.is_plunge() {
             let head = Vec2::new(m.to[0], m.to[1]);
             let knife = planner::gcode::knife_for_head(head, m.to[3], machine) - origin;
             plunges.push(Plunge {

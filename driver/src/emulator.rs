@@ -1,0 +1,773 @@
+//! An emulated grblHAL controller with an A axis, backed by the machine twin's G-code
+//! interpreter and move profiles: the line protocol (`ok`, `error:N`, `ALARM:N`, status
+//! reports, `$` commands, real-time bytes), a planner buffer of limited size whose
+//! fullness delays `ok` (as a real controller does), motion in machine time, and injected
+//! faults. It has no I/O: the pty server ([`crate::pty`]) and the in-process twin
+//! ([`crate::twin`]) feed it lines and time.
+//!
+//! Simplifications, all on the side of a slower or stricter controller: each planner block
+//! runs from rest to rest (no look-ahead between blocks: [`sim::machine::run`] gives the
+//! honest cycle-time estimate); a feed hold stops at once; an error latches until a soft
+//! reset, as grblHAL does.
+
+use crate::grbl::{self, Flavour, State, StatusReport};
+use planner::settings::MachineSettings;
+use scenes::geom::{segment_intersection, Vec2};
+use scenes::Block;
+use serde::{Deserialize, Serialize};
+use sim::machine::{
+    nominal_and_accel, profile_distance, profile_time, Interpreter, LineMove, MotionSettings,
+    TwinError,
+};
+use std::collections::{BTreeSet, VecDeque};
+
+/// What the emulated controller is.
+#[derive(Clone, Debug)]
+pub struct ControllerConfig {
+    pub motion: MotionSettings,
+    pub machine: MachineSettings,
+    pub flavour: Flavour,
+    /// Planner blocks the sender can fill (`[OPT:…,blocks,…]`, `Bf:` counts them free).
+    pub planner_blocks: usize,
+    /// Receive buffer, bytes (`[OPT:…,…,rx]`).
+    pub rx_buffer_bytes: usize,
+    /// Power on locked (`ALARM:11`, home first), as with homing enabled.
+    pub homing_required: bool,
+    /// The block being cut: plunges sever the walls the blade crosses.
+    pub block: Option<Block>,
+    /// Blade width (along the knife direction), mm, for the severed walls.
+    pub blade_width_mm: f64,
+}
+
+impl ControllerConfig {
+    pub fn new(machine: &MachineSettings) -> Self {
+        ControllerConfig {
+            motion: MotionSettings::for_machine(machine),
+            machine: machine.clone(),
+            flavour: Flavour::GrblHal,
+            planner_blocks: 35,
+            rx_buffer_bytes: 1024,
+            homing_required: true,
+            block: None,
+            blade_width_mm: 5.0,
+        }
+    }
+}
+
+/// Faults to inject, each once. Lines count the G-code lines received (1-based; `$`
+/// commands and real-time bytes do not count).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Faults {
+    /// Close the link after answering this many lines.
+    pub drop_after_lines: Option<usize>,
+    /// Answer `error:N` to line M (M, N) and latch it.
+    pub error_on_line: Option<(usize, u16)>,
+    /// Raise `ALARM:N` on receiving line M (M, N).
+    pub alarm_on_line: Option<(usize, u16)>,
+    /// Garble the reply to this line.
+    pub garble_reply_to_line: Option<usize>,
+    /// Hang after answering this many lines: no replies, no status, no motion, until
+    /// a soft reset (real-time bytes still reach the controller).
+    pub stall_after_lines: Option<usize>,
+}
+
+impl Faults {
+    pub fn any(&self) -> bool {
+        *self != Faults::default()
+    }
+}
+
+/// What the link (the transport) must do now.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinkFault {
+    /// Close the connection (the controller keeps running).
+    Drop,
+}
+
+/// A plunge the emulated machine carried out.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ExecutedPlunge {
+    /// Machine time at the bottom, s.
+    pub time_s: f64,
+    pub head: [f64; 2],
+    pub a_deg: f64,
+    pub z_mm: f64,
+    /// The knife point in the block frame.
+    pub knife_in_block: Vec2,
+    /// Walls of the block the blade crossed (empty without a block).
+    pub severed_walls: Vec<usize>,
+}
+
+/// Accepting a line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Accept {
+    /// Answered (its replies are in the output).
+    Done,
+    /// The planner buffer is full: offer the line again later.
+    Busy,
+}
+
+struct Queued {
+    mv: LineMove,
+    nominal: f64,
+    accel: f64,
+    duration_s: f64,
+    elapsed_s: f64,
+}
+
+/// The emulated controller.
+pub struct Controller {
+    cfg: ControllerConfig,
+    faults: Faults,
+    interp: Interpreter,
+    queue: VecDeque<Queued>,
+    pos: [f64; 4],
+    hold: bool,
+    alarm: Option<u16>,
+    latched_error: Option<u16>,
+    check_mode: bool,
+    /// Work coordinate offset (G10 L2 P1): machine = work + offset.
+    wco: [f64; 4],
+    /// The motion limits shifted into work coordinates.
+    work_motion: MotionSettings,
+    time_s: f64,
+    lines: usize,
+    reports: usize,
+    output: VecDeque<String>,
+    link_fault: Option<LinkFault>,
+    stalled: bool,
+    plunges: Vec<ExecutedPlunge>,
+    severed: BTreeSet<usize>,
+    wall_segments: Vec<(Vec2, Vec2, usize)>,
+}
+
+fn twin_error_code(e: &TwinError) -> u16 {
+    match e {
+        TwinError::Unsupported { .. } => 20,
+        TwinError::NoFeed { .. } => 22,
+        TwinError::Syntax { .. } => 2,
+        TwinError::NotAscii { .. } | TwinError::Parser(_) => 1,
+        TwinError::OutOfTravel { .. } => 15,
+    }
+}
+
+impl Controller {
+    pub fn new(cfg: ControllerConfig, faults: Faults) -> Self {
+        let home = Self::home_position(&cfg);
+        let wall_segments = cfg
+            .block
+            .as_ref()
+            .map(|b| {
+                b.walls
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(i, w)| w.points.windows(2).map(move |s| (s[0], s[1], i)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let mut c = Controller {
+            alarm: cfg.homing_required.then_some(11),
+            cfg,
+            faults,
+            interp: Interpreter::new(home),
+            queue: VecDeque::new(),
+            pos: home,
+            hold: false,
+            latched_error: None,
+            check_mode: false,
+            wco: [0.0; 4],
+            work_motion: MotionSettings {
+                axes: [sim::machine::Axis {
+                    max_rate: 0.0,
+                    accel: 0.0,
+                    min: 0.0,
+                    max: 0.0,
+                }; 4],
+                junction_deviation_mm: 0.0,
+            },
+            time_s: 0.0,
+            lines: 0,
+            reports: 0,
+            output: VecDeque::new(),
+            link_fault: None,
+            stalled: false,
+            plunges: Vec::new(),
+            severed: BTreeSet::new(),
+            wall_segments,
+        };
+        c.set_wco([0.0; 4]);
+        c.greet();
+        c
+    }
+
+    fn set_wco(&mut self, wco: [f64; 4]) {
+        self.wco = wco;
+        self.work_motion = self.cfg.motion.clone();
+        for (ax, o) in self.work_motion.axes.iter_mut().zip(wco) {
+            ax.min -= o;
+            ax.max -= o;
+        }
+        self.interp.pos = std::array::from_fn(|i| self.pos[i] - wco[i]);
+    }
+
+    /// `G10 L2 P1 X… Y… Z… A…`: the work offset (axes not given keep theirs).
+    fn work_offset_line(&mut self, t: &str) -> String {
+        let words: Vec<String> = t.split_whitespace().map(str::to_ascii_uppercase).collect();
+        if !(words.iter().any(|w| w == "L2") && words.iter().any(|w| w == "P1" || w == "P1.0")) {
+            return "error:20".into();
+        }
+        let mut wco = self.wco;
+        for w in &words[1..] {
+            let (letter, value) = w.split_at(1);
+            let i = match letter {
+                "X" => 0,
+                "Y" => 1,
+                "Z" => 2,
+                "A" => 3,
+                "L" | "P" => continue,
+                _ => return "error:20".into(),
+            };
+            match value.parse::<f64>() {
+                Ok(v) if v.is_finite() => wco[i] = v,
+                _ => return "error:2".into(),
+            }
+        }
+        if !self.queue.is_empty() {
+            return "error:8".into();
+        }
+        self.set_wco(wco);
+        "ok".into()
+    }
+
+    /// Where homing leaves the head: X and Y at 0, Z at the top of its travel, A at 0.
+    fn home_position(cfg: &ControllerConfig) -> [f64; 4] {
+        [0.0, 0.0, cfg.motion.axes[2].max, 0.0]
+    }
+
+    fn greet(&mut self) {
+        self.say(match self.cfg.flavour {
+            Flavour::GrblHal => "GrblHAL 1.1f ['$' or '$HELP' for help]",
+            Flavour::Grbl => "Grbl 1.1h ['$' for help]",
+        });
+        if self.alarm.is_some() {
+            self.say("[MSG:'$H'|'$X' to unlock]");
+        }
+    }
+
+    fn say(&mut self, s: &str) {
+        self.output.push_back(s.to_string());
+    }
+
+    /// Lines to send, in order (without line ends).
+    pub fn take_output(&mut self) -> Vec<String> {
+        self.output.drain(..).collect()
+    }
+
+    /// A fault the link must act on (drop or stall), once.
+    pub fn take_link_fault(&mut self) -> Option<LinkFault> {
+        self.link_fault.take()
+    }
+
+    pub fn plunges(&self) -> &[ExecutedPlunge] {
+        &self.plunges
+    }
+
+    /// Walls severed so far (with a block).
+    pub fn severed_walls(&self) -> &BTreeSet<usize> {
+        &self.severed
+    }
+
+    pub fn position(&self) -> [f64; 4] {
+        self.pos
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    pub fn config(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+
+    /// Planner blocks queued (the executing one included).
+    pub fn queued_blocks(&self) -> usize {
+        self.queue.len()
+    }
+
+    fn usable_blocks(&self) -> usize {
+        self.cfg.planner_blocks.max(1)
+    }
+
+    pub fn state(&self) -> State {
+        if self.alarm.is_some() {
+            State::Alarm
+        } else if self.check_mode {
+            State::Check
+        } else if self.hold {
+            State::Hold { complete: true }
+        } else if self.queue.is_empty() {
+            State::Idle
+        } else {
+            State::Run
+        }
+    }
+
+    /// The status report, with `rx_free` bytes free in the receive buffer.
+    pub fn status_report(&mut self, rx_free: usize) -> StatusReport {
+        let feed = match self.queue.front() {
+            Some(q) if !self.hold => q.nominal * 60.0,
+            _ => 0.0,
+        };
+        self.reports += 1;
+        StatusReport {
+            state: Some(self.state()),
+            mpos: Some(self.pos.to_vec()),
+            buffer: Some((
+                (self.usable_blocks() - self.queue.len().min(self.usable_blocks())) as u32,
+                rx_free as u32,
+            )),
+            feed_speed: Some((feed, 0.0)),
+            wco: (self.reports % 10 == 1).then(|| self.wco.to_vec()),
+            overrides: (self.reports % 10 == 1).then_some((100, 100, 100)),
+            ..StatusReport::default()
+        }
+    }
+
+    /// A real-time byte. Status reports need the receive buffer's free bytes.
+    pub fn realtime(&mut self, byte: u8, rx_free: usize) {
+        if self.stalled {
+            if byte == grbl::realtime::SOFT_RESET {
+                // The hang ends with a reset; motion was frozen, so the position holds.
+                self.stalled = false;
+                self.hold = true;
+                self.soft_reset();
+            }
+            return;
+        }
+        match byte {
+            grbl::realtime::STATUS => {
+                let r = self.status_report(rx_free).format();
+                self.say(&r);
+            }
+            grbl::realtime::FEED_HOLD if !self.queue.is_empty() => self.hold = true,
+            grbl::realtime::CYCLE_START => self.hold = false,
+            grbl::realtime::SOFT_RESET => self.soft_reset(),
+            _ => {}
+        }
+    }
+
+    fn soft_reset(&mut self) {
+        let moving = !self.queue.is_empty() && !self.hold;
+        if moving {
+            // Reset while in motion: the position is lost.
+            self.alarm = Some(3);
+            self.say("ALARM:3");
+        }
+        self.queue.clear();
+        self.hold = false;
+        self.latched_error = None;
+        self.check_mode = false;
+        self.interp = Interpreter::new(self.pos);
+        self.set_wco(self.wco);
+        self.greet();
+    }
+
+    fn raise_alarm(&mut self, code: u16) {
+        self.alarm = Some(code);
+        self.queue.clear();
+        self.hold = false;
+        self.interp = Interpreter::new(self.pos);
+        self.set_wco(self.wco);
+        self.say(&format!("ALARM:{code}"));
+    }
+
+    fn settings_lines(&self) -> Vec<String> {
+        let m = &self.cfg.motion;
+        let mut v = vec![
+            "$0=10.0".to_string(),
+            "$10=511".to_string(),
+            format!("$11={:.3}", m.junction_deviation_mm),
+            "$12=0.002".to_string(),
+            "$20=1".to_string(),
+            "$21=0".to_string(),
+            "$22=1".to_string(),
+        ];
+        for (i, a) in m.axes.iter().enumerate() {
+            v.push(format!("${}={:.3}", 110 + i, a.max_rate));
+        }
+        for (i, a) in m.axes.iter().enumerate() {
+            v.push(format!("${}={:.3}", 120 + i, a.accel));
+        }
+        for (i, a) in m.axes.iter().enumerate() {
+            v.push(format!("${}={:.3}", 130 + i, a.max - a.min));
+        }
+        v
+    }
+
+    fn system_command(&mut self, cmd: &str) {
+        let idle = self.queue.is_empty();
+        match cmd.to_ascii_uppercase().as_str() {
+            "$$" => {
+                for l in self.settings_lines() {
+                    self.say(&l);
+                }
+                self.say("ok");
+            }
+            "$I" => {
+                self.say("[VER:1.1f.20251214:honeycut twin]");
+                let opt = format!(
+                    "[OPT:VNMSL,{},{},4,0]",
+                    self.cfg.planner_blocks, self.cfg.rx_buffer_bytes
+                );
+                self.say(&opt);
+                self.say("ok");
+            }
+            "$G" => {
+                self.say("[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]");
+                self.say("ok");
+            }
+            "$H" if !idle => self.say("error:8"),
+            "$H" => {
+                let home = Self::home_position(&self.cfg);
+                self.time_s += 2.0;
+                self.pos = home;
+                self.interp = Interpreter::new(home);
+                self.set_wco(self.wco);
+                self.alarm = None;
+                self.say("ok");
+            }
+            "$X" => {
+                if self.alarm.take().is_some() {
+                    self.say("[MSG:Caution: Unlocked]");
+                }
+                self.say("ok");
+            }
+            "$C" if !idle => self.say("error:8"),
+            "$C" => {
+                self.check_mode = !self.check_mode;
+                self.say(if self.check_mode {
+                    "[MSG:Enabled]"
+                } else {
+                    "[MSG:Disabled]"
+                });
+                self.say("ok");
+            }
+            _ => self.say("error:3"),
+        }
+    }
+
+    /// One line from the sender (without its line end).
+    pub fn line(&mut self, text: &str) -> Accept {
+        if self.stalled {
+            return Accept::Busy;
+        }
+        let t = text.trim();
+        if t.is_empty() {
+            self.say("ok");
+            return Accept::Done;
+        }
+        if t.starts_with('$') {
+            self.system_command(t);
+            return Accept::Done;
+        }
+        let g10 = t.to_ascii_uppercase().starts_with("G10");
+        // Would this line queue a block, and is there room?
+        let mut trial = self.interp.clone();
+        let parsed = if g10 {
+            Ok(None)
+        } else {
+            trial.line(t, self.lines + 1, &self.work_motion)
+        };
+        let makes_block = matches!(&parsed, Ok(Some(m)) if !m.is_empty());
+        if makes_block
+            && !self.check_mode
+            && self.alarm.is_none()
+            && self.latched_error.is_none()
+            && self.queue.len() >= self.usable_blocks()
+        {
+            return Accept::Busy;
+        }
+        self.lines += 1;
+        let n = self.lines;
+        let reply = if g10 && self.alarm.is_none() && self.latched_error.is_none() {
+            self.work_offset_line(t)
+        } else {
+            self.answer(n, parsed, trial, makes_block)
+        };
+        let reply = if self.faults.garble_reply_to_line == Some(n) {
+            self.faults.garble_reply_to_line = None;
+            // Line noise: bits flipped in the reply.
+            reply.bytes().map(|b| (b ^ 0x21) as char).collect()
+        } else {
+            reply
+        };
+        self.say(&reply);
+        if self.faults.drop_after_lines == Some(n) {
+            self.faults.drop_after_lines = None;
+            self.link_fault = Some(LinkFault::Drop);
+        }
+        if self.faults.stall_after_lines == Some(n) {
+            self.faults.stall_after_lines = None;
+            self.stalled = true;
+        }
+        Accept::Done
+    }
+
+    fn answer(
+        &mut self,
+        n: usize,
+        parsed: Result<Option<LineMove>, TwinError>,
+        trial: Interpreter,
+        makes_block: bool,
+    ) -> String {
+        if let Some((m, code)) = self.faults.alarm_on_line {
+            if m == n {
+                self.faults.alarm_on_line = None;
+                self.raise_alarm(code);
+                return "error:9".into();
+            }
+        }
+        if self.alarm.is_some() {
+            return "error:9".into();
+        }
+        if let Some(code) = self.latched_error {
+            return format!("error:{code}");
+        }
+        if let Some((m, code)) = self.faults.error_on_line {
+            if m == n {
+                self.faults.error_on_line = None;
+                self.latch(code);
+                return format!("error:{code}");
+            }
+        }
+        match parsed {
+            Err(TwinError::OutOfTravel { .. }) if !self.check_mode => {
+                // Soft limits: the target is outside the travel.
+                self.raise_alarm(2);
+                "ok".into()
+            }
+            Err(e) => {
+                let code = twin_error_code(&e);
+                self.latch(code);
+                format!("error:{code}")
+            }
+            Ok(mv) => {
+                self.interp = trial;
+                if let (Some(mut mv), true, false) = (mv, makes_block, self.check_mode) {
+                    for i in 0..4 {
+                        mv.from[i] += self.wco[i];
+                        mv.to[i] += self.wco[i];
+                    }
+                    let d: Vec<f64> = (0..4).map(|i| mv.to[i] - mv.from[i]).collect();
+                    let l = mv.length();
+                    let unit = [d[0] / l, d[1] / l, d[2] / l, d[3] / l];
+                    let (nominal, accel) =
+                        nominal_and_accel(unit, mv.feed_per_min, &self.cfg.motion);
+                    self.queue.push_back(Queued {
+                        mv,
+                        nominal,
+                        accel,
+                        duration_s: profile_time(l, 0.0, 0.0, nominal, accel),
+                        elapsed_s: 0.0,
+                    });
+                }
+                "ok".into()
+            }
+        }
+    }
+
+    fn latch(&mut self, code: u16) {
+        if self.cfg.flavour == Flavour::GrblHal {
+            self.latched_error = Some(code);
+        }
+    }
+
+    /// Hung by an injected stall.
+    pub fn is_stalled(&self) -> bool {
+        self.stalled
+    }
+
+    /// Machine time until the executing block is done (s); 0 when none runs.
+    pub fn time_to_next_block_s(&self) -> f64 {
+        match self.queue.front() {
+            Some(q) if !self.hold && self.alarm.is_none() && !self.stalled => {
+                (q.duration_s - q.elapsed_s).max(0.0)
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Machine time until the queued motion is done (s).
+    pub fn time_to_idle_s(&self) -> f64 {
+        self.queue.iter().map(|q| q.duration_s - q.elapsed_s).sum()
+    }
+
+    /// Lets `dt_s` of machine time pass.
+    pub fn advance(&mut self, mut dt_s: f64) {
+        if dt_s.is_nan() || dt_s <= 0.0 {
+            return;
+        }
+        if self.hold || self.alarm.is_some() || self.stalled {
+            self.time_s += dt_s;
+            return;
+        }
+        while dt_s > 0.0 {
+            let Some(q) = self.queue.front_mut() else {
+                self.time_s += dt_s;
+                return;
+            };
+            let left = q.duration_s - q.elapsed_s;
+            if dt_s >= left {
+                dt_s -= left;
+                self.time_s += left;
+                let mv = q.mv;
+                self.pos = mv.to;
+                self.queue.pop_front();
+                if mv.is_plunge() {
+                    self.record_plunge(&mv);
+                }
+            } else {
+                q.elapsed_s += dt_s;
+                self.time_s += dt_s;
+                let l = q.mv.length();
+                let s = profile_distance(q.elapsed_s, l, 0.0, 0.0, q.nominal, q.accel);
+                let f = (s / l).clamp(0.0, 1.0);
+                self.pos = std::array::from_fn(|i| q.mv.from[i] + (q.mv.to[i] - q.mv.from[i]) * f);
+                dt_s = 0.0;
+            }
+        }
+    }
+
+    fn record_plunge(&mut self, mv: &LineMove) {
+        let m = &self.cfg.machine;
+        let head = Vec2::new(mv.to[0], mv.to[1]);
+        let knife = planner::gcode::knife_for_head(head, mv.to[3], m)
+            - Vec2::new(m.block_origin_mm[0], m.block_origin_mm[1]);
+        let dir = Vec2::from_angle(mv.to[3].to_radians()) * (0.5 * self.cfg.blade_width_mm);
+        let (p, q) = (knife - dir, knife + dir);
+        let mut severed: Vec<usize> = self
+            .wall_segments
+            .iter()
+            .filter(|(a, b, _)| segment_intersection(p, q, *a, *b).is_some())
+            .map(|s| s.2)
+            .collect();
+        severed.dedup();
+        self.severed.extend(severed.iter().copied());
+        self.plunges.push(ExecutedPlunge {
+            time_s: self.time_s,
+            head: [head.x, head.y],
+            a_deg: mv.to[3],
+            z_mm: mv.to[2],
+            knife_in_block: knife,
+            severed_walls: severed,
+        });
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::grbl::Reply;
+
+    fn controller(faults: Faults) -> Controller {
+        let mut cfg = ControllerConfig::new(&MachineSettings::default());
+        cfg.planner_blocks = 3;
+        let mut c = Controller::new(cfg, faults);
+        c.take_output();
+        c
+    }
+
+    fn replies(c: &mut Controller) -> Vec<Reply> {
+        c.take_output().iter().map(|l| Reply::parse(l)).collect()
+    }
+
+    #[test]
+    fn locked_until_homed_then_runs_and_reports() {
+        let mut c = controller(Faults::default());
+        assert_eq!(c.state(), State::Alarm);
+        assert_eq!(c.line("G0 X10"), Accept::Done);
+        assert_eq!(replies(&mut c), vec![Reply::Error(9)]);
+        c.line("$H");
+        assert_eq!(replies(&mut c), vec![Reply::Ok]);
+        c.line("G0 X100 Y50 Z5");
+        c.realtime(b'?', 1024);
+        let out = replies(&mut c);
+        let Reply::Status(s) = &out[1] else {
+            panic!("{out:?}")
+        };
+        assert_eq!(s.state, Some(State::Run));
+        assert_eq!(s.buffer, Some((2, 1024)));
+        c.advance(100.0);
+        assert_eq!(c.state(), State::Idle);
+        assert_eq!(c.position(), [100.0, 50.0, 5.0, 0.0]);
+    }
+
+    #[test]
+    fn a_full_planner_delays_the_line_and_hold_freezes_time() {
+        let mut c = controller(Faults::default());
+        c.line("$H");
+        for i in 0..3 {
+            assert_eq!(c.line(&format!("G0 X{}", 10 * (i + 1))), Accept::Done);
+        }
+        assert_eq!(c.line("G0 X40"), Accept::Busy);
+        c.realtime(b'!', 0);
+        let before = c.position();
+        c.advance(10.0);
+        assert_eq!(c.position(), before);
+        c.realtime(b'~', 0);
+        c.advance(10.0);
+        assert_eq!(c.line("G0 X40"), Accept::Done);
+    }
+
+    #[test]
+    fn errors_latch_until_reset_and_a_reset_in_motion_loses_position() {
+        let mut c = controller(Faults {
+            error_on_line: Some((2, 20)),
+            ..Faults::default()
+        });
+        c.line("$H");
+        c.take_output();
+        c.line("G0 X10");
+        c.line("G0 X20");
+        c.line("G0 X30");
+        assert_eq!(
+            replies(&mut c),
+            vec![Reply::Ok, Reply::Error(20), Reply::Error(20)]
+        );
+        // Reset while moving: ALARM:3.
+        c.realtime(0x18, 0);
+        let out = replies(&mut c);
+        assert_eq!(out[0], Reply::Alarm(3));
+        assert!(matches!(out[1], Reply::Banner(_)));
+        assert_eq!(c.state(), State::Alarm);
+    }
+
+    #[test]
+    fn a_plunge_severs_the_walls_under_the_blade() {
+        let params = scenes::generate::Preset::Regular.params();
+        let block = scenes::generate::generate(&params, 100.0, 100.0, 3)
+            .unwrap()
+            .block;
+        let machine = MachineSettings::default();
+        let mut cfg = ControllerConfig::new(&machine);
+        // The middle of wall 10, the blade across it.
+        let w = &block.walls[10];
+        let mid = w.points[0].lerp(w.points[w.points.len() - 1], 0.5);
+        let along = (w.points[w.points.len() - 1] - w.points[0]).angle();
+        let a_deg = (along + std::f64::consts::FRAC_PI_2).to_degrees();
+        let knife = mid + Vec2::new(machine.block_origin_mm[0], machine.block_origin_mm[1]);
+        let head = planner::gcode::head_for_knife(knife, a_deg, &machine);
+        cfg.block = Some(block);
+        let mut c = Controller::new(cfg, Faults::default());
+        c.line("$H");
+        c.line(&format!("G0 X{:.4} Y{:.4} Z5 A{a_deg:.4}", head.x, head.y));
+        c.line("G1 Z-12 F9000");
+        c.line("G0 Z5");
+        c.advance(100.0);
+        assert_eq!(c.plunges().len(), 1);
+        assert_eq!(c.plunges()[0].severed_walls, vec![10]);
+        assert!(c.plunges()[0].knife_in_block.dist(mid) < 1e-6);
+    }
+}

@@ -1,0 +1,209 @@
+//! The one interface every machine offers: the in-process twin ([`crate::twin`]) and a
+//! GRBL-family controller over a serial port ([`crate::serial`]). Code above this trait
+//! (the job runner, the CLI) cannot tell them apart.
+
+use crate::grbl::{self, Flavour, State};
+use crate::job::Job;
+use serde::Serialize;
+
+/// What the controller said about itself on connecting.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ControllerInfo {
+    pub flavour: Flavour,
+    pub version: String,
+    /// Planner blocks and receive-buffer bytes (`[OPT:]`, else GRBL's 15 and 128).
+    pub planner_blocks: u32,
+    pub rx_buffer_bytes: u32,
+    pub settings: grbl::Settings,
+}
+
+/// A snapshot of the machine.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MachineStatus {
+    pub state: State,
+    /// Machine position X, Y, Z, A (mm, degrees).
+    pub mpos: [f64; 4],
+    /// Planner blocks free, when reported.
+    pub planner_free: Option<u32>,
+    /// Current feed, units/min.
+    pub feed: f64,
+    /// Machine time (twin) or wall time since connecting (serial), s.
+    pub time_s: f64,
+}
+
+/// Progress while streaming.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StreamEvent {
+    /// The controller accepted the job's line `line` (0-based).
+    Acked { line: usize },
+    /// Lines `0..lines` have been carried out (their motion is done).
+    Executed { lines: usize },
+    /// Lines `0..lines` have been sent.
+    Sent { lines: usize },
+    /// After a fault: motion is held and lines `0..lines` were carried out (exact: from
+    /// the acknowledgements and the planner queue the held controller reports).
+    Held { lines: usize },
+    /// A status report arrived.
+    Status(MachineStatus),
+}
+
+/// Every way talking to a machine goes wrong, with what it means.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum MachineError {
+    #[error("job line {line} ({text:?}) was refused: error:{code}: {message}")]
+    Rejected {
+        line: usize,
+        text: String,
+        code: u16,
+        message: &'static str,
+    },
+    #[error("the controller raised ALARM:{code}: {message}")]
+    Alarm { code: u16, message: &'static str },
+    #[error("the controller sent a garbled reply {reply:?}: the line it answers is in doubt")]
+    Garbled { reply: String },
+    #[error("watchdog: {what} for {secs:.1} s; the link or the controller has hung")]
+    Watchdog { what: &'static str, secs: f64 },
+    #[error(
+        "the connection to {port} was lost ({why}); check the cable and the controller's power"
+    )]
+    Disconnected { port: String, why: String },
+    #[error("no GRBL or grblHAL banner from {port} within {secs:.1} s (is it the controller's port and baud rate?)")]
+    NoController { port: String, secs: f64 },
+    #[error("cannot open {port}: {why}")]
+    Open { port: String, why: String },
+    #[error("{what} refused: {message}")]
+    Refused { what: String, message: String },
+    #[error("the machine needs homing first (ALARM:{code}: {message})")]
+    NeedsHoming { code: u16, message: &'static str },
+    #[error("stopped: {why}")]
+    Stopped { why: String },
+}
+
+impl MachineError {
+    /// Can the controller still take commands (to raise the knife)?
+    pub fn link_alive(&self) -> bool {
+        !matches!(
+            self,
+            MachineError::Disconnected { .. } | MachineError::Open { .. }
+        )
+    }
+}
+
+/// A machine the job runner drives.
+pub trait Machine {
+    /// A name for messages ("twin", the port path).
+    fn name(&self) -> String;
+    /// Opens the link and reads what the controller is (banner, `$I`, `$$`).
+    fn connect(&mut self) -> Result<ControllerInfo, MachineError>;
+    /// Runs the homing cycle (`$H`).
+    fn home(&mut self) -> Result<(), MachineError>;
+    /// Clears an alarm without homing (`$X`).
+    fn unlock(&mut self) -> Result<(), MachineError>;
+    /// Sets work coordinates so that machine = work + `offset` (`G10 L2 P1`).
+    fn set_work_origin(&mut self, offset: [f64; 4]) -> Result<(), MachineError>;
+    /// Asks for a status report.
+    fn status(&mut self) -> Result<MachineStatus, MachineError>;
+    /// Sends one line and waits for its `ok`, then until the motion is done.
+    fn command(&mut self, line: &str) -> Result<(), MachineError>;
+    /// Streams the job, keeping the controller's buffers full, until every line is
+    /// acknowledged and carried out; any fault returns at once (the caller stops safely).
+    /// `events` returning false stops the stream ([`MachineError::Stopped`]).
+    fn stream(
+        &mut self,
+        job: &Job,
+        events: &mut dyn FnMut(StreamEvent) -> bool,
+    ) -> Result<(), MachineError>;
+    /// Feed hold (`!`): motion decelerates to a stop, the buffer is kept.
+    fn feed_hold(&mut self) -> Result<(), MachineError>;
+    /// Resume after a hold (`~`).
+    fn resume(&mut self) -> Result<(), MachineError>;
+    /// Soft reset (Ctrl-X): stops everything and flushes the buffers.
+    fn reset(&mut self) -> Result<(), MachineError>;
+    /// Closes the link and opens it again (after a disconnect).
+    fn reconnect(&mut self) -> Result<ControllerInfo, MachineError>;
+}
+
+/// Reads one reply while streaming: `Ok(true)` for an `ok`, `Ok(false)` for lines that
+/// need nothing (messages, settings), a fault otherwise. Status reports and banners are
+/// the caller's.
+pub fn classify(reply: &grbl::Reply, job: &Job, acked: usize) -> Result<bool, MachineError> {
+    use grbl::Reply;
+    match reply {
+        Reply::Ok => Ok(true),
+        Reply::Error(code) => Err(MachineError::Rejected {
+            line: job.source_line.get(acked).copied().unwrap_or(0),
+            text: job.lines.get(acked).cloned().unwrap_or_default(),
+            code: *code,
+            message: grbl::error_message(*code),
+        }),
+        Reply::Alarm(code) => Err(MachineError::Alarm {
+            code: *code,
+            message: grbl::alarm_message(*code),
+        }),
+        Reply::Banner(_) => Err(MachineError::Refused {
+            what: "the job".into(),
+            message: "the controller restarted (banner) in the middle of the job".into(),
+        }),
+        Reply::Other(text) => Err(MachineError::Garbled {
+            reply: text.clone(),
+        }),
+        Reply::Status(_) | Reply::Setting(..) | Reply::Feedback(..) => Ok(false),
+    }
+}
+
+/// A status report as [`MachineStatus`] (missing axes are 0; WPos + WCO when no MPos).
+pub fn machine_status(
+    r: &grbl::StatusReport,
+    last_wco: Option<&[f64]>,
+    time_s: f64,
+) -> Option<MachineStatus> {
+    let p = r.machine_position(last_wco)?;
+    Some(MachineStatus {
+        state: r.state?,
+        mpos: std::array::from_fn(|i| p.get(i).copied().unwrap_or(0.0)),
+        planner_free: r.buffer.map(|b| b.0),
+        feed: r.feed_speed.map_or(0.0, |f| f.0),
+        time_s,
+    })
+}
+
+/// Lines of a job carried out, from the count of planner blocks acknowledged and those
+/// still queued: `blocks_prefix[i]` = blocks made by lines `0..i`.
+pub fn executed_lines(
+    blocks_prefix: &[usize],
+    acked_lines: usize,
+    blocks_in_queue: usize,
+) -> usize {
+    let acked_blocks = blocks_prefix.get(acked_lines).copied().unwrap_or(0);
+    let done_blocks = acked_blocks.saturating_sub(blocks_in_queue);
+    // The most lines 0..k, among those acknowledged, whose blocks are all done.
+    let Some(last) = blocks_prefix.len().checked_sub(1) else {
+        return 0;
+    };
+    blocks_prefix[..=acked_lines.min(last)]
+        .partition_point(|&b| b <= done_blocks)
+        .saturating_sub(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn executed_lines_follow_the_queue() {
+        // Lines: 0 no block, 1 block, 2 block, 3 no block, 4 block.
+        let prefix = [0, 0, 1, 2, 2, 3];
+        // Nothing acked.
+        assert_eq!(executed_lines(&prefix, 0, 0), 0);
+        // Line 0 acked (no block): done.
+        assert_eq!(executed_lines(&prefix, 1, 0), 1);
+        // Lines 0..3 acked, both blocks queued: only line 0 done.
+        assert_eq!(executed_lines(&prefix, 3, 2), 1);
+        // One block done: lines 0, 1.
+        assert_eq!(executed_lines(&prefix, 3, 1), 2);
+        // All four acked, none queued: 0..4 done.
+        assert_eq!(executed_lines(&prefix, 4, 0), 4);
+        assert_eq!(executed_lines(&prefix, 5, 1), 4);
+        assert_eq!(executed_lines(&prefix, 5, 0), 5);
+    }
+}

@@ -1,0 +1,396 @@
+//! Runs a job on any [`Machine`]: travel check against the controller's settings, homing
+//! when it is locked, streaming with a journal, and on any fault the safe stop — feed
+//! hold, reset, knife up if the controller still answers — with the journal naming the
+//! last cut done. [`resume_job`] finishes a stopped job: knife to safe Z first, position
+//! re-checked (or the machine re-homed), no cut done twice, none skipped.
+
+use crate::grbl::{self, State};
+use crate::job::{Job, JobError};
+use crate::journal::{JobState, Journal, JournalError, FORMAT};
+use crate::machine::{ControllerInfo, Machine, MachineError, MachineStatus, StreamEvent};
+use planner::settings::MachineSettings;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Progress for displays and recordings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Progress {
+    pub cuts_done: usize,
+    pub cuts_total: usize,
+    pub lines_acked: usize,
+    pub lines_total: usize,
+    pub status: Option<MachineStatus>,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RunReport {
+    pub machine: String,
+    pub cuts_total: usize,
+    /// Cuts done in all (this run and before it).
+    pub cuts_done: usize,
+    pub cuts_this_run: usize,
+    pub lines_sent: usize,
+    pub homed: bool,
+    pub resumed_after: Option<usize>,
+    pub wall_s: f64,
+    pub journal: PathBuf,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Job(#[from] JobError),
+    #[error(transparent)]
+    Journal(#[from] JournalError),
+    #[error("{0}")]
+    Machine(#[from] MachineError),
+    #[error("the job stopped after {cuts_done} of {cuts_total} cuts: {fault}; knife {knife}; journal {journal} (resume with `honeycut run --resume {journal}`)", knife = if *knife_up { "up" } else { "NOT confirmed up: check the machine" }, journal = journal.display())]
+    Stopped {
+        fault: MachineError,
+        cuts_done: usize,
+        cuts_total: usize,
+        knife_up: bool,
+        journal: PathBuf,
+    },
+}
+
+/// Travel limits in the machine frame from the controller's `$130…$133` (axis lengths)
+/// and honeycut's machine settings (where each axis starts: X and Y at 0, Z at its
+/// lowest point). A rotary A without a travel setting is unlimited.
+pub fn travel_limits(info: &ControllerInfo, m: &MachineSettings) -> ([f64; 4], [f64; 4]) {
+    let min = [0.0, 0.0, m.z_min_mm, f64::NEG_INFINITY];
+    let mut max = [f64::INFINITY; 4];
+    for i in 0..3 {
+        if let Some(t) = info.settings.max_travel(i) {
+            max[i] = min[i] + t;
+        }
+    }
+    (min, max)
+}
+
+/// Options of a run.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    pub journal: PathBuf,
+    pub machine: MachineSettings,
+    /// Home at the start even when the controller is not locked.
+    pub home_first: bool,
+}
+
+/// Starts a job from its first line.
+pub fn run_job(
+    m: &mut dyn Machine,
+    job: &Job,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunReport, RunError> {
+    let t0 = Instant::now();
+    let info = m.connect()?;
+    let (min, max) = travel_limits(&info, &opts.machine);
+    job.check_travel(min, max)?;
+    let mut homed = false;
+    let st = m.status()?;
+    if opts.home_first || st.state == State::Alarm {
+        m.home()?;
+        homed = true;
+    }
+    let journal = Journal {
+        format: FORMAT.into(),
+        program: job.source.clone(),
+        program_hash: job.program_hash.clone(),
+        machine: m.name(),
+        cuts_total: job.cuts.len(),
+        cuts_done: 0,
+        cuts_acknowledged: 0,
+        state: JobState::Running,
+        fault: None,
+        knife_up: None,
+        position_mm: None,
+        needs_homing: false,
+        starts: 1,
+    };
+    let start = m.status()?.mpos;
+    drive(
+        m, job, job, 0, journal, start, opts, progress, homed, None, t0,
+    )
+}
+
+/// Finishes a stopped job from its journal. `job` is the original program.
+pub fn resume_job(
+    m: &mut dyn Machine,
+    job: &Job,
+    journal_path: &Path,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunReport, RunError> {
+    let t0 = Instant::now();
+    let mut journal = Journal::load(journal_path)?;
+    if journal.program_hash != job.program_hash {
+        return Err(JournalError::WrongProgram {
+            path: journal_path.to_path_buf(),
+            journal_program: journal.program.clone(),
+            journal_hash: journal.program_hash.clone(),
+            program: job.source.clone(),
+            hash: job.program_hash.clone(),
+        }
+        .into());
+    }
+    let info = m.connect()?;
+    let (min, max) = travel_limits(&info, &opts.machine);
+    job.check_travel(min, max)?;
+    let mut st = m.status()?;
+    let mut homed = false;
+    if st.state == State::Alarm || journal.needs_homing {
+        m.home()?;
+        homed = true;
+        st = m.status()?;
+    } else if let Some(p) = journal.position_mm {
+        // Position re-check: has the machine moved since the stop (it runs on what it had
+        // buffered when the link dropped)? Then find where in the job it stands.
+        let moved = (0..4).any(|i| (st.mpos[i] - p[i]).abs() > 0.01);
+        if moved {
+            let from = job
+                .cuts
+                .get(journal.cuts_done)
+                .map_or(job.lines.len(), |c| c.approach);
+            match job.locate(st.mpos, from, job.lines.len(), p, 0.01, 0) {
+                Some(lines) => journal.cuts_done = journal.cuts_done.max(job.cuts_done(lines)),
+                None => {
+                    // Somewhere the job never goes: trust nothing but homing.
+                    m.home()?;
+                    homed = true;
+                    st = m.status()?;
+                }
+            }
+        }
+    }
+    if journal.cuts_done >= job.cuts.len() {
+        journal.state = JobState::Completed;
+        journal.save(&opts.journal)?;
+        return Ok(RunReport {
+            machine: m.name(),
+            cuts_total: job.cuts.len(),
+            cuts_done: journal.cuts_done,
+            cuts_this_run: 0,
+            lines_sent: 0,
+            homed,
+            resumed_after: Some(journal.cuts_done),
+            wall_s: t0.elapsed().as_secs_f64(),
+            journal: opts.journal.clone(),
+        });
+    }
+    let done = journal.cuts_done;
+    let feed = opts.machine.plunge_feed_mm_min;
+    let resumed = job.resume_after(done, feed).with_start(st.mpos);
+    journal.starts += 1;
+    journal.fault = None;
+    journal.knife_up = None;
+    journal.needs_homing = false;
+    drive(
+        m,
+        &resumed,
+        job,
+        done,
+        journal,
+        st.mpos,
+        opts,
+        progress,
+        homed,
+        Some(done),
+        t0,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive(
+    m: &mut dyn Machine,
+    job: &Job,
+    original: &Job,
+    base: usize,
+    mut journal: Journal,
+    start: [f64; 4],
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(&Progress),
+    homed: bool,
+    resumed_after: Option<usize>,
+    t0: Instant,
+) -> Result<RunReport, RunError> {
+    journal.state = JobState::Running;
+    journal.cuts_acknowledged = journal.cuts_acknowledged.max(base);
+    journal.save(&opts.journal)?;
+    let (mut sent, mut acked, mut executed) = (0usize, 0usize, 0usize);
+    let mut held: Option<usize> = None;
+    let mut journal_error: Option<JournalError> = None;
+    let mut last: Option<MachineStatus> = None;
+    let total = original.cuts.len();
+    let result = m.stream(job, &mut |ev| {
+        match ev {
+            StreamEvent::Sent { lines } => sent = lines,
+            StreamEvent::Acked { line } => acked = line + 1,
+            StreamEvent::Status(s) => last = Some(s),
+            StreamEvent::Held { lines } => held = Some(lines),
+            StreamEvent::Executed { lines } => {
+                executed = lines;
+                let done = base + job.cuts_done(lines);
+                if done != journal.cuts_done {
+                    journal.cuts_done = done;
+                    journal.cuts_acknowledged = base + job.cuts_through(acked);
+                    journal.position_mm = last.as_ref().map(|s| s.mpos);
+                    if let Err(e) = journal.save(&opts.journal) {
+                        journal_error = Some(e);
+                        return false;
+                    }
+                }
+                progress(&Progress {
+                    cuts_done: done,
+                    cuts_total: total,
+                    lines_acked: acked,
+                    lines_total: job.lines.len(),
+                    status: last.clone(),
+                });
+            }
+        }
+        true
+    });
+    if let Some(e) = journal_error {
+        let fault = MachineError::Stopped {
+            why: "the journal could not be written".into(),
+        };
+        let _ = safe_stop(m, &fault, job, (executed, held, acked, sent), start, opts);
+        return Err(e.into());
+    }
+    match result {
+        Ok(()) => {
+            let st = m.status().ok();
+            journal.cuts_done = base + job.cuts.len();
+            journal.cuts_acknowledged = journal.cuts_done;
+            journal.state = JobState::Completed;
+            journal.position_mm = st.as_ref().map(|s| s.mpos);
+            journal.knife_up = st.map(|s| s.mpos[2] >= job.safe_z_mm - 0.01);
+            journal.save(&opts.journal)?;
+            progress(&Progress {
+                cuts_done: journal.cuts_done,
+                cuts_total: total,
+                lines_acked: acked,
+                lines_total: job.lines.len(),
+                status: last,
+            });
+            Ok(RunReport {
+                machine: m.name(),
+                cuts_total: total,
+                cuts_done: journal.cuts_done,
+                cuts_this_run: job.cuts.len(),
+                lines_sent: sent,
+                homed,
+                resumed_after,
+                wall_s: t0.elapsed().as_secs_f64(),
+                journal: opts.journal.clone(),
+            })
+        }
+        Err(fault) => {
+            let stop = safe_stop(m, &fault, job, (executed, held, acked, sent), start, opts);
+            journal.cuts_done = base + job.cuts_done(stop.executed.max(executed));
+            journal.cuts_acknowledged = (base + job.cuts_through(acked)).max(journal.cuts_done);
+            journal.state = JobState::Stopped;
+            journal.fault = Some(fault.to_string());
+            journal.knife_up = Some(stop.knife_up);
+            journal.position_mm = stop.position.or(journal.position_mm);
+            journal.needs_homing = stop.needs_homing;
+            journal.save(&opts.journal)?;
+            Err(RunError::Stopped {
+                fault,
+                cuts_done: journal.cuts_done,
+                cuts_total: total,
+                knife_up: stop.knife_up,
+                journal: opts.journal.clone(),
+            })
+        }
+    }
+}
+
+struct Stop {
+    knife_up: bool,
+    position: Option<[f64; 4]>,
+    executed: usize,
+    needs_homing: bool,
+}
+
+/// Feed hold, reset, knife up. Every step is tried even when the one before failed.
+/// `lines` = (carried out as last reported, carried out when held (exact), acknowledged,
+/// sent).
+fn safe_stop(
+    m: &mut dyn Machine,
+    fault: &MachineError,
+    job: &Job,
+    lines: (usize, Option<usize>, usize, usize),
+    start: [f64; 4],
+    opts: &RunOptions,
+) -> Stop {
+    let (executed, held, acked, sent) = lines;
+    let executed = held.unwrap_or(executed);
+    let mut stop = Stop {
+        knife_up: false,
+        position: None,
+        executed,
+        needs_homing: false,
+    };
+    // A dropped link may come back (a USB re-plug); without it nothing more can be done.
+    if m.status().is_err_and(|e| !e.link_alive()) && m.reconnect().is_err() {
+        return stop;
+    }
+    let _ = m.feed_hold();
+    // Wait for the hold to complete (the controller decelerates).
+    let t0 = Instant::now();
+    let mut st = None;
+    while t0.elapsed() < Duration::from_secs(2) {
+        match m.status() {
+            Ok(s) => {
+                let settled = matches!(
+                    s.state,
+                    State::Hold { complete: true } | State::Idle | State::Alarm
+                );
+                st = Some(s);
+                if settled {
+                    break;
+                }
+            }
+            Err(_) => break,
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = m.reset();
+    if let Ok(s) = m.status() {
+        st = Some(s);
+    }
+    let Some(st) = st else {
+        return stop;
+    };
+    stop.position = Some(st.mpos);
+    // What ran, when the held controller could not say (its queue was flushed by an
+    // alarm or a reset, or the link dropped): where the machine stands among the lines
+    // sent.
+    if held.is_none() {
+        if let Some(k) = job.locate(st.mpos, executed, sent.max(executed), start, 0.01, acked) {
+            stop.executed = stop.executed.max(k);
+        }
+    }
+    if st.state == State::Alarm {
+        // Only an alarm known to keep the position (a soft limit, say) may be unlocked
+        // for the knife to go up; after any other the machine waits for homing, which
+        // raises Z first.
+        let retained =
+            matches!(fault, MachineError::Alarm { code, .. } if !grbl::alarm_loses_position(*code));
+        if !retained || m.unlock().is_err() {
+            stop.needs_homing = true;
+            return stop;
+        }
+    }
+    let up = format!("G0 Z{:.3}", job.safe_z_mm.max(opts.machine.safe_z_mm));
+    if m.command(&up).is_ok() {
+        if let Ok(s) = m.status() {
+            stop.knife_up = s.mpos[2] >= job.safe_z_mm - 0.01;
+            stop.position = Some(s.mpos);
+        }
+    }
+    stop
+}

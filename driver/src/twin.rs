@@ -1,0 +1,378 @@
+//! The twin as a [`Machine`], in process: the emulated controller ([`Controller`]) driven
+//! by method calls instead of bytes, in machine time (as fast as the computer allows, or
+//! paced to a multiple of real time). Faults injected into the controller reach the job
+//! runner exactly as they would over a serial link.
+
+use crate::emulator::{Accept, Controller, LinkFault};
+use crate::grbl::{self, Reply, State};
+use crate::job::Job;
+use crate::machine::{
+    classify, executed_lines, machine_status, ControllerInfo, Machine, MachineError, MachineStatus,
+    StreamEvent,
+};
+use std::time::Duration;
+
+pub struct TwinMachine {
+    ctl: Controller,
+    /// Machine seconds per wall second; infinite: no pacing.
+    pub speed: f64,
+    /// Machine seconds without a status reply or progress before the watchdog stops.
+    pub watchdog_s: f64,
+    connected: bool,
+    info: Option<ControllerInfo>,
+}
+
+impl TwinMachine {
+    pub fn new(ctl: Controller) -> Self {
+        TwinMachine {
+            ctl,
+            speed: f64::INFINITY,
+            watchdog_s: 2.0,
+            connected: false,
+            info: None,
+        }
+    }
+
+    pub fn controller(&self) -> &Controller {
+        &self.ctl
+    }
+
+    fn link(&self) -> Result<(), MachineError> {
+        if self.connected {
+            Ok(())
+        } else {
+            Err(MachineError::Disconnected {
+                port: "twin".into(),
+                why: "the link is down".into(),
+            })
+        }
+    }
+
+    /// Lets `dt` machine seconds pass, paced to the wall clock when `speed` is finite.
+    fn pass(&mut self, dt: f64) {
+        if self.speed.is_finite() && self.speed > 0.0 && dt > 0.0 {
+            std::thread::sleep(Duration::from_secs_f64((dt / self.speed).min(1.0)));
+        }
+        self.ctl.advance(dt);
+    }
+
+    fn rx_free(&self) -> usize {
+        self.ctl.config().rx_buffer_bytes
+    }
+
+    /// Sends one line, waiting (in machine time) while the planner is full, and returns
+    /// the replies up to its `ok` or `error`.
+    fn request(&mut self, line: &str) -> Result<Vec<Reply>, MachineError> {
+        self.link()?;
+        let t0 = self.ctl.time_s();
+        loop {
+            match self.ctl.line(line) {
+                Accept::Done => break,
+                Accept::Busy => {
+                    if self.ctl.is_stalled() || self.ctl.time_s() - t0 > self.watchdog_s {
+                        self.ctl.advance(self.watchdog_s);
+                        return Err(MachineError::Watchdog {
+                            what: "no answer to a line",
+                            secs: self.watchdog_s,
+                        });
+                    }
+                    let dt = self.ctl.time_to_next_block_s().max(1e-3);
+                    self.pass(dt);
+                }
+            }
+        }
+        let out: Vec<Reply> = self
+            .ctl
+            .take_output()
+            .iter()
+            .map(|l| Reply::parse(l))
+            .collect();
+        if self.ctl.take_link_fault() == Some(LinkFault::Drop) {
+            self.connected = false;
+        }
+        Ok(out)
+    }
+
+    fn expect_ok(&mut self, line: &str) -> Result<(), MachineError> {
+        let replies = self.request(line)?;
+        for r in &replies {
+            match r {
+                Reply::Ok => return Ok(()),
+                Reply::Error(code) => {
+                    return Err(MachineError::Refused {
+                        what: line.to_string(),
+                        message: format!("error:{code}: {}", grbl::error_message(*code)),
+                    })
+                }
+                Reply::Alarm(code) => {
+                    return Err(MachineError::Alarm {
+                        code: *code,
+                        message: grbl::alarm_message(*code),
+                    })
+                }
+                _ => {}
+            }
+        }
+        Err(MachineError::Garbled {
+            reply: format!("{replies:?}"),
+        })
+    }
+
+    fn run_to_idle(&mut self) {
+        while self.ctl.time_to_next_block_s() > 0.0 {
+            let dt = self.ctl.time_to_next_block_s();
+            self.pass(dt);
+        }
+    }
+}
+
+impl Machine for TwinMachine {
+    fn name(&self) -> String {
+        "twin".into()
+    }
+
+    fn connect(&mut self) -> Result<ControllerInfo, MachineError> {
+        self.connected = true;
+        let banner = self
+            .ctl
+            .take_output()
+            .iter()
+            .find_map(|l| grbl::Banner::parse(l));
+        let banner = match banner {
+            Some(b) => b,
+            None => {
+                // Already running: a soft reset makes it introduce itself.
+                self.reset()?;
+                self.ctl
+                    .take_output()
+                    .iter()
+                    .find_map(|l| grbl::Banner::parse(l))
+                    .ok_or(MachineError::NoController {
+                        port: "twin".into(),
+                        secs: 0.0,
+                    })?
+            }
+        };
+        let mut info = ControllerInfo {
+            flavour: banner.flavour,
+            version: banner.version,
+            planner_blocks: 15,
+            rx_buffer_bytes: 128,
+            settings: grbl::Settings::default(),
+        };
+        for r in self.request("$I")? {
+            if let Reply::Feedback(k, v) = &r {
+                if let (true, Some((b, rx))) = (k == "OPT", grbl::parse_opt(v)) {
+                    info.planner_blocks = b;
+                    info.rx_buffer_bytes = rx;
+                }
+            }
+        }
+        for r in self.request("$$")? {
+            if let Reply::Setting(k, v) = r {
+                info.settings.raw.push((k, v));
+            }
+        }
+        self.info = Some(info.clone());
+        Ok(info)
+    }
+
+    fn home(&mut self) -> Result<(), MachineError> {
+        self.expect_ok("$H")
+    }
+
+    fn unlock(&mut self) -> Result<(), MachineError> {
+        self.expect_ok("$X")
+    }
+
+    fn set_work_origin(&mut self, offset: [f64; 4]) -> Result<(), MachineError> {
+        self.expect_ok(&format!(
+            "G10 L2 P1 X{:.4} Y{:.4} Z{:.4} A{:.4}",
+            offset[0], offset[1], offset[2], offset[3]
+        ))
+    }
+
+    fn status(&mut self) -> Result<MachineStatus, MachineError> {
+        self.link()?;
+        let rx = self.rx_free();
+        self.ctl.realtime(grbl::realtime::STATUS, rx);
+        let out = self.ctl.take_output();
+        let time = self.ctl.time_s();
+        out.iter()
+            .rev()
+            .find_map(|l| match Reply::parse(l) {
+                Reply::Status(s) => machine_status(&s, None, time),
+                _ => None,
+            })
+            .ok_or_else(|| {
+                self.ctl.advance(self.watchdog_s);
+                MachineError::Watchdog {
+                    what: "no status reply",
+                    secs: self.watchdog_s,
+                }
+            })
+    }
+
+    fn command(&mut self, line: &str) -> Result<(), MachineError> {
+        self.expect_ok(line)?;
+        self.run_to_idle();
+        Ok(())
+    }
+
+    fn stream(
+        &mut self,
+        job: &Job,
+        events: &mut dyn FnMut(StreamEvent) -> bool,
+    ) -> Result<(), MachineError> {
+        let mut acked = 0usize;
+        let r = self.stream_counting(job, events, &mut acked);
+        if let Err(fault) = &r {
+            let extra = match fault {
+                MachineError::Garbled { .. } => Some(1),
+                MachineError::Rejected { .. } | MachineError::Refused { .. } => Some(0),
+                _ => None,
+            };
+            if let (Some(extra), true) = (extra, self.connected) {
+                // Feed hold; the held controller's queue tells what ran.
+                self.ctl.realtime(grbl::realtime::FEED_HOLD, 0);
+                let lines =
+                    executed_lines(&job.blocks_prefix, acked + extra, self.ctl.queued_blocks());
+                events(StreamEvent::Held { lines });
+            }
+        }
+        r
+    }
+
+    fn feed_hold(&mut self) -> Result<(), MachineError> {
+        self.link()?;
+        self.ctl.realtime(grbl::realtime::FEED_HOLD, 0);
+        Ok(())
+    }
+
+    fn resume(&mut self) -> Result<(), MachineError> {
+        self.link()?;
+        self.ctl.realtime(grbl::realtime::CYCLE_START, 0);
+        Ok(())
+    }
+
+    fn reset(&mut self) -> Result<(), MachineError> {
+        self.link()?;
+        self.ctl.realtime(grbl::realtime::SOFT_RESET, 0);
+        Ok(())
+    }
+
+    fn reconnect(&mut self) -> Result<ControllerInfo, MachineError> {
+        // While unplugged the controller ran on for a moment; what it said is lost.
+        self.ctl.advance(1.0);
+        self.ctl.take_output();
+        self.connected = true;
+        match &self.info {
+            Some(info) => Ok(info.clone()),
+            None => self.connect(),
+        }
+    }
+}
+
+impl TwinMachine {
+    /// Status and progress when more lines have been carried out.
+    fn report(
+        &mut self,
+        job: &Job,
+        acked: usize,
+        executed: &mut usize,
+        last_progress: &mut f64,
+        events: &mut dyn FnMut(StreamEvent) -> bool,
+    ) -> Result<(), MachineError> {
+        let done = executed_lines(&job.blocks_prefix, acked, self.ctl.queued_blocks());
+        if done != *executed {
+            *executed = done;
+            *last_progress = self.ctl.time_s();
+            let st = self.status()?;
+            if !events(StreamEvent::Status(st)) || !events(StreamEvent::Executed { lines: done }) {
+                return Err(MachineError::Stopped {
+                    why: "by the caller".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn stream_counting(
+        &mut self,
+        job: &Job,
+        events: &mut dyn FnMut(StreamEvent) -> bool,
+        acked_out: &mut usize,
+    ) -> Result<(), MachineError> {
+        self.link()?;
+        let n = job.lines.len();
+        let (mut sent, mut acked, mut executed) = (0usize, 0usize, 0usize);
+        let mut last_progress = self.ctl.time_s();
+        let stop = |why: &str| MachineError::Stopped { why: why.into() };
+        loop {
+            // Offer lines while the controller takes them.
+            while sent < n {
+                if self.ctl.line(&job.lines[sent]) == Accept::Busy {
+                    break;
+                }
+                sent += 1;
+                if !self.speed.is_finite() {
+                    // Unpaced, motion takes no wall time: carry it out at once, as the
+                    // pty server does.
+                    let t = self.ctl.time_to_idle_s();
+                    self.ctl.advance(t);
+                }
+                if !events(StreamEvent::Sent { lines: sent }) {
+                    return Err(stop("by the caller"));
+                }
+                for l in self.ctl.take_output() {
+                    let r = Reply::parse(&l);
+                    if classify(&r, job, acked)? {
+                        acked += 1;
+                        *acked_out = acked;
+                        last_progress = self.ctl.time_s();
+                        if !events(StreamEvent::Acked { line: acked - 1 }) {
+                            return Err(stop("by the caller"));
+                        }
+                    }
+                }
+                if self.ctl.take_link_fault() == Some(LinkFault::Drop) {
+                    self.connected = false;
+                    return Err(MachineError::Disconnected {
+                        port: "twin".into(),
+                        why: "the link dropped".into(),
+                    });
+                }
+                if !self.speed.is_finite() {
+                    self.report(job, acked, &mut executed, &mut last_progress, events)?;
+                }
+            }
+            self.report(job, acked, &mut executed, &mut last_progress, events)?;
+            if acked == n && self.ctl.queued_blocks() == 0 {
+                return Ok(());
+            }
+            if self.ctl.is_stalled() || self.ctl.time_s() - last_progress > self.watchdog_s {
+                self.ctl.advance(self.watchdog_s);
+                return Err(MachineError::Watchdog {
+                    what: "no status reply and no progress",
+                    secs: self.watchdog_s,
+                });
+            }
+            match self.ctl.state() {
+                State::Alarm => {
+                    return Err(MachineError::Alarm {
+                        code: 0,
+                        message: "the controller is in alarm",
+                    })
+                }
+                State::Hold { .. } => self.pass(0.01),
+                _ => {
+                    let mut dt = self.ctl.time_to_next_block_s().max(1e-4);
+                    if self.speed.is_finite() {
+                        dt = dt.min(0.02 * self.speed.max(1.0));
+                    }
+                    self.pass(dt);
+                }
+            }
+        }
+    }
+}

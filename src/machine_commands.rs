@@ -1,0 +1,517 @@
+//! The machine subcommands: `run` (the twin or a serial controller, with journal and
+//! resume), `twin-serve` (the twin behind a pty) and the recording side of `simulate`.
+
+use crate::output::Output;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use driver::emulator::{Controller, ControllerConfig, Faults};
+use driver::job::Job;
+use driver::journal::Journal;
+use driver::machine::Machine;
+use driver::record::{Recorder, Sink};
+use driver::runner::{self, Progress, RunError, RunOptions};
+use driver::serial::{SerialConfig, SerialMachine};
+use driver::twin::TwinMachine;
+use scenes::Block;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+fn parse_pair(s: &str) -> Result<(usize, u16), String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("{s:?}: give LINE:CODE, e.g. 120:20"))?;
+    Ok((
+        a.trim()
+            .parse()
+            .map_err(|_| format!("{a:?} is not a line number"))?,
+        b.trim()
+            .parse()
+            .map_err(|_| format!("{b:?} is not a code"))?,
+    ))
+}
+
+/// Faults to inject into the twin (each once; lines count G-code lines received).
+#[derive(Args, Clone, Default)]
+pub struct FaultArgs {
+    /// Drop the connection after this many lines.
+    #[arg(long, value_name = "N")]
+    drop_after: Option<usize>,
+    /// Answer error:CODE to line LINE (grblHAL then fails every later line until reset).
+    #[arg(long, value_name = "LINE:CODE", value_parser = parse_pair)]
+    error_on_line: Option<(usize, u16)>,
+    /// Raise ALARM:CODE on line LINE.
+    #[arg(long, value_name = "LINE:CODE", value_parser = parse_pair)]
+    alarm_on_line: Option<(usize, u16)>,
+    /// Garble the reply to this line.
+    #[arg(long, value_name = "LINE")]
+    garble_line: Option<usize>,
+    /// Hang after this many lines (until a soft reset).
+    #[arg(long, value_name = "N")]
+    stall_after: Option<usize>,
+}
+
+impl FaultArgs {
+    fn faults(&self) -> Faults {
+        Faults {
+            drop_after_lines: self.drop_after,
+            error_on_line: self.error_on_line,
+            alarm_on_line: self.alarm_on_line,
+            garble_reply_to_line: self.garble_line,
+            stall_after_lines: self.stall_after,
+        }
+    }
+}
+
+/// Where results stream.
+#[derive(Args, Clone, Default)]
+pub struct RecordArgs {
+    /// Stream to a Rerun viewer (spawns `rerun` from PATH, or uses the one running).
+    #[arg(long)]
+    pub rerun: bool,
+    /// Stream to the Rerun viewer at this gRPC URL instead of spawning one.
+    #[arg(long, value_name = "URL")]
+    pub rerun_url: Option<String>,
+    /// Save a Rerun recording (.rrd); view with `rerun FILE` (pip install rerun-sdk==0.36.3).
+    #[arg(long, value_name = "FILE")]
+    pub save: Option<PathBuf>,
+}
+
+impl RecordArgs {
+    fn recorder(&self, m: &planner::settings::MachineSettings) -> Result<Option<Recorder>> {
+        let sink = if let Some(p) = &self.save {
+            Sink::File(p)
+        } else if let Some(u) = &self.rerun_url {
+            Sink::Connect(u)
+        } else if self.rerun {
+            Sink::Spawn
+        } else {
+            return Ok(None);
+        };
+        Ok(Some(Recorder::new(sink, m)?))
+    }
+}
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// Run on the machine twin, in process.
+    #[arg(long, conflicts_with = "port", required_unless_present_any = ["port"])]
+    twin: bool,
+    /// Run on a GRBL/grblHAL controller on this serial port (or a `twin-serve` link).
+    #[arg(long, value_name = "DEVICE")]
+    port: Option<String>,
+    /// Baud rate of the serial port.
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// The program (from `honeycut plan --gcode`); with --resume, defaults to the
+    /// journal's.
+    #[arg(long, required_unless_present = "resume")]
+    gcode: Option<PathBuf>,
+    /// Finish a stopped job from its journal.
+    #[arg(long, value_name = "JOURNAL")]
+    resume: Option<PathBuf>,
+    /// Where the journal goes (default: beside the program, PROGRAM.journal.json).
+    #[arg(long)]
+    journal: Option<PathBuf>,
+    /// Planner settings (TOML) for the machine section (knife offset, block origin, Z).
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// Home before starting even when the controller is not locked.
+    #[arg(long)]
+    home: bool,
+    /// Twin: machine seconds per wall second (1 = real time; 0 = as fast as possible).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Twin: the block being cut (its walls are severed by the plunges; drawn in Rerun).
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// The plan the program came from (drawn in Rerun).
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Seconds without a status reply before the watchdog stops the job.
+    #[arg(long, default_value_t = 2.0)]
+    watchdog: f64,
+    #[command(flatten)]
+    faults: FaultArgs,
+    #[command(flatten)]
+    record: RecordArgs,
+}
+
+fn machine_settings(p: &Option<PathBuf>) -> Result<planner::settings::MachineSettings> {
+    Ok(match p {
+        Some(p) => planner::Settings::load(p)?.machine,
+        None => planner::Settings::default().machine,
+    })
+}
+
+fn load_block(p: &Option<PathBuf>) -> Result<Option<Block>> {
+    p.as_ref()
+        .map(|p| Block::load(p).with_context(|| format!("{}: cannot load the block", p.display())))
+        .transpose()
+}
+
+fn twin_controller(
+    m: &planner::settings::MachineSettings,
+    block: Option<Block>,
+    faults: Faults,
+) -> Controller {
+    let mut cfg = ControllerConfig::new(m);
+    cfg.block = block;
+    Controller::new(cfg, faults)
+}
+
+#[derive(Serialize)]
+struct RunSummary {
+    #[serde(flatten)]
+    report: runner::RunReport,
+    plunges_on_twin: Option<usize>,
+    severed_walls: Option<usize>,
+    machine_time_s: Option<f64>,
+    recording: Option<PathBuf>,
+}
+
+pub fn run(a: &RunArgs, out: &Output) -> Result<()> {
+    let m = machine_settings(&a.settings)?;
+    let journal_in = a.resume.as_ref().map(|p| Journal::load(p)).transpose()?;
+    let gcode = match (&a.gcode, &journal_in) {
+        (Some(g), _) => g.clone(),
+        (None, Some(j)) => PathBuf::from(&j.program),
+        (None, None) => bail!("give --gcode (or --resume JOURNAL)"),
+    };
+    let text = std::fs::read_to_string(&gcode)
+        .with_context(|| format!("{}: cannot read the program", gcode.display()))?;
+    let motion = sim::machine::MotionSettings::for_machine(&m);
+    let job = Job::parse(&gcode.to_string_lossy(), &text, &motion, [0.0; 4])?;
+    let journal_path = a
+        .journal
+        .clone()
+        .or_else(|| a.resume.clone())
+        .unwrap_or_else(|| {
+            let mut p = gcode.clone().into_os_string();
+            p.push(".journal.json");
+            PathBuf::from(p)
+        });
+    let opts = RunOptions {
+        journal: journal_path,
+        machine: m.clone(),
+        home_first: a.home,
+    };
+    let block = load_block(&a.block)?;
+    let rec = a.record.recorder(&m)?;
+    if let Some(r) = &rec {
+        if let Some(b) = &block {
+            r.block(b)?;
+        }
+        if let Some(p) = &a.plan {
+            r.plan(&planner::plan::Plan::load(p)?)?;
+        }
+    }
+    let mut twin = None;
+    let mut serial;
+    let machine: &mut dyn Machine = if a.twin {
+        let mut t = TwinMachine::new(twin_controller(&m, block, a.faults.faults()));
+        t.speed = if a.speed > 0.0 {
+            a.speed
+        } else {
+            f64::INFINITY
+        };
+        t.watchdog_s = a.watchdog;
+        twin.insert(t)
+    } else {
+        if a.faults.faults().any() {
+            bail!("faults are injected into the twin: give them to `honeycut twin-serve`");
+        }
+        let mut cfg = SerialConfig::new(a.port.as_deref().unwrap_or_default());
+        cfg.baud = a.baud;
+        cfg.watchdog_s = a.watchdog;
+        serial = SerialMachine::new(cfg);
+        &mut serial
+    };
+    let bar = out.bar(job.cuts.len() as u64, "cutting");
+    let mut on_progress = |p: &Progress| {
+        bar.set_position(p.cuts_done as u64);
+        if let (Some(r), Some(s)) = (&rec, &p.status) {
+            let _ = r.head(s.time_s, s.mpos, s.feed);
+            let _ = r.cuts_done(s.time_s, p.cuts_done);
+        }
+    };
+    let result = match &a.resume {
+        Some(j) => runner::resume_job(machine, &job, j, &opts, &mut on_progress),
+        None => runner::run_job(machine, &job, &opts, &mut on_progress),
+    };
+    bar.finish_and_clear();
+    let twin_state = twin.as_ref().map(|t| {
+        let c = t.controller();
+        (c.plunges().to_vec(), c.severed_walls().len(), c.time_s())
+    });
+    if let (Some(r), Some((plunges, _, t))) = (&rec, &twin_state) {
+        let pts: Vec<_> = plunges.iter().map(|p| p.knife_in_block).collect();
+        let _ = r.plunges(*t, &pts);
+    }
+    let report = match result {
+        Ok(r) => r,
+        Err(e) => {
+            if let Some(r) = &rec {
+                let _ = r.text(0.0, "ERROR", &e.to_string());
+                r.flush();
+            }
+            return Err(stop_error(e));
+        }
+    };
+    if let Some(r) = &rec {
+        r.flush();
+    }
+    let summary = RunSummary {
+        plunges_on_twin: twin_state.as_ref().map(|t| t.0.len()),
+        severed_walls: twin_state.as_ref().map(|t| t.1),
+        machine_time_s: twin_state.as_ref().map(|t| t.2),
+        recording: a.record.save.clone(),
+        report,
+    };
+    out.report(&summary, || {
+        let r = &summary.report;
+        let mut t = format!(
+            "{}: {} of {} cuts done{} in {:.1} s{}\n  journal {}\n",
+            r.machine,
+            r.cuts_done,
+            r.cuts_total,
+            r.resumed_after
+                .map(|k| format!(" (resumed after cut {k})"))
+                .unwrap_or_default(),
+            r.wall_s,
+            if r.homed { ", homed first" } else { "" },
+            r.journal.display()
+        );
+        if let (Some(p), Some(tm)) = (summary.plunges_on_twin, summary.machine_time_s) {
+            t += &format!("  twin: {p} plunges in {tm:.1} s of machine time");
+            if let Some(s) = summary.severed_walls {
+                t += &format!(", {s} walls severed");
+            }
+            t.push('\n');
+        }
+        if let Some(p) = &summary.recording {
+            t += &format!(
+                "  recording {} (view: rerun {})\n",
+                p.display(),
+                p.display()
+            );
+        }
+        t
+    })
+}
+
+fn stop_error(e: RunError) -> anyhow::Error {
+    anyhow::Error::new(e)
+}
+
+#[derive(Args)]
+pub struct TwinServeArgs {
+    /// The path senders open (a symbolic link to the pty device), e.g. /tmp/honeycut-tty.
+    #[arg(long)]
+    link: PathBuf,
+    /// Emulated baud rate (0: no limit).
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// Machine seconds per wall second (1 = real time; 0 = motion takes no time).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Planner settings (TOML) for the machine section.
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// The block being cut: plunges sever its walls.
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Receive buffer, bytes (reported in [OPT:]).
+    #[arg(long, default_value_t = 1024)]
+    rx_buffer: usize,
+    /// Start unlocked (no homing needed).
+    #[arg(long)]
+    no_homing_lock: bool,
+    /// Stop serving after this many seconds (default: until interrupted).
+    #[arg(long, value_name = "SECONDS")]
+    serve_for: Option<f64>,
+    #[command(flatten)]
+    faults: FaultArgs,
+}
+
+pub fn twin_serve(a: &TwinServeArgs, out: &Output) -> Result<()> {
+    let m = machine_settings(&a.settings)?;
+    let mut cfg = ControllerConfig::new(&m);
+    cfg.block = load_block(&a.block)?;
+    cfg.rx_buffer_bytes = a.rx_buffer.max(16);
+    cfg.homing_required = !a.no_homing_lock;
+    let ctl = Controller::new(cfg, a.faults.faults());
+    let stop = Arc::new(AtomicBool::new(false));
+    let state = Arc::new(Mutex::new(driver::pty::ServeState::default()));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("cannot catch Ctrl-C")?;
+    }
+    if let Some(s) = a.serve_for {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_secs_f64(s.max(0.0)));
+            stop.store(true, Ordering::Relaxed);
+        });
+    }
+    let serve = driver::pty::ServeConfig {
+        link: a.link.clone(),
+        baud: a.baud,
+        speed: if a.speed > 0.0 {
+            a.speed
+        } else {
+            f64::INFINITY
+        },
+        replug_after_s: 1.0,
+    };
+    if !out.json {
+        eprintln!(
+            "twin-serve: grblHAL twin on {} ({} baud, {}× real time); Ctrl-C stops",
+            a.link.display(),
+            a.baud,
+            if a.speed > 0.0 {
+                a.speed.to_string()
+            } else {
+                "∞".into()
+            }
+        );
+    }
+    driver::pty::TwinServer::run_until(serve, ctl, stop, state.clone())?;
+    let s = state.lock().map(|s| s.clone()).unwrap_or_default();
+    #[derive(Serialize)]
+    struct R {
+        lines: usize,
+        bytes_in: usize,
+        bytes_out: usize,
+        overflows: usize,
+        plunges: usize,
+        severed_walls: usize,
+        drops: usize,
+        machine_time_s: f64,
+    }
+    let r = R {
+        lines: s.lines,
+        bytes_in: s.bytes_in,
+        bytes_out: s.bytes_out,
+        overflows: s.overflows,
+        plunges: s.plunges.len(),
+        severed_walls: s.severed_walls.len(),
+        drops: s.drops,
+        machine_time_s: s.machine_time_s,
+    };
+    out.report(&r, || {
+        format!(
+            "twin-serve: {} lines ({} bytes in, {} out), {} plunges, {} walls severed, {:.1} s of machine time{}\n",
+            r.lines,
+            r.bytes_in,
+            r.bytes_out,
+            r.plunges,
+            r.severed_walls,
+            r.machine_time_s,
+            if r.overflows > 0 {
+                format!(", {} receive-buffer OVERFLOWS", r.overflows)
+            } else {
+                String::new()
+            }
+        )
+    })
+}
+
+/// What `simulate` records.
+pub struct Recording<'a> {
+    pub gcode: &'a Path,
+    pub text: &'a str,
+    pub machine: &'a planner::settings::MachineSettings,
+    pub block: Option<Block>,
+    pub plan: Option<&'a planner::plan::Plan>,
+    /// Damage scores (`honeycut score --csv`).
+    pub scores: Option<&'a Path>,
+    /// The twin run's journal.
+    pub journal: &'a Path,
+}
+
+/// `simulate --save/--rerun`: the program through the job runner on the twin, as fast
+/// as possible, recorded on the machine-time timeline. Returns (cuts done, walls severed).
+pub fn record_simulation(r: Recording<'_>, record: &RecordArgs) -> Result<Option<(usize, usize)>> {
+    let Recording {
+        gcode,
+        text,
+        machine: m,
+        block,
+        plan,
+        scores,
+        journal,
+    } = r;
+    let Some(rec) = record.recorder(m)? else {
+        return Ok(None);
+    };
+    if let Some(p) = scores {
+        for (cut, damage) in read_damage(p)? {
+            rec.damage(cut, damage)?;
+        }
+    }
+    if let Some(b) = &block {
+        rec.block(b)?;
+    }
+    if let Some(p) = plan {
+        rec.plan(p)?;
+    }
+    let motion = sim::machine::MotionSettings::for_machine(m);
+    let job = Job::parse(&gcode.to_string_lossy(), text, &motion, [0.0; 4])?;
+    let mut twin = TwinMachine::new(twin_controller(m, block, Faults::default()));
+    let opts = RunOptions {
+        journal: journal.to_path_buf(),
+        machine: m.clone(),
+        home_first: false,
+    };
+    let mut on_progress = |p: &Progress| {
+        if let Some(s) = &p.status {
+            let _ = rec.head(s.time_s, s.mpos, s.feed);
+            let _ = rec.cuts_done(s.time_s, p.cuts_done);
+        }
+    };
+    let report = runner::run_job(&mut twin, &job, &opts, &mut on_progress)?;
+    let c = twin.controller();
+    let pts: Vec<_> = c.plunges().iter().map(|p| p.knife_in_block).collect();
+    rec.plunges(c.time_s(), &pts)?;
+    rec.text(
+        c.time_s(),
+        "INFO",
+        &format!("{} cuts done", report.cuts_done),
+    )?;
+    rec.flush();
+    Ok(Some((report.cuts_done, c.severed_walls().len())))
+}
+
+/// The damage column of a `honeycut score --csv` file: (cut, damage) where simulated.
+fn read_damage(path: &Path) -> Result<Vec<(usize, f64)>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read the scores", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| {
+        header.iter().position(|h| h.trim() == name).ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: no {name:?} column (expected the CSV of `honeycut score --csv`)",
+                path.display()
+            )
+        })
+    };
+    let (c_cut, c_damage) = (col("cut")?, col("damage")?);
+    let mut out = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        let cut = f
+            .get(c_cut)
+            .and_then(|v| v.trim().parse::<usize>().ok())
+            .ok_or_else(|| anyhow::anyhow!("{}: line {}: no cut number", path.display(), i + 2))?;
+        if let Some(d) = f.get(c_damage).and_then(|v| v.trim().parse::<f64>().ok()) {
+            if d.is_finite() {
+                out.push((cut, d));
+            }
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,442 @@
+//! The driver: one job, the same cases on the in-process twin and on the serial
+//! controller (the real serialport code path) talking to the twin behind a pty.
+
+use crate::util::{honeycut, scratch};
+use driver::emulator::{Controller, ControllerConfig, ExecutedPlunge, Faults};
+use driver::job::Job;
+use driver::journal::{JobState, Journal};
+use driver::machine::{Machine, StreamEvent};
+use driver::pty::{ServeConfig, TwinServer};
+use driver::runner::{resume_job, run_job, RunError, RunOptions};
+use driver::serial::{SerialConfig, SerialMachine};
+use driver::twin::TwinMachine;
+use planner::settings::MachineSettings;
+use sim::machine::MotionSettings;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// A job of `cuts` cuts on a grid, every knife angle different.
+pub fn program(cuts: usize) -> String {
+    let mut s = String::from("(test job)\nG21 G90 G17 G94\nG0 Z5.000 A0.000\n");
+    for i in 0..cuts {
+        let x = 100.0 + (i % 20) as f64 * 30.0 + 0.37 * (i / 20) as f64;
+        let y = 100.0 + (i / 20) as f64 * 25.0;
+        let a = ((i * 37) % 180) as f64 - 90.0;
+        s += &format!(
+            "(cut {i})\nG0 X{x:.4} Y{y:.4} A{a:.3}\nG1 Z-12.000 A{a:.3} F90000\nG0 Z5.000 A{a:.3}\n"
+        );
+    }
+    s + "M2\n"
+}
+
+fn job(cuts: usize) -> Job {
+    let m = MachineSettings::default();
+    Job::parse(
+        "test.nc",
+        &program(cuts),
+        &MotionSettings::for_machine(&m),
+        [0.0; 4],
+    )
+    .expect("job")
+}
+
+#[allow(clippy::large_enum_variant)] // two rigs per test
+enum Rig {
+    Twin(TwinMachine),
+    Serial(Option<SerialMachine>, TwinServer, PathBuf),
+}
+
+fn controller(faults: Faults, rx: usize) -> Controller {
+    let mut cfg = ControllerConfig::new(&MachineSettings::default());
+    cfg.rx_buffer_bytes = rx;
+    Controller::new(cfg, faults)
+}
+
+fn serial(link: &Path) -> SerialMachine {
+    let mut cfg = SerialConfig::new(&link.to_string_lossy());
+    cfg.watchdog_s = 0.5;
+    cfg.progress_timeout_s = 5.0;
+    SerialMachine::new(cfg)
+}
+
+impl Rig {
+    fn twin(faults: Faults) -> Rig {
+        let mut t = TwinMachine::new(controller(faults, 1024));
+        t.watchdog_s = 0.5;
+        Rig::Twin(t)
+    }
+
+    fn serial(faults: Faults, dir: &Path, rx: usize) -> Rig {
+        let link = dir.join("tty");
+        let server = TwinServer::start(
+            ServeConfig {
+                link: link.clone(),
+                baud: 0,
+                speed: f64::INFINITY,
+                replug_after_s: 0.2,
+            },
+            controller(faults, rx),
+        )
+        .expect("serve");
+        Rig::Serial(Some(serial(&link)), server, link)
+    }
+
+    fn name(&self) -> &'static str {
+        match self {
+            Rig::Twin(_) => "twin",
+            Rig::Serial(..) => "serial",
+        }
+    }
+
+    fn machine(&mut self) -> &mut dyn Machine {
+        match self {
+            Rig::Twin(t) => t,
+            Rig::Serial(m, _, _) => m.as_mut().expect("serial machine"),
+        }
+    }
+
+    /// A new connection (the old port closed), as a resuming sender makes.
+    fn reopen(&mut self) {
+        if let Rig::Serial(m, _, link) = self {
+            *m = None;
+            *m = Some(serial(link));
+        }
+    }
+
+    fn plunges(&self) -> Vec<ExecutedPlunge> {
+        match self {
+            Rig::Twin(t) => t.controller().plunges().to_vec(),
+            Rig::Serial(_, s, _) => {
+                std::thread::sleep(Duration::from_millis(60));
+                s.state().plunges
+            }
+        }
+    }
+
+    fn position(&self) -> [f64; 4] {
+        match self {
+            Rig::Twin(t) => t.controller().position(),
+            Rig::Serial(_, s, _) => {
+                std::thread::sleep(Duration::from_millis(60));
+                s.state().position
+            }
+        }
+    }
+}
+
+/// Which cut each plunge was (by the head position), in order.
+fn cut_indices(job: &Job, plunges: &[ExecutedPlunge]) -> Vec<usize> {
+    plunges
+        .iter()
+        .map(|p| {
+            job.cuts
+                .iter()
+                .position(|c| {
+                    let e = job.end[c.plunge];
+                    (e[0] - p.head[0]).abs() < 1e-6 && (e[1] - p.head[1]).abs() < 1e-6
+                })
+                .expect("a plunge at no cut of the job")
+        })
+        .collect()
+}
+
+fn options(dir: &Path) -> RunOptions {
+    RunOptions {
+        journal: dir.join("job.journal.json"),
+        machine: MachineSettings::default(),
+        home_first: false,
+    }
+}
+
+#[test]
+fn a_300_cut_job_is_acknowledged_in_order_and_every_cut_runs_once() {
+    let j = job(300);
+    assert_eq!(j.cuts.len(), 300);
+    let dir = scratch("driver-full");
+    // GRBL's 128-byte buffer on the serial side: character counting must hold it full
+    // without overflowing.
+    for mut rig in [
+        Rig::twin(Faults::default()),
+        Rig::serial(Faults::default(), &dir, 128),
+    ] {
+        let m = rig.machine();
+        let info = m.connect().expect("connect");
+        assert_eq!(info.settings.max_travel(0), Some(1500.0));
+        m.home().expect("home");
+        let mut acks = Vec::new();
+        m.stream(&j, &mut |ev| {
+            if let StreamEvent::Acked { line } = ev {
+                acks.push(line);
+            }
+            true
+        })
+        .expect("stream");
+        assert_eq!(
+            acks,
+            (0..j.lines.len()).collect::<Vec<_>>(),
+            "{}",
+            rig.name()
+        );
+        let cuts = cut_indices(&j, &rig.plunges());
+        assert_eq!(cuts, (0..300).collect::<Vec<_>>(), "{}", rig.name());
+        if let Rig::Serial(_, s, _) = &rig {
+            let st = s.state();
+            assert_eq!(st.overflows, 0, "the receive buffer overflowed");
+            // $I, $$, $H and the job.
+            assert_eq!(st.lines, 3 + j.lines.len());
+        }
+    }
+}
+
+/// Runs a job that `faults` interrupts, checks the safe stop and the journal against what
+/// the machine really did, resumes, and checks that every cut ran exactly once.
+fn fault_then_resume(rig: &mut Rig, dir: &Path, expect_knife_up: bool) {
+    let j = job(300);
+    let opts = options(dir);
+    let _ = std::fs::remove_file(&opts.journal);
+    let err = run_job(rig.machine(), &j, &opts, &mut |_| {}).expect_err("the fault stops the job");
+    let RunError::Stopped {
+        knife_up,
+        cuts_done,
+        ..
+    } = &err
+    else {
+        panic!("{}: {err}", rig.name())
+    };
+    let name = rig.name();
+    assert_eq!(*knife_up, expect_knife_up, "{name}: {err}");
+    let journal = Journal::load(&opts.journal).expect("journal");
+    assert_eq!(journal.state, JobState::Stopped);
+    assert_eq!(journal.cuts_done, *cuts_done);
+    assert!(journal.fault.is_some());
+    let done = rig.plunges();
+    // The journal names exactly the cuts the machine carried out.
+    assert_eq!(journal.cuts_done, done.len(), "{name}: {err}");
+    assert!(
+        journal.cuts_done > 0 && journal.cuts_done < 300,
+        "{name}: {}",
+        journal.cuts_done
+    );
+    if expect_knife_up {
+        assert!(
+            rig.position()[2] >= 5.0 - 1e-6,
+            "{name}: knife at {:?}",
+            rig.position()
+        );
+    } else {
+        assert!(journal.needs_homing);
+    }
+    rig.reopen();
+    let report = resume_job(rig.machine(), &j, &opts.journal, &opts, &mut |_| {})
+        .unwrap_or_else(|e| panic!("{name}: resume: {e}"));
+    assert_eq!(report.cuts_done, 300);
+    assert_eq!(report.resumed_after, Some(journal.cuts_done));
+    assert_eq!(report.homed, !expect_knife_up);
+    let cuts = cut_indices(&j, &rig.plunges());
+    assert_eq!(
+        cuts,
+        (0..300).collect::<Vec<_>>(),
+        "{name}: a cut repeated or lost"
+    );
+    let journal = Journal::load(&opts.journal).expect("journal");
+    assert_eq!(journal.state, JobState::Completed);
+    assert_eq!(journal.starts, 2);
+}
+
+fn each_rig(faults: Faults, expect_knife_up: bool) {
+    let dir = scratch("driver-fault");
+    for mut rig in [
+        Rig::twin(faults.clone()),
+        Rig::serial(faults.clone(), &dir, 1024),
+    ] {
+        fault_then_resume(&mut rig, &dir, expect_knife_up);
+    }
+}
+
+#[test]
+fn an_error_reply_stops_with_the_knife_up_and_resume_finishes() {
+    each_rig(
+        Faults {
+            error_on_line: Some((400, 20)),
+            ..Faults::default()
+        },
+        true,
+    );
+}
+
+#[test]
+fn an_alarm_that_keeps_the_position_stops_with_the_knife_up() {
+    each_rig(
+        Faults {
+            alarm_on_line: Some((500, 2)),
+            ..Faults::default()
+        },
+        true,
+    );
+}
+
+#[test]
+fn an_alarm_that_loses_the_position_leaves_the_knife_and_resume_homes() {
+    each_rig(
+        Faults {
+            alarm_on_line: Some((500, 1)),
+            ..Faults::default()
+        },
+        false,
+    );
+}
+
+#[test]
+fn a_garbled_reply_stops_the_job() {
+    each_rig(
+        Faults {
+            garble_reply_to_line: Some(450),
+            ..Faults::default()
+        },
+        true,
+    );
+}
+
+#[test]
+fn a_stalled_controller_trips_the_watchdog() {
+    each_rig(
+        Faults {
+            stall_after_lines: Some(350),
+            ..Faults::default()
+        },
+        true,
+    );
+}
+
+#[test]
+fn a_dropped_link_stops_the_job_and_the_position_tells_what_ran() {
+    each_rig(
+        Faults {
+            drop_after_lines: Some(420),
+            ..Faults::default()
+        },
+        true,
+    );
+}
+
+#[test]
+fn a_program_outside_the_travel_is_refused_before_anything_moves() {
+    let m = MachineSettings::default();
+    let text = "G21 G90\nG0 Z5\nG0 X1400 Y100\nG1 Z-12 F9000\nG0 Z5\n";
+    // The twin's interpreter knows only its own travel; make the job with a wider one,
+    // as a program for another machine would be.
+    let mut wide = MotionSettings::for_machine(&m);
+    wide.axes[0].max = 5000.0;
+    let text = text.replace("X1400", "X1600");
+    let j = Job::parse("far.nc", &text, &wide, [0.0; 4]).expect("job");
+    let dir = scratch("driver-travel");
+    let mut rig = Rig::twin(Faults::default());
+    let e = run_job(rig.machine(), &j, &options(&dir), &mut |_| {}).expect_err("refused");
+    assert!(
+        e.to_string().contains("far.nc: line 3 moves X to 1600.000"),
+        "{e}"
+    );
+    assert!(rig.plunges().is_empty());
+}
+
+#[test]
+fn a_journal_for_another_program_is_refused() {
+    let dir = scratch("driver-wrong-journal");
+    let mut rig = Rig::twin(Faults::default());
+    let opts = options(&dir);
+    run_job(rig.machine(), &job(5), &opts, &mut |_| {}).expect("run");
+    let e = resume_job(rig.machine(), &job(6), &opts.journal, &opts, &mut |_| {})
+        .expect_err("wrong program");
+    assert!(e.to_string().contains("belongs to"), "{e}");
+}
+
+#[test]
+fn the_cli_runs_stops_and_resumes_on_the_twin() {
+    let dir = scratch("driver-cli");
+    let g = dir.join("part.nc");
+    std::fs::write(&g, program(40)).expect("write");
+    let gs = g.to_string_lossy().to_string();
+    let (code, stdout, stderr) = honeycut(&[
+        "run",
+        "--twin",
+        "--gcode",
+        &gs,
+        "--speed",
+        "0",
+        "--error-on-line",
+        "60:20",
+    ]);
+    assert_ne!(code, 0);
+    assert!(
+        stderr.contains("error:20") && stderr.contains("knife up"),
+        "{stdout}{stderr}"
+    );
+    let journal = format!("{gs}.journal.json");
+    assert!(stderr.contains(&journal), "{stderr}");
+    let (code, stdout, stderr) = honeycut(&[
+        "--json", "run", "--twin", "--resume", &journal, "--speed", "0",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).expect("json");
+    assert_eq!(v["cuts_done"], 40);
+    assert!(
+        v["resumed_after"].as_u64().is_some_and(|k| k > 0 && k < 40),
+        "{v}"
+    );
+    // A fresh twin powers on locked: the resume homed it.
+    assert_eq!(v["homed"], true);
+    let (code, _, stderr) = honeycut(&["run", "--twin", "--gcode", "/nonexistent.nc"]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("/nonexistent.nc"), "{stderr}");
+}
+
+#[test]
+fn any_sender_can_drive_twin_serve() {
+    let dir = scratch("driver-serve");
+    let g = dir.join("part.nc");
+    std::fs::write(&g, program(30)).expect("write");
+    let link = dir.join("tty");
+    let server = std::process::Command::new(env!("CARGO_BIN_EXE_honeycut"))
+        .args([
+            "--json",
+            "twin-serve",
+            "--link",
+            &link.to_string_lossy(),
+            "--baud",
+            "0",
+            "--speed",
+            "0",
+            "--serve-for",
+            "20",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn twin-serve");
+    for _ in 0..100 {
+        if link.exists() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let (code, stdout, stderr) = honeycut(&[
+        "--json",
+        "run",
+        "--port",
+        &link.to_string_lossy(),
+        "--gcode",
+        &g.to_string_lossy(),
+    ]);
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status();
+    let out = server.wait_with_output().expect("twin-serve ends");
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).expect("json");
+    assert_eq!(v["cuts_done"], 30);
+    let s: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("twin-serve prints its figures");
+    assert_eq!(s["plunges"], 30);
+    assert_eq!(s["overflows"], 0);
+    assert!(!link.exists(), "twin-serve removes its link");
+}

@@ -1,0 +1,112 @@
+//! Rerun recordings, read back with the official `rerun` CLI of the pinned version
+//! (installed by `make deps`; `HONEYCUT_RERUN` points at it).
+
+use crate::util::{honeycut, scratch};
+
+fn rerun_cli() -> String {
+    let cli = std::env::var("HONEYCUT_RERUN").unwrap_or_else(|_| "rerun".into());
+    let v = std::process::Command::new(&cli)
+        .arg("--version")
+        .output()
+        .unwrap_or_else(|e| panic!("{cli}: {e}; run `make deps` (installs rerun-sdk==0.36.3)"));
+    let v = String::from_utf8_lossy(&v.stdout);
+    assert!(
+        v.contains(driver::record::RERUN_VERSION),
+        "{cli} is {v}, the recordings are written with {}",
+        driver::record::RERUN_VERSION
+    );
+    cli
+}
+
+#[test]
+fn a_simulated_run_is_recorded_and_the_official_cli_reads_it() {
+    let cli = rerun_cli();
+    let dir = scratch("recording");
+    let d = dir.to_string_lossy().to_string();
+    let block = format!("{d}/block.json");
+    let plan = format!("{d}/plan.json");
+    let gcode = format!("{d}/part.nc");
+    let rrd = format!("{d}/run.rrd");
+    let (c, _, e) = honeycut(&[
+        "generate", "--preset", "typical", "--seed", "7", "-o", &block,
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let (c, _, e) = honeycut(&[
+        "plan",
+        "--block",
+        &block,
+        "--pattern",
+        "builtin:panel_rounded",
+        "-o",
+        &plan,
+        "--gcode",
+        &gcode,
+        "--allow-problems",
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let scores = format!("{d}/scores.csv");
+    let (c, _, e) = honeycut(&[
+        "score", "--block", &block, "--plan", &plan, "--csv", &scores,
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let (c, out, e) = honeycut(&[
+        "--json", "simulate", "--gcode", &gcode, "--plan", &plan, "--block", &block, "--scores",
+        &scores, "--save", &rrd,
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    assert_eq!(v["recorded_cuts"], v["plunges"]);
+    let verify = std::process::Command::new(&cli)
+        .args(["rrd", "verify", &rrd])
+        .output()
+        .expect("rerun rrd verify");
+    assert!(
+        verify.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    let print = std::process::Command::new(&cli)
+        .args(["rrd", "print", "-vv", &rrd])
+        .output()
+        .expect("rerun rrd print");
+    assert!(print.status.success());
+    let text = String::from_utf8_lossy(&print.stdout);
+    for entity in [
+        "/block/walls/single",
+        "/block/walls/double",
+        "/block/outline",
+        "/plan/contour",
+        "/plan/cuts",
+        "/plan/knife",
+        "/machine/head",
+        "/machine/knife",
+        "/machine/plunges",
+        "/scalars/z_mm",
+        "/scalars/cuts_done",
+        "/scalars/damage",
+    ] {
+        assert!(
+            text.contains(entity),
+            "{entity} missing from the recording:\n{}",
+            &text[..text.len().min(2000)]
+        );
+    }
+    assert!(text.contains("machine_time"), "no machine_time timeline");
+    // The head is logged as the job runs, not once: a row per carried-out step.
+    let head_rows = text
+        .lines()
+        .find(|l| l.contains("- /machine/head -"))
+        .and_then(|l| {
+            l.split(" with ")
+                .nth(1)?
+                .split(' ')
+                .next()?
+                .parse::<usize>()
+                .ok()
+        })
+        .unwrap_or(0);
+    assert!(
+        head_rows as u64 >= v["plunges"].as_u64().unwrap_or(u64::MAX),
+        "{head_rows} head rows"
+    );
+}
