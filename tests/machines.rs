@@ -440,3 +440,31 @@ fn any_sender_can_drive_twin_serve() {
     assert_eq!(s["overflows"], 0);
     assert!(!link.exists(), "twin-serve removes its link");
 }
+
+#[test]
+fn work_offsets_shift_the_program_on_both_machines() {
+    let dir = scratch("driver-offset");
+    for mut rig in [
+        Rig::twin(Faults::default()),
+        Rig::serial(Faults::default(), &dir, 1024),
+    ] {
+        let name = rig.name();
+        let m = rig.machine();
+        m.connect().expect("connect");
+        // Locked at power-on: motion is refused until homed.
+        assert!(m.command("G0 X5").is_err(), "{name}");
+        m.home().expect("home");
+        m.set_work_origin([10.0, 20.0, 0.0, 0.0]).expect("G10");
+        m.command("G0 X5 Y5 Z5 A30").expect("move");
+        let st = m.status().expect("status");
+        assert_eq!(st.state, driver::grbl::State::Idle, "{name}");
+        for (got, want) in st.mpos.iter().zip([15.0, 25.0, 5.0, 30.0]) {
+            assert!((got - want).abs() < 1e-3, "{name}: {:?}", st.mpos);
+        }
+        // Real-time commands when idle change nothing; a reset leaves it idle.
+        m.feed_hold().expect("hold");
+        m.resume().expect("resume");
+        m.reset().expect("reset");
+        assert_eq!(m.status().expect("status").state, driver::grbl::State::Idle);
+    }
+}

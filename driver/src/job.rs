@@ -244,65 +244,50 @@ impl Job {
             .map(|f| f.0)
     }
 
-    /// The job that finishes this one after `cuts_done` cuts: the modal preamble, the
-    /// knife to safe Z first, then every line from the next cut's approach. Returns the
-    /// job and the index of the first original cut in it.
-    pub fn resume_after(&self, cuts_done: usize, feed_mm_min: f64) -> Job {
+    /// The job that finishes this one after `cuts_done` cuts, for a machine standing at
+    /// `pos`: the modal preamble (with the feed), the knife to safe Z first, then every
+    /// line from the next cut's approach, keeping their source line numbers.
+    pub fn resume_after(&self, cuts_done: usize, feed_mm_min: f64, pos: [f64; 4]) -> Job {
         let first = self
             .cuts
             .get(cuts_done)
             .map_or(self.lines.len(), |c| c.approach);
+        let safe = [pos[0], pos[1], self.safe_z_mm, pos[3]];
         let mut lines = vec![
             format!("G21 G90 G17 G94 F{feed_mm_min:.0}"),
             format!("G0 Z{:.3}", self.safe_z_mm),
         ];
         lines.extend(self.lines[first..].iter().cloned());
-        let offset = first;
-        let mut job = Job {
+        let mut end = vec![pos, safe];
+        end.extend(self.end[first..].iter().copied());
+        // Blocks: a line makes one when it moves the machine (as `parse` counts them).
+        let mut blocks_prefix = vec![0];
+        let mut prev = pos;
+        for e in &end {
+            let moves = (0..4).map(|i| (e[i] - prev[i]).powi(2)).sum::<f64>().sqrt() >= 1e-9;
+            blocks_prefix.push(blocks_prefix[blocks_prefix.len() - 1] + usize::from(moves));
+            prev = *e;
+        }
+        let shift = |k: usize| k - first + 2;
+        let mut source_line = vec![0, 0];
+        source_line.extend(self.source_line[first..].iter().copied());
+        Job {
             source: format!("{} (resumed after cut {cuts_done})", self.source),
             lines,
-            source_line: vec![0, 0],
-            blocks_prefix: vec![0],
-            end: Vec::new(),
+            source_line,
+            blocks_prefix,
+            end,
             cuts: self.cuts[cuts_done.min(self.cuts.len())..]
                 .iter()
                 .map(|c| CutLines {
-                    approach: c.approach - offset + 2,
-                    plunge: c.plunge - offset + 2,
-                    retract: c.retract - offset + 2,
+                    approach: shift(c.approach),
+                    plunge: shift(c.plunge),
+                    retract: shift(c.retract),
                 })
                 .collect(),
             program_hash: self.program_hash.clone(),
             safe_z_mm: self.safe_z_mm,
-        };
-        job.source_line
-            .extend(self.source_line[first..].iter().copied());
-        // Blocks and positions of the two preamble lines are not known before the
-        // machine's position is; the stream counts them from the controller (see
-        // `resume_blocks`), so they are fixed up by `with_start`.
-        job.end = vec![[f64::NAN; 4], [f64::NAN; 4]];
-        job.end.extend(self.end[first..].iter().copied());
-        job
-    }
-
-    /// Fills in the preamble of a resumed job for a machine standing at `pos`: its
-    /// blocks and positions.
-    pub fn with_start(mut self, pos: [f64; 4]) -> Job {
-        let safe = [pos[0], pos[1], self.safe_z_mm, pos[3]];
-        let z_moves = usize::from((pos[2] - self.safe_z_mm).abs() > 1e-9);
-        if self.end.len() >= 2 && self.end[0][0].is_nan() {
-            self.end[0] = pos;
-            self.end[1] = safe;
-            let mut prefix = vec![0, 0, z_moves];
-            let mut prev = safe;
-            for e in &self.end[2..] {
-                let moves = (0..4).any(|i| (e[i] - prev[i]).abs() > 1e-9);
-                prefix.push(prefix[prefix.len() - 1] + usize::from(moves));
-                prev = *e;
-            }
-            self.blocks_prefix = prefix;
         }
-        self
     }
 }
 
@@ -383,9 +368,7 @@ mod tests {
     #[test]
     fn a_resumed_job_starts_with_the_knife_up_and_skips_the_done_cuts() {
         let j = job();
-        let r = j
-            .resume_after(1, 9000.0)
-            .with_start([100.0, 100.0, -12.0, 0.0]);
+        let r = j.resume_after(1, 9000.0, [100.0, 100.0, -12.0, 0.0]);
         assert_eq!(r.lines[1], "G0 Z5.000");
         assert_eq!(r.lines[2], "G0 X120 Y100 A30");
         assert_eq!(r.cuts.len(), 1);

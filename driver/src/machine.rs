@@ -17,6 +17,36 @@ pub struct ControllerInfo {
     pub settings: grbl::Settings,
 }
 
+impl ControllerInfo {
+    /// From the banner and the replies to `$I` (planner and buffer sizes in `[OPT:]`;
+    /// GRBL's 15 blocks and 128 bytes when absent) and `$$` (the settings).
+    pub fn from_replies(
+        banner: grbl::Banner,
+        replies: impl IntoIterator<Item = grbl::Reply>,
+    ) -> Self {
+        let mut info = ControllerInfo {
+            flavour: banner.flavour,
+            version: banner.version,
+            planner_blocks: 15,
+            rx_buffer_bytes: 128,
+            settings: grbl::Settings::default(),
+        };
+        for r in replies {
+            match r {
+                grbl::Reply::Feedback(k, v) if k == "OPT" => {
+                    if let Some((b, rx)) = grbl::parse_opt(&v) {
+                        info.planner_blocks = b;
+                        info.rx_buffer_bytes = rx;
+                    }
+                }
+                grbl::Reply::Setting(k, v) => info.settings.raw.push((k, v)),
+                _ => {}
+            }
+        }
+        info
+    }
+}
+
 /// A snapshot of the machine.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MachineStatus {
@@ -73,13 +103,23 @@ pub enum MachineError {
     Open { port: String, why: String },
     #[error("{what} refused: {message}")]
     Refused { what: String, message: String },
-    #[error("the machine needs homing first (ALARM:{code}: {message})")]
-    NeedsHoming { code: u16, message: &'static str },
     #[error("stopped: {why}")]
     Stopped { why: String },
 }
 
 impl MachineError {
+    /// For a fault met while streaming with the controller still answering, how many
+    /// lines its own reply answered (a garbled reply: one, taken as accepted; a refusal:
+    /// none accepted). None when the held controller's queue cannot tell what ran (an
+    /// alarm flushed it; the link or the controller is gone).
+    pub fn lines_answered(&self) -> Option<usize> {
+        match self {
+            MachineError::Garbled { .. } => Some(1),
+            MachineError::Rejected { .. } | MachineError::Refused { .. } => Some(0),
+            _ => None,
+        }
+    }
+
     /// Can the controller still take commands (to raise the knife)?
     pub fn link_alive(&self) -> bool {
         !matches!(

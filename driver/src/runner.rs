@@ -181,7 +181,7 @@ pub fn resume_job(
     }
     let done = journal.cuts_done;
     let feed = opts.machine.plunge_feed_mm_min;
-    let resumed = job.resume_after(done, feed).with_start(st.mpos);
+    let resumed = job.resume_after(done, feed, st.mpos);
     journal.starts += 1;
     journal.fault = None;
     journal.knife_up = None;

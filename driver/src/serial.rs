@@ -293,26 +293,9 @@ impl Machine for SerialMachine {
         let banner = banner.ok_or_else(|| self.disconnected("no banner"))?;
         // Let the start-up messages pass.
         while self.next_line(Duration::from_millis(30))?.is_some() {}
-        let mut info = ControllerInfo {
-            flavour: banner.flavour,
-            version: banner.version,
-            planner_blocks: 15,
-            rx_buffer_bytes: 128,
-            settings: grbl::Settings::default(),
-        };
-        for r in self.request("$I", 2.0)? {
-            if let Reply::Feedback(k, v) = &r {
-                if let (true, Some((b, rx))) = (k == "OPT", grbl::parse_opt(v)) {
-                    info.planner_blocks = b;
-                    info.rx_buffer_bytes = rx;
-                }
-            }
-        }
-        for r in self.request("$$", 2.0)? {
-            if let Reply::Setting(k, v) = r {
-                info.settings.raw.push((k, v));
-            }
-        }
+        let mut replies = self.request("$I", 2.0)?;
+        replies.extend(self.request("$$", 2.0)?);
+        let info = ControllerInfo::from_replies(banner, replies);
         self.info = Some(info.clone());
         Ok(info)
     }
@@ -371,13 +354,7 @@ impl Machine for SerialMachine {
         let mut acked = 0usize;
         let r = self.stream_counting(job, events, &mut acked);
         if let Err(fault) = &r {
-            let counts = match fault {
-                // The line the garbled reply answered was taken.
-                MachineError::Garbled { .. } => Some(1),
-                MachineError::Rejected { .. } | MachineError::Refused { .. } => Some(0),
-                _ => None,
-            };
-            if let Some(extra) = counts {
+            if let Some(extra) = fault.lines_answered() {
                 acked += extra;
                 if let Some(lines) = self.hold_and_count(job, &mut acked, events) {
                     events(StreamEvent::Held { lines });

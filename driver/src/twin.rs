@@ -153,26 +153,9 @@ impl Machine for TwinMachine {
                     })?
             }
         };
-        let mut info = ControllerInfo {
-            flavour: banner.flavour,
-            version: banner.version,
-            planner_blocks: 15,
-            rx_buffer_bytes: 128,
-            settings: grbl::Settings::default(),
-        };
-        for r in self.request("$I")? {
-            if let Reply::Feedback(k, v) = &r {
-                if let (true, Some((b, rx))) = (k == "OPT", grbl::parse_opt(v)) {
-                    info.planner_blocks = b;
-                    info.rx_buffer_bytes = rx;
-                }
-            }
-        }
-        for r in self.request("$$")? {
-            if let Reply::Setting(k, v) = r {
-                info.settings.raw.push((k, v));
-            }
-        }
+        let mut replies = self.request("$I")?;
+        replies.extend(self.request("$$")?);
+        let info = ControllerInfo::from_replies(banner, replies);
         self.info = Some(info.clone());
         Ok(info)
     }
@@ -227,12 +210,7 @@ impl Machine for TwinMachine {
         let mut acked = 0usize;
         let r = self.stream_counting(job, events, &mut acked);
         if let Err(fault) = &r {
-            let extra = match fault {
-                MachineError::Garbled { .. } => Some(1),
-                MachineError::Rejected { .. } | MachineError::Refused { .. } => Some(0),
-                _ => None,
-            };
-            if let (Some(extra), true) = (extra, self.connected) {
+            if let (Some(extra), true) = (fault.lines_answered(), self.connected) {
                 // Feed hold; the held controller's queue tells what ran.
                 self.ctl.realtime(grbl::realtime::FEED_HOLD, 0);
                 let lines =
