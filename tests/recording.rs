@@ -110,3 +110,44 @@ fn a_simulated_run_is_recorded_and_the_official_cli_reads_it() {
         "{head_rows} head rows"
     );
 }
+
+#[test]
+fn a_run_streams_live_to_a_rerun_viewer() {
+    let cli = rerun_cli();
+    // A free port on loopback for the receiving viewer.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port");
+    let dir = scratch("recording-live");
+    let g = dir.join("part.nc");
+    std::fs::write(&g, crate::machines::program(20)).expect("write");
+    let mut viewer = std::process::Command::new(&cli)
+        .args(["--test-receive", "--port", &port.to_string()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("rerun --test-receive");
+    // Wait until it listens.
+    let t0 = std::time::Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(t0.elapsed().as_secs() < 30, "the viewer never listened");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let (c, _, e) = honeycut(&[
+        "run",
+        "--twin",
+        "--speed",
+        "0",
+        "--gcode",
+        &g.to_string_lossy(),
+        "--rerun-url",
+        &url,
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let out = viewer.wait_with_output().expect("the viewer ends");
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("Received first message"), "{log}");
+}
