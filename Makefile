@@ -5,8 +5,9 @@ CARGO ?= cargo
 # A target directory outside the repo survives fresh clones on the same machine; it holds
 # only build outputs, never installed packages, so it cannot hide a missing install step.
 export CARGO_TARGET_DIR ?= $(HOME)/.cache/honeycut-target
-# System packages: fonts for the text in PNG pictures; Python for the official Rerun CLI.
-APT_PACKAGES := fonts-dejavu-core python3 python3-venv
+# System packages: fonts for the text in PNG pictures; Python for the official Rerun CLI;
+# OpenCV and clang for the scanning (the opencv crate generates its bindings with libclang).
+APT_PACKAGES := fonts-dejavu-core python3 python3-venv libopencv-dev libclang-dev clang
 # The official Rerun CLI of the SDK version the recordings are written with (driver/src/record.rs):
 # the tests read recordings back with it. Viewers: `pip install rerun-sdk==$(RERUN_VERSION)`.
 RERUN_VERSION := 0.36.3
@@ -37,7 +38,7 @@ test: deps check-deps
 	$(CARGO) test --workspace
 
 bench: deps
-	$(CARGO) bench --bench foundation --bench planner --bench twin --bench driver
+	$(CARGO) bench --bench foundation --bench planner --bench twin --bench driver --bench scanning
 	HONEYCUT_BENCH_COMPRESS=1 $(CARGO) bench --bench physics
 
 # Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes

@@ -515,3 +515,148 @@ fn read_damage(path: &Path) -> Result<Vec<(usize, f64)>> {
     }
     Ok(out)
 }
+
+#[derive(Args)]
+pub struct ScanArgs {
+    /// Scan with the twin camera (it sees --block, placed at the machine's block origin).
+    #[arg(long, required = true)]
+    twin: bool,
+    /// The block the twin camera looks at (and the truth for --report).
+    #[arg(long)]
+    block: PathBuf,
+    /// Region to scan, block frame, mm: X0,Y0,X1,Y1 (default: the whole block).
+    #[arg(long, value_name = "X0,Y0,X1,Y1")]
+    region: Option<String>,
+    /// Where to write the recognised block map (JSON, machine coordinates).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Compare with the block (node error, wall recall and precision, double walls).
+    #[arg(long)]
+    report: bool,
+    /// Sensor noise of the twin camera, grey levels.
+    #[arg(long, default_value_t = 4.0)]
+    noise: f64,
+    /// Seed of the twin camera's noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Planner settings (TOML) for the machine section (camera offset, block origin).
+    #[arg(long)]
+    settings: Option<PathBuf>,
+}
+
+pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
+    use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
+    use driver::scan::{accuracy, scan_positions, to_block, ScanOptions};
+    use scenes::geom::Vec2;
+    let m = machine_settings(&a.settings)?;
+    let block = Block::load(&a.block)?;
+    let origin = Vec2::new(m.block_origin_mm[0], m.block_origin_mm[1]);
+    let (lo, hi) = match &a.region {
+        Some(r) => {
+            let v: Vec<f64> = r
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--region {r:?}: give X0,Y0,X1,Y1 in mm"))?;
+            if v.len() != 4 || v[2] <= v[0] || v[3] <= v[1] {
+                bail!("--region {r:?}: give X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0");
+            }
+            (Vec2::new(v[0], v[1]), Vec2::new(v[2], v[3]))
+        }
+        None => scenes::geom::bounding_box(block.outline.iter().copied())
+            .ok_or_else(|| anyhow::anyhow!("{}: the block has no outline", a.block.display()))?,
+    };
+    let imaging = Imaging {
+        noise: a.noise,
+        seed: a.seed,
+        ..Imaging::default()
+    };
+    let mut camera = TwinCamera::new(&block, origin, CameraModel::default(), imaging);
+    let opts = ScanOptions {
+        ribbon_deg: block.ribbon_deg,
+        ..ScanOptions::default()
+    };
+    let positions = scan_positions(
+        lo + origin,
+        hi + origin,
+        camera.model.view_mm(),
+        opts.overlap,
+    );
+    // The head carries the camera over each position (the twin, through the Machine trait).
+    let mut twin = TwinMachine::new(twin_controller(&m, None, Faults::default()));
+    twin.connect()?;
+    twin.home()?;
+    let mut mover = |centre: Vec2| -> Result<(), driver::MachineError> {
+        let head = planner::gcode::head_for_camera(centre, 0.0, &m);
+        twin.command(&format!(
+            "G0 X{:.4} Y{:.4} Z{:.3} A0",
+            head.x, head.y, m.safe_z_mm
+        ))
+    };
+    let bar = out.bar(positions.len() as u64, "scanning");
+    let t = std::time::Instant::now();
+    let map = driver::scan::scan(
+        &mut camera,
+        &positions,
+        &opts,
+        Some(&mut mover),
+        &mut |done, _| bar.set_position(done as u64),
+    )?;
+    bar.finish_and_clear();
+    let seconds = t.elapsed().as_secs_f64();
+    let scanned = to_block(&map, block.height_mm, block.foil_mm)?;
+    if let Some(p) = &a.output {
+        scanned.save(p)?;
+    }
+    let acc = a.report.then(|| accuracy(&map, &block, origin, 5.0));
+    #[derive(Serialize)]
+    struct R {
+        frames: usize,
+        seconds: f64,
+        area_mm2: f64,
+        nodes: usize,
+        walls: usize,
+        double_walls: usize,
+        accuracy: Option<driver::scan::Accuracy>,
+        output: Option<PathBuf>,
+    }
+    let r = R {
+        frames: map.frames,
+        seconds,
+        area_mm2: (hi.x - lo.x) * (hi.y - lo.y),
+        nodes: scanned.nodes.len(),
+        walls: scanned.walls.len(),
+        double_walls: scanned.walls.iter().filter(|w| w.double).count(),
+        accuracy: acc,
+        output: a.output.clone(),
+    };
+    out.report(&r, || {
+        let mut t = format!(
+            "scanned {:.0} mm² of {} with the twin camera: {} frames in {:.1} s; {} nodes, {} walls ({} double)\n",
+            r.area_mm2,
+            a.block.display(),
+            r.frames,
+            r.seconds,
+            r.nodes,
+            r.walls,
+            r.double_walls
+        );
+        if let Some(acc) = &r.accuracy {
+            t += &format!(
+                "  against the block: node error RMS {:.4} mm, p99 {:.4} mm, max {:.4} mm ({} of {} junctions found)\n  walls: recall {:.2} %, precision {:.2} %; single/double right {:.2} %\n",
+                acc.node_rms_mm,
+                acc.node_p99_mm,
+                acc.node_max_mm,
+                acc.matched_nodes,
+                acc.truth_nodes,
+                100.0 * acc.wall_recall,
+                100.0 * acc.wall_precision,
+                100.0 * acc.double_accuracy
+            );
+        }
+        if let Some(p) = &r.output {
+            t += &format!("wrote {} (machine coordinates)\n", p.display());
+        }
+        t
+    })
+}

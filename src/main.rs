@@ -35,6 +35,8 @@ enum Command {
     Run(machine_commands::RunArgs),
     /// Serve the machine twin on a pseudo-terminal as a grblHAL controller (for any sender).
     TwinServe(machine_commands::TwinServeArgs),
+    /// Scan a block with the (twin) camera: recognise nodes, walls and double walls into a block map.
+    Scan(machine_commands::ScanArgs),
     /// Simulate every cut of a plan (knife plunge on a physical model) and list the worst.
     Score(commands::ScoreArgs),
     /// In-plane compression test of a patch of core: curve and effective modulus.
@@ -63,6 +65,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => commands::simulate(&a, &out),
         Command::Run(a) => machine_commands::run(&a, &out),
         Command::TwinServe(a) => machine_commands::twin_serve(&a, &out),
+        Command::Scan(a) => machine_commands::scan(&a, &out),
         Command::Score(a) => commands::score(&a, &out),
         Command::Compress(a) => commands::compress(&a, &out),
         Command::Shapes => commands::shapes(&out),

@@ -122,7 +122,7 @@ fn a_run_streams_live_to_a_rerun_viewer() {
     let dir = scratch("recording-live");
     let g = dir.join("part.nc");
     std::fs::write(&g, crate::machines::program(20)).expect("write");
-    let mut viewer = std::process::Command::new(&cli)
+    let viewer = std::process::Command::new(&cli)
         .args(["--test-receive", "--port", &port.to_string()])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())

@@ -13,4 +13,5 @@ mod planning;
 mod recording;
 mod render;
 mod robustness;
+mod scanning;
 mod twin;

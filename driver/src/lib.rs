@@ -11,6 +11,7 @@ pub mod machine;
 pub mod pty;
 pub mod record;
 pub mod runner;
+pub mod scan;
 pub mod serial;
 pub mod twin;
 

@@ -1,0 +1,504 @@
+//! Cameras: the [`Camera`] trait, the twin camera that renders what a real camera sees of
+//! a block map, and a real camera read through OpenCV's videoio (V4L2).
+//!
+//! Frames are grey (8-bit). A camera is described by its intrinsics: pixels per mm at the
+//! block's top face, the principal point, and radial lens distortion (Brown, k1 and k2,
+//! in normalised coordinates as OpenCV uses them). The image's x runs with the machine's X,
+//! its y against the machine's Y (image rows go down), when the head is at A = 0.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use scenes::geom::Vec2;
+use scenes::Block;
+use serde::{Deserialize, Serialize};
+
+/// An 8-bit grey image, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GrayImage {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<u8>,
+}
+
+impl GrayImage {
+    pub fn new(width: usize, height: usize, value: u8) -> Self {
+        GrayImage {
+            width,
+            height,
+            data: vec![value; width * height],
+        }
+    }
+
+    pub fn get(&self, x: usize, y: usize) -> u8 {
+        self.data[y * self.width + x]
+    }
+
+    /// Mean and standard deviation of the grey levels.
+    pub fn mean_sd(&self) -> (f64, f64) {
+        let n = self.data.len().max(1) as f64;
+        let mean = self.data.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+        let var = self
+            .data
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        (mean, var.sqrt())
+    }
+}
+
+/// Camera intrinsics and the camera's place on the head.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraModel {
+    pub width_px: usize,
+    pub height_px: usize,
+    /// Scale at the block's top face.
+    pub px_per_mm: f64,
+    /// Radial distortion (normalised by the focal length in pixels).
+    pub k1: f64,
+    pub k2: f64,
+    /// Focal length in pixels (sets the normalisation of the distortion).
+    pub focal_px: f64,
+}
+
+impl Default for CameraModel {
+    fn default() -> Self {
+        CameraModel {
+            width_px: 1280,
+            height_px: 960,
+            px_per_mm: 20.0,
+            k1: -0.05,
+            k2: 0.01,
+            focal_px: 1600.0,
+        }
+    }
+}
+
+impl CameraModel {
+    pub fn centre_px(&self) -> Vec2 {
+        Vec2::new(
+            0.5 * (self.width_px as f64 - 1.0),
+            0.5 * (self.height_px as f64 - 1.0),
+        )
+    }
+
+    /// Field of view at the block, mm.
+    pub fn view_mm(&self) -> Vec2 {
+        Vec2::new(
+            self.width_px as f64 / self.px_per_mm,
+            self.height_px as f64 / self.px_per_mm,
+        )
+    }
+
+    /// Where an ideal (undistorted) pixel appears in the image.
+    pub fn distort(&self, ideal: Vec2) -> Vec2 {
+        let c = self.centre_px();
+        let (x, y) = (
+            (ideal.x - c.x) / self.focal_px,
+            (ideal.y - c.y) / self.focal_px,
+        );
+        let r2 = x * x + y * y;
+        let s = 1.0 + self.k1 * r2 + self.k2 * r2 * r2;
+        Vec2::new(c.x + x * s * self.focal_px, c.y + y * s * self.focal_px)
+    }
+
+    /// The ideal pixel seen at image pixel `seen` (the inverse of [`Self::distort`], by
+    /// fixed-point iteration).
+    pub fn undistort(&self, seen: Vec2) -> Vec2 {
+        let c = self.centre_px();
+        let (xd, yd) = (
+            (seen.x - c.x) / self.focal_px,
+            (seen.y - c.y) / self.focal_px,
+        );
+        let (mut x, mut y) = (xd, yd);
+        for _ in 0..20 {
+            let r2 = x * x + y * y;
+            let s = 1.0 + self.k1 * r2 + self.k2 * r2 * r2;
+            x = xd / s;
+            y = yd / s;
+        }
+        Vec2::new(c.x + x * self.focal_px, c.y + y * self.focal_px)
+    }
+
+    /// Machine position of an ideal pixel, for a frame centred on `centre_in_machine`.
+    pub fn machine_from_ideal_px(&self, centre_in_machine: Vec2, px: Vec2) -> Vec2 {
+        let c = self.centre_px();
+        centre_in_machine
+            + Vec2::new(
+                (px.x - c.x) / self.px_per_mm,
+                -(px.y - c.y) / self.px_per_mm,
+            )
+    }
+
+    /// Ideal pixel of a machine position.
+    pub fn ideal_px_from_machine(&self, centre_in_machine: Vec2, p: Vec2) -> Vec2 {
+        let c = self.centre_px();
+        let d = p - centre_in_machine;
+        Vec2::new(c.x + d.x * self.px_per_mm, c.y - d.y * self.px_per_mm)
+    }
+}
+
+/// One frame and where it was taken.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub image: GrayImage,
+    /// The camera's optical axis on the block's top face, machine frame, mm.
+    pub centre_in_machine: Vec2,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CameraError {
+    #[error("cannot open camera {device}: {why}")]
+    Open { device: String, why: String },
+    #[error("camera {device}: {why}")]
+    Read { device: String, why: String },
+    #[error("camera {device}: the frame is blank (grey levels {mean:.0} ± {sd:.1}): lens cap on, light off, or the camera is not looking at the block")]
+    Blank { device: String, mean: f64, sd: f64 },
+}
+
+/// A camera on the head.
+pub trait Camera {
+    fn model(&self) -> &CameraModel;
+    /// Grabs a frame with the camera's optical axis at `centre_in_machine`.
+    fn grab(&mut self, centre_in_machine: Vec2) -> Result<Frame, CameraError>;
+}
+
+/// What the twin camera adds to the ideal picture.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Imaging {
+    /// Grey level of the cell bottoms and of the wall tops.
+    pub background: f64,
+    pub wall: f64,
+    /// Glue fillet radius at nodes, mm (0: none).
+    pub fillet_mm: f64,
+    /// Gaussian blur, pixels (the lens and focus).
+    pub blur_px: f64,
+    /// Sensor noise, grey levels (standard deviation).
+    pub noise: f64,
+    /// Brightness at the corners relative to the centre (vignetting), 0..1.
+    pub vignetting: f64,
+    /// Uneven light: brightness change across the frame along X, relative.
+    pub light_gradient: f64,
+    pub seed: u64,
+}
+
+impl Default for Imaging {
+    fn default() -> Self {
+        Imaging {
+            background: 35.0,
+            wall: 220.0,
+            fillet_mm: 0.25,
+            blur_px: 0.8,
+            noise: 4.0,
+            vignetting: 0.25,
+            light_gradient: 0.15,
+            seed: 1,
+        }
+    }
+}
+
+/// The twin camera: renders a block map (in the machine frame through `block_origin_mm`).
+pub struct TwinCamera {
+    pub model: CameraModel,
+    pub imaging: Imaging,
+    block: Block,
+    origin: Vec2,
+    /// Wall segments (machine frame) with their thickness, on a 10 mm grid.
+    grid: std::collections::HashMap<(i64, i64), Vec<usize>>,
+    segments: Vec<(Vec2, Vec2, f64)>,
+    frames: u64,
+    /// Faults: frames from this number on are blank (a lens cap).
+    pub blank_after: Option<u64>,
+    /// For each image pixel, the ideal pixel it sees (the lens, computed once).
+    lens_map: Vec<Vec2>,
+}
+
+const GRID_MM: f64 = 10.0;
+
+impl TwinCamera {
+    pub fn new(block: &Block, block_origin_mm: Vec2, model: CameraModel, imaging: Imaging) -> Self {
+        let mut segments = Vec::new();
+        for w in &block.walls {
+            for s in w.points.windows(2) {
+                segments.push((
+                    s[0] + block_origin_mm,
+                    s[1] + block_origin_mm,
+                    w.thickness_mm,
+                ));
+            }
+        }
+        let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
+        for (i, (a, b, _)) in segments.iter().enumerate() {
+            let (lo, hi) = (
+                Vec2::new(a.x.min(b.x), a.y.min(b.y)),
+                Vec2::new(a.x.max(b.x), a.y.max(b.y)),
+            );
+            for gx in (lo.x / GRID_MM).floor() as i64..=(hi.x / GRID_MM).floor() as i64 {
+                for gy in (lo.y / GRID_MM).floor() as i64..=(hi.y / GRID_MM).floor() as i64 {
+                    grid.entry((gx, gy)).or_default().push(i);
+                }
+            }
+        }
+        TwinCamera {
+            imaging,
+            block: block.clone(),
+            origin: block_origin_mm,
+            grid,
+            segments,
+            frames: 0,
+            blank_after: None,
+            lens_map: (0..model.height_px)
+                .flat_map(|y| (0..model.width_px).map(move |x| (x, y)))
+                .map(|(x, y)| model.undistort(Vec2::new(x as f64, y as f64)))
+                .collect(),
+            model,
+        }
+    }
+
+    /// The ideal picture (no distortion, blur, noise or light effects): coverage 0..1.
+    fn coverage(&self, centre: Vec2) -> Vec<f32> {
+        let m = &self.model;
+        let (w, h) = (m.width_px, m.height_px);
+        let mut cov = vec![0f32; w * h];
+        // The ideal image seen through the lens reaches a little beyond the frame's
+        // corners when k1 < 0; render a margin.
+        let half = m.view_mm() * 0.6;
+        let (lo, hi) = (centre - half, centre + half);
+        let mut seen = std::collections::BTreeSet::new();
+        for gx in (lo.x / GRID_MM).floor() as i64..=(hi.x / GRID_MM).floor() as i64 {
+            for gy in (lo.y / GRID_MM).floor() as i64..=(hi.y / GRID_MM).floor() as i64 {
+                if let Some(v) = self.grid.get(&(gx, gy)) {
+                    seen.extend(v.iter().copied());
+                }
+            }
+        }
+        let ppm = m.px_per_mm;
+        let mut stamp = |a: Vec2, b: Vec2, half_t: f64, value: f32| {
+            let (pa, pb) = (
+                m.ideal_px_from_machine(centre, a),
+                m.ideal_px_from_machine(centre, b),
+            );
+            let r = half_t * ppm + 1.5;
+            let x0 = (pa.x.min(pb.x) - r).floor().max(0.0) as usize;
+            let x1 = (pa.x.max(pb.x) + r).ceil().min(w as f64 - 1.0);
+            let y0 = (pa.y.min(pb.y) - r).floor().max(0.0) as usize;
+            let y1 = (pa.y.max(pb.y) + r).ceil().min(h as f64 - 1.0);
+            if x1 < 0.0 || y1 < 0.0 {
+                return;
+            }
+            for y in y0..=y1 as usize {
+                for x in x0..=x1 as usize {
+                    let p = Vec2::new(x as f64, y as f64);
+                    let (d, _) = scenes::geom::point_segment_distance(p, pa, pb);
+                    // Area coverage of a pixel by an edge at distance d (a 1-pixel ramp).
+                    let c = (half_t * ppm - d + 0.5).clamp(0.0, 1.0) as f32 * value;
+                    let slot = &mut cov[y * w + x];
+                    if c > *slot {
+                        *slot = c;
+                    }
+                }
+            }
+        };
+        for &i in &seen {
+            let (a, b, t) = self.segments[i];
+            stamp(a, b, 0.5 * t, 1.0);
+        }
+        if self.imaging.fillet_mm > 0.0 {
+            for p in &self.block.nodes {
+                let q = *p + self.origin;
+                if (q.x - centre.x).abs() < half.x && (q.y - centre.y).abs() < half.y {
+                    stamp(q, q, self.imaging.fillet_mm, 0.8);
+                }
+            }
+        }
+        cov
+    }
+
+    /// Renders the frame centred on `centre` (machine frame).
+    pub fn render(&self, centre: Vec2, frame_no: u64) -> GrayImage {
+        let m = &self.model;
+        let im = &self.imaging;
+        let (w, h) = (m.width_px, m.height_px);
+        let cov = self.coverage(centre);
+        // Seen through the lens: each image pixel looks at an ideal one.
+        let sample = |p: Vec2| -> f32 {
+            let (x, y) = (p.x.floor(), p.y.floor());
+            if x < 0.0 || y < 0.0 || x >= (w - 1) as f64 || y >= (h - 1) as f64 {
+                return 0.0;
+            }
+            let (fx, fy) = ((p.x - x) as f32, (p.y - y) as f32);
+            let (x, y) = (x as usize, y as usize);
+            let v = |xx: usize, yy: usize| cov[yy * w + xx];
+            v(x, y) * (1.0 - fx) * (1.0 - fy)
+                + v(x + 1, y) * fx * (1.0 - fy)
+                + v(x, y + 1) * (1.0 - fx) * fy
+                + v(x + 1, y + 1) * fx * fy
+        };
+        let img: Vec<f32> = self.lens_map.iter().map(|&p| sample(p)).collect();
+        let img = blur(&img, w, h, im.blur_px);
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(im.seed ^ frame_no.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let c = m.centre_px();
+        let rmax = c.norm();
+        let mut out = GrayImage::new(w, h, 0);
+        for y in 0..h {
+            for x in 0..w {
+                let r = Vec2::new(x as f64, y as f64).dist(c) / rmax;
+                let light = (1.0 - im.vignetting * r * r)
+                    * (1.0 + im.light_gradient * ((x as f64 / w as f64) - 0.5));
+                let v = im.background + (im.wall - im.background) * f64::from(img[y * w + x]);
+                // Box–Muller noise.
+                let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-12), rng.random());
+                let n = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                out.data[y * w + x] = (v * light + im.noise * n).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        out
+    }
+}
+
+/// Separable Gaussian blur (sigma in pixels; 0: none).
+fn blur(src: &[f32], w: usize, h: usize, sigma: f64) -> Vec<f32> {
+    if sigma <= 0.0 {
+        return src.to_vec();
+    }
+    let r = (3.0 * sigma).ceil() as isize;
+    let k: Vec<f32> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32)
+        .collect();
+    let sum: f32 = k.iter().sum();
+    let k: Vec<f32> = k.iter().map(|v| v / sum).collect();
+    let mut tmp = vec![0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (j, kv) in k.iter().enumerate() {
+                let xx = (x as isize + j as isize - r).clamp(0, w as isize - 1) as usize;
+                acc += kv * src[y * w + xx];
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    let mut out = vec![0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (j, kv) in k.iter().enumerate() {
+                let yy = (y as isize + j as isize - r).clamp(0, h as isize - 1) as usize;
+                acc += kv * tmp[yy * w + x];
+            }
+            out[y * w + x] = acc;
+        }
+    }
+    out
+}
+
+impl Camera for TwinCamera {
+    fn model(&self) -> &CameraModel {
+        &self.model
+    }
+
+    fn grab(&mut self, centre_in_machine: Vec2) -> Result<Frame, CameraError> {
+        self.frames += 1;
+        let image = if self.blank_after.is_some_and(|n| self.frames > n) {
+            GrayImage::new(self.model.width_px, self.model.height_px, 3)
+        } else {
+            self.render(centre_in_machine, self.frames)
+        };
+        check_frame(&image, "twin")?;
+        Ok(Frame {
+            image,
+            centre_in_machine,
+        })
+    }
+}
+
+/// Refuses blank frames (a lens cap, no light).
+pub fn check_frame(image: &GrayImage, device: &str) -> Result<(), CameraError> {
+    let (mean, sd) = image.mean_sd();
+    if sd < 2.0 {
+        return Err(CameraError::Blank {
+            device: device.to_string(),
+            mean,
+            sd,
+        });
+    }
+    Ok(())
+}
+
+/// A real camera through OpenCV's videoio (V4L2 on Linux), grey frames.
+pub struct RealCamera {
+    device: String,
+    capture: opencv::videoio::VideoCapture,
+    model: CameraModel,
+}
+
+impl RealCamera {
+    /// Opens `/dev/videoN` (or an index); `model` comes from calibration.
+    pub fn open(device: &str, model: CameraModel) -> Result<RealCamera, CameraError> {
+        use opencv::prelude::*;
+        use opencv::videoio;
+        let err = |why: String| CameraError::Open {
+            device: device.to_string(),
+            why,
+        };
+        let capture = match device.parse::<i32>() {
+            Ok(i) => videoio::VideoCapture::new(i, videoio::CAP_V4L2),
+            Err(_) => videoio::VideoCapture::from_file(device, videoio::CAP_V4L2),
+        }
+        .map_err(|e| err(e.to_string()))?;
+        if !capture.is_opened().map_err(|e| err(e.to_string()))? {
+            return Err(err("no such video device, or it is busy (check `ls /dev/video*` and that no other program holds it)".into()));
+        }
+        Ok(RealCamera {
+            device: device.to_string(),
+            capture,
+            model,
+        })
+    }
+}
+
+impl Camera for RealCamera {
+    fn model(&self) -> &CameraModel {
+        &self.model
+    }
+
+    fn grab(&mut self, centre_in_machine: Vec2) -> Result<Frame, CameraError> {
+        use opencv::prelude::*;
+        let err = |why: String| CameraError::Read {
+            device: self.device.clone(),
+            why,
+        };
+        let mut bgr = opencv::core::Mat::default();
+        if !self
+            .capture
+            .read(&mut bgr)
+            .map_err(|e| err(e.to_string()))?
+            || bgr.empty()
+        {
+            return Err(err("no frame (unplugged, or the stream ended)".into()));
+        }
+        let mut grey = opencv::core::Mat::default();
+        opencv::imgproc::cvt_color(&bgr, &mut grey, opencv::imgproc::COLOR_BGR2GRAY, 0)
+            .map_err(|e| err(e.to_string()))?;
+        let (w, h) = (grey.cols() as usize, grey.rows() as usize);
+        if (w, h) != (self.model.width_px, self.model.height_px) {
+            return Err(err(format!(
+                "frames are {w} × {h} pixels, the calibration is for {} × {}",
+                self.model.width_px, self.model.height_px
+            )));
+        }
+        let image = GrayImage {
+            width: w,
+            height: h,
+            data: grey.data_bytes().map_err(|e| err(e.to_string()))?.to_vec(),
+        };
+        check_frame(&image, &self.device)?;
+        Ok(Frame {
+            image,
+            centre_in_machine,
+        })
+    }
+}

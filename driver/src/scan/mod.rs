@@ -1,0 +1,510 @@
+//! Scanning: cameras ([`camera`]), recognition of each frame ([`vision`]), and the scan of
+//! a block: boustrophedon passes of the camera, every frame recognised, the detections
+//! placed by the positions they were taken at and merged into one map in machine
+//! coordinates; and its accuracy against a known block.
+//!
+//! Today frames are placed by the commanded positions only (no registration between
+//! frames yet), nodes are the junctions of three or more walls (the ends of walls cut by
+//! the block's outline are not recognised), and double walls are told by width alone.
+
+pub mod camera;
+pub mod vision;
+
+use camera::{Camera, CameraError};
+use scenes::geom::Vec2;
+use scenes::Block;
+use serde::Serialize;
+use std::collections::HashMap;
+use vision::{recognise, VisionError, VisionOptions};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScanError {
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+    #[error("frame {frame} at X {x:.1} Y {y:.1}: {source}")]
+    Vision {
+        frame: usize,
+        x: f64,
+        y: f64,
+        #[source]
+        source: VisionError,
+    },
+    #[error("the scan found no honeycomb: {frames} frames, no junctions of walls (is the block under the camera, is the light on?)")]
+    NoLattice { frames: usize },
+    #[error("moving the camera: {0}")]
+    Machine(#[from] crate::MachineError),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScanOptions {
+    /// Overlap of neighbouring frames, share of the frame.
+    pub overlap: f64,
+    /// Nodes closer than this to a frame's border are left to the next frame, mm.
+    pub border_mm: f64,
+    /// Observations of one node from several frames lie within this, mm.
+    pub merge_mm: f64,
+    /// The ribbon direction (L) in the machine frame, degrees: double walls lie on
+    /// straight bond lines along it.
+    pub ribbon_deg: f64,
+    pub vision: VisionOptions,
+}
+
+impl Default for ScanOptions {
+    fn default() -> Self {
+        ScanOptions {
+            overlap: 0.4,
+            border_mm: 3.5,
+            merge_mm: 0.6,
+            ribbon_deg: 0.0,
+            vision: VisionOptions::default(),
+        }
+    }
+}
+
+/// Frame centres covering `lo..hi` (machine frame) in boustrophedon passes along X.
+pub fn scan_positions(lo: Vec2, hi: Vec2, view_mm: Vec2, overlap: f64) -> Vec<Vec2> {
+    let step = view_mm * (1.0 - overlap.clamp(0.0, 0.9));
+    let half = view_mm * 0.5;
+    let count = |span: f64, view: f64, step: f64| {
+        if span <= view {
+            1
+        } else {
+            ((span - view) / step).ceil() as usize + 1
+        }
+    };
+    let (nx, ny) = (
+        count(hi.x - lo.x, view_mm.x, step.x),
+        count(hi.y - lo.y, view_mm.y, step.y),
+    );
+    let mut out = Vec::with_capacity(nx * ny);
+    for j in 0..ny {
+        let y = (lo.y + half.y + j as f64 * step.y)
+            .min(hi.y - half.y)
+            .max(lo.y + half.y);
+        for i in 0..nx {
+            let i = if j % 2 == 0 { i } else { nx - 1 - i };
+            let x = (lo.x + half.x + i as f64 * step.x)
+                .min(hi.x - half.x)
+                .max(lo.x + half.x);
+            out.push(Vec2::new(x, y));
+        }
+    }
+    out
+}
+
+/// What a scan found, machine frame.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ScanMap {
+    pub nodes: Vec<Vec2>,
+    /// (node, node, width mm, double)
+    pub walls: Vec<(usize, usize, f64, bool)>,
+    pub frames: usize,
+    /// The area covered by frames (where nodes are trusted), machine frame.
+    pub covered_lo: Vec2,
+    pub covered_hi: Vec2,
+}
+
+/// Scans: the camera at each position (moved there by `mover`, if any), each frame
+/// recognised, detections merged.
+pub fn scan(
+    camera: &mut dyn Camera,
+    positions: &[Vec2],
+    opts: &ScanOptions,
+    mut mover: Option<&mut dyn FnMut(Vec2) -> Result<(), crate::MachineError>>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<ScanMap, ScanError> {
+    let model = camera.model().clone();
+    let ppm = model.px_per_mm;
+    let cell = opts.merge_mm;
+    // Node clusters: sum of positions, count; grid of cluster ids.
+    let mut sums: Vec<(Vec2, f64)> = Vec::new();
+    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+    let mut walls: HashMap<(usize, usize), Vec<f64>> = HashMap::new();
+    let key = |p: Vec2| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let (mut lo, mut hi) = (
+        Vec2::new(f64::INFINITY, f64::INFINITY),
+        Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+    );
+    // Frames are grabbed in order on this thread (the camera and the machine are one
+    // at a time) and recognised on every core meanwhile; merged in frame order.
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut detections: Vec<Option<Result<vision::FrameDetection, VisionError>>> =
+        (0..positions.len()).map(|_| None).collect();
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, camera::GrayImage)>(workers);
+    let rx = std::sync::Mutex::new(rx);
+    let (done_tx, done_rx) = std::sync::mpsc::channel();
+    std::thread::scope(|scope| -> Result<(), ScanError> {
+        for _ in 0..workers {
+            let (rx, done_tx, model, vopts) = (&rx, done_tx.clone(), &model, &opts.vision);
+            scope.spawn(move || loop {
+                let job = rx.lock().ok().and_then(|r| r.recv().ok());
+                let Some((f, image)) = job else { break };
+                if done_tx.send((f, recognise(&image, model, vopts))).is_err() {
+                    break;
+                }
+            });
+        }
+        drop(done_tx);
+        let mut grabbed = Ok(());
+        for (f, &centre) in positions.iter().enumerate() {
+            if let Some(m) = mover.as_mut() {
+                if let Err(e) = m(centre) {
+                    grabbed = Err(e.into());
+                    break;
+                }
+            }
+            match camera.grab(centre) {
+                Ok(frame) => {
+                    if tx.send((f, frame.image)).is_err() {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    grabbed = Err(e.into());
+                    break;
+                }
+            }
+            progress(f + 1, positions.len());
+        }
+        drop(tx);
+        for (f, r) in done_rx {
+            detections[f] = Some(r);
+        }
+        grabbed
+    })?;
+    for (f, &centre) in positions.iter().enumerate() {
+        let det = match detections[f].take() {
+            Some(Ok(d)) => d,
+            Some(Err(source)) => {
+                return Err(ScanError::Vision {
+                    frame: f,
+                    x: centre.x,
+                    y: centre.y,
+                    source,
+                })
+            }
+            None => continue,
+        };
+        let half = model.view_mm() * 0.5;
+        lo = Vec2::new(lo.x.min(centre.x - half.x), lo.y.min(centre.y - half.y));
+        hi = Vec2::new(hi.x.max(centre.x + half.x), hi.y.max(centre.y + half.y));
+        let mut local: Vec<Option<usize>> = Vec::with_capacity(det.nodes.len());
+        for n in &det.nodes {
+            if n.degree < 3 || n.border_px < opts.border_mm * ppm {
+                local.push(None);
+                continue;
+            }
+            let p = model.machine_from_ideal_px(centre, n.px);
+            let (kx, ky) = key(p);
+            let mut found = None;
+            'search: for dx in -1..=1 {
+                for dy in -1..=1 {
+                    if let Some(ids) = grid.get(&(kx + dx, ky + dy)) {
+                        for &id in ids {
+                            let (s, c) = sums[id];
+                            if (s * (1.0 / c)).dist(p) <= opts.merge_mm {
+                                found = Some(id);
+                                break 'search;
+                            }
+                        }
+                    }
+                }
+            }
+            let id = match found {
+                Some(id) => {
+                    sums[id].0 = sums[id].0 + p;
+                    sums[id].1 += 1.0;
+                    id
+                }
+                None => {
+                    sums.push((p, 1.0));
+                    grid.entry((kx, ky)).or_default().push(sums.len() - 1);
+                    sums.len() - 1
+                }
+            };
+            local.push(Some(id));
+        }
+        for w in &det.walls {
+            if let (Some(Some(a)), Some(Some(b))) = (local.get(w.a), local.get(w.b)) {
+                if a != b {
+                    walls
+                        .entry(((*a).min(*b), (*a).max(*b)))
+                        .or_default()
+                        .push(w.width_mm);
+                }
+            }
+        }
+        progress(f + 1, positions.len());
+    }
+    if sums.is_empty() {
+        return Err(ScanError::NoLattice {
+            frames: positions.len(),
+        });
+    }
+    let nodes: Vec<Vec2> = sums.iter().map(|(s, c)| *s * (1.0 / c)).collect();
+    let mut list: Vec<(usize, usize, f64)> = walls
+        .into_iter()
+        .map(|(k, mut v)| {
+            v.sort_by(f64::total_cmp);
+            (k.0, k.1, v[v.len() / 2])
+        })
+        .collect();
+    list.sort_by_key(|w| (w.0, w.1));
+    // Double walls are two foils, about twice as wide as one, and lie along L (the bond
+    // lines); most walls are single. Both must agree.
+    let mut widths: Vec<f64> = list.iter().map(|w| w.2).collect();
+    widths.sort_by(f64::total_cmp);
+    let single = widths.get(widths.len() / 3).copied().unwrap_or(0.0);
+    let ribbon = Vec2::from_angle(opts.ribbon_deg.to_radians());
+    let along_l = |a: usize, b: usize| {
+        let d = (nodes[b] - nodes[a]).normalized();
+        d.dot(ribbon).abs() > 20f64.to_radians().cos()
+    };
+    let walls = list
+        .into_iter()
+        .map(|(a, b, wd)| (a, b, wd, wd > 1.25 * single && along_l(a, b)))
+        .collect();
+    Ok(ScanMap {
+        nodes,
+        walls,
+        frames: positions.len(),
+        covered_lo: lo,
+        covered_hi: hi,
+    })
+}
+
+/// The scan against the block it looked at.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Accuracy {
+    /// Truth nodes (junctions of three walls) inside the covered area, away from its edge.
+    pub truth_nodes: usize,
+    pub found_nodes: usize,
+    pub matched_nodes: usize,
+    pub node_rms_mm: f64,
+    pub node_p99_mm: f64,
+    pub node_max_mm: f64,
+    pub wall_recall: f64,
+    pub wall_precision: f64,
+    /// Matched walls whose single/double class is right (of those whose truth is one
+    /// class: a chain through a bend may join a double and a single wall).
+    pub double_accuracy: f64,
+}
+
+/// Compares a scan with the block (placed at `origin` in the machine frame).
+pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Accuracy {
+    let mut degree = vec![0usize; truth.nodes.len()];
+    for w in &truth.walls {
+        degree[w.a] += 1;
+        degree[w.b] += 1;
+    }
+    let inside = |p: Vec2| {
+        p.x > scan.covered_lo.x + edge_mm
+            && p.x < scan.covered_hi.x - edge_mm
+            && p.y > scan.covered_lo.y + edge_mm
+            && p.y < scan.covered_hi.y - edge_mm
+    };
+    let truth_m: Vec<Vec2> = truth.nodes.iter().map(|p| *p + origin).collect();
+    let eligible: Vec<bool> = (0..truth.nodes.len())
+        .map(|i| degree[i] >= 3 && inside(truth_m[i]))
+        .collect();
+    // Nearest truth node for every found node (grid).
+    let cell = 2.0;
+    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+    for (i, p) in truth_m.iter().enumerate() {
+        grid.entry(((p.x / cell).floor() as i64, (p.y / cell).floor() as i64))
+            .or_default()
+            .push(i);
+    }
+    let nearest = |p: Vec2| {
+        let (kx, ky) = ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+        let mut best: Option<(usize, f64)> = None;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for &i in grid.get(&(kx + dx, ky + dy)).into_iter().flatten() {
+                    let d = truth_m[i].dist(p);
+                    if best.is_none_or(|b| d < b.1) {
+                        best = Some((i, d));
+                    }
+                }
+            }
+        }
+        best
+    };
+    let mut to_truth: Vec<Option<usize>> = vec![None; scan.nodes.len()];
+    let mut errors = Vec::new();
+    let mut found_inside = 0;
+    for (k, p) in scan.nodes.iter().enumerate() {
+        if !inside(*p) {
+            continue;
+        }
+        found_inside += 1;
+        if let Some((i, d)) = nearest(*p) {
+            if d <= 1.0 {
+                to_truth[k] = Some(i);
+                if eligible[i] {
+                    errors.push(d);
+                }
+            }
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt();
+    let p99 = errors
+        .get(((errors.len() as f64 * 0.99).ceil() as usize).saturating_sub(1))
+        .copied()
+        .unwrap_or(f64::NAN);
+    // Walls between eligible nodes, through nodes where only two walls meet (a bend is
+    // no junction: the camera sees one wall there).
+    let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); truth.nodes.len()];
+    for (k, w) in truth.walls.iter().enumerate() {
+        adjacent[w.a].push(k);
+        adjacent[w.b].push(k);
+    }
+    // (node, node) → the class, when every wall of the chain has the same one.
+    let mut truth_walls: HashMap<(usize, usize), Option<bool>> = HashMap::new();
+    for (start, _) in eligible.iter().enumerate().filter(|(_, e)| **e) {
+        for &first in &adjacent[start] {
+            let (mut at, mut k) = (start, first);
+            let mut class: Option<Option<bool>> = None;
+            for _ in 0..truth.walls.len() {
+                let w = &truth.walls[k];
+                class = Some(match class {
+                    None => Some(w.double),
+                    Some(Some(c)) if c == w.double => Some(c),
+                    Some(_) => None,
+                });
+                let other = if w.a == at { w.b } else { w.a };
+                if degree[other] == 2 {
+                    match adjacent[other].iter().find(|&&kk| kk != k) {
+                        Some(&kk) => {
+                            at = other;
+                            k = kk;
+                            continue;
+                        }
+                        None => break,
+                    }
+                }
+                if eligible[other] && other != start {
+                    truth_walls.insert((start.min(other), start.max(other)), class.flatten());
+                }
+                break;
+            }
+        }
+    }
+    let (mut hit, mut classed, mut class_known, mut seen) = (0usize, 0usize, 0usize, 0usize);
+    for &(a, b, _, double) in &scan.walls {
+        let (Some(ta), Some(tb)) = (to_truth[a], to_truth[b]) else {
+            continue;
+        };
+        if !(eligible[ta] && eligible[tb]) {
+            continue;
+        }
+        seen += 1;
+        if let Some(&d) = truth_walls.get(&(ta.min(tb), ta.max(tb))) {
+            hit += 1;
+            if let Some(d) = d {
+                class_known += 1;
+                if d == double {
+                    classed += 1;
+                }
+            }
+        }
+    }
+    Accuracy {
+        truth_nodes: eligible.iter().filter(|&&e| e).count(),
+        found_nodes: found_inside,
+        matched_nodes: errors.len(),
+        node_rms_mm: rms,
+        node_p99_mm: p99,
+        node_max_mm: errors.last().copied().unwrap_or(f64::NAN),
+        wall_recall: hit as f64 / truth_walls.len().max(1) as f64,
+        wall_precision: hit as f64 / seen.max(1) as f64,
+        double_accuracy: classed as f64 / class_known.max(1) as f64,
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::camera::{CameraModel, Imaging, TwinCamera};
+    use super::*;
+
+    #[test]
+    fn a_small_scan_finds_the_nodes() {
+        let block = scenes::generate::generate(
+            &scenes::generate::Preset::Typical.params(),
+            120.0,
+            100.0,
+            3,
+        )
+        .unwrap()
+        .block;
+        let origin = Vec2::new(50.0, 50.0);
+        let mut cam = TwinCamera::new(&block, origin, CameraModel::default(), Imaging::default());
+        let opts = ScanOptions::default();
+        let pos = scan_positions(
+            origin,
+            origin + Vec2::new(120.0, 100.0),
+            cam.model.view_mm(),
+            opts.overlap,
+        );
+        let t = std::time::Instant::now();
+        let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).unwrap();
+        let acc = accuracy(&map, &block, origin, 5.0);
+        eprintln!(
+            "{} frames in {:.2} s: {acc:?}",
+            pos.len(),
+            t.elapsed().as_secs_f64()
+        );
+        assert!(acc.matched_nodes > 0);
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    #[error("the scanned map is not a valid block map: {0}")]
+    Invalid(String),
+}
+
+/// The scan as a block map (the generator's JSON), in machine coordinates: straight walls
+/// between the nodes found, the covered area as the outline. Nodes and walls outside it,
+/// and the ends of walls cut by the block's edge, are not in the map.
+pub fn to_block(map: &ScanMap, height_mm: f64, foil_mm: f64) -> Result<Block, MapError> {
+    let mut degree = vec![0usize; map.nodes.len()];
+    for &(a, b, _, _) in &map.walls {
+        degree[a] += 1;
+        degree[b] += 1;
+    }
+    let keep: Vec<usize> = (0..map.nodes.len()).filter(|&i| degree[i] > 0).collect();
+    let mut index = vec![usize::MAX; map.nodes.len()];
+    for (k, &i) in keep.iter().enumerate() {
+        index[i] = k;
+    }
+    let (lo, hi) = (map.covered_lo, map.covered_hi);
+    let block = Block {
+        nodes: keep.iter().map(|&i| map.nodes[i].rounded(1e-4)).collect(),
+        walls: map
+            .walls
+            .iter()
+            .map(|&(a, b, _, double)| scenes::Wall {
+                a: index[a],
+                b: index[b],
+                double,
+                points: vec![map.nodes[a].rounded(1e-4), map.nodes[b].rounded(1e-4)],
+                thickness_mm: if double { 2.0 * foil_mm } else { foil_mm },
+            })
+            .collect(),
+        height_mm,
+        foil_mm,
+        source: Some(serde_json::json!({ "scanned": { "frames": map.frames } })),
+        ..Block::empty(vec![lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)])
+    };
+    let problems = block.problems();
+    if let Some(p) = problems.first() {
+        return Err(MapError::Invalid(format!(
+            "{p} ({} problems)",
+            problems.len()
+        )));
+    }
+    Ok(block)
+}

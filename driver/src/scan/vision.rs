@@ -1,0 +1,682 @@
+//! Recognition of one frame (OpenCV for the image processing): lens distortion removed,
+//! uneven light removed by a white top-hat, Otsu threshold, Zhang–Suen thinning; then on
+//! the skeleton: junctions (nodes), the branches between them (walls), each node placed
+//! to sub-pixel precision as the least-squares meeting point of its walls' centre lines
+//! (each refined across the line on the grey image), each wall's thickness from the
+//! distance transform.
+
+use super::camera::{CameraModel, GrayImage};
+use opencv::core::{self, Mat, Point, Size, CV_32F, CV_64F};
+use opencv::prelude::*;
+use opencv::{calib3d, imgproc};
+use scenes::geom::Vec2;
+
+#[derive(Debug, thiserror::Error)]
+pub enum VisionError {
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+    #[error("the frame is {got} bytes for {width} × {height} pixels")]
+    Size {
+        got: usize,
+        width: usize,
+        height: usize,
+    },
+}
+
+/// A node seen in a frame, in ideal (undistorted) pixels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeenNode {
+    pub px: Vec2,
+    /// Walls meeting there.
+    pub degree: usize,
+    /// Distance to the frame's border, pixels.
+    pub border_px: f64,
+}
+
+/// A wall seen between two nodes of the frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeenWall {
+    pub a: usize,
+    pub b: usize,
+    /// Width of the bright line, mm (median along the wall).
+    pub width_mm: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FrameDetection {
+    pub nodes: Vec<SeenNode>,
+    pub walls: Vec<SeenWall>,
+    /// Foreground share of the frame (0 for an empty one).
+    pub foreground: f64,
+}
+
+/// Options of the recognition.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VisionOptions {
+    /// Part of each wall near a node left out of the line fit (the glue fillet), mm.
+    pub skip_near_node_mm: f64,
+    /// Length of wall fitted near each node, mm.
+    pub fit_length_mm: f64,
+    /// Walls must stand out from the cell bottoms by this many grey levels (after the
+    /// light is evened out): else the frame holds no lattice.
+    pub min_contrast: f64,
+}
+
+impl Default for VisionOptions {
+    fn default() -> Self {
+        VisionOptions {
+            skip_near_node_mm: 0.6,
+            fit_length_mm: 2.5,
+            min_contrast: 30.0,
+        }
+    }
+}
+
+fn to_mat(img: &GrayImage) -> Result<Mat, VisionError> {
+    if img.data.len() != img.width * img.height {
+        return Err(VisionError::Size {
+            got: img.data.len(),
+            width: img.width,
+            height: img.height,
+        });
+    }
+    let m = Mat::new_rows_cols_with_data(img.height as i32, img.width as i32, &img.data)?;
+    Ok(m.try_clone()?)
+}
+
+/// The image without lens distortion (OpenCV's model, the same as the twin's).
+pub fn undistort(img: &GrayImage, model: &CameraModel) -> Result<Mat, VisionError> {
+    let src = to_mat(img)?;
+    let c = model.centre_px();
+    let k = Mat::from_slice_2d(&[
+        [model.focal_px, 0.0, c.x],
+        [0.0, model.focal_px, c.y],
+        [0.0, 0.0, 1.0],
+    ])?;
+    let coeffs = [model.k1, model.k2, 0.0, 0.0];
+    let d = Mat::from_slice(&coeffs)?;
+    let mut dst = Mat::default();
+    calib3d::undistort(&src, &mut dst, &k, &d, &core::no_array())?;
+    Ok(dst)
+}
+
+/// Recognises nodes and walls in one frame.
+pub fn recognise(
+    img: &GrayImage,
+    model: &CameraModel,
+    opts: &VisionOptions,
+) -> Result<FrameDetection, VisionError> {
+    let ppm = model.px_per_mm;
+    let ideal = undistort(img, model)?;
+    // Uneven light and vignetting: a white top-hat keeps what is narrower than the kernel.
+    let k = ((0.8 * ppm).round() as i32) | 1;
+    let kernel = imgproc::get_structuring_element(
+        imgproc::MORPH_ELLIPSE,
+        Size::new(k, k),
+        Point::new(-1, -1),
+    )?;
+    let mut tophat = Mat::default();
+    imgproc::morphology_ex(
+        &ideal,
+        &mut tophat,
+        imgproc::MORPH_TOPHAT,
+        &kernel,
+        Point::new(-1, -1),
+        1,
+        core::BORDER_REPLICATE,
+        imgproc::morphology_default_border_value()?,
+    )?;
+    let mut binary = Mat::default();
+    let level = imgproc::threshold(
+        &tophat,
+        &mut binary,
+        0.0,
+        255.0,
+        imgproc::THRESH_BINARY | imgproc::THRESH_OTSU,
+    )?;
+    // Otsu splits any image in two, noise included: without walls brighter than the
+    // cell bottoms by a clear margin there is nothing to recognise (never invent walls).
+    if level < opts.min_contrast {
+        return Ok(FrameDetection::default());
+    }
+    let (w, h) = (img.width, img.height);
+    let skel = thin(binary.data_bytes()?, w, h);
+    let mut dist = Mat::default();
+    imgproc::distance_transform(&binary, &mut dist, imgproc::DIST_L2, 3, CV_32F)?;
+    let mut grey = Mat::default();
+    tophat.convert_to(&mut grey, CV_64F, 1.0, 0.0)?;
+
+    let dist: Vec<f32> = dist.data_typed::<f32>()?.to_vec();
+    let grey: Vec<f64> = grey.data_typed::<f64>()?.to_vec();
+    let foreground =
+        binary.data_bytes()?.iter().filter(|&&v| v > 0).count() as f64 / (w * h) as f64;
+    let mut det = analyse(&skel, &dist, &grey, w, h, ppm, opts);
+    det.foreground = foreground;
+    Ok(det)
+}
+
+/// Zhang–Suen thinning (the algorithm of OpenCV's `ximgproc::thinning`, on the
+/// foreground pixels only: the frame is mostly background, and OpenCV's pass over every
+/// pixel was two thirds of the recognition time). Pixels on the frame's edge stay.
+pub fn thin(binary: &[u8], w: usize, h: usize) -> Vec<bool> {
+    let mut on: Vec<bool> = binary.iter().map(|&v| v > 0).collect();
+    let mut live: Vec<usize> = (0..w * h)
+        .filter(|&i| on[i] && i % w != 0 && i % w != w - 1 && i / w != 0 && i / w != h - 1)
+        .collect();
+    let mut remove = Vec::new();
+    loop {
+        let mut changed = false;
+        for pass in 0..2 {
+            remove.clear();
+            for &i in &live {
+                // P2..P9: N, NE, E, SE, S, SW, W, NW.
+                let p = [
+                    on[i - w],
+                    on[i - w + 1],
+                    on[i + 1],
+                    on[i + w + 1],
+                    on[i + w],
+                    on[i + w - 1],
+                    on[i - 1],
+                    on[i - w - 1],
+                ];
+                let b = p.iter().filter(|&&v| v).count();
+                if !(2..=6).contains(&b) {
+                    continue;
+                }
+                let a = (0..8).filter(|&k| !p[k] && p[(k + 1) % 8]).count();
+                if a != 1 {
+                    continue;
+                }
+                let (p2, p4, p6, p8) = (p[0], p[2], p[4], p[6]);
+                let keep = if pass == 0 {
+                    p4 && p6 && (p2 || p8)
+                } else {
+                    p2 && p8 && (p4 || p6)
+                };
+                if !keep {
+                    remove.push(i);
+                }
+            }
+            for &i in &remove {
+                on[i] = false;
+            }
+            changed |= !remove.is_empty();
+            live.retain(|&i| on[i]);
+        }
+        if !changed {
+            break;
+        }
+    }
+    on
+}
+
+/// A run of skeleton pixels: (from cluster, to cluster if it reached one, pixels).
+type Branch = (usize, Option<usize>, Vec<(usize, usize)>);
+
+const N8: [(isize, isize); 8] = [
+    (1, 0),
+    (1, 1),
+    (0, 1),
+    (-1, 1),
+    (-1, 0),
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+];
+
+/// The skeleton analysis (pure Rust).
+fn analyse(
+    skel: &[bool],
+    dist: &[f32],
+    grey: &[f64],
+    w: usize,
+    h: usize,
+    ppm: f64,
+    opts: &VisionOptions,
+) -> FrameDetection {
+    let on = |x: isize, y: isize| {
+        x >= 0
+            && y >= 0
+            && (x as usize) < w
+            && (y as usize) < h
+            && skel[y as usize * w + x as usize]
+    };
+    // Junction pixels: three or more separate runs of skeleton cross the border of the
+    // 7 × 7 square around the pixel (a staircase on a slanted line crosses it twice).
+    let square: Vec<(isize, isize)> = {
+        let mut v = Vec::new();
+        for x in -3..=3 {
+            v.push((x, -3));
+        }
+        for y in -2..=3 {
+            v.push((3, y));
+        }
+        for x in (-3..=2).rev() {
+            v.push((x, 3));
+        }
+        for y in (-2..=2).rev() {
+            v.push((-3, y));
+        }
+        v
+    };
+    let mut junction = vec![false; w * h];
+    for y in 3..h as isize - 3 {
+        for x in 3..w as isize - 3 {
+            if !on(x, y) {
+                continue;
+            }
+            let count = N8.iter().filter(|(dx, dy)| on(x + dx, y + dy)).count();
+            if count < 3 {
+                continue;
+            }
+            let ring: Vec<bool> = square.iter().map(|(dx, dy)| on(x + dx, y + dy)).collect();
+            let runs = (0..ring.len())
+                .filter(|&i| ring[i] && !ring[(i + ring.len() - 1) % ring.len()])
+                .count();
+            if runs >= 3 {
+                junction[y as usize * w + x as usize] = true;
+            }
+        }
+    }
+    // Cluster junction pixels (within 3 px) into nodes.
+    let mut label = vec![usize::MAX; w * h];
+    let mut clusters: Vec<Vec<(usize, usize)>> = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            if !junction[y * w + x] || label[y * w + x] != usize::MAX {
+                continue;
+            }
+            let id = clusters.len();
+            let mut members = vec![(x, y)];
+            label[y * w + x] = id;
+            let mut k = 0;
+            while k < members.len() {
+                let (cx, cy) = members[k];
+                k += 1;
+                for dy in -3isize..=3 {
+                    for dx in -3isize..=3 {
+                        let (nx, ny) = (cx as isize + dx, cy as isize + dy);
+                        if nx < 0 || ny < 0 || nx >= w as isize || ny >= h as isize {
+                            continue;
+                        }
+                        let i = ny as usize * w + nx as usize;
+                        if junction[i] && label[i] == usize::MAX {
+                            label[i] = id;
+                            members.push((nx as usize, ny as usize));
+                        }
+                    }
+                }
+            }
+            clusters.push(members);
+        }
+    }
+    // A node's zone: skeleton pixels within 2 px of its junction pixels.
+    let mut zone = vec![usize::MAX; w * h];
+    for (id, members) in clusters.iter().enumerate() {
+        for &(x, y) in members {
+            for dy in -2isize..=2 {
+                for dx in -2isize..=2 {
+                    let (nx, ny) = (x as isize + dx, y as isize + dy);
+                    if on(nx, ny) {
+                        zone[ny as usize * w + nx as usize] = id;
+                    }
+                }
+            }
+        }
+    }
+    // Branches: walk from each zone's boundary along the skeleton.
+    let mut visited = vec![false; w * h];
+    // (node, other node or None, pixels from the node outwards)
+    let mut branches: Vec<Branch> = Vec::new();
+    for (id, members) in clusters.iter().enumerate() {
+        let mut starts = Vec::new();
+        for &(x, y) in members {
+            for dy in -3isize..=3 {
+                for dx in -3isize..=3 {
+                    let (nx, ny) = (x as isize + dx, y as isize + dy);
+                    if on(nx, ny) && zone[ny as usize * w + nx as usize] != id {
+                        // A skeleton pixel just outside the zone, touching it.
+                        let touches = N8.iter().any(|(ex, ey)| {
+                            let (px, py) = (nx + ex, ny + ey);
+                            on(px, py) && zone[py as usize * w + px as usize] == id
+                        });
+                        if touches {
+                            starts.push((nx as usize, ny as usize));
+                        }
+                    }
+                }
+            }
+        }
+        starts.sort();
+        starts.dedup();
+        let c_start = {
+            let n = members.len() as f64;
+            Vec2::new(
+                members.iter().map(|m| m.0 as f64).sum::<f64>() / n,
+                members.iter().map(|m| m.1 as f64).sum::<f64>() / n,
+            )
+        };
+        for s in starts {
+            if visited[s.1 * w + s.0] {
+                continue;
+            }
+            let mut path = vec![s];
+            visited[s.1 * w + s.0] = true;
+            let mut cur = s;
+            let mut end = None;
+            loop {
+                // Of the unvisited neighbours, the one that goes on most nearly in the
+                // direction so far (a staircase offers two; the wrong one turns back).
+                let back = path.len().saturating_sub(4);
+                let heading = Vec2::new(
+                    cur.0 as f64 - path[back].0 as f64,
+                    cur.1 as f64 - path[back].1 as f64,
+                );
+                let heading = if heading.norm() > 0.0 {
+                    heading
+                } else {
+                    Vec2::new(cur.0 as f64, cur.1 as f64) - c_start
+                };
+                let mut next: Option<((usize, usize), f64)> = None;
+                for (dx, dy) in N8 {
+                    let (nx, ny) = (cur.0 as isize + dx, cur.1 as isize + dy);
+                    if !on(nx, ny) {
+                        continue;
+                    }
+                    let i = ny as usize * w + nx as usize;
+                    if zone[i] != usize::MAX && zone[i] != id {
+                        end = Some(zone[i]);
+                        break;
+                    }
+                    if zone[i] == usize::MAX && !visited[i] {
+                        let score = Vec2::new(dx as f64, dy as f64).normalized().dot(heading);
+                        if next.is_none_or(|(_, s)| score > s) {
+                            next = Some(((nx as usize, ny as usize), score));
+                        }
+                    }
+                }
+                let next = next.map(|n| n.0);
+                if end.is_some() {
+                    break;
+                }
+                match next {
+                    Some(n) => {
+                        visited[n.1 * w + n.0] = true;
+                        path.push(n);
+                        cur = n;
+                    }
+                    None => {
+                        break;
+                    }
+                }
+            }
+            if path.len() >= 3 {
+                branches.push((id, end, path));
+            }
+        }
+    }
+    // Each node: fit the centre line of every incident branch near it, refined across
+    // the line on the grey image, and meet them.
+    let centre_of = |members: &[(usize, usize)]| {
+        let n = members.len() as f64;
+        Vec2::new(
+            members.iter().map(|m| m.0 as f64).sum::<f64>() / n,
+            members.iter().map(|m| m.1 as f64).sum::<f64>() / n,
+        )
+    };
+    let sample = |p: Vec2| -> f64 {
+        let (x, y) = (p.x.floor(), p.y.floor());
+        if x < 0.0 || y < 0.0 || x >= (w - 1) as f64 || y >= (h - 1) as f64 {
+            return 0.0;
+        }
+        let (fx, fy) = (p.x - x, p.y - y);
+        let (x, y) = (x as usize, y as usize);
+        let v = |xx: usize, yy: usize| grey[yy * w + xx];
+        v(x, y) * (1.0 - fx) * (1.0 - fy)
+            + v(x + 1, y) * fx * (1.0 - fy)
+            + v(x, y + 1) * (1.0 - fx) * fy
+            + v(x + 1, y + 1) * fx * fy
+    };
+    // Spurs and staircase kinks make junctions that are not nodes: a node has three or
+    // more branches longer than half a millimetre; a junction with two is passed through.
+    let long = (0.5 * ppm) as usize;
+    let mut long_degree = vec![0usize; clusters.len()];
+    for (a, b, path) in &branches {
+        if path.len() >= long || b.is_some() {
+            long_degree[*a] += 1;
+            if let Some(b) = b {
+                long_degree[*b] += 1;
+            }
+        }
+    }
+    let is_node = |c: usize| long_degree[c] >= 3;
+    // Edges between clusters: (other end, branch index) per cluster.
+    let mut edges: Vec<Vec<(Option<usize>, usize)>> = vec![Vec::new(); clusters.len()];
+    for (k, (a, b, _)) in branches.iter().enumerate() {
+        edges[*a].push((*b, k));
+        if let Some(b) = b {
+            edges[*b].push((Some(*a), k));
+        }
+    }
+    // From a node along a branch, through pass-through junctions: the pixels in order
+    // away from the node, and the node reached (if any).
+    let follow = |start: usize, first: usize| -> (Vec<(usize, usize)>, Option<usize>) {
+        let mut pixels = Vec::new();
+        let (mut at, mut k) = (start, first);
+        for _ in 0..64 {
+            let (a, b, path) = &branches[k];
+            let forward = *a == at;
+            if forward {
+                pixels.extend(path.iter().copied());
+            } else {
+                pixels.extend(path.iter().rev().copied());
+            }
+            let other = if forward { *b } else { Some(*a) };
+            match other {
+                Some(o) if is_node(o) => return (pixels, Some(o)),
+                Some(o) if long_degree[o] == 2 => {
+                    let next = edges[o]
+                        .iter()
+                        .find(|(_, kk)| *kk != k && branches[*kk].2.len() >= long.min(3));
+                    match next {
+                        Some(&(_, kk)) => {
+                            pixels.extend(clusters[o].iter().copied());
+                            at = o;
+                            k = kk;
+                        }
+                        None => return (pixels, None),
+                    }
+                }
+                _ => return (pixels, None),
+            }
+        }
+        (pixels, None)
+    };
+    let mut node_of = vec![usize::MAX; clusters.len()];
+    let mut nodes = Vec::new();
+    let mut walls = Vec::new();
+    // (node, pixels, node reached)
+    type Chain = (usize, Vec<(usize, usize)>, Option<usize>);
+    let mut chains: Vec<Chain> = Vec::new();
+    for (c, out) in edges.iter().enumerate() {
+        if !is_node(c) {
+            continue;
+        }
+        for &(_, k) in out {
+            let (pixels, end) = follow(c, k);
+            chains.push((c, pixels, end));
+        }
+    }
+    for (c, members) in clusters.iter().enumerate() {
+        if !is_node(c) {
+            continue;
+        }
+        let c0 = centre_of(members);
+        let mut lines: Vec<(Vec2, Vec2)> = Vec::new(); // (point, unit direction)
+        for (_, path, _) in chains.iter().filter(|ch| ch.0 == c) {
+            let pts: Vec<Vec2> = path
+                .iter()
+                .map(|&(x, y)| Vec2::new(x as f64, y as f64))
+                .filter(|p| {
+                    let d = p.dist(c0) / ppm;
+                    d >= opts.skip_near_node_mm && d <= opts.skip_near_node_mm + opts.fit_length_mm
+                })
+                .collect();
+            if pts.len() < 5 {
+                continue;
+            }
+            let Some((p0, dir)) = fit_line(&pts) else {
+                continue;
+            };
+            // Refine across the line: the grey-level centroid of the profile.
+            let n = dir.perp();
+            let refined: Vec<Vec2> = pts
+                .iter()
+                .map(|&p| {
+                    let q = p0 + dir * (p - p0).dot(dir);
+                    let (mut sw, mut so) = (0.0, 0.0);
+                    let prof: Vec<(f64, f64)> = (-8..=8)
+                        .map(|i| {
+                            let o = i as f64 * 0.5;
+                            (o, sample(q + n * o))
+                        })
+                        .collect();
+                    let base = prof.iter().map(|v| v.1).fold(f64::INFINITY, f64::min);
+                    for (o, v) in prof {
+                        let wgt = (v - base).max(0.0);
+                        sw += wgt;
+                        so += wgt * o;
+                    }
+                    if sw > 0.0 {
+                        q + n * (so / sw)
+                    } else {
+                        q
+                    }
+                })
+                .collect();
+            if let Some(l) = fit_line(&refined) {
+                lines.push(l);
+            }
+        }
+        let px = if lines.len() >= 2 {
+            meet(&lines).unwrap_or(c0)
+        } else {
+            c0
+        };
+        let border =
+            px.x.min(px.y)
+                .min(w as f64 - 1.0 - px.x)
+                .min(h as f64 - 1.0 - px.y);
+        node_of[c] = nodes.len();
+        nodes.push(SeenNode {
+            px,
+            degree: long_degree[c],
+            border_px: border,
+        });
+    }
+    for (c, path, end) in &chains {
+        let Some(e) = end else { continue };
+        let (a, b) = (node_of[*c], node_of[*e]);
+        if a == b || a == usize::MAX || b == usize::MAX {
+            continue;
+        }
+        let mut widths: Vec<f32> = path.iter().map(|&(x, y)| dist[y * w + x]).collect();
+        widths.sort_by(f32::total_cmp);
+        let median = widths.get(widths.len() / 2).copied().unwrap_or(0.0);
+        walls.push(SeenWall {
+            a: a.min(b),
+            b: a.max(b),
+            width_mm: 2.0 * f64::from(median) / ppm,
+        });
+    }
+    walls.sort_by_key(|x| (x.a, x.b));
+    walls.dedup_by_key(|x| (x.a, x.b));
+    FrameDetection {
+        nodes,
+        walls,
+        foreground: 0.0,
+    }
+}
+
+/// Total least squares line through points: (centroid, unit direction).
+fn fit_line(pts: &[Vec2]) -> Option<(Vec2, Vec2)> {
+    let n = pts.len() as f64;
+    if n < 2.0 {
+        return None;
+    }
+    let c = Vec2::new(
+        pts.iter().map(|p| p.x).sum::<f64>() / n,
+        pts.iter().map(|p| p.y).sum::<f64>() / n,
+    );
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let d = *p - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some((c, Vec2::from_angle(angle)))
+}
+
+/// The point nearest to all lines (least squares).
+fn meet(lines: &[(Vec2, Vec2)]) -> Option<Vec2> {
+    let (mut a11, mut a12, mut a22, mut b1, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (p, d) in lines {
+        let n = d.perp();
+        a11 += n.x * n.x;
+        a12 += n.x * n.y;
+        a22 += n.y * n.y;
+        let c = n.dot(*p);
+        b1 += n.x * c;
+        b2 += n.y * c;
+    }
+    let det = a11 * a22 - a12 * a12;
+    if det.abs() < 1e-9 {
+        return None;
+    }
+    Some(Vec2::new(
+        (a22 * b1 - a12 * b2) / det,
+        (a11 * b2 - a12 * b1) / det,
+    ))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The thinning here gives OpenCV's own Zhang–Suen skeleton.
+    #[test]
+    fn thinning_matches_opencv() {
+        let (w, h) = (160usize, 120usize);
+        let mut img = vec![0u8; w * h];
+        // Thick strokes at several angles, a junction, a blob.
+        for y in 0..h {
+            for x in 0..w {
+                let (fx, fy) = (x as f64, y as f64);
+                let d1 = ((fy - 0.4 * fx - 20.0) / (1.0f64 + 0.16).sqrt()).abs();
+                let d2 = (fx - 80.0).abs();
+                let d3 = ((fx - 40.0).powi(2) + (fy - 90.0).powi(2)).sqrt();
+                if d1 < 2.5 || (d2 < 1.6 && fy > 30.0) || d3 < 7.0 {
+                    img[y * w + x] = 255;
+                }
+            }
+        }
+        let mine = thin(&img, w, h);
+        let m = Mat::new_rows_cols_with_data(h as i32, w as i32, &img).unwrap();
+        let mut theirs = Mat::default();
+        opencv::ximgproc::thinning(&m, &mut theirs, opencv::ximgproc::THINNING_ZHANGSUEN).unwrap();
+        let theirs: Vec<bool> = theirs
+            .data_bytes()
+            .unwrap()
+            .iter()
+            .map(|&v| v > 0)
+            .collect();
+        let differ = mine.iter().zip(&theirs).filter(|(a, b)| a != b).count();
+        let on = theirs.iter().filter(|&&v| v).count();
+        assert!(on > 100);
+        assert_eq!(differ, 0, "{differ} of {on} skeleton pixels differ");
+    }
+}
