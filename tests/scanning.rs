@@ -175,3 +175,89 @@ fn the_scan_command_writes_a_block_map_that_loads_and_reports_its_accuracy() {
     assert_ne!(c, 0);
     assert!(e.contains("--region"), "{e}");
 }
+
+#[test]
+fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
+    use driver::scan::calibrate::calibrate;
+    let model = CameraModel {
+        k1: -0.08,
+        k2: 0.02,
+        ..CameraModel::default()
+    };
+    let outline = vec![
+        Vec2::new(0.0, 0.0),
+        Vec2::new(1.0, 0.0),
+        Vec2::new(1.0, 1.0),
+    ];
+    let cam = TwinCamera::new(
+        &scenes::Block::empty(outline),
+        Vec2::new(0.0, 0.0),
+        model.clone(),
+        Imaging::default(),
+    );
+    // A 9 × 7 board of 4 mm squares at several places and angles, reaching the corners.
+    let views: Vec<_> = [
+        (Vec2::new(-18.0, -14.0), 0.0),
+        (Vec2::new(-31.0, -23.0), 3.0),
+        (Vec2::new(-5.0, -23.0), -4.0),
+        (Vec2::new(-31.0, -5.0), 5.0),
+        (Vec2::new(-5.0, -5.0), -2.0),
+        (Vec2::new(-16.0, -12.0), 25.0),
+    ]
+    .iter()
+    .enumerate()
+    .map(|(i, &(corner, angle))| cam.render_checkerboard(9, 7, 4.0, corner, angle, i as u64))
+    .collect();
+    // Calibrate from a camera believed distortion-free.
+    let guess = CameraModel {
+        k1: 0.0,
+        k2: 0.0,
+        ..model.clone()
+    };
+    let c = calibrate(&views, (8, 6), 4.0, &guess).expect("calibrate");
+    eprintln!("{c:?}");
+    assert!(
+        (c.k1 - model.k1).abs() < 0.01,
+        "k1 {} for {}",
+        c.k1,
+        model.k1
+    );
+    assert!(
+        (c.k2 - model.k2).abs() < 0.03,
+        "k2 {} for {}",
+        c.k2,
+        model.k2
+    );
+    assert!(c.rms_px < 0.3, "reprojection {} px", c.rms_px);
+    // What matters: where the lens puts each pixel. Over the whole image the recovered
+    // lens agrees with the true one to a fraction of a pixel (k1 and k2 trade off).
+    let fitted = CameraModel {
+        k1: c.k1,
+        k2: c.k2,
+        ..model.clone()
+    };
+    // Nodes are only taken 3.5 mm (70 px) inside a frame's border.
+    let inset = (ScanOptions::default().border_mm * model.px_per_mm) as usize;
+    let (mut worst, mut worst_inside) = (0.0f64, 0.0f64);
+    for y in (0..model.height_px).step_by(20) {
+        for x in (0..model.width_px).step_by(20) {
+            let p = Vec2::new(x as f64, y as f64);
+            let d = model.distort(p).dist(fitted.distort(p));
+            worst = worst.max(d);
+            if x >= inset && y >= inset && x + inset < model.width_px && y + inset < model.height_px {
+                worst_inside = worst_inside.max(d);
+            }
+        }
+    }
+    let true_shift = model.distort(Vec2::new(0.0, 0.0)).dist(Vec2::new(0.0, 0.0));
+    eprintln!(
+        "lens shift at the corner {true_shift:.1} px; recovered within {worst_inside:.3} px where nodes are taken, {worst:.3} px at the very corners"
+    );
+    assert!(worst_inside < 0.6, "recovered lens off by {worst_inside} px");
+    assert!(worst < 1.0, "recovered lens off by {worst} px at the corners");
+    // A blank view is refused, naming it.
+    let mut bad = views.clone();
+    bad[2] = driver::scan::camera::GrayImage::new(model.width_px, model.height_px, 40);
+    let e = calibrate(&bad, (8, 6), 4.0, &guess).expect_err("no board");
+    assert!(e.to_string().contains("view 2"), "{e}");
+}

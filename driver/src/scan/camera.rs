@@ -318,10 +318,60 @@ impl TwinCamera {
 
     /// Renders the frame centred on `centre` (machine frame).
     pub fn render(&self, centre: Vec2, frame_no: u64) -> GrayImage {
+        self.finish(&self.coverage(centre), frame_no)
+    }
+
+    /// A checkerboard of `cols` × `rows` squares of `square_mm` lying on the block's top
+    /// face, its corner at `corner_mm` from the optical axis, turned by `angle_deg`, as
+    /// this camera sees it (for calibration).
+    pub fn render_checkerboard(
+        &self,
+        cols: usize,
+        rows: usize,
+        square_mm: f64,
+        corner_mm: Vec2,
+        angle_deg: f64,
+        frame_no: u64,
+    ) -> GrayImage {
+        let m = &self.model;
+        let (w, h) = (m.width_px, m.height_px);
+        let c = m.centre_px();
+        let rot = -angle_deg.to_radians();
+        let mut cov = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                // 3 × 3 samples a pixel.
+                let mut acc = 0.0;
+                for sy in 0..3 {
+                    for sx in 0..3 {
+                        let px = Vec2::new(
+                            x as f64 + (sx as f64 - 1.0) / 3.0,
+                            y as f64 + (sy as f64 - 1.0) / 3.0,
+                        );
+                        let mm = Vec2::new((px.x - c.x) / m.px_per_mm, -(px.y - c.y) / m.px_per_mm);
+                        let b = (mm - corner_mm).rotated(rot) * (1.0 / square_mm);
+                        let (i, j) = (b.x.floor(), b.y.floor());
+                        let inside = i >= 0.0 && j >= 0.0 && i < cols as f64 && j < rows as f64;
+                        acc += if !inside {
+                            0.5
+                        } else if (i as i64 + j as i64) % 2 == 0 {
+                            1.0
+                        } else {
+                            0.0
+                        };
+                    }
+                }
+                cov[y * w + x] = acc / 9.0;
+            }
+        }
+        self.finish(&cov, frame_no)
+    }
+
+    /// The lens, blur, light and noise applied to an ideal picture (coverage 0..1).
+    fn finish(&self, cov: &[f32], frame_no: u64) -> GrayImage {
         let m = &self.model;
         let im = &self.imaging;
         let (w, h) = (m.width_px, m.height_px);
-        let cov = self.coverage(centre);
         // Seen through the lens: each image pixel looks at an ideal one.
         let sample = |p: Vec2| -> f32 {
             let (x, y) = (p.x.floor(), p.y.floor());

@@ -7,6 +7,7 @@
 //! frames yet), nodes are the junctions of three or more walls (the ends of walls cut by
 //! the block's outline are not recognised), and double walls are told by width alone.
 
+pub mod calibrate;
 pub mod camera;
 pub mod vision;
 
