@@ -542,6 +542,8 @@ pub struct ScanArgs {
     /// Planner settings (TOML) for the machine section (camera offset, block origin).
     #[arg(long)]
     settings: Option<PathBuf>,
+    #[command(flatten)]
+    record: RecordArgs,
 }
 
 pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
@@ -593,15 +595,31 @@ pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
             head.x, head.y, m.safe_z_mm
         ))
     };
+    let rec = a.record.recorder(&m)?;
+    if let Some(r) = &rec {
+        r.block(&block)?;
+    }
     let bar = out.bar(positions.len() as u64, "scanning");
     let t = std::time::Instant::now();
-    let map = driver::scan::scan(
+    let map = driver::scan::scan_watched(
         &mut camera,
         &positions,
         &opts,
         Some(&mut mover),
         &mut |done, _| bar.set_position(done as u64),
+        &mut |f, image, det| {
+            if let Some(r) = &rec {
+                let model = CameraModel::default();
+                let px: Vec<Vec2> = det.nodes.iter().map(|n| model.distort(n.px)).collect();
+                let _ = r.camera_frame(f, image.width, image.height, &image.data, &px);
+            }
+        },
     )?;
+    if let Some(r) = &rec {
+        let walls: Vec<(usize, usize, bool)> = map.walls.iter().map(|w| (w.0, w.1, w.3)).collect();
+        r.scanned(&map.nodes, &walls)?;
+        r.flush();
+    }
     bar.finish_and_clear();
     let seconds = t.elapsed().as_secs_f64();
     let scanned = to_block(&map, block.height_mm, block.foil_mm)?;

@@ -3,7 +3,7 @@
 
 use crate::util::{honeycut, scratch};
 
-fn rerun_cli() -> String {
+pub fn rerun_cli() -> String {
     let cli = std::env::var("HONEYCUT_RERUN").unwrap_or_else(|_| "rerun".into());
     let v = std::process::Command::new(&cli)
         .arg("--version")

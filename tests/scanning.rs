@@ -244,7 +244,8 @@ fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
             let p = Vec2::new(x as f64, y as f64);
             let d = model.distort(p).dist(fitted.distort(p));
             worst = worst.max(d);
-            if x >= inset && y >= inset && x + inset < model.width_px && y + inset < model.height_px {
+            if x >= inset && y >= inset && x + inset < model.width_px && y + inset < model.height_px
+            {
                 worst_inside = worst_inside.max(d);
             }
         }
@@ -253,8 +254,14 @@ fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
     eprintln!(
         "lens shift at the corner {true_shift:.1} px; recovered within {worst_inside:.3} px where nodes are taken, {worst:.3} px at the very corners"
     );
-    assert!(worst_inside < 0.6, "recovered lens off by {worst_inside} px");
-    assert!(worst < 1.0, "recovered lens off by {worst} px at the corners");
+    assert!(
+        worst_inside < 0.6,
+        "recovered lens off by {worst_inside} px"
+    );
+    assert!(
+        worst < 1.0,
+        "recovered lens off by {worst} px at the corners"
+    );
     // A blank view is refused, naming it.
     let mut bad = views.clone();
     bad[2] = driver::scan::camera::GrayImage::new(model.width_px, model.height_px, 40);

@@ -8,12 +8,14 @@
 //! - `plan/contour`, `plan/cuts`, `plan/knife`, `plan/problems`: the plan;
 //! - `machine/head`, `machine/knife`, `machine/plunges`: on the `machine_time` timeline;
 //! - `scalars/feed_mm_min`, `scalars/z_mm`, `scalars/cuts_done`, `scalars/damage`;
+//! - `camera/frame` (the grey image) and `camera/nodes` (the junctions recognised in it,
+//!   image pixels) on the `frame` timeline, and `scan/nodes`, `scan/walls` (the map);
 //! - `log`: status and fault messages.
 
 use planner::plan::Plan;
 use planner::settings::MachineSettings;
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
-use re_sdk_types::archetypes::{LineStrips2D, Points2D, Scalars, TextLog};
+use re_sdk_types::archetypes::{Image, LineStrips2D, Points2D, Scalars, TextLog};
 use scenes::geom::Vec2;
 use scenes::Block;
 use std::path::Path;
@@ -257,6 +259,63 @@ impl Recorder {
             &TextLog::new(text.to_string()).with_level(level.to_string()),
             false,
         )
+    }
+
+    /// A camera frame (grey, row-major) and the nodes recognised in it (image pixels).
+    pub fn camera_frame(
+        &self,
+        index: usize,
+        width: usize,
+        height: usize,
+        grey: &[u8],
+        nodes_px: &[Vec2],
+    ) -> Result<(), RecordError> {
+        self.rec
+            .set_time("frame", re_sdk::TimeCell::from_sequence(index as i64));
+        self.log(
+            "camera/frame",
+            &Image::from_l8(grey.to_vec(), [width as u32, height as u32]),
+            false,
+        )?;
+        let pts: Vec<[f32; 2]> = nodes_px.iter().map(|p| [p.x as f32, p.y as f32]).collect();
+        self.log(
+            "camera/nodes",
+            &Points2D::new(pts)
+                .with_colors([PROBLEM])
+                .with_radii([4.0f32]),
+            false,
+        )
+    }
+
+    /// A scanned map (machine frame): nodes, walls single grey and double orange.
+    pub fn scanned(
+        &self,
+        nodes: &[Vec2],
+        walls: &[(usize, usize, bool)],
+    ) -> Result<(), RecordError> {
+        let shift = |p: Vec2| pt(p - self.origin);
+        self.log(
+            "scan/nodes",
+            &Points2D::new(nodes.iter().map(|p| shift(*p)).collect::<Vec<_>>())
+                .with_radii([0.3f32]),
+            true,
+        )?;
+        for (double, entity, color) in [
+            (false, "scan/walls/single", SINGLE),
+            (true, "scan/walls/double", DOUBLE),
+        ] {
+            let strips: Vec<Vec<[f32; 2]>> = walls
+                .iter()
+                .filter(|w| w.2 == double)
+                .map(|w| vec![shift(nodes[w.0]), shift(nodes[w.1])])
+                .collect();
+            self.log(
+                entity,
+                &LineStrips2D::new(strips).with_colors([color]),
+                true,
+            )?;
+        }
+        Ok(())
     }
 
     /// Writes out everything logged (the file is complete when the recorder is dropped).

@@ -111,8 +111,21 @@ pub fn scan(
     camera: &mut dyn Camera,
     positions: &[Vec2],
     opts: &ScanOptions,
+    mover: Option<&mut dyn FnMut(Vec2) -> Result<(), crate::MachineError>>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<ScanMap, ScanError> {
+    scan_watched(camera, positions, opts, mover, progress, &mut |_, _, _| {})
+}
+
+/// [`scan`], calling `watch` with every frame and what was recognised in it (in frame
+/// order, after the scan), for displays and recordings.
+pub fn scan_watched(
+    camera: &mut dyn Camera,
+    positions: &[Vec2],
+    opts: &ScanOptions,
     mut mover: Option<&mut dyn FnMut(Vec2) -> Result<(), crate::MachineError>>,
     progress: &mut dyn FnMut(usize, usize),
+    watch: &mut dyn FnMut(usize, &camera::GrayImage, &vision::FrameDetection),
 ) -> Result<ScanMap, ScanError> {
     let model = camera.model().clone();
     let ppm = model.px_per_mm;
@@ -129,8 +142,8 @@ pub fn scan(
     // Frames are grabbed in order on this thread (the camera and the machine are one
     // at a time) and recognised on every core meanwhile; merged in frame order.
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut detections: Vec<Option<Result<vision::FrameDetection, VisionError>>> =
-        (0..positions.len()).map(|_| None).collect();
+    type Seen = Result<(camera::GrayImage, vision::FrameDetection), VisionError>;
+    let mut detections: Vec<Option<Seen>> = (0..positions.len()).map(|_| None).collect();
     let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, camera::GrayImage)>(workers);
     let rx = std::sync::Mutex::new(rx);
     let (done_tx, done_rx) = std::sync::mpsc::channel();
@@ -140,7 +153,8 @@ pub fn scan(
             scope.spawn(move || loop {
                 let job = rx.lock().ok().and_then(|r| r.recv().ok());
                 let Some((f, image)) = job else { break };
-                if done_tx.send((f, recognise(&image, model, vopts))).is_err() {
+                let seen = recognise(&image, model, vopts).map(|d| (image, d));
+                if done_tx.send((f, seen)).is_err() {
                     break;
                 }
             });
@@ -175,7 +189,10 @@ pub fn scan(
     })?;
     for (f, &centre) in positions.iter().enumerate() {
         let det = match detections[f].take() {
-            Some(Ok(d)) => d,
+            Some(Ok((image, d))) => {
+                watch(f, &image, &d);
+                d
+            }
             Some(Err(source)) => {
                 return Err(ScanError::Vision {
                     frame: f,
