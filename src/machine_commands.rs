@@ -599,6 +599,7 @@ pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
     if let Some(r) = &rec {
         r.block(&block)?;
     }
+    let model = camera.model.clone();
     let bar = out.bar(positions.len() as u64, "scanning");
     let t = std::time::Instant::now();
     let map = driver::scan::scan_watched(
@@ -609,7 +610,6 @@ pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
         &mut |done, _| bar.set_position(done as u64),
         &mut |f, image, det| {
             if let Some(r) = &rec {
-                let model = CameraModel::default();
                 let px: Vec<Vec2> = det.nodes.iter().map(|n| model.distort(n.px)).collect();
                 let _ = r.camera_frame(f, image.width, image.height, &image.data, &px);
             }
