@@ -219,8 +219,10 @@ impl Controller {
         }
         let mut wco = self.wco;
         for w in &words[1..] {
-            let (letter, value) = w.split_at(1);
-            let i = match letter {
+            let mut chars = w.chars();
+            let letter: String = chars.next().map(String::from).unwrap_or_default();
+            let value = chars.as_str();
+            let i = match letter.as_str() {
                 "X" => 0,
                 "Y" => 1,
                 "Z" => 2,
@@ -742,6 +744,30 @@ mod tests {
         assert_eq!(out[0], Reply::Alarm(3));
         assert!(matches!(out[1], Reply::Banner(_)));
         assert_eq!(c.state(), State::Alarm);
+    }
+
+    #[test]
+    fn work_offsets_and_odd_lines_answer_without_panicking() {
+        let mut c = controller(Faults::default());
+        c.line("$H");
+        c.take_output();
+        for line in [
+            "G10 L2 P1 X10 Y5",
+            "G10 L2 P1 É5",
+            "G10 L2 P1 X",
+            "G10 L20",
+            "G1 Z-1 F",
+            "\u{7f}",
+            "$Z",
+        ] {
+            assert_eq!(c.line(line), Accept::Done, "{line:?}");
+        }
+        let out = replies(&mut c);
+        assert_eq!(out[0], Reply::Ok);
+        assert!(
+            out[1..].iter().all(|r| matches!(r, Reply::Error(_))),
+            "{out:?}"
+        );
     }
 
     #[test]
