@@ -108,6 +108,21 @@ pub enum MachineError {
 }
 
 impl MachineError {
+    /// The fault an `error:N` or `ALARM:N` reply to a command `line` means, if it is one.
+    pub fn from_reply(line: &str, reply: &grbl::Reply) -> Option<MachineError> {
+        match reply {
+            grbl::Reply::Error(code) => Some(MachineError::Refused {
+                what: line.to_string(),
+                message: format!("error:{code}: {}", grbl::error_message(*code)),
+            }),
+            grbl::Reply::Alarm(code) => Some(MachineError::Alarm {
+                code: *code,
+                message: grbl::alarm_message(*code),
+            }),
+            _ => None,
+        }
+    }
+
     /// For a fault met while streaming with the controller still answering, how many
     /// lines its own reply answered (a garbled reply: one, taken as accepted; a refusal:
     /// none accepted). None when the held controller's queue cannot tell what ran (an

@@ -214,20 +214,11 @@ impl SerialMachine {
                 continue;
             };
             let r = Reply::parse(&l);
+            if let Some(fault) = MachineError::from_reply(line, &r) {
+                return Err(fault);
+            }
             match &r {
                 Reply::Ok => return Ok(out),
-                Reply::Error(code) => {
-                    return Err(MachineError::Refused {
-                        what: line.to_string(),
-                        message: format!("error:{code}: {}", grbl::error_message(*code)),
-                    })
-                }
-                Reply::Alarm(code) => {
-                    return Err(MachineError::Alarm {
-                        code: *code,
-                        message: grbl::alarm_message(*code),
-                    })
-                }
                 Reply::Status(s) => {
                     if s.wco.is_some() {
                         self.wco = s.wco.clone();

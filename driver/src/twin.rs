@@ -96,21 +96,11 @@ impl TwinMachine {
     fn expect_ok(&mut self, line: &str) -> Result<(), MachineError> {
         let replies = self.request(line)?;
         for r in &replies {
-            match r {
-                Reply::Ok => return Ok(()),
-                Reply::Error(code) => {
-                    return Err(MachineError::Refused {
-                        what: line.to_string(),
-                        message: format!("error:{code}: {}", grbl::error_message(*code)),
-                    })
-                }
-                Reply::Alarm(code) => {
-                    return Err(MachineError::Alarm {
-                        code: *code,
-                        message: grbl::alarm_message(*code),
-                    })
-                }
-                _ => {}
+            if let Some(fault) = MachineError::from_reply(line, r) {
+                return Err(fault);
+            }
+            if *r == Reply::Ok {
+                return Ok(());
             }
         }
         Err(MachineError::Garbled {

@@ -47,6 +47,21 @@ impl GrayImage {
     }
 }
 
+/// Bilinear sample of a row-major `w` × `h` image at `p` (pixels); 0 outside.
+pub fn bilinear<T: Copy + Into<f64>>(data: &[T], w: usize, h: usize, p: Vec2) -> f64 {
+    let (x, y) = (p.x.floor(), p.y.floor());
+    if !(x >= 0.0 && y >= 0.0 && x < (w as f64 - 1.0) && y < (h as f64 - 1.0)) {
+        return 0.0;
+    }
+    let (fx, fy) = (p.x - x, p.y - y);
+    let (x, y) = (x as usize, y as usize);
+    let v = |xx: usize, yy: usize| -> f64 { data[yy * w + xx].into() };
+    v(x, y) * (1.0 - fx) * (1.0 - fy)
+        + v(x + 1, y) * fx * (1.0 - fy)
+        + v(x, y + 1) * (1.0 - fx) * fy
+        + v(x + 1, y + 1) * fx * fy
+}
+
 /// Camera intrinsics and the camera's place on the head.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -373,20 +388,11 @@ impl TwinCamera {
         let im = &self.imaging;
         let (w, h) = (m.width_px, m.height_px);
         // Seen through the lens: each image pixel looks at an ideal one.
-        let sample = |p: Vec2| -> f32 {
-            let (x, y) = (p.x.floor(), p.y.floor());
-            if x < 0.0 || y < 0.0 || x >= (w - 1) as f64 || y >= (h - 1) as f64 {
-                return 0.0;
-            }
-            let (fx, fy) = ((p.x - x) as f32, (p.y - y) as f32);
-            let (x, y) = (x as usize, y as usize);
-            let v = |xx: usize, yy: usize| cov[yy * w + xx];
-            v(x, y) * (1.0 - fx) * (1.0 - fy)
-                + v(x + 1, y) * fx * (1.0 - fy)
-                + v(x, y + 1) * (1.0 - fx) * fy
-                + v(x + 1, y + 1) * fx * fy
-        };
-        let img: Vec<f32> = self.lens_map.iter().map(|&p| sample(p)).collect();
+        let img: Vec<f32> = self
+            .lens_map
+            .iter()
+            .map(|&p| bilinear(cov, w, h, p) as f32)
+            .collect();
         let img = blur(&img, w, h, im.blur_px);
         let mut rng =
             ChaCha8Rng::seed_from_u64(im.seed ^ frame_no.wrapping_mul(0x9E37_79B9_7F4A_7C15));

@@ -425,19 +425,7 @@ fn analyse(
             members.iter().map(|m| m.1 as f64).sum::<f64>() / n,
         )
     };
-    let sample = |p: Vec2| -> f64 {
-        let (x, y) = (p.x.floor(), p.y.floor());
-        if x < 0.0 || y < 0.0 || x >= (w - 1) as f64 || y >= (h - 1) as f64 {
-            return 0.0;
-        }
-        let (fx, fy) = (p.x - x, p.y - y);
-        let (x, y) = (x as usize, y as usize);
-        let v = |xx: usize, yy: usize| grey[yy * w + xx];
-        v(x, y) * (1.0 - fx) * (1.0 - fy)
-            + v(x + 1, y) * fx * (1.0 - fy)
-            + v(x, y + 1) * (1.0 - fx) * fy
-            + v(x + 1, y + 1) * fx * fy
-    };
+    let sample = |p: Vec2| super::camera::bilinear(grey, w, h, p);
     // Spurs and staircase kinks make junctions that are not nodes: a node has three or
     // more branches longer than half a millimetre; a junction with two is passed through.
     let long = (0.5 * ppm) as usize;
