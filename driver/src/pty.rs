@@ -83,10 +83,6 @@ impl TwinServer {
         self.state.lock().map(|s| s.clone()).unwrap_or_default()
     }
 
-    pub fn link(&self) -> &Path {
-        &self.link
-    }
-
     /// Stops serving and removes the link.
     pub fn stop(mut self) -> Result<ServeState, PtyError> {
         self.shutdown()

@@ -77,9 +77,6 @@ pub struct SerialMachine {
     info: Option<ControllerInfo>,
     opened: Instant,
     wco: Option<Vec<f64>>,
-    /// Bytes sent and lines received, for the figures.
-    pub bytes_sent: usize,
-    pub status_polls: usize,
 }
 
 impl SerialMachine {
@@ -90,8 +87,6 @@ impl SerialMachine {
             info: None,
             opened: Instant::now(),
             wco: None,
-            bytes_sent: 0,
-            status_polls: 0,
         }
     }
 
@@ -167,10 +162,7 @@ impl SerialMachine {
         };
         let r = link.port.write_all(bytes).and_then(|_| link.port.flush());
         match r {
-            Ok(()) => {
-                self.bytes_sent += bytes.len();
-                Ok(())
-            }
+            Ok(()) => Ok(()),
             Err(e) => {
                 self.link = None;
                 Err(self.disconnected(e))
@@ -312,7 +304,6 @@ impl Machine for SerialMachine {
 
     fn status(&mut self) -> Result<MachineStatus, MachineError> {
         self.write(&[grbl::realtime::STATUS])?;
-        self.status_polls += 1;
         let t0 = Instant::now();
         loop {
             let left = self.cfg.watchdog_s - t0.elapsed().as_secs_f64();
@@ -480,7 +471,6 @@ impl SerialMachine {
             };
             if last_poll.elapsed() >= due {
                 self.write(&[grbl::realtime::STATUS])?;
-                self.status_polls += 1;
                 if !awaiting_status {
                     last_status = Instant::now();
                 }

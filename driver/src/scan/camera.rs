@@ -29,10 +29,6 @@ impl GrayImage {
         }
     }
 
-    pub fn get(&self, x: usize, y: usize) -> u8 {
-        self.data[y * self.width + x]
-    }
-
     /// Mean and standard deviation of the grey levels.
     pub fn mean_sd(&self) -> (f64, f64) {
         let n = self.data.len().max(1) as f64;
@@ -426,29 +422,23 @@ fn blur(src: &[f32], w: usize, h: usize, sigma: f64) -> Vec<f32> {
         .collect();
     let sum: f32 = k.iter().sum();
     let k: Vec<f32> = k.iter().map(|v| v / sum).collect();
-    let mut tmp = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x as isize + j as isize - r).clamp(0, w as isize - 1) as usize;
-                acc += kv * src[y * w + xx];
+    // Along rows, then along columns: one 1-D pass with the strides swapped.
+    let pass = |src: &[f32], step: usize, len: usize, lines: usize, line_step: usize| {
+        let mut out = vec![0f32; w * h];
+        for l in 0..lines {
+            for i in 0..len {
+                let mut acc = 0.0;
+                for (j, kv) in k.iter().enumerate() {
+                    let ii = (i as isize + j as isize - r).clamp(0, len as isize - 1) as usize;
+                    acc += kv * src[l * line_step + ii * step];
+                }
+                out[l * line_step + i * step] = acc;
             }
-            tmp[y * w + x] = acc;
         }
-    }
-    let mut out = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let yy = (y as isize + j as isize - r).clamp(0, h as isize - 1) as usize;
-                acc += kv * tmp[yy * w + x];
-            }
-            out[y * w + x] = acc;
-        }
-    }
-    out
+        out
+    };
+    let rows = pass(src, 1, w, h, w);
+    pass(&rows, w, h, w, 1)
 }
 
 impl Camera for TwinCamera {
