@@ -80,10 +80,8 @@ fn recognition_meets_the_accuracy_targets_over_seeds_and_presets() {
     );
     assert!(rms <= 0.03, "node RMS {rms} mm");
     assert!(p99s.iter().all(|p| *p <= 0.1), "p99 {p99s:?}");
-    // Target 99.5 % for both; precision is measured at 99.4 % (30 seeds) and held at 99 %
-    // until the false walls in harsh blocks are understood (see the note).
     assert!(
-        recall >= 0.995 && precision >= 0.99,
+        recall >= 0.995 && precision >= 0.995,
         "walls: recall {recall}, precision {precision}"
     );
     assert!(double >= 0.99, "double/single {double}");

@@ -208,7 +208,7 @@ pub fn scan_watched(
         hi = Vec2::new(hi.x.max(centre.x + half.x), hi.y.max(centre.y + half.y));
         let mut local: Vec<Option<usize>> = Vec::with_capacity(det.nodes.len());
         for n in &det.nodes {
-            if n.degree < 3 || n.border_px < opts.border_mm * ppm {
+            if n.degree < 2 || n.border_px < opts.border_mm * ppm {
                 local.push(None);
                 continue;
             }
@@ -294,7 +294,8 @@ pub fn scan_watched(
 /// The scan against the block it looked at.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Accuracy {
-    /// Truth nodes (junctions of three walls) inside the covered area, away from its edge.
+    /// Truth nodes (junctions of three walls, corners of two) inside the covered area, away
+    /// from its edge.
     pub truth_nodes: usize,
     pub found_nodes: usize,
     pub matched_nodes: usize,
@@ -306,6 +307,12 @@ pub struct Accuracy {
     /// Matched walls whose single/double class is right (of those whose truth is one
     /// class: a chain through a bend may join a double and a single wall).
     pub double_accuracy: f64,
+    /// Truth walls the scan missed, and walls it saw that are not there (machine frame),
+    /// for pictures and diagnosis.
+    #[serde(skip)]
+    pub missed_walls: Vec<(Vec2, Vec2)>,
+    #[serde(skip)]
+    pub false_walls: Vec<(Vec2, Vec2)>,
 }
 
 /// Compares a scan with the block (placed at `origin` in the machine frame).
@@ -322,8 +329,35 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
             && p.y < scan.covered_hi.y - edge_mm
     };
     let truth_m: Vec<Vec2> = truth.nodes.iter().map(|p| *p + origin).collect();
+    // Where two walls meet at a sharp angle (the third torn off at a ragged edge) the
+    // camera sees a corner, a node; where they go on nearly straight, one bent wall.
+    let mut leaving: Vec<Vec<Vec2>> = vec![Vec::new(); truth.nodes.len()];
+    for w in &truth.walls {
+        for (node, pts) in [
+            (w.a, w.points.clone()),
+            (w.b, w.points.iter().rev().copied().collect::<Vec<_>>()),
+        ] {
+            let from = pts[0];
+            let far = pts
+                .iter()
+                .find(|p| p.dist(from) >= 1.5)
+                .or(pts.last())
+                .copied()
+                .unwrap_or(from);
+            if far.dist(from) > 0.0 {
+                leaving[node].push((far - from).normalized());
+            }
+        }
+    }
+    let corner: Vec<bool> = leaving
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            degree[i] == 2 && d.len() == 2 && d[0].dot(d[1]) > -(40f64.to_radians().cos())
+        })
+        .collect();
     let eligible: Vec<bool> = (0..truth.nodes.len())
-        .map(|i| degree[i] >= 3 && inside(truth_m[i]))
+        .map(|i| (degree[i] >= 3 || corner[i]) && inside(truth_m[i]))
         .collect();
     // Nearest truth node for every found node (grid).
     let cell = 2.0;
@@ -392,7 +426,7 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
                     Some(_) => None,
                 });
                 let other = if w.a == at { w.b } else { w.a };
-                if degree[other] == 2 {
+                if degree[other] == 2 && !corner[other] {
                     match adjacent[other].iter().find(|&&kk| kk != k) {
                         Some(&kk) => {
                             at = other;
@@ -410,6 +444,8 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
         }
     }
     let (mut hit, mut classed, mut class_known, mut seen) = (0usize, 0usize, 0usize, 0usize);
+    let mut found_pairs = std::collections::HashSet::new();
+    let mut false_walls = Vec::new();
     for &(a, b, _, double) in &scan.walls {
         let (Some(ta), Some(tb)) = (to_truth[a], to_truth[b]) else {
             continue;
@@ -420,14 +456,27 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
         seen += 1;
         if let Some(&d) = truth_walls.get(&(ta.min(tb), ta.max(tb))) {
             hit += 1;
+            found_pairs.insert((ta.min(tb), ta.max(tb)));
             if let Some(d) = d {
                 class_known += 1;
                 if d == double {
                     classed += 1;
                 }
             }
+        } else {
+            false_walls.push((scan.nodes[a], scan.nodes[b]));
         }
     }
+    let mut missed_walls: Vec<(Vec2, Vec2)> = truth_walls
+        .keys()
+        .filter(|k| !found_pairs.contains(*k))
+        .map(|&(a, b)| (truth_m[a], truth_m[b]))
+        .collect();
+    missed_walls.sort_by(|p, q| {
+        (p.0.x, p.0.y)
+            .partial_cmp(&(q.0.x, q.0.y))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
     Accuracy {
         truth_nodes: eligible.iter().filter(|&&e| e).count(),
         found_nodes: found_inside,
@@ -438,6 +487,8 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
         wall_recall: hit as f64 / truth_walls.len().max(1) as f64,
         wall_precision: hit as f64 / seen.max(1) as f64,
         double_accuracy: classed as f64 / class_known.max(1) as f64,
+        missed_walls,
+        false_walls,
     }
 }
 

@@ -438,7 +438,36 @@ fn analyse(
             }
         }
     }
-    let is_node = |c: usize| long_degree[c] >= 3;
+    // A junction of two branches that turn sharply is a corner: two walls meeting whose
+    // third wall is out of sight (cut by the frame's edge, or a spur here because of it).
+    // It ends walls like a node, or a chain would join two walls across a cell.
+    let corner: Vec<bool> = (0..clusters.len())
+        .map(|c| {
+            if long_degree[c] != 2 {
+                return false;
+            }
+            let centre = centre_of(&clusters[c]);
+            let headings: Vec<Vec2> = branches
+                .iter()
+                .filter(|(a, b, path)| {
+                    (*a == c || *b == Some(c)) && (path.len() >= long || b.is_some())
+                })
+                .filter_map(|(a, _, path)| {
+                    let reach = (1.5 * ppm) as usize;
+                    let far = if *a == c {
+                        path[path.len().min(reach) - 1]
+                    } else {
+                        path[path.len().saturating_sub(reach)]
+                    };
+                    let d = Vec2::new(far.0 as f64, far.1 as f64) - centre;
+                    (d.norm() > 0.0).then(|| d.normalized())
+                })
+                .collect();
+            // Walls going straight through point opposite ways (a dot product of −1).
+            headings.len() == 2 && headings[0].dot(headings[1]) > -(40f64.to_radians().cos())
+        })
+        .collect();
+    let is_node = |c: usize| long_degree[c] >= 3 || corner[c];
     // Edges between clusters: (other end, branch index) per cluster.
     let mut edges: Vec<Vec<(Option<usize>, usize)>> = vec![Vec::new(); clusters.len()];
     for (k, (a, b, _)) in branches.iter().enumerate() {
@@ -496,87 +525,115 @@ fn analyse(
             chains.push((c, pixels, end));
         }
     }
+    // The centre line of a wall near a point on it: the skeleton pixels between
+    // `skip_near_node_mm` and `skip + fit_length_mm` from it, refined across the line on the
+    // grey image (the grey-level centroid of the profile).
+    let centre_line = |path: &mut dyn Iterator<Item = &(usize, usize)>, from: Vec2| {
+        let pts: Vec<Vec2> = path
+            .map(|&(x, y)| Vec2::new(x as f64, y as f64))
+            .filter(|p| {
+                let d = p.dist(from) / ppm;
+                d >= opts.skip_near_node_mm && d <= opts.skip_near_node_mm + opts.fit_length_mm
+            })
+            .collect();
+        if pts.len() < 5 {
+            return None;
+        }
+        let (p0, dir) = fit_line(&pts)?;
+        let n = dir.perp();
+        let refined: Vec<Vec2> = pts
+            .iter()
+            .map(|&p| {
+                let q = p0 + dir * (p - p0).dot(dir);
+                let (mut sw, mut so) = (0.0, 0.0);
+                let prof: Vec<(f64, f64)> = (-8..=8)
+                    .map(|i| {
+                        let o = i as f64 * 0.5;
+                        (o, sample(q + n * o))
+                    })
+                    .collect();
+                let base = prof.iter().map(|v| v.1).fold(f64::INFINITY, f64::min);
+                for (o, v) in prof {
+                    let wgt = (v - base).max(0.0);
+                    sw += wgt;
+                    so += wgt * o;
+                }
+                if sw > 0.0 {
+                    q + n * (so / sw)
+                } else {
+                    q
+                }
+            })
+            .collect();
+        fit_line(&refined)
+    };
+    let border_of = |px: Vec2| {
+        px.x.min(px.y)
+            .min(w as f64 - 1.0 - px.x)
+            .min(h as f64 - 1.0 - px.y)
+    };
     for (c, members) in clusters.iter().enumerate() {
         if !is_node(c) {
             continue;
         }
         let c0 = centre_of(members);
-        let mut lines: Vec<(Vec2, Vec2)> = Vec::new(); // (point, unit direction)
-        for (_, path, _) in chains.iter().filter(|ch| ch.0 == c) {
-            let pts: Vec<Vec2> = path
-                .iter()
-                .map(|&(x, y)| Vec2::new(x as f64, y as f64))
-                .filter(|p| {
-                    let d = p.dist(c0) / ppm;
-                    d >= opts.skip_near_node_mm && d <= opts.skip_near_node_mm + opts.fit_length_mm
-                })
-                .collect();
-            if pts.len() < 5 {
-                continue;
-            }
-            let Some((p0, dir)) = fit_line(&pts) else {
-                continue;
-            };
-            // Refine across the line: the grey-level centroid of the profile.
-            let n = dir.perp();
-            let refined: Vec<Vec2> = pts
-                .iter()
-                .map(|&p| {
-                    let q = p0 + dir * (p - p0).dot(dir);
-                    let (mut sw, mut so) = (0.0, 0.0);
-                    let prof: Vec<(f64, f64)> = (-8..=8)
-                        .map(|i| {
-                            let o = i as f64 * 0.5;
-                            (o, sample(q + n * o))
-                        })
-                        .collect();
-                    let base = prof.iter().map(|v| v.1).fold(f64::INFINITY, f64::min);
-                    for (o, v) in prof {
-                        let wgt = (v - base).max(0.0);
-                        sw += wgt;
-                        so += wgt * o;
-                    }
-                    if sw > 0.0 {
-                        q + n * (so / sw)
-                    } else {
-                        q
-                    }
-                })
-                .collect();
-            if let Some(l) = fit_line(&refined) {
-                lines.push(l);
-            }
-        }
+        let lines: Vec<(Vec2, Vec2)> = chains
+            .iter()
+            .filter(|ch| ch.0 == c)
+            .filter_map(|(_, path, _)| centre_line(&mut path.iter(), c0))
+            .collect();
         let px = if lines.len() >= 2 {
             meet(&lines).unwrap_or(c0)
         } else {
             c0
         };
-        let border =
-            px.x.min(px.y)
-                .min(w as f64 - 1.0 - px.x)
-                .min(h as f64 - 1.0 - px.y);
         node_of[c] = nodes.len();
         nodes.push(SeenNode {
             px,
             degree: long_degree[c],
-            border_px: border,
+            border_px: border_of(px),
         });
     }
+    let width_of = |pixels: &[(usize, usize)]| {
+        let mut widths: Vec<f32> = pixels.iter().map(|&(x, y)| dist[y * w + x]).collect();
+        widths.sort_by(f32::total_cmp);
+        let median = widths.get(widths.len() / 2).copied().unwrap_or(0.0);
+        2.0 * f64::from(median) / ppm
+    };
     for (c, path, end) in &chains {
         let Some(e) = end else { continue };
         let (a, b) = (node_of[*c], node_of[*e]);
-        if a == b || a == usize::MAX || b == usize::MAX {
+        // Each chain between two nodes is found from both ends: take it once.
+        if a >= b || b == usize::MAX {
             continue;
         }
-        let mut widths: Vec<f32> = path.iter().map(|&(x, y)| dist[y * w + x]).collect();
-        widths.sort_by(f32::total_cmp);
-        let median = widths.get(widths.len() / 2).copied().unwrap_or(0.0);
-        walls.push(SeenWall {
-            a: a.min(b),
-            b: a.max(b),
-            width_mm: 2.0 * f64::from(median) / ppm,
-        });
+        // A sharp turn along the chain is a corner where no junction was seen (two walls
+        // whose third wall is torn off or out of sight): a node of two walls.
+        let mut ends = vec![(0usize, a)];
+        for i in sharp_turns(path, ppm) {
+            let at = Vec2::new(path[i].0 as f64, path[i].1 as f64);
+            let before = centre_line(&mut path[..i].iter().rev(), at);
+            let after = centre_line(&mut path[i + 1..].iter(), at);
+            let px = match (before, after) {
+                (Some(l0), Some(l1)) => meet(&[l0, l1]).filter(|p| p.dist(at) < ppm).unwrap_or(at),
+                _ => at,
+            };
+            ends.push((i, nodes.len()));
+            nodes.push(SeenNode {
+                px,
+                degree: 2,
+                border_px: border_of(px),
+            });
+        }
+        ends.push((path.len(), b));
+        for pair in ends.windows(2) {
+            let ((i0, n0), (i1, n1)) = (pair[0], pair[1]);
+            walls.push(SeenWall {
+                a: n0.min(n1),
+                b: n0.max(n1),
+                width_mm: width_of(&path[i0..i1.max(i0 + 1).min(path.len())]),
+            });
+        }
     }
     walls.sort_by_key(|x| (x.a, x.b));
     walls.dedup_by_key(|x| (x.a, x.b));
@@ -585,6 +642,34 @@ fn analyse(
         walls,
         foreground: 0.0,
     }
+}
+
+/// Where a run of skeleton pixels turns by more than 40° within a millimetre or so (the
+/// sharpest pixel of each such stretch): no wall does (a bent wall turns gently), but two
+/// walls meeting at a corner do.
+fn sharp_turns(path: &[(usize, usize)], ppm: f64) -> Vec<usize> {
+    let k = (ppm as usize).max(2);
+    let at = |i: usize| Vec2::new(path[i].0 as f64, path[i].1 as f64);
+    let limit = 40f64.to_radians().cos();
+    let mut out = Vec::new();
+    let mut stretch: Option<(usize, f64)> = None;
+    for i in k..path.len().saturating_sub(k) {
+        let (before, after) = (at(i) - at(i - k), at(i + k) - at(i));
+        let cos = if before.norm() > 0.0 && after.norm() > 0.0 {
+            before.normalized().dot(after.normalized())
+        } else {
+            1.0
+        };
+        if cos < limit {
+            if stretch.is_none_or(|(_, c)| cos < c) {
+                stretch = Some((i, cos));
+            }
+        } else if let Some((j, _)) = stretch.take() {
+            out.push(j);
+        }
+    }
+    out.extend(stretch.map(|(j, _)| j));
+    out
 }
 
 /// Total least squares line through points: (centroid, unit direction).
