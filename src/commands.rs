@@ -547,11 +547,31 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
         },
         out,
     )?;
+    // The paper's Scan step on the twin: the camera over the part of the block the part
+    // needs (turned either way), recognised into a map in the block frame. The plan is
+    // made on that map, not on the truth; the twin's knife then cuts the true block.
+    let scanned_path = dir.join("scanned.json");
+    crate::machine_commands::scan(
+        &crate::machine_commands::ScanArgs {
+            twin: true,
+            block: block_path.clone(),
+            region: Some("0,0,640,520".into()),
+            output: Some(scanned_path.clone()),
+            block_frame: true,
+            report: true,
+            picture: Some(dir.join("scan.png")),
+            noise: 4.0,
+            seed,
+            settings: None,
+            record: Default::default(),
+        },
+        out,
+    )?;
     let shape = format!("builtin:{}", scenes::shapes::DEFAULT_SHAPE);
     let plan_path = dir.join("plan.json");
     plan(
         &PlanArgs {
-            block: block_path.clone(),
+            block: scanned_path.clone(),
             pattern: shape.clone(),
             pattern_opts: PatternArgs {
                 chain_tol: 0.01,
@@ -578,7 +598,7 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
     )?;
     score(
         &ScoreArgs {
-            block: block_path.clone(),
+            block: scanned_path.clone(),
             plan: dir.join("plan.json"),
             worst: 3,
             model: "local".into(),
@@ -899,6 +919,9 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         recorded_cuts: Option<usize>,
         /// Walls the recorded run's plunges severed (with --block).
         severed_walls: Option<usize>,
+        /// Walls of the block that the plan's as-cut outline crosses and no plunge severed
+        /// (with --block and --plan): 0 when the part comes free.
+        uncut_walls: Option<usize>,
         recording: Option<PathBuf>,
     }
     let block = a
@@ -908,6 +931,7 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         .transpose()?;
     let mut journal = a.gcode.clone().into_os_string();
     journal.push(".sim-journal.json");
+    let block_for_check = block.clone();
     let recorded = crate::machine_commands::record_simulation(
         crate::machine_commands::Recording {
             gcode: &a.gcode,
@@ -920,10 +944,22 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         },
         &a.record,
     )?;
+    let uncut = match (&block_for_check, &plan, &recorded) {
+        (Some(b), Some(p), Some((_, severed))) => Some(
+            walls_crossed(b, &p.as_cut.outlines)
+                .difference(severed)
+                .count(),
+        ),
+        _ => None,
+    };
     let r = R {
-        recorded_cuts: recorded.map(|r| r.0),
-        severed_walls: recorded.filter(|_| a.block.is_some()).map(|r| r.1),
-        recording: recorded.and(a.record.save.clone()),
+        recorded_cuts: recorded.as_ref().map(|r| r.0),
+        severed_walls: recorded
+            .as_ref()
+            .filter(|_| a.block.is_some())
+            .map(|r| r.1.len()),
+        uncut_walls: uncut,
+        recording: recorded.as_ref().and(a.record.save.clone()),
         moves: run.moves.len(),
         plunges: run.plunges.len(),
         cycle_time_s: run.cycle_time_s,
@@ -947,10 +983,17 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
             let _ = writeln!(t, "  every plunge within {w:.4} mm of its planned cut");
         }
         if let (Some(n), Some(p)) = (r.recorded_cuts, &r.recording) {
-            let severed = r
+            let mut severed = r
                 .severed_walls
                 .map(|s| format!(", {s} walls severed"))
                 .unwrap_or_default();
+            if let Some(u) = r.uncut_walls {
+                severed += &if u == 0 {
+                    " (every wall the as-cut outline crosses)".to_string()
+                } else {
+                    format!(" ({u} wall(s) the as-cut outline crosses left uncut)")
+                };
+            }
             let _ = writeln!(
                 t,
                 "  recorded {n} cuts through the job runner{severed} to {} (view: rerun {})",
@@ -960,6 +1003,37 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         }
         t
     })
+}
+
+/// The walls of `block` that any of the closed `outlines` crosses.
+fn walls_crossed(block: &Block, outlines: &[Vec<Vec2>]) -> std::collections::BTreeSet<usize> {
+    let mut segments = Vec::new();
+    let mut wall_of = Vec::new();
+    for (i, w) in block.walls.iter().enumerate() {
+        for s in w.points.windows(2) {
+            segments.push((s[0], s[1]));
+            wall_of.push(i);
+        }
+    }
+    let tree = scenes::index::segment_tree(&segments, 0.0);
+    let mut out = std::collections::BTreeSet::new();
+    for outline in outlines {
+        let n = outline.len();
+        for k in 0..n {
+            let (a, b) = (outline[k], outline[(k + 1) % n]);
+            let env = scenes::index::aabb(
+                Vec2::new(a.x.min(b.x), a.y.min(b.y)),
+                Vec2::new(a.x.max(b.x), a.y.max(b.y)),
+            );
+            for g in tree.locate_in_envelope_intersecting(&env) {
+                let (p, q) = segments[g.data];
+                if scenes::geom::segment_intersection(a, b, p, q).is_some() {
+                    out.insert(wall_of[g.data]);
+                }
+            }
+        }
+    }
+    out
 }
 
 fn knife_spec(s: &planner::Settings) -> sim::physics::plunge::KnifeSpec {

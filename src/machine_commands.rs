@@ -433,8 +433,12 @@ pub struct Recording<'a> {
 }
 
 /// `simulate --save/--rerun`: the program through the job runner on the twin, as fast
-/// as possible, recorded on the machine-time timeline. Returns (cuts done, walls severed).
-pub fn record_simulation(r: Recording<'_>, record: &RecordArgs) -> Result<Option<(usize, usize)>> {
+/// as possible, recorded on the machine-time timeline. Returns (cuts done, the walls of
+/// the block severed).
+pub fn record_simulation(
+    r: Recording<'_>,
+    record: &RecordArgs,
+) -> Result<Option<(usize, std::collections::BTreeSet<usize>)>> {
     let Recording {
         gcode,
         text,
@@ -482,7 +486,7 @@ pub fn record_simulation(r: Recording<'_>, record: &RecordArgs) -> Result<Option
         &format!("{} cuts done", report.cuts_done),
     )?;
     rec.flush();
-    Ok(Some((report.cuts_done, c.severed_walls().len())))
+    Ok(Some((report.cuts_done, c.severed_walls().clone())))
 }
 
 /// The damage column of a `honeycut score --csv` file: (cut, damage) where simulated.
@@ -516,39 +520,105 @@ fn read_damage(path: &Path) -> Result<Vec<(usize, f64)>> {
     Ok(out)
 }
 
-#[derive(Args)]
+#[derive(clap::Args)]
 pub struct ScanArgs {
     /// Scan with the twin camera (it sees --block, placed at the machine's block origin).
     #[arg(long, required = true)]
-    twin: bool,
+    pub twin: bool,
     /// The block the twin camera looks at (and the truth for --report).
     #[arg(long)]
-    block: PathBuf,
+    pub block: PathBuf,
     /// Region to scan, block frame, mm: X0,Y0,X1,Y1 (default: the whole block).
     #[arg(long, value_name = "X0,Y0,X1,Y1")]
-    region: Option<String>,
-    /// Where to write the recognised block map (JSON, machine coordinates).
+    pub region: Option<String>,
+    /// Where to write the recognised block map (JSON, machine coordinates unless --block-frame).
     #[arg(short, long)]
-    output: Option<PathBuf>,
+    pub output: Option<PathBuf>,
+    /// Write the map in the block frame (machine coordinates less machine.block_origin_mm),
+    /// the frame `honeycut plan` works in with the same settings.
+    #[arg(long)]
+    pub block_frame: bool,
     /// Compare with the block (node error, wall recall and precision, double walls).
     #[arg(long)]
-    report: bool,
+    pub report: bool,
+    /// A picture (.png) of the panorama with what was recognised drawn over it (with
+    /// --report also the walls missed, magenta, and the walls that are not there, orange).
+    #[arg(long, value_name = "FILE.png")]
+    pub picture: Option<PathBuf>,
     /// Sensor noise of the twin camera, grey levels.
     #[arg(long, default_value_t = 4.0)]
-    noise: f64,
+    pub noise: f64,
     /// Seed of the twin camera's noise.
     #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub seed: u64,
     /// Planner settings (TOML) for the machine section (camera offset, block origin).
     #[arg(long)]
-    settings: Option<PathBuf>,
+    pub settings: Option<PathBuf>,
     #[command(flatten)]
-    record: RecordArgs,
+    pub record: RecordArgs,
+}
+
+/// What `honeycut scan` found (printed, or as JSON).
+#[derive(Serialize)]
+pub struct ScanReport {
+    pub frames: usize,
+    pub seconds: f64,
+    pub area_mm2: f64,
+    pub nodes: usize,
+    pub walls: usize,
+    pub double_walls: usize,
+    pub unknown_regions: usize,
+    pub accuracy: Option<driver::scan::Accuracy>,
+    pub output: Option<PathBuf>,
+    pub frame: &'static str,
+    pub picture: Option<PathBuf>,
+}
+
+impl ScanReport {
+    pub fn text(&self, block: &Path) -> String {
+        let mut t = format!(
+            "scanned {:.0} mm² of {} with the twin camera: {} frames in {:.1} s; {} nodes, {} walls ({} double), {} unknown region(s)\n",
+            self.area_mm2,
+            block.display(),
+            self.frames,
+            self.seconds,
+            self.nodes,
+            self.walls,
+            self.double_walls,
+            self.unknown_regions
+        );
+        if let Some(acc) = &self.accuracy {
+            t += &format!(
+                "  against the block: node error RMS {:.4} mm, p99 {:.4} mm, max {:.4} mm ({} of {} junctions found)\n  walls: recall {:.2} %, precision {:.2} %; single/double right {:.2} %\n",
+                acc.node_rms_mm,
+                acc.node_p99_mm,
+                acc.node_max_mm,
+                acc.matched_nodes,
+                acc.truth_nodes,
+                100.0 * acc.wall_recall,
+                100.0 * acc.wall_precision,
+                100.0 * acc.double_accuracy
+            );
+        }
+        if let Some(p) = &self.output {
+            t += &format!("wrote {} ({})\n", p.display(), self.frame);
+        }
+        if let Some(p) = &self.picture {
+            t += &format!("wrote {} (panorama and detections)\n", p.display());
+        }
+        t
+    }
 }
 
 pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
+    let r = run_scan(a, out)?;
+    out.report(&r, || r.text(&a.block))
+}
+
+/// The scan of `honeycut scan` (also the demo's).
+pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
     use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
-    use driver::scan::{accuracy, scan_positions, to_block, ScanOptions};
+    use driver::scan::{accuracy, positions_covering, to_block, ScanOptions};
     use scenes::geom::Vec2;
     let m = machine_settings(&a.settings)?;
     let block = Block::load(&a.block)?;
@@ -568,6 +638,14 @@ pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
         None => scenes::geom::bounding_box(block.outline.iter().copied())
             .ok_or_else(|| anyhow::anyhow!("{}: the block has no outline", a.block.display()))?,
     };
+    if let Some(p) = &a.picture {
+        if p.extension().and_then(|e| e.to_str()) != Some("png") {
+            bail!(
+                "--picture {}: the panorama is written as PNG; name it .png",
+                p.display()
+            );
+        }
+    }
     let imaging = Imaging {
         noise: a.noise,
         seed: a.seed,
@@ -578,12 +656,7 @@ pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
         ribbon_deg: block.ribbon_deg,
         ..ScanOptions::default()
     };
-    let positions = scan_positions(
-        lo + origin,
-        hi + origin,
-        camera.model.view_mm(),
-        opts.overlap,
-    );
+    let positions = positions_covering(lo + origin, hi + origin, &camera.model, &opts);
     // The head carries the camera over each position (the twin, through the Machine trait).
     let mut twin = TwinMachine::new(twin_controller(&m, None, Faults::default()));
     twin.connect()?;
@@ -600,6 +673,30 @@ pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
         r.block(&block)?;
     }
     let model = camera.model.clone();
+    let mut panorama = match &a.picture {
+        Some(_) => {
+            let half = model.view_mm() * 0.5;
+            let (plo, phi) = (
+                positions
+                    .iter()
+                    .fold(Vec2::new(f64::INFINITY, f64::INFINITY), |l, p| {
+                        Vec2::new(l.x.min(p.x), l.y.min(p.y))
+                    })
+                    - half,
+                positions
+                    .iter()
+                    .fold(Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY), |l, p| {
+                        Vec2::new(l.x.max(p.x), l.y.max(p.y))
+                    })
+                    + half,
+            );
+            // At most ~6000 px across.
+            let ppm = (6000.0 / (phi.x - plo.x).max(phi.y - plo.y)).clamp(1.0, 10.0);
+            Some(driver::scan::panorama::Panorama::new(plo, phi, ppm)?)
+        }
+        None => None,
+    };
+    let mut picture_error = None;
     let bar = out.bar(positions.len() as u64, "scanning");
     let t = std::time::Instant::now();
     let map = driver::scan::scan_watched(
@@ -613,8 +710,16 @@ pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
                 let px: Vec<Vec2> = det.nodes.iter().map(|n| model.distort(n.px)).collect();
                 let _ = r.camera_frame(f, image.width, image.height, &image.data, &px);
             }
+            if let Some(p) = panorama.as_mut() {
+                if let Err(e) = p.add(image, &model, positions[f]) {
+                    picture_error.get_or_insert(e);
+                }
+            }
         },
     )?;
+    if let Some(e) = picture_error {
+        return Err(e.into());
+    }
     if let Some(r) = &rec {
         let walls: Vec<(usize, usize, bool)> = map.walls.iter().map(|w| (w.0, w.1, w.3)).collect();
         r.scanned(&map.nodes, &walls)?;
@@ -622,59 +727,34 @@ pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
     }
     bar.finish_and_clear();
     let seconds = t.elapsed().as_secs_f64();
-    let scanned = to_block(&map, block.height_mm, block.foil_mm)?;
+    let frame_origin = if a.block_frame { origin } else { Vec2::ZERO };
+    let scanned = to_block(&map, block.height_mm, block.foil_mm, frame_origin)?;
     if let Some(p) = &a.output {
         scanned.save(p)?;
     }
-    let acc = a.report.then(|| accuracy(&map, &block, origin, 5.0));
-    #[derive(Serialize)]
-    struct R {
-        frames: usize,
-        seconds: f64,
-        area_mm2: f64,
-        nodes: usize,
-        walls: usize,
-        double_walls: usize,
-        accuracy: Option<driver::scan::Accuracy>,
-        output: Option<PathBuf>,
+    let acc = (a.report || a.picture.is_some()).then(|| accuracy(&map, &block, origin, 5.0));
+    if let (Some(p), Some(path)) = (&panorama, &a.picture) {
+        let (missed, false_walls) = match (&acc, a.report) {
+            (Some(acc), true) => (acc.missed_walls.clone(), acc.false_walls.clone()),
+            _ => (Vec::new(), Vec::new()),
+        };
+        p.save_with(&map, &missed, &false_walls, path)?;
     }
-    let r = R {
+    Ok(ScanReport {
         frames: map.frames,
         seconds,
         area_mm2: (hi.x - lo.x) * (hi.y - lo.y),
         nodes: scanned.nodes.len(),
         walls: scanned.walls.len(),
         double_walls: scanned.walls.iter().filter(|w| w.double).count(),
-        accuracy: acc,
+        unknown_regions: scanned.unknown.len(),
+        accuracy: acc.filter(|_| a.report),
         output: a.output.clone(),
-    };
-    out.report(&r, || {
-        let mut t = format!(
-            "scanned {:.0} mm² of {} with the twin camera: {} frames in {:.1} s; {} nodes, {} walls ({} double)\n",
-            r.area_mm2,
-            a.block.display(),
-            r.frames,
-            r.seconds,
-            r.nodes,
-            r.walls,
-            r.double_walls
-        );
-        if let Some(acc) = &r.accuracy {
-            t += &format!(
-                "  against the block: node error RMS {:.4} mm, p99 {:.4} mm, max {:.4} mm ({} of {} junctions found)\n  walls: recall {:.2} %, precision {:.2} %; single/double right {:.2} %\n",
-                acc.node_rms_mm,
-                acc.node_p99_mm,
-                acc.node_max_mm,
-                acc.matched_nodes,
-                acc.truth_nodes,
-                100.0 * acc.wall_recall,
-                100.0 * acc.wall_precision,
-                100.0 * acc.double_accuracy
-            );
-        }
-        if let Some(p) = &r.output {
-            t += &format!("wrote {} (machine coordinates)\n", p.display());
-        }
-        t
+        frame: if a.block_frame {
+            "block frame"
+        } else {
+            "machine coordinates"
+        },
+        picture: a.picture.clone(),
     })
 }

@@ -626,3 +626,81 @@ fn a_straight_side_is_offered_to_a_clean_edge_away_from_the_corner() {
     }
     assert!(on_edge >= 1);
 }
+
+#[test]
+fn unknown_regions_are_kept_out_of_the_part_and_its_cuts() {
+    // Plan once; then mark two regions on that plan's contour unknown: the new plan keeps
+    // its contours (and the deviation band) clear of both and holds neither in its
+    // material (a region inside the part: `planner::index` tests).
+    let block = generate(&Preset::Typical.params(), 900.0, 700.0, 3)
+        .expect("generate")
+        .block;
+    let pattern = scenes::shapes::builtin("flange").expect("shape");
+    let s = quick();
+    let first = planner::plan(&block, &pattern, &s, &scorer(&s)).expect("plan");
+    let square = |c: Vec2, r: f64| {
+        vec![
+            c + Vec2::new(-r, -r),
+            c + Vec2::new(r, -r),
+            c + Vec2::new(r, r),
+            c + Vec2::new(-r, r),
+        ]
+    };
+    let outer = &first.contours_mm[0].points;
+    let (on_contour, further) = (outer[0], outer[outer.len() / 2]);
+    let mut marked = block.clone();
+    marked.unknown = vec![square(on_contour, 15.0), square(further, 5.0)];
+    assert!(marked.problems().is_empty(), "{:?}", marked.problems());
+    let mut wider = s.clone();
+    wider.search.shifts = 9;
+    let second = planner::plan(&marked, &pattern, &wider, &scorer(&s)).expect("plan");
+    let margin = s.cut.max_deviation_mm;
+    for region in &marked.unknown {
+        for contour in &second.contours_mm {
+            let n = contour.points.len();
+            for i in 0..n {
+                let (a, b) = (contour.points[i], contour.points[(i + 1) % n]);
+                assert!(
+                    !point_in_polygon(a, region),
+                    "contour point {a:?} in an unknown region"
+                );
+                for k in 0..region.len() {
+                    let (p, q) = (region[k], region[(k + 1) % region.len()]);
+                    assert!(
+                        segment_intersection(a, b, p, q).is_none(),
+                        "contour crosses an unknown region"
+                    );
+                    let d = point_segment_distance(p, a, b)
+                        .0
+                        .min(point_segment_distance(a, p, q).0);
+                    assert!(d >= margin, "contour within {d:.2} mm of an unknown region");
+                }
+            }
+        }
+        assert!(
+            !inside(&second, region[0]),
+            "unknown region inside the part"
+        );
+    }
+    for cut in &second.cuts {
+        for region in &marked.unknown {
+            assert!(
+                !point_in_polygon(Vec2::new(cut.x_mm, cut.y_mm), region),
+                "a cut in an unknown region"
+            );
+        }
+    }
+    // A block that is all unknown has no placement.
+    let mut all = block.clone();
+    all.unknown = vec![block.outline.clone()];
+    let e = planner::plan(&all, &pattern, &s, &scorer(&s)).expect_err("no room");
+    assert!(e.to_string().contains("unknown region"), "{e}");
+    // A bad region is named.
+    let mut bad = block.clone();
+    bad.unknown = vec![vec![Vec2::new(0.0, 0.0), Vec2::new(1.0, f64::NAN)]];
+    let p = bad.problems();
+    assert!(
+        p.iter().any(|p| p.to_string().contains("unknown[0]")),
+        "{p:?}"
+    );
+}

@@ -266,3 +266,123 @@ fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
     let e = calibrate(&bad, (8, 6), 4.0, &guess).expect_err("no board");
     assert!(e.to_string().contains("view 2"), "{e}");
 }
+
+#[test]
+fn an_out_of_focus_frame_leaves_its_area_unknown_and_a_blurred_scan_is_an_error() {
+    use driver::scan::{positions_covering, to_block, ScanError};
+    let origin = Vec2::new(50.0, 50.0);
+    let size = Vec2::new(150.0, 120.0);
+    let block = generate(&Preset::Typical.params(), size.x, size.y, 5)
+        .expect("generate")
+        .block;
+    let opts = ScanOptions::default();
+    let mut cam = TwinCamera::new(&block, origin, CameraModel::default(), Imaging::default());
+    let pos = positions_covering(origin, origin + size, &cam.model, &opts);
+    // The frame nearest the middle, out of focus (frames are numbered from 1 as grabbed).
+    let middle = origin + size * 0.5;
+    let (k, centre) = pos
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.dist(middle).total_cmp(&b.1.dist(middle)))
+        .map(|(k, c)| (k, *c))
+        .expect("positions");
+    cam.defocused = vec![(k as u64 + 1, 2.5)];
+    let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect("scan");
+    assert_eq!(map.out_of_focus, vec![k]);
+    let acc = accuracy(&map, &block, origin, 5.0);
+    assert!(acc.wall_precision >= 0.999, "nothing invented: {acc:?}");
+    let scanned = to_block(&map, block.height_mm, block.foil_mm, Vec2::ZERO).expect("map");
+    // The frame's middle, seen by no other frame, is unknown (or outside the outline).
+    let in_unknown = scanned
+        .unknown
+        .iter()
+        .any(|r| scenes::geom::point_in_polygon(centre, r));
+    let outside = !scenes::geom::point_in_polygon(centre, &scanned.outline);
+    assert!(in_unknown || outside, "{:?}", scanned.unknown);
+    assert!(!scanned.unknown.is_empty());
+    // Every frame blurred: a clear error, not a map.
+    let mut cam = TwinCamera::new(
+        &block,
+        origin,
+        CameraModel::default(),
+        Imaging {
+            blur_px: 2.0,
+            ..Imaging::default()
+        },
+    );
+    let e = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect_err("blurred");
+    assert!(
+        matches!(e, ScanError::OutOfFocus { .. }) && e.to_string().contains("focus"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_plan_made_on_the_scanned_map_cuts_the_true_block_free() {
+    // Scan → map (block frame) → plan on the map → the machine twin cuts the *true* block:
+    // every true wall the as-cut outline crosses must be severed.
+    use crate::util::{honeycut, scratch};
+    let dir = scratch("scan-plan-cut");
+    let block = dir.join("block.json");
+    let scanned = dir.join("scanned.json");
+    let pattern = dir.join("disc.json");
+    std::fs::write(
+        &pattern,
+        r#"{"format": "honeycut-pattern", "version": 1, "name": "disc", "units": "mm",
+            "contours": [{"name": "outline", "points": [[-35, 0, 1.0], [35, 0, 1.0]]},
+                         {"name": "bore", "points": [[-12, 0, 1.0], [12, 0, 1.0]]}]}"#,
+    )
+    .expect("write pattern");
+    let run = |args: &[&str]| {
+        let (c, o, e) = honeycut(args);
+        assert_eq!(c, 0, "honeycut {args:?}: {e}");
+        o
+    };
+    let b = block.to_str().expect("path");
+    let s = scanned.to_str().expect("path");
+    run(&[
+        "generate", "--preset", "harsh", "--seed", "11", "--size", "160x140", "-o", b,
+    ]);
+    let scan: serde_json::Value = serde_json::from_str(&run(&[
+        "scan",
+        "--twin",
+        "--block",
+        b,
+        "--block-frame",
+        "-o",
+        s,
+        "--json",
+    ]))
+    .expect("json");
+    assert_eq!(scan["frame"], "block frame");
+    let plan = dir.join("plan.json");
+    let gcode = dir.join("part.nc");
+    run(&[
+        "plan",
+        "--block",
+        s,
+        "--pattern",
+        pattern.to_str().expect("path"),
+        "--allow-problems",
+        "-o",
+        plan.to_str().expect("path"),
+        "--gcode",
+        gcode.to_str().expect("path"),
+    ]);
+    let sim: serde_json::Value = serde_json::from_str(&run(&[
+        "simulate",
+        "--gcode",
+        gcode.to_str().expect("path"),
+        "--plan",
+        plan.to_str().expect("path"),
+        "--block",
+        b,
+        "--save",
+        dir.join("run.rrd").to_str().expect("path"),
+        "--json",
+    ]))
+    .expect("json");
+    let severed = sim["severed_walls"].as_u64().expect("severed");
+    assert!(severed >= 20, "{sim}");
+    assert_eq!(sim["uncut_walls"], 0, "{sim}");
+}

@@ -26,6 +26,8 @@ pub struct BlockIndex<'b> {
     /// of an outline vertex, kept only if no outline edge enters it): points in it need no
     /// query.
     pub outline_inner_box: Option<(Vec2, Vec2)>,
+    /// The block's unknown regions, indexed (`None` when it has none).
+    pub unknown: Option<Rings>,
 }
 
 impl<'b> BlockIndex<'b> {
@@ -64,6 +66,7 @@ impl<'b> BlockIndex<'b> {
         }
         let outline = Rings::new(std::slice::from_ref(&block.outline));
         let outline_inner_box = inner_box(&block.outline);
+        let unknown = (!block.unknown.is_empty()).then(|| Rings::new(&block.unknown));
         BlockIndex {
             block,
             segments,
@@ -74,7 +77,30 @@ impl<'b> BlockIndex<'b> {
             node_walls,
             outline,
             outline_inner_box,
+            unknown,
         }
+    }
+
+    /// Whether the part keeps `margin` clear of every unknown region and holds none in
+    /// its material (an unknown region is unusable: its cells, and so its cuts, are not
+    /// known).
+    pub fn clear_of_unknown(&self, part: &PlacedPart, margin: f64) -> bool {
+        let Some(unknown) = &self.unknown else {
+            return true;
+        };
+        let edges_clear = part.contours.iter().all(|c| {
+            let n = c.points.len();
+            (0..n).all(|i| {
+                let (a, b) = (c.points[i], c.points[(i + 1) % n]);
+                !unknown.contains(a) && !unknown.near_segment(a, b, margin)
+            })
+        });
+        edges_clear
+            && self
+                .block
+                .unknown
+                .iter()
+                .all(|region| region.first().is_none_or(|p| !part.contains(*p)))
     }
 
     /// Segments whose boxes come within `r` of the box `lo..hi`.
@@ -187,6 +213,22 @@ impl Rings {
             })
             .fold(limit, f64::min)
     }
+
+    /// Whether any edge comes within `r` of the segment `a..b`.
+    pub fn near_segment(&self, a: Vec2, b: Vec2, r: f64) -> bool {
+        let env = aabb(
+            Vec2::new(a.x.min(b.x) - r, a.y.min(b.y) - r),
+            Vec2::new(a.x.max(b.x) + r, a.y.max(b.y) + r),
+        );
+        self.tree.locate_in_envelope_intersecting(&env).any(|g| {
+            let (c, d) = self.segments[g.data];
+            scenes::geom::segment_intersection(a, b, c, d).is_some()
+                || point_segment_distance(a, c, d).0 < r
+                || point_segment_distance(b, c, d).0 < r
+                || point_segment_distance(c, a, b).0 < r
+                || point_segment_distance(d, a, b).0 < r
+        })
+    }
 }
 
 /// A part's contours where the placement puts them, indexed.
@@ -220,6 +262,36 @@ impl PlacedPart {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn unknown_regions_inside_on_or_near_a_part_are_not_clear() {
+        let square = |x: f64, y: f64, r: f64| {
+            vec![
+                Vec2::new(x - r, y - r),
+                Vec2::new(x + r, y - r),
+                Vec2::new(x + r, y + r),
+                Vec2::new(x - r, y + r),
+            ]
+        };
+        let part = PlacedPart::new(vec![Contour {
+            points: square(100.0, 100.0, 50.0),
+            hole: false,
+            depth: 0,
+            origin: "test".into(),
+        }]);
+        let clear = |region: Vec<Vec2>| {
+            let mut block = Block::empty(square(100.0, 100.0, 100.0));
+            block.unknown = vec![region];
+            BlockIndex::new(&block).clear_of_unknown(&part, 6.0)
+        };
+        assert!(!clear(square(100.0, 100.0, 20.0)), "inside the part");
+        assert!(!clear(square(150.0, 100.0, 5.0)), "on its contour");
+        assert!(!clear(square(158.0, 100.0, 5.0)), "3 mm from its contour");
+        assert!(clear(square(170.0, 100.0, 5.0)), "15 mm away");
+        let mut none = Block::empty(square(100.0, 100.0, 100.0));
+        none.unknown.clear();
+        assert!(BlockIndex::new(&none).clear_of_unknown(&part, 6.0));
+    }
 
     #[test]
     fn inner_box_of_a_ragged_rectangle_and_none_for_a_notched_outline() {

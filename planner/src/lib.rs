@@ -34,13 +34,14 @@ pub enum PlanError {
     EmptyBlock,
     #[error("{0}")]
     Pattern(#[from] scenes::pattern::PatternError),
-    #[error("the part ({part_w:.1} × {part_h:.1} mm) does not fit the block ({block_w:.1} × {block_h:.1} mm) at any position and rotation, keeping {margin:.1} mm from its edge for the cuts")]
+    #[error("the part ({part_w:.1} × {part_h:.1} mm) does not fit the block ({block_w:.1} × {block_h:.1} mm) at any position and rotation, keeping {margin:.1} mm from its edge for the cuts{}", if *unknown_regions > 0 { format!(" and clear of its {unknown_regions} unknown region(s) (rescan them, or plan a smaller part)") } else { String::new() })]
     DoesNotFit {
         part_w: f64,
         part_h: f64,
         block_w: f64,
         block_h: f64,
         margin: f64,
+        unknown_regions: usize,
     },
     #[error("{0}")]
     Settings(#[from] settings::SettingsError),
@@ -92,6 +93,7 @@ pub fn plan(
             block_w: bhi.x - blo.x,
             block_h: bhi.y - blo.y,
             margin,
+            unknown_regions: block.unknown.len(),
         });
     };
     // Order.

@@ -130,8 +130,11 @@ impl<'a> Search<'a> {
         if !self.fits(&contours) {
             return None;
         }
-        self.evaluations += 1;
         let part = PlacedPart::new(contours);
+        if !self.index.clear_of_unknown(&part, self.margin()) {
+            return None;
+        }
+        self.evaluations += 1;
         let s = &self.settings.cut;
         let crossings = cuts::crossings(self.index, &part);
         let crossing_walls: BTreeSet<usize> = crossings.iter().map(|x| x.wall).collect();
@@ -382,6 +385,29 @@ impl<'a> Search<'a> {
                         + v * (period.y * j as f64 / k as f64);
                     if let Some(key) = self.probe(angle, t, &mut best) {
                         pool.push((key, angle, t));
+                    }
+                }
+            }
+        }
+        // Nothing fits near the corners (a ragged or notched outline, unknown regions of a
+        // scanned map): look over the whole block on the same grid.
+        if pool.is_empty() {
+            let (blo, bhi) =
+                bounding_box(self.index.block.outline.iter().copied()).unwrap_or_default();
+            let span = bhi - blo;
+            let step = period * (1.0 / k as f64);
+            let (nx, ny) = (
+                (span.x / step.x).ceil() as usize,
+                (span.y / step.y).ceil() as usize,
+            );
+            for angle in self.rotations() {
+                let c = self.corner(angle);
+                for i in 0..nx {
+                    for j in 0..ny {
+                        let t = c + Vec2::new(step.x * i as f64, step.y * j as f64);
+                        if let Some(key) = self.probe(angle, t, &mut best) {
+                            pool.push((key, angle, t));
+                        }
                     }
                 }
             }

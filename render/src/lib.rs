@@ -23,6 +23,7 @@ pub mod palette {
     pub const START: &str = "#7b3294";
     pub const KNIFE: &str = "#111111";
     pub const PROBLEM: &str = "#ff00aa";
+    pub const UNKNOWN: &str = "#9e9e9e";
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -122,6 +123,22 @@ impl Picture {
                     palette::CLEAN_EDGE
                 );
             }
+        }
+        if !block.unknown.is_empty() {
+            let mut unknown = String::new();
+            for region in &block.unknown {
+                path_data(&mut unknown, region, true);
+            }
+            let _ = writeln!(
+                self.body,
+                "<path d=\"{unknown}\" fill=\"{0}\" fill-opacity=\"0.55\" stroke=\"{0}\" stroke-width=\"0.6\" stroke-dasharray=\"2 1\"/>",
+                palette::UNKNOWN
+            );
+            self.legend.push((
+                "unknown (not recognised: unusable)".into(),
+                palette::UNKNOWN.into(),
+                5.0,
+            ));
         }
         self.legend
             .push(("single wall".into(), palette::SINGLE_WALL.into(), 1.0));

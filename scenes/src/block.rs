@@ -83,6 +83,10 @@ pub struct Block {
     /// straight cuts, usable as a reference edge.
     #[serde(default)]
     pub clean_edges: Vec<usize>,
+    /// Regions inside the outline whose cells are not known (a scan could not recognise
+    /// them): simple polygons. Nothing may be planned in them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unknown: Vec<Vec<Vec2>>,
     /// Free-form provenance (generator preset and seed, scanner settings).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub source: Option<serde_json::Value>,
@@ -163,6 +167,10 @@ pub enum BlockProblem {
         edge: usize,
         edges: usize,
     },
+    BadUnknownRegion {
+        region: usize,
+        points: usize,
+    },
 }
 
 impl fmt::Display for BlockProblem {
@@ -187,6 +195,7 @@ impl fmt::Display for BlockProblem {
             OutlineTooSmall { points } => write!(f, "the outline has {points} point(s); it needs at least 3"),
             OutlineSelfCrossing { at } => write!(f, "the outline crosses itself at ({:.3}, {:.3})", at.x, at.y),
             BadCleanEdge { edge, edges } => write!(f, "clean_edges names edge {edge}, but the outline has {edges} edges"),
+            BadUnknownRegion { region, points } => write!(f, "unknown[{region}] has {points} point(s) or a NaN or infinite coordinate; an unknown region is a polygon of at least 3 finite points"),
         }
     }
 }
@@ -249,6 +258,7 @@ impl Block {
             walls: Vec::new(),
             outline,
             clean_edges: Vec::new(),
+            unknown: Vec::new(),
             source: None,
         }
     }
@@ -375,6 +385,14 @@ impl Block {
                 points: self.outline.len(),
             });
             structural = true;
+        }
+        for (i, region) in self.unknown.iter().enumerate() {
+            if region.len() < 3 || region.iter().any(|p| !p.is_finite()) {
+                out.push(BlockProblem::BadUnknownRegion {
+                    region: i,
+                    points: region.len(),
+                });
+            }
         }
         for &e in &self.clean_edges {
             if e >= self.outline.len() {

@@ -69,6 +69,12 @@ pub const MAX_CELL_WALLS: usize = 10;
 
 /// The cells of the map, in a stable order (by their smallest half-edge).
 pub fn cells(block: &Block) -> Vec<Cell> {
+    cells_with_degree(block, 3)
+}
+
+/// [`cells`], where every node of a cell joins at least `min_degree` walls: 2 accepts
+/// cells whose corner lost its third wall (at a torn or scanned edge).
+pub fn cells_with_degree(block: &Block, min_degree: usize) -> Vec<Cell> {
     let n = block.nodes.len();
     // Half-edge h = 2·wall + dir; dir 0 goes a→b, dir 1 goes b→a.
     let mut out_edges: Vec<Vec<(f64, usize)>> = vec![Vec::new(); n];
@@ -139,7 +145,7 @@ pub fn cells(block: &Block) -> Vec<Cell> {
         if !ok || face.len() < 3 || face.len() > MAX_CELL_WALLS {
             continue;
         }
-        if face.iter().any(|&h| degree[tail(h)] < 3) {
+        if face.iter().any(|&h| degree[tail(h)] < min_degree) {
             continue;
         }
         let mut boundary = Vec::new();
@@ -163,4 +169,99 @@ pub fn cells(block: &Block) -> Vec<Cell> {
         });
     }
     result
+}
+
+/// The area the cells cover, as rings following the walls: outer boundaries
+/// counter-clockwise, the holes in the cover (faces that are not cells) clockwise.
+/// Where cover touches itself at a single node the rings are split there, so each ring is
+/// a simple polygon.
+pub fn cell_cover(block: &Block, cells: &[Cell]) -> Vec<Vec<Vec2>> {
+    // Half-edges of the cells (2·wall + 0 for a→b, 1 for b→a), interior on their left.
+    let half = |cell: &Cell, i: usize| {
+        let w = cell.walls[i];
+        if block.walls[w].a == cell.nodes[i] {
+            2 * w
+        } else {
+            2 * w + 1
+        }
+    };
+    let mut inside = std::collections::HashSet::new();
+    for c in cells {
+        for i in 0..c.walls.len() {
+            inside.insert(half(c, i));
+        }
+    }
+    let boundary: std::collections::BTreeSet<usize> = inside
+        .iter()
+        .copied()
+        .filter(|h| !inside.contains(&(h ^ 1)))
+        .collect();
+    let ends = |h: usize| {
+        let w = &block.walls[h / 2];
+        if h % 2 == 0 {
+            (w.a, w.b)
+        } else {
+            (w.b, w.a)
+        }
+    };
+    let tail = |h: usize| ends(h).0;
+    let head = |h: usize| ends(h).1;
+    // Boundary half-edges leaving each node, with the direction they leave in.
+    let mut leaving: std::collections::HashMap<usize, Vec<(usize, Vec2)>> = Default::default();
+    for &h in &boundary {
+        let pts = &block.walls[h / 2].points;
+        let d = if h % 2 == 0 {
+            pts[1] - pts[0]
+        } else {
+            pts[pts.len() - 2] - pts[pts.len() - 1]
+        };
+        leaving.entry(tail(h)).or_default().push((h, d));
+    }
+    let arriving = |h: usize| {
+        let pts = &block.walls[h / 2].points;
+        if h % 2 == 0 {
+            pts[pts.len() - 1] - pts[pts.len() - 2]
+        } else {
+            pts[0] - pts[1]
+        }
+    };
+    let mut used = std::collections::HashSet::new();
+    let mut rings = Vec::new();
+    for &start in &boundary {
+        if used.contains(&start) {
+            continue;
+        }
+        let mut ring = Vec::new();
+        let mut h = start;
+        loop {
+            used.insert(h);
+            let pts = &block.walls[h / 2].points;
+            if h % 2 == 0 {
+                ring.extend_from_slice(&pts[..pts.len() - 1]);
+            } else {
+                ring.extend(pts[1..].iter().rev());
+            }
+            // Of the boundary half-edges leaving the head, the one turning most to the
+            // left: it keeps the same piece of cover on the left.
+            let d_in = arriving(h);
+            let next = leaving
+                .get(&head(h))
+                .into_iter()
+                .flatten()
+                .filter(|(k, _)| !used.contains(k) || *k == start)
+                .max_by(|x, y| {
+                    let turn = |d: Vec2| d_in.cross(d).atan2(d_in.dot(d));
+                    turn(x.1).total_cmp(&turn(y.1))
+                })
+                .map(|x| x.0);
+            match next {
+                Some(k) if k != start => h = k,
+                _ => break,
+            }
+        }
+        if ring.len() >= 3 {
+            rings.push(ring);
+        }
+    }
+    rings
 }

@@ -222,6 +222,9 @@ pub struct TwinCamera {
     frames: u64,
     /// Faults: frames from this number on are blank (a lens cap).
     pub blank_after: Option<u64>,
+    /// Frames (numbered from 1 in the order grabbed) taken out of focus, with this blur
+    /// in pixels instead of the imaging's: a test of out-of-focus detection.
+    pub defocused: Vec<(u64, f64)>,
     /// For each image pixel, the ideal pixel it sees (the lens, computed once).
     lens_map: Vec<Vec2>,
 }
@@ -260,6 +263,7 @@ impl TwinCamera {
             segments,
             frames: 0,
             blank_after: None,
+            defocused: Vec::new(),
             lens_map: (0..model.height_px)
                 .flat_map(|y| (0..model.width_px).map(move |x| (x, y)))
                 .map(|(x, y)| model.undistort(Vec2::new(x as f64, y as f64)))
@@ -389,22 +393,37 @@ impl TwinCamera {
             .iter()
             .map(|&p| bilinear(cov, w, h, p) as f32)
             .collect();
-        let img = blur(&img, w, h, im.blur_px);
+        let sigma = self
+            .defocused
+            .iter()
+            .find(|d| d.0 == frame_no)
+            .map_or(im.blur_px, |d| d.1);
+        let img = blur(&img, w, h, sigma);
         let mut rng =
             ChaCha8Rng::seed_from_u64(im.seed ^ frame_no.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let c = m.centre_px();
         let rmax = c.norm();
         let mut out = GrayImage::new(w, h, 0);
+        // Box–Muller noise: each pair of uniforms gives two independent normals.
+        let mut spare: Option<f64> = None;
+        let mut normal = || {
+            if let Some(n) = spare.take() {
+                return n;
+            }
+            let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-12), rng.random());
+            let (sin, cos) = (std::f64::consts::TAU * u2).sin_cos();
+            let rad = (-2.0 * u1.ln()).sqrt();
+            spare = Some(rad * sin);
+            rad * cos
+        };
         for y in 0..h {
             for x in 0..w {
                 let r = Vec2::new(x as f64, y as f64).dist(c) / rmax;
                 let light = (1.0 - im.vignetting * r * r)
                     * (1.0 + im.light_gradient * ((x as f64 / w as f64) - 0.5));
                 let v = im.background + (im.wall - im.background) * f64::from(img[y * w + x]);
-                // Box–Muller noise.
-                let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-12), rng.random());
-                let n = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-                out.data[y * w + x] = (v * light + im.noise * n).round().clamp(0.0, 255.0) as u8;
+                out.data[y * w + x] =
+                    (v * light + im.noise * normal()).round().clamp(0.0, 255.0) as u8;
             }
         }
         out
@@ -422,23 +441,30 @@ fn blur(src: &[f32], w: usize, h: usize, sigma: f64) -> Vec<f32> {
         .collect();
     let sum: f32 = k.iter().sum();
     let k: Vec<f32> = k.iter().map(|v| v / sum).collect();
-    // Along rows, then along columns: one 1-D pass with the strides swapped.
-    let pass = |src: &[f32], step: usize, len: usize, lines: usize, line_step: usize| {
-        let mut out = vec![0f32; w * h];
-        for l in 0..lines {
-            for i in 0..len {
-                let mut acc = 0.0;
-                for (j, kv) in k.iter().enumerate() {
-                    let ii = (i as isize + j as isize - r).clamp(0, len as isize - 1) as usize;
-                    acc += kv * src[l * line_step + ii * step];
-                }
-                out[l * line_step + i * step] = acc;
+    // Along rows (each row padded with its edge values), then along columns (whole rows
+    // at a time, so the inner loops run over contiguous memory).
+    let mut rows = vec![0f32; w * h];
+    let mut padded = vec![0f32; w + 2 * r as usize];
+    for y in 0..h {
+        let line = &src[y * w..(y + 1) * w];
+        for (i, slot) in padded.iter_mut().enumerate() {
+            *slot = line[(i as isize - r).clamp(0, w as isize - 1) as usize];
+        }
+        for (x, out) in rows[y * w..(y + 1) * w].iter_mut().enumerate() {
+            *out = k.iter().zip(&padded[x..]).map(|(kv, v)| kv * v).sum();
+        }
+    }
+    let mut out = vec![0f32; w * h];
+    for y in 0..h {
+        let row = &mut out[y * w..(y + 1) * w];
+        for (j, kv) in k.iter().enumerate() {
+            let sy = (y as isize + j as isize - r).clamp(0, h as isize - 1) as usize;
+            for (o, v) in row.iter_mut().zip(&rows[sy * w..(sy + 1) * w]) {
+                *o += kv * v;
             }
         }
-        out
-    };
-    let rows = pass(src, 1, w, h, w);
-    pass(&rows, w, h, w, 1)
+    }
+    out
 }
 
 impl Camera for TwinCamera {

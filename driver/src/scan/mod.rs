@@ -9,6 +9,7 @@
 
 pub mod calibrate;
 pub mod camera;
+pub mod panorama;
 pub mod vision;
 
 use camera::{Camera, CameraError};
@@ -30,8 +31,14 @@ pub enum ScanError {
         #[source]
         source: VisionError,
     },
-    #[error("the scan found no honeycomb: {frames} frames, no junctions of walls (is the block under the camera, is the light on?)")]
+    #[error("the scan found no honeycomb: {frames} frames, no junctions of walls (is the block under the camera, is the light on, is the camera in focus at scan height?)")]
     NoLattice { frames: usize },
+    #[error("every frame with walls in it is out of focus ({frames} frames, sharpness at most {best:.2} of the {limit:.2} needed): check the scan height and the lens focus")]
+    OutOfFocus {
+        frames: usize,
+        best: f64,
+        limit: f64,
+    },
     #[error("moving the camera: {0}")]
     Machine(#[from] crate::MachineError),
 }
@@ -93,6 +100,19 @@ pub fn scan_positions(lo: Vec2, hi: Vec2, view_mm: Vec2, overlap: f64) -> Vec<Ve
     out
 }
 
+/// Frame centres for scanning `lo..hi` (machine frame) whole: the frames reach beyond it
+/// by the border band in which a frame's nodes are left to its neighbours, so nodes at
+/// the region's edge are seen too.
+pub fn positions_covering(
+    lo: Vec2,
+    hi: Vec2,
+    model: &camera::CameraModel,
+    opts: &ScanOptions,
+) -> Vec<Vec2> {
+    let m = Vec2::new(opts.border_mm + 0.5, opts.border_mm + 0.5);
+    scan_positions(lo - m, hi + m, model.view_mm(), opts.overlap)
+}
+
 /// What a scan found, machine frame.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct ScanMap {
@@ -100,6 +120,9 @@ pub struct ScanMap {
     /// (node, node, width mm, double)
     pub walls: Vec<(usize, usize, f64, bool)>,
     pub frames: usize,
+    /// Frames left out because they were out of focus (their area is unknown unless
+    /// another frame saw it).
+    pub out_of_focus: Vec<usize>,
     /// The area covered by frames (where nodes are trusted), machine frame.
     pub covered_lo: Vec2,
     pub covered_hi: Vec2,
@@ -187,6 +210,7 @@ pub fn scan_watched(
         }
         grabbed
     })?;
+    let mut out_of_focus: Vec<(usize, f64)> = Vec::new();
     for (f, &centre) in positions.iter().enumerate() {
         let det = match detections[f].take() {
             Some(Ok((image, d))) => {
@@ -203,6 +227,10 @@ pub fn scan_watched(
             }
             None => continue,
         };
+        if det.out_of_focus {
+            out_of_focus.push((f, det.sharpness));
+            continue;
+        }
         let half = model.view_mm() * 0.5;
         lo = Vec2::new(lo.x.min(centre.x - half.x), lo.y.min(centre.y - half.y));
         hi = Vec2::new(hi.x.max(centre.x + half.x), hi.y.max(centre.y + half.y));
@@ -255,6 +283,13 @@ pub fn scan_watched(
         progress(f + 1, positions.len());
     }
     if sums.is_empty() {
+        if !out_of_focus.is_empty() {
+            return Err(ScanError::OutOfFocus {
+                frames: out_of_focus.len(),
+                best: out_of_focus.iter().map(|f| f.1).fold(0.0, f64::max),
+                limit: opts.vision.min_sharpness,
+            });
+        }
         return Err(ScanError::NoLattice {
             frames: positions.len(),
         });
@@ -286,6 +321,7 @@ pub fn scan_watched(
         nodes,
         walls,
         frames: positions.len(),
+        out_of_focus: out_of_focus.iter().map(|f| f.0).collect(),
         covered_lo: lo,
         covered_hi: hi,
     })
@@ -533,47 +569,124 @@ mod tests {
 pub enum MapError {
     #[error("the scanned map is not a valid block map: {0}")]
     Invalid(String),
+    #[error("the scan recognised no whole cell ({nodes} nodes, {walls} walls): scan a larger region, or check the light and focus")]
+    NoCells { nodes: usize, walls: usize },
 }
 
 /// The scan as a block map (the generator's JSON), in machine coordinates: straight walls
-/// between the nodes found, the covered area as the outline. Nodes and walls outside it,
-/// and the ends of walls cut by the block's edge, are not in the map.
-pub fn to_block(map: &ScanMap, height_mm: f64, foil_mm: f64) -> Result<Block, MapError> {
-    let mut degree = vec![0usize; map.nodes.len()];
-    for &(a, b, _, _) in &map.walls {
-        degree[a] += 1;
-        degree[b] += 1;
+/// between the nodes found. The outline is the boundary of the cells recognised whole
+/// (following their walls); faces inside it that are not cells (a wall or a frame not
+/// recognised) are the map's unknown regions. Nodes and walls outside the outline, and the
+/// ends of walls cut by the block's edge, are not in the map.
+///
+/// `frame_origin` is the machine position of the map's origin: zero for a map in machine
+/// coordinates, the block origin for one in the block frame.
+pub fn to_block(
+    map: &ScanMap,
+    height_mm: f64,
+    foil_mm: f64,
+    frame_origin: Vec2,
+) -> Result<Block, MapError> {
+    let mut map = map.clone();
+    for p in &mut map.nodes {
+        *p = *p - frame_origin;
     }
-    let keep: Vec<usize> = (0..map.nodes.len()).filter(|&i| degree[i] > 0).collect();
-    let mut index = vec![usize::MAX; map.nodes.len()];
-    for (k, &i) in keep.iter().enumerate() {
-        index[i] = k;
-    }
+    map.covered_lo = map.covered_lo - frame_origin;
+    map.covered_hi = map.covered_hi - frame_origin;
+    let map = &map;
     let (lo, hi) = (map.covered_lo, map.covered_hi);
-    let block = Block {
-        nodes: keep.iter().map(|&i| map.nodes[i].rounded(1e-4)).collect(),
+    let wall = |a: usize, b: usize, double: bool| scenes::Wall {
+        a,
+        b,
+        double,
+        points: vec![map.nodes[a].rounded(1e-4), map.nodes[b].rounded(1e-4)],
+        thickness_mm: if double { 2.0 * foil_mm } else { foil_mm },
+    };
+    let mut all = Block {
+        nodes: map.nodes.iter().map(|p| p.rounded(1e-4)).collect(),
         walls: map
             .walls
             .iter()
-            .map(|&(a, b, _, double)| scenes::Wall {
-                a: index[a],
-                b: index[b],
-                double,
-                points: vec![map.nodes[a].rounded(1e-4), map.nodes[b].rounded(1e-4)],
-                thickness_mm: if double { 2.0 * foil_mm } else { foil_mm },
-            })
+            .map(|&(a, b, _, double)| wall(a, b, double))
             .collect(),
         height_mm,
         foil_mm,
-        source: Some(serde_json::json!({ "scanned": { "frames": map.frames } })),
         ..Block::empty(vec![lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)])
     };
-    let problems = block.problems();
+    // Faces much larger than a cell are two or more cells with a wall not seen: unknown.
+    let mut cells = scenes::cells::cells_with_degree(&all, 2);
+    let mut areas: Vec<f64> = cells.iter().map(|c| c.area_mm2).collect();
+    areas.sort_by(f64::total_cmp);
+    let typical = areas.get(areas.len() / 2).copied().unwrap_or(0.0);
+    cells.retain(|c| c.area_mm2 <= 1.6 * typical);
+    let rings = scenes::cells::cell_cover(&all, &cells);
+    let outline = rings
+        .iter()
+        .filter(|r| scenes::geom::signed_area(r) > 0.0)
+        .max_by(|a, b| scenes::geom::signed_area(a).total_cmp(&scenes::geom::signed_area(b)))
+        .cloned()
+        .ok_or(MapError::NoCells {
+            nodes: map.nodes.len(),
+            walls: map.walls.len(),
+        })?;
+    let unknown: Vec<Vec<Vec2>> = rings
+        .into_iter()
+        .filter(|r| scenes::geom::signed_area(r) < 0.0)
+        .filter(|r| scenes::geom::point_in_polygon(scenes::geom::centroid(r), &outline))
+        .map(|mut r| {
+            r.reverse();
+            r
+        })
+        .collect();
+    // Keep what lies on or inside the outline.
+    let on_or_in = |p: Vec2| {
+        scenes::geom::point_in_polygon(p, &outline)
+            || scenes::geom::distance_to_polygon_boundary(p, &outline) <= 1e-6
+    };
+    let keep_node: Vec<bool> = all.nodes.iter().map(|p| on_or_in(*p)).collect();
+    let walls: Vec<(usize, usize, bool)> = map
+        .walls
+        .iter()
+        .filter(|w| {
+            keep_node[w.0] && keep_node[w.1] && on_or_in(all.nodes[w.0].lerp(all.nodes[w.1], 0.5))
+        })
+        .map(|w| (w.0, w.1, w.3))
+        .collect();
+    let mut used = vec![false; map.nodes.len()];
+    for &(a, b, _) in &walls {
+        used[a] = true;
+        used[b] = true;
+    }
+    let mut index = vec![usize::MAX; map.nodes.len()];
+    let mut nodes = Vec::new();
+    for i in (0..map.nodes.len()).filter(|&i| used[i]) {
+        index[i] = nodes.len();
+        nodes.push(map.nodes[i].rounded(1e-4));
+    }
+    all.walls = walls
+        .iter()
+        .map(|&(a, b, double)| scenes::Wall {
+            a: index[a],
+            b: index[b],
+            ..wall(a, b, double)
+        })
+        .collect();
+    all.nodes = nodes;
+    all.outline = outline.iter().map(|p| p.rounded(1e-4)).collect();
+    all.unknown = unknown
+        .into_iter()
+        .map(|r| r.iter().map(|p| p.rounded(1e-4)).collect())
+        .collect();
+    all.source = Some(serde_json::json!({ "scanned": {
+        "frames": map.frames,
+        "covered_mm": [[lo.x, lo.y], [hi.x, hi.y]],
+    } }));
+    let problems = all.problems();
     if let Some(p) = problems.first() {
         return Err(MapError::Invalid(format!(
             "{p} ({} problems)",
             problems.len()
         )));
     }
-    Ok(block)
+    Ok(all)
 }

@@ -477,6 +477,7 @@ impl<'a> Builder<'a> {
             walls: kept_walls,
             outline: outline.iter().map(|q| q.rounded(ROUND_MM)).collect(),
             clean_edges,
+            unknown: Vec::new(),
             source: Some(serde_json::json!({
                 "generator": "honeycut",
                 "seed": self.seed,
