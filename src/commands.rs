@@ -562,6 +562,8 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
             picture: Some(dir.join("scan.png")),
             noise: 4.0,
             seed,
+            position_error: 0.05,
+            no_registration: false,
             settings: None,
             record: Default::default(),
         },

@@ -551,6 +551,13 @@ pub struct ScanArgs {
     /// Seed of the twin camera's noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The twin machine's positioning error at each frame, mm (standard deviation per
+    /// axis): the registration of the frames absorbs it.
+    #[arg(long, default_value_t = 0.0, value_name = "MM")]
+    pub position_error: f64,
+    /// Place the frames by the commanded positions alone (no registration).
+    #[arg(long)]
+    pub no_registration: bool,
     /// Planner settings (TOML) for the machine section (camera offset, block origin).
     #[arg(long)]
     pub settings: Option<PathBuf>,
@@ -568,6 +575,13 @@ pub struct ScanReport {
     pub walls: usize,
     pub double_walls: usize,
     pub unknown_regions: usize,
+    /// Frames left out as out of focus.
+    pub out_of_focus_frames: Vec<usize>,
+    /// Frame pairs registered by phase correlation, the largest correction and what the
+    /// fit leaves, mm.
+    pub registered_pairs: usize,
+    pub largest_correction_mm: f64,
+    pub registration_residual_mm: f64,
     pub accuracy: Option<driver::scan::Accuracy>,
     pub output: Option<PathBuf>,
     pub frame: &'static str,
@@ -587,6 +601,18 @@ impl ScanReport {
             self.double_walls,
             self.unknown_regions
         );
+        if self.registered_pairs > 0 {
+            t += &format!(
+                "  frames registered: {} overlapping pairs by phase correlation, corrections up to {:.4} mm, residual {:.4} mm\n",
+                self.registered_pairs, self.largest_correction_mm, self.registration_residual_mm
+            );
+        }
+        if !self.out_of_focus_frames.is_empty() {
+            t += &format!(
+                "  out of focus, left out: frame(s) {:?} (their area is unknown unless a neighbour saw it)\n",
+                self.out_of_focus_frames
+            );
+        }
         if let Some(acc) = &self.accuracy {
             t += &format!(
                 "  against the block: node error RMS {:.4} mm, p99 {:.4} mm, max {:.4} mm ({} of {} junctions found)\n  walls: recall {:.2} %, precision {:.2} %; single/double right {:.2} %\n",
@@ -652,8 +678,16 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
         ..Imaging::default()
     };
     let mut camera = TwinCamera::new(&block, origin, CameraModel::default(), imaging);
+    if !(a.position_error >= 0.0 && a.position_error <= 1.0) {
+        bail!(
+            "--position-error {}: give a standard deviation from 0 to 1 mm",
+            a.position_error
+        );
+    }
+    camera.position_error_mm = a.position_error;
     let opts = ScanOptions {
         ribbon_deg: block.ribbon_deg,
+        registration: (!a.no_registration).then(Default::default),
         ..ScanOptions::default()
     };
     let positions = positions_covering(lo + origin, hi + origin, &camera.model, &opts);
@@ -705,13 +739,13 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
         &opts,
         Some(&mut mover),
         &mut |done, _| bar.set_position(done as u64),
-        &mut |f, image, det| {
+        &mut |f, centre, image, det| {
             if let Some(r) = &rec {
                 let px: Vec<Vec2> = det.nodes.iter().map(|n| model.distort(n.px)).collect();
                 let _ = r.camera_frame(f, image.width, image.height, &image.data, &px);
             }
             if let Some(p) = panorama.as_mut() {
-                if let Err(e) = p.add(image, &model, positions[f]) {
+                if let Err(e) = p.add(image, &model, centre) {
                     picture_error.get_or_insert(e);
                 }
             }
@@ -748,6 +782,15 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
         walls: scanned.walls.len(),
         double_walls: scanned.walls.iter().filter(|w| w.double).count(),
         unknown_regions: scanned.unknown.len(),
+        out_of_focus_frames: map.out_of_focus.clone(),
+        registered_pairs: map.registration.pairs,
+        largest_correction_mm: map
+            .registration
+            .corrections
+            .iter()
+            .map(|c| c.norm())
+            .fold(0.0, f64::max),
+        registration_residual_mm: map.registration.residual_rms_mm,
         accuracy: acc.filter(|_| a.report),
         output: a.output.clone(),
         frame: if a.block_frame {

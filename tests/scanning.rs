@@ -386,3 +386,76 @@ fn a_plan_made_on_the_scanned_map_cuts_the_true_block_free() {
     assert!(severed >= 20, "{sim}");
     assert_eq!(sim["uncut_walls"], 0, "{sim}");
 }
+
+#[test]
+fn registration_absorbs_the_machines_positioning_error() {
+    // Frames taken 0.15 mm (sd per axis) from where they were commanded: placed by the
+    // commands alone the nodes are off by that; registered by phase correlation, each
+    // frame's correction matches its true error and the nodes meet the accuracy target.
+    let origin = Vec2::new(50.0, 50.0);
+    let size = Vec2::new(150.0, 120.0);
+    for (preset, seed) in [(Preset::Typical, 3), (Preset::Harsh, 4)] {
+        let block = generate(&preset.params(), size.x, size.y, seed)
+            .expect("generate")
+            .block;
+        let run = |register: bool| {
+            let mut cam = TwinCamera::new(
+                &block,
+                origin,
+                CameraModel::default(),
+                Imaging {
+                    seed,
+                    ..Imaging::default()
+                },
+            );
+            cam.position_error_mm = 0.15;
+            let opts = ScanOptions {
+                registration: register.then(Default::default),
+                ..ScanOptions::default()
+            };
+            let pos = scan_positions(origin, origin + size, cam.model.view_mm(), opts.overlap);
+            let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect("scan");
+            let errors: Vec<Vec2> = cam
+                .taken_at
+                .iter()
+                .zip(&pos)
+                .map(|(t, c)| *t - *c)
+                .collect();
+            (map, errors)
+        };
+        let (plain, errors) = run(false);
+        let plain = accuracy(&plain, &block, origin, 5.0);
+        let (map, _) = run(true);
+        // The frames' mean error cannot be seen (nothing in the block is fixed to the
+        // machine): the whole map sits off by it. Compare corrections and errors with
+        // their means taken out, and the nodes where the mean error puts the block.
+        let mean = |v: &[Vec2]| v.iter().fold(Vec2::ZERO, |a, b| a + *b) * (1.0 / v.len() as f64);
+        let (me, mc) = (mean(&errors), mean(&map.registration.corrections));
+        let registered = accuracy(&map, &block, origin - (me - mc), 5.0);
+        let worst = errors
+            .iter()
+            .zip(&map.registration.corrections)
+            .map(|(e, c)| ((*e - me) - (*c - mc)).norm())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{preset:?}: commanded positions only: RMS {:.4} mm p99 {:.4}; registered ({} pairs, {} rejected, residual {:.4} mm): RMS {:.4} p99 {:.4}, worst correction error {worst:.4} mm, mean error {:.4} mm",
+            plain.node_rms_mm,
+            plain.node_p99_mm,
+            map.registration.pairs,
+            map.registration.rejected,
+            map.registration.residual_rms_mm,
+            registered.node_rms_mm,
+            registered.node_p99_mm,
+            (me - mc).norm()
+        );
+        assert!(
+            plain.node_rms_mm > 0.05,
+            "the error shows without registration"
+        );
+        assert!(worst <= 0.01, "corrections off by {worst} mm");
+        assert!(
+            registered.node_rms_mm <= 0.03 && registered.node_p99_mm <= 0.1,
+            "{registered:?}"
+        );
+    }
+}

@@ -225,6 +225,11 @@ pub struct TwinCamera {
     /// Frames (numbered from 1 in the order grabbed) taken out of focus, with this blur
     /// in pixels instead of the imaging's: a test of out-of-focus detection.
     pub defocused: Vec<(u64, f64)>,
+    /// The machine's positioning error at each frame (standard deviation per axis, mm,
+    /// seeded): the frame is taken that far from where it was commanded.
+    pub position_error_mm: f64,
+    /// Where each frame was really taken (machine frame), in the order grabbed.
+    pub taken_at: Vec<Vec2>,
     /// For each image pixel, the ideal pixel it sees (the lens, computed once).
     lens_map: Vec<Vec2>,
 }
@@ -264,6 +269,8 @@ impl TwinCamera {
             frames: 0,
             blank_after: None,
             defocused: Vec::new(),
+            position_error_mm: 0.0,
+            taken_at: Vec::new(),
             lens_map: (0..model.height_px)
                 .flat_map(|y| (0..model.width_px).map(move |x| (x, y)))
                 .map(|(x, y)| model.undistort(Vec2::new(x as f64, y as f64)))
@@ -474,10 +481,23 @@ impl Camera for TwinCamera {
 
     fn grab(&mut self, centre_in_machine: Vec2) -> Result<Frame, CameraError> {
         self.frames += 1;
+        let mut actual = centre_in_machine;
+        if self.position_error_mm > 0.0 {
+            let mut rng = ChaCha8Rng::seed_from_u64(
+                self.imaging.seed
+                    ^ 0x005e_ed0f_e770
+                    ^ self.frames.wrapping_mul(0x2545_F491_4F6C_DD1D),
+            );
+            let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-12), rng.random());
+            let (sin, cos) = (std::f64::consts::TAU * u2).sin_cos();
+            let r = (-2.0 * u1.ln()).sqrt() * self.position_error_mm;
+            actual = actual + Vec2::new(r * cos, r * sin);
+        }
+        self.taken_at.push(actual);
         let image = if self.blank_after.is_some_and(|n| self.frames > n) {
             GrayImage::new(self.model.width_px, self.model.height_px, 3)
         } else {
-            self.render(centre_in_machine, self.frames)
+            self.render(actual, self.frames)
         };
         check_frame(&image, "twin")?;
         Ok(Frame {

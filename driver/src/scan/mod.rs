@@ -10,6 +10,7 @@
 pub mod calibrate;
 pub mod camera;
 pub mod panorama;
+pub mod registration;
 pub mod vision;
 
 use camera::{Camera, CameraError};
@@ -41,6 +42,8 @@ pub enum ScanError {
     },
     #[error("moving the camera: {0}")]
     Machine(#[from] crate::MachineError),
+    #[error("registering the frames: {0}")]
+    Registration(#[source] VisionError),
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -55,6 +58,9 @@ pub struct ScanOptions {
     /// straight bond lines along it.
     pub ribbon_deg: f64,
     pub vision: VisionOptions,
+    /// Frames registered against each other (phase correlation) to absorb the machine's
+    /// positioning error; `None`: placed by the commanded positions alone.
+    pub registration: Option<registration::RegistrationOptions>,
 }
 
 impl Default for ScanOptions {
@@ -65,6 +71,7 @@ impl Default for ScanOptions {
             merge_mm: 0.6,
             ribbon_deg: 0.0,
             vision: VisionOptions::default(),
+            registration: Some(registration::RegistrationOptions::default()),
         }
     }
 }
@@ -123,6 +130,9 @@ pub struct ScanMap {
     /// Frames left out because they were out of focus (their area is unknown unless
     /// another frame saw it).
     pub out_of_focus: Vec<usize>,
+    /// How the frames were registered (corrections all zero when registration is off).
+    #[serde(skip)]
+    pub registration: registration::Registration,
     /// The area covered by frames (where nodes are trusted), machine frame.
     pub covered_lo: Vec2,
     pub covered_hi: Vec2,
@@ -137,18 +147,26 @@ pub fn scan(
     mover: Option<&mut dyn FnMut(Vec2) -> Result<(), crate::MachineError>>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<ScanMap, ScanError> {
-    scan_watched(camera, positions, opts, mover, progress, &mut |_, _, _| {})
+    scan_watched(
+        camera,
+        positions,
+        opts,
+        mover,
+        progress,
+        &mut |_, _, _, _| {},
+    )
 }
 
-/// [`scan`], calling `watch` with every frame and what was recognised in it (in frame
-/// order, after the scan), for displays and recordings.
+/// [`scan`], calling `watch` with every frame, where it was taken (registered, machine
+/// frame) and what was recognised in it (in frame order, after the scan), for displays
+/// and recordings.
 pub fn scan_watched(
     camera: &mut dyn Camera,
     positions: &[Vec2],
     opts: &ScanOptions,
     mut mover: Option<&mut dyn FnMut(Vec2) -> Result<(), crate::MachineError>>,
     progress: &mut dyn FnMut(usize, usize),
-    watch: &mut dyn FnMut(usize, &camera::GrayImage, &vision::FrameDetection),
+    watch: &mut dyn FnMut(usize, Vec2, &camera::GrayImage, &vision::FrameDetection),
 ) -> Result<ScanMap, ScanError> {
     let model = camera.model().clone();
     let ppm = model.px_per_mm;
@@ -210,11 +228,37 @@ pub fn scan_watched(
         }
         grabbed
     })?;
+    // Where each frame really was: registered against its neighbours.
+    let registration = match &opts.registration {
+        Some(ro) => {
+            let images: Vec<Option<&camera::GrayImage>> = detections
+                .iter()
+                .map(|d| match d {
+                    Some(Ok((image, det))) if !det.out_of_focus && det.foreground > 0.0 => {
+                        Some(image)
+                    }
+                    _ => None,
+                })
+                .collect();
+            registration::register(&images, positions, &model, ro)
+                .map_err(ScanError::Registration)?
+        }
+        None => registration::Registration {
+            corrections: vec![Vec2::ZERO; positions.len()],
+            ..Default::default()
+        },
+    };
     let mut out_of_focus: Vec<(usize, f64)> = Vec::new();
-    for (f, &centre) in positions.iter().enumerate() {
+    for (f, &commanded) in positions.iter().enumerate() {
+        let centre = commanded
+            + registration
+                .corrections
+                .get(f)
+                .copied()
+                .unwrap_or(Vec2::ZERO);
         let det = match detections[f].take() {
             Some(Ok((image, d))) => {
-                watch(f, &image, &d);
+                watch(f, centre, &image, &d);
                 d
             }
             Some(Err(source)) => {
@@ -232,8 +276,14 @@ pub fn scan_watched(
             continue;
         }
         let half = model.view_mm() * 0.5;
-        lo = Vec2::new(lo.x.min(centre.x - half.x), lo.y.min(centre.y - half.y));
-        hi = Vec2::new(hi.x.max(centre.x + half.x), hi.y.max(centre.y + half.y));
+        lo = Vec2::new(
+            lo.x.min(commanded.x - half.x),
+            lo.y.min(commanded.y - half.y),
+        );
+        hi = Vec2::new(
+            hi.x.max(commanded.x + half.x),
+            hi.y.max(commanded.y + half.y),
+        );
         let mut local: Vec<Option<usize>> = Vec::with_capacity(det.nodes.len());
         for n in &det.nodes {
             if n.degree < 2 || n.border_px < opts.border_mm * ppm {
@@ -322,6 +372,7 @@ pub fn scan_watched(
         walls,
         frames: positions.len(),
         out_of_focus: out_of_focus.iter().map(|f| f.0).collect(),
+        registration,
         covered_lo: lo,
         covered_hi: hi,
     })
@@ -358,12 +409,13 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
         degree[w.a] += 1;
         degree[w.b] += 1;
     }
-    let inside = |p: Vec2| {
-        p.x > scan.covered_lo.x + edge_mm
-            && p.x < scan.covered_hi.x - edge_mm
-            && p.y > scan.covered_lo.y + edge_mm
-            && p.y < scan.covered_hi.y - edge_mm
+    let within = |p: Vec2, edge: f64| {
+        p.x > scan.covered_lo.x + edge
+            && p.x < scan.covered_hi.x - edge
+            && p.y > scan.covered_lo.y + edge
+            && p.y < scan.covered_hi.y - edge
     };
+    let inside = |p: Vec2| within(p, edge_mm);
     let truth_m: Vec<Vec2> = truth.nodes.iter().map(|p| *p + origin).collect();
     // Where two walls meet at a sharp angle (the third torn off at a ragged edge) the
     // camera sees a corner, a node; where they go on nearly straight, one bent wall.
@@ -422,10 +474,12 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
     let mut errors = Vec::new();
     let mut found_inside = 0;
     for (k, p) in scan.nodes.iter().enumerate() {
-        if !inside(*p) {
+        // Found nodes are matched a little beyond the edge band, so a node found a hair
+        // across the band's edge still meets its truth node (which alone decides).
+        if !within(*p, edge_mm - 1.0) {
             continue;
         }
-        found_inside += 1;
+        found_inside += usize::from(inside(*p));
         if let Some((i, d)) = nearest(*p) {
             if d <= 1.0 {
                 to_truth[k] = Some(i);
