@@ -16,6 +16,9 @@ use scenes::geom::Vec2;
 pub struct RegistrationOptions {
     /// Pairs overlapping less than this in either direction are not compared, mm.
     pub min_overlap_mm: f64,
+    /// Nor pairs sharing less than this share of a frame (diagonal neighbours: they add
+    /// little that the straight ones do not, at the cost of a comparison each).
+    pub min_overlap_share: f64,
     /// Side of the largest square compared in each overlap, pixels (speed).
     pub max_window_px: i32,
     /// A measured offset larger than this is a mismatch (the lattice repeats), mm.
@@ -28,6 +31,7 @@ impl Default for RegistrationOptions {
     fn default() -> Self {
         RegistrationOptions {
             min_overlap_mm: 10.0,
+            min_overlap_share: 0.25,
             max_window_px: 384,
             max_offset_mm: 2.0,
             min_response: 0.05,
@@ -170,6 +174,8 @@ pub fn register(
                 && images[j].is_some()
                 && view.x - d.x.abs() >= opts.min_overlap_mm
                 && view.y - d.y.abs() >= opts.min_overlap_mm
+                && (view.x - d.x.abs()) * (view.y - d.y.abs())
+                    >= opts.min_overlap_share * view.x * view.y
             {
                 pairs.push((i, j));
             }
