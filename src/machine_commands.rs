@@ -724,8 +724,8 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
                     })
                     + half,
             );
-            // At most ~6000 px across.
-            let ppm = (6000.0 / (phi.x - plo.x).max(phi.y - plo.y)).clamp(1.0, 10.0);
+            // At most ~3000 px across (a large scan's picture stays a few MB).
+            let ppm = (3000.0 / (phi.x - plo.x).max(phi.y - plo.y)).clamp(1.0, 10.0);
             Some(driver::scan::panorama::Panorama::new(plo, phi, ppm)?)
         }
         None => None,
