@@ -353,19 +353,11 @@ pub fn scan_watched(
         })
         .collect();
     list.sort_by_key(|w| (w.0, w.1));
-    // Double walls are two foils, about twice as wide as one, and lie along L (the bond
-    // lines); most walls are single. Both must agree.
-    let mut widths: Vec<f64> = list.iter().map(|w| w.2).collect();
-    widths.sort_by(f64::total_cmp);
-    let single = widths.get(widths.len() / 3).copied().unwrap_or(0.0);
-    let ribbon = Vec2::from_angle(opts.ribbon_deg.to_radians());
-    let along_l = |a: usize, b: usize| {
-        let d = (nodes[b] - nodes[a]).normalized();
-        d.dot(ribbon).abs() > 20f64.to_radians().cos()
-    };
+    let doubles = classify_double(&nodes, &list, opts.ribbon_deg);
     let walls = list
         .into_iter()
-        .map(|(a, b, wd)| (a, b, wd, wd > 1.25 * single && along_l(a, b)))
+        .zip(doubles)
+        .map(|((a, b, wd), d)| (a, b, wd, d))
         .collect();
     Ok(ScanMap {
         nodes,
@@ -376,6 +368,72 @@ pub fn scan_watched(
         covered_lo: lo,
         covered_hi: hi,
     })
+}
+
+/// Which walls (node, node, width mm) are double. A double wall is two foils bonded on a
+/// bond line: about twice as wide as a single wall (1.25× the typical width or more), along
+/// L (within 20°), and collinear with another such wall of its bond line (the line
+/// between their midpoints within 4° of both). A wide wall along L with no partner on its
+/// line (the end of a bond line in view, or a glue-thickened single wall) is double only
+/// when it is plainly as wide as two foils (1.6×).
+pub fn classify_double(
+    nodes: &[Vec2],
+    walls: &[(usize, usize, f64)],
+    ribbon_deg: f64,
+) -> Vec<bool> {
+    let mut widths: Vec<f64> = walls.iter().map(|w| w.2).collect();
+    widths.sort_by(f64::total_cmp);
+    // Most walls are single: a third of the way up the widths is a single wall's.
+    let single = widths.get(widths.len() / 3).copied().unwrap_or(0.0);
+    let ribbon = Vec2::from_angle(ribbon_deg.to_radians());
+    let candidate: Vec<bool> = walls
+        .iter()
+        .map(|&(a, b, wd)| {
+            let d = (nodes[b] - nodes[a]).normalized();
+            wd > 1.25 * single && d.dot(ribbon).abs() > 20f64.to_radians().cos()
+        })
+        .collect();
+    // Candidates by a coarse grid of their midpoints, to find partners nearby.
+    let mid = |k: usize| nodes[walls[k].0].lerp(nodes[walls[k].1], 0.5);
+    let cell = 50.0;
+    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+    for k in (0..walls.len()).filter(|&k| candidate[k]) {
+        let m = mid(k);
+        grid.entry(((m.x / cell).floor() as i64, (m.y / cell).floor() as i64))
+            .or_default()
+            .push(k);
+    }
+    let limit = 4f64.to_radians().sin();
+    (0..walls.len())
+        .map(|k| {
+            if !candidate[k] {
+                return false;
+            }
+            let (m, d) = (mid(k), (nodes[walls[k].1] - nodes[walls[k].0]).normalized());
+            let (gx, gy) = ((m.x / cell).floor() as i64, (m.y / cell).floor() as i64);
+            let partner = (-1..=1).any(|dx| {
+                (-1..=1).any(|dy| {
+                    grid.get(&(gx + dx, gy + dy))
+                        .into_iter()
+                        .flatten()
+                        .any(|&o| {
+                            if o == k {
+                                return false;
+                            }
+                            let (mo, dir_o) =
+                                (mid(o), (nodes[walls[o].1] - nodes[walls[o].0]).normalized());
+                            let between = mo - m;
+                            let far = between.norm();
+                            far > 1.0
+                                && far < cell
+                                && d.cross(dir_o).abs() < limit
+                                && d.cross(between * (1.0 / far)).abs() < limit
+                        })
+                })
+            });
+            partner || walls[k].2 > 1.6 * single
+        })
+        .collect()
 }
 
 /// The scan against the block it looked at.
@@ -587,6 +645,40 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
 mod tests {
     use super::camera::{CameraModel, Imaging, TwinCamera};
     use super::*;
+
+    #[test]
+    fn double_walls_are_wide_along_l_and_on_a_line_with_another() {
+        // A bond line at y = 0 (walls 0–1, 2–3, wide), a single wall across (4–5), a wide
+        // wall along L alone at y = 7 (6–7, 1.4× wide: no partner, not wide enough alone),
+        // and one alone but twice as wide (8–9).
+        let nodes = vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(10.0, 0.2),
+            Vec2::new(30.0, 0.6),
+            Vec2::new(40.0, 0.8),
+            Vec2::new(15.0, 2.0),
+            Vec2::new(20.0, 10.0),
+            Vec2::new(60.0, 7.0),
+            Vec2::new(70.0, 7.0),
+            Vec2::new(60.0, 30.0),
+            Vec2::new(70.0, 30.0),
+        ];
+        let mut walls = vec![
+            (0, 1, 0.2),
+            (2, 3, 0.21),
+            (4, 5, 0.1),
+            (6, 7, 0.14),
+            (8, 9, 0.2),
+        ];
+        // Enough single walls to set the typical width.
+        for _ in 0..10 {
+            walls.push((4, 5, 0.1));
+        }
+        let d = classify_double(&nodes, &walls, 0.0);
+        assert_eq!(&d[..5], &[true, true, false, false, true]);
+        // Turned 30°: nothing lies along L any more.
+        assert!(classify_double(&nodes, &walls, 30.0).iter().all(|x| !x));
+    }
 
     #[test]
     fn a_small_scan_finds_the_nodes() {
