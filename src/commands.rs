@@ -564,6 +564,7 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
             seed,
             position_error: 0.05,
             no_registration: false,
+            camera: None,
             settings: None,
             record: Default::default(),
         },

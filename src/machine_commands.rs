@@ -558,6 +558,9 @@ pub struct ScanArgs {
     /// Place the frames by the commanded positions alone (no registration).
     #[arg(long)]
     pub no_registration: bool,
+    /// The camera (JSON from `honeycut calibrate`): the twin camera is one like it.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
     /// Planner settings (TOML) for the machine section (camera offset, block origin).
     #[arg(long)]
     pub settings: Option<PathBuf>,
@@ -677,7 +680,27 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
         seed: a.seed,
         ..Imaging::default()
     };
-    let mut camera = TwinCamera::new(&block, origin, CameraModel::default(), imaging);
+    let model = match &a.camera {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read", p.display()))?;
+            let m: CameraModel = serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "{}: not a camera (JSON from `honeycut calibrate`)",
+                    p.display()
+                )
+            })?;
+            if !(m.px_per_mm > 0.0 && m.focal_px > 0.0 && m.width_px >= 64 && m.height_px >= 64) {
+                bail!(
+                    "{}: the camera needs px_per_mm and focal_px > 0 and at least 64 × 64 px",
+                    p.display()
+                );
+            }
+            m
+        }
+        None => CameraModel::default(),
+    };
+    let mut camera = TwinCamera::new(&block, origin, model, imaging);
     if !(a.position_error >= 0.0 && a.position_error <= 1.0) {
         bail!(
             "--position-error {}: give a standard deviation from 0 to 1 mm",
@@ -799,5 +822,202 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
             "machine coordinates"
         },
         picture: a.picture.clone(),
+    })
+}
+
+#[derive(Args)]
+pub struct CalibrateArgs {
+    /// Pictures of the checkerboard taken by the camera (PNG, JPEG, …), at least 3, the
+    /// board at different places and angles, reaching the corners of the view.
+    #[arg(value_name = "PICTURE")]
+    pub images: Vec<PathBuf>,
+    /// Calibrate the twin camera from six views of the board it renders itself (a check
+    /// of the procedure: the lens it recovers is compared with the twin's own).
+    #[arg(long, conflicts_with = "images")]
+    pub twin: bool,
+    /// The twin's lens for --twin: radial distortion k1, k2.
+    #[arg(long, default_value_t = -0.08, allow_negative_numbers = true)]
+    pub twin_k1: f64,
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
+    pub twin_k2: f64,
+    /// Squares of the board, columns × rows (its inner corners are one fewer each way).
+    #[arg(long, default_value = "9x7", value_name = "COLSxROWS")]
+    pub board: String,
+    /// Side of a square, mm.
+    #[arg(long, default_value_t = 4.0)]
+    pub square_mm: f64,
+    /// The camera's known intrinsics (JSON: width_px, height_px, px_per_mm, focal_px);
+    /// default: honeycut's default camera. Its k1, k2 are what is measured.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// Where to write the calibrated camera (JSON, the same fields).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+}
+
+pub fn calibrate(a: &CalibrateArgs, out: &Output) -> Result<()> {
+    use driver::scan::calibrate::calibrate as run_calibration;
+    use driver::scan::camera::{read_image, CameraModel, Imaging, TwinCamera};
+    use scenes::geom::Vec2;
+    let (cols, rows) = a
+        .board
+        .split_once(['x', 'X', '×'])
+        .and_then(|(c, r)| Some((c.trim().parse::<i32>().ok()?, r.trim().parse::<i32>().ok()?)))
+        .filter(|&(c, r)| c >= 3 && r >= 3)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "--board {:?}: give the squares as COLSxROWS, each at least 3 (e.g. 9x7)",
+                a.board
+            )
+        })?;
+    if !(a.square_mm > 0.0 && a.square_mm.is_finite()) {
+        bail!(
+            "--square-mm {}: give the side of a square in mm",
+            a.square_mm
+        );
+    }
+    let guess: CameraModel = match &a.camera {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read", p.display()))?;
+            serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "{}: not a camera (JSON with width_px, height_px, px_per_mm, k1, k2, focal_px)",
+                    p.display()
+                )
+            })?
+        }
+        None => CameraModel::default(),
+    };
+    let guess = CameraModel {
+        k1: 0.0,
+        k2: 0.0,
+        ..guess
+    };
+    let (views, truth) = if a.twin {
+        let lens = CameraModel {
+            k1: a.twin_k1,
+            k2: a.twin_k2,
+            ..guess.clone()
+        };
+        let outline = vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(1.0, 0.0),
+            Vec2::new(1.0, 1.0),
+        ];
+        let cam = TwinCamera::new(
+            &Block::empty(outline),
+            Vec2::ZERO,
+            lens.clone(),
+            Imaging::default(),
+        );
+        let size = Vec2::new(cols as f64, rows as f64) * a.square_mm;
+        let half = lens.view_mm() * 0.5;
+        let spare = half - size;
+        let views: Vec<_> = [
+            (0.5, 0.5, 0.0),
+            (0.05, 0.05, 3.0),
+            (0.95, 0.05, -4.0),
+            (0.05, 0.95, 5.0),
+            (0.95, 0.95, -2.0),
+            (0.5, 0.5, 25.0),
+        ]
+        .iter()
+        .enumerate()
+        .map(|(i, &(fx, fy, angle))| {
+            let corner = Vec2::new(
+                -half.x + fx * (2.0 * half.x - size.x),
+                -half.y + fy * (2.0 * half.y - size.y),
+            );
+            let _ = spare;
+            cam.render_checkerboard(
+                cols as usize,
+                rows as usize,
+                a.square_mm,
+                corner,
+                angle,
+                i as u64,
+            )
+        })
+        .collect();
+        (views, Some(lens))
+    } else {
+        if a.images.len() < 3 {
+            bail!(
+                "give at least 3 pictures of the checkerboard (or --twin); got {}",
+                a.images.len()
+            );
+        }
+        let mut views = Vec::new();
+        for p in &a.images {
+            let v = read_image(p)?;
+            if (v.width, v.height) != (guess.width_px, guess.height_px) {
+                bail!(
+                    "{}: the picture is {} × {} px but the camera is {} × {} (give its intrinsics with --camera)",
+                    p.display(), v.width, v.height, guess.width_px, guess.height_px
+                );
+            }
+            views.push(v);
+        }
+        (views, None)
+    };
+    let c = run_calibration(&views, (cols - 1, rows - 1), a.square_mm, &guess).map_err(
+        |e| match e {
+            driver::scan::calibrate::CalibrationError::NoBoard { view, .. } if !a.twin => {
+                anyhow::anyhow!("{}: {e}", a.images[view].display())
+            }
+            e => e.into(),
+        },
+    )?;
+    let model = CameraModel {
+        k1: c.k1,
+        k2: c.k2,
+        ..guess.clone()
+    };
+    // How far the measured lens moves the image corner, and how far off that is from the
+    // twin's own lens (with --twin).
+    let corner = Vec2::new(0.0, 0.0);
+    let corner_shift = model.distort(corner).dist(corner);
+    let corner_error = truth
+        .as_ref()
+        .map(|t| model.distort(corner).dist(t.distort(corner)));
+    if let Some(p) = &a.output {
+        let text = serde_json::to_string_pretty(&model)?;
+        std::fs::write(p, text + "\n").with_context(|| format!("{}: cannot write", p.display()))?;
+    }
+    #[derive(Serialize)]
+    struct R {
+        views: usize,
+        k1: f64,
+        k2: f64,
+        reprojection_rms_px: f64,
+        corner_shift_px: f64,
+        corner_error_px: Option<f64>,
+        output: Option<PathBuf>,
+    }
+    let r = R {
+        views: c.views,
+        k1: c.k1,
+        k2: c.k2,
+        reprojection_rms_px: c.rms_px,
+        corner_shift_px: corner_shift,
+        corner_error_px: corner_error,
+        output: a.output.clone(),
+    };
+    out.report(&r, || {
+        let mut t = format!(
+            "calibrated from {} views of a {cols} × {rows} board of {} mm squares: k1 {:.5}, k2 {:.5}, reprojection {:.3} px RMS\n  the lens moves the image corner by {:.2} px\n",
+            r.views, a.square_mm, r.k1, r.k2, r.reprojection_rms_px, r.corner_shift_px
+        );
+        if let (Some(e), Some(tr)) = (r.corner_error_px, &truth) {
+            t += &format!(
+                "  the twin's own lens: k1 {:.5}, k2 {:.5}; the calibrated one is {:.2} px off it at the corner\n",
+                tr.k1, tr.k2, e
+            );
+        }
+        if let Some(p) = &r.output {
+            t += &format!("wrote {} (camera intrinsics and lens)\n", p.display());
+        }
+        t
     })
 }

@@ -37,6 +37,9 @@ enum Command {
     TwinServe(machine_commands::TwinServeArgs),
     /// Scan a block with the (twin) camera: recognise nodes, walls and double walls into a block map.
     Scan(machine_commands::ScanArgs),
+    /// Calibrate a camera's lens from pictures of a checkerboard (OpenCV), or check the
+    /// procedure on the twin camera.
+    Calibrate(machine_commands::CalibrateArgs),
     /// Simulate every cut of a plan (knife plunge on a physical model) and list the worst.
     Score(commands::ScoreArgs),
     /// In-plane compression test of a patch of core: curve and effective modulus.
@@ -66,6 +69,7 @@ fn main() -> ExitCode {
         Command::Run(a) => machine_commands::run(&a, &out),
         Command::TwinServe(a) => machine_commands::twin_serve(&a, &out),
         Command::Scan(a) => machine_commands::scan(&a, &out),
+        Command::Calibrate(a) => machine_commands::calibrate(&a, &out),
         Command::Score(a) => commands::score(&a, &out),
         Command::Compress(a) => commands::compress(&a, &out),
         Command::Shapes => commands::shapes(&out),

@@ -459,3 +459,72 @@ fn registration_absorbs_the_machines_positioning_error() {
         );
     }
 }
+
+#[test]
+fn the_calibrate_command_measures_a_lens_from_pictures_of_a_checkerboard() {
+    use crate::util::{honeycut, scratch};
+    let dir = scratch("calibrate-cli");
+    // Pictures a camera with this lens took of a 9 × 7 board of 4 mm squares.
+    let lens = CameraModel {
+        k1: -0.06,
+        k2: 0.015,
+        ..CameraModel::default()
+    };
+    let outline = vec![
+        Vec2::new(0.0, 0.0),
+        Vec2::new(1.0, 0.0),
+        Vec2::new(1.0, 1.0),
+    ];
+    let cam = TwinCamera::new(
+        &scenes::Block::empty(outline),
+        Vec2::ZERO,
+        lens.clone(),
+        Imaging::default(),
+    );
+    let mut pictures = Vec::new();
+    for (i, &(corner, angle)) in [
+        (Vec2::new(-18.0, -14.0), 0.0),
+        (Vec2::new(-31.0, -23.0), 3.0),
+        (Vec2::new(-5.0, -23.0), -4.0),
+        (Vec2::new(-31.0, -5.0), 5.0),
+        (Vec2::new(-5.0, -5.0), -2.0),
+        (Vec2::new(-16.0, -12.0), 25.0),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let p = dir.join(format!("view{i}.png"));
+        cam.render_checkerboard(9, 7, 4.0, corner, angle, i as u64)
+            .save(&p)
+            .expect("save");
+        pictures.push(p.to_str().expect("path").to_string());
+    }
+    let out = dir.join("camera.json");
+    let mut args = vec!["calibrate", "--json", "-o", out.to_str().expect("path")];
+    args.extend(pictures.iter().map(String::as_str));
+    let (c, o, e) = honeycut(&args);
+    assert_eq!(c, 0, "{e}");
+    let r: serde_json::Value = serde_json::from_str(&o).expect("json");
+    let (k1, k2) = (r["k1"].as_f64().expect("k1"), r["k2"].as_f64().expect("k2"));
+    assert!(
+        (k1 - lens.k1).abs() < 0.01 && (k2 - lens.k2).abs() < 0.03,
+        "{r}"
+    );
+    let written: CameraModel =
+        serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("camera");
+    assert_eq!(written.k1, k1);
+    // A picture without the board is named; too few pictures are refused.
+    let blank = dir.join("blank.png");
+    driver::scan::camera::GrayImage::new(1280, 960, 40)
+        .save(&blank)
+        .expect("save");
+    let mut args = vec!["calibrate"];
+    args.extend(pictures[..2].iter().map(String::as_str));
+    args.push(blank.to_str().expect("path"));
+    let (c, _, e) = honeycut(&args);
+    assert_eq!(c, 1);
+    assert!(e.contains("blank.png") && e.contains("checkerboard"), "{e}");
+    let (c, _, e) = honeycut(&["calibrate", &pictures[0]]);
+    assert_eq!(c, 1);
+    assert!(e.contains("at least 3"), "{e}");
+}

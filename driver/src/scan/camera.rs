@@ -507,6 +507,56 @@ impl Camera for TwinCamera {
     }
 }
 
+impl GrayImage {
+    /// Writes the frame as a picture (the format from the name's extension: .png, .jpg, …).
+    pub fn save(&self, path: &std::path::Path) -> Result<(), CameraError> {
+        let name = path.display().to_string();
+        let err = |why: String| CameraError::Read {
+            device: name.clone(),
+            why,
+        };
+        let m = opencv::core::Mat::new_rows_cols_with_data(
+            self.height as i32,
+            self.width as i32,
+            &self.data,
+        )
+        .map_err(|e| err(e.to_string()))?;
+        match opencv::imgcodecs::imwrite(&name, &m, &opencv::core::Vector::new()) {
+            Ok(true) => Ok(()),
+            Ok(false) => Err(err(
+                "cannot write a picture there (folder, extension?)".into()
+            )),
+            Err(e) => Err(err(e.to_string())),
+        }
+    }
+}
+
+/// Reads a picture (PNG, JPEG, … anything OpenCV's imgcodecs reads) as a grey frame.
+pub fn read_image(path: &std::path::Path) -> Result<GrayImage, CameraError> {
+    use opencv::prelude::*;
+    let name = path.display().to_string();
+    let err = |why: String| CameraError::Read {
+        device: name.clone(),
+        why,
+    };
+    if !path.is_file() {
+        return Err(err("no such file".into()));
+    }
+    let m = opencv::imgcodecs::imread(&name, opencv::imgcodecs::IMREAD_GRAYSCALE)
+        .map_err(|e| err(e.to_string()))?;
+    if m.empty() {
+        return Err(err(
+            "not a picture OpenCV can read (PNG, JPEG, TIFF, …)".into()
+        ));
+    }
+    let data = m.data_bytes().map_err(|e| err(e.to_string()))?.to_vec();
+    Ok(GrayImage {
+        width: m.cols() as usize,
+        height: m.rows() as usize,
+        data,
+    })
+}
+
 /// Refuses blank frames (a lens cap, no light).
 pub fn check_frame(image: &GrayImage, device: &str) -> Result<(), CameraError> {
     let (mean, sd) = image.mean_sd();
