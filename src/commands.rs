@@ -554,7 +554,10 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
     crate::machine_commands::scan(
         &crate::machine_commands::ScanArgs {
             twin: true,
-            block: block_path.clone(),
+            device: None,
+            port: None,
+            baud: 115_200,
+            block: Some(block_path.clone()),
             region: Some("0,0,640,520".into()),
             output: Some(scanned_path.clone()),
             block_frame: true,

@@ -523,11 +523,22 @@ fn read_damage(path: &Path) -> Result<Vec<(usize, f64)>> {
 #[derive(clap::Args)]
 pub struct ScanArgs {
     /// Scan with the twin camera (it sees --block, placed at the machine's block origin).
-    #[arg(long, required = true)]
+    #[arg(long, conflicts_with = "device", required_unless_present = "device")]
     pub twin: bool,
+    /// Scan with a real camera: a V4L2 device (/dev/video0, or its number), moved by the
+    /// controller on --port.
+    #[arg(long, value_name = "DEVICE")]
+    pub device: Option<String>,
+    /// Move the camera with a GRBL-family controller on this serial port (default: the
+    /// machine twin in process).
+    #[arg(long)]
+    pub port: Option<String>,
+    /// Baud rate of --port.
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
     /// The block the twin camera looks at (and the truth for --report).
     #[arg(long)]
-    pub block: PathBuf,
+    pub block: Option<PathBuf>,
     /// Region to scan, block frame, mm: X0,Y0,X1,Y1 (default: the whole block).
     #[arg(long, value_name = "X0,Y0,X1,Y1")]
     pub region: Option<String>,
@@ -592,11 +603,10 @@ pub struct ScanReport {
 }
 
 impl ScanReport {
-    pub fn text(&self, block: &Path) -> String {
+    pub fn text(&self, what: &str) -> String {
         let mut t = format!(
-            "scanned {:.0} mm² of {} with the twin camera: {} frames in {:.1} s; {} nodes, {} walls ({} double), {} unknown region(s)\n",
+            "scanned {:.0} mm² of {what}: {} frames in {:.1} s; {} nodes, {} walls ({} double), {} unknown region(s)\n",
             self.area_mm2,
-            block.display(),
             self.frames,
             self.seconds,
             self.nodes,
@@ -641,7 +651,12 @@ impl ScanReport {
 
 pub fn scan(a: &ScanArgs, out: &Output) -> Result<()> {
     let r = run_scan(a, out)?;
-    out.report(&r, || r.text(&a.block))
+    let what = match (&a.device, &a.block) {
+        (Some(d), _) => format!("the block under camera {d}"),
+        (None, Some(b)) => format!("{} with the twin camera", b.display()),
+        (None, None) => "the block".into(),
+    };
+    out.report(&r, || r.text(&what))
 }
 
 /// The scan of `honeycut scan` (also the demo's).
@@ -650,7 +665,18 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
     use driver::scan::{accuracy, positions_covering, to_block, ScanOptions};
     use scenes::geom::Vec2;
     let m = machine_settings(&a.settings)?;
-    let block = Block::load(&a.block)?;
+    let block = a.block.as_ref().map(|p| Block::load(p)).transpose()?;
+    if a.twin && block.is_none() {
+        bail!("--twin: give the block the twin camera looks at (--block block.json)");
+    }
+    if a.report && block.is_none() {
+        bail!("--report compares with the block: give it (--block block.json)");
+    }
+    if a.device.is_some() && a.port.is_none() {
+        bail!(
+            "--device: a real camera is carried by the real machine; give its controller's --port"
+        );
+    }
     let origin = Vec2::new(m.block_origin_mm[0], m.block_origin_mm[1]);
     let (lo, hi) = match &a.region {
         Some(r) => {
@@ -664,8 +690,11 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
             }
             (Vec2::new(v[0], v[1]), Vec2::new(v[2], v[3]))
         }
-        None => scenes::geom::bounding_box(block.outline.iter().copied())
-            .ok_or_else(|| anyhow::anyhow!("{}: the block has no outline", a.block.display()))?,
+        None => match &block {
+            Some(b) => scenes::geom::bounding_box(b.outline.iter().copied())
+                .ok_or_else(|| anyhow::anyhow!("the block has no outline"))?,
+            None => bail!("--region X0,Y0,X1,Y1: where to scan (block frame, mm)"),
+        },
     };
     if let Some(p) = &a.picture {
         if p.extension().and_then(|e| e.to_str()) != Some("png") {
@@ -700,36 +729,57 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
         }
         None => CameraModel::default(),
     };
-    let mut camera = TwinCamera::new(&block, origin, model, imaging);
     if !(a.position_error >= 0.0 && a.position_error <= 1.0) {
         bail!(
             "--position-error {}: give a standard deviation from 0 to 1 mm",
             a.position_error
         );
     }
-    camera.position_error_mm = a.position_error;
+    let mut camera: Box<dyn driver::scan::camera::Camera> = match (&a.device, &block) {
+        (Some(device), _) => Box::new(driver::scan::camera::RealCamera::open(device, model)?),
+        (None, Some(b)) => {
+            let mut c = TwinCamera::new(b, origin, model, imaging);
+            c.position_error_mm = a.position_error;
+            Box::new(c)
+        }
+        (None, None) => bail!("give --twin --block block.json, or --device and --port"),
+    };
     let opts = ScanOptions {
-        ribbon_deg: block.ribbon_deg,
+        ribbon_deg: block.as_ref().map_or(0.0, |b| b.ribbon_deg),
         registration: (!a.no_registration).then(Default::default),
         ..ScanOptions::default()
     };
-    let positions = positions_covering(lo + origin, hi + origin, &camera.model, &opts);
-    // The head carries the camera over each position (the twin, through the Machine trait).
-    let mut twin = TwinMachine::new(twin_controller(&m, None, Faults::default()));
-    twin.connect()?;
-    twin.home()?;
+    let positions = positions_covering(lo + origin, hi + origin, camera.model(), &opts);
+    // The head carries the camera over each position through the Machine trait: the
+    // machine twin in process, or the controller on --port.
+    let mut twin;
+    let mut serial;
+    let machine: &mut dyn Machine = match &a.port {
+        Some(port) => {
+            let mut cfg = SerialConfig::new(port);
+            cfg.baud = a.baud;
+            serial = SerialMachine::new(cfg);
+            &mut serial
+        }
+        None => {
+            twin = TwinMachine::new(twin_controller(&m, None, Faults::default()));
+            &mut twin
+        }
+    };
+    machine.connect()?;
+    machine.home()?;
     let mut mover = |centre: Vec2| -> Result<(), driver::MachineError> {
         let head = planner::gcode::head_for_camera(centre, 0.0, &m);
-        twin.command(&format!(
+        machine.command(&format!(
             "G0 X{:.4} Y{:.4} Z{:.3} A0",
             head.x, head.y, m.safe_z_mm
         ))
     };
     let rec = a.record.recorder(&m)?;
-    if let Some(r) = &rec {
-        r.block(&block)?;
+    if let (Some(r), Some(b)) = (&rec, &block) {
+        r.block(b)?;
     }
-    let model = camera.model.clone();
+    let model = camera.model().clone();
     let mut panorama = match &a.picture {
         Some(_) => {
             let half = model.view_mm() * 0.5;
@@ -757,7 +807,7 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
     let bar = out.bar(positions.len() as u64, "scanning");
     let t = std::time::Instant::now();
     let map = driver::scan::scan_watched(
-        &mut camera,
+        camera.as_mut(),
         &positions,
         &opts,
         Some(&mut mover),
@@ -785,15 +835,24 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
     bar.finish_and_clear();
     let seconds = t.elapsed().as_secs_f64();
     let frame_origin = if a.block_frame { origin } else { Vec2::ZERO };
-    let scanned = to_block(&map, block.height_mm, block.foil_mm, frame_origin)?;
+    let defaults = Block::empty(Vec::new());
+    let (height_mm, foil_mm) = block
+        .as_ref()
+        .map_or((defaults.height_mm, defaults.foil_mm), |b| {
+            (b.height_mm, b.foil_mm)
+        });
+    let scanned = to_block(&map, height_mm, foil_mm, frame_origin)?;
     if let Some(p) = &a.output {
         scanned.save(p)?;
     }
-    let acc = (a.report || a.picture.is_some()).then(|| accuracy(&map, &block, origin, 5.0));
+    let acc = block
+        .as_ref()
+        .filter(|_| a.report)
+        .map(|b| accuracy(&map, b, origin, 5.0));
     if let (Some(p), Some(path)) = (&panorama, &a.picture) {
-        let (missed, false_walls) = match (&acc, a.report) {
-            (Some(acc), true) => (acc.missed_walls.clone(), acc.false_walls.clone()),
-            _ => (Vec::new(), Vec::new()),
+        let (missed, false_walls) = match &acc {
+            Some(acc) => (acc.missed_walls.clone(), acc.false_walls.clone()),
+            None => (Vec::new(), Vec::new()),
         };
         p.save_with(&map, &missed, &false_walls, path)?;
     }
@@ -814,7 +873,7 @@ pub fn run_scan(a: &ScanArgs, out: &Output) -> Result<ScanReport> {
             .map(|c| c.norm())
             .fold(0.0, f64::max),
         registration_residual_mm: map.registration.residual_rms_mm,
-        accuracy: acc.filter(|_| a.report),
+        accuracy: acc,
         output: a.output.clone(),
         frame: if a.block_frame {
             "block frame"

@@ -528,3 +528,69 @@ fn the_calibrate_command_measures_a_lens_from_pictures_of_a_checkerboard() {
     assert_eq!(c, 1);
     assert!(e.contains("at least 3"), "{e}");
 }
+
+#[test]
+fn a_scan_moves_a_controller_on_a_serial_port_and_a_real_camera_is_named() {
+    // The twin camera carried by a controller on a pseudo-terminal (`honeycut twin-serve`,
+    // a separate process): every frame's move goes over the serial protocol.
+    use crate::util::{honeycut, scratch};
+    let dir = scratch("scan-serial");
+    let block = dir.join("block.json");
+    let b = block.to_str().expect("path");
+    let (c, _, e) = honeycut(&["generate", "--seed", "2", "--size", "120x90", "-o", b]);
+    assert_eq!(c, 0, "{e}");
+    let link = dir.join("tty");
+    let server = std::process::Command::new(env!("CARGO_BIN_EXE_honeycut"))
+        .args([
+            "--json",
+            "twin-serve",
+            "--link",
+            link.to_str().expect("path"),
+        ])
+        .args(["--baud", "0", "--speed", "0", "--serve-for", "30"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn twin-serve");
+    for _ in 0..100 {
+        if link.exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let port = link.to_str().expect("path");
+    let (code, stdout, stderr) = honeycut(&[
+        "--json", "scan", "--twin", "--block", b, "--port", port, "--report",
+    ]);
+    // A real camera that is not there: named, before anything moves.
+    let (code2, _, stderr2) = honeycut(&[
+        "scan",
+        "--device",
+        "/dev/video-none",
+        "--port",
+        port,
+        "--region",
+        "0,0,50,50",
+    ]);
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status();
+    let served = server.wait_with_output().expect("twin-serve ends");
+    assert_eq!(code, 0, "{stderr}");
+    let r: serde_json::Value = serde_json::from_str(&stdout).expect("json");
+    let frames = r["frames"].as_u64().expect("frames");
+    assert!(frames >= 4, "{r}");
+    assert!(
+        r["accuracy"]["wall_precision"].as_f64().expect("precision") >= 0.99,
+        "{r}"
+    );
+    let s: serde_json::Value = serde_json::from_slice(&served.stdout).expect("twin-serve json");
+    // Connect and home, then one move a frame.
+    assert!(s["lines"].as_u64().expect("lines") >= frames, "{s}");
+    assert_eq!(code2, 1);
+    assert!(stderr2.contains("/dev/video-none"), "{stderr2}");
+    // A real camera needs the machine that carries it.
+    let (c, _, e) = honeycut(&["scan", "--device", "/dev/video0", "--region", "0,0,50,50"]);
+    assert_eq!(c, 1);
+    assert!(e.contains("--port"), "{e}");
+}
