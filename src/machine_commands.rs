@@ -972,7 +972,6 @@ pub fn calibrate(a: &CalibrateArgs, out: &Output) -> Result<()> {
         );
         let size = Vec2::new(cols as f64, rows as f64) * a.square_mm;
         let half = lens.view_mm() * 0.5;
-        let spare = half - size;
         let views: Vec<_> = [
             (0.5, 0.5, 0.0),
             (0.05, 0.05, 3.0),
@@ -988,7 +987,6 @@ pub fn calibrate(a: &CalibrateArgs, out: &Output) -> Result<()> {
                 -half.x + fx * (2.0 * half.x - size.x),
                 -half.y + fy * (2.0 * half.y - size.y),
             );
-            let _ = spare;
             cam.render_checkerboard(
                 cols as usize,
                 rows as usize,

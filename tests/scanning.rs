@@ -174,6 +174,23 @@ fn the_scan_command_writes_a_block_map_that_loads_and_reports_its_accuracy() {
     assert!(e.contains("--region"), "{e}");
 }
 
+/// Six views of a 9 × 7 board of 4 mm squares at several places and angles, reaching the
+/// corners of the view.
+fn checkerboard_views(cam: &TwinCamera) -> Vec<driver::scan::camera::GrayImage> {
+    [
+        (Vec2::new(-18.0, -14.0), 0.0),
+        (Vec2::new(-31.0, -23.0), 3.0),
+        (Vec2::new(-5.0, -23.0), -4.0),
+        (Vec2::new(-31.0, -5.0), 5.0),
+        (Vec2::new(-5.0, -5.0), -2.0),
+        (Vec2::new(-16.0, -12.0), 25.0),
+    ]
+    .iter()
+    .enumerate()
+    .map(|(i, &(corner, angle))| cam.render_checkerboard(9, 7, 4.0, corner, angle, i as u64))
+    .collect()
+}
+
 #[test]
 fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
     use driver::scan::calibrate::calibrate;
@@ -193,19 +210,7 @@ fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
         model.clone(),
         Imaging::default(),
     );
-    // A 9 × 7 board of 4 mm squares at several places and angles, reaching the corners.
-    let views: Vec<_> = [
-        (Vec2::new(-18.0, -14.0), 0.0),
-        (Vec2::new(-31.0, -23.0), 3.0),
-        (Vec2::new(-5.0, -23.0), -4.0),
-        (Vec2::new(-31.0, -5.0), 5.0),
-        (Vec2::new(-5.0, -5.0), -2.0),
-        (Vec2::new(-16.0, -12.0), 25.0),
-    ]
-    .iter()
-    .enumerate()
-    .map(|(i, &(corner, angle))| cam.render_checkerboard(9, 7, 4.0, corner, angle, i as u64))
-    .collect();
+    let views = checkerboard_views(&cam);
     // Calibrate from a camera believed distortion-free.
     let guess = CameraModel {
         k1: 0.0,
@@ -482,21 +487,9 @@ fn the_calibrate_command_measures_a_lens_from_pictures_of_a_checkerboard() {
         Imaging::default(),
     );
     let mut pictures = Vec::new();
-    for (i, &(corner, angle)) in [
-        (Vec2::new(-18.0, -14.0), 0.0),
-        (Vec2::new(-31.0, -23.0), 3.0),
-        (Vec2::new(-5.0, -23.0), -4.0),
-        (Vec2::new(-31.0, -5.0), 5.0),
-        (Vec2::new(-5.0, -5.0), -2.0),
-        (Vec2::new(-16.0, -12.0), 25.0),
-    ]
-    .iter()
-    .enumerate()
-    {
+    for (i, view) in checkerboard_views(&cam).iter().enumerate() {
         let p = dir.join(format!("view{i}.png"));
-        cam.render_checkerboard(9, 7, 4.0, corner, angle, i as u64)
-            .save(&p)
-            .expect("save");
+        view.save(&p).expect("save");
         pictures.push(p.to_str().expect("path").to_string());
     }
     let out = dir.join("camera.json");

@@ -5,7 +5,7 @@
 //! positions on average) gives each frame's correction.
 
 use super::camera::{CameraModel, GrayImage};
-use super::vision::{undistort, VisionError};
+use super::vision::{evened, VisionError};
 use opencv::core::{self, Mat, Point, Rect, Size, CV_32F};
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -52,29 +52,11 @@ pub struct Registration {
     pub residual_rms_mm: f64,
 }
 
-/// The frame as registration sees it: undistorted, uneven light removed (a white
-/// top-hat, so vignetting, which does not move with the block, does not pull the match).
+/// The frame as registration sees it: [`evened`] (undistorted, the light evened out, so
+/// vignetting, which does not move with the block, does not pull the match), kept as bytes
+/// (a quarter of the memory of floats; windows are converted as they are compared).
 fn prepared(img: &GrayImage, model: &CameraModel) -> Result<Mat, VisionError> {
-    let ideal = undistort(img, model)?;
-    let k = ((0.8 * model.px_per_mm).round() as i32) | 1;
-    let kernel = imgproc::get_structuring_element(
-        imgproc::MORPH_ELLIPSE,
-        Size::new(k, k),
-        Point::new(-1, -1),
-    )?;
-    let mut tophat = Mat::default();
-    imgproc::morphology_ex(
-        &ideal,
-        &mut tophat,
-        imgproc::MORPH_TOPHAT,
-        &kernel,
-        Point::new(-1, -1),
-        1,
-        core::BORDER_REPLICATE,
-        imgproc::morphology_default_border_value()?,
-    )?;
-    // Kept as bytes (a quarter of the memory of floats); windows are converted as compared.
-    Ok(tophat)
+    evened(img, model)
 }
 
 /// The offset of frame `j` against frame `i` (true minus commanded, `j` less `i`), mm,

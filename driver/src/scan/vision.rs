@@ -113,16 +113,11 @@ pub fn undistort(img: &GrayImage, model: &CameraModel) -> Result<Mat, VisionErro
     Ok(dst)
 }
 
-/// Recognises nodes and walls in one frame.
-pub fn recognise(
-    img: &GrayImage,
-    model: &CameraModel,
-    opts: &VisionOptions,
-) -> Result<FrameDetection, VisionError> {
-    let ppm = model.px_per_mm;
+/// The frame without lens distortion and without uneven light and vignetting: a white
+/// top-hat keeps what is narrower than its kernel (0.8 mm: walls and fillets).
+pub fn evened(img: &GrayImage, model: &CameraModel) -> Result<Mat, VisionError> {
     let ideal = undistort(img, model)?;
-    // Uneven light and vignetting: a white top-hat keeps what is narrower than the kernel.
-    let k = ((0.8 * ppm).round() as i32) | 1;
+    let k = ((0.8 * model.px_per_mm).round() as i32) | 1;
     let kernel = imgproc::get_structuring_element(
         imgproc::MORPH_ELLIPSE,
         Size::new(k, k),
@@ -139,6 +134,17 @@ pub fn recognise(
         core::BORDER_REPLICATE,
         imgproc::morphology_default_border_value()?,
     )?;
+    Ok(tophat)
+}
+
+/// Recognises nodes and walls in one frame.
+pub fn recognise(
+    img: &GrayImage,
+    model: &CameraModel,
+    opts: &VisionOptions,
+) -> Result<FrameDetection, VisionError> {
+    let ppm = model.px_per_mm;
+    let tophat = evened(img, model)?;
     let mut binary = Mat::default();
     let level = imgproc::threshold(
         &tophat,
