@@ -1,11 +1,13 @@
-//! Scanning: cameras ([`camera`]), recognition of each frame ([`vision`]), and the scan of
-//! a block: boustrophedon passes of the camera, every frame recognised, the detections
-//! placed by the positions they were taken at and merged into one map in machine
-//! coordinates; and its accuracy against a known block.
+//! Scanning: cameras ([`camera`]), recognition of each frame ([`vision`]), registration
+//! of the frames against each other ([`registration`]), and the scan of a block:
+//! boustrophedon passes of the camera, every frame recognised, placed where registration
+//! says it was taken and merged into one map in machine coordinates ([`to_block`]: the
+//! outline follows the cells recognised whole, other faces inside it are unknown); the
+//! panorama picture ([`panorama`]), lens calibration ([`calibrate`]), and the accuracy of
+//! a scan against a known block ([`accuracy`]).
 //!
-//! Today frames are placed by the commanded positions only (no registration between
-//! frames yet), nodes are the junctions of three or more walls (the ends of walls cut by
-//! the block's outline are not recognised), and double walls are told by width alone.
+//! Nodes are the junctions of three or more walls and the corners of two; the ends of
+//! walls cut by the block's outline are not in the map.
 
 pub mod calibrate;
 pub mod camera;
