@@ -610,6 +610,7 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
             model: "local".into(),
             compare: 0,
             csv: Some(dir.join("scores.csv")),
+            independent: false,
         },
         out,
     )?;
@@ -1071,6 +1072,10 @@ pub struct ScoreArgs {
     /// Write every cut's result as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Simulate every cut on the intact block (default: in cutting order, each on the
+    /// block as the earlier plunges left it, their walls severed).
+    #[arg(long)]
+    independent: bool,
 }
 
 /// Scores every cut of a plan by simulating its plunge.
@@ -1095,8 +1100,38 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
                 block.walls.len()
             );
         }
+        let on_wall = block.walls[c.wall]
+            .points
+            .windows(2)
+            .map(|s| scenes::geom::point_segment_distance(Vec2::new(c.x_mm, c.y_mm), s[0], s[1]).0)
+            .fold(f64::INFINITY, f64::min);
+        if on_wall > 0.01 {
+            bail!(
+                "{}: cut {} at ({:.3}, {:.3}) is {on_wall:.3} mm from wall {} of {}: was the plan made on this block (a scanned map, or the true one)?",
+                a.plan.display(),
+                i + 1,
+                c.x_mm,
+                c.y_mm,
+                c.wall,
+                a.block.display()
+            );
+        }
     }
     let scorer = PhysicsScorer::new(&block, knife_spec(&settings));
+    // What each cut meets: the block as the plunges before it in cutting order left it.
+    let severed_before: Vec<std::collections::BTreeSet<usize>> = if a.independent {
+        vec![Default::default(); plan.cuts.len()]
+    } else {
+        let mut acc = std::collections::BTreeSet::new();
+        plan.cuts
+            .iter()
+            .map(|c| {
+                let before = acc.clone();
+                acc.insert(c.wall);
+                before
+            })
+            .collect()
+    };
     let opts = if a.model == "patch" {
         RegionOptions::patch()
     } else {
@@ -1114,11 +1149,12 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let Some(c) = plan.cuts.get(i) else { break };
                 let r = scorer
-                    .simulate(
+                    .simulate_after(
                         c.wall,
                         Vec2::new(c.x_mm, c.y_mm),
                         c.knife_deg.to_radians(),
                         &opts,
+                        &severed_before[i],
                     )
                     .map_err(|e| e.to_string());
                 if let Ok(mut s) = slots.lock() {

@@ -179,6 +179,7 @@ fn a_square_blade_pushes_the_cut_ends_apart_by_its_thickness() {
         d,
         3.0,
         &RegionOptions::local(),
+        &Default::default(),
     )
     .expect("region");
     let mut net = Network::build(region.spec.clone()).expect("network");
@@ -232,6 +233,7 @@ fn obliquity_bends_the_stub_and_loads_the_node_in_moment() {
             2.0,
             3.0,
             &RegionOptions::local(),
+            &Default::default(),
         )
         .expect("region");
         let mut net = Network::build(region.spec.clone()).expect("network");
@@ -276,6 +278,7 @@ fn a_blade_that_touches_a_neighbour_reports_collateral_force() {
             0.75,
             3.0,
             &RegionOptions::local(),
+            &Default::default(),
         )
         .expect("region");
         let mut net = Network::build(region.spec.clone()).expect("network");
@@ -475,4 +478,81 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
     let (code, _, err) = honeycut(&["compress", "--max-strain", "2"]);
     assert_eq!(code, 1);
     assert!(err.contains("--max-strain"), "{err}");
+}
+
+#[test]
+fn a_wall_severed_by_an_earlier_plunge_carries_no_load() {
+    // Cut a wall; then cut its neighbour at the shared node. On the block as the first
+    // plunge left it, the first wall is out of the model and the shared node is free (not
+    // held for lacking it), and the second plunge meets a node one wall weaker: its
+    // load on that node differs from the intact block's.
+    let block = sample_block(Preset::Regular, 1);
+    let index = BlockIndex::new(&block);
+    let first = inner_single_wall(&block);
+    let shared = block.walls[first].a;
+    let second = *index.node_walls[shared]
+        .iter()
+        .find(|&&w| w != first && !block.walls[w].double)
+        .expect("a single neighbour at the node");
+    let severed: std::collections::BTreeSet<usize> = [first].into_iter().collect();
+    let s = if block.walls[second].a == shared {
+        0.75
+    } else {
+        block.walls[second].length_mm() - 0.75
+    };
+    let region = |sev: &std::collections::BTreeSet<usize>| {
+        around_cut(
+            &index,
+            &Material::aluminium(),
+            second,
+            s,
+            3.0,
+            &RegionOptions::local(),
+            sev,
+        )
+        .expect("region")
+    };
+    let intact = region(&Default::default());
+    let after = region(&severed);
+    let tags = |r: &sim::physics::region::Region| -> Vec<usize> {
+        r.spec.walls.iter().map(|w| w.tag).collect()
+    };
+    assert!(tags(&intact).contains(&first));
+    assert!(!tags(&after).contains(&first), "the severed wall is out");
+    let k = after
+        .block_nodes
+        .iter()
+        .position(|&n| n == shared)
+        .expect("shared node in the model");
+    assert_eq!(
+        after.spec.nodes[k].support,
+        sim::physics::network::Support::Free
+    );
+    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let w = &block.walls[second];
+    let (p, t) = sim::physics::network::point_at(&w.points, s);
+    let angle = t.angle() + std::f64::consts::FRAC_PI_2;
+    let a = sc
+        .simulate(second, p, angle, &RegionOptions::local())
+        .expect("intact");
+    let b = sc
+        .simulate_after(second, p, angle, &RegionOptions::local(), &severed)
+        .expect("after");
+    let load_at_shared = |c: &scorer::CutScore| {
+        c.result
+            .node_loads
+            .iter()
+            .find(|l| l.node == shared)
+            .map(|l| l.force_n)
+            .expect("load at the shared node")
+    };
+    eprintln!(
+        "node load at the shared node: intact {:.3} N, first wall severed {:.3} N",
+        load_at_shared(&a),
+        load_at_shared(&b)
+    );
+    assert!(
+        (load_at_shared(&a) - load_at_shared(&b)).abs() > 0.05 * load_at_shared(&a),
+        "the earlier cut changes what the node takes"
+    );
 }

@@ -87,7 +87,9 @@ pub fn arc_length_of(points: &[Vec2], p: Vec2) -> f64 {
 }
 
 /// The region around a cut of `wall` at arc length `cut_s_mm`; `reach` adds every wall
-/// within that distance of `cut_point` (the blade's reach) with its nodes.
+/// within that distance of `cut_point` (the blade's reach) with its nodes. Walls in
+/// `severed` (cut by earlier plunges) carry no load: they are left out, and a node is not
+/// held for lacking them.
 pub fn around_cut(
     index: &BlockIndex,
     material: &Material,
@@ -95,6 +97,7 @@ pub fn around_cut(
     cut_s_mm: f64,
     reach_mm: f64,
     opt: &RegionOptions,
+    severed: &BTreeSet<usize>,
 ) -> Result<Region, RegionError> {
     let block = index.block;
     let Some(w) = block.walls.get(wall) else {
@@ -122,6 +125,9 @@ pub fn around_cut(
         let mut next = BTreeSet::new();
         for &n in &frontier {
             for &wi in &index.node_walls[n] {
+                if severed.contains(&wi) && wi != wall {
+                    continue;
+                }
                 if walls.insert(wi) {
                     let o = &block.walls[wi];
                     for m in [o.a, o.b] {
@@ -137,7 +143,9 @@ pub fn around_cut(
     for si in index.segments_near(cut_point, cut_point, reach_mm) {
         let wi = index.segment_wall[si];
         let (a, b) = index.segments[si];
-        if scenes::geom::point_segment_distance(cut_point, a, b).0 <= reach_mm {
+        if scenes::geom::point_segment_distance(cut_point, a, b).0 <= reach_mm
+            && (wi == wall || !severed.contains(&wi))
+        {
             walls.insert(wi);
         }
     }
@@ -156,7 +164,9 @@ pub fn around_cut(
     let nodes = block_nodes
         .iter()
         .map(|&m| {
-            let complete = index.node_walls[m].iter().all(|x| walls.contains(x));
+            let complete = index.node_walls[m]
+                .iter()
+                .all(|x| walls.contains(x) || severed.contains(x));
             NodeSpec {
                 position: block.nodes[m] - cut_point,
                 support: if complete {

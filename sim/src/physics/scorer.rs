@@ -14,6 +14,7 @@ use planner::scorer::{Candidate, CutScorer};
 use scenes::block::Block;
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
 
 /// How damage is summed from a plunge's results (each term 1 at its limit).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -77,13 +78,27 @@ impl<'b> PhysicsScorer<'b> {
         }
     }
 
-    /// Simulates the plunge at `point` (block frame) on `wall`, blade at `knife_rad`.
+    /// Simulates the plunge at `point` (block frame) on `wall`, blade at `knife_rad`, on
+    /// the intact block.
     pub fn simulate(
         &self,
         wall: usize,
         point: Vec2,
         knife_rad: f64,
         options: &RegionOptions,
+    ) -> Result<CutScore, ScoreError> {
+        self.simulate_after(wall, point, knife_rad, options, &BTreeSet::new())
+    }
+
+    /// [`Self::simulate`] on the block as earlier plunges left it: the walls in `severed`
+    /// are cut through and carry no load.
+    pub fn simulate_after(
+        &self,
+        wall: usize,
+        point: Vec2,
+        knife_rad: f64,
+        options: &RegionOptions,
+        severed: &BTreeSet<usize>,
     ) -> Result<CutScore, ScoreError> {
         let block = self.index.block;
         let w = block
@@ -95,7 +110,15 @@ impl<'b> PhysicsScorer<'b> {
             })?;
         let s = arc_length_of(&w.points, point);
         let reach = 0.5 * self.knife.width_mm + 0.5;
-        let region = around_cut(&self.index, &self.material, wall, s, reach, options)?;
+        let region = around_cut(
+            &self.index,
+            &self.material,
+            wall,
+            s,
+            reach,
+            options,
+            severed,
+        )?;
         let mut net = Network::build(region.spec.clone())?;
         let result = plunge(
             &mut net,
