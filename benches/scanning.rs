@@ -6,7 +6,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
-use driver::scan::vision::{recognise, VisionOptions};
+use driver::scan::vision::{recognise, recognise_evened, VisionOptions};
 use driver::scan::ScanOptions;
 use scenes::generate::{generate, Preset};
 use scenes::geom::Vec2;
@@ -50,26 +50,6 @@ fn bench(c: &mut Criterion) {
         threads as f64 * new_area / per_frame,
         threads as f64 * view.x * view.y / per_frame
     );
-    let refs: Vec<Option<&_>> = frames.iter().map(Some).collect();
-    let ro = driver::scan::registration::RegistrationOptions::default();
-    let t = std::time::Instant::now();
-    let mut rounds = 0;
-    let mut pairs = 0;
-    while t.elapsed().as_secs_f64() < 3.0 {
-        pairs = driver::scan::registration::register(&refs, &centres, &model, &ro)
-            .expect("register")
-            .pairs;
-        rounds += 1;
-    }
-    // Registration runs on every core itself: its time is wall time.
-    let register_per_frame = t.elapsed().as_secs_f64() / (rounds * frames.len()) as f64;
-    let both = per_frame / threads as f64 + register_per_frame;
-    eprintln!(
-        "registration ({pairs} pairs among {} frames), all cores: {:.1} ms a frame; recognition and registration together ≈ {:.0} mm² of block/s",
-        frames.len(),
-        1e3 * register_per_frame,
-        new_area / both
-    );
     let mut g = c.benchmark_group("scan");
     g.sample_size(10);
     g.throughput(Throughput::Elements(frames.len() as u64));
@@ -87,9 +67,35 @@ fn bench(c: &mut Criterion) {
             });
         })
     });
+    // Registration works on the frames as recognition evened them (no work twice).
+    let evened: Vec<_> = frames
+        .iter()
+        .map(|f| recognise_evened(f, &model, &opts).expect("recognise").1)
+        .collect();
+    let refs: Vec<Option<&_>> = evened.iter().map(Some).collect();
+    let ro = driver::scan::registration::RegistrationOptions::default();
+    let t = std::time::Instant::now();
+    let mut rounds = 0;
+    let mut pairs = 0;
+    while t.elapsed().as_secs_f64() < 3.0 {
+        pairs = driver::scan::registration::register_evened(&refs, &centres, &model, &ro)
+            .expect("register")
+            .pairs;
+        rounds += 1;
+    }
+    // Registration runs on every core itself: its time is wall time.
+    let register_per_frame = t.elapsed().as_secs_f64() / (rounds * frames.len()) as f64;
+    let both = per_frame / threads as f64 + register_per_frame;
+    eprintln!(
+        "registration ({pairs} pairs among {} frames), all cores: {:.1} ms a frame; recognition and registration together ≈ {:.0} mm² of block/s",
+        frames.len(),
+        1e3 * register_per_frame,
+        new_area / both
+    );
     g.bench_function("register_12_frames_all_cores", |b| {
         b.iter(|| {
-            driver::scan::registration::register(&refs, &centres, &model, &ro).expect("register")
+            driver::scan::registration::register_evened(&refs, &centres, &model, &ro)
+                .expect("register")
         })
     });
     g.finish();

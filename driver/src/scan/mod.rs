@@ -20,7 +20,7 @@ use scenes::geom::Vec2;
 use scenes::Block;
 use serde::Serialize;
 use std::collections::HashMap;
-use vision::{recognise, VisionError, VisionOptions};
+use vision::{recognise_evened, VisionError, VisionOptions};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ScanError {
@@ -185,7 +185,7 @@ pub fn scan_watched(
     // Frames are grabbed in order on this thread (the camera and the machine are one
     // at a time) and recognised on every core meanwhile; merged in frame order.
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
-    type Seen = Result<(camera::GrayImage, vision::FrameDetection), VisionError>;
+    type Seen = Result<(camera::GrayImage, vision::FrameDetection, opencv::core::Mat), VisionError>;
     let mut detections: Vec<Option<Seen>> = (0..positions.len()).map(|_| None).collect();
     let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, camera::GrayImage)>(workers);
     let rx = std::sync::Mutex::new(rx);
@@ -196,7 +196,7 @@ pub fn scan_watched(
             scope.spawn(move || loop {
                 let job = rx.lock().ok().and_then(|r| r.recv().ok());
                 let Some((f, image)) = job else { break };
-                let seen = recognise(&image, model, vopts).map(|d| (image, d));
+                let seen = recognise_evened(&image, model, vopts).map(|(d, e)| (image, d, e));
                 if done_tx.send((f, seen)).is_err() {
                     break;
                 }
@@ -233,16 +233,16 @@ pub fn scan_watched(
     // Where each frame really was: registered against its neighbours.
     let registration = match &opts.registration {
         Some(ro) => {
-            let images: Vec<Option<&camera::GrayImage>> = detections
+            let evened: Vec<Option<&opencv::core::Mat>> = detections
                 .iter()
                 .map(|d| match d {
-                    Some(Ok((image, det))) if !det.out_of_focus && det.foreground > 0.0 => {
-                        Some(image)
+                    Some(Ok((_, det, evened))) if !det.out_of_focus && det.foreground > 0.0 => {
+                        Some(evened)
                     }
                     _ => None,
                 })
                 .collect();
-            registration::register(&images, positions, &model, ro)
+            registration::register_evened(&evened, positions, &model, ro)
                 .map_err(ScanError::Registration)?
         }
         None => registration::Registration {
@@ -259,7 +259,7 @@ pub fn scan_watched(
                 .copied()
                 .unwrap_or(Vec2::ZERO);
         let det = match detections[f].take() {
-            Some(Ok((image, d))) => {
+            Some(Ok((image, d, _))) => {
                 watch(f, centre, &image, &d);
                 d
             }

@@ -145,7 +145,22 @@ pub fn register(
     model: &CameraModel,
     opts: &RegistrationOptions,
 ) -> Result<Registration, VisionError> {
+    let prepared_frames =
+        on_every_core(images.len(), |k| images[k].map(|img| prepared(img, model)))?;
+    let refs: Vec<Option<&Mat>> = prepared_frames.iter().map(Option::as_ref).collect();
+    register_evened(&refs, commanded, model, opts)
+}
+
+/// [`register`] from the frames as recognition already evened them
+/// ([`super::vision::recognise_evened`]), so the work is not done twice.
+pub fn register_evened(
+    prepared_frames: &[Option<&Mat>],
+    commanded: &[Vec2],
+    model: &CameraModel,
+    opts: &RegistrationOptions,
+) -> Result<Registration, VisionError> {
     let n = commanded.len();
+    let images = prepared_frames;
     let view = model.view_mm();
     // Candidate pairs: frames that overlap.
     let mut pairs: Vec<(usize, usize)> = Vec::new();
@@ -163,11 +178,10 @@ pub fn register(
             }
         }
     }
-    // Prepare the frames and compare the pairs on every core.
-    let prepared_frames = on_every_core(n, |k| images[k].map(|img| prepared(img, model)))?;
+    // Compare the pairs on every core.
     let measured = on_every_core(pairs.len(), |k| {
         let (i, j) = pairs[k];
-        match (&prepared_frames[i], &prepared_frames[j]) {
+        match (prepared_frames[i], prepared_frames[j]) {
             (Some(a), Some(b)) => {
                 pair_offset(a, b, commanded[i], commanded[j], model, opts).transpose()
             }

@@ -143,6 +143,16 @@ pub fn recognise(
     model: &CameraModel,
     opts: &VisionOptions,
 ) -> Result<FrameDetection, VisionError> {
+    recognise_evened(img, model, opts).map(|(d, _)| d)
+}
+
+/// [`recognise`], also giving the frame as it was evened out ([`evened`]), for the
+/// registration.
+pub fn recognise_evened(
+    img: &GrayImage,
+    model: &CameraModel,
+    opts: &VisionOptions,
+) -> Result<(FrameDetection, Mat), VisionError> {
     let ppm = model.px_per_mm;
     let tophat = evened(img, model)?;
     let mut binary = Mat::default();
@@ -156,7 +166,7 @@ pub fn recognise(
     // Otsu splits any image in two, noise included: without walls brighter than the
     // cell bottoms by a clear margin there is nothing to recognise (never invent walls).
     if level < opts.min_contrast {
-        return Ok(FrameDetection::default());
+        return Ok((FrameDetection::default(), tophat));
     }
     let (w, h) = (img.width, img.height);
     let skel = thin(binary.data_bytes()?, w, h);
@@ -196,17 +206,20 @@ pub fn recognise(
         }
     };
     if sharpness < opts.min_sharpness {
-        return Ok(FrameDetection {
-            foreground,
-            sharpness,
-            out_of_focus: true,
-            ..FrameDetection::default()
-        });
+        return Ok((
+            FrameDetection {
+                foreground,
+                sharpness,
+                out_of_focus: true,
+                ..FrameDetection::default()
+            },
+            tophat,
+        ));
     }
     let mut det = analyse(&skel, &dist, &grey, w, h, ppm, opts);
     det.foreground = foreground;
     det.sharpness = sharpness;
-    Ok(det)
+    Ok((det, tophat))
 }
 
 /// Zhang–Suen thinning (the algorithm of OpenCV's `ximgproc::thinning`, on the
