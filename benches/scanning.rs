@@ -78,7 +78,7 @@ fn bench(c: &mut Criterion) {
     let mut rounds = 0;
     let mut pairs = 0;
     while t.elapsed().as_secs_f64() < 3.0 {
-        pairs = driver::scan::registration::register_evened(&refs, &centres, &model, &ro)
+        pairs = driver::scan::registration::register(&refs, &centres, &model, &ro)
             .expect("register")
             .pairs;
         rounds += 1;
@@ -94,8 +94,7 @@ fn bench(c: &mut Criterion) {
     );
     g.bench_function("register_12_frames_all_cores", |b| {
         b.iter(|| {
-            driver::scan::registration::register_evened(&refs, &centres, &model, &ro)
-                .expect("register")
+            driver::scan::registration::register(&refs, &centres, &model, &ro).expect("register")
         })
     });
     g.finish();

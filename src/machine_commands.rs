@@ -959,17 +959,7 @@ pub fn calibrate(a: &CalibrateArgs, out: &Output) -> Result<()> {
             k2: a.twin_k2,
             ..guess.clone()
         };
-        let outline = vec![
-            Vec2::new(0.0, 0.0),
-            Vec2::new(1.0, 0.0),
-            Vec2::new(1.0, 1.0),
-        ];
-        let cam = TwinCamera::new(
-            &Block::empty(outline),
-            Vec2::ZERO,
-            lens.clone(),
-            Imaging::default(),
-        );
+        let cam = TwinCamera::without_block(lens.clone(), Imaging::default());
         let size = Vec2::new(cols as f64, rows as f64) * a.square_mm;
         let half = lens.view_mm() * 0.5;
         let views: Vec<_> = [

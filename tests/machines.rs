@@ -396,29 +396,7 @@ fn any_sender_can_drive_twin_serve() {
     let g = dir.join("part.nc");
     std::fs::write(&g, program(30)).expect("write");
     let link = dir.join("tty");
-    let server = std::process::Command::new(env!("CARGO_BIN_EXE_honeycut"))
-        .args([
-            "--json",
-            "twin-serve",
-            "--link",
-            &link.to_string_lossy(),
-            "--baud",
-            "0",
-            "--speed",
-            "0",
-            "--serve-for",
-            "20",
-        ])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("spawn twin-serve");
-    for _ in 0..100 {
-        if link.exists() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let server = crate::util::twin_serve(&link, 20);
     let (code, stdout, stderr) = honeycut(&[
         "--json",
         "run",
@@ -427,15 +405,10 @@ fn any_sender_can_drive_twin_serve() {
         "--gcode",
         &g.to_string_lossy(),
     ]);
-    let _ = std::process::Command::new("kill")
-        .args(["-INT", &server.id().to_string()])
-        .status();
-    let out = server.wait_with_output().expect("twin-serve ends");
+    let s = crate::util::stop_twin_serve(server);
     assert_eq!(code, 0, "{stdout}{stderr}");
     let v: serde_json::Value = serde_json::from_str(&stdout).expect("json");
     assert_eq!(v["cuts_done"], 30);
-    let s: serde_json::Value =
-        serde_json::from_slice(&out.stdout).expect("twin-serve prints its figures");
     assert_eq!(s["plunges"], 30);
     assert_eq!(s["overflows"], 0);
     assert!(!link.exists(), "twin-serve removes its link");

@@ -175,8 +175,9 @@ fn the_scan_command_writes_a_block_map_that_loads_and_reports_its_accuracy() {
 }
 
 /// Six views of a 9 × 7 board of 4 mm squares at several places and angles, reaching the
-/// corners of the view.
-fn checkerboard_views(cam: &TwinCamera) -> Vec<driver::scan::camera::GrayImage> {
+/// corners of the view, by a camera with the lens of `model`.
+fn checkerboard_views(model: &CameraModel) -> Vec<driver::scan::camera::GrayImage> {
+    let cam = TwinCamera::without_block(model.clone(), Imaging::default());
     [
         (Vec2::new(-18.0, -14.0), 0.0),
         (Vec2::new(-31.0, -23.0), 3.0),
@@ -199,18 +200,7 @@ fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
         k2: 0.02,
         ..CameraModel::default()
     };
-    let outline = vec![
-        Vec2::new(0.0, 0.0),
-        Vec2::new(1.0, 0.0),
-        Vec2::new(1.0, 1.0),
-    ];
-    let cam = TwinCamera::new(
-        &scenes::Block::empty(outline),
-        Vec2::new(0.0, 0.0),
-        model.clone(),
-        Imaging::default(),
-    );
-    let views = checkerboard_views(&cam);
+    let views = checkerboard_views(&model);
     // Calibrate from a camera believed distortion-free.
     let guess = CameraModel {
         k1: 0.0,
@@ -475,19 +465,8 @@ fn the_calibrate_command_measures_a_lens_from_pictures_of_a_checkerboard() {
         k2: 0.015,
         ..CameraModel::default()
     };
-    let outline = vec![
-        Vec2::new(0.0, 0.0),
-        Vec2::new(1.0, 0.0),
-        Vec2::new(1.0, 1.0),
-    ];
-    let cam = TwinCamera::new(
-        &scenes::Block::empty(outline),
-        Vec2::ZERO,
-        lens.clone(),
-        Imaging::default(),
-    );
     let mut pictures = Vec::new();
-    for (i, view) in checkerboard_views(&cam).iter().enumerate() {
+    for (i, view) in checkerboard_views(&lens).iter().enumerate() {
         let p = dir.join(format!("view{i}.png"));
         view.save(&p).expect("save");
         pictures.push(p.to_str().expect("path").to_string());
@@ -533,24 +512,7 @@ fn a_scan_moves_a_controller_on_a_serial_port_and_a_real_camera_is_named() {
     let (c, _, e) = honeycut(&["generate", "--seed", "2", "--size", "120x90", "-o", b]);
     assert_eq!(c, 0, "{e}");
     let link = dir.join("tty");
-    let server = std::process::Command::new(env!("CARGO_BIN_EXE_honeycut"))
-        .args([
-            "--json",
-            "twin-serve",
-            "--link",
-            link.to_str().expect("path"),
-        ])
-        .args(["--baud", "0", "--speed", "0", "--serve-for", "30"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("spawn twin-serve");
-    for _ in 0..100 {
-        if link.exists() {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
+    let server = crate::util::twin_serve(&link, 30);
     let port = link.to_str().expect("path");
     let (code, stdout, stderr) = honeycut(&[
         "--json", "scan", "--twin", "--block", b, "--port", port, "--report",
@@ -565,10 +527,7 @@ fn a_scan_moves_a_controller_on_a_serial_port_and_a_real_camera_is_named() {
         "--region",
         "0,0,50,50",
     ]);
-    let _ = std::process::Command::new("kill")
-        .args(["-INT", &server.id().to_string()])
-        .status();
-    let served = server.wait_with_output().expect("twin-serve ends");
+    let s = crate::util::stop_twin_serve(server);
     assert_eq!(code, 0, "{stderr}");
     let r: serde_json::Value = serde_json::from_str(&stdout).expect("json");
     let frames = r["frames"].as_u64().expect("frames");
@@ -577,7 +536,6 @@ fn a_scan_moves_a_controller_on_a_serial_port_and_a_real_camera_is_named() {
         r["accuracy"]["wall_precision"].as_f64().expect("precision") >= 0.99,
         "{r}"
     );
-    let s: serde_json::Value = serde_json::from_slice(&served.stdout).expect("twin-serve json");
     // Connect and home, then one move a frame.
     assert!(s["lines"].as_u64().expect("lines") >= frames, "{s}");
     assert_eq!(code2, 1);

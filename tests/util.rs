@@ -39,3 +39,39 @@ pub fn honeycut(args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+
+/// Starts `honeycut twin-serve` (JSON figures on its stdout, no baud limit, machine time)
+/// at `link` for at most `serve_for_s`, and waits for the link to appear. Stop it with
+/// [`stop_twin_serve`].
+pub fn twin_serve(link: &Path, serve_for_s: u32) -> std::process::Child {
+    let server = std::process::Command::new(env!("CARGO_BIN_EXE_honeycut"))
+        .args(["--json", "twin-serve", "--link", &link.to_string_lossy()])
+        .args([
+            "--baud",
+            "0",
+            "--speed",
+            "0",
+            "--serve-for",
+            &serve_for_s.to_string(),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn twin-serve");
+    for _ in 0..100 {
+        if link.exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    server
+}
+
+/// Stops a [`twin_serve`] (as Ctrl-C does) and returns the figures it printed.
+pub fn stop_twin_serve(server: std::process::Child) -> serde_json::Value {
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status();
+    let out = server.wait_with_output().expect("twin-serve ends");
+    serde_json::from_slice(&out.stdout).expect("twin-serve prints its figures")
+}

@@ -343,6 +343,13 @@ impl TwinCamera {
         self.finish(&self.coverage(centre), frame_no)
     }
 
+    /// A twin camera looking at no block: for what is rendered on purpose (a
+    /// checkerboard for calibration).
+    pub fn without_block(model: CameraModel, imaging: Imaging) -> Self {
+        let outline = vec![Vec2::ZERO, Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0)];
+        TwinCamera::new(&Block::empty(outline), Vec2::ZERO, model, imaging)
+    }
+
     /// A checkerboard of `cols` × `rows` squares of `square_mm` lying on the block's top
     /// face, its corner at `corner_mm` from the optical axis, turned by `angle_deg`, as
     /// this camera sees it (for calibration).

@@ -242,7 +242,7 @@ pub fn scan_watched(
                     _ => None,
                 })
                 .collect();
-            registration::register_evened(&evened, positions, &model, ro)
+            registration::register(&evened, positions, &model, ro)
                 .map_err(ScanError::Registration)?
         }
         None => registration::Registration {

@@ -4,8 +4,8 @@
 //! offset against that, and a least-squares fit of all pairs (held to the commanded
 //! positions on average) gives each frame's correction.
 
-use super::camera::{CameraModel, GrayImage};
-use super::vision::{evened, VisionError};
+use super::camera::CameraModel;
+use super::vision::VisionError;
 use opencv::core::{self, Mat, Point, Rect, Size, CV_32F};
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -50,13 +50,6 @@ pub struct Registration {
     pub rejected: usize,
     /// RMS of what the fit leaves of the measured pair offsets, mm.
     pub residual_rms_mm: f64,
-}
-
-/// The frame as registration sees it: [`evened`] (undistorted, the light evened out, so
-/// vignetting, which does not move with the block, does not pull the match), kept as bytes
-/// (a quarter of the memory of floats; windows are converted as they are compared).
-fn prepared(img: &GrayImage, model: &CameraModel) -> Result<Mat, VisionError> {
-    evened(img, model)
 }
 
 /// The offset of frame `j` against frame `i` (true minus commanded, `j` less `i`), mm,
@@ -138,22 +131,11 @@ fn pair_offset(
     Ok(Some((Vec2::new(-sx / ppm, sy / ppm), response)))
 }
 
-/// Registers the frames (`None` for a frame not to be used, e.g. out of focus).
+/// Registers the frames, given as recognition evened them
+/// ([`super::vision::recognise_evened`]: undistorted, the light evened out, so vignetting,
+/// which does not move with the block, does not pull the match); `None` for a frame not
+/// to be used (out of focus, empty).
 pub fn register(
-    images: &[Option<&GrayImage>],
-    commanded: &[Vec2],
-    model: &CameraModel,
-    opts: &RegistrationOptions,
-) -> Result<Registration, VisionError> {
-    let prepared_frames =
-        on_every_core(images.len(), |k| images[k].map(|img| prepared(img, model)))?;
-    let refs: Vec<Option<&Mat>> = prepared_frames.iter().map(Option::as_ref).collect();
-    register_evened(&refs, commanded, model, opts)
-}
-
-/// [`register`] from the frames as recognition already evened them
-/// ([`super::vision::recognise_evened`]), so the work is not done twice.
-pub fn register_evened(
     prepared_frames: &[Option<&Mat>],
     commanded: &[Vec2],
     model: &CameraModel,

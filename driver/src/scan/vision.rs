@@ -146,8 +146,8 @@ pub fn recognise(
     recognise_evened(img, model, opts).map(|(d, _)| d)
 }
 
-/// [`recognise`], also giving the frame as it was evened out ([`evened`]), for the
-/// registration.
+/// [`recognise`], also giving the frame as it was evened out ([`evened`]), for
+/// [`super::registration::register`].
 pub fn recognise_evened(
     img: &GrayImage,
     model: &CameraModel,
