@@ -45,7 +45,7 @@ bench: deps
 # × 3 presets, and 1,000 random plunges (250 blocks × 4) on the physics model.
 stress: deps
 	HONEYCUT_PLAN_SEEDS=500 $(CARGO) test --release --test integration -- planning::plans_keep
-	HONEYCUT_PHYSICS_SEEDS=250 $(CARGO) test --release --test integration -- physics::plunges_on_random_blocks
+	HONEYCUT_PHYSICS_SEEDS=250 $(CARGO) test --release --test integration -- physics::fast_plunges_on_random_blocks physics::rapier_plunges_on_random_blocks
 
 check-deps:
 	@sh scripts/check-deps.sh

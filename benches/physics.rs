@@ -1,6 +1,6 @@
-//! Physics figures (issue 4, part A): candidate cuts per second on the fast local model,
-//! scoring a ~300-cut plan, and the compression test of a 6 × 7-cell patch.
-//! Run with `make bench`.
+//! Physics figures (issue 4, part A): candidate cuts per second on the fast model as the
+//! planner asks for them, scoring a ~300-cut plan in cutting order, and the compression
+//! test of a 6 × 7-cell patch. Run with `make bench`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use scenes::generate::{generate, params::Preset};
@@ -9,35 +9,49 @@ use sim::physics::compress::{compress, CompressionOptions};
 use sim::physics::plunge::KnifeSpec;
 use sim::physics::region::RegionOptions;
 use sim::physics::scorer::PhysicsScorer;
+use std::collections::BTreeSet;
 use std::hint::black_box;
 use std::time::Duration;
 
-/// Cuts 0.75 mm from a node, square to the wall, on `n` walls spread over the block.
-fn cuts(block: &scenes::Block, n: usize) -> Vec<(usize, Vec2, f64)> {
+/// Walls spread over the block (longer than 2 mm).
+fn walls(block: &scenes::Block, n: usize) -> Vec<usize> {
     let step = (block.walls.len() / n).max(1);
     (0..block.walls.len())
         .step_by(step)
         .filter(|&w| block.walls[w].length_mm() > 2.0)
         .take(n)
-        .map(|w| {
-            let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
-            (w, p, t.perp().angle())
-        })
         .collect()
 }
 
-/// Scores `cuts` on every core, as `honeycut score` does.
-fn score_all(sc: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> usize {
+/// The places the planner tries on a wall with the physics scorer (`planner::cuts`):
+/// from the optimum (0.75 mm from the node) outward in 0.25 mm steps, up to 16 places,
+/// the blade square to the wall.
+fn planner_candidates(block: &scenes::Block, n_walls: usize) -> Vec<(usize, Vec2, f64)> {
+    let mut out = Vec::new();
+    for w in walls(block, n_walls) {
+        let pts = &block.walls[w].points;
+        let half = 0.5 * block.walls[w].length_mm();
+        let mut u = 0.75;
+        while u < half && u <= 0.75 + 15.0 * 0.25 + 1e-9 {
+            let (p, t) = sim::physics::network::point_at(pts, u);
+            out.push((w, p, t.perp().angle()));
+            u += 0.25;
+        }
+    }
+    out
+}
+
+/// Runs `f` over `items` on every core.
+fn on_all_cores<T: Sync>(items: &[T], f: impl Fn(usize, &T) -> bool + Sync) -> usize {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let opts = RegionOptions::local();
     std::thread::scope(|s| {
         for _ in 0..threads {
             s.spawn(|| loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(&(w, p, a)) = cuts.get(i) else { break };
-                if sc.simulate(w, p, a, &opts).is_ok() {
+                let Some(x) = items.get(i) else { break };
+                if f(i, x) {
                     done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 }
             });
@@ -50,30 +64,71 @@ fn bench_physics(c: &mut Criterion) {
     let block = generate(&Preset::Typical.params(), 400.0, 300.0, 7)
         .expect("generate")
         .block;
-    let sc = PhysicsScorer::new(&block, KnifeSpec::default());
-    let one = cuts(&block, 1)[0];
-    c.bench_function("physics/one_candidate_local_model", |b| {
+    let knife = KnifeSpec::default();
+    let one = planner_candidates(&block, 1)[0];
+    {
+        let sc = PhysicsScorer::new(&block, knife.clone());
+        let none = BTreeSet::new();
+        let _ = sc.simulate_fast(one.0, one.1, one.2, &none);
+        c.bench_function("physics/fast_one_candidate_wall_condensed", |b| {
+            b.iter(|| black_box(sc.simulate_fast(one.0, one.1, one.2, &none).expect("fast")))
+        });
+    }
+    c.bench_function("physics/fast_one_wall_cold", |b| {
         b.iter(|| {
+            let sc = PhysicsScorer::new(&block, knife.clone());
             black_box(
-                sc.simulate(one.0, one.1, one.2, &RegionOptions::local())
-                    .expect("simulate"),
+                sc.simulate_fast(one.0, one.1, one.2, &BTreeSet::new())
+                    .expect("fast"),
             )
         })
     });
-    let batch = cuts(&block, 100);
+    // As the planner asks: many places on each wall, a fresh scorer each round (every
+    // wall's surroundings condensed inside the measurement).
+    let batch = planner_candidates(&block, 40);
     let mut g = c.benchmark_group("physics/candidates");
     g.sample_size(10);
     g.throughput(criterion::Throughput::Elements(batch.len() as u64));
-    g.bench_function("100_candidates_all_cores", |b| {
-        b.iter(|| black_box(score_all(&sc, &batch)))
+    g.bench_function(format!("{}_on_40_walls_all_cores", batch.len()), |b| {
+        b.iter(|| {
+            let sc = PhysicsScorer::new(&block, knife.clone());
+            let none = BTreeSet::new();
+            black_box(on_all_cores(&batch, |_, &(w, p, a)| {
+                sc.simulate_fast(w, p, a, &none).is_ok()
+            }))
+        })
     });
     g.finish();
-    let plan = cuts(&block, 300);
+    // A plan's cuts in cutting order, each on the block as the earlier ones left it (no
+    // reuse: every cut condenses its own surroundings), as `honeycut score` does.
+    let plan: Vec<(usize, Vec2, f64)> = walls(&block, 300)
+        .into_iter()
+        .map(|w| {
+            let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
+            (w, p, t.perp().angle())
+        })
+        .collect();
+    let severed: Vec<BTreeSet<usize>> = (0..plan.len())
+        .map(|i| plan[..i].iter().map(|c| c.0).collect())
+        .collect();
     let mut g = c.benchmark_group("physics/score_plan");
     g.sample_size(10);
-    g.measurement_time(Duration::from_secs(30));
-    g.bench_function("300_cuts_all_cores", |b| {
-        b.iter(|| black_box(score_all(&sc, &plan)))
+    g.measurement_time(Duration::from_secs(20));
+    g.bench_function(format!("{}_cuts_in_order_all_cores", plan.len()), |b| {
+        b.iter(|| {
+            let sc = PhysicsScorer::new(&block, knife.clone());
+            black_box(on_all_cores(&plan, |i, &(w, p, a)| {
+                sc.simulate_fast(w, p, a, &severed[i]).is_ok()
+            }))
+        })
+    });
+    g.finish();
+    // The rapier models, for scale.
+    let sc = PhysicsScorer::new(&block, knife.clone());
+    let mut g = c.benchmark_group("physics/rapier");
+    g.sample_size(10);
+    g.bench_function("one_cut_local", |b| {
+        b.iter(|| black_box(sc.simulate(one.0, one.1, one.2, &RegionOptions::local())))
     });
     g.finish();
     if std::env::var_os("HONEYCUT_BENCH_COMPRESS").is_some() {

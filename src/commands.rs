@@ -599,6 +599,7 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
             // shows them rather than stopping.
             allow_problems: true,
             scorer: "geometric".into(),
+            hold_down: HoldDownArgs::default(),
         },
         out,
     )?;
@@ -607,8 +608,9 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
             block: scanned_path.clone(),
             plan: dir.join("plan.json"),
             worst: 3,
-            model: "local".into(),
+            model: "fast".into(),
             compare: 0,
+            hold_down: HoldDownArgs::default(),
             csv: Some(dir.join("scores.csv")),
             independent: false,
         },
@@ -698,6 +700,9 @@ pub struct PlanArgs {
     /// plunge simulated on the final placement; slower).
     #[arg(long, default_value = "geometric", value_parser = ["geometric", "physics"])]
     scorer: String,
+    /// The hold-down the physics scorer simulates.
+    #[command(flatten)]
+    hold_down: HoldDownArgs,
 }
 
 fn plan_settings(a: &PlanArgs) -> Result<planner::Settings> {
@@ -760,7 +765,11 @@ pub fn plan(a: &PlanArgs, out: &Output) -> Result<()> {
     };
     let physics;
     let scorer: &dyn planner::scorer::CutScorer = if a.scorer == "physics" {
-        physics = sim::physics::scorer::PhysicsScorer::new(&block, knife_spec(&settings));
+        physics = sim::physics::scorer::PhysicsScorer::with_fast(
+            &block,
+            knife_spec(&settings),
+            a.hold_down.fast_options()?,
+        );
         &physics
     } else {
         &geometric
@@ -1051,6 +1060,64 @@ fn knife_spec(s: &planner::Settings) -> sim::physics::plunge::KnifeSpec {
     }
 }
 
+/// The spring-loaded hold-down, as the physics sees it (a friction foundation under every
+/// wall; see `sim::physics::fast::HoldDown`).
+#[derive(Args, Clone, Debug)]
+pub struct HoldDownArgs {
+    /// Hold-down pressure on the block, kPa (0: no hold-down; the block is then held
+    /// against rigid motion only).
+    #[arg(long, default_value_t = 20.0)]
+    hold_down_kpa: f64,
+    /// Friction coefficient of the table and of the hold-down plate.
+    #[arg(long, default_value_t = 0.4)]
+    friction: f64,
+    /// Displacement at which a wall's edges start to slide on the table, mm.
+    #[arg(long, default_value_t = 0.3)]
+    presliding_mm: f64,
+}
+
+impl HoldDownArgs {
+    fn fast_options(&self) -> Result<sim::physics::fast::FastOptions> {
+        use sim::physics::fast::{FastOptions, HoldDown};
+        for (name, v) in [
+            ("--hold-down-kpa", self.hold_down_kpa),
+            ("--friction", self.friction),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("{name} {v}: must be a number ≥ 0");
+            }
+        }
+        if !(self.presliding_mm.is_finite() && self.presliding_mm > 0.0) {
+            bail!(
+                "--presliding-mm {}: must be a number > 0",
+                self.presliding_mm
+            );
+        }
+        if self.hold_down_kpa == 0.0 || self.friction == 0.0 {
+            return Ok(FastOptions {
+                hold_down: None,
+                element_mm: f64::INFINITY,
+                ..FastOptions::default()
+            });
+        }
+        Ok(FastOptions::with_hold_down(HoldDown {
+            pressure_kpa: self.hold_down_kpa,
+            friction: self.friction,
+            presliding_mm: self.presliding_mm,
+        }))
+    }
+}
+
+impl Default for HoldDownArgs {
+    fn default() -> Self {
+        HoldDownArgs {
+            hold_down_kpa: 20.0,
+            friction: 0.4,
+            presliding_mm: 0.3,
+        }
+    }
+}
+
 #[derive(Args)]
 pub struct ScoreArgs {
     /// Block map (.json) the plan was made on.
@@ -1062,13 +1129,18 @@ pub struct ScoreArgs {
     /// How many of the worst cuts to list.
     #[arg(long, default_value_t = 10)]
     worst: usize,
-    /// Model: local (fast, the scorer's) or patch (three rings of cells; slow).
-    #[arg(long, default_value = "local", value_parser = ["local", "patch"])]
+    /// Model: fast (the scorer's: a linear frame of ten rings on the hold-down), local
+    /// (rapier, three rings, coarse) or patch (rapier, three rings, fine; seconds a cut).
+    /// The rapier models have a free edge and no hold-down.
+    #[arg(long, default_value = "fast", value_parser = ["fast", "local", "patch"])]
     model: String,
-    /// Also run this many cuts (spread over the plan) on both models and report how far
-    /// the local model is from the patch model.
+    /// Also run this many cuts (spread over the plan) on the fast model and on the
+    /// rapier patch model (on the region both can model), and on the fast model with twice
+    /// the rings, and report how far apart they are.
     #[arg(long, default_value_t = 0)]
     compare: usize,
+    #[command(flatten)]
+    hold_down: HoldDownArgs,
     /// Write every cut's result as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
@@ -1081,7 +1153,7 @@ pub struct ScoreArgs {
 /// Scores every cut of a plan by simulating its plunge.
 pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
     use sim::physics::region::RegionOptions;
-    use sim::physics::scorer::{compare, CutScore, PhysicsScorer};
+    use sim::physics::scorer::{compare, compare_far_field, CutScore, PhysicsScorer};
     let block = Block::load(&a.block)?;
     let plan = planner::plan::Plan::load(&a.plan)?;
     let settings = planner::Settings {
@@ -1117,7 +1189,8 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
             );
         }
     }
-    let scorer = PhysicsScorer::new(&block, knife_spec(&settings));
+    let scorer =
+        PhysicsScorer::with_fast(&block, knife_spec(&settings), a.hold_down.fast_options()?);
     // What each cut meets: the block as the plunges before it in cutting order left it.
     let severed_before: Vec<std::collections::BTreeSet<usize>> = if a.independent {
         vec![Default::default(); plan.cuts.len()]
@@ -1132,10 +1205,10 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
             })
             .collect()
     };
-    let opts = if a.model == "patch" {
-        RegionOptions::patch()
-    } else {
-        RegionOptions::local()
+    let opts = match a.model.as_str() {
+        "patch" => Some(RegionOptions::patch()),
+        "local" => Some(RegionOptions::local()),
+        _ => None,
     };
     let pb = out.bar(plan.cuts.len() as u64, "simulating plunges");
     let t = std::time::Instant::now();
@@ -1148,15 +1221,12 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let Some(c) = plan.cuts.get(i) else { break };
-                let r = scorer
-                    .simulate_after(
-                        c.wall,
-                        Vec2::new(c.x_mm, c.y_mm),
-                        c.knife_deg.to_radians(),
-                        &opts,
-                        &severed_before[i],
-                    )
-                    .map_err(|e| e.to_string());
+                let (p, k) = (Vec2::new(c.x_mm, c.y_mm), c.knife_deg.to_radians());
+                let r = match &opts {
+                    Some(o) => scorer.simulate_after(c.wall, p, k, o, &severed_before[i]),
+                    None => scorer.simulate_fast(c.wall, p, k, &severed_before[i]),
+                }
+                .map_err(|e| e.to_string());
                 if let Ok(mut s) = slots.lock() {
                     s[i] = Some(r);
                 }
@@ -1214,8 +1284,13 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
                 (c.wall, Vec2::new(c.x_mm, c.y_mm), c.knife_deg.to_radians())
             })
             .collect();
-        let pb = out.step(&format!("comparing local and patch models on {n} cuts"));
-        let ag = compare(&scorer, &sample);
+        let pb = out.step(&format!(
+            "comparing the fast model with the rapier patch and with twice the rings on {n} cuts"
+        ));
+        let ag = vec![
+            compare(&scorer, &sample),
+            compare_far_field(&scorer, &sample),
+        ];
         pb.finish_and_clear();
         Some(ag)
     } else {
@@ -1239,7 +1314,8 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
         seconds: f64,
         cuts_per_second: f64,
         worst: Vec<Worst<'a>>,
-        agreement: Option<sim::physics::scorer::Agreement>,
+        hold_down: Option<sim::physics::fast::HoldDown>,
+        agreement: Option<Vec<sim::physics::scorer::Agreement>>,
     }
     let r = R {
         model: &a.model,
@@ -1259,6 +1335,11 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
                 score: &scored[k].1,
             })
             .collect(),
+        hold_down: if opts.is_none() {
+            scorer.fast.hold_down.clone()
+        } else {
+            None
+        },
         agreement,
     };
     out.report(&r, || {
@@ -1270,28 +1351,40 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
             let _ = writeln!(t, "  cut {i}: {e}");
         }
         if !r.worst.is_empty() {
-            let _ = writeln!(t, "  worst cuts (damage = bond utilisation + set/0.1 mm + collateral/1 N):");
+            let _ = writeln!(
+                t,
+                "{}",
+                if r.model == "fast" {
+                    "  worst cuts (damage = bond utilisation + overload past the plastic moment + collateral/1 N):"
+                } else {
+                    "  worst cuts (damage = bond utilisation + set/0.1 mm + collateral/1 N):"
+                }
+            );
             for w in &r.worst {
                 let s = w.score;
                 let x = &s.result;
                 let _ = writeln!(
                     t,
-                    "  cut {:>4} wall {:>6} at ({:.2}, {:.2}) knife {:.1}°: damage {}{}, peak {:.3} mm, set {:.4} mm, nodes {:.2} N / {:.2} N·mm and {:.2} N / {:.2} N·mm, collateral {:.2} N",
+                    "  cut {:>4} wall {:>6} at ({:.2}, {:.2}) knife {:.1}°: damage {}{}, peak {:.3} mm, set {}, M/Mp {:.2}, nodes {:.2} N / {:.2} N·mm and {:.2} N / {:.2} N·mm, collateral {:.2} N, hold-down slip {:.2}",
                     w.cut, s.wall, s.x_mm, s.y_mm, s.knife_deg,
                     if s.damage.is_finite() { format!("{:.3}", s.damage) } else { "—".into() },
                     if x.converged { "" } else { " (did not converge)" },
-                    x.peak_deflection_mm, x.residual_deflection_mm,
+                    x.peak_deflection_mm,
+                    if x.residual_deflection_mm.is_finite() { format!("{:.4} mm", x.residual_deflection_mm) } else { "past yield".into() },
+                    x.max_moment_ratio,
                     x.node_loads[0].force_n, x.node_loads[0].moment_n_mm,
-                    x.node_loads[1].force_n, x.node_loads[1].moment_n_mm, x.max_collateral_n()
+                    x.node_loads[1].force_n, x.node_loads[1].moment_n_mm, x.max_collateral_n(),
+                    x.slip_utilisation
                 );
             }
         }
-        if let Some(g) = &r.agreement {
+        for g in r.agreement.iter().flatten() {
             let _ = writeln!(
                 t,
-                "  local vs patch model over {} cuts ({} both converged): peak deflection median {:.1} % (worst {:.1} %), node load median {:.1} % (worst {:.1} %); {:.0} % of cuts within 10 % on both",
-                g.cuts, g.compared, 100.0 * g.deflection_median, 100.0 * g.deflection_worst,
-                100.0 * g.node_load_median, 100.0 * g.node_load_worst, 100.0 * g.within_10_percent
+                "  {} over {} cuts ({} both converged): peak deflection median {:.1} % (worst {:.1} %), node load median {:.1} % (worst {:.1} %); {:.0} % of cuts within 10 % on both; {:.2} s a cut for the reference",
+                g.models, g.cuts, g.compared, 100.0 * g.deflection_median, 100.0 * g.deflection_worst,
+                100.0 * g.node_load_median, 100.0 * g.node_load_worst, 100.0 * g.within_10_percent,
+                g.reference_seconds_per_cut
             );
         }
         t

@@ -7,11 +7,14 @@
 
 pub mod beam;
 pub mod compress;
+pub mod fast;
+pub mod frame;
 pub mod material;
 pub mod network;
 pub mod plunge;
 pub mod region;
 pub mod scorer;
+pub mod skyline;
 
 pub use material::{Material, Section};
 pub use network::{Network, NetworkError, NetworkSpec, NodeSpec, Support, WallSpec};

@@ -282,8 +282,8 @@ impl Network {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::ZERO;
         world.integration_parameters.dt = 1.0; // ms
-                                               // One solver iteration a step: the hinge springs are implicit (exact in one step),
-                                               // contacts and welds converge over the steps of a quasi-static load.
+                                               // One solver iteration a step resolves the hinge springs (implicit, exact in one
+                                               // step); the welds closing the cells need more (`set_solver_iterations`).
         world.integration_parameters.num_solver_iterations = 1;
         // Cheap inner iterations resolve the blade's contacts (measured: 1 and 4 leave
         // them half resolved, 16 gives the same answer as 30 steps more).
@@ -599,6 +599,24 @@ impl Network {
             .and_then(|(mb, link)| mb.link(link))
             .map(|l| l.joint.coords()[2] as f64)
             .unwrap_or(0.0)
+    }
+
+    /// Largest hinge moment over its plastic moment.
+    pub fn max_moment_ratio(&self) -> f64 {
+        self.springs
+            .iter()
+            .map(|s| {
+                (s.k_n_mm_per_rad * (self.hinge_angle(s) - s.rest_rad)).abs()
+                    / s.plastic_moment_n_mm
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Sets how many solver iterations a step takes. One resolves the hinge springs
+    /// (implicit in the multibody); the welds that close the cells converge with more:
+    /// a node's stiffness inside a patch is 2× too soft at 1 and within 10 % at 16.
+    pub fn set_solver_iterations(&mut self, n: usize) {
+        self.world.integration_parameters.num_solver_iterations = n.max(1);
     }
 
     /// Elastic energy stored in the hinges, N·mm (= mJ).

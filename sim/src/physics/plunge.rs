@@ -68,8 +68,15 @@ pub struct PlungeResult {
     pub collateral: Vec<Collateral>,
     /// Elastic energy in the walls with the blade in, mJ (N·mm).
     pub energy_mj: f64,
-    /// Hinges that yielded.
+    /// Hinges that yielded (rapier), or element ends past the plastic moment (fast).
     pub yielded_hinges: usize,
+    /// Largest bending moment over its wall's plastic moment, with the blade in.
+    #[serde(default)]
+    pub max_moment_ratio: f64,
+    /// Largest hold-down force over what friction holds (> 1: the block slides under
+    /// the hold-down; 0 without one).
+    #[serde(default)]
+    pub slip_utilisation: f64,
     /// Whether the solve reached equilibrium (and stayed finite). When false the numbers
     /// are the last state reached, not an answer.
     pub converged: bool,
@@ -127,6 +134,7 @@ pub fn plunge(
     let mut loads = [(Vec2::ZERO, 0.0), (Vec2::ZERO, 0.0)];
     let mut collateral: std::collections::BTreeMap<usize, f64> = Default::default();
     let mut energy = 0.0;
+    let mut moment_ratio = 0.0;
     let mut steps = 0;
     let mut last_change = f64::INFINITY;
     let mut prev_deflection = f64::NAN;
@@ -150,6 +158,7 @@ pub fn plunge(
         prev_deflection = deflection;
         if i == total {
             energy = net.elastic_energy();
+            moment_ratio = net.max_moment_ratio();
             // Contact forces at full thickness.
             let dt = net.world.integration_parameters.dt as f64;
             loads = [(Vec2::ZERO, 0.0), (Vec2::ZERO, 0.0)];
@@ -235,6 +244,8 @@ pub fn plunge(
             .collect(),
         energy_mj: energy,
         yielded_hinges: net.springs.iter().filter(|s| s.rest_rad != 0.0).count(),
+        max_moment_ratio: moment_ratio,
+        slip_utilisation: 0.0,
         converged: finite && last_change <= knife.settle_tolerance,
         steps,
     }

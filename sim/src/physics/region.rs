@@ -19,31 +19,38 @@ pub struct RegionOptions {
     pub fine_mm: f64,
     /// Largest segment on the cut wall away from the cut, mm.
     pub coarse_mm: f64,
-    /// How the region's outer nodes are held.
+    /// How the region's outer nodes are held. `Free`: the edge is free and the region is
+    /// held against rigid motion only ([`rigid_hold`]). Clamping or pinning the edge of a
+    /// lattice of inextensible walls locks it: a node tied by two walls to held nodes
+    /// cannot move, and that spreads inward ring by ring.
     pub boundary: Support,
+    /// Solver iterations a step (the welds that close the cells converge with them).
+    pub solver_iterations: usize,
 }
 
 impl RegionOptions {
-    /// The fast local model: the cut wall and two rings of walls around its nodes, the
-    /// outer ends clamped. (One ring is not enough: two inextensible walls clamped at their
-    /// far ends fix their shared node, so the blade would push against a locked node.)
+    /// A coarse rapier model: three rings of walls around the cut wall's nodes, two
+    /// segments a wall, the edge free.
     pub fn local() -> RegionOptions {
         RegionOptions {
-            rings: 2,
+            rings: 3,
             wall_segments: 2,
             fine_mm: 0.2,
             coarse_mm: 2.5,
-            boundary: Support::Clamped,
+            boundary: Support::Free,
+            solver_iterations: 4,
         }
     }
-    /// The reference patch model: three rings of cells around the cut.
+    /// The rapier patch model the fast model is checked against: three rings, six
+    /// segments a wall and 0.1 mm at the cut, the edge free, the cells' welds resolved.
     pub fn patch() -> RegionOptions {
         RegionOptions {
             rings: 3,
             wall_segments: 6,
             fine_mm: 0.1,
             coarse_mm: 1.0,
-            boundary: Support::Clamped,
+            boundary: Support::Free,
+            solver_iterations: 8,
         }
     }
 }
@@ -69,6 +76,34 @@ pub enum RegionError {
         s_mm: f64,
         reason: String,
     },
+}
+
+/// Holds a region with a free edge against rigid motion only, at three degrees of
+/// freedom: `edge` (block node, position) pins the node farthest from `centre`, and holds
+/// the node farthest from that one across the line between them. Returns (pinned node,
+/// held node, direction the held node may slide along), or `None` with fewer than two
+/// edge nodes. The fast and the rapier models pick the same nodes from the same edge.
+pub fn rigid_hold(edge: &[(usize, Vec2)], centre: Vec2) -> Option<(usize, usize, Vec2)> {
+    let far = |from: Vec2, skip: Option<usize>| {
+        edge.iter()
+            .filter(|(n, _)| Some(*n) != skip)
+            .max_by(|a, b| {
+                a.1.dist(from)
+                    .total_cmp(&b.1.dist(from))
+                    .then(b.0.cmp(&a.0))
+            })
+            .copied()
+    };
+    let (pin, at) = far(centre, None)?;
+    let (held, at2) = far(at, Some(pin))?;
+    let along = (at2 - at).normalized();
+    // Axis-aligned, as the frame holds dofs: slide along the axis nearer the line.
+    let axis = if along.x.abs() >= along.y.abs() {
+        Vec2::new(1.0, 0.0)
+    } else {
+        Vec2::new(0.0, 1.0)
+    };
+    Some((pin, held, axis))
 }
 
 /// Arc length of the point on `points` nearest `p`.
@@ -161,7 +196,7 @@ pub fn around_cut(
             });
         }
     }
-    let nodes = block_nodes
+    let mut nodes: Vec<NodeSpec> = block_nodes
         .iter()
         .map(|&m| {
             let complete = index.node_walls[m]
@@ -177,6 +212,28 @@ pub fn around_cut(
             }
         })
         .collect();
+    if opt.boundary == Support::Free {
+        let edge: Vec<(usize, Vec2)> = block_nodes
+            .iter()
+            .filter(|&&m| {
+                !index.node_walls[m]
+                    .iter()
+                    .all(|x| walls.contains(x) || severed.contains(x))
+            })
+            .map(|&m| (m, block.nodes[m]))
+            .collect();
+        if let Some((pin, held, axis)) =
+            rigid_hold(&edge, super::network::point_at(&w.points, 0.5 * len).0)
+        {
+            for (k, &m) in block_nodes.iter().enumerate() {
+                if m == pin {
+                    nodes[k].support = Support::Pinned;
+                } else if m == held {
+                    nodes[k].support = Support::Slider { axis };
+                }
+            }
+        }
+    }
     let mut specs = Vec::new();
     let mut cut_wall = 0;
     for &wi in &walls {

@@ -1,12 +1,16 @@
 //! The physics scorer: ranks candidate cuts by simulated damage, through the planner's
 //! [`CutScorer`] trait, and scores a whole plan.
 //!
-//! Hierarchy: each candidate runs the fast local model (the cut wall and two rings of
-//! walls, [`RegionOptions::local`]); the larger patch model ([`RegionOptions::patch`])
-//! is the reference it is compared against ([`compare`]).
+//! Hierarchy: each candidate runs the fast model ([`super::fast`]: the block around the
+//! cut wall as a linear frame of eight rings on the hold-down, condensed once per wall to
+//! the wall's nodes, with the blade's contacts solved on top). Two measurements say how
+//! far to trust it ([`compare`]): against the rapier patch model
+//! ([`RegionOptions::patch`], nonlinear, six segments a wall) on the region and edge
+//! both can model, and against itself with twice the rings (the far field it leaves out).
 
+use super::fast::{blade_touches, plunge_fast, FastError, FastOptions, Surroundings};
 use super::material::Material;
-use super::network::Network;
+use super::network::{Network, Support};
 use super::plunge::{plunge, KnifeSpec, PlungeResult};
 use super::region::{arc_length_of, around_cut, RegionOptions};
 use planner::index::BlockIndex;
@@ -34,6 +38,16 @@ impl Default for DamageWeights {
     }
 }
 
+/// Which model simulated a cut.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Model {
+    /// The linear frame on the hold-down ([`super::fast`]).
+    Fast,
+    /// A rapier multibody of a region ([`RegionOptions`]).
+    Rapier,
+}
+
 /// One cut's simulated outcome with its damage score.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CutScore {
@@ -43,9 +57,11 @@ pub struct CutScore {
     pub knife_deg: f64,
     /// Block node index at each end of the cut wall.
     pub nodes: [usize; 2],
-    /// Sum of: worst bond utilisation, permanent set / its unit, worst collateral force /
-    /// its unit. Not a number when the simulation did not converge.
+    /// Sum of: worst bond utilisation, permanent set / its unit (the fast model, linear,
+    /// counts the overload past the plastic moment instead: max(0, M/Mp − 1)), worst
+    /// collateral force / its unit. Not a number when the simulation did not converge.
     pub damage: f64,
+    pub model: Model,
     pub result: PlungeResult,
 }
 
@@ -54,8 +70,12 @@ pub struct PhysicsScorer<'b> {
     pub index: BlockIndex<'b>,
     pub material: Material,
     pub knife: KnifeSpec,
-    pub options: RegionOptions,
+    /// The fast model every candidate runs.
+    pub fast: FastOptions,
     pub weights: DamageWeights,
+    /// Surroundings of walls of the intact block, condensed once (the planner asks for
+    /// many places on the same wall).
+    cache: std::sync::Mutex<std::collections::HashMap<usize, std::sync::Arc<Surroundings>>>,
 }
 
 /// Why a cut could not be simulated.
@@ -65,17 +85,126 @@ pub enum ScoreError {
     Region(#[from] super::region::RegionError),
     #[error(transparent)]
     Network(#[from] super::network::NetworkError),
+    #[error(transparent)]
+    Fast(#[from] FastError),
 }
 
 impl<'b> PhysicsScorer<'b> {
+    /// The scorer with the default hold-down ([`super::fast::HoldDown::default`]).
     pub fn new(block: &'b Block, knife: KnifeSpec) -> Self {
+        Self::with_fast(block, knife, FastOptions::default())
+    }
+
+    pub fn with_fast(block: &'b Block, knife: KnifeSpec, fast: FastOptions) -> Self {
         PhysicsScorer {
             index: BlockIndex::new(block),
             material: Material::of(block.material),
             knife,
-            options: RegionOptions::local(),
+            fast,
             weights: DamageWeights::default(),
+            cache: Default::default(),
         }
+    }
+
+    /// The wall and the arc length along it of the point nearest `point`.
+    fn wall_at(
+        &self,
+        wall: usize,
+        point: Vec2,
+    ) -> Result<(&'b scenes::block::Wall, f64), ScoreError> {
+        let block = self.index.block;
+        let w = block
+            .walls
+            .get(wall)
+            .ok_or(super::region::RegionError::NoSuchWall {
+                wall,
+                count: block.walls.len(),
+            })?;
+        Ok((w, arc_length_of(&w.points, point)))
+    }
+
+    fn damage(&self, r: &PlungeResult, model: Model) -> f64 {
+        if !r.converged {
+            return f64::NAN;
+        }
+        let set = match model {
+            Model::Rapier => r.residual_deflection_mm / self.weights.residual_mm,
+            Model::Fast => (r.max_moment_ratio - 1.0).max(0.0),
+        };
+        r.max_bond_utilisation() + set + r.max_collateral_n() / self.weights.collateral_n
+    }
+
+    /// The fast model's plunge at `point` (block frame) on `wall`, blade at `knife_rad`,
+    /// on the block as earlier plunges left it (`severed`: cut through, no load).
+    pub fn simulate_fast(
+        &self,
+        wall: usize,
+        point: Vec2,
+        knife_rad: f64,
+        severed: &BTreeSet<usize>,
+    ) -> Result<CutScore, ScoreError> {
+        self.simulate_fast_with(wall, point, knife_rad, severed, &self.fast)
+            .map(|(s, _, _)| s)
+    }
+
+    /// [`Self::simulate_fast`] with other options; also returns the surroundings and the
+    /// plunge's field.
+    pub fn simulate_fast_with(
+        &self,
+        wall: usize,
+        point: Vec2,
+        knife_rad: f64,
+        severed: &BTreeSet<usize>,
+        options: &FastOptions,
+    ) -> Result<
+        (
+            CutScore,
+            std::sync::Arc<Surroundings>,
+            super::fast::FastPlunge,
+        ),
+        ScoreError,
+    > {
+        let block = self.index.block;
+        let (w, s) = self.wall_at(wall, point)?;
+        let touches = blade_touches(&self.index, wall, point, knife_rad, &self.knife, severed);
+        let cacheable = touches.is_empty() && severed.is_empty() && *options == self.fast;
+        let cached = if cacheable {
+            self.cache.lock().ok().and_then(|c| c.get(&wall).cloned())
+        } else {
+            None
+        };
+        let sur = match cached {
+            Some(s) => s,
+            None => {
+                let sur = std::sync::Arc::new(Surroundings::new(
+                    &self.index,
+                    &self.material,
+                    wall,
+                    severed,
+                    &touches,
+                    options,
+                )?);
+                if cacheable {
+                    if let Ok(mut c) = self.cache.lock() {
+                        c.insert(wall, sur.clone());
+                    }
+                }
+                sur
+            }
+        };
+        let fp = plunge_fast(&sur, block, &self.material, s, knife_rad, &self.knife)?;
+        let damage = self.damage(&fp.result, Model::Fast);
+        let score = CutScore {
+            wall,
+            x_mm: point.x,
+            y_mm: point.y,
+            knife_deg: knife_rad.to_degrees().rem_euclid(180.0),
+            nodes: [w.a, w.b],
+            damage,
+            model: Model::Fast,
+            result: fp.result.clone(),
+        };
+        Ok((score, sur, fp))
     }
 
     /// Simulates the plunge at `point` (block frame) on `wall`, blade at `knife_rad`, on
@@ -100,15 +229,7 @@ impl<'b> PhysicsScorer<'b> {
         options: &RegionOptions,
         severed: &BTreeSet<usize>,
     ) -> Result<CutScore, ScoreError> {
-        let block = self.index.block;
-        let w = block
-            .walls
-            .get(wall)
-            .ok_or(super::region::RegionError::NoSuchWall {
-                wall,
-                count: block.walls.len(),
-            })?;
-        let s = arc_length_of(&w.points, point);
+        let (_, s) = self.wall_at(wall, point)?;
         let reach = 0.5 * self.knife.width_mm + 0.5;
         let region = around_cut(
             &self.index,
@@ -120,6 +241,7 @@ impl<'b> PhysicsScorer<'b> {
             severed,
         )?;
         let mut net = Network::build(region.spec.clone())?;
+        net.set_solver_iterations(options.solver_iterations);
         let result = plunge(
             &mut net,
             region.cut_wall,
@@ -127,13 +249,7 @@ impl<'b> PhysicsScorer<'b> {
             knife_rad,
             &self.knife,
         );
-        let damage = if result.converged {
-            result.max_bond_utilisation()
-                + result.residual_deflection_mm / self.weights.residual_mm
-                + result.max_collateral_n() / self.weights.collateral_n
-        } else {
-            f64::NAN
-        };
+        let damage = self.damage(&result, Model::Rapier);
         let nodes = [
             region.block_nodes[result.node_loads[0].node],
             region.block_nodes[result.node_loads[1].node],
@@ -149,6 +265,7 @@ impl<'b> PhysicsScorer<'b> {
             knife_deg: knife_rad.to_degrees().rem_euclid(180.0),
             nodes,
             damage,
+            model: Model::Rapier,
             result,
         })
     }
@@ -165,16 +282,18 @@ impl CutScorer for PhysicsScorer<'_> {
         // A place that cannot be simulated, or whose simulation did not settle, ranks
         // behind every one that did (but ahead of nothing that breaks a hard rule: the
         // planner adds those penalties itself).
-        match self.simulate(c.wall, c.point, c.knife_rad, &self.options) {
+        match self.simulate_fast(c.wall, c.point, c.knife_rad, &BTreeSet::new()) {
             Ok(s) if s.damage.is_finite() => s.damage,
             _ => 1e3,
         }
     }
 }
 
-/// Agreement of the local model with the patch model over a sample of cuts.
+/// How far apart two models are over a sample of cuts.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Agreement {
+    /// What was compared with what.
+    pub models: String,
     pub cuts: usize,
     /// Both models converged on these.
     pub compared: usize,
@@ -186,38 +305,45 @@ pub struct Agreement {
     pub node_load_worst: f64,
     /// Share of compared cuts within 10 % on both.
     pub within_10_percent: f64,
+    /// Seconds the reference model took per cut.
+    pub reference_seconds_per_cut: f64,
+    /// Each cut: peak deflection and larger node force on both models (fast first).
+    pub per_cut: Vec<ComparedCut>,
 }
 
-/// Runs `cuts` (wall, point, knife angle) on both models and measures how far apart they are.
-pub fn compare(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agreement {
+/// One cut on both models.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ComparedCut {
+    pub wall: usize,
+    pub knife_deg: f64,
+    pub converged: [bool; 2],
+    pub deflection_mm: [f64; 2],
+    pub node_force_n: [f64; 2],
+}
+
+fn agreement(models: String, pairs: &[(CutScore, CutScore)], cuts: usize, secs: f64) -> Agreement {
     let mut dd = Vec::new();
     let mut dn = Vec::new();
     let mut within = 0;
-    for &(w, p, a) in cuts {
-        let (Ok(l), Ok(r)) = (
-            scorer.simulate(w, p, a, &RegionOptions::local()),
-            scorer.simulate(w, p, a, &RegionOptions::patch()),
-        ) else {
-            continue;
-        };
-        if !(l.result.converged && r.result.converged) {
+    let force = |x: &PlungeResult| x.node_loads.iter().map(|n| n.force_n).fold(0.0, f64::max);
+    let per_cut = pairs
+        .iter()
+        .map(|(l, r)| ComparedCut {
+            wall: l.wall,
+            knife_deg: l.knife_deg,
+            converged: [l.result.converged, r.result.converged],
+            deflection_mm: [l.result.peak_deflection_mm, r.result.peak_deflection_mm],
+            node_force_n: [force(&l.result), force(&r.result)],
+        })
+        .collect();
+    for (l, r) in pairs {
+        let (l, r) = (&l.result, &r.result);
+        if !(l.converged && r.converged) {
             continue;
         }
         let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-9);
-        let d = rel(l.result.peak_deflection_mm, r.result.peak_deflection_mm);
-        let fl = l
-            .result
-            .node_loads
-            .iter()
-            .map(|n| n.force_n)
-            .fold(0.0, f64::max);
-        let fr = r
-            .result
-            .node_loads
-            .iter()
-            .map(|n| n.force_n)
-            .fold(0.0, f64::max);
-        let n = rel(fl, fr);
+        let d = rel(l.peak_deflection_mm, r.peak_deflection_mm);
+        let n = rel(force(l), force(r));
         within += usize::from(d <= 0.1 && n <= 0.1);
         dd.push(d);
         dn.push(n);
@@ -229,7 +355,8 @@ pub fn compare(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agreement
     let worst = |v: &Vec<f64>| v.iter().copied().fold(f64::NAN, f64::max);
     let compared = dd.len();
     Agreement {
-        cuts: cuts.len(),
+        models,
+        cuts,
         compared,
         deflection_worst: worst(&dd),
         node_load_worst: worst(&dn),
@@ -240,5 +367,78 @@ pub fn compare(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agreement
         } else {
             f64::NAN
         },
+        reference_seconds_per_cut: secs / cuts.max(1) as f64,
+        per_cut,
     }
+}
+
+/// Runs `cuts` (wall, point, knife angle) on the fast model and on the rapier patch model
+/// ([`RegionOptions::patch`]), on the region and edge both can model: the patch's rings,
+/// the edge free and held against rigid motion, no hold-down (rapier has no foundation).
+pub fn compare(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agreement {
+    let patch = RegionOptions::patch();
+    let fast = FastOptions {
+        rings: patch.rings,
+        boundary: Support::Free,
+        hold_down: None,
+        element_mm: f64::INFINITY,
+    };
+    let mut pairs = Vec::new();
+    let t = std::time::Instant::now();
+    let mut secs = 0.0;
+    for &(w, p, a) in cuts {
+        let Ok((l, _, _)) = scorer.simulate_fast_with(w, p, a, &BTreeSet::new(), &fast) else {
+            continue;
+        };
+        let t0 = std::time::Instant::now();
+        let Ok(r) = scorer.simulate(w, p, a, &patch) else {
+            continue;
+        };
+        secs += t0.elapsed().as_secs_f64();
+        pairs.push((l, r));
+    }
+    let _ = t;
+    agreement(
+        format!(
+            "fast vs rapier patch ({} rings, {} segments a wall, free edge, no hold-down)",
+            patch.rings, patch.wall_segments
+        ),
+        &pairs,
+        cuts.len(),
+        secs,
+    )
+}
+
+/// Runs `cuts` on the scorer's fast model and on the same with twice the rings and
+/// elements a third as long: what the far field and the discretisation it leaves out are
+/// worth.
+pub fn compare_far_field(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agreement {
+    let big = FastOptions {
+        rings: 2 * scorer.fast.rings,
+        element_mm: (scorer.fast.element_mm / 3.0).min(1.0),
+        ..scorer.fast.clone()
+    };
+    let mut pairs = Vec::new();
+    let mut secs = 0.0;
+    for &(w, p, a) in cuts {
+        let none = BTreeSet::new();
+        let Ok((l, _, _)) = scorer.simulate_fast_with(w, p, a, &none, &scorer.fast) else {
+            continue;
+        };
+        let t0 = std::time::Instant::now();
+        let Ok((r, _, _)) = scorer.simulate_fast_with(w, p, a, &none, &big) else {
+            continue;
+        };
+        secs += t0.elapsed().as_secs_f64();
+        pairs.push((l, r));
+    }
+    agreement(
+        format!(
+            "fast ({} rings) vs fast with {} rings and elements of {} mm",
+            scorer.fast.rings, big.rings, big.element_mm
+        ),
+        &pairs,
+        cuts.len(),
+        secs,
+    )
 }

@@ -1,0 +1,779 @@
+//! The fast model of a plunge: the block around the cut wall as a linear frame (every
+//! wall an Euler–Bernoulli beam, exact for loads at its ends), condensed to the six
+//! degrees of freedom of the cut wall's two nodes; on top of that the two severed pieces
+//! of the wall and the blade's frictionless contact with their cut ends, solved exactly
+//! (an active set over the ends' corners).
+//!
+//! What it leaves to the rapier model (the scorer escalates): a blade that touches a
+//! neighbouring wall (contact beyond the cut ends), and a plunge that bends a wall past
+//! its plastic moment (permanent set). What it adds: the lattice far beyond a rapier
+//! region (the surroundings are condensed once per wall, so many rings cost little) and
+//! the hold-down as an elastic foundation under every wall.
+
+use super::frame::{element_stiffness, end_forces, Element, Factored, Frame, FrameError};
+use super::material::{Material, Section};
+use super::network::{point_at, sub_polyline, Support};
+use super::plunge::{KnifeSpec, NodeLoad, PlungeResult};
+use super::region::RegionError;
+use planner::index::BlockIndex;
+use scenes::block::Block;
+use scenes::geom::{polyline_length, Vec2};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// The spring-loaded hold-down pressing the block onto the table: in plan view, the
+/// friction at every wall's edges holds the wall like an elastic foundation until it
+/// slides (pre-sliding displacement), then no more than friction × pressure.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HoldDown {
+    /// Pressure on the block's face, kPa.
+    pub pressure_kpa: f64,
+    /// Friction coefficient of each face (table and hold-down plate).
+    pub friction: f64,
+    /// Displacement at which the faces start to slide, mm.
+    pub presliding_mm: f64,
+}
+
+impl Default for HoldDown {
+    fn default() -> Self {
+        HoldDown {
+            pressure_kpa: 20.0,
+            friction: 0.4,
+            presliding_mm: 0.3,
+        }
+    }
+}
+
+impl HoldDown {
+    /// Friction force per mm of wall that the two faces can hold before sliding, N/mm:
+    /// 2 · μ · p · (block area per mm of wall).
+    pub fn slip_n_per_mm(&self, area_per_wall_mm: f64) -> f64 {
+        2.0 * self.friction * self.pressure_kpa * 1e-3 * area_per_wall_mm
+    }
+    /// Foundation stiffness per mm of wall, N/mm².
+    pub fn foundation_n_per_mm2(&self, area_per_wall_mm: f64) -> f64 {
+        self.slip_n_per_mm(area_per_wall_mm) / self.presliding_mm.max(1e-6)
+    }
+}
+
+/// How far the fast model reaches and how it holds its edge.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FastOptions {
+    /// Rings of walls around the cut wall's nodes.
+    pub rings: usize,
+    /// How the outermost nodes are held (`Clamped` or `Pinned`).
+    pub boundary: Support,
+    pub hold_down: Option<HoldDown>,
+    /// Longest element, mm: straight pieces of wall are split to it. Without a
+    /// foundation one element a piece is exact (`f64::INFINITY`); on one, the element's
+    /// error falls with its length (`frame` tests).
+    pub element_mm: f64,
+}
+
+impl Default for FastOptions {
+    /// Twelve rings with a free edge on the default hold-down, elements of at most 2 mm.
+    fn default() -> Self {
+        FastOptions::with_hold_down(HoldDown::default())
+    }
+}
+
+impl FastOptions {
+    pub fn with_hold_down(hold_down: HoldDown) -> FastOptions {
+        FastOptions {
+            rings: 12,
+            boundary: Support::Free,
+            hold_down: Some(hold_down),
+            element_mm: 2.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FastError {
+    /// No such wall, or a cut the model cannot take (the same reasons as the rapier
+    /// region's).
+    #[error(transparent)]
+    Cut(#[from] RegionError),
+    #[error("the block around wall {wall}: {source}")]
+    Frame {
+        wall: usize,
+        #[source]
+        source: FrameError,
+    },
+}
+
+/// A point on a neighbouring wall that the blade presses (collateral contact).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Touch {
+    /// The wall (block index) and the arc length of its deepest point in the blade.
+    pub wall: usize,
+    pub s_mm: f64,
+    pub at: Vec2,
+    /// How far that point must move to clear the blade's face, mm.
+    pub depth_mm: f64,
+    /// Direction it is pushed (unit, away from the blade's midline).
+    pub push: Vec2,
+}
+
+/// The block around one wall, without it, as a factorised frame condensed to the
+/// wall's two nodes (and to any points the blade presses on other walls).
+#[derive(Clone, Debug)]
+pub struct Surroundings {
+    pub wall: usize,
+    pub frame: Frame,
+    /// Block node → frame point.
+    pub point_of_node: BTreeMap<usize, usize>,
+    /// Frame points kept in the condensation: node a, node b, then one per touch.
+    retained: Vec<usize>,
+    /// The touches the retained points after the nodes stand for.
+    pub touches: Vec<Touch>,
+    /// Plastic moment of each element of the frame.
+    element_plastic_moment: Vec<f64>,
+    /// Displacements of every dof under a unit load at each retained dof.
+    columns: Vec<Vec<f64>>,
+    /// The lattice's stiffness at the retained dofs (inverse of their flexibility).
+    stiffness: nalgebra::DMatrix<f64>,
+    foundation_n_per_mm2: f64,
+    slip_n_per_mm: f64,
+    element_mm: f64,
+}
+
+/// Regularisation of every free dof, N/mm (and N·mm/rad): a part nothing holds moves
+/// freely instead of failing. A wall's own bending stiffness is ~10 N/mm.
+const REGULARISATION: f64 = 1e-6;
+
+/// Block area per mm of wall (what one mm of wall carries of the hold-down's pressure).
+pub fn area_per_wall_mm(block: &Block) -> f64 {
+    let walls: f64 = block.walls.iter().map(|w| w.length_mm()).sum();
+    let area = scenes::geom::signed_area(&block.outline).abs();
+    if walls > 0.0 && area > 0.0 {
+        area / walls
+    } else {
+        // A regular hexagonal cell: (√3/4)·s per wall of side s = cell/√3.
+        0.25 * block.cell_mm
+    }
+}
+
+/// Elements a straight piece of `length` is split into, none longer than `element_mm`.
+fn pieces_of(length: f64, element_mm: f64) -> usize {
+    if element_mm.is_finite() {
+        ((length / element_mm).ceil() as usize).clamp(1, 64)
+    } else {
+        1
+    }
+}
+
+/// A polyline with extra vertices at arc lengths `at` (sorted on the way), and the index
+/// of the vertex each one became.
+fn with_vertices(points: &[Vec2], at: &[f64]) -> (Vec<Vec2>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..at.len()).collect();
+    order.sort_by(|&x, &y| at[x].total_cmp(&at[y]));
+    let mut out = vec![points[0]];
+    let mut index = vec![0; at.len()];
+    let mut acc = 0.0;
+    let mut k = 0;
+    for seg in points.windows(2) {
+        let l = seg[0].dist(seg[1]);
+        while k < order.len() && at[order[k]] < acc + l {
+            let t = ((at[order[k]] - acc) / l.max(1e-12)).clamp(0.0, 1.0);
+            out.push(seg[0].lerp(seg[1], t));
+            index[order[k]] = out.len() - 1;
+            k += 1;
+        }
+        out.push(seg[1]);
+        acc += l;
+    }
+    while k < order.len() {
+        index[order[k]] = out.len() - 1;
+        k += 1;
+    }
+    (out, index)
+}
+
+impl Surroundings {
+    /// Builds and condenses the surroundings of `wall`; walls in `severed` are left out;
+    /// each of `touches` (on walls of the surroundings) is kept as a point of its own.
+    pub fn new(
+        index: &BlockIndex,
+        material: &Material,
+        wall: usize,
+        severed: &BTreeSet<usize>,
+        touches: &[Touch],
+        opt: &FastOptions,
+    ) -> Result<Surroundings, FastError> {
+        let block = index.block;
+        let Some(w) = block.walls.get(wall) else {
+            return Err(RegionError::NoSuchWall {
+                wall,
+                count: block.walls.len(),
+            }
+            .into());
+        };
+        let skip = |wi: usize| wi == wall || severed.contains(&wi);
+        let mut walls: BTreeSet<usize> = BTreeSet::new();
+        let mut frontier: BTreeSet<usize> = [w.a, w.b].into_iter().collect();
+        let mut seen: BTreeSet<usize> = frontier.clone();
+        for _ in 0..opt.rings {
+            let mut next = BTreeSet::new();
+            for &n in &frontier {
+                for &wi in &index.node_walls[n] {
+                    if skip(wi) || !walls.insert(wi) {
+                        continue;
+                    }
+                    let o = &block.walls[wi];
+                    for m in [o.a, o.b] {
+                        if seen.insert(m) {
+                            next.insert(m);
+                        }
+                    }
+                }
+            }
+            frontier = next;
+        }
+        // A pressed wall is in the model, whatever the rings.
+        for t in touches {
+            if !skip(t.wall) && t.wall < block.walls.len() {
+                walls.insert(t.wall);
+            }
+        }
+        let (slip, kf) = match &opt.hold_down {
+            Some(h) => {
+                let a = area_per_wall_mm(block);
+                (h.slip_n_per_mm(a), h.foundation_n_per_mm2(a))
+            }
+            None => (f64::INFINITY, 0.0),
+        };
+        let mut frame = Frame::default();
+        let mut point_of_node = BTreeMap::new();
+        let mut node_point = |frame: &mut Frame, m: usize| -> usize {
+            *point_of_node
+                .entry(m)
+                .or_insert_with(|| frame.point(block.nodes[m]))
+        };
+        node_point(&mut frame, w.a);
+        node_point(&mut frame, w.b);
+        let mut plastic = Vec::new();
+        let mut touch_point = vec![None; touches.len()];
+        let element_mm = if opt.element_mm > 0.0 {
+            opt.element_mm
+        } else {
+            f64::INFINITY
+        };
+        for &wi in &walls {
+            let o = &block.walls[wi];
+            let sec = Section::of(material, block.foil_mm, block.height_mm, o.double);
+            let ea = material.youngs_modulus_mpa * block.height_mm * sec.thickness_mm;
+            let (pa, pb) = (node_point(&mut frame, o.a), node_point(&mut frame, o.b));
+            let len = o.length_mm();
+            // Touches inside the wall get a vertex; those at its ends use the node.
+            let mine: Vec<usize> = (0..touches.len())
+                .filter(|&k| touches[k].wall == wi)
+                .collect();
+            let inner: Vec<usize> = mine
+                .iter()
+                .copied()
+                .filter(|&k| touches[k].s_mm > 0.01 && touches[k].s_mm < len - 0.01)
+                .collect();
+            for &k in &mine {
+                if touches[k].s_mm <= 0.01 {
+                    touch_point[k] = Some(pa);
+                } else if touches[k].s_mm >= len - 0.01 {
+                    touch_point[k] = Some(pb);
+                }
+            }
+            let at: Vec<f64> = inner.iter().map(|&k| touches[k].s_mm).collect();
+            let (pts, vertex) = with_vertices(&o.points, &at);
+            let mut point_of_vertex = vec![usize::MAX; pts.len()];
+            point_of_vertex[0] = pa;
+            let n = pts.len();
+            let mut prev = pa;
+            for (k, seg) in pts.windows(2).enumerate() {
+                if seg[0].dist(seg[1]) < 1e-9 {
+                    point_of_vertex[k + 1] = prev;
+                    continue;
+                }
+                let per = pieces_of(seg[0].dist(seg[1]), element_mm);
+                for j in 1..=per {
+                    let last = k + 2 == n && j == per;
+                    let next = if last {
+                        pb
+                    } else {
+                        frame.point(seg[0].lerp(seg[1], j as f64 / per as f64))
+                    };
+                    frame.elements.push(Element {
+                        a: prev,
+                        b: next,
+                        ea_n: ea,
+                        ei_n_mm2: sec.ei_n_mm2,
+                        foundation_n_per_mm2: kf,
+                    });
+                    plastic.push(sec.plastic_moment_n_mm);
+                    prev = next;
+                }
+                point_of_vertex[k + 1] = prev;
+            }
+            for (j, &k) in inner.iter().enumerate() {
+                touch_point[k] = Some(point_of_vertex[vertex[j]]);
+            }
+        }
+        // The edge: nodes with a wall beyond the region.
+        let mut edge = Vec::new();
+        for (&m, &p) in &point_of_node {
+            let outside = index.node_walls[m]
+                .iter()
+                .any(|&wi| !skip(wi) && !walls.contains(&wi));
+            if outside {
+                edge.push((m, block.nodes[m]));
+                frame.held[p] = match opt.boundary {
+                    Support::Free => [false; 3],
+                    Support::Pinned => [true, true, false],
+                    _ => [true; 3],
+                };
+            }
+        }
+        // A free edge without a hold-down: held against rigid motion only.
+        if opt.boundary == Support::Free && kf == 0.0 {
+            let (mid, _) = point_at(&w.points, 0.5 * w.length_mm());
+            if let Some((pin, held, axis)) = super::region::rigid_hold(&edge, mid) {
+                frame.held[point_of_node[&pin]] = [true, true, false];
+                frame.held[point_of_node[&held]] = if axis.x != 0.0 {
+                    [false, true, false]
+                } else {
+                    [true, false, false]
+                };
+            }
+        }
+        let factored: Factored = frame
+            .factor(REGULARISATION)
+            .map_err(|source| FastError::Frame { wall, source })?;
+        let mut retained = vec![point_of_node[&w.a], point_of_node[&w.b]];
+        let mut kept = Vec::new();
+        for (k, t) in touches.iter().enumerate() {
+            if let Some(p) = touch_point[k] {
+                retained.push(p);
+                kept.push(t.clone());
+            }
+        }
+        let dofs: Vec<usize> = retained
+            .iter()
+            .flat_map(|&p| [3 * p, 3 * p + 1, 3 * p + 2])
+            .collect();
+        let mut columns = Vec::with_capacity(dofs.len());
+        for &d in &dofs {
+            let mut load = vec![0.0; 3 * frame.points.len()];
+            load[d] = 1.0;
+            columns.push(factored.solve(&load));
+        }
+        let r = dofs.len();
+        let flex = nalgebra::DMatrix::from_fn(r, r, |i, j| {
+            0.5 * (columns[j][dofs[i]] + columns[i][dofs[j]])
+        });
+        let stiffness = flex
+            .cholesky()
+            .map(|c| c.inverse())
+            .ok_or_else(|| FastError::Frame {
+                wall,
+                source: FrameError::BadElement {
+                    element: 0,
+                    message: "the flexibility at the wall's nodes is singular".into(),
+                },
+            })?;
+        Ok(Surroundings {
+            wall,
+            frame,
+            point_of_node,
+            retained,
+            touches: kept,
+            element_plastic_moment: plastic,
+            columns,
+            stiffness,
+            foundation_n_per_mm2: kf,
+            slip_n_per_mm: slip,
+            element_mm,
+        })
+    }
+
+    /// Degrees of freedom of the frame (its size).
+    pub fn dofs(&self) -> usize {
+        3 * self.frame.points.len()
+    }
+
+    /// Displacements of the retained dofs (node a, node b, touches; ux, uy, θ each)
+    /// under loads at them.
+    pub fn retained_under(&self, load: &[f64]) -> Vec<f64> {
+        let dofs: Vec<usize> = self
+            .retained
+            .iter()
+            .flat_map(|&p| [3 * p, 3 * p + 1, 3 * p + 2])
+            .collect();
+        dofs.iter()
+            .map(|&d| self.columns.iter().zip(load).map(|(c, f)| c[d] * f).sum())
+            .collect()
+    }
+}
+
+/// What the fast model found for one plunge.
+#[derive(Clone, Debug)]
+pub struct FastPlunge {
+    pub result: PlungeResult,
+    /// Displacement of every dof of the surroundings' frame with the blade in.
+    pub field: Vec<f64>,
+}
+
+impl FastPlunge {
+    /// Displacement and rotation of a block node with the blade in, if the frame has it.
+    pub fn node_motion(&self, sur: &Surroundings, node: usize) -> Option<(Vec2, f64)> {
+        let p = *sur.point_of_node.get(&node)?;
+        let u = &self.field[3 * p..3 * p + 3];
+        Some((Vec2::new(u[0], u[1]), u[2]))
+    }
+}
+
+/// The walls other than `wall` that the blade's footprint (its thickness plus each
+/// wall's half thickness) overlaps at rest, each at its deepest point.
+pub fn blade_touches(
+    index: &BlockIndex,
+    wall: usize,
+    at: Vec2,
+    knife_rad: f64,
+    knife: &KnifeSpec,
+    severed: &BTreeSet<usize>,
+) -> Vec<Touch> {
+    let block = index.block;
+    let blade = Vec2::from_angle(knife_rad);
+    let normal = blade.perp();
+    let half_w = 0.5 * knife.width_mm;
+    let mut best: BTreeMap<usize, Touch> = BTreeMap::new();
+    for si in index.segments_near(at, at, half_w + 1.0) {
+        let wi = index.segment_wall[si];
+        if wi == wall || severed.contains(&wi) {
+            continue;
+        }
+        let half_t = 0.5 * knife.thickness_mm + 0.5 * block.walls[wi].thickness_mm;
+        let (a, b) = index.segments[si];
+        // Clip the segment to the footprint in the blade's frame (Liang–Barsky).
+        let to = |p: Vec2| {
+            let d = p - at;
+            Vec2::new(d.dot(blade), d.dot(normal))
+        };
+        let (p, q) = (to(a), to(b));
+        let d = q - p;
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        let mut inside = true;
+        for (pc, dc, lim) in [(p.x, d.x, half_w), (p.y, d.y, half_t)] {
+            for (num, den) in [(lim - pc, dc), (lim + pc, -dc)] {
+                if den.abs() < 1e-15 {
+                    inside &= num >= 0.0;
+                } else if den > 0.0 {
+                    t1 = t1.min(num / den);
+                } else {
+                    t0 = t0.max(num / den);
+                }
+            }
+        }
+        if !inside || t0 > t1 {
+            continue;
+        }
+        // Deepest point: nearest the midline (where it crosses, the blade cuts it: it is
+        // pushed to the nearer face from there).
+        let y = |t: f64| p.y + t * d.y;
+        let mut t = if y(t0).abs() <= y(t1).abs() { t0 } else { t1 };
+        if y(t0) * y(t1) < 0.0 {
+            t = -p.y / d.y;
+        }
+        let side = if y(t).abs() > 1e-9 {
+            y(t).signum()
+        } else if (y(t0) + y(t1)) != 0.0 {
+            (y(t0) + y(t1)).signum()
+        } else {
+            1.0
+        };
+        let depth = half_t - y(t).abs();
+        if depth <= 1e-6 {
+            continue;
+        }
+        let point = a.lerp(b, t);
+        let s = super::region::arc_length_of(&block.walls[wi].points, point);
+        let touch = Touch {
+            wall: wi,
+            s_mm: s,
+            at: point,
+            depth_mm: depth,
+            push: normal * side,
+        };
+        if best.get(&wi).is_none_or(|o| o.depth_mm < depth) {
+            best.insert(wi, touch);
+        }
+    }
+    best.into_values().collect()
+}
+
+/// The plunge at arc length `s_mm` along the surroundings' wall, the blade's long axis at
+/// `knife_rad` (block frame). The surroundings must carry the touches of this plunge
+/// ([`blade_touches`]): they are pressed as the blade's face reaches them.
+pub fn plunge_fast(
+    sur: &Surroundings,
+    block: &Block,
+    material: &Material,
+    s_mm: f64,
+    knife_rad: f64,
+    knife: &KnifeSpec,
+) -> Result<FastPlunge, FastError> {
+    let wall = sur.wall;
+    let w = &block.walls[wall];
+    let len = polyline_length(&w.points);
+    let bad = |reason: &str| {
+        FastError::from(RegionError::BadCut {
+            wall,
+            s_mm,
+            reason: reason.into(),
+        })
+    };
+    if !(s_mm.is_finite() && s_mm > 0.02 && s_mm < len - 0.02) {
+        return Err(bad("within 0.02 mm of a node or off the wall"));
+    }
+    let sec = Section::of(material, block.foil_mm, block.height_mm, w.double);
+    let ea = material.youngs_modulus_mpa * block.height_mm * sec.thickness_mm;
+    let (cut, tangent) = point_at(&w.points, s_mm);
+    let blade = Vec2::from_angle(knife_rad);
+    let normal = blade.perp();
+    let side = normal.dot(tangent);
+    if side.abs() < 1e-3 || !knife_rad.is_finite() {
+        return Err(bad(
+            "along the blade (the blade would slide along the wall)",
+        ));
+    }
+    // Local points: the retained ones (node a, node b, touches), then the pieces'.
+    let nr = sur.retained.len();
+    let mut points: Vec<Vec2> = sur.retained.iter().map(|&p| sur.frame.points[p]).collect();
+    let pieces = [
+        sub_polyline(&w.points, 0.0, s_mm),
+        sub_polyline(&w.points, s_mm, len)
+            .into_iter()
+            .rev()
+            .collect::<Vec<_>>(),
+    ];
+    let mut elements: Vec<(usize, usize)> = Vec::new();
+    let mut tips = [0usize; 2];
+    for (k, piece) in pieces.iter().enumerate() {
+        let mut prev = k;
+        for seg in piece.windows(2) {
+            if seg[0].dist(seg[1]) < 1e-9 {
+                continue;
+            }
+            let per = pieces_of(seg[0].dist(seg[1]), sur.element_mm);
+            for j in 1..=per {
+                points.push(seg[0].lerp(seg[1], j as f64 / per as f64));
+                let next = points.len() - 1;
+                elements.push((prev, next));
+                prev = next;
+            }
+        }
+        tips[k] = prev;
+    }
+    if tips.iter().any(|&t| t < nr) {
+        return Err(bad("leaving a piece without length"));
+    }
+    let m = 3 * points.len();
+    let mut k = nalgebra::DMatrix::<f64>::zeros(m, m);
+    k.view_mut((0, 0), (3 * nr, 3 * nr))
+        .copy_from(&sur.stiffness);
+    let elem = Element {
+        a: 0,
+        b: 0,
+        ea_n: ea,
+        ei_n_mm2: sec.ei_n_mm2,
+        foundation_n_per_mm2: sur.foundation_n_per_mm2,
+    };
+    for &(a, b) in &elements {
+        let ke = element_stiffness(points[a], points[b], &elem);
+        let d = [3 * a, 3 * a + 1, 3 * a + 2, 3 * b, 3 * b + 1, 3 * b + 2];
+        for i in 0..6 {
+            for j in 0..6 {
+                k[(d[i], d[j])] += ke[i][j];
+            }
+        }
+    }
+    // Contacts. The blade meets each cut end at its centre line (a foil's end face is too
+    // narrow to carry a moment): the end must clear the blade's face, which the wall's
+    // half thickness reaches further by the blade's obliquity. Each pressed point of a
+    // neighbour must clear it by its depth.
+    let wall_normal = tangent.perp();
+    let half_blade = 0.5 * knife.thickness_mm;
+    struct Contact {
+        point: usize,
+        n: Vec2,
+        gap: f64,
+        /// Which cut end (0, 1), or the touch's index + 2.
+        what: usize,
+    }
+    let mut contacts = Vec::new();
+    for (piece, sign) in [(0usize, -1.0), (1, 1.0)] {
+        // Piece a lies behind the cut (−tangent), piece b ahead.
+        let n = normal * (sign * side).signum();
+        contacts.push(Contact {
+            point: tips[piece],
+            n,
+            gap: half_blade + 0.5 * sec.thickness_mm * n.dot(wall_normal).abs(),
+            what: piece,
+        });
+    }
+    for (j, t) in sur.touches.iter().enumerate() {
+        contacts.push(Contact {
+            point: 2 + j,
+            n: t.push,
+            gap: t.depth_mm,
+            what: 2 + j,
+        });
+    }
+    let moved = |c: &Contact, u: &[f64]| c.n.x * u[3 * c.point] + c.n.y * u[3 * c.point + 1];
+    // Active set: every contact touches to begin with.
+    let mut active = vec![true; contacts.len()];
+    let mut u = vec![0.0; m];
+    let mut lambda = vec![0.0; contacts.len()];
+    let mut converged = false;
+    let mut iterations = 0;
+    for _ in 0..(4 + 2 * contacts.len()) {
+        iterations += 1;
+        let act: Vec<usize> = (0..contacts.len()).filter(|&i| active[i]).collect();
+        let na = act.len();
+        let mut kkt = nalgebra::DMatrix::<f64>::zeros(m + na, m + na);
+        kkt.view_mut((0, 0), (m, m)).copy_from(&k);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(m + na);
+        for (r, &ci) in act.iter().enumerate() {
+            let c = &contacts[ci];
+            for (j, v) in [c.n.x, c.n.y].iter().enumerate() {
+                kkt[(m + r, 3 * c.point + j)] = *v;
+                kkt[(3 * c.point + j, m + r)] = -*v;
+            }
+            rhs[m + r] = c.gap;
+        }
+        let Some(x) = kkt.lu().solve(&rhs) else {
+            break;
+        };
+        u.copy_from_slice(&x.as_slice()[..m]);
+        lambda.iter_mut().for_each(|l| *l = 0.0);
+        for (r, &ci) in act.iter().enumerate() {
+            lambda[ci] = x[m + r];
+        }
+        // Release pulling contacts (one at a time, the worst first), add penetrating ones.
+        let pulling = (0..contacts.len())
+            .filter(|&i| active[i] && lambda[i] < -1e-12)
+            .min_by(|&a, &b| lambda[a].total_cmp(&lambda[b]));
+        let mut changed = false;
+        if let Some(i) = pulling {
+            active[i] = false;
+            changed = true;
+        } else {
+            for (i, c) in contacts.iter().enumerate() {
+                if !active[i] && moved(c, &u) < c.gap - 1e-9 {
+                    active[i] = true;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            converged = u.iter().chain(&lambda).all(|x| x.is_finite());
+            break;
+        }
+    }
+    // Loads on the nodes: the blade's push on each piece, with its moment about the node.
+    let mut loads = [(Vec2::ZERO, 0.0f64); 2];
+    let mut energy = 0.0;
+    let mut collateral = Vec::new();
+    for (i, c) in contacts.iter().enumerate() {
+        let f = c.n * lambda[i];
+        energy += 0.5 * lambda[i] * c.gap;
+        if c.what < 2 {
+            let node = points[c.what];
+            loads[c.what].0 = loads[c.what].0 + f;
+            loads[c.what].1 += (points[c.point] - node).cross(f);
+        } else {
+            collateral.push(super::plunge::Collateral {
+                wall: sur.touches[c.what - 2].wall,
+                force_n: lambda[i].max(0.0),
+            });
+        }
+    }
+    // The cut wall's largest displacement (its nodes and pieces).
+    let peak = [0usize, 1]
+        .into_iter()
+        .chain(nr..points.len())
+        .map(|p| Vec2::new(u[3 * p], u[3 * p + 1]).norm())
+        .fold(0.0, f64::max);
+    // The surroundings' field: the pieces and the blade load the retained points with
+    // S·u_r.
+    let ur = nalgebra::DVector::from_column_slice(&u[..3 * nr]);
+    let fr = &sur.stiffness * ur;
+    let n = sur.dofs();
+    let mut field = vec![0.0; n];
+    for (j, col) in sur.columns.iter().enumerate() {
+        for (f, c) in field.iter_mut().zip(col) {
+            *f += fr[j] * c;
+        }
+    }
+    // Bending against the plastic moment, everywhere.
+    let local = Frame {
+        points: points.clone(),
+        elements: elements
+            .iter()
+            .map(|&(a, b)| Element {
+                a,
+                b,
+                ..elem.clone()
+            })
+            .collect(),
+        held: vec![[false; 3]; points.len()],
+    };
+    let mut yielded = 0;
+    let mut ratio = 0.0f64;
+    let mut check = |m: f64, mp: f64| {
+        ratio = ratio.max(m.abs() / mp);
+        yielded += usize::from(m.abs() > mp);
+    };
+    for e in 0..local.elements.len() {
+        let f = end_forces(&local, e, &u);
+        check(f[2], sec.plastic_moment_n_mm);
+        check(f[5], sec.plastic_moment_n_mm);
+    }
+    for (e, mp) in sur.element_plastic_moment.iter().enumerate() {
+        let f = end_forces(&sur.frame, e, &field);
+        check(f[2], *mp);
+        check(f[5], *mp);
+    }
+    let slip_utilisation = if sur.foundation_n_per_mm2 > 0.0 {
+        let worst = (0..sur.frame.points.len())
+            .map(|p| Vec2::new(field[3 * p], field[3 * p + 1]).norm())
+            .chain((nr..points.len()).map(|p| Vec2::new(u[3 * p], u[3 * p + 1]).norm()))
+            .fold(0.0, f64::max);
+        sur.foundation_n_per_mm2 * worst / sur.slip_n_per_mm
+    } else {
+        0.0
+    };
+    let bond_f = material.bond_strength_n_per_mm * block.height_mm;
+    let bond_m = material.bond_peel_n_mm_per_mm * block.height_mm;
+    let node_load = |k: usize, node: usize| NodeLoad {
+        node,
+        force_n: loads[k].0.norm(),
+        moment_n_mm: loads[k].1.abs(),
+        utilisation: (loads[k].0.norm() / bond_f).max(loads[k].1.abs() / bond_m),
+    };
+    let _ = cut;
+    Ok(FastPlunge {
+        result: PlungeResult {
+            peak_deflection_mm: peak,
+            // Elastic, it springs back; past the plastic moment a linear model cannot
+            // say how far it stays bent (the overload is in `max_moment_ratio`).
+            residual_deflection_mm: if yielded == 0 { 0.0 } else { f64::NAN },
+            node_loads: [node_load(0, w.a), node_load(1, w.b)],
+            collateral,
+            energy_mj: energy,
+            yielded_hinges: yielded,
+            max_moment_ratio: ratio,
+            slip_utilisation,
+            converged,
+            steps: iterations,
+        },
+        field,
+    })
+}
