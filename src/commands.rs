@@ -1411,6 +1411,9 @@ pub struct CompressArgs {
     /// Largest nominal strain.
     #[arg(long, default_value_t = 0.004)]
     max_strain: f64,
+    /// Solver iterations a step (more close the cells' welds better; each costs a step).
+    #[arg(long, default_value_t = 1)]
+    solver_iterations: usize,
     /// Write the force–displacement curve as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
@@ -1449,6 +1452,7 @@ pub fn compress(a: &CompressArgs, out: &Output) -> Result<()> {
         cells_along: a.cells_along,
         wall_segments: a.segments,
         max_strain: a.max_strain,
+        solver_iterations: a.solver_iterations.clamp(1, 64),
         ..Default::default()
     };
     let pb = out.bar(opt.increments as u64, "compressing (load increments)");
@@ -1512,6 +1516,9 @@ pub fn compress(a: &CompressArgs, out: &Output) -> Result<()> {
         match r.modulus_mpa {
             Some(e) => {
                 let _ = writeln!(t, "  effective modulus {:.4} MPa; Gibson–Ashby {:.4} MPa ({:+.1} %)", e, r.gibson_ashby_mpa, (e / r.gibson_ashby_mpa - 1.0) * 100.0);
+                if let Some(l) = r.linear_modulus_mpa {
+                    let _ = writeln!(t, "  the same patch on the linear frame: {:.4} MPa ({:+.1} % from Gibson–Ashby; the rapier solve {:+.1} % from it)", l, (l / r.gibson_ashby_mpa - 1.0) * 100.0, (e / l - 1.0) * 100.0);
+                }
             }
             None => {
                 let _ = writeln!(t, "  no modulus: a load increment did not reach equilibrium (Gibson–Ashby {:.4} MPa)", r.gibson_ashby_mpa);

@@ -314,6 +314,13 @@ fn compression_of_a_regular_patch_is_near_gibson_ashby() {
     };
     let r = compress::compress(&block, &opt, |_, _| {}).expect("compress");
     assert!(r.converged, "{r:?}");
+    // The same patch on the linear frame (measured −13.3 % from Gibson–Ashby: a 6 × 7
+    // patch is softer than the infinite core by its free sides).
+    let lin = r.linear_modulus_mpa.expect("linear modulus");
+    assert!((lin / r.gibson_ashby_mpa - 1.0).abs() < 0.15, "{r:?}");
+    // The rapier solve (measured −4.6 % from Gibson–Ashby, +10 % from the frame) is two
+    // errors partly cancelling: two segments a wall are too stiff in bending, and one
+    // solver iteration leaves the cells' welds open (with four, +28 % from the frame).
     let e = r.modulus_mpa.expect("modulus");
     let rel = e / r.gibson_ashby_mpa - 1.0;
     assert!(
@@ -765,4 +772,42 @@ fn a_wall_severed_earlier_carries_no_load_on_the_fast_model() {
     );
     // One wall fewer at the node: it gives way more, the same opening takes less force.
     assert!(at_shared(&b) < 0.95 * at_shared(&a));
+}
+
+#[test]
+fn the_linear_frame_of_a_regular_patch_approaches_gibson_ashby_as_it_grows() {
+    // The fast model's lattice against the closed form: a patch between plates, free at
+    // its sides, is softer than the infinite honeycomb by its edges; the gap closes as
+    // the patch grows.
+    let block = generate(&Preset::Regular.params(), 900.0, 900.0, 1)
+        .expect("generate")
+        .block;
+    for axis in [compress::Axis::W, compress::Axis::L] {
+        let mut gaps = Vec::new();
+        for k in [1usize, 2, 3, 5] {
+            let opt = compress::CompressionOptions {
+                axis,
+                cells_across: 6 * k,
+                cells_along: 7 * k,
+                ..Default::default()
+            };
+            let e = compress::linear_modulus_of(&block, &opt).expect("modulus");
+            let (gw, gl) =
+                beam::gibson_ashby_moduli(block.foil_mm / block.cell_mm, 1.0, 30f64.to_radians());
+            let ga = Material::aluminium().youngs_modulus_mpa
+                * if axis == compress::Axis::W { gw } else { gl };
+            gaps.push(e / ga - 1.0);
+        }
+        eprintln!(
+            "{axis:?}: linear frame vs Gibson–Ashby at 6×7, 12×14, 18×21, 30×35 cells: {gaps:?}"
+        );
+        // Measured: W −13.2, −4.0, −2.0, −0.9 %; L −24.9, −11.2, −7.5, −4.3 %.
+        assert!(gaps.windows(2).all(|w| w[1].abs() < w[0].abs()), "{gaps:?}");
+        let limit = if axis == compress::Axis::W {
+            0.02
+        } else {
+            0.05
+        };
+        assert!(gaps[3].abs() < limit, "{gaps:?}");
+    }
 }

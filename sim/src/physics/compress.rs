@@ -39,6 +39,13 @@ pub struct CompressionOptions {
     pub max_steps_per_increment: usize,
     /// Relative change of the mean displacement between steps that counts as settled.
     pub tolerance: f64,
+    /// Solver iterations a step (the welds closing the cells converge with them).
+    #[serde(default = "one")]
+    pub solver_iterations: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Default for CompressionOptions {
@@ -52,6 +59,7 @@ impl Default for CompressionOptions {
             max_strain: 0.004,
             max_steps_per_increment: 80,
             tolerance: 2e-4,
+            solver_iterations: 1,
         }
     }
 }
@@ -81,6 +89,10 @@ pub struct CompressionResult {
     /// Gibson–Ashby's modulus for a regular hexagonal core of this cell, foil and
     /// material, MPa (the closed form the patch is checked against).
     pub gibson_ashby_mpa: f64,
+    /// The same patch, supports and load on the linear frame ([`super::frame`], exact
+    /// for a linear elastic patch), MPa: what the rapier solve should approach.
+    #[serde(default)]
+    pub linear_modulus_mpa: Option<f64>,
     pub converged: bool,
 }
 
@@ -99,13 +111,22 @@ pub enum CompressionError {
     Network(#[from] super::network::NetworkError),
 }
 
-/// Runs the compression test; `progress(i, n)` after each increment.
-pub fn compress(
-    block: &Block,
-    opt: &CompressionOptions,
-    mut progress: impl FnMut(usize, usize),
-) -> Result<CompressionResult, CompressionError> {
-    let material = Material::of(block.material);
+/// The walls of the test window and how the plates hold and load them.
+struct Patch {
+    walls: Vec<usize>,
+    block_nodes: Vec<usize>,
+    centre: Vec2,
+    axis_dir: Vec2,
+    across_dir: Vec2,
+    /// Indices into `block_nodes`.
+    pinned: Option<usize>,
+    bottom: Vec<usize>,
+    top: Vec<usize>,
+    length_mm: f64,
+    width_mm: f64,
+}
+
+fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, CompressionError> {
     let a = block.cell_mm;
     // Loading axis in the block frame.
     let l_dir = Vec2::from_angle(block.ribbon_deg.to_radians());
@@ -196,6 +217,54 @@ pub fn compress(
             .abs()
             .total_cmp(&lat(block_nodes[y]).abs())
     });
+    Ok(Patch {
+        walls,
+        block_nodes,
+        centre,
+        axis_dir,
+        across_dir,
+        pinned,
+        bottom,
+        top,
+        length_mm: max_c - min_c,
+        width_mm: len_across,
+    })
+}
+
+/// The modulus of the test patch on the linear frame alone (no rapier solve), MPa: fast,
+/// so it can take patches far larger than the rapier test can.
+pub fn linear_modulus_of(block: &Block, opt: &CompressionOptions) -> Result<f64, CompressionError> {
+    let p = select_patch(block, opt)?;
+    linear_modulus(block, &Material::of(block.material), &p).ok_or(CompressionError::Empty)
+}
+
+/// Runs the compression test; `progress(i, n)` after each increment.
+pub fn compress(
+    block: &Block,
+    opt: &CompressionOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<CompressionResult, CompressionError> {
+    let material = Material::of(block.material);
+    let a = block.cell_mm;
+    let patch = select_patch(block, opt)?;
+    let Patch {
+        ref walls,
+        ref block_nodes,
+        centre,
+        axis_dir,
+        across_dir,
+        pinned,
+        ref bottom,
+        ref top,
+        length_mm: _,
+        width_mm: len_across,
+    } = patch;
+    let _ = a;
+    let node_of: BTreeMap<usize, usize> = block_nodes
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| (n, i))
+        .collect();
     let nodes: Vec<NodeSpec> = block_nodes
         .iter()
         .enumerate()
@@ -234,8 +303,10 @@ pub fn compress(
         foil_mm: block.foil_mm,
         height_mm: block.height_mm,
     };
+    let linear = linear_modulus(block, &material, &patch);
     let mut net = Network::build(spec)?;
-    let patch_length = max_c - min_c;
+    net.set_solver_iterations(opt.solver_iterations);
+    let patch_length = patch.length_mm;
     let width = len_across;
     let (ga_w, ga_l) = super::beam::gibson_ashby_moduli(block.foil_mm / a, 1.0, 30f64.to_radians());
     let ga = material.youngs_modulus_mpa
@@ -256,7 +327,7 @@ pub fn compress(
         let mut disp = 0.0;
         for _ in 0..opt.max_steps_per_increment {
             net.clear_loads();
-            for &t in &top {
+            for &t in top {
                 let h = net.node_bodies[t];
                 if let Some(b) = net.world.bodies.get_mut(h) {
                     b.add_force(super::network::v(axis_dir * (-per)), true);
@@ -311,6 +382,67 @@ pub fn compress(
         curve,
         modulus_mpa: modulus,
         gibson_ashby_mpa: ga,
+        linear_modulus_mpa: linear,
         converged: all_converged,
     })
+}
+
+/// The patch's modulus on the linear frame, in axes (across, along) so the bottom plate
+/// holds one axis: unit total force on the top nodes, mean top displacement.
+fn linear_modulus(block: &Block, material: &Material, s: &Patch) -> Option<f64> {
+    let (walls, block_nodes) = (&s.walls, &s.block_nodes);
+    let (width_mm, length_mm) = (s.width_mm, s.length_mm);
+    use super::frame::{Element, Frame};
+    let local = |p: Vec2| {
+        let d = p - s.centre;
+        Vec2::new(d.dot(s.across_dir), d.dot(s.axis_dir))
+    };
+    let mut frame = Frame::default();
+    let mut point_of: BTreeMap<usize, usize> = BTreeMap::new();
+    for &n in block_nodes.iter() {
+        point_of.insert(n, frame.point(local(block.nodes[n])));
+    }
+    for &w in walls.iter() {
+        let o = &block.walls[w];
+        let sec = super::material::Section::of(material, block.foil_mm, block.height_mm, o.double);
+        let ea = material.youngs_modulus_mpa * block.height_mm * sec.thickness_mm;
+        let mut prev = point_of[&o.a];
+        for (k, p) in o.points.iter().enumerate().skip(1) {
+            let next = if k + 1 == o.points.len() {
+                point_of[&o.b]
+            } else {
+                frame.point(local(*p))
+            };
+            frame.elements.push(Element {
+                a: prev,
+                b: next,
+                ea_n: ea,
+                ei_n_mm2: sec.ei_n_mm2,
+                foundation_n_per_mm2: 0.0,
+            });
+            prev = next;
+        }
+    }
+    for &i in &s.bottom {
+        frame.held[point_of[&block_nodes[i]]][1] = true;
+    }
+    if let Some(i) = s.pinned {
+        frame.held[point_of[&block_nodes[i]]][0] = true;
+    }
+    let fac = frame.factor(1e-9).ok()?;
+    let mut load = vec![0.0; 3 * frame.points.len()];
+    let per = 1.0 / s.top.len().max(1) as f64;
+    for &i in &s.top {
+        load[3 * point_of[&block_nodes[i]] + 1] = -per;
+    }
+    let u = fac.solve(&load);
+    let disp = s
+        .top
+        .iter()
+        .map(|&i| -u[3 * point_of[&block_nodes[i]] + 1])
+        .sum::<f64>()
+        / s.top.len().max(1) as f64;
+    let stress = 1.0 / (block.height_mm * width_mm);
+    let strain = disp / length_mm;
+    (strain > 0.0 && strain.is_finite()).then(|| stress / strain)
 }
