@@ -628,6 +628,7 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
                 save: Some(dir.join("run.rrd")),
                 ..Default::default()
             },
+            hold_down: HoldDownArgs::default(),
         },
         out,
     )?;
@@ -886,6 +887,72 @@ pub struct SimulateArgs {
     scores: Option<PathBuf>,
     #[command(flatten)]
     record: crate::machine_commands::RecordArgs,
+    /// The hold-down the physics simulates each executed plunge on (with --block).
+    #[command(flatten)]
+    hold_down: HoldDownArgs,
+}
+
+/// The physics of a run's plunges, as executed, in order (with --block).
+#[derive(Serialize)]
+struct PlungePhysics {
+    walls_simulated: usize,
+    walls_unmodelled: usize,
+    unconverged: usize,
+    mean_damage: f64,
+    max_damage: f64,
+    /// The worst plunges: (plunge number from 1, wall, damage).
+    worst: Vec<(usize, usize, f64)>,
+    seconds: f64,
+}
+
+fn plunge_physics(
+    block: &Block,
+    settings: &planner::Settings,
+    hold_down: &HoldDownArgs,
+    run: &sim::machine::Run,
+    out: &Output,
+) -> Result<PlungePhysics> {
+    let scorer = sim::physics::scorer::PhysicsScorer::with_fast(
+        block,
+        knife_spec(settings),
+        hold_down.fast_options()?,
+    );
+    let plunges: Vec<(Vec2, f64)> = run
+        .plunges
+        .iter()
+        .map(|p| (p.knife_in_block, p.a_deg.to_radians()))
+        .collect();
+    let pb = out.bar(
+        plunges.len() as u64,
+        "simulating the plunges on the block (fast model)",
+    );
+    let t = std::time::Instant::now();
+    let done = scorer.apply_plunges(&plunges, |k| pb.set_position(k as u64));
+    pb.finish_and_clear();
+    let mut all: Vec<(usize, usize, f64)> = done
+        .iter()
+        .flat_map(|d| {
+            d.walls
+                .iter()
+                .map(move |w| (d.plunge + 1, w.wall, w.damage))
+        })
+        .collect();
+    let finite: Vec<f64> = all.iter().map(|x| x.2).filter(|d| d.is_finite()).collect();
+    let unconverged = all.len() - finite.len();
+    all.sort_by(|x, y| y.2.total_cmp(&x.2));
+    Ok(PlungePhysics {
+        walls_simulated: all.len(),
+        walls_unmodelled: done.iter().map(|d| d.unmodelled.len()).sum(),
+        unconverged,
+        mean_damage: finite.iter().sum::<f64>() / finite.len().max(1) as f64,
+        max_damage: finite.iter().copied().fold(0.0, f64::max),
+        worst: all
+            .into_iter()
+            .filter(|x| x.2.is_finite())
+            .take(3)
+            .collect(),
+        seconds: t.elapsed().as_secs_f64(),
+    })
 }
 
 pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
@@ -939,6 +1006,8 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         /// (with --block and --plan): 0 when the part comes free.
         uncut_walls: Option<usize>,
         recording: Option<PathBuf>,
+        /// Each executed plunge simulated on the block as the plunges before it left it.
+        physics: Option<PlungePhysics>,
     }
     let block = a
         .block
@@ -968,7 +1037,12 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
         ),
         _ => None,
     };
+    let physics = match &block_for_check {
+        Some(b) => Some(plunge_physics(b, &settings, &a.hold_down, &run, out)?),
+        None => None,
+    };
     let r = R {
+        physics,
         recorded_cuts: recorded.as_ref().map(|r| r.0),
         severed_walls: recorded
             .as_ref()
@@ -1015,6 +1089,22 @@ pub fn simulate(a: &SimulateArgs, out: &Output) -> Result<()> {
                 "  recorded {n} cuts through the job runner{severed} to {} (view: rerun {})",
                 p.display(),
                 p.display()
+            );
+        }
+        if let Some(ph) = &r.physics {
+            let _ = writeln!(
+                t,
+                "  each plunge as executed, on the block as the ones before left it (fast model): {} walls in {:.2} s, damage mean {:.3}, worst {:.3}{}; {} did not converge, {} could not be modelled",
+                ph.walls_simulated,
+                ph.seconds,
+                ph.mean_damage,
+                ph.max_damage,
+                ph.worst
+                    .first()
+                    .map(|w| format!(" (plunge {}, wall {})", w.0, w.1))
+                    .unwrap_or_default(),
+                ph.unconverged,
+                ph.walls_unmodelled
             );
         }
         t

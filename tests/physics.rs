@@ -482,6 +482,8 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
         "generate", "--preset", "typical", "--size", "700x600", "--seed", "3", "-o", b,
     ]);
     assert_eq!(code, 0, "{err}");
+    let gcode = dir.join("part.nc");
+    let g = gcode.to_str().expect("path");
     let (code, _, err) = honeycut(&[
         "plan",
         "--block",
@@ -490,6 +492,8 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
         "builtin:l_bracket",
         "-o",
         p,
+        "--gcode",
+        g,
         "--allow-problems",
     ]);
     assert_eq!(code, 0, "{err}");
@@ -513,6 +517,23 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
     assert!(v["worst"].as_array().expect("worst").len() <= 3);
     let rows = std::fs::read_to_string(&csv).expect("csv").lines().count();
     assert_eq!(rows as u64, cuts + 1, "a header and a row per cut");
+    // The machine twin's executed plunges, applied to the block in order, meet the same
+    // walls in the same states as `score` does: the same damage.
+    let (code, out, err) = honeycut(&[
+        "--json", "simulate", "--gcode", g, "--plan", p, "--block", b,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let sim: serde_json::Value = serde_json::from_str(&out).expect("json");
+    let ph = &sim["physics"];
+    assert_eq!(ph["walls_simulated"].as_u64(), Some(cuts), "{ph}");
+    let (m1, m2) = (
+        ph["mean_damage"].as_f64().expect("mean"),
+        v["mean_damage"].as_f64().expect("mean"),
+    );
+    assert!(
+        (m1 - m2).abs() < 1e-3 * m2.max(1e-9),
+        "simulate {m1} vs score {m2}"
+    );
     // A plan made on another block names walls this one does not have.
     let other = dir.join("other.json");
     let o = other.to_str().expect("path");

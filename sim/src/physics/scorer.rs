@@ -271,6 +271,79 @@ impl<'b> PhysicsScorer<'b> {
     }
 }
 
+/// What one executed plunge did to the block, on the fast model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlungeDamage {
+    /// Index of the plunge in the run.
+    pub plunge: usize,
+    /// Each wall the blade crossed (not severed before), as the fast model saw its cut.
+    pub walls: Vec<CutScore>,
+    /// Walls the blade crossed that the model could not take (a cut at a node, …).
+    pub unmodelled: Vec<(usize, String)>,
+}
+
+impl PlungeDamage {
+    /// The worst damage of the plunge's walls (NaN if one did not converge).
+    pub fn damage(&self) -> f64 {
+        self.walls.iter().map(|w| w.damage).fold(0.0, |a, d| {
+            if a.is_nan() || d.is_nan() {
+                f64::NAN
+            } else {
+                a.max(d)
+            }
+        })
+    }
+}
+
+impl PhysicsScorer<'_> {
+    /// Applies executed plunges to the block in order, as the machine twin makes them:
+    /// each plunge (knife point in the block frame, blade direction) severs every wall its
+    /// blade crosses, and each is simulated on the block as the plunges before it left
+    /// it. `progress` after each plunge.
+    pub fn apply_plunges(
+        &self,
+        plunges: &[(Vec2, f64)],
+        mut progress: impl FnMut(usize),
+    ) -> Vec<PlungeDamage> {
+        let mut severed = BTreeSet::new();
+        let mut out = Vec::with_capacity(plunges.len());
+        for (k, &(at, knife_rad)) in plunges.iter().enumerate() {
+            let half = Vec2::from_angle(knife_rad) * (0.5 * self.knife.width_mm);
+            let (p, q) = (at - half, at + half);
+            let mut crossed: std::collections::BTreeMap<usize, Vec2> = Default::default();
+            for si in self.index.segments_near(p, q, 0.0) {
+                let wi = self.index.segment_wall[si];
+                let (a, b) = self.index.segments[si];
+                if severed.contains(&wi) {
+                    continue;
+                }
+                let at = match scenes::geom::segment_intersection(p, q, a, b) {
+                    Some(scenes::geom::SegmentHit::Point { at, .. }) => at,
+                    Some(scenes::geom::SegmentHit::Overlap { at }) => at,
+                    None => continue,
+                };
+                crossed.entry(wi).or_insert(at);
+            }
+            let mut walls = Vec::new();
+            let mut unmodelled = Vec::new();
+            for (&wi, &point) in &crossed {
+                match self.simulate_fast(wi, point, knife_rad, &severed) {
+                    Ok(s) => walls.push(s),
+                    Err(e) => unmodelled.push((wi, e.to_string())),
+                }
+            }
+            severed.extend(crossed.keys().copied());
+            out.push(PlungeDamage {
+                plunge: k,
+                walls,
+                unmodelled,
+            });
+            progress(k + 1);
+        }
+        out
+    }
+}
+
 impl CutScorer for PhysicsScorer<'_> {
     fn name(&self) -> &'static str {
         "physics"
