@@ -613,6 +613,8 @@ pub fn demo(dir: &Path, seed: u64, out: &Output) -> Result<()> {
             hold_down: HoldDownArgs::default(),
             csv: Some(dir.join("scores.csv")),
             independent: false,
+            picture: Some(dir.join("plunge.svg")),
+            picture_cut: None,
         },
         out,
     )?;
@@ -1238,6 +1240,13 @@ pub struct ScoreArgs {
     /// block as the earlier plunges left it, their walls severed).
     #[arg(long)]
     independent: bool,
+    /// Draw one plunge on the fast model (.svg or .png): the walls around it at rest and
+    /// displaced, magnified, and the blade. The worst cut unless --picture-cut says which.
+    #[arg(long)]
+    picture: Option<PathBuf>,
+    /// The cut (number in cutting order, from 1) to draw with --picture.
+    #[arg(long)]
+    picture_cut: Option<usize>,
 }
 
 /// Scores every cut of a plan by simulating its plunge.
@@ -1276,6 +1285,14 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
                 c.y_mm,
                 c.wall,
                 a.block.display()
+            );
+        }
+    }
+    if let Some(n) = a.picture_cut {
+        if n == 0 || n > plan.cuts.len() {
+            bail!(
+                "--picture-cut {n}: the plan has cuts 1 to {}",
+                plan.cuts.len()
             );
         }
     }
@@ -1351,6 +1368,47 @@ pub fn score(a: &ScoreArgs, out: &Output) -> Result<()> {
             .cmp(&dx.is_nan())
             .then(dy.partial_cmp(&dx).unwrap_or(std::cmp::Ordering::Equal))
     });
+    if let Some(path) = &a.picture {
+        let pick = a
+            .picture_cut
+            .unwrap_or_else(|| order.first().map_or(1, |&k| scored[k].0));
+        if plan.cuts.is_empty() {
+            bail!("{}: the plan has no cuts to draw", a.plan.display());
+        }
+        let c = &plan.cuts[pick - 1];
+        let at = Vec2::new(c.x_mm, c.y_mm);
+        let knife = c.knife_deg.to_radians();
+        let (s, sur, fp) = scorer
+            .simulate_fast_with(c.wall, at, knife, &severed_before[pick - 1], &scorer.fast)
+            .map_err(|e| anyhow::anyhow!("cut {pick}: {e}"))?;
+        let magnify = (2.0 / s.result.peak_deflection_mm.max(1e-6))
+            .clamp(1.0, 1000.0)
+            .round();
+        let segments = fp.segments_near(&sur, at, 3.0 * block.cell_mm, magnify);
+        let (u, v) = (Vec2::from_angle(knife), Vec2::from_angle(knife).perp());
+        let (hw, ht) = (0.5 * scorer.knife.width_mm, 0.5 * scorer.knife.thickness_mm);
+        let blade = [
+            at + u * hw + v * ht,
+            at - u * hw + v * ht,
+            at - u * hw - v * ht,
+            at + u * hw - v * ht,
+        ];
+        let mut pic = render::Picture::new(format!(
+            "cut {pick} on wall {} (fast model): damage {:.3}",
+            c.wall, s.damage
+        ));
+        pic.note(format!(
+            "peak deflection {:.3} mm; nodes {:.2} N and {:.2} N; M/Mp {:.2}; hold-down slip {:.2}",
+            s.result.peak_deflection_mm,
+            s.result.node_loads[0].force_n,
+            s.result.node_loads[1].force_n,
+            s.result.max_moment_ratio,
+            s.result.slip_utilisation
+        ));
+        render::plunge_layer(&mut pic, &segments, blade, magnify);
+        pic.save(path, 20.0)
+            .with_context(|| format!("{}: cannot write the picture", path.display()))?;
+    }
     if let Some(p) = &a.csv {
         let mut csv = String::from("cut,wall,x_mm,y_mm,knife_deg,damage,converged,peak_deflection_mm,residual_deflection_mm,node_a,node_a_force_n,node_a_moment_n_mm,node_b,node_b_force_n,node_b_moment_n_mm,collateral_n,energy_mj\n");
         for (i, s) in &scored {

@@ -517,6 +517,39 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
     assert!(v["worst"].as_array().expect("worst").len() <= 3);
     let rows = std::fs::read_to_string(&csv).expect("csv").lines().count();
     assert_eq!(rows as u64, cuts + 1, "a header and a row per cut");
+    // A picture of one plunge; a cut the plan does not have is named.
+    let pic = dir.join("plunge.svg");
+    let (code, _, err) = honeycut(&[
+        "score",
+        "--block",
+        b,
+        "--plan",
+        p,
+        "--picture",
+        pic.to_str().expect("path"),
+        "--picture-cut",
+        "1",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let svg = std::fs::read_to_string(&pic).expect("picture");
+    assert!(
+        svg.starts_with("<svg") && svg.contains("blade in (displacements"),
+        "{}",
+        &svg[..200.min(svg.len())]
+    );
+    let (code, _, err) = honeycut(&[
+        "score",
+        "--block",
+        b,
+        "--plan",
+        p,
+        "--picture",
+        pic.to_str().expect("path"),
+        "--picture-cut",
+        "99999",
+    ]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--picture-cut 99999"), "{err}");
     // The machine twin's executed plunges, applied to the block in order, meet the same
     // walls in the same states as `score` does: the same damage.
     let (code, out, err) = honeycut(&[

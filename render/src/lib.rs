@@ -415,3 +415,36 @@ pub fn plan_layer(pic: &mut Picture, plan: &planner::plan::Plan) {
     pic.legend("cut: knife footprint (and dot)", palette::KNIFE, 4.0);
     pic.legend("problem point", palette::PROBLEM, 4.0);
 }
+
+/// Draws a simulated plunge: the walls at rest (thin grey), displaced ×`magnify` (red),
+/// and the blade's footprint (black). `segments` are (at rest, displaced) pairs.
+pub fn plunge_layer(
+    pic: &mut Picture,
+    segments: &[([Vec2; 2], [Vec2; 2])],
+    blade: [Vec2; 4],
+    magnify: f64,
+) {
+    let (mut rest, mut moved) = (String::new(), String::new());
+    let mut extent = Vec::new();
+    for (r, d) in segments {
+        path_data(&mut rest, r, false);
+        path_data(&mut moved, d, false);
+        extent.extend_from_slice(r);
+    }
+    let mut knife = String::new();
+    path_data(&mut knife, &blade, true);
+    let svg = format!(
+        "<path d=\"{rest}\" fill=\"none\" stroke=\"{}\" stroke-width=\"0.12\" stroke-opacity=\"0.6\"/>\n<path d=\"{moved}\" fill=\"none\" stroke=\"{}\" stroke-width=\"0.18\"/>\n<path d=\"{knife}\" fill=\"{}\" fill-opacity=\"0.8\" stroke=\"none\"/>\n",
+        palette::SINGLE_WALL,
+        palette::PART_OUTER,
+        palette::KNIFE
+    );
+    pic.raw(&svg, &extent);
+    pic.legend("walls at rest", palette::SINGLE_WALL, 1.0);
+    pic.legend(
+        &format!("blade in (displacements × {magnify:.0})"),
+        palette::PART_OUTER,
+        2.0,
+    );
+    pic.legend("blade", palette::KNIFE, 4.0);
+}

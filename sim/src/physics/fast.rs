@@ -418,9 +418,44 @@ pub struct FastPlunge {
     pub result: PlungeResult,
     /// Displacement of every dof of the surroundings' frame with the blade in.
     pub field: Vec<f64>,
+    /// The two severed pieces of the cut wall, node to cut end: each point at rest and its
+    /// displacement with the blade in.
+    pub pieces: [Vec<(Vec2, Vec2)>; 2],
 }
 
 impl FastPlunge {
+    /// Every element of the surroundings and the cut wall's pieces within `radius_mm` of
+    /// `centre`, as segments at rest and displaced (×`magnify`): for pictures.
+    pub fn segments_near(
+        &self,
+        sur: &Surroundings,
+        centre: Vec2,
+        radius_mm: f64,
+        magnify: f64,
+    ) -> Vec<([Vec2; 2], [Vec2; 2])> {
+        let at = |p: usize| {
+            let r = sur.frame.points[p];
+            let u = Vec2::new(self.field[3 * p], self.field[3 * p + 1]);
+            (r, r + u * magnify)
+        };
+        let mut out = Vec::new();
+        for e in &sur.frame.elements {
+            let ((ra, da), (rb, db)) = (at(e.a), at(e.b));
+            if ra.dist(centre) <= radius_mm || rb.dist(centre) <= radius_mm {
+                out.push(([ra, rb], [da, db]));
+            }
+        }
+        for piece in &self.pieces {
+            for w in piece.windows(2) {
+                out.push((
+                    [w[0].0, w[1].0],
+                    [w[0].0 + w[0].1 * magnify, w[1].0 + w[1].1 * magnify],
+                ));
+            }
+        }
+        out
+    }
+
     /// Displacement and rotation of a block node with the blade in, if the frame has it.
     pub fn node_motion(&self, sur: &Surroundings, node: usize) -> Option<(Vec2, f64)> {
         let p = *sur.point_of_node.get(&node)?;
@@ -555,6 +590,7 @@ pub fn plunge_fast(
     ];
     let mut elements: Vec<(usize, usize)> = Vec::new();
     let mut tips = [0usize; 2];
+    let mut piece_points: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
     for (k, piece) in pieces.iter().enumerate() {
         let mut prev = k;
         for seg in piece.windows(2) {
@@ -566,6 +602,7 @@ pub fn plunge_fast(
                 points.push(seg[0].lerp(seg[1], j as f64 / per as f64));
                 let next = points.len() - 1;
                 elements.push((prev, next));
+                piece_points[k].push(next);
                 prev = next;
             }
         }
@@ -775,5 +812,11 @@ pub fn plunge_fast(
             steps: iterations,
         },
         field,
+        pieces: [0usize, 1].map(|k| {
+            std::iter::once(k)
+                .chain(piece_points[k].iter().copied())
+                .map(|p| (points[p], Vec2::new(u[3 * p], u[3 * p + 1])))
+                .collect()
+        }),
     })
 }
