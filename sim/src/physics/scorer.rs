@@ -507,7 +507,7 @@ pub fn compare_far_field(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) ->
     }
     agreement(
         format!(
-            "fast ({} rings) vs fast with {} rings and elements of {} mm",
+            "fast ({} rings) vs fast with {} rings and elements of {:.2} mm",
             scorer.fast.rings, big.rings, big.element_mm
         ),
         &pairs,
