@@ -674,6 +674,13 @@ fn a_wall_severed_by_an_earlier_plunge_carries_no_load() {
     );
 }
 
+/// The block the physics figures are measured on (typical, 400 × 300 mm, seed 7).
+fn typical_400_by_300() -> scenes::Block {
+    generate(&Preset::Typical.params(), 400.0, 300.0, 7)
+        .expect("generate")
+        .block
+}
+
 /// Cuts 0.75 mm from a node on `n` walls spread over the block, the blade turned `off`
 /// from square.
 fn spread_cuts(block: &scenes::Block, n: usize, off: f64) -> Vec<(usize, Vec2, f64)> {
@@ -695,9 +702,7 @@ fn the_fast_model_agrees_with_the_rapier_patch_where_both_apply() {
     // a linear frame condensed to the cut wall's nodes against a nonlinear multibody of
     // six segments a wall. Measured over 12 cuts of this block: deflection within 2.4 %
     // square and 8 % at 0.2 rad, node load within 2.5 %.
-    let block = generate(&Preset::Typical.params(), 400.0, 300.0, 7)
-        .expect("generate")
-        .block;
+    let block = typical_400_by_300();
     let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
     // Inner walls (the first of the spread is at the block's corner).
     let mut cuts = spread_cuts(&block, 12, 0.0)[1..3].to_vec();
@@ -713,9 +718,7 @@ fn the_fast_model_agrees_with_the_rapier_patch_where_both_apply() {
 
 #[test]
 fn the_fast_models_far_field_is_within_10_percent_of_twice_the_rings() {
-    let block = generate(&Preset::Typical.params(), 400.0, 300.0, 7)
-        .expect("generate")
-        .block;
+    let block = typical_400_by_300();
     let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
     let g = scorer::compare_far_field(&sc, &spread_cuts(&block, 8, 0.0));
     eprintln!("{g:?}");

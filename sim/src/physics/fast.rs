@@ -202,34 +202,9 @@ impl Surroundings {
         opt: &FastOptions,
     ) -> Result<Surroundings, FastError> {
         let block = index.block;
-        let Some(w) = block.walls.get(wall) else {
-            return Err(RegionError::NoSuchWall {
-                wall,
-                count: block.walls.len(),
-            }
-            .into());
-        };
+        let w = super::region::wall_of(block, wall)?;
         let skip = |wi: usize| wi == wall || severed.contains(&wi);
-        let mut walls: BTreeSet<usize> = BTreeSet::new();
-        let mut frontier: BTreeSet<usize> = [w.a, w.b].into_iter().collect();
-        let mut seen: BTreeSet<usize> = frontier.clone();
-        for _ in 0..opt.rings {
-            let mut next = BTreeSet::new();
-            for &n in &frontier {
-                for &wi in &index.node_walls[n] {
-                    if skip(wi) || !walls.insert(wi) {
-                        continue;
-                    }
-                    let o = &block.walls[wi];
-                    for m in [o.a, o.b] {
-                        if seen.insert(m) {
-                            next.insert(m);
-                        }
-                    }
-                }
-            }
-            frontier = next;
-        }
+        let mut walls = super::region::walls_in_rings(index, wall, opt.rings, severed);
         // A pressed wall is in the model, whatever the rings.
         for t in touches {
             if !skip(t.wall) && t.wall < block.walls.len() {

@@ -106,6 +106,50 @@ pub fn rigid_hold(edge: &[(usize, Vec2)], centre: Vec2) -> Option<(usize, usize,
     Some((pin, held, axis))
 }
 
+/// The block's wall `wall`, or the error that names how many walls there are.
+pub fn wall_of(block: &scenes::Block, wall: usize) -> Result<&scenes::block::Wall, RegionError> {
+    block.walls.get(wall).ok_or(RegionError::NoSuchWall {
+        wall,
+        count: block.walls.len(),
+    })
+}
+
+/// The walls within `rings` rings of junctions around `wall`'s two nodes (1: the walls
+/// meeting them), `wall` itself and those in `severed` left out (a severed wall does not
+/// carry the ring walk on).
+pub fn walls_in_rings(
+    index: &BlockIndex,
+    wall: usize,
+    rings: usize,
+    severed: &BTreeSet<usize>,
+) -> BTreeSet<usize> {
+    let block = index.block;
+    let mut walls = BTreeSet::new();
+    let Some(w) = block.walls.get(wall) else {
+        return walls;
+    };
+    let mut frontier: BTreeSet<usize> = [w.a, w.b].into_iter().collect();
+    let mut seen: BTreeSet<usize> = frontier.clone();
+    for _ in 0..rings {
+        let mut next = BTreeSet::new();
+        for &n in &frontier {
+            for &wi in &index.node_walls[n] {
+                if wi == wall || severed.contains(&wi) || !walls.insert(wi) {
+                    continue;
+                }
+                let o = &block.walls[wi];
+                for m in [o.a, o.b] {
+                    if seen.insert(m) {
+                        next.insert(m);
+                    }
+                }
+            }
+        }
+        frontier = next;
+    }
+    walls
+}
+
 /// Arc length of the point on `points` nearest `p`.
 pub fn arc_length_of(points: &[Vec2], p: Vec2) -> f64 {
     let mut best = (f64::INFINITY, 0.0);
@@ -135,12 +179,7 @@ pub fn around_cut(
     severed: &BTreeSet<usize>,
 ) -> Result<Region, RegionError> {
     let block = index.block;
-    let Some(w) = block.walls.get(wall) else {
-        return Err(RegionError::NoSuchWall {
-            wall,
-            count: block.walls.len(),
-        });
-    };
+    let w = wall_of(block, wall)?;
     let len = polyline_length(&w.points);
     let node_d = cut_s_mm.min(len - cut_s_mm);
     if !(cut_s_mm.is_finite()) || node_d < 0.02 {
@@ -152,29 +191,8 @@ pub fn around_cut(
     }
     let (cut_point, _) = super::network::point_at(&w.points, cut_s_mm);
     // Walls by rings of junctions.
-    let mut walls: BTreeSet<usize> = BTreeSet::new();
+    let mut walls = walls_in_rings(index, wall, opt.rings, severed);
     walls.insert(wall);
-    let mut frontier: BTreeSet<usize> = [w.a, w.b].into_iter().collect();
-    let mut seen_nodes: BTreeSet<usize> = frontier.clone();
-    for _ in 0..opt.rings {
-        let mut next = BTreeSet::new();
-        for &n in &frontier {
-            for &wi in &index.node_walls[n] {
-                if severed.contains(&wi) && wi != wall {
-                    continue;
-                }
-                if walls.insert(wi) {
-                    let o = &block.walls[wi];
-                    for m in [o.a, o.b] {
-                        if seen_nodes.insert(m) {
-                            next.insert(m);
-                        }
-                    }
-                }
-            }
-        }
-        frontier = next;
-    }
     for si in index.segments_near(cut_point, cut_point, reach_mm) {
         let wi = index.segment_wall[si];
         let (a, b) = index.segments[si];

@@ -112,14 +112,7 @@ impl<'b> PhysicsScorer<'b> {
         wall: usize,
         point: Vec2,
     ) -> Result<(&'b scenes::block::Wall, f64), ScoreError> {
-        let block = self.index.block;
-        let w = block
-            .walls
-            .get(wall)
-            .ok_or(super::region::RegionError::NoSuchWall {
-                wall,
-                count: block.walls.len(),
-            })?;
+        let w = super::region::wall_of(self.index.block, wall)?;
         Ok((w, arc_length_of(&w.points, point)))
     }
 
