@@ -259,7 +259,6 @@ pub fn compress(
         length_mm: _,
         width_mm: len_across,
     } = patch;
-    let _ = a;
     let node_of: BTreeMap<usize, usize> = block_nodes
         .iter()
         .enumerate()

@@ -544,7 +544,7 @@ pub fn plunge_fast(
     }
     let sec = Section::of(material, block.foil_mm, block.height_mm, w.double);
     let ea = material.youngs_modulus_mpa * block.height_mm * sec.thickness_mm;
-    let (cut, tangent) = point_at(&w.points, s_mm);
+    let (_, tangent) = point_at(&w.points, s_mm);
     let blade = Vec2::from_angle(knife_rad);
     let normal = blade.perp();
     let side = normal.dot(tangent);
@@ -770,7 +770,6 @@ pub fn plunge_fast(
         moment_n_mm: loads[k].1.abs(),
         utilisation: (loads[k].0.norm() / bond_f).max(loads[k].1.abs() / bond_m),
     };
-    let _ = cut;
     Ok(FastPlunge {
         result: PlungeResult {
             peak_deflection_mm: peak,

@@ -450,7 +450,6 @@ pub fn compare(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agreement
         element_mm: f64::INFINITY,
     };
     let mut pairs = Vec::new();
-    let t = std::time::Instant::now();
     let mut secs = 0.0;
     for &(w, p, a) in cuts {
         let Ok((l, _, _)) = scorer.simulate_fast_with(w, p, a, &BTreeSet::new(), &fast) else {
@@ -463,7 +462,6 @@ pub fn compare(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agreement
         secs += t0.elapsed().as_secs_f64();
         pairs.push((l, r));
     }
-    let _ = t;
     agreement(
         format!(
             "fast vs rapier patch ({} rings, {} segments a wall, free edge, no hold-down)",
