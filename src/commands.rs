@@ -1186,11 +1186,7 @@ impl HoldDownArgs {
             );
         }
         if self.hold_down_kpa == 0.0 || self.friction == 0.0 {
-            return Ok(FastOptions {
-                hold_down: None,
-                element_mm: f64::INFINITY,
-                ..FastOptions::default()
-            });
+            return Ok(FastOptions::unheld(FastOptions::default().rings));
         }
         Ok(FastOptions::with_hold_down(HoldDown {
             pressure_kpa: self.hold_down_kpa,

@@ -519,17 +519,20 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
     assert_eq!(rows as u64, cuts + 1, "a header and a row per cut");
     // A picture of one plunge; a cut the plan does not have is named.
     let pic = dir.join("plunge.svg");
-    let (code, _, err) = honeycut(&[
-        "score",
-        "--block",
-        b,
-        "--plan",
-        p,
-        "--picture",
-        pic.to_str().expect("path"),
-        "--picture-cut",
-        "1",
-    ]);
+    let picture = |cut: &str| {
+        honeycut(&[
+            "score",
+            "--block",
+            b,
+            "--plan",
+            p,
+            "--picture",
+            pic.to_str().expect("path"),
+            "--picture-cut",
+            cut,
+        ])
+    };
+    let (code, _, err) = picture("1");
     assert_eq!(code, 0, "{err}");
     let svg = std::fs::read_to_string(&pic).expect("picture");
     assert!(
@@ -537,17 +540,7 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
         "{}",
         &svg[..200.min(svg.len())]
     );
-    let (code, _, err) = honeycut(&[
-        "score",
-        "--block",
-        b,
-        "--plan",
-        p,
-        "--picture",
-        pic.to_str().expect("path"),
-        "--picture-cut",
-        "99999",
-    ]);
+    let (code, _, err) = picture("99999");
     assert_eq!(code, 1);
     assert!(err.contains("--picture-cut 99999"), "{err}");
     // The machine twin's executed plunges, applied to the block in order, meet the same
@@ -741,11 +734,7 @@ fn the_fast_model_pushes_the_cut_ends_apart_and_the_hold_down_holds_them() {
                 ..Default::default()
             })
         } else {
-            fast::FastOptions {
-                hold_down: None,
-                element_mm: f64::INFINITY,
-                ..Default::default()
-            }
+            fast::FastOptions::unheld(fast::FastOptions::default().rings)
         };
         let sc = scorer::PhysicsScorer::with_fast(&block, KnifeSpec::default(), fast);
         sc.simulate_fast(w, p, t.perp().angle(), &Default::default())

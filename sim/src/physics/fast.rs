@@ -78,6 +78,17 @@ impl Default for FastOptions {
 }
 
 impl FastOptions {
+    /// No hold-down: `rings` rings, the edge free and held against rigid motion only, one
+    /// element a straight piece (exact without a foundation).
+    pub fn unheld(rings: usize) -> FastOptions {
+        FastOptions {
+            rings,
+            boundary: Support::Free,
+            hold_down: None,
+            element_mm: f64::INFINITY,
+        }
+    }
+
     pub fn with_hold_down(hold_down: HoldDown) -> FastOptions {
         FastOptions {
             rings: 12,
@@ -372,19 +383,6 @@ impl Surroundings {
     pub fn dofs(&self) -> usize {
         3 * self.frame.points.len()
     }
-
-    /// Displacements of the retained dofs (node a, node b, touches; ux, uy, θ each)
-    /// under loads at them.
-    pub fn retained_under(&self, load: &[f64]) -> Vec<f64> {
-        let dofs: Vec<usize> = self
-            .retained
-            .iter()
-            .flat_map(|&p| [3 * p, 3 * p + 1, 3 * p + 2])
-            .collect();
-        dofs.iter()
-            .map(|&d| self.columns.iter().zip(load).map(|(c, f)| c[d] * f).sum())
-            .collect()
-    }
 }
 
 /// What the fast model found for one plunge.
@@ -429,13 +427,6 @@ impl FastPlunge {
             }
         }
         out
-    }
-
-    /// Displacement and rotation of a block node with the blade in, if the frame has it.
-    pub fn node_motion(&self, sur: &Surroundings, node: usize) -> Option<(Vec2, f64)> {
-        let p = *sur.point_of_node.get(&node)?;
-        let u = &self.field[3 * p..3 * p + 3];
-        Some((Vec2::new(u[0], u[1]), u[2]))
     }
 }
 

@@ -258,16 +258,6 @@ impl Factored {
         self.matrix.solve(&mut b);
         self.eq.iter().map(|q| q.map_or(0.0, |q| b[q])).collect()
     }
-
-    /// Whether a dof is free (not held).
-    pub fn is_free(&self, dof: usize) -> bool {
-        self.eq.get(dof).is_some_and(|q| q.is_some())
-    }
-
-    /// Stored entries of the factor (its cost).
-    pub fn profile(&self) -> usize {
-        self.matrix.profile()
-    }
 }
 
 #[cfg(test)]

@@ -10,7 +10,7 @@
 
 use super::fast::{blade_touches, plunge_fast, FastError, FastOptions, Surroundings};
 use super::material::Material;
-use super::network::{Network, Support};
+use super::network::Network;
 use super::plunge::{plunge, KnifeSpec, PlungeResult};
 use super::region::{arc_length_of, around_cut, RegionOptions};
 use planner::index::BlockIndex;
@@ -443,34 +443,41 @@ fn agreement(models: String, pairs: &[(CutScore, CutScore)], cuts: usize, secs: 
 /// the edge free and held against rigid motion, no hold-down (rapier has no foundation).
 pub fn compare(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agreement {
     let patch = RegionOptions::patch();
-    let fast = FastOptions {
-        rings: patch.rings,
-        boundary: Support::Free,
-        hold_down: None,
-        element_mm: f64::INFINITY,
-    };
+    let fast = FastOptions::unheld(patch.rings);
+    let none = BTreeSet::new();
+    paired(
+        format!(
+            "fast vs rapier patch ({} rings, {} segments a wall, free edge, no hold-down)",
+            patch.rings, patch.wall_segments
+        ),
+        cuts,
+        |w, p, a| Ok(scorer.simulate_fast_with(w, p, a, &none, &fast)?.0),
+        |w, p, a| scorer.simulate(w, p, a, &patch),
+    )
+}
+
+/// Runs every cut on `model` and on `reference`, timing the reference, and measures how
+/// far apart they are (cuts either cannot take are left out).
+fn paired(
+    models: String,
+    cuts: &[(usize, Vec2, f64)],
+    model: impl Fn(usize, Vec2, f64) -> Result<CutScore, ScoreError>,
+    reference: impl Fn(usize, Vec2, f64) -> Result<CutScore, ScoreError>,
+) -> Agreement {
     let mut pairs = Vec::new();
     let mut secs = 0.0;
     for &(w, p, a) in cuts {
-        let Ok((l, _, _)) = scorer.simulate_fast_with(w, p, a, &BTreeSet::new(), &fast) else {
+        let Ok(l) = model(w, p, a) else {
             continue;
         };
         let t0 = std::time::Instant::now();
-        let Ok(r) = scorer.simulate(w, p, a, &patch) else {
+        let Ok(r) = reference(w, p, a) else {
             continue;
         };
         secs += t0.elapsed().as_secs_f64();
         pairs.push((l, r));
     }
-    agreement(
-        format!(
-            "fast vs rapier patch ({} rings, {} segments a wall, free edge, no hold-down)",
-            patch.rings, patch.wall_segments
-        ),
-        &pairs,
-        cuts.len(),
-        secs,
-    )
+    agreement(models, &pairs, cuts.len(), secs)
 }
 
 /// Runs `cuts` on the scorer's fast model and on the same with twice the rings and
@@ -482,27 +489,14 @@ pub fn compare_far_field(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) ->
         element_mm: (scorer.fast.element_mm / 3.0).min(1.0),
         ..scorer.fast.clone()
     };
-    let mut pairs = Vec::new();
-    let mut secs = 0.0;
-    for &(w, p, a) in cuts {
-        let none = BTreeSet::new();
-        let Ok((l, _, _)) = scorer.simulate_fast_with(w, p, a, &none, &scorer.fast) else {
-            continue;
-        };
-        let t0 = std::time::Instant::now();
-        let Ok((r, _, _)) = scorer.simulate_fast_with(w, p, a, &none, &big) else {
-            continue;
-        };
-        secs += t0.elapsed().as_secs_f64();
-        pairs.push((l, r));
-    }
-    agreement(
+    let none = BTreeSet::new();
+    paired(
         format!(
             "fast ({} rings) vs fast with {} rings and elements of {:.2} mm",
             scorer.fast.rings, big.rings, big.element_mm
         ),
-        &pairs,
-        cuts.len(),
-        secs,
+        cuts,
+        |w, p, a| Ok(scorer.simulate_fast_with(w, p, a, &none, &scorer.fast)?.0),
+        |w, p, a| Ok(scorer.simulate_fast_with(w, p, a, &none, &big)?.0),
     )
 }

@@ -50,11 +50,6 @@ impl Skyline {
         self.first.is_empty()
     }
 
-    /// Stored entries (the profile).
-    pub fn profile(&self) -> usize {
-        self.data.len()
-    }
-
     fn idx(&self, i: usize, j: usize) -> Option<usize> {
         let (i, j) = if i >= j { (i, j) } else { (j, i) };
         (j >= self.first[i]).then(|| self.start[i] + j - self.first[i])
@@ -66,10 +61,6 @@ impl Skyline {
         if let Some(k) = self.idx(i, j) {
             self.data[k] += v;
         }
-    }
-
-    pub fn get(&self, i: usize, j: usize) -> f64 {
-        self.idx(i, j).map_or(0.0, |k| self.data[k])
     }
 
     /// Cholesky factorisation in place (A = L·Lᵀ).
