@@ -11,7 +11,7 @@ use driver::job::Job;
 use driver::machine::Machine;
 use driver::pty::{ServeConfig, TwinServer};
 use driver::serial::{SerialConfig, SerialMachine};
-use planner::settings::MachineSettings;
+use scenes::machine::MachineSettings;
 use sim::machine::MotionSettings;
 use std::time::{Duration, Instant};
 
@@ -35,7 +35,7 @@ fn stream_once(status_hz: f64, job: &Job, n: usize) -> (f64, usize) {
     let dir = std::env::temp_dir().join(format!("honeycut-bench-{}-{n}", std::process::id()));
     let _ = std::fs::create_dir_all(&dir);
     let link = dir.join("tty");
-    let mut cfg = ControllerConfig::new(&m);
+    let mut cfg = ControllerConfig::new(&m, scenes::machine::Knife::default());
     cfg.homing_required = false;
     let server = TwinServer::start(
         ServeConfig {

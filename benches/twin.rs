@@ -2,7 +2,7 @@
 //! Run with `make bench`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use planner::settings::MachineSettings;
+use scenes::machine::MachineSettings;
 use sim::machine::{run, MotionSettings};
 use std::fmt::Write as _;
 use std::hint::black_box;

@@ -1,11 +1,14 @@
-//! `honeycut`: the command line. It parses arguments, wires the library crates together
-//! and prints; every capability lives in a crate (see ARCHITECTURE.md).
+//! `honeycut`: the command line. It parses arguments into the workflows' requests, runs
+//! them and prints their reports; every workflow lives in the `workflows` crate (see
+//! ARCHITECTURE.md).
 
-mod commands;
-mod machine_commands;
+mod args;
 mod output;
 
+use anyhow::{bail, Context, Result};
+use args::*;
 use clap::{Parser, Subcommand};
+use output::Output;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -22,28 +25,28 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Generate an irregular honeycomb block map (HOBE process) and save it as JSON.
-    Generate(commands::GenerateArgs),
+    Generate(GenerateArgs),
     /// Statistics of a block map, or the contours, areas and errors of a pattern.
-    Inspect(commands::InspectArgs),
+    Inspect(InspectArgs),
     /// Draw a block (and optionally a part placed on it, or a plan) to SVG or PNG.
-    Render(commands::RenderArgs),
+    Render(RenderArgs),
     /// Place a part on a block map, choose every cut and knife angle, write G-code.
-    Plan(commands::PlanArgs),
+    Plan(PlanArgs),
     /// Run a G-code program on the machine twin: cycle time, plunges (faster than real time).
-    Simulate(commands::SimulateArgs),
+    Simulate(SimulateArgs),
     /// Run a program on the twin or a GRBL/grblHAL controller: journal, safe stop, resume.
-    Run(machine_commands::RunArgs),
+    Run(RunArgs),
     /// Serve the machine twin on a pseudo-terminal as a grblHAL controller (for any sender).
-    TwinServe(machine_commands::TwinServeArgs),
+    TwinServe(TwinServeArgs),
     /// Scan a block with the (twin) camera: recognise nodes, walls and double walls into a block map.
-    Scan(machine_commands::ScanArgs),
+    Scan(ScanArgs),
     /// Calibrate a camera's lens from pictures of a checkerboard (OpenCV), or check the
     /// procedure on the twin camera.
-    Calibrate(machine_commands::CalibrateArgs),
+    Calibrate(CalibrateArgs),
     /// Simulate every cut of a plan (knife plunge on a physical model) and list the worst.
-    Score(commands::ScoreArgs),
+    Score(ScoreArgs),
     /// In-plane compression test of a patch of core: curve and effective modulus.
-    Compress(commands::CompressArgs),
+    Compress(CompressArgs),
     /// List the bundled test shapes (use them as `builtin:NAME`).
     Shapes,
     /// Run the pipeline as far as it reaches today on an embedded default, into a folder.
@@ -57,24 +60,84 @@ enum Command {
     },
 }
 
+fn run(command: Command, out: &Output) -> Result<()> {
+    use workflows::*;
+    match command {
+        Command::Generate(a) => {
+            let r = generate::GenerateRequest::from(&a);
+            if a.print_params {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&generate::params_of(&r)?)?
+                );
+                return Ok(());
+            }
+            out.report(&generate::generate(&r, out)?)
+        }
+        Command::Inspect(a) => out.report(&inspect::inspect(&a.file, &(&a.pattern).into())?),
+        Command::Render(a) => out.report(&picture::render(&(&a).into(), out)?),
+        Command::Plan(a) => {
+            let r = plan::PlanRequest::from(&a);
+            if a.print_settings {
+                print!("{}", plan::settings_of(&r)?.to_toml());
+                return Ok(());
+            }
+            let report = plan::plan(&r, out)?;
+            out.report(&report)?;
+            if !report.problems.is_empty() && !a.allow_problems {
+                bail!(
+                    "{} problem point(s) remain (listed above); the plan was still written — check them, then pass --allow-problems to accept them",
+                    report.problems.len()
+                );
+            }
+            Ok(())
+        }
+        Command::Simulate(a) => out.report(&simulate::simulate(&(&a).into(), out)?),
+        Command::Run(a) => out.report(&machine::run(&(&a).try_into()?, out)?),
+        Command::TwinServe(a) => {
+            let r = machine::TwinServeRequest::from(&a);
+            if !out.json {
+                let speed = if a.speed > 0.0 {
+                    a.speed.to_string()
+                } else {
+                    "∞".into()
+                };
+                eprintln!(
+                    "twin-serve: grblHAL twin on {} ({} baud, {speed}× real time); Ctrl-C stops",
+                    r.link.display(),
+                    a.baud
+                );
+            }
+            out.report(&machine::twin_serve(&r, out)?)
+        }
+        Command::Scan(a) => out.report(&scan::scan(&(&a).into(), out)?),
+        Command::Calibrate(a) => out.report(&scan::calibrate(&(&a).into(), out)?),
+        Command::Score(a) => out.report(&score::score(&(&a).into(), out)?),
+        Command::Compress(a) => out.report(&compress::compress(&(&a).into(), out)?),
+        Command::Shapes => out.report(&inspect::shapes()?),
+        Command::Demo { out: dir, seed } => {
+            let report = demo::demo(&dir, seed, out, &mut |step| {
+                if !out.json {
+                    print!("{step}");
+                }
+            })?;
+            if out.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            }
+            Ok(())
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let out = output::Output { json: cli.json };
-    let result = match cli.command {
-        Command::Generate(a) => commands::generate(&a, &out),
-        Command::Inspect(a) => commands::inspect(&a, &out),
-        Command::Render(a) => commands::render(&a, &out),
-        Command::Plan(a) => commands::plan(&a, &out),
-        Command::Simulate(a) => commands::simulate(&a, &out),
-        Command::Run(a) => machine_commands::run(&a, &out),
-        Command::TwinServe(a) => machine_commands::twin_serve(&a, &out),
-        Command::Scan(a) => machine_commands::scan(&a, &out),
-        Command::Calibrate(a) => machine_commands::calibrate(&a, &out),
-        Command::Score(a) => commands::score(&a, &out),
-        Command::Compress(a) => commands::compress(&a, &out),
-        Command::Shapes => commands::shapes(&out),
-        Command::Demo { out: dir, seed } => commands::demo(&dir, seed, &out),
-    };
+    let out = Output::new(cli.json, workflows::Cancel::new());
+    // Ctrl-C asks the running workflow to stop: a job on a machine ends with the safe
+    // stop (knife up) and its journal; twin-serve stops serving.
+    let stop = out.stop.clone();
+    let result = ctrlc::set_handler(move || stop.set())
+        .context("cannot catch Ctrl-C")
+        .and_then(|()| run(cli.command, &out));
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

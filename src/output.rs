@@ -1,57 +1,88 @@
-//! Printing: text for people, JSON for scripts, progress on stderr.
+//! Printing: text for people, JSON for scripts, progress bars on stderr.
 
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
+use std::sync::Mutex;
 use std::time::Duration;
+use workflows::{Cancel, Progress};
 
+/// How the CLI shows a workflow's report and its progress.
 pub struct Output {
     pub json: bool,
+    /// Set by Ctrl-C: a running job stops safely (knife up, journal kept).
+    pub stop: Cancel,
+    bar: Mutex<Option<ProgressBar>>,
 }
 
 impl Output {
-    /// Prints `value` as JSON when asked, else the text `human` builds.
-    pub fn report<T: Serialize>(
-        &self,
-        value: &T,
-        human: impl FnOnce() -> String,
-    ) -> anyhow::Result<()> {
+    pub fn new(json: bool, stop: Cancel) -> Self {
+        Output {
+            json,
+            stop,
+            bar: Mutex::new(None),
+        }
+    }
+
+    /// Prints the report as JSON when asked, else its text.
+    pub fn report<T: serde::Serialize + std::fmt::Display>(&self, value: &T) -> anyhow::Result<()> {
         if self.json {
             println!("{}", serde_json::to_string_pretty(value)?);
         } else {
-            print!("{}", human());
+            print!("{value}");
         }
         Ok(())
     }
+}
 
-    /// A spinner on stderr for a step that takes a while (hidden when stderr is not a
-    /// terminal, and in JSON mode).
-    pub fn step(&self, message: &str) -> ProgressBar {
-        let pb = if self.json {
-            ProgressBar::hidden()
-        } else {
-            ProgressBar::new_spinner()
+impl Progress for Output {
+    /// A bar (or a spinner for a step without a count) on stderr, hidden in JSON mode.
+    fn begin(&self, step: &str, total: Option<u64>) {
+        let pb = match (self.json, total) {
+            (true, _) => ProgressBar::hidden(),
+            (false, Some(n)) => {
+                let pb = ProgressBar::new(n);
+                pb.set_style(
+                    ProgressStyle::with_template(
+                        "{msg} [{bar:30}] {pos}/{len} {elapsed} (eta {eta})",
+                    )
+                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                );
+                pb
+            }
+            (false, None) => {
+                let pb = ProgressBar::new_spinner();
+                pb.set_style(
+                    ProgressStyle::with_template("{spinner} {msg} {elapsed}")
+                        .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+                );
+                pb.enable_steady_tick(Duration::from_millis(100));
+                pb
+            }
         };
-        pb.set_style(
-            ProgressStyle::with_template("{spinner} {msg} {elapsed}")
-                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-        );
-        pb.set_message(message.to_string());
-        pb.enable_steady_tick(Duration::from_millis(100));
-        pb
+        pb.set_message(step.to_string());
+        if let Ok(mut b) = self.bar.lock() {
+            if let Some(old) = b.replace(pb) {
+                old.finish_and_clear();
+            }
+        }
     }
-
-    /// A progress bar on stderr for `len` items (hidden in JSON mode).
-    pub fn bar(&self, len: u64, message: &str) -> ProgressBar {
-        let pb = if self.json {
-            ProgressBar::hidden()
-        } else {
-            ProgressBar::new(len)
-        };
-        pb.set_style(
-            ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {elapsed} (eta {eta})")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        pb.set_message(message.to_string());
-        pb
+    fn set(&self, done: u64) {
+        if let Ok(b) = self.bar.lock() {
+            if let Some(pb) = b.as_ref() {
+                pb.set_position(done);
+            }
+        }
+    }
+    fn end(&self) {
+        if let Ok(mut b) = self.bar.lock() {
+            if let Some(pb) = b.take() {
+                pb.finish_and_clear();
+            }
+        }
+    }
+    fn warn(&self, message: &str) {
+        eprintln!("warning: {message}");
+    }
+    fn cancelled(&self) -> bool {
+        self.stop.is_set()
     }
 }

@@ -275,21 +275,25 @@ fn bad_generator_input_is_refused_with_a_reason() {
     let p = Preset::Typical.params();
     assert!(generate(&p, 5.0, 100.0, 0)
         .unwrap_err()
+        .to_string()
         .contains("at least two cells"));
     assert!(generate(&p, f64::NAN, 100.0, 0).is_err());
     let mut bad = p.clone();
     bad.cell_mm = -1.0;
     assert!(generate(&bad, 100.0, 100.0, 0)
         .unwrap_err()
+        .to_string()
         .contains("cell_mm"));
     let mut bad = p.clone();
     bad.expansion_amplitude_deg = 40.0;
     assert!(generate(&bad, 100.0, 100.0, 0)
         .unwrap_err()
+        .to_string()
         .contains("cell_angle_deg"));
     let mut bad = p;
     bad.dent_depth_mm = 100.0;
     assert!(generate(&bad, 100.0, 100.0, 0)
         .unwrap_err()
+        .to_string()
         .contains("dent_depth_mm"));
 }

@@ -10,7 +10,7 @@ use driver::pty::{ServeConfig, TwinServer};
 use driver::runner::{resume_job, run_job, RunError, RunOptions};
 use driver::serial::{SerialConfig, SerialMachine};
 use driver::twin::TwinMachine;
-use planner::settings::MachineSettings;
+use scenes::machine::MachineSettings;
 use sim::machine::MotionSettings;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -47,7 +47,10 @@ enum Rig {
 }
 
 fn controller(faults: Faults, rx: usize) -> Controller {
-    let mut cfg = ControllerConfig::new(&MachineSettings::default());
+    let mut cfg = ControllerConfig::new(
+        &MachineSettings::default(),
+        scenes::machine::Knife::default(),
+    );
     cfg.rx_buffer_bytes = rx;
     Controller::new(cfg, faults)
 }
@@ -145,6 +148,7 @@ fn options(dir: &Path) -> RunOptions {
         journal: dir.join("job.journal.json"),
         machine: MachineSettings::default(),
         home_first: false,
+        stop: None,
     }
 }
 

@@ -1,10 +1,10 @@
 //! The honeycomb physics (sim::physics) against closed forms, and its reliability.
 
-use planner::index::BlockIndex;
 use scenes::generate::{generate, params::Preset};
 use scenes::geom::Vec2;
+use scenes::index::BlockIndex;
 use sim::physics::network::{graded_segments, uniform_segments};
-use sim::physics::plunge::{plunge, KnifeSpec};
+use sim::physics::plunge::{plunge, Knife, PlungeSteps};
 use sim::physics::region::{around_cut, RegionOptions};
 use sim::physics::*;
 
@@ -183,7 +183,7 @@ fn a_square_blade_pushes_the_cut_ends_apart_by_its_thickness() {
     )
     .expect("region");
     let mut net = Network::build(region.spec.clone()).expect("network");
-    let knife = KnifeSpec {
+    let stepping = PlungeSteps {
         relax_steps: 0,
         ..Default::default()
     };
@@ -193,7 +193,8 @@ fn a_square_blade_pushes_the_cut_ends_apart_by_its_thickness() {
         region.cut_wall,
         Vec2::ZERO,
         t.perp().angle(),
-        &knife,
+        &Knife::default(),
+        &stepping,
     );
     assert!(r.converged, "{r:?}");
     // The blade is gone after the plunge (relax 0): the ends sit where it left them.
@@ -242,7 +243,8 @@ fn obliquity_bends_the_stub_and_loads_the_node_in_moment() {
             region.cut_wall,
             Vec2::ZERO,
             t.perp().angle() + off_deg.to_radians(),
-            &KnifeSpec::default(),
+            &Knife::default(),
+            &PlungeSteps::default(),
         )
     };
     let square = run(0.0);
@@ -287,7 +289,8 @@ fn a_blade_that_touches_a_neighbour_reports_collateral_force() {
             region.cut_wall,
             Vec2::ZERO,
             angle,
-            &KnifeSpec::default(),
+            &Knife::default(),
+            &PlungeSteps::default(),
         )
     };
     let clear = run(square);
@@ -344,7 +347,7 @@ fn random_plunges(n: usize, mut each: impl FnMut(u64, &scorer::PhysicsScorer, us
     for seed in 0..n as u64 {
         let preset = [Preset::Regular, Preset::Typical, Preset::Harsh][seed as usize % 3];
         let block = sample_block(preset, seed);
-        let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+        let sc = scorer::PhysicsScorer::new(&block, Knife::default());
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         for _ in 0..4 {
@@ -427,7 +430,7 @@ fn rapier_plunges_on_random_blocks_stay_finite_and_say_when_they_do_not_settle()
 #[test]
 fn the_same_plunge_gives_the_same_digest() {
     let block = sample_block(Preset::Typical, 5);
-    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let digest = || {
         let mut h: u64 = 0xcbf29ce484222325;
         for w in (0..block.walls.len())
@@ -462,7 +465,7 @@ fn physics_scorer_plans_a_part() {
         .block;
     let pattern = scenes::shapes::builtin("panel_rounded").expect("shape");
     let settings = planner::Settings::default();
-    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     // The bundled shapes are ~0.17 m²; scale this one down to fit the small block.
     let small = pattern.transformed(|p| p * 0.3);
     let plan = planner::plan(&block, &small, &settings, &sc).expect("plan");
@@ -585,7 +588,8 @@ fn neighbours_at_a_node(block: &scenes::Block) -> (usize, usize, usize, f64) {
     let index = BlockIndex::new(block);
     let first = inner_single_wall(block);
     let shared = block.walls[first].a;
-    let second = *index.node_walls[shared]
+    let second = *index
+        .walls_at(shared)
         .iter()
         .find(|&&w| w != first && !block.walls[w].double)
         .expect("a single neighbour at the node");
@@ -645,7 +649,7 @@ fn a_wall_severed_by_an_earlier_plunge_carries_no_load() {
         after.spec.nodes[k].support,
         sim::physics::network::Support::Free
     );
-    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let w = &block.walls[second];
     let (p, t) = sim::physics::network::point_at(&w.points, s);
     let angle = t.angle() + std::f64::consts::FRAC_PI_2;
@@ -696,7 +700,7 @@ fn the_fast_model_agrees_with_the_rapier_patch_where_both_apply() {
     // six segments a wall. Measured over 12 cuts of this block: deflection within 2.4 %
     // square and 8 % at 0.2 rad, node load within 2.5 %.
     let block = typical_400_by_300();
-    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     // Inner walls (the first of the spread is at the block's corner).
     let mut cuts = spread_cuts(&block, 12, 0.0)[1..3].to_vec();
     cuts.extend_from_slice(&spread_cuts(&block, 12, 0.2)[3..5]);
@@ -712,7 +716,7 @@ fn the_fast_model_agrees_with_the_rapier_patch_where_both_apply() {
 #[test]
 fn the_fast_models_far_field_is_within_10_percent_of_twice_the_rings() {
     let block = typical_400_by_300();
-    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let g = scorer::compare_far_field(&sc, &spread_cuts(&block, 8, 0.0));
     eprintln!("{g:?}");
     assert_eq!(g.compared, g.cuts, "{g:?}");
@@ -736,7 +740,7 @@ fn the_fast_model_pushes_the_cut_ends_apart_and_the_hold_down_holds_them() {
         } else {
             fast::FastOptions::unheld(fast::FastOptions::default().rings)
         };
-        let sc = scorer::PhysicsScorer::with_fast(&block, KnifeSpec::default(), fast);
+        let sc = scorer::PhysicsScorer::with_fast(&block, Knife::default(), fast);
         sc.simulate_fast(w, p, t.perp().angle(), &Default::default())
             .expect("simulate")
     };
@@ -777,7 +781,7 @@ fn a_blade_that_overlaps_a_neighbour_presses_it_on_the_fast_model() {
     let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
     let cut = planner::settings::CutSettings::default();
     let square = t.perp().angle();
-    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let clear = sc
         .simulate_fast(w, p, square, &Default::default())
         .expect("square");
@@ -802,7 +806,7 @@ fn a_blade_that_overlaps_a_neighbour_presses_it_on_the_fast_model() {
 fn a_wall_severed_earlier_carries_no_load_on_the_fast_model() {
     let block = sample_block(Preset::Regular, 1);
     let (first, shared, second, s) = neighbours_at_a_node(&block);
-    let sc = scorer::PhysicsScorer::new(&block, KnifeSpec::default());
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let (p, t) = sim::physics::network::point_at(&block.walls[second].points, s);
     let angle = t.perp().angle();
     let severed: std::collections::BTreeSet<usize> = [first].into_iter().collect();

@@ -307,7 +307,10 @@ fn the_full_search_plans_the_papers_shape_without_hard_problems() {
     let o = plan.objective.as_ref().expect("objective");
     assert_eq!(o.problem_points, 0);
     // Every remaining problem is a reported double wall, and every double-wall cut is one.
-    assert!(plan.problems.iter().all(|p| p.reason == "double_wall"));
+    assert!(plan
+        .problems
+        .iter()
+        .all(|p| p.reason == planner::plan::ProblemReason::DoubleWall));
     assert_eq!(
         plan.problems.len(),
         plan.cuts.iter().filter(|c| c.double).count()
@@ -331,7 +334,8 @@ fn the_plan_file_has_the_fields_other_tools_read() {
         .transformed(|q| q * 0.4);
     let s = quick();
     let plan = planner::plan(&block, &pattern, &s, &scorer(&s)).expect("plan");
-    let v: serde_json::Value = serde_json::from_str(&plan.to_json_string()).expect("json");
+    let v: serde_json::Value =
+        serde_json::from_str(&plan.to_json_string().expect("json")).expect("json");
     for k in ["x_mm", "y_mm", "angle_deg"] {
         assert!(v["placement"][k].is_number(), "placement.{k}");
     }
@@ -361,13 +365,13 @@ fn the_plan_file_has_the_fields_other_tools_read() {
     }
     assert!(v["as_cut"]["max_deviation_mm"].as_f64().expect("dev") <= 5.0 + 1e-9);
     let dir = scratch("plan");
-    std::fs::write(dir.join("p.json"), plan.to_json_string()).expect("write");
+    std::fs::write(dir.join("p.json"), plan.to_json_string().expect("json")).expect("write");
     assert_eq!(Plan::load(&dir.join("p.json")).expect("load"), plan);
 }
 
 /// Reads a program with the `gcode` crate and returns every cut's knife point (block frame)
 /// and head angle, computed from the written head position and the head geometry.
-fn read_back(text: &str, m: &planner::settings::MachineSettings) -> Vec<(Vec2, f64)> {
+fn read_back(text: &str, m: &scenes::machine::MachineSettings) -> Vec<(Vec2, f64)> {
     let mut out = Vec::new();
     let (mut x, mut y, mut a, mut z) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let mut travel_target: Option<(f64, f64, f64)> = None;
@@ -583,7 +587,7 @@ fn a_straight_side_is_offered_to_a_clean_edge_away_from_the_corner() {
     let pattern = scenes::shapes::builtin("l_bracket").expect("shape");
     let s = Settings::default();
     let sc = scorer(&s);
-    let index = planner::index::BlockIndex::new(&block);
+    let index = scenes::index::BlockIndex::new(&block);
     let search = planner::placement::Search {
         index: &index,
         pattern: &pattern,

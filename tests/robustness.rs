@@ -64,7 +64,7 @@ fn mutated_inputs_never_panic() {
     cases.push(("json".into(), shape));
     cases.push(("block".into(), block));
     cases.push(("nc".into(), program));
-    let m = planner::settings::MachineSettings::default();
+    let m = scenes::machine::MachineSettings::default();
     let motion = sim::machine::MotionSettings::for_machine(&m);
     let opts = scenes::pattern::LoadOptions::default();
     for (kind, original) in &cases {
@@ -83,7 +83,10 @@ fn mutated_inputs_never_panic() {
                     // The driver's reading of a program, and the emulated controller (and
                     // the protocol parser) fed it line by line.
                     let _ = driver::job::Job::parse("fuzz.nc", &text, &motion, [0.0; 4]);
-                    let mut cfg = driver::emulator::ControllerConfig::new(&m);
+                    let mut cfg = driver::emulator::ControllerConfig::new(
+                        &m,
+                        scenes::machine::Knife::default(),
+                    );
                     cfg.homing_required = false;
                     let mut c = driver::emulator::Controller::new(cfg, Default::default());
                     for line in text.lines() {

@@ -11,8 +11,10 @@
 //! reset, as grblHAL does.
 
 use crate::grbl::{self, Flavour, State, StatusReport};
-use planner::settings::MachineSettings;
-use scenes::geom::{segment_intersection, Vec2};
+use scenes::geom::Vec2;
+use scenes::index::WallIndex;
+use scenes::machine::Knife;
+use scenes::machine::MachineSettings;
 use scenes::Block;
 use serde::{Deserialize, Serialize};
 use sim::machine::{
@@ -35,12 +37,13 @@ pub struct ControllerConfig {
     pub homing_required: bool,
     /// The block being cut: plunges sever the walls the blade crosses.
     pub block: Option<Block>,
-    /// Blade width (along the knife direction), mm, for the severed walls.
-    pub blade_width_mm: f64,
+    /// The knife: a plunge severs the walls its cutting edge crosses.
+    pub knife: Knife,
 }
 
 impl ControllerConfig {
-    pub fn new(machine: &MachineSettings) -> Self {
+    /// A controller for `machine` cutting with `knife`.
+    pub fn new(machine: &MachineSettings, knife: Knife) -> Self {
         ControllerConfig {
             motion: MotionSettings::for_machine(machine),
             machine: machine.clone(),
@@ -49,7 +52,7 @@ impl ControllerConfig {
             rx_buffer_bytes: 1024,
             homing_required: true,
             block: None,
-            blade_width_mm: 5.0,
+            knife,
         }
     }
 }
@@ -139,7 +142,8 @@ pub struct Controller {
     stalled: bool,
     plunges: Vec<ExecutedPlunge>,
     severed: BTreeSet<usize>,
-    wall_segments: Vec<(Vec2, Vec2, usize)>,
+    /// The block's walls, indexed (empty without a block).
+    walls: WallIndex,
 }
 
 fn twin_error_code(e: &TwinError) -> u16 {
@@ -155,17 +159,7 @@ fn twin_error_code(e: &TwinError) -> u16 {
 impl Controller {
     pub fn new(cfg: ControllerConfig, faults: Faults) -> Self {
         let home = Self::home_position(&cfg);
-        let wall_segments = cfg
-            .block
-            .as_ref()
-            .map(|b| {
-                b.walls
-                    .iter()
-                    .enumerate()
-                    .flat_map(|(i, w)| w.points.windows(2).map(move |s| (s[0], s[1], i)))
-                    .collect()
-            })
-            .unwrap_or_default();
+        let walls = WallIndex::new(cfg.block.as_ref().unwrap_or(&Block::empty(Vec::new())));
         let mut c = Controller {
             alarm: cfg.homing_required.then_some(11),
             cfg,
@@ -194,7 +188,7 @@ impl Controller {
             stalled: false,
             plunges: Vec::new(),
             severed: BTreeSet::new(),
-            wall_segments,
+            walls,
         };
         c.set_wco([0.0; 4]);
         c.greet();
@@ -644,17 +638,10 @@ impl Controller {
     fn record_plunge(&mut self, mv: &LineMove) {
         let m = &self.cfg.machine;
         let head = Vec2::new(mv.to[0], mv.to[1]);
-        let knife = planner::gcode::knife_for_head(head, mv.to[3], m)
+        let knife = m.knife_for_head(head, mv.to[3])
             - Vec2::new(m.block_origin_mm[0], m.block_origin_mm[1]);
-        let dir = Vec2::from_angle(mv.to[3].to_radians()) * (0.5 * self.cfg.blade_width_mm);
-        let (p, q) = (knife - dir, knife + dir);
-        let mut severed: Vec<usize> = self
-            .wall_segments
-            .iter()
-            .filter(|(a, b, _)| segment_intersection(p, q, *a, *b).is_some())
-            .map(|s| s.2)
-            .collect();
-        severed.dedup();
+        let (p, q) = self.cfg.knife.edge(knife, mv.to[3].to_radians());
+        let severed = self.walls.walls_crossed(p, q);
         self.severed.extend(severed.iter().copied());
         self.plunges.push(ExecutedPlunge {
             time_s: self.time_s,
@@ -674,7 +661,7 @@ mod tests {
     use crate::grbl::Reply;
 
     fn controller(faults: Faults) -> Controller {
-        let mut cfg = ControllerConfig::new(&MachineSettings::default());
+        let mut cfg = ControllerConfig::new(&MachineSettings::default(), Knife::default());
         cfg.planner_blocks = 3;
         let mut c = Controller::new(cfg, faults);
         c.take_output();
@@ -777,14 +764,14 @@ mod tests {
             .unwrap()
             .block;
         let machine = MachineSettings::default();
-        let mut cfg = ControllerConfig::new(&machine);
+        let mut cfg = ControllerConfig::new(&machine, Knife::default());
         // The middle of wall 10, the blade across it.
         let w = &block.walls[10];
         let mid = w.points[0].lerp(w.points[w.points.len() - 1], 0.5);
         let along = (w.points[w.points.len() - 1] - w.points[0]).angle();
         let a_deg = (along + std::f64::consts::FRAC_PI_2).to_degrees();
         let knife = mid + Vec2::new(machine.block_origin_mm[0], machine.block_origin_mm[1]);
-        let head = planner::gcode::head_for_knife(knife, a_deg, &machine);
+        let head = machine.head_for_knife(knife, a_deg);
         cfg.block = Some(block);
         let mut c = Controller::new(cfg, Faults::default());
         c.line("$H");

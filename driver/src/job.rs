@@ -295,7 +295,7 @@ impl Job {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use planner::settings::MachineSettings;
+    use scenes::machine::MachineSettings;
 
     const PROGRAM: &str = "(two cuts)\nG21 G90 G17 G94\nG0 Z5.000 A0.000\n(cut 0)\nG0 X100 Y100 A0\nG1 Z-12 A0 F9000\nG0 Z5 A0\n(cut 1)\nG0 X120 Y100 A30\nG1 Z-12 A30 F9000\nG0 Z5 A30\nM2\n";
 

@@ -13,10 +13,10 @@
 //! - `log`: status and fault messages.
 
 use planner::plan::Plan;
-use planner::settings::MachineSettings;
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
 use re_sdk_types::archetypes::{Image, LineStrips2D, Points2D, Scalars, TextLog};
 use scenes::geom::Vec2;
+use scenes::machine::MachineSettings;
 use scenes::Block;
 use std::path::Path;
 
@@ -209,7 +209,7 @@ impl Recorder {
     pub fn head(&self, t_s: f64, mpos: [f64; 4], feed_mm_min: f64) -> Result<(), RecordError> {
         self.rec.set_duration_secs("machine_time", t_s);
         let head = Vec2::new(mpos[0], mpos[1]);
-        let knife = planner::gcode::knife_for_head(head, mpos[3], &self.machine);
+        let knife = self.machine.knife_for_head(head, mpos[3]);
         self.log(
             "machine/head",
             &Points2D::new([pt(head - self.origin)]).with_radii([2.0f32]),

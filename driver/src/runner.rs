@@ -8,7 +8,7 @@ use crate::grbl::{self, State};
 use crate::job::{Job, JobError};
 use crate::journal::{JobState, Journal, JournalError, FORMAT};
 use crate::machine::{ControllerInfo, Machine, MachineError, MachineStatus, StreamEvent};
-use planner::settings::MachineSettings;
+use scenes::machine::MachineSettings;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -75,6 +75,9 @@ pub struct RunOptions {
     pub machine: MachineSettings,
     /// Home at the start even when the controller is not locked.
     pub home_first: bool,
+    /// Set by the operator (Stop, Ctrl-C) to end the job with the safe stop: feed hold,
+    /// reset, knife up, the journal kept for a resume.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// Starts a job from its first line.
@@ -223,7 +226,15 @@ fn drive(
     let mut journal_error: Option<JournalError> = None;
     let mut last: Option<MachineStatus> = None;
     let total = original.cuts.len();
+    let stop_asked = || {
+        opts.stop
+            .as_ref()
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+    };
     let result = m.stream(job, &mut |ev| {
+        if stop_asked() {
+            return false;
+        }
         match ev {
             StreamEvent::Sent { lines } => sent = lines,
             StreamEvent::Acked { line } => acked = line + 1,

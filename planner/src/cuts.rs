@@ -9,11 +9,11 @@
 //! the wall works, the cut is relocated onto the other walls of the outside node, within
 //! the relocation radius; failing that it stays, marked as a problem point.
 
-use crate::index::{BlockIndex, PlacedPart};
 use crate::knife;
 use crate::scorer::{Candidate, CutScorer};
 use crate::settings::CutSettings;
-use scenes::geom::{segment_intersection, SegmentHit, Vec2};
+use scenes::geom::Vec2;
+use scenes::index::{BlockIndex, PlacedPart};
 use serde::{Deserialize, Serialize};
 
 /// Why a cut is a problem point.
@@ -83,21 +83,13 @@ pub fn point_at(points: &[Vec2], s: f64) -> (Vec2, Vec2) {
 /// Every wall that crosses the part's contours, with its crossings.
 pub fn crossings(index: &BlockIndex, part: &PlacedPart) -> Vec<WallCrossing> {
     use std::collections::BTreeMap;
-    let block = index.block;
-    // Candidate wall segments: near any contour segment.
+    let block = index.block();
     let mut hits: BTreeMap<usize, Vec<(f64, usize)>> = BTreeMap::new();
-    let seg_start = &index.segment_start;
     for (ci_seg, &(p, q)) in part.rings.segments.iter().enumerate() {
-        let lo = Vec2::new(p.x.min(q.x), p.y.min(q.y));
-        let hi = Vec2::new(p.x.max(q.x), p.y.max(q.y));
-        for si in index.segments_near(lo, hi, 0.0) {
-            let (a, b) = index.segments[si];
-            if let Some(SegmentHit::Point { t, .. }) = segment_intersection(a, b, p, q) {
-                let s = seg_start[si] + t * a.dist(b);
-                hits.entry(index.segment_wall[si])
-                    .or_default()
-                    .push((s, part.rings.segment_ring[ci_seg]));
-            }
+        for h in index.walls().crossings(p, q) {
+            hits.entry(h.wall)
+                .or_default()
+                .push((h.wall_s_mm, part.rings.segment_ring[ci_seg]));
         }
     }
     hits.into_iter()
@@ -128,7 +120,7 @@ pub struct Required {
 }
 
 pub fn required_cuts(index: &BlockIndex, x: &WallCrossing) -> Vec<Required> {
-    let wall = &index.block.walls[x.wall];
+    let wall = &index.block().walls[x.wall];
     let mut out = Vec::new();
     if x.crossings.is_empty() {
         return out;
@@ -177,7 +169,7 @@ fn candidate(
     wall: usize,
     s: f64,
 ) -> (Candidate, knife::KnifeFit) {
-    let w = &index.block.walls[wall];
+    let w = &index.block().walls[wall];
     let (p, t) = point_at(&w.points, s);
     let node_distance = index.nearest_node(p).map_or(f64::INFINITY, |(_, d)| d);
     let deviation = part.distance_to_contour(p, s_cfg.max_deviation_mm * 4.0 + 10.0);
@@ -276,7 +268,7 @@ pub fn choose(
     let opt = s.optimal_node_distance_mm();
     // Distance to the contour at `u` from the node; it falls toward the crossing.
     let dev_at = |u: f64| {
-        let (p, _) = point_at(&index.block.walls[r.wall].points, r.node_s + dir * u);
+        let (p, _) = point_at(&index.block().walls[r.wall].points, r.node_s + dir * u);
         part.distance_to_contour(p, s.max_deviation_mm * 4.0 + 10.0)
     };
     // Start at the optimum, or at the nearest point to the node within the deviation
@@ -340,14 +332,14 @@ pub fn relocate(
     crossing_walls: &std::collections::BTreeSet<usize>,
     thorough: bool,
 ) -> Option<Vec<Cut>> {
-    let block = index.block;
+    let block = index.block();
     let node = r.node;
     let hard_original = original
         .problems
         .iter()
         .any(|p| *p != ProblemKind::DoubleWall);
     let mut cuts = Vec::new();
-    for &wi in &index.node_walls[node] {
+    for &wi in index.walls_at(node) {
         let w = &block.walls[wi];
         if wi == r.wall {
             continue;

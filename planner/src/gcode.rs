@@ -32,23 +32,13 @@ pub enum GcodeError {
     Empty,
 }
 
-/// Head X/Y that puts the knife on `knife_in_machine` at head angle `a_deg`.
-pub fn head_for_knife(knife_in_machine: Vec2, a_deg: f64, m: &MachineSettings) -> Vec2 {
-    knife_in_machine
-        - Vec2::new(m.knife_offset_mm[0], m.knife_offset_mm[1]).rotated(a_deg.to_radians())
-}
-
-/// The knife point for a head at `head` and angle `a_deg` (the inverse of
-/// [`head_for_knife`]).
-pub fn knife_for_head(head: Vec2, a_deg: f64, m: &MachineSettings) -> Vec2 {
-    head + Vec2::new(m.knife_offset_mm[0], m.knife_offset_mm[1]).rotated(a_deg.to_radians())
-}
-
-/// Head X/Y that puts the camera's centre over `camera_in_machine` at head angle `a_deg`
-/// (for scanning: the camera sits on the other side of the rotary plate).
-pub fn head_for_camera(camera_in_machine: Vec2, a_deg: f64, m: &MachineSettings) -> Vec2 {
-    camera_in_machine
-        - Vec2::new(m.camera_offset_mm[0], m.camera_offset_mm[1]).rotated(a_deg.to_radians())
+/// A rapid move of the head to `head` (machine frame) at height `z_mm` and angle
+/// `a_deg`, in the words every program of honeycut uses.
+pub fn rapid_to(head: Vec2, z_mm: f64, a_deg: f64) -> String {
+    format!(
+        "G0 X{:.4} Y{:.4} Z{:.3} A{:.3}",
+        head.x, head.y, z_mm, a_deg
+    )
 }
 
 /// One programmed cut, as written.
@@ -111,7 +101,7 @@ pub fn write(plan: &Plan, m: &MachineSettings) -> Result<(String, Vec<WrittenCut
         let k = ((a_prev - base) / 180.0).round();
         let a = base + 180.0 * k;
         let knife = origin + Vec2::new(c.x_mm, c.y_mm);
-        let head = head_for_knife(knife, a, m);
+        let head = m.head_for_knife(knife, a);
         if !(0.0..=m.travel_mm[0]).contains(&head.x) || !(0.0..=m.travel_mm[1]).contains(&head.y) {
             return Err(GcodeError::OutsideTravel {
                 cut: i,
@@ -160,16 +150,16 @@ mod tests {
         };
         let p = Vec2::new(300.0, 200.0);
         // At A = 90° the knife offset (40, 0) points along +y: the head sits 40 mm below.
-        let h = head_for_knife(p, 90.0, &m);
+        let h = m.head_for_knife(p, 90.0);
         assert!(
             (h.x - 300.0).abs() < 1e-9 && (h.y - 160.0).abs() < 1e-9,
             "{h:?}"
         );
         for a in [0.0, 33.3, 180.0, -725.0] {
-            assert!(knife_for_head(head_for_knife(p, a, &m), a, &m).dist(p) < 1e-9);
+            assert!(m.knife_for_head(m.head_for_knife(p, a), a).dist(p) < 1e-9);
         }
         // The camera at A = 0 is 40 mm on the other side and 5 mm up.
-        let c = head_for_camera(p, 0.0, &m);
+        let c = m.head_for_camera(p, 0.0);
         assert!(
             (c.x - 340.0).abs() < 1e-9 && (c.y - 195.0).abs() < 1e-9,
             "{c:?}"

@@ -2,11 +2,11 @@
 //! at which it clears every other wall. Queries use parry2d in a frame centred on the cut
 //! point (parry2d is f32; centring keeps 10⁻⁵ mm precision anywhere on the block).
 
-use crate::index::BlockIndex;
 use crate::settings::CutSettings;
 use parry2d::math::{Pose, Vector};
 use parry2d::shape::{Cuboid, Segment};
 use scenes::geom::Vec2;
+use scenes::index::BlockIndex;
 
 /// Result of the angle search at one cut point.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -35,15 +35,15 @@ pub fn clearance(index: &BlockIndex, s: &CutSettings, own: usize, at: Vec2, angl
     let half_diagonal = (0.5 * s.knife_width_mm).hypot(0.5 * s.knife_thickness_mm);
     let mut best = FAR;
     for si in index.segments_near(at, at, reach) {
-        let w = index.segment_wall[si];
+        let w = index.segment_wall(si);
         if w == own {
             continue;
         }
-        let (a, b) = index.segments[si];
+        let (a, b) = index.segment(si);
         // The blade lies within its half-diagonal of the cut point: a segment further than
         // that (plus what is already beaten) cannot be nearer.
         let (d_centre, _) = scenes::geom::point_segment_distance(at, a, b);
-        if d_centre - half_diagonal >= best + 0.5 * index.block.walls[w].thickness_mm {
+        if d_centre - half_diagonal >= best + 0.5 * index.block().walls[w].thickness_mm {
             continue;
         }
         let (a, b) = (a - at, b - at);
@@ -54,7 +54,7 @@ pub fn clearance(index: &BlockIndex, s: &CutSettings, own: usize, at: Vec2, angl
         let d = parry2d::query::distance(&pose, &blade, &Pose::IDENTITY, &seg)
             .map(|d| d.distance as f64)
             .unwrap_or(0.0);
-        let face = d - 0.5 * index.block.walls[w].thickness_mm;
+        let face = d - 0.5 * index.block().walls[w].thickness_mm;
         best = best.min(face);
     }
     best

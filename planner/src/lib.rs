@@ -8,7 +8,6 @@
 
 pub mod cuts;
 pub mod gcode;
-pub mod index;
 pub mod knife;
 pub mod order;
 pub mod placement;
@@ -18,12 +17,12 @@ pub mod separation;
 pub mod settings;
 
 use cuts::ProblemKind;
-use index::BlockIndex;
 use plan::{
     AsCut, ObjectiveRecord, OrderStats, Placement, Plan, PlanContour, PlanCut, PlanSettings,
     Problem,
 };
 use scenes::geom::{bounding_box, Vec2};
+use scenes::index::BlockIndex;
 use scenes::pattern::Pattern;
 use scenes::Block;
 pub use settings::Settings;
@@ -144,10 +143,7 @@ pub fn plan(
                 x_mm: c.x_mm,
                 y_mm: c.y_mm,
                 wall: Some(c.wall),
-                reason: serde_json::to_value(p)
-                    .ok()
-                    .and_then(|v| v.as_str().map(String::from))
-                    .unwrap_or_default(),
+                reason: (*p).into(),
                 message: match p {
                     ProblemKind::NodeZone => format!(
                         "wall {}: no place outside the part is {:.2} mm from every node",
@@ -174,7 +170,7 @@ pub fn plan(
             x_mm: a.at.x,
             y_mm: a.at.y,
             wall: Some(a.wall),
-            reason: "attached".into(),
+            reason: plan::ProblemReason::Attached,
             message: format!("the part is still joined to the block: node {} at ({:.2}, {:.2}) reaches part material on wall {}", a.node, a.at.x, a.at.y, a.wall),
         });
     }
@@ -212,11 +208,7 @@ pub fn plan(
             .collect(),
         cuts,
         problems,
-        settings: PlanSettings {
-            cut: settings.cut.clone(),
-            search: settings.search.clone(),
-            machine: settings.machine.clone(),
-        },
+        settings: PlanSettings::from(settings),
         as_cut: AsCut {
             outlines,
             max_deviation_mm: max_dev,

@@ -3,11 +3,11 @@
 //! the best, under an explicit lexicographic objective.
 
 use crate::cuts::{self, Cut, ProblemKind, Required};
-use crate::index::{BlockIndex, PlacedPart};
 use crate::scorer::CutScorer;
 use crate::separation;
 use crate::settings::Settings;
 use scenes::geom::{bounding_box, Vec2};
+use scenes::index::{BlockIndex, PlacedPart};
 use scenes::pattern::{Contour, Pattern};
 use serde::Serialize;
 use std::collections::BTreeSet;
@@ -101,10 +101,10 @@ impl<'a> Search<'a> {
 
     /// Whether the placed part (with the deviation band) lies inside the block outline.
     pub fn fits(&self, contours: &[Contour]) -> bool {
-        let outline = &self.index.outline;
+        let outline = self.index.outline();
         let margin = self.margin();
         // Points well inside the outline's safe box need no query.
-        let safe = self.index.outline_inner_box.map(|(lo, hi)| {
+        let safe = self.index.outline_inner_box().map(|(lo, hi)| {
             (
                 lo + Vec2::new(margin, margin),
                 hi - Vec2::new(margin, margin),
@@ -207,7 +207,7 @@ impl<'a> Search<'a> {
                 .sum::<f64>()
                 / chosen.len() as f64
         };
-        let lo = bounding_box(self.index.block.outline.iter().copied())
+        let lo = bounding_box(self.index.block().outline.iter().copied())
             .map(|b| b.0)
             .unwrap_or_default();
         let hi = part
@@ -221,7 +221,7 @@ impl<'a> Search<'a> {
             None
         } else {
             separation::attachment(
-                self.index.block,
+                self.index.block(),
                 &part,
                 &crossings,
                 &chosen
@@ -252,8 +252,8 @@ impl<'a> Search<'a> {
     fn rotations(&self) -> Vec<f64> {
         let mut out = vec![0.0];
         if self.settings.search.rotate {
-            if let Some(dir) = longest_straight(self.pattern, self.index.block.cell_mm) {
-                let l = self.index.block.ribbon_deg.to_radians();
+            if let Some(dir) = longest_straight(self.pattern, self.index.block().cell_mm) {
+                let l = self.index.block().ribbon_deg.to_radians();
                 for extra in [
                     0.0,
                     std::f64::consts::PI,
@@ -283,7 +283,7 @@ impl<'a> Search<'a> {
         let pts = rotate_contours(self.pattern, angle);
         let (plo, _) =
             bounding_box(pts.iter().flat_map(|c| c.points.iter().copied())).unwrap_or_default();
-        let (blo, _) = bounding_box(self.index.block.outline.iter().copied()).unwrap_or_default();
+        let (blo, _) = bounding_box(self.index.block().outline.iter().copied()).unwrap_or_default();
         blo + Vec2::new(self.margin(), self.margin()) - plo
     }
 
@@ -291,7 +291,7 @@ impl<'a> Search<'a> {
     /// the block (the deviation margin inside it), starting at the edge's first corner:
     /// (angle, translation, along-edge axis, inward axis).
     pub fn clean_edge_frames(&self) -> Vec<(f64, Vec2, Vec2, Vec2)> {
-        let block = self.index.block;
+        let block = self.index.block();
         let Some(side) = longest_straight(self.pattern, block.cell_mm) else {
             return Vec::new();
         };
@@ -355,7 +355,7 @@ impl<'a> Search<'a> {
 
     /// The best placement found, or `None` when the part fits nowhere.
     pub fn run(&mut self) -> Option<Evaluation> {
-        let a = self.index.block.cell_mm;
+        let a = self.index.block().cell_mm;
         let t0 = 60f64.to_radians();
         let period = Vec2::new(2.0 * a * (1.0 + t0.cos()), 2.0 * a * t0.sin());
         let k = self.settings.search.shifts.max(1);
@@ -393,7 +393,7 @@ impl<'a> Search<'a> {
         // scanned map): look over the whole block on the same grid.
         if pool.is_empty() {
             let (blo, bhi) =
-                bounding_box(self.index.block.outline.iter().copied()).unwrap_or_default();
+                bounding_box(self.index.block().outline.iter().copied()).unwrap_or_default();
             let span = bhi - blo;
             let step = period * (1.0 / k as f64);
             let (nx, ny) = (

@@ -51,8 +51,35 @@ pub struct Problem {
     pub x_mm: f64,
     pub y_mm: f64,
     pub wall: Option<usize>,
-    pub reason: String,
+    pub reason: ProblemReason,
     pub message: String,
+}
+
+/// Why a problem point is one: a cut's [`ProblemKind`], or the part not coming free.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProblemReason {
+    /// No place on the wall outside the part is far enough from every node.
+    NodeZone,
+    /// The cut is on a double wall (two bonded foils).
+    DoubleWall,
+    /// No knife angle within the limit clears the other walls.
+    KnifeBlocked,
+    /// The only places are further than the maximum deviation from the contour.
+    TooFar,
+    /// The part is still joined to the block after every cut.
+    Attached,
+}
+
+impl From<ProblemKind> for ProblemReason {
+    fn from(k: ProblemKind) -> Self {
+        match k {
+            ProblemKind::NodeZone => ProblemReason::NodeZone,
+            ProblemKind::DoubleWall => ProblemReason::DoubleWall,
+            ProblemKind::KnifeBlocked => ProblemReason::KnifeBlocked,
+            ProblemKind::TooFar => ProblemReason::TooFar,
+        }
+    }
 }
 
 /// The part's outline as it will be cut: through the cut points of each contour.
@@ -79,6 +106,26 @@ pub struct PlanSettings {
     pub cut: CutSettings,
     pub search: SearchSettings,
     pub machine: MachineSettings,
+}
+
+impl From<&crate::Settings> for PlanSettings {
+    fn from(s: &crate::Settings) -> Self {
+        PlanSettings {
+            cut: s.cut.clone(),
+            search: s.search.clone(),
+            machine: s.machine.clone(),
+        }
+    }
+}
+
+impl From<&PlanSettings> for crate::Settings {
+    fn from(s: &PlanSettings) -> Self {
+        crate::Settings {
+            cut: s.cut.clone(),
+            search: s.search.clone(),
+            machine: s.machine.clone(),
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -136,6 +183,11 @@ pub enum PlanFileError {
         column: usize,
         message: String,
     },
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: {message}")]
     Invalid {
         path: std::path::PathBuf,
@@ -144,8 +196,22 @@ pub enum PlanFileError {
 }
 
 impl Plan {
-    pub fn to_json_string(&self) -> String {
-        serde_json::to_string_pretty(self).unwrap_or_default()
+    /// The plan as pretty JSON (a plan holds only finite numbers, so this cannot fail
+    /// on a plan [`crate::plan`] made; a non-finite number is an error, never an empty file).
+    pub fn to_json_string(&self) -> Result<String, serde_json::Error> {
+        serde_json::to_string_pretty(self)
+    }
+
+    /// Writes the plan as JSON to `path`.
+    pub fn save(&self, path: &std::path::Path) -> Result<(), PlanFileError> {
+        let text = self.to_json_string().map_err(|e| PlanFileError::Invalid {
+            path: path.to_path_buf(),
+            message: format!("cannot write the plan as JSON: {e}"),
+        })?;
+        std::fs::write(path, text + "\n").map_err(|source| PlanFileError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 
     pub fn load(path: &std::path::Path) -> Result<Plan, PlanFileError> {

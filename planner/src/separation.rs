@@ -6,8 +6,8 @@
 //! that stays within the deviation the part may have.)
 
 use crate::cuts::WallCrossing;
-use crate::index::PlacedPart;
 use scenes::geom::Vec2;
+use scenes::index::PlacedPart;
 use scenes::Block;
 use std::collections::HashMap;
 

@@ -1,6 +1,7 @@
 //! Every number of the planner is a setting with the paper's default, read from TOML and
 //! overridable on the command line.
 
+pub use scenes::machine::{Dialect, Knife, MachineSettings};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -45,6 +46,13 @@ impl Default for CutSettings {
 }
 
 impl CutSettings {
+    /// The blade these rules are for.
+    pub fn knife(&self) -> Knife {
+        Knife {
+            width_mm: self.knife_width_mm,
+            thickness_mm: self.knife_thickness_mm,
+        }
+    }
     /// The node distance a cut aims for: the clearance, plus half the blade so its face
     /// stays outside the node zone, plus the positioning error.
     pub fn optimal_node_distance_mm(&self) -> f64 {
@@ -83,62 +91,6 @@ impl Default for SearchSettings {
     }
 }
 
-/// G-code flavour.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Dialect {
-    /// grblHAL with an A axis.
-    Grblhal,
-    /// LinuxCNC (same X Y Z A words, `%` delimited).
-    Linuxcnc,
-}
-
-/// The gantry, its rotary head and its travel.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct MachineSettings {
-    pub dialect: Dialect,
-    /// Knife centre relative to the rotary axis at A = 0, mm (machine frame).
-    pub knife_offset_mm: [f64; 2],
-    /// Camera centre relative to the rotary axis at A = 0, mm.
-    pub camera_offset_mm: [f64; 2],
-    /// Where the block map's origin lies in the machine frame (after Home), mm.
-    pub block_origin_mm: [f64; 2],
-    /// Travel of X and Y, mm (from 0).
-    pub travel_mm: [f64; 2],
-    /// Lowest Z the knife can reach, mm (negative: below the block top at Z = 0).
-    pub z_min_mm: f64,
-    /// Safe height for travel, above the block top, mm.
-    pub safe_z_mm: f64,
-    /// How far below the block's underside the knife goes (into the backing), mm.
-    pub backing_depth_mm: f64,
-    /// Block height when the block map does not say, mm (it does: `height_mm`).
-    pub plunge_feed_mm_min: f64,
-    pub retract_feed_mm_min: f64,
-    /// Rapid rates for the time estimate, mm/min and deg/min.
-    pub rapid_xy_mm_min: f64,
-    pub rapid_a_deg_min: f64,
-}
-
-impl Default for MachineSettings {
-    fn default() -> Self {
-        MachineSettings {
-            dialect: Dialect::Grblhal,
-            knife_offset_mm: [40.0, 0.0],
-            camera_offset_mm: [-40.0, 0.0],
-            block_origin_mm: [50.0, 50.0],
-            travel_mm: [1500.0, 1200.0],
-            z_min_mm: -50.0,
-            safe_z_mm: 5.0,
-            backing_depth_mm: 2.0,
-            plunge_feed_mm_min: 90_000.0,
-            retract_feed_mm_min: 90_000.0,
-            rapid_xy_mm_min: 20_000.0,
-            rapid_a_deg_min: 36_000.0,
-        }
-    }
-}
-
 /// All planner settings (`honeycut.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
@@ -168,6 +120,11 @@ pub enum SettingsError {
 }
 
 impl Settings {
+    /// The knife these settings describe.
+    pub fn knife(&self) -> Knife {
+        self.cut.knife()
+    }
+
     pub fn load(path: &Path) -> Result<Settings, SettingsError> {
         let text = std::fs::read_to_string(path).map_err(|source| SettingsError::Read {
             path: path.to_path_buf(),

@@ -12,6 +12,7 @@ pub mod cells;
 pub mod generate;
 pub mod geom;
 pub mod index;
+pub mod machine;
 pub mod pattern;
 pub mod shapes;
 pub mod stats;

@@ -14,8 +14,8 @@
 //! little slower than this estimate; acceleration is not jerk-limited; no override,
 //! feed-hold or dwell timing; arcs (`G2`/`G3`) are refused (honeycut writes straight moves).
 
-use planner::settings::MachineSettings;
 use scenes::geom::Vec2;
+use scenes::machine::MachineSettings;
 use serde::Serialize;
 
 /// One axis' limits, GRBL `$110…` (rate), `$120…` (acceleration), `$130…` (travel).
@@ -619,7 +619,7 @@ pub fn run(
         };
         if as_read.is_plunge() {
             let head = Vec2::new(m.to[0], m.to[1]);
-            let knife = planner::gcode::knife_for_head(head, m.to[3], machine) - origin;
+            let knife = machine.knife_for_head(head, m.to[3]) - origin;
             plunges.push(Plunge {
                 line: m.line,
                 time_s: t,

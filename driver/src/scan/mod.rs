@@ -46,6 +46,9 @@ pub enum ScanError {
     Machine(#[from] crate::MachineError),
     #[error("registering the frames: {0}")]
     Registration(#[source] VisionError),
+    /// The caller asked the scan to stop (after `frames` frames).
+    #[error("the scan was stopped after {frames} frame(s)")]
+    Cancelled { frames: usize },
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -156,12 +159,15 @@ pub fn scan(
         mover,
         progress,
         &mut |_, _, _, _| {},
+        &|| false,
     )
 }
 
 /// [`scan`], calling `watch` with every frame, where it was taken (registered, machine
 /// frame) and what was recognised in it (in frame order, after the scan), for displays
-/// and recordings.
+/// and recordings. `cancelled` is asked before each frame: when it says so the scan stops
+/// with [`ScanError::Cancelled`].
+#[allow(clippy::too_many_arguments)]
 pub fn scan_watched(
     camera: &mut dyn Camera,
     positions: &[Vec2],
@@ -169,6 +175,7 @@ pub fn scan_watched(
     mut mover: Option<&mut dyn FnMut(Vec2) -> Result<(), crate::MachineError>>,
     progress: &mut dyn FnMut(usize, usize),
     watch: &mut dyn FnMut(usize, Vec2, &camera::GrayImage, &vision::FrameDetection),
+    cancelled: &dyn Fn() -> bool,
 ) -> Result<ScanMap, ScanError> {
     let model = camera.model().clone();
     let ppm = model.px_per_mm;
@@ -183,53 +190,34 @@ pub fn scan_watched(
         Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
     );
     // Frames are grabbed in order on this thread (the camera and the machine are one
-    // at a time) and recognised on every core meanwhile; merged in frame order.
-    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // at a time) and recognised on rayon's pool meanwhile; merged in frame order.
     type Seen = Result<(camera::GrayImage, vision::FrameDetection, opencv::core::Mat), VisionError>;
     let mut detections: Vec<Option<Seen>> = (0..positions.len()).map(|_| None).collect();
-    let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, camera::GrayImage)>(workers);
-    let rx = std::sync::Mutex::new(rx);
     let (done_tx, done_rx) = std::sync::mpsc::channel();
-    std::thread::scope(|scope| -> Result<(), ScanError> {
-        for _ in 0..workers {
-            let (rx, done_tx, model, vopts) = (&rx, done_tx.clone(), &model, &opts.vision);
-            scope.spawn(move || loop {
-                let job = rx.lock().ok().and_then(|r| r.recv().ok());
-                let Some((f, image)) = job else { break };
-                let seen = recognise_evened(&image, model, vopts).map(|(d, e)| (image, d, e));
-                if done_tx.send((f, seen)).is_err() {
-                    break;
-                }
-            });
-        }
-        drop(done_tx);
-        let mut grabbed = Ok(());
+    let grabbed = rayon::in_place_scope(|scope| -> Result<(), ScanError> {
         for (f, &centre) in positions.iter().enumerate() {
+            if cancelled() {
+                return Err(ScanError::Cancelled { frames: f });
+            }
             if let Some(m) = mover.as_mut() {
-                if let Err(e) = m(centre) {
-                    grabbed = Err(e.into());
-                    break;
-                }
+                m(centre)?;
             }
-            match camera.grab(centre) {
-                Ok(frame) => {
-                    if tx.send((f, frame.image)).is_err() {
-                        break;
-                    }
-                }
-                Err(e) => {
-                    grabbed = Err(e.into());
-                    break;
-                }
-            }
+            let image = camera.grab(centre)?.image;
+            let (done_tx, model, vopts) = (done_tx.clone(), &model, &opts.vision);
+            scope.spawn(move |_| {
+                let seen = recognise_evened(&image, model, vopts).map(|(d, e)| (image, d, e));
+                // The receiver outlives the scope: a send cannot fail.
+                let _ = done_tx.send((f, seen));
+            });
             progress(f + 1, positions.len());
         }
-        drop(tx);
-        for (f, r) in done_rx {
-            detections[f] = Some(r);
-        }
-        grabbed
-    })?;
+        Ok(())
+    });
+    drop(done_tx);
+    for (f, r) in done_rx {
+        detections[f] = Some(r);
+    }
+    grabbed?;
     // Where each frame really was: registered against its neighbours.
     let registration = match &opts.registration {
         Some(ro) => {

@@ -229,31 +229,16 @@ pub fn register(
     })
 }
 
-/// `job(k)` for k in 0..n on every core, in order; the first error, if any.
+/// `job(k)` for k in 0..n on rayon's pool, in order; the first error, if any.
 fn on_every_core<T: Send>(
     n: usize,
     job: impl Fn(usize) -> Option<Result<T, VisionError>> + Sync,
 ) -> Result<Vec<Option<T>>, VisionError> {
-    let workers = std::thread::available_parallelism().map_or(1, |w| w.get());
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let slots: Vec<std::sync::Mutex<Option<Result<T, VisionError>>>> =
-        (0..n).map(|_| std::sync::Mutex::new(None)).collect();
-    std::thread::scope(|s| {
-        for _ in 0..workers {
-            s.spawn(|| loop {
-                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if k >= n {
-                    break;
-                }
-                let r = job(k);
-                if let Ok(mut slot) = slots[k].lock() {
-                    *slot = r;
-                }
-            });
-        }
-    });
-    slots
+    use rayon::prelude::*;
+    (0..n)
+        .into_par_iter()
+        .map(|k| job(k).transpose())
+        .collect::<Vec<_>>()
         .into_iter()
-        .map(|slot| slot.into_inner().ok().flatten().transpose())
         .collect()
 }

@@ -94,23 +94,43 @@ pub fn generate(
     width_mm: f64,
     height_mm: f64,
     seed: u64,
-) -> Result<Generated, String> {
+) -> Result<Generated, GenerateError> {
     params.check()?;
     if !(width_mm.is_finite() && height_mm.is_finite())
         || width_mm < 2.0 * params.cell_mm
         || height_mm < 2.0 * params.cell_mm
     {
-        return Err(format!(
-            "block size {width_mm} × {height_mm} mm: each side must be at least two cells ({} mm)",
-            2.0 * params.cell_mm
-        ));
+        return Err(GenerateError::TooSmall {
+            width_mm,
+            height_mm,
+            min_mm: 2.0 * params.cell_mm,
+        });
     }
     if width_mm * height_mm > 25.0e6 {
-        return Err(format!(
-            "block size {width_mm} × {height_mm} mm is over 25 m²; split it into smaller maps"
-        ));
+        return Err(GenerateError::TooLarge {
+            width_mm,
+            height_mm,
+        });
     }
-    Builder::new(params, width_mm, height_mm, seed).build()
+    Ok(Builder::new(params, width_mm, height_mm, seed).build())
+}
+
+/// Why a block could not be generated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GenerateError {
+    /// A generator parameter is out of its range (the message names it).
+    #[error("{0}")]
+    Parameter(String),
+    /// A side of the block is shorter than two cells.
+    #[error("block size {width_mm} × {height_mm} mm: each side must be at least two cells ({min_mm} mm)")]
+    TooSmall {
+        width_mm: f64,
+        height_mm: f64,
+        min_mm: f64,
+    },
+    /// The block is over 25 m²: one map that size would not fit in memory well.
+    #[error("block size {width_mm} × {height_mm} mm is over 25 m²; split it into smaller maps")]
+    TooLarge { width_mm: f64, height_mm: f64 },
 }
 
 struct Builder<'a> {
@@ -149,7 +169,7 @@ impl<'a> Builder<'a> {
         }
     }
 
-    fn build(mut self) -> Result<Generated, String> {
+    fn build(mut self) -> Generated {
         let p = self.p;
         let a = p.cell_mm;
         // --- Random draws, in a fixed order.
@@ -487,12 +507,12 @@ impl<'a> Builder<'a> {
         };
         // Truth cells must not include cells whose walls were clipped away.
         let truth = keep_complete_cells(&block, truth);
-        Ok(Generated {
+        Generated {
             block,
             cells: truth,
             dents,
             bond_line: kept_bond,
-        })
+        }
     }
 
     /// A single wall from `pa` to `pb` whose foil length is `foil_len`: straight, or bowed

@@ -158,7 +158,11 @@ impl FromStr for Preset {
 
 impl GeneratorParams {
     /// Checks every parameter's range, naming the first one that is off.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), super::GenerateError> {
+        self.check_ranges().map_err(super::GenerateError::Parameter)
+    }
+
+    fn check_ranges(&self) -> Result<(), String> {
         let positive = [
             ("cell_mm", self.cell_mm),
             ("foil_mm", self.foil_mm),

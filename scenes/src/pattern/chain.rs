@@ -282,7 +282,8 @@ fn clean(points: &mut Vec<Vec2>, tol: f64) {
 /// Pieces in, pattern out.
 pub fn assemble(raw: Pieces, source: &str, opts: &LoadOptions) -> Pattern {
     let tol = opts.chain_tolerance_mm.max(1e-9);
-    let mut chains = link(raw.pieces, tol);
+    let (pieces, duplicates_dropped) = drop_duplicates(raw.pieces);
+    let mut chains = link(pieces, tol);
     if opts.close_gaps_mm > 0.0 {
         bridge(&mut chains, opts.close_gaps_mm);
     }
@@ -379,7 +380,32 @@ pub fn assemble(raw: Pieces, source: &str, opts: &LoadOptions) -> Pattern {
         contours,
         issues,
         ignored: raw.ignored,
+        duplicates_dropped,
+        warnings: Vec::new(),
     }
+}
+
+/// Drops every piece whose points are exactly those of an earlier one (either way round),
+/// and says how many.
+fn drop_duplicates(pieces: Vec<Piece>) -> (Vec<Piece>, usize) {
+    let key = |p: &Piece| -> Vec<(u64, u64)> {
+        let mut k: Vec<(u64, u64)> = p
+            .points
+            .iter()
+            .map(|q| (q.x.to_bits(), q.y.to_bits()))
+            .collect();
+        let mut r = k.clone();
+        r.reverse();
+        if r < k {
+            k = r;
+        }
+        k
+    };
+    let mut seen = std::collections::HashSet::new();
+    let before = pieces.len();
+    let kept: Vec<Piece> = pieces.into_iter().filter(|p| seen.insert(key(p))).collect();
+    let dropped = before - kept.len();
+    (kept, dropped)
 }
 
 /// A point strictly inside a simple polygon, near its first vertex: used to ask which

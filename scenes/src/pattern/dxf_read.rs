@@ -33,6 +33,20 @@ fn unit_scale(u: Units) -> (f64, &'static str) {
     }
 }
 
+/// Units given by name, overriding the header.
+fn units_named(name: &str) -> Option<(f64, &'static str)> {
+    Some(match name.trim().to_ascii_lowercase().as_str() {
+        "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => {
+            (1.0, "mm (as asked)")
+        }
+        "cm" => (10.0, "cm (as asked)"),
+        "m" | "meter" | "meters" | "metre" | "metres" => (1000.0, "m (as asked)"),
+        "in" | "inch" | "inches" => (25.4, "inches (as asked)"),
+        "ft" | "foot" | "feet" => (304.8, "feet (as asked)"),
+        _ => return None,
+    })
+}
+
 fn v(p: &Point) -> Vec2 {
     Vec2::new(p.x, p.y)
 }
@@ -285,7 +299,13 @@ pub(super) fn read(bytes: &[u8], path: &Path, opts: &LoadOptions) -> Result<Piec
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-    let (scale, units) = unit_scale(drawing.header.default_drawing_units);
+    let (scale, units) = match &opts.units {
+        Some(name) => units_named(name).ok_or_else(|| PatternError::Dxf {
+            path: path.to_path_buf(),
+            message: format!("--units {name:?}: choose mm, cm, m, inch or ft"),
+        })?,
+        None => unit_scale(drawing.header.default_drawing_units),
+    };
     if !scale.is_finite() {
         return Err(PatternError::Dxf {
             path: path.to_path_buf(),

@@ -31,6 +31,9 @@ pub struct LoadOptions {
     pub flatten_tolerance_mm: f64,
     /// SVG user units per inch (CSS: 96). Old Inkscape files use 90, Illustrator 72.
     pub svg_dpi: f64,
+    /// Read a DXF in these units whatever its `$INSUNITS` says (`mm`, `cm`, `m`, `inch`,
+    /// `ft`): for files whose unit header is wrong.
+    pub units: Option<String>,
 }
 
 impl Default for LoadOptions {
@@ -40,6 +43,7 @@ impl Default for LoadOptions {
             close_gaps_mm: 0.0,
             flatten_tolerance_mm: 0.005,
             svg_dpi: 96.0,
+            units: None,
         }
     }
 }
@@ -88,7 +92,16 @@ pub struct Pattern {
     pub issues: Vec<ContourIssue>,
     /// Entities or elements that carry no geometry to cut (text, dimensions), by kind.
     pub ignored: BTreeMap<String, usize>,
+    /// Pieces dropped before chaining because an earlier piece had exactly the same points
+    /// (some exporters, ODA-based ones among them, write every entity twice).
+    pub duplicates_dropped: usize,
+    /// What looks wrong without being an error (a drawing larger than any machine's
+    /// travel, whose unit header is probably wrong), with what to do.
+    pub warnings: Vec<String>,
 }
+
+/// A drawing with a side longer than this is larger than any gantry honeycut drives, mm.
+pub const LARGEST_PLAUSIBLE_PART_MM: f64 = 5000.0;
 
 impl Pattern {
     pub fn outers(&self) -> impl Iterator<Item = &Contour> {
@@ -223,7 +236,17 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Pattern, PatternError> {
             })
         }
     };
-    Ok(chain::assemble(pieces, &path.display().to_string(), opts))
+    let mut p = chain::assemble(pieces, &path.display().to_string(), opts);
+    if let Some((lo, hi)) = p.bbox() {
+        let (w, h) = (hi.x - lo.x, hi.y - lo.y);
+        if w.max(h) > LARGEST_PLAUSIBLE_PART_MM {
+            p.warnings.push(format!(
+                "the drawing is {w:.0} × {h:.0} mm (units read: {}), larger than any machine's travel: its unit header is probably wrong; read it in the units it was drawn in with --units mm (or inch, cm, m)",
+                p.units
+            ));
+        }
+    }
+    Ok(p)
 }
 
 /// Reads a pattern in the JSON form from text (bundled shapes use this).

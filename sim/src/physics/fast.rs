@@ -13,11 +13,11 @@
 use super::frame::{element_stiffness, end_forces, Element, Factored, Frame, FrameError};
 use super::material::{Material, Section};
 use super::network::{point_at, sub_polyline, Support};
-use super::plunge::{KnifeSpec, NodeLoad, PlungeResult};
+use super::plunge::{Knife, NodeLoad, PlungeResult};
 use super::region::RegionError;
-use planner::index::BlockIndex;
 use scenes::block::Block;
 use scenes::geom::{polyline_length, Vec2};
+use scenes::index::BlockIndex;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -212,7 +212,7 @@ impl Surroundings {
         touches: &[Touch],
         opt: &FastOptions,
     ) -> Result<Surroundings, FastError> {
-        let block = index.block;
+        let block = index.block();
         let w = super::region::wall_of(block, wall)?;
         let skip = |wi: usize| wi == wall || severed.contains(&wi);
         let mut walls = super::region::walls_in_rings(index, wall, opt.rings, severed);
@@ -305,7 +305,8 @@ impl Surroundings {
         // The edge: nodes with a wall beyond the region.
         let mut edge = Vec::new();
         for (&m, &p) in &point_of_node {
-            let outside = index.node_walls[m]
+            let outside = index
+                .walls_at(m)
                 .iter()
                 .any(|&wi| !skip(wi) && !walls.contains(&wi));
             if outside {
@@ -437,21 +438,21 @@ pub fn blade_touches(
     wall: usize,
     at: Vec2,
     knife_rad: f64,
-    knife: &KnifeSpec,
+    knife: &Knife,
     severed: &BTreeSet<usize>,
 ) -> Vec<Touch> {
-    let block = index.block;
+    let block = index.block();
     let blade = Vec2::from_angle(knife_rad);
     let normal = blade.perp();
     let half_w = 0.5 * knife.width_mm;
     let mut best: BTreeMap<usize, Touch> = BTreeMap::new();
     for si in index.segments_near(at, at, half_w + 1.0) {
-        let wi = index.segment_wall[si];
+        let wi = index.segment_wall(si);
         if wi == wall || severed.contains(&wi) {
             continue;
         }
         let half_t = 0.5 * knife.thickness_mm + 0.5 * block.walls[wi].thickness_mm;
-        let (a, b) = index.segments[si];
+        let (a, b) = index.segment(si);
         // Clip the segment to the footprint in the blade's frame (Liang–Barsky).
         let to = |p: Vec2| {
             let d = p - at;
@@ -518,7 +519,7 @@ pub fn plunge_fast(
     material: &Material,
     s_mm: f64,
     knife_rad: f64,
-    knife: &KnifeSpec,
+    knife: &Knife,
 ) -> Result<FastPlunge, FastError> {
     let wall = sur.wall;
     let w = &block.walls[wall];

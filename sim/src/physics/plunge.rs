@@ -6,13 +6,13 @@
 use super::network::{p2, v, Network, TOOL_GROUP, WALL_GROUP};
 use rapier2d::prelude::*;
 use scenes::geom::Vec2;
+pub use scenes::machine::Knife;
 use serde::{Deserialize, Serialize};
 
-/// The blade and the stepping of the quasi-static plunge.
+/// The stepping of the quasi-static plunge on the rapier models (the blade itself is
+/// the machine's [`Knife`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct KnifeSpec {
-    pub width_mm: f64,
-    pub thickness_mm: f64,
+pub struct PlungeSteps {
     /// Steps over which the blade's thickness grows to full (1 ms each).
     pub grow_steps: usize,
     /// Steps held at full thickness (equilibrium check).
@@ -24,11 +24,9 @@ pub struct KnifeSpec {
     pub settle_tolerance: f64,
 }
 
-impl Default for KnifeSpec {
+impl Default for PlungeSteps {
     fn default() -> Self {
-        KnifeSpec {
-            width_mm: 5.0,
-            thickness_mm: 0.3,
+        PlungeSteps {
             grow_steps: 12,
             hold_steps: 12,
             relax_steps: 6,
@@ -105,7 +103,8 @@ pub fn plunge(
     cut_wall: usize,
     at: Vec2,
     angle_rad: f64,
-    knife: &KnifeSpec,
+    knife: &Knife,
+    stepping: &PlungeSteps,
 ) -> PlungeResult {
     let half_w = (0.5 * knife.width_mm) as f32;
     let half_t = 0.5 * knife.thickness_mm;
@@ -138,9 +137,9 @@ pub fn plunge(
     let mut steps = 0;
     let mut last_change = f64::INFINITY;
     let mut prev_deflection = f64::NAN;
-    let total = knife.grow_steps.max(1) + knife.hold_steps;
+    let total = stepping.grow_steps.max(1) + stepping.hold_steps;
     for i in 1..=total {
-        let frac = (i as f64 / knife.grow_steps.max(1) as f64).min(1.0);
+        let frac = (i as f64 / stepping.grow_steps.max(1) as f64).min(1.0);
         let h = (half_t * frac).max(1e-4) as f32;
         if let Some(c) = net.world.colliders.get_mut(collider) {
             c.set_shape(SharedShape::cuboid(half_w, h));
@@ -215,7 +214,7 @@ pub fn plunge(
     // Withdraw and let the walls settle.
     net.world.remove_collider(collider);
     if finite {
-        for _ in 0..knife.relax_steps {
+        for _ in 0..stepping.relax_steps {
             net.step();
             steps += 1;
         }
@@ -246,7 +245,7 @@ pub fn plunge(
         yielded_hinges: net.springs.iter().filter(|s| s.rest_rad != 0.0).count(),
         max_moment_ratio: moment_ratio,
         slip_utilisation: 0.0,
-        converged: finite && last_change <= knife.settle_tolerance,
+        converged: finite && last_change <= stepping.settle_tolerance,
         steps,
     }
 }

@@ -4,8 +4,8 @@
 
 use super::material::Material;
 use super::network::{graded_segments, uniform_segments, NetworkSpec, NodeSpec, Support, WallSpec};
-use planner::index::BlockIndex;
 use scenes::geom::{polyline_length, Vec2};
+use scenes::index::BlockIndex;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// How finely walls are split, and how far the region reaches.
@@ -123,7 +123,7 @@ pub fn walls_in_rings(
     rings: usize,
     severed: &BTreeSet<usize>,
 ) -> BTreeSet<usize> {
-    let block = index.block;
+    let block = index.block();
     let mut walls = BTreeSet::new();
     let Some(w) = block.walls.get(wall) else {
         return walls;
@@ -133,7 +133,7 @@ pub fn walls_in_rings(
     for _ in 0..rings {
         let mut next = BTreeSet::new();
         for &n in &frontier {
-            for &wi in &index.node_walls[n] {
+            for &wi in index.walls_at(n) {
                 if wi == wall || severed.contains(&wi) || !walls.insert(wi) {
                     continue;
                 }
@@ -178,7 +178,7 @@ pub fn around_cut(
     opt: &RegionOptions,
     severed: &BTreeSet<usize>,
 ) -> Result<Region, RegionError> {
-    let block = index.block;
+    let block = index.block();
     let w = wall_of(block, wall)?;
     let len = polyline_length(&w.points);
     let node_d = cut_s_mm.min(len - cut_s_mm);
@@ -194,8 +194,8 @@ pub fn around_cut(
     let mut walls = walls_in_rings(index, wall, opt.rings, severed);
     walls.insert(wall);
     for si in index.segments_near(cut_point, cut_point, reach_mm) {
-        let wi = index.segment_wall[si];
-        let (a, b) = index.segments[si];
+        let wi = index.segment_wall(si);
+        let (a, b) = index.segment(si);
         if scenes::geom::point_segment_distance(cut_point, a, b).0 <= reach_mm
             && (wi == wall || !severed.contains(&wi))
         {
@@ -217,7 +217,8 @@ pub fn around_cut(
     let mut nodes: Vec<NodeSpec> = block_nodes
         .iter()
         .map(|&m| {
-            let complete = index.node_walls[m]
+            let complete = index
+                .walls_at(m)
                 .iter()
                 .all(|x| walls.contains(x) || severed.contains(x));
             NodeSpec {
@@ -234,7 +235,8 @@ pub fn around_cut(
         let edge: Vec<(usize, Vec2)> = block_nodes
             .iter()
             .filter(|&&m| {
-                !index.node_walls[m]
+                !index
+                    .walls_at(m)
                     .iter()
                     .all(|x| walls.contains(x) || severed.contains(x))
             })

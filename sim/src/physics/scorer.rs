@@ -2,7 +2,7 @@
 //! [`CutScorer`] trait, and scores a whole plan.
 //!
 //! Hierarchy: each candidate runs the fast model ([`super::fast`]: the block around the
-//! cut wall as a linear frame of eight rings on the hold-down, condensed once per wall to
+//! cut wall as a linear frame of twelve rings on the hold-down, condensed once per wall to
 //! the wall's nodes, with the blade's contacts solved on top). Two measurements say how
 //! far to trust it ([`compare`]): against the rapier patch model
 //! ([`RegionOptions::patch`], nonlinear, six segments a wall) on the region and edge
@@ -11,12 +11,13 @@
 use super::fast::{blade_touches, plunge_fast, FastError, FastOptions, Surroundings};
 use super::material::Material;
 use super::network::Network;
-use super::plunge::{plunge, KnifeSpec, PlungeResult};
+use super::plunge::{plunge, Knife, PlungeResult, PlungeSteps};
 use super::region::{arc_length_of, around_cut, RegionOptions};
-use planner::index::BlockIndex;
 use planner::scorer::{Candidate, CutScorer};
+use rayon::prelude::*;
 use scenes::block::Block;
 use scenes::geom::Vec2;
+use scenes::index::BlockIndex;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 
@@ -69,7 +70,9 @@ pub struct CutScore {
 pub struct PhysicsScorer<'b> {
     pub index: BlockIndex<'b>,
     pub material: Material,
-    pub knife: KnifeSpec,
+    pub knife: Knife,
+    /// How the rapier models step a plunge.
+    pub steps: PlungeSteps,
     /// The fast model every candidate runs.
     pub fast: FastOptions,
     pub weights: DamageWeights,
@@ -91,15 +94,16 @@ pub enum ScoreError {
 
 impl<'b> PhysicsScorer<'b> {
     /// The scorer with the default hold-down ([`super::fast::HoldDown::default`]).
-    pub fn new(block: &'b Block, knife: KnifeSpec) -> Self {
+    pub fn new(block: &'b Block, knife: Knife) -> Self {
         Self::with_fast(block, knife, FastOptions::default())
     }
 
-    pub fn with_fast(block: &'b Block, knife: KnifeSpec, fast: FastOptions) -> Self {
+    pub fn with_fast(block: &'b Block, knife: Knife, fast: FastOptions) -> Self {
         PhysicsScorer {
             index: BlockIndex::new(block),
             material: Material::of(block.material),
             knife,
+            steps: PlungeSteps::default(),
             fast,
             weights: DamageWeights::default(),
             cache: Default::default(),
@@ -112,7 +116,7 @@ impl<'b> PhysicsScorer<'b> {
         wall: usize,
         point: Vec2,
     ) -> Result<(&'b scenes::block::Wall, f64), ScoreError> {
-        let w = super::region::wall_of(self.index.block, wall)?;
+        let w = super::region::wall_of(self.index.block(), wall)?;
         Ok((w, arc_length_of(&w.points, point)))
     }
 
@@ -157,7 +161,7 @@ impl<'b> PhysicsScorer<'b> {
         ),
         ScoreError,
     > {
-        let block = self.index.block;
+        let block = self.index.block();
         let (w, s) = self.wall_at(wall, point)?;
         let touches = blade_touches(&self.index, wall, point, knife_rad, &self.knife, severed);
         let cacheable = touches.is_empty() && severed.is_empty() && *options == self.fast;
@@ -241,6 +245,7 @@ impl<'b> PhysicsScorer<'b> {
             Vec2::ZERO,
             knife_rad,
             &self.knife,
+            &self.steps,
         );
         let damage = self.damage(&result, Model::Rapier);
         let nodes = [
@@ -288,52 +293,118 @@ impl PlungeDamage {
     }
 }
 
-impl PhysicsScorer<'_> {
-    /// Applies executed plunges to the block in order, as the machine twin makes them:
-    /// each plunge (knife point in the block frame, blade direction) severs every wall its
-    /// blade crosses, and each is simulated on the block as the plunges before it left
-    /// it. `progress` after each plunge.
-    pub fn apply_plunges(
-        &self,
-        plunges: &[(Vec2, f64)],
-        mut progress: impl FnMut(usize),
-    ) -> Vec<PlungeDamage> {
-        let mut severed = BTreeSet::new();
-        let mut out = Vec::with_capacity(plunges.len());
-        for (k, &(at, knife_rad)) in plunges.iter().enumerate() {
-            let half = Vec2::from_angle(knife_rad) * (0.5 * self.knife.width_mm);
-            let (p, q) = (at - half, at + half);
-            let mut crossed: std::collections::BTreeMap<usize, Vec2> = Default::default();
-            for si in self.index.segments_near(p, q, 0.0) {
-                let wi = self.index.segment_wall[si];
-                let (a, b) = self.index.segments[si];
-                if severed.contains(&wi) {
-                    continue;
-                }
-                let at = match scenes::geom::segment_intersection(p, q, a, b) {
-                    Some(scenes::geom::SegmentHit::Point { at, .. }) => at,
-                    Some(scenes::geom::SegmentHit::Overlap { at }) => at,
-                    None => continue,
-                };
-                crossed.entry(wi).or_insert(at);
-            }
-            let mut walls = Vec::new();
-            let mut unmodelled = Vec::new();
-            for (&wi, &point) in &crossed {
-                match self.simulate_fast(wi, point, knife_rad, &severed) {
-                    Ok(s) => walls.push(s),
-                    Err(e) => unmodelled.push((wi, e.to_string())),
-                }
-            }
-            severed.extend(crossed.keys().copied());
-            out.push(PlungeDamage {
-                plunge: k,
-                walls,
-                unmodelled,
-            });
-            progress(k + 1);
+/// Which model simulates a plunge.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlungeModel {
+    /// The scorer's: a linear frame of twelve rings on the hold-down ([`super::fast`]).
+    #[default]
+    Fast,
+    /// Rapier, three rings, two segments a wall ([`RegionOptions::local`]).
+    Local,
+    /// Rapier, three rings, six segments a wall, fine at the cut ([`RegionOptions::patch`]).
+    Patch,
+}
+
+impl PlungeModel {
+    /// The rapier region's options (`None` for the fast model).
+    pub fn region_options(self) -> Option<RegionOptions> {
+        match self {
+            PlungeModel::Fast => None,
+            PlungeModel::Local => Some(RegionOptions::local()),
+            PlungeModel::Patch => Some(RegionOptions::patch()),
         }
-        out
+    }
+}
+
+/// A plunge as made: the knife point (block frame) and the blade's direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlungeAt {
+    pub at: Vec2,
+    pub knife_rad: f64,
+}
+
+impl PhysicsScorer<'_> {
+    /// The walls each plunge severs (those its cutting edge crosses and no plunge before it
+    /// severed), with where it crosses each, and the walls severed before it.
+    fn severing(&self, plunges: &[PlungeAt]) -> Vec<(Vec<(usize, Vec2)>, BTreeSet<usize>)> {
+        let mut severed = BTreeSet::new();
+        plunges
+            .iter()
+            .map(|p| {
+                let (a, b) = self.knife.edge(p.at, p.knife_rad);
+                let mut crossed: Vec<(usize, Vec2)> = Vec::new();
+                for h in self.index.walls().crossings(a, b) {
+                    if !severed.contains(&h.wall) && crossed.last().is_none_or(|c| c.0 != h.wall) {
+                        crossed.push((h.wall, h.at));
+                    }
+                }
+                let before = severed.clone();
+                severed.extend(crossed.iter().map(|c| c.0));
+                (crossed, before)
+            })
+            .collect()
+    }
+
+    /// Simulates plunges in the order they are made: each severs every wall its cutting
+    /// edge crosses, and each crossed wall is simulated on the block as the plunges before
+    /// it left it (their walls cut through, carrying no load), or on the intact block when
+    /// `independent`. The walls are simulated in parallel (rayon); `progress(done, total)`
+    /// counts them. `cancelled` is asked between walls: when it says so, the walls not yet
+    /// started are left out and `None` is returned.
+    pub fn simulate_in_order(
+        &self,
+        plunges: &[PlungeAt],
+        model: PlungeModel,
+        independent: bool,
+        progress: &(dyn Fn(usize, usize) + Sync),
+        cancelled: &(dyn Fn() -> bool + Sync),
+    ) -> Option<Vec<PlungeDamage>> {
+        let severing = self.severing(plunges);
+        let jobs: Vec<(usize, usize, Vec2)> = severing
+            .iter()
+            .enumerate()
+            .flat_map(|(k, (crossed, _))| crossed.iter().map(move |&(w, at)| (k, w, at)))
+            .collect();
+        let none = BTreeSet::new();
+        let options = model.region_options();
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let results: Vec<Option<Result<CutScore, ScoreError>>> = jobs
+            .par_iter()
+            .map(|&(k, wall, at)| {
+                if stop.load(std::sync::atomic::Ordering::Relaxed) || cancelled() {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                    return None;
+                }
+                let before = if independent { &none } else { &severing[k].1 };
+                let knife = plunges[k].knife_rad;
+                let r = match &options {
+                    None => self.simulate_fast(wall, at, knife, before),
+                    Some(o) => self.simulate_after(wall, at, knife, o, before),
+                };
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                progress(n, jobs.len());
+                Some(r)
+            })
+            .collect();
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return None;
+        }
+        let mut out: Vec<PlungeDamage> = (0..plunges.len())
+            .map(|plunge| PlungeDamage {
+                plunge,
+                walls: Vec::new(),
+                unmodelled: Vec::new(),
+            })
+            .collect();
+        for (&(k, wall, _), r) in jobs.iter().zip(results) {
+            match r? {
+                Ok(s) => out[k].walls.push(s),
+                Err(e) => out[k].unmodelled.push((wall, e.to_string())),
+            }
+        }
+        Some(out)
     }
 }
 

@@ -1,0 +1,784 @@
+//! The command line's arguments (clap) and their conversion into the workflows' typed
+//! requests. Nothing here does work: `main` hands each request to its workflow.
+
+use anyhow::{bail, Result};
+use clap::{Args, ValueEnum};
+use std::path::PathBuf;
+use workflows::inspect::PatternOptions;
+use workflows::machine::{RecordRequest, RunRequest, Target, TwinServeRequest};
+use workflows::settings::{HoldDownRequest, SettingsSource};
+
+fn pair(s: &str, seps: &[char], what: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(seps)
+        .ok_or_else(|| format!("{s:?}: give {what}"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("{v:?} is not a number of mm"))
+    };
+    Ok((num(a)?, num(b)?))
+}
+
+fn parse_size(s: &str) -> Result<[f64; 2], String> {
+    let (w, h) = pair(
+        s,
+        &['x', 'X', '×'],
+        "the size as WIDTHxHEIGHT in mm, e.g. 1000x800",
+    )?;
+    if w > 0.0 && h > 0.0 {
+        Ok([w, h])
+    } else {
+        Err(format!("{s:?}: both sides must be positive"))
+    }
+}
+
+fn parse_point(s: &str) -> Result<[f64; 2], String> {
+    pair(s, &[','], "a point as X,Y in mm, e.g. 20,30").map(|(x, y)| [x, y])
+}
+
+fn parse_region(s: &str) -> Result<[f64; 4], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{s:?}: give X0,Y0,X1,Y1 in mm"))?;
+    match v[..] {
+        [x0, y0, x1, y1] if x1 > x0 && y1 > y0 => Ok([x0, y0, x1, y1]),
+        _ => Err(format!("{s:?}: give X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0")),
+    }
+}
+
+fn parse_board(s: &str) -> Result<[i32; 2], String> {
+    s.split_once(['x', 'X', '×'])
+        .and_then(|(c, r)| Some([c.trim().parse().ok()?, r.trim().parse().ok()?]))
+        .filter(|&[c, r]: &[i32; 2]| c >= 3 && r >= 3)
+        .ok_or_else(|| format!("{s:?}: give the squares as COLSxROWS, each at least 3 (e.g. 9x7)"))
+}
+
+fn parse_line_code(s: &str) -> Result<(usize, u16), String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("{s:?}: give LINE:CODE, e.g. 120:20"))?;
+    let line = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("{a:?} is not a line number"))?;
+    let code = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("{b:?} is not a code"))?;
+    Ok((line, code))
+}
+
+#[derive(Args)]
+pub struct GenerateArgs {
+    /// Parameter preset: regular, typical or harsh.
+    #[arg(long, default_value = "typical")]
+    pub preset: scenes::generate::Preset,
+    /// Random seed: the same seed gives the same block, byte for byte.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Block size WIDTHxHEIGHT in mm.
+    #[arg(long, default_value = "1000x800", value_parser = parse_size)]
+    pub size: [f64; 2],
+    /// JSON file of generator parameters that replace the preset's (every field; see
+    /// `honeycut generate --print-params`).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Print the preset's parameters as JSON and exit.
+    #[arg(long)]
+    pub print_params: bool,
+    /// Where to write the block map.
+    #[arg(short, long, required_unless_present = "print_params")]
+    pub output: Option<PathBuf>,
+}
+
+impl From<&GenerateArgs> for workflows::generate::GenerateRequest {
+    fn from(a: &GenerateArgs) -> Self {
+        workflows::generate::GenerateRequest {
+            preset: a.preset,
+            params: a.params.clone(),
+            seed: a.seed,
+            size_mm: a.size,
+            output: a.output.clone().unwrap_or_default(),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct PatternArgs {
+    /// End points closer than this chain together, mm.
+    #[arg(long, default_value_t = 0.01)]
+    chain_tol: f64,
+    /// Bridge gaps in contours up to this size, mm.
+    #[arg(long, default_value_t = 0.0)]
+    close_gaps: f64,
+    /// SVG user units per inch (96 by the SVG rule; 90 for old Inkscape files, 72 for
+    /// Illustrator's points).
+    #[arg(long, default_value_t = 96.0)]
+    svg_dpi: f64,
+    /// Read a DXF in these units whatever its header says: mm, cm, m, inch or ft.
+    #[arg(long)]
+    units: Option<String>,
+}
+
+impl From<&PatternArgs> for PatternOptions {
+    fn from(a: &PatternArgs) -> Self {
+        PatternOptions {
+            chain_tolerance_mm: a.chain_tol,
+            close_gaps_mm: a.close_gaps,
+            svg_dpi: a.svg_dpi,
+            units: a.units.clone(),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct InspectArgs {
+    /// A block map or plan (.json), or a pattern (.dxf, .svg, .json, or builtin:NAME).
+    pub file: String,
+    #[command(flatten)]
+    pub pattern: PatternArgs,
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// Block map to draw.
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Pattern to draw over it (.dxf, .svg, .json or builtin:NAME).
+    #[arg(long)]
+    pattern: Option<String>,
+    /// A plan to draw over the block (from `honeycut plan -o`).
+    #[arg(long, conflicts_with = "pattern")]
+    plan: Option<PathBuf>,
+    /// Where the pattern's lower-left bounding-box corner goes in the block frame, X,Y
+    /// in mm (default: centred on the block).
+    #[arg(long, value_parser = parse_point)]
+    at: Option<[f64; 2]>,
+    /// Turn the pattern by this angle (degrees, counter-clockwise) before placing it.
+    #[arg(long, default_value_t = 0.0)]
+    rotate: f64,
+    #[command(flatten)]
+    pattern_opts: PatternArgs,
+    /// Picture resolution, pixels per mm.
+    #[arg(long, default_value_t = 2.0)]
+    px_per_mm: f64,
+    /// Output file: .svg or .png (repeat for both).
+    #[arg(short, long, required = true)]
+    output: Vec<PathBuf>,
+}
+
+impl From<&RenderArgs> for workflows::picture::RenderRequest {
+    fn from(a: &RenderArgs) -> Self {
+        workflows::picture::RenderRequest {
+            block: a.block.clone(),
+            pattern: a.pattern.clone(),
+            pattern_options: (&a.pattern_opts).into(),
+            plan: a.plan.clone(),
+            at_mm: a.at,
+            rotate_deg: a.rotate,
+            px_per_mm: a.px_per_mm,
+            outputs: a.output.clone(),
+        }
+    }
+}
+
+/// The spring-loaded hold-down the physics simulates (a friction foundation under every
+/// wall; see `sim::physics::fast::HoldDown`).
+#[derive(Args, Clone, Debug)]
+pub struct HoldDownArgs {
+    /// Hold-down pressure on the block, kPa (0: no hold-down; the block is then held
+    /// against rigid motion only).
+    #[arg(long, default_value_t = 20.0)]
+    hold_down_kpa: f64,
+    /// Friction coefficient of the table and of the hold-down plate.
+    #[arg(long, default_value_t = 0.4)]
+    friction: f64,
+    /// Displacement at which a wall's edges start to slide on the table, mm.
+    #[arg(long, default_value_t = 0.3)]
+    presliding_mm: f64,
+}
+
+impl From<&HoldDownArgs> for HoldDownRequest {
+    fn from(a: &HoldDownArgs) -> Self {
+        HoldDownRequest {
+            pressure_kpa: a.hold_down_kpa,
+            friction: a.friction,
+            presliding_mm: a.presliding_mm,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum DialectArg {
+    Grblhal,
+    Linuxcnc,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ScorerArg {
+    /// Fast: distance from the optimal node distance and the contour.
+    Geometric,
+    /// Each place's plunge simulated on the final placement (slower).
+    Physics,
+}
+
+#[derive(Args)]
+pub struct PlanArgs {
+    /// Block map (.json).
+    #[arg(long)]
+    block: PathBuf,
+    /// Part pattern (.dxf, .svg, .json or builtin:NAME).
+    #[arg(long)]
+    pattern: String,
+    #[command(flatten)]
+    pattern_opts: PatternArgs,
+    /// Planner settings (TOML); see `honeycut plan --print-settings`.
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// Print the settings in force as TOML and exit.
+    #[arg(long)]
+    pub print_settings: bool,
+    /// Override any setting: `--set cut.knife_width_mm=4 --set machine.dialect=linuxcnc`.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
+    /// Override the knife angle limit, degrees.
+    #[arg(long)]
+    knife_angle_limit: Option<f64>,
+    /// Override the node clearance, mm.
+    #[arg(long)]
+    node_clearance: Option<f64>,
+    /// Override the maximum deviation, mm.
+    #[arg(long)]
+    max_deviation: Option<f64>,
+    /// Keep the drawing's orientation (no rotation search).
+    #[arg(long)]
+    no_rotate: bool,
+    /// G-code dialect.
+    #[arg(long, value_enum)]
+    dialect: Option<DialectArg>,
+    /// Where to write the plan (JSON).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Where to write the G-code.
+    #[arg(long)]
+    gcode: Option<PathBuf>,
+    /// Pictures of the plan (.svg or .png, repeatable).
+    #[arg(long)]
+    picture: Vec<PathBuf>,
+    /// Write the plan and exit 0 even when problem points remain.
+    #[arg(long)]
+    pub allow_problems: bool,
+    /// How candidate cut places are ranked.
+    #[arg(long, value_enum, default_value = "geometric")]
+    scorer: ScorerArg,
+    #[command(flatten)]
+    hold_down: HoldDownArgs,
+}
+
+impl From<&PlanArgs> for workflows::plan::PlanRequest {
+    fn from(a: &PlanArgs) -> Self {
+        use workflows::plan::Scorer;
+        workflows::plan::PlanRequest {
+            block: a.block.clone(),
+            pattern: a.pattern.clone(),
+            pattern_options: (&a.pattern_opts).into(),
+            settings: SettingsSource {
+                file: a.settings.clone(),
+                set: a.set.clone(),
+            },
+            knife_angle_limit_deg: a.knife_angle_limit,
+            node_clearance_mm: a.node_clearance,
+            max_deviation_mm: a.max_deviation,
+            no_rotate: a.no_rotate,
+            dialect: a.dialect.map(|d| match d {
+                DialectArg::Grblhal => planner::settings::Dialect::Grblhal,
+                DialectArg::Linuxcnc => planner::settings::Dialect::Linuxcnc,
+            }),
+            scorer: match a.scorer {
+                ScorerArg::Geometric => Scorer::Geometric,
+                ScorerArg::Physics => Scorer::Physics,
+            },
+            hold_down: (&a.hold_down).into(),
+            output: a.output.clone(),
+            gcode: a.gcode.clone(),
+            pictures: a.picture.clone(),
+        }
+    }
+}
+
+/// Where results stream.
+#[derive(Args, Clone, Default)]
+pub struct RecordArgs {
+    /// Stream to a Rerun viewer (spawns `rerun` from PATH, or uses the one running).
+    #[arg(long)]
+    rerun: bool,
+    /// Stream to the Rerun viewer at this gRPC URL instead of spawning one.
+    #[arg(long, value_name = "URL")]
+    rerun_url: Option<String>,
+    /// Save a Rerun recording (.rrd); view with `rerun FILE` (pip install rerun-sdk==0.36.3).
+    #[arg(long, value_name = "FILE")]
+    save: Option<PathBuf>,
+}
+
+impl From<&RecordArgs> for RecordRequest {
+    fn from(a: &RecordArgs) -> Self {
+        RecordRequest {
+            rerun: a.rerun,
+            rerun_url: a.rerun_url.clone(),
+            save: a.save.clone(),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// The program to run.
+    #[arg(long)]
+    gcode: PathBuf,
+    /// A plan to compare the plunges with (from `honeycut plan -o`).
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Machine settings (the `[machine]` part of a planner settings file).
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// The block being cut (its walls severed by the plunges; drawn in the recording).
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Damage scores to add to the recording (the CSV of `honeycut score --csv`).
+    #[arg(long, value_name = "CSV")]
+    scores: Option<PathBuf>,
+    #[command(flatten)]
+    record: RecordArgs,
+    #[command(flatten)]
+    hold_down: HoldDownArgs,
+}
+
+impl From<&SimulateArgs> for workflows::simulate::SimulateRequest {
+    fn from(a: &SimulateArgs) -> Self {
+        workflows::simulate::SimulateRequest {
+            gcode: a.gcode.clone(),
+            plan: a.plan.clone(),
+            settings: SettingsSource::file(a.settings.clone()),
+            block: a.block.clone(),
+            scores: a.scores.clone(),
+            record: (&a.record).into(),
+            hold_down: (&a.hold_down).into(),
+        }
+    }
+}
+
+/// Faults to inject into the twin (each once; lines count G-code lines received).
+#[derive(Args, Clone, Default)]
+pub struct FaultArgs {
+    /// Drop the connection after this many lines.
+    #[arg(long, value_name = "N")]
+    drop_after: Option<usize>,
+    /// Answer error:CODE to line LINE (grblHAL then fails every later line until reset).
+    #[arg(long, value_name = "LINE:CODE", value_parser = parse_line_code)]
+    error_on_line: Option<(usize, u16)>,
+    /// Raise ALARM:CODE on line LINE.
+    #[arg(long, value_name = "LINE:CODE", value_parser = parse_line_code)]
+    alarm_on_line: Option<(usize, u16)>,
+    /// Garble the reply to this line.
+    #[arg(long, value_name = "LINE")]
+    garble_line: Option<usize>,
+    /// Hang after this many lines (until a soft reset).
+    #[arg(long, value_name = "N")]
+    stall_after: Option<usize>,
+}
+
+impl From<&FaultArgs> for driver::emulator::Faults {
+    fn from(a: &FaultArgs) -> Self {
+        driver::emulator::Faults {
+            drop_after_lines: a.drop_after,
+            error_on_line: a.error_on_line,
+            alarm_on_line: a.alarm_on_line,
+            garble_reply_to_line: a.garble_line,
+            stall_after_lines: a.stall_after,
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// Run on the machine twin, in process.
+    #[arg(long, conflicts_with = "port", required_unless_present_any = ["port"])]
+    twin: bool,
+    /// Run on a GRBL/grblHAL controller on this serial port (or a `twin-serve` link).
+    #[arg(long, value_name = "DEVICE")]
+    port: Option<String>,
+    /// Baud rate of the serial port.
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// The program (from `honeycut plan --gcode`); with --resume, defaults to the journal's.
+    #[arg(long, required_unless_present = "resume")]
+    gcode: Option<PathBuf>,
+    /// Finish a stopped job from its journal.
+    #[arg(long, value_name = "JOURNAL")]
+    resume: Option<PathBuf>,
+    /// Where the journal goes (default: beside the program, PROGRAM.journal.json).
+    #[arg(long)]
+    journal: Option<PathBuf>,
+    /// Planner settings (TOML): the machine section (knife offset, block origin, Z), the knife.
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// Home before starting even when the controller is not locked.
+    #[arg(long)]
+    home: bool,
+    /// Twin: machine seconds per wall second (1 = real time; 0 = as fast as possible).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Twin: the block being cut (its walls are severed by the plunges; drawn in Rerun).
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// The plan the program came from (drawn in Rerun; the twin cuts with its knife).
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Seconds without a status reply before the watchdog stops the job.
+    #[arg(long, default_value_t = 2.0)]
+    watchdog: f64,
+    #[command(flatten)]
+    faults: FaultArgs,
+    #[command(flatten)]
+    record: RecordArgs,
+}
+
+impl TryFrom<&RunArgs> for RunRequest {
+    type Error = anyhow::Error;
+    fn try_from(a: &RunArgs) -> Result<Self> {
+        let faults: driver::emulator::Faults = (&a.faults).into();
+        let target = match &a.port {
+            Some(port) if faults.any() => {
+                let _ = port;
+                bail!("faults are injected into the twin: give them to `honeycut twin-serve`")
+            }
+            Some(port) => Target::Port {
+                port: port.clone(),
+                baud: a.baud,
+            },
+            None => Target::Twin {
+                speed: a.speed,
+                faults,
+            },
+        };
+        Ok(RunRequest {
+            target,
+            gcode: a.gcode.clone(),
+            resume: a.resume.clone(),
+            journal: a.journal.clone(),
+            settings: SettingsSource::file(a.settings.clone()),
+            home: a.home,
+            block: a.block.clone(),
+            plan: a.plan.clone(),
+            watchdog_s: a.watchdog,
+            record: (&a.record).into(),
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct TwinServeArgs {
+    /// The path senders open (a symbolic link to the pty device), e.g. /tmp/honeycut-tty.
+    #[arg(long)]
+    link: PathBuf,
+    /// Emulated baud rate (0: no limit).
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
+    /// Machine seconds per wall second (1 = real time; 0 = motion takes no time).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Planner settings (TOML): the machine section and the knife.
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// The block being cut: plunges sever its walls.
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Receive buffer, bytes (reported in [OPT:]).
+    #[arg(long, default_value_t = 1024)]
+    rx_buffer: usize,
+    /// Start unlocked (no homing needed).
+    #[arg(long)]
+    no_homing_lock: bool,
+    /// Stop serving after this many seconds (default: until interrupted).
+    #[arg(long, value_name = "SECONDS")]
+    serve_for: Option<f64>,
+    #[command(flatten)]
+    faults: FaultArgs,
+}
+
+impl From<&TwinServeArgs> for TwinServeRequest {
+    fn from(a: &TwinServeArgs) -> Self {
+        TwinServeRequest {
+            link: a.link.clone(),
+            baud: a.baud,
+            speed: a.speed,
+            settings: SettingsSource::file(a.settings.clone()),
+            block: a.block.clone(),
+            rx_buffer: a.rx_buffer,
+            no_homing_lock: a.no_homing_lock,
+            serve_for_s: a.serve_for,
+            faults: (&a.faults).into(),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct ScanArgs {
+    /// Scan with the twin camera (it sees --block, placed at the machine's block origin).
+    #[arg(long, conflicts_with = "device", required_unless_present = "device")]
+    twin: bool,
+    /// Scan with a real camera: a V4L2 device (/dev/video0, or its number), moved by the
+    /// controller on --port.
+    #[arg(long, value_name = "DEVICE")]
+    device: Option<String>,
+    /// Move the camera with a GRBL-family controller on this serial port (default: the
+    /// machine twin in process).
+    #[arg(long)]
+    port: Option<String>,
+    /// Baud rate of --port.
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// The block the twin camera looks at (and the truth for --report).
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Region to scan, block frame, mm: X0,Y0,X1,Y1 (default: the whole block).
+    #[arg(long, value_name = "X0,Y0,X1,Y1", value_parser = parse_region)]
+    region: Option<[f64; 4]>,
+    /// Where to write the recognised block map (JSON, machine coordinates unless --block-frame).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Write the map in the block frame (machine coordinates less machine.block_origin_mm),
+    /// the frame `honeycut plan` works in with the same settings.
+    #[arg(long)]
+    block_frame: bool,
+    /// Compare with the block (node error, wall recall and precision, double walls).
+    #[arg(long)]
+    report: bool,
+    /// A picture (.png) of the panorama with what was recognised drawn over it (with
+    /// --report also the walls missed, magenta, and the walls that are not there, orange).
+    #[arg(long, value_name = "FILE.png")]
+    picture: Option<PathBuf>,
+    /// Sensor noise of the twin camera, grey levels.
+    #[arg(long, default_value_t = 4.0)]
+    noise: f64,
+    /// Seed of the twin camera's noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The twin machine's positioning error at each frame, mm (standard deviation per
+    /// axis): the registration of the frames absorbs it.
+    #[arg(long, default_value_t = 0.0, value_name = "MM")]
+    position_error: f64,
+    /// Place the frames by the commanded positions alone (no registration).
+    #[arg(long)]
+    no_registration: bool,
+    /// The camera (JSON from `honeycut calibrate`): the twin camera is one like it.
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// Planner settings (TOML) for the machine section (camera offset, block origin).
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    #[command(flatten)]
+    record: RecordArgs,
+}
+
+impl From<&ScanArgs> for workflows::scan::ScanRequest {
+    fn from(a: &ScanArgs) -> Self {
+        use workflows::scan::ScanCamera;
+        workflows::scan::ScanRequest {
+            camera: match &a.device {
+                Some(d) => ScanCamera::Device(d.clone()),
+                None => ScanCamera::Twin,
+            },
+            port: a.port.clone(),
+            baud: a.baud,
+            block: a.block.clone(),
+            region_mm: a.region,
+            output: a.output.clone(),
+            block_frame: a.block_frame,
+            report: a.report,
+            picture: a.picture.clone(),
+            noise: a.noise,
+            seed: a.seed,
+            position_error_mm: a.position_error,
+            registration: !a.no_registration,
+            camera_model: a.camera.clone(),
+            settings: SettingsSource::file(a.settings.clone()),
+            record: (&a.record).into(),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct CalibrateArgs {
+    /// Pictures of the checkerboard taken by the camera (PNG, JPEG, …), at least 3, the
+    /// board at different places and angles, reaching the corners of the view.
+    #[arg(value_name = "PICTURE")]
+    images: Vec<PathBuf>,
+    /// Calibrate the twin camera from six views of the board it renders itself (a check
+    /// of the procedure: the lens it recovers is compared with the twin's own).
+    #[arg(long, conflicts_with = "images")]
+    twin: bool,
+    /// The twin's lens for --twin: radial distortion k1, k2.
+    #[arg(long, default_value_t = -0.08, allow_negative_numbers = true)]
+    twin_k1: f64,
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
+    twin_k2: f64,
+    /// Squares of the board, columns × rows (its inner corners are one fewer each way).
+    #[arg(long, default_value = "9x7", value_name = "COLSxROWS", value_parser = parse_board)]
+    board: [i32; 2],
+    /// Side of a square, mm.
+    #[arg(long, default_value_t = 4.0)]
+    square_mm: f64,
+    /// The camera's known intrinsics (JSON: width_px, height_px, px_per_mm, focal_px);
+    /// default: honeycut's default camera. Its k1, k2 are what is measured.
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// Where to write the calibrated camera (JSON, the same fields).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+}
+
+impl From<&CalibrateArgs> for workflows::scan::CalibrateRequest {
+    fn from(a: &CalibrateArgs) -> Self {
+        workflows::scan::CalibrateRequest {
+            images: a.images.clone(),
+            twin_lens: a.twin.then_some([a.twin_k1, a.twin_k2]),
+            board: a.board,
+            square_mm: a.square_mm,
+            camera: a.camera.clone(),
+            output: a.output.clone(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ModelArg {
+    /// The scorer's: a linear frame of twelve rings on the hold-down.
+    Fast,
+    /// Rapier, three rings, coarse (free edge, no hold-down).
+    Local,
+    /// Rapier, three rings, fine; seconds a cut (free edge, no hold-down).
+    Patch,
+}
+
+#[derive(Args)]
+pub struct ScoreArgs {
+    /// Block map (.json) the plan was made on.
+    #[arg(long)]
+    block: PathBuf,
+    /// Plan (.json) from `honeycut plan -o`.
+    #[arg(long)]
+    plan: PathBuf,
+    /// How many of the worst cuts to list.
+    #[arg(long, default_value_t = 10)]
+    worst: usize,
+    /// The model each plunge is simulated on.
+    #[arg(long, value_enum, default_value = "fast")]
+    model: ModelArg,
+    /// Also run this many cuts (spread over the plan) on the fast model and on the rapier
+    /// patch (on the region both can model), and with twice the rings; report how far apart.
+    #[arg(long, default_value_t = 0)]
+    compare: usize,
+    #[command(flatten)]
+    hold_down: HoldDownArgs,
+    /// Write every cut's result as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Simulate every cut on the intact block (default: in cutting order, each on the
+    /// block as the earlier plunges left it, their walls severed).
+    #[arg(long)]
+    independent: bool,
+    /// Draw one plunge on the fast model (.svg or .png): the walls around it at rest and
+    /// displaced, magnified, and the blade. The worst cut unless --picture-cut says which.
+    #[arg(long)]
+    picture: Option<PathBuf>,
+    /// The cut (number in cutting order, from 1) to draw with --picture.
+    #[arg(long)]
+    picture_cut: Option<usize>,
+}
+
+impl From<&ScoreArgs> for workflows::score::ScoreRequest {
+    fn from(a: &ScoreArgs) -> Self {
+        use sim::physics::scorer::PlungeModel;
+        workflows::score::ScoreRequest {
+            block: a.block.clone(),
+            plan: a.plan.clone(),
+            worst: a.worst,
+            model: match a.model {
+                ModelArg::Fast => PlungeModel::Fast,
+                ModelArg::Local => PlungeModel::Local,
+                ModelArg::Patch => PlungeModel::Patch,
+            },
+            compare: a.compare,
+            hold_down: (&a.hold_down).into(),
+            csv: a.csv.clone(),
+            independent: a.independent,
+            picture: a.picture.clone(),
+            picture_cut: a.picture_cut,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum AxisArg {
+    /// Along the ribbon.
+    L,
+    /// Across the ribbon.
+    W,
+}
+
+#[derive(Args)]
+pub struct CompressArgs {
+    /// Block map (.json); without it, a regular aluminium block (10 mm cells, 0.1 mm foil).
+    #[arg(long)]
+    block: Option<PathBuf>,
+    /// Loading direction: L (along the ribbon) or W (across it).
+    #[arg(long, value_enum, ignore_case = true, default_value = "W")]
+    axis: AxisArg,
+    /// Patch size in cells across the loading axis.
+    #[arg(long, default_value_t = 6)]
+    cells_across: usize,
+    /// Patch size in cells along the loading axis.
+    #[arg(long, default_value_t = 7)]
+    cells_along: usize,
+    /// Bending segments per wall.
+    #[arg(long, default_value_t = 4)]
+    segments: usize,
+    /// Largest nominal strain.
+    #[arg(long, default_value_t = 0.004)]
+    max_strain: f64,
+    /// Solver iterations a step (more close the cells' welds better; each costs a step).
+    #[arg(long, default_value_t = 1)]
+    solver_iterations: usize,
+    /// Write the force–displacement curve as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Write the curve as a plot (.svg or .png).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+impl From<&CompressArgs> for workflows::compress::CompressRequest {
+    fn from(a: &CompressArgs) -> Self {
+        use sim::physics::compress::Axis;
+        workflows::compress::CompressRequest {
+            block: a.block.clone(),
+            axis: match a.axis {
+                AxisArg::L => Axis::L,
+                AxisArg::W => Axis::W,
+            },
+            cells_across: a.cells_across,
+            cells_along: a.cells_along,
+            segments: a.segments,
+            max_strain: a.max_strain,
+            solver_iterations: a.solver_iterations,
+            csv: a.csv.clone(),
+            plot: a.plot.clone(),
+        }
+    }
+}

@@ -1,0 +1,115 @@
+//! The workflows' error: what went wrong, in words an operator can act on, with the
+//! library error underneath as its source.
+
+use std::path::{Path, PathBuf};
+
+/// Every way a workflow fails.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The request cannot be carried out as given: the message says which value and
+    /// what to give instead.
+    #[error("{0}")]
+    Request(String),
+    /// A file could not be read or written.
+    #[error("{}: {what}: {source}", path.display())]
+    File {
+        path: PathBuf,
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file was read but is not what the workflow needs (the message says why).
+    #[error("{}: {message}", path.display())]
+    Content { path: PathBuf, message: String },
+    /// The caller asked the workflow to stop.
+    #[error("stopped on request{}", if what.is_empty() { String::new() } else { format!(" ({what})") })]
+    Cancelled { what: String },
+    #[error(transparent)]
+    Block(#[from] scenes::BlockError),
+    #[error(transparent)]
+    Generate(#[from] scenes::generate::GenerateError),
+    #[error(transparent)]
+    Pattern(#[from] scenes::pattern::PatternError),
+    #[error(transparent)]
+    Settings(#[from] planner::settings::SettingsError),
+    #[error(transparent)]
+    Plan(#[from] planner::PlanError),
+    #[error(transparent)]
+    PlanFile(#[from] planner::plan::PlanFileError),
+    #[error(transparent)]
+    Gcode(#[from] planner::gcode::GcodeError),
+    #[error(transparent)]
+    Twin(#[from] sim::machine::TwinError),
+    #[error(transparent)]
+    Compression(#[from] sim::physics::compress::CompressionError),
+    #[error(transparent)]
+    Picture(#[from] render::RenderError),
+    #[error(transparent)]
+    Job(#[from] driver::job::JobError),
+    #[error(transparent)]
+    Journal(#[from] driver::journal::JournalError),
+    #[error(transparent)]
+    Run(#[from] driver::runner::RunError),
+    #[error(transparent)]
+    Machine(#[from] driver::MachineError),
+    #[error(transparent)]
+    Record(#[from] driver::record::RecordError),
+    #[error(transparent)]
+    Pty(#[from] driver::pty::PtyError),
+    #[error(transparent)]
+    Scan(#[from] driver::scan::ScanError),
+    #[error(transparent)]
+    Map(#[from] driver::scan::MapError),
+    #[error(transparent)]
+    Camera(#[from] driver::scan::camera::CameraError),
+    #[error(transparent)]
+    Panorama(#[from] driver::scan::panorama::PanoramaError),
+    #[error(transparent)]
+    Calibration(#[from] driver::scan::calibrate::CalibrationError),
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// `Err(Error::Request(format!(…)))`.
+macro_rules! refuse {
+    ($($arg:tt)*) => {
+        return Err($crate::Error::Request(format!($($arg)*)))
+    };
+}
+pub(crate) use refuse;
+
+/// Reads a text file, naming it when it cannot be read.
+pub(crate) fn read_text(path: &Path, what: &'static str) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|source| Error::File {
+        path: path.to_path_buf(),
+        what,
+        source,
+    })
+}
+
+/// Writes a file, naming it when it cannot be written.
+pub(crate) fn write_file(path: &Path, contents: impl AsRef<[u8]>) -> Result<()> {
+    std::fs::write(path, contents).map_err(|source| Error::File {
+        path: path.to_path_buf(),
+        what: "cannot write",
+        source,
+    })
+}
+
+/// Loads a block map.
+pub(crate) fn load_block(path: &Path) -> Result<scenes::Block> {
+    Ok(scenes::Block::load(path)?)
+}
+
+/// Reads a JSON file into `T`, naming the line and column of what is wrong.
+pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
+    let text = read_text(path, "cannot read")?;
+    serde_json::from_str(&text).map_err(|e| Error::Content {
+        path: path.to_path_buf(),
+        message: format!(
+            "line {}, column {}: not valid {what}: {e}",
+            e.line(),
+            e.column()
+        ),
+    })
+}

@@ -1,0 +1,507 @@
+//! The machine workflows: `run` (a program on the twin or on a GRBL/grblHAL controller,
+//! with the journal, the safe stop and resume), `twin-serve` (the twin behind a
+//! pseudo-terminal) and the recorded twin run `simulate` makes.
+
+use crate::error::{load_block, read_text, refuse};
+use crate::progress::{Progress, Step, WarnOnce};
+use crate::settings::SettingsSource;
+use crate::Result;
+use driver::emulator::{Controller, ControllerConfig, Faults};
+use driver::job::Job;
+use driver::journal::Journal;
+use driver::machine::Machine;
+use driver::record::{Recorder, Sink};
+use driver::runner::{self, RunOptions};
+use driver::serial::{SerialConfig, SerialMachine};
+use driver::twin::TwinMachine;
+use scenes::machine::{Knife, MachineSettings};
+use scenes::Block;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// Where results stream (Rerun).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordRequest {
+    /// Stream to a Rerun viewer (spawns `rerun` from PATH, or uses the one running).
+    pub rerun: bool,
+    /// Stream to the Rerun viewer at this gRPC URL instead.
+    pub rerun_url: Option<String>,
+    /// Save a Rerun recording (.rrd).
+    pub save: Option<PathBuf>,
+}
+
+impl RecordRequest {
+    /// The recorder asked for, if any.
+    pub fn recorder(&self, m: &MachineSettings) -> Result<Option<Recorder>> {
+        let sink = if let Some(p) = &self.save {
+            Sink::File(p)
+        } else if let Some(u) = &self.rerun_url {
+            Sink::Connect(u)
+        } else if self.rerun {
+            Sink::Spawn
+        } else {
+            return Ok(None);
+        };
+        Ok(Some(Recorder::new(sink, m)?))
+    }
+}
+
+/// Which machine a job runs on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Target {
+    /// The machine twin, in process.
+    Twin {
+        /// Machine seconds per wall second (1 = real time; 0 = as fast as possible).
+        speed: f64,
+        /// Faults injected into the twin's controller.
+        faults: Faults,
+    },
+    /// A GRBL/grblHAL controller on a serial port (or a `twin-serve` link).
+    Port { port: String, baud: u32 },
+}
+
+/// A job to run or resume.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunRequest {
+    pub target: Target,
+    /// The program; with `resume`, the journal's when not given.
+    pub gcode: Option<PathBuf>,
+    /// Finish the stopped job of this journal.
+    pub resume: Option<PathBuf>,
+    /// Where the journal goes (default: beside the program, PROGRAM.journal.json).
+    pub journal: Option<PathBuf>,
+    /// The settings: the machine section (knife offset, block origin, Z) and the knife.
+    pub settings: SettingsSource,
+    /// Home before starting even when the controller is not locked.
+    pub home: bool,
+    /// The block being cut (the twin's plunges sever its walls; drawn in Rerun).
+    pub block: Option<PathBuf>,
+    /// The plan the program came from (drawn in Rerun; its knife is the twin's).
+    pub plan: Option<PathBuf>,
+    /// Seconds without a status reply before the watchdog stops the job.
+    pub watchdog_s: f64,
+    pub record: RecordRequest,
+}
+
+impl Default for RunRequest {
+    fn default() -> Self {
+        RunRequest {
+            target: Target::Twin {
+                speed: 1.0,
+                faults: Faults::default(),
+            },
+            gcode: None,
+            resume: None,
+            journal: None,
+            settings: SettingsSource::default(),
+            home: false,
+            block: None,
+            plan: None,
+            watchdog_s: 2.0,
+            record: RecordRequest::default(),
+        }
+    }
+}
+
+/// How a job ended.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunSummary {
+    #[serde(flatten)]
+    pub report: runner::RunReport,
+    pub plunges_on_twin: Option<usize>,
+    pub severed_walls: Option<usize>,
+    pub machine_time_s: Option<f64>,
+    pub recording: Option<PathBuf>,
+    /// Recording errors (the job went on without the recording).
+    pub recording_errors: usize,
+    /// The twin's plunges as it made them (knife point, angle, walls severed).
+    #[serde(skip)]
+    pub twin_plunges: Vec<driver::emulator::ExecutedPlunge>,
+}
+
+/// The twin's controller for `machine`, cutting `block` with `knife`.
+pub fn twin_controller(
+    machine: &MachineSettings,
+    knife: Knife,
+    block: Option<Block>,
+    faults: Faults,
+) -> Controller {
+    let mut cfg = ControllerConfig::new(machine, knife);
+    cfg.block = block;
+    Controller::new(cfg, faults)
+}
+
+/// Runs `work` with a stop flag that follows `progress.cancelled()` (polled every 50 ms).
+pub(crate) fn with_stop_flag<T>(
+    progress: &dyn Progress,
+    work: impl FnOnce(Arc<AtomicBool>) -> T,
+) -> T {
+    let flag = Arc::new(AtomicBool::new(false));
+    let finished = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            while !finished.load(Ordering::Relaxed) {
+                if progress.cancelled() {
+                    flag.store(true, Ordering::Relaxed);
+                    return;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+        });
+        let r = work(flag.clone());
+        finished.store(true, Ordering::Relaxed);
+        r
+    })
+}
+
+fn optional_block(p: &Option<PathBuf>) -> Result<Option<Block>> {
+    p.as_deref().map(load_block).transpose()
+}
+
+/// The knife a job cuts with: the plan's when there is one, else the settings'.
+fn knife_for(settings: &planner::Settings, plan: Option<&planner::plan::Plan>) -> Knife {
+    plan.map_or(settings.knife(), |p| p.settings.cut.knife())
+}
+
+/// Runs (or resumes) a job on the twin or a controller.
+pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
+    let settings = r.settings.load()?;
+    let m = settings.machine.clone();
+    let journal_in = r.resume.as_deref().map(Journal::load).transpose()?;
+    let gcode = match (&r.gcode, &journal_in) {
+        (Some(g), _) => g.clone(),
+        (None, Some(j)) => PathBuf::from(&j.program),
+        (None, None) => refuse!("give --gcode (or --resume JOURNAL)"),
+    };
+    let text = read_text(&gcode, "cannot read the program")?;
+    let motion = sim::machine::MotionSettings::for_machine(&m);
+    let job = Job::parse(&gcode.to_string_lossy(), &text, &motion, [0.0; 4])?;
+    let journal_path = r
+        .journal
+        .clone()
+        .or_else(|| r.resume.clone())
+        .unwrap_or_else(|| {
+            let mut p = gcode.clone().into_os_string();
+            p.push(".journal.json");
+            PathBuf::from(p)
+        });
+    let block = optional_block(&r.block)?;
+    let plan = r
+        .plan
+        .as_deref()
+        .map(planner::plan::Plan::load)
+        .transpose()?;
+    let rec = r.record.recorder(&m)?;
+    let warn = WarnOnce::new(progress, "the recording");
+    if let Some(rec) = &rec {
+        if let Some(b) = &block {
+            warn.check(rec.block(b));
+        }
+        if let Some(p) = &plan {
+            warn.check(rec.plan(p));
+        }
+    }
+    let mut twin = None;
+    let mut serial;
+    let machine: &mut dyn Machine = match &r.target {
+        Target::Twin { speed, faults } => {
+            let ctl = twin_controller(
+                &m,
+                knife_for(&settings, plan.as_ref()),
+                block,
+                faults.clone(),
+            );
+            let mut t = TwinMachine::new(ctl);
+            t.speed = if *speed > 0.0 { *speed } else { f64::INFINITY };
+            t.watchdog_s = r.watchdog_s;
+            twin.insert(t)
+        }
+        Target::Port { port, baud } => {
+            let mut cfg = SerialConfig::new(port);
+            cfg.baud = *baud;
+            cfg.watchdog_s = r.watchdog_s;
+            serial = SerialMachine::new(cfg);
+            &mut serial
+        }
+    };
+    let step = Step::new(progress, "cutting", Some(job.cuts.len() as u64));
+    let result = with_stop_flag(progress, |stop| {
+        let opts = RunOptions {
+            journal: journal_path,
+            machine: m.clone(),
+            home_first: r.home,
+            stop: Some(stop),
+        };
+        let mut on_progress = |p: &runner::Progress| {
+            step.set(p.cuts_done as u64);
+            if let (Some(rec), Some(s)) = (&rec, &p.status) {
+                warn.check(rec.head(s.time_s, s.mpos, s.feed));
+                warn.check(rec.cuts_done(s.time_s, p.cuts_done));
+            }
+        };
+        match &r.resume {
+            Some(j) => runner::resume_job(machine, &job, j, &opts, &mut on_progress),
+            None => runner::run_job(machine, &job, &opts, &mut on_progress),
+        }
+    });
+    drop(step);
+    let twin_state = twin.as_ref().map(|t| {
+        let c = t.controller();
+        (c.plunges().to_vec(), c.severed_walls().len(), c.time_s())
+    });
+    if let (Some(rec), Some((plunges, _, t))) = (&rec, &twin_state) {
+        let pts: Vec<_> = plunges.iter().map(|p| p.knife_in_block).collect();
+        warn.check(rec.plunges(*t, &pts));
+    }
+    if let Some(rec) = &rec {
+        if let Err(e) = &result {
+            warn.check(rec.text(0.0, "ERROR", &e.to_string()));
+        }
+        rec.flush();
+    }
+    let report = result?;
+    Ok(RunSummary {
+        plunges_on_twin: twin_state.as_ref().map(|t| t.0.len()),
+        severed_walls: twin_state.as_ref().map(|t| t.1),
+        machine_time_s: twin_state.as_ref().map(|t| t.2),
+        recording: r.record.save.clone(),
+        recording_errors: warn.count(),
+        twin_plunges: twin_state.map(|t| t.0).unwrap_or_default(),
+        report,
+    })
+}
+
+impl std::fmt::Display for RunSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = &self.report;
+        writeln!(
+            f,
+            "{}: {} of {} cuts done{} in {:.1} s{}\n  journal {}",
+            r.machine,
+            r.cuts_done,
+            r.cuts_total,
+            r.resumed_after
+                .map(|k| format!(" (resumed after cut {k})"))
+                .unwrap_or_default(),
+            r.wall_s,
+            if r.homed { ", homed first" } else { "" },
+            r.journal.display()
+        )?;
+        if let (Some(p), Some(tm)) = (self.plunges_on_twin, self.machine_time_s) {
+            write!(f, "  twin: {p} plunges in {tm:.1} s of machine time")?;
+            if let Some(s) = self.severed_walls {
+                write!(f, ", {s} walls severed")?;
+            }
+            writeln!(f)?;
+        }
+        if let Some(p) = &self.recording {
+            writeln!(
+                f,
+                "  recording {} (view: rerun {})",
+                p.display(),
+                p.display()
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// The twin served on a pseudo-terminal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TwinServeRequest {
+    /// The path senders open (a symbolic link to the pty device).
+    pub link: PathBuf,
+    /// Emulated baud rate (0: no limit).
+    pub baud: u32,
+    /// Machine seconds per wall second (1 = real time; 0 = motion takes no time).
+    pub speed: f64,
+    pub settings: SettingsSource,
+    /// The block being cut: plunges sever its walls.
+    pub block: Option<PathBuf>,
+    /// Receive buffer, bytes (reported in `[OPT:]`).
+    pub rx_buffer: usize,
+    /// Start unlocked (no homing needed).
+    pub no_homing_lock: bool,
+    /// Stop serving after this many seconds (default: until stopped).
+    pub serve_for_s: Option<f64>,
+    pub faults: Faults,
+}
+
+impl Default for TwinServeRequest {
+    fn default() -> Self {
+        TwinServeRequest {
+            link: PathBuf::from("/tmp/honeycut-tty"),
+            baud: 115_200,
+            speed: 1.0,
+            settings: SettingsSource::default(),
+            block: None,
+            rx_buffer: 1024,
+            no_homing_lock: false,
+            serve_for_s: None,
+            faults: Faults::default(),
+        }
+    }
+}
+
+/// What the served twin saw.
+#[derive(Clone, Debug, Serialize)]
+pub struct TwinServeReport {
+    pub lines: usize,
+    pub bytes_in: usize,
+    pub bytes_out: usize,
+    pub overflows: usize,
+    pub plunges: usize,
+    pub severed_walls: usize,
+    pub drops: usize,
+    pub machine_time_s: f64,
+}
+
+/// Serves the twin until `progress` says stop or `serve_for_s` has passed.
+pub fn twin_serve(r: &TwinServeRequest, progress: &dyn Progress) -> Result<TwinServeReport> {
+    let settings = r.settings.load()?;
+    let mut cfg = ControllerConfig::new(&settings.machine, settings.knife());
+    cfg.block = optional_block(&r.block)?;
+    cfg.rx_buffer_bytes = r.rx_buffer.max(16);
+    cfg.homing_required = !r.no_homing_lock;
+    let ctl = Controller::new(cfg, r.faults.clone());
+    let state = Arc::new(Mutex::new(driver::pty::ServeState::default()));
+    let serve = driver::pty::ServeConfig {
+        link: r.link.clone(),
+        baud: r.baud,
+        speed: if r.speed > 0.0 {
+            r.speed
+        } else {
+            f64::INFINITY
+        },
+        replug_after_s: 1.0,
+    };
+    let until = r
+        .serve_for_s
+        .map(|s| std::time::Instant::now() + std::time::Duration::from_secs_f64(s.max(0.0)));
+    let timed = TimedStop { progress, until };
+    with_stop_flag(&timed, |stop| {
+        driver::pty::TwinServer::run_until(serve, ctl, stop, state.clone())
+    })?;
+    let s = state.lock().map(|s| s.clone()).unwrap_or_default();
+    Ok(TwinServeReport {
+        lines: s.lines,
+        bytes_in: s.bytes_in,
+        bytes_out: s.bytes_out,
+        overflows: s.overflows,
+        plunges: s.plunges.len(),
+        severed_walls: s.severed_walls.len(),
+        drops: s.drops,
+        machine_time_s: s.machine_time_s,
+    })
+}
+
+/// Cancelled when the caller says so or a deadline passes.
+struct TimedStop<'p> {
+    progress: &'p dyn Progress,
+    until: Option<std::time::Instant>,
+}
+
+impl Progress for TimedStop<'_> {
+    fn cancelled(&self) -> bool {
+        self.progress.cancelled() || self.until.is_some_and(|t| std::time::Instant::now() >= t)
+    }
+}
+
+impl std::fmt::Display for TwinServeReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "twin-serve: {} lines ({} bytes in, {} out), {} plunges, {} walls severed, {:.1} s of machine time{}",
+            self.lines,
+            self.bytes_in,
+            self.bytes_out,
+            self.plunges,
+            self.severed_walls,
+            self.machine_time_s,
+            if self.overflows > 0 {
+                format!(", {} receive-buffer OVERFLOWS", self.overflows)
+            } else {
+                String::new()
+            }
+        )
+    }
+}
+
+/// What a recorded twin run of `simulate` records.
+pub struct Recording<'a> {
+    pub gcode: &'a Path,
+    pub text: &'a str,
+    pub machine: &'a MachineSettings,
+    pub knife: Knife,
+    pub block: Option<Block>,
+    pub plan: Option<&'a planner::plan::Plan>,
+    /// Damage scores (`score`'s CSV).
+    pub scores: Option<&'a Path>,
+    /// The twin run's journal.
+    pub journal: &'a Path,
+}
+
+/// The program through the job runner on the twin, as fast as possible, recorded on the
+/// machine-time timeline. Returns (cuts done, the walls of the block severed), or `None`
+/// when no recording was asked for.
+pub fn record_twin_run(
+    r: Recording<'_>,
+    record: &RecordRequest,
+    progress: &dyn Progress,
+) -> Result<Option<(usize, BTreeSet<usize>)>> {
+    let Some(rec) = record.recorder(r.machine)? else {
+        return Ok(None);
+    };
+    let warn = WarnOnce::new(progress, "the recording");
+    if let Some(p) = r.scores {
+        for (cut, damage) in crate::score::read_damage(p)? {
+            warn.check(rec.damage(cut, damage));
+        }
+    }
+    if let Some(b) = &r.block {
+        warn.check(rec.block(b));
+    }
+    if let Some(p) = r.plan {
+        warn.check(rec.plan(p));
+    }
+    let motion = sim::machine::MotionSettings::for_machine(r.machine);
+    let job = Job::parse(&r.gcode.to_string_lossy(), r.text, &motion, [0.0; 4])?;
+    let mut twin = TwinMachine::new(twin_controller(
+        r.machine,
+        r.knife,
+        r.block,
+        Faults::default(),
+    ));
+    let report = with_stop_flag(progress, |stop| {
+        let opts = RunOptions {
+            journal: r.journal.to_path_buf(),
+            machine: r.machine.clone(),
+            home_first: false,
+            stop: Some(stop),
+        };
+        let mut on_progress = |p: &runner::Progress| {
+            if let Some(s) = &p.status {
+                warn.check(rec.head(s.time_s, s.mpos, s.feed));
+                warn.check(rec.cuts_done(s.time_s, p.cuts_done));
+            }
+        };
+        runner::run_job(&mut twin, &job, &opts, &mut on_progress)
+    })?;
+    let c = twin.controller();
+    let pts: Vec<_> = c.plunges().iter().map(|p| p.knife_in_block).collect();
+    warn.check(rec.plunges(c.time_s(), &pts));
+    warn.check(rec.text(
+        c.time_s(),
+        "INFO",
+        &format!("{} cuts done", report.cuts_done),
+    ));
+    rec.flush();
+    Ok(Some((report.cuts_done, c.severed_walls().clone())))
+}

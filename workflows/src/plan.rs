@@ -1,0 +1,250 @@
+//! `plan`: place a part on a block map, choose every cut and knife angle, and write the
+//! plan, its program and its pictures.
+
+use crate::error::{load_block, write_file};
+use crate::inspect::PatternOptions;
+use crate::progress::{Progress, Step};
+use crate::settings::{HoldDownRequest, SettingsSource};
+use crate::Result;
+use planner::plan::{Plan, ProblemReason};
+use planner::settings::Dialect;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// How candidate cut places are ranked.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scorer {
+    /// Distance from the optimal node distance and the contour (fast).
+    #[default]
+    Geometric,
+    /// Each place's plunge simulated on the fast physics model (final placement only).
+    Physics,
+}
+
+/// What to plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlanRequest {
+    pub block: PathBuf,
+    /// The part: a file (.dxf, .svg, .json) or `builtin:NAME`.
+    pub pattern: String,
+    pub pattern_options: PatternOptions,
+    pub settings: SettingsSource,
+    /// Overrides of the settings in force, applied last.
+    pub knife_angle_limit_deg: Option<f64>,
+    pub node_clearance_mm: Option<f64>,
+    pub max_deviation_mm: Option<f64>,
+    /// Keep the drawing's orientation (no rotation search).
+    pub no_rotate: bool,
+    pub dialect: Option<Dialect>,
+    pub scorer: Scorer,
+    /// The hold-down the physics scorer simulates.
+    pub hold_down: HoldDownRequest,
+    /// Where to write the plan (JSON), the program and pictures (.svg, .png).
+    pub output: Option<PathBuf>,
+    pub gcode: Option<PathBuf>,
+    pub pictures: Vec<PathBuf>,
+}
+
+impl Default for PlanRequest {
+    fn default() -> Self {
+        PlanRequest {
+            block: PathBuf::from("block.json"),
+            pattern: format!("builtin:{}", scenes::shapes::DEFAULT_SHAPE),
+            pattern_options: PatternOptions::default(),
+            settings: SettingsSource::default(),
+            knife_angle_limit_deg: None,
+            node_clearance_mm: None,
+            max_deviation_mm: None,
+            no_rotate: false,
+            dialect: None,
+            scorer: Scorer::Geometric,
+            hold_down: HoldDownRequest::default(),
+            output: None,
+            gcode: None,
+            pictures: Vec::new(),
+        }
+    }
+}
+
+/// The settings a plan request is planned with.
+pub fn settings_of(r: &PlanRequest) -> Result<planner::Settings> {
+    let mut s = r.settings.load()?;
+    if let Some(v) = r.knife_angle_limit_deg {
+        s.cut.knife_angle_limit_deg = v;
+    }
+    if let Some(v) = r.node_clearance_mm {
+        s.cut.node_clearance_mm = v;
+    }
+    if let Some(v) = r.max_deviation_mm {
+        s.cut.max_deviation_mm = v;
+    }
+    if r.no_rotate {
+        s.search.rotate = false;
+    }
+    if let Some(d) = r.dialect {
+        s.machine.dialect = d;
+    }
+    s.check()?;
+    Ok(s)
+}
+
+/// What was planned.
+#[derive(Clone, Debug, Serialize)]
+pub struct PlanReport {
+    pub cuts: usize,
+    pub problems: Vec<planner::plan::Problem>,
+    pub placement: planner::plan::Placement,
+    pub objective: Option<planner::plan::ObjectiveRecord>,
+    pub order: planner::plan::OrderStats,
+    pub double_walls_cut: usize,
+    pub max_deviation_mm: f64,
+    pub evaluations: usize,
+    pub seconds: f64,
+    /// The machine twin's estimate for the written program, s.
+    pub cycle_time_s: Option<f64>,
+    pub written: Vec<PathBuf>,
+    /// The plan itself.
+    #[serde(skip)]
+    pub plan: Plan,
+    #[serde(skip)]
+    block_file: PathBuf,
+}
+
+/// Plans the part on the block and writes what the request asks for.
+pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
+    let settings = settings_of(r)?;
+    let block = load_block(&r.block)?;
+    let pattern = r.pattern_options.load(&r.pattern)?;
+    let step = Step::new(progress, "planning (placement search)", None);
+    let t = std::time::Instant::now();
+    let geometric = planner::scorer::GeometricScorer {
+        optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
+    };
+    let physics;
+    let scorer: &dyn planner::scorer::CutScorer = match r.scorer {
+        Scorer::Physics => {
+            physics = sim::physics::scorer::PhysicsScorer::with_fast(
+                &block,
+                settings.knife(),
+                r.hold_down.fast_options()?,
+            );
+            &physics
+        }
+        Scorer::Geometric => &geometric,
+    };
+    let plan = planner::plan(&block, &pattern, &settings, scorer)?;
+    let seconds = t.elapsed().as_secs_f64();
+    drop(step);
+    let mut written = Vec::new();
+    if let Some(p) = &r.output {
+        plan.save(p)?;
+        written.push(p.clone());
+    }
+    let mut cycle_time_s = None;
+    if let Some(p) = &r.gcode {
+        let (text, _) = planner::gcode::write(&plan, &settings.machine)?;
+        let motion = sim::machine::MotionSettings::for_machine(&settings.machine);
+        cycle_time_s = Some(sim::machine::run(&text, &motion, &settings.machine)?.cycle_time_s);
+        write_file(p, text)?;
+        written.push(p.clone());
+    }
+    if !r.pictures.is_empty() {
+        let mut pic = render::Picture::new("honeycut plan");
+        pic.note(format!(
+            "{} on {}: {} cuts, {} problem point(s)",
+            pattern.source,
+            r.block.display(),
+            plan.cuts.len(),
+            plan.problems.len()
+        ));
+        pic.block(&block);
+        render::plan_layer(&mut pic, &plan);
+        for p in &r.pictures {
+            pic.save(p, 2.0)?;
+            written.push(p.clone());
+        }
+    }
+    Ok(PlanReport {
+        cuts: plan.cuts.len(),
+        problems: plan.problems.clone(),
+        placement: plan.placement.clone(),
+        objective: plan.objective.clone(),
+        order: plan.order.clone(),
+        double_walls_cut: plan.cuts.iter().filter(|c| c.double).count(),
+        max_deviation_mm: plan.as_cut.max_deviation_mm,
+        evaluations: plan.evaluations,
+        seconds,
+        cycle_time_s,
+        written,
+        plan,
+        block_file: r.block.clone(),
+    })
+}
+
+impl std::fmt::Display for PlanReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let plan = &self.plan;
+        let mut t = format!(
+            "planned {} on {}: {} cuts ({} on double walls), {} problem point(s)\n  placement x {:.2} mm, y {:.2} mm, angle {:.2}°  ({} placements evaluated, {:.2} s)\n  largest deviation {:.2} mm; travel {:.0} mm, rotation {:.0}°\n",
+            plan.pattern_source,
+            self.block_file.display(),
+            self.cuts,
+            self.double_walls_cut,
+            self.problems.len(),
+            self.placement.x_mm,
+            self.placement.y_mm,
+            self.placement.angle_deg,
+            self.evaluations,
+            self.seconds,
+            self.max_deviation_mm,
+            self.order.travel_mm,
+            self.order.rotation_deg
+        );
+        if let Some(o) = &self.objective {
+            let _ = writeln!(t, "  objective: {} problems, {} double walls, max deviation {:.2} mm, mean node error {:.3} mm, material {:.3} m²", o.problem_points, o.double_walls_cut, o.max_deviation_mm, o.mean_node_error_mm, o.material_mm2 * 1e-6);
+        }
+        // Double walls no placement avoids are listed briefly; every other problem in full.
+        let doubles: Vec<_> = self
+            .problems
+            .iter()
+            .filter(|p| p.reason == ProblemReason::DoubleWall)
+            .collect();
+        if !doubles.is_empty() {
+            let walls: Vec<String> = doubles
+                .iter()
+                .take(12)
+                .map(|p| p.wall.map_or("?".into(), |w| w.to_string()))
+                .collect();
+            let more = if doubles.len() > 12 {
+                format!(" and {} more", doubles.len() - 12)
+            } else {
+                String::new()
+            };
+            let _ = writeln!(t, "  problem: {} cut(s) on double walls no placement avoids (walls {}{more}; see the plan's \"problems\")", doubles.len(), walls.join(", "));
+        }
+        for p in self
+            .problems
+            .iter()
+            .filter(|p| p.reason != ProblemReason::DoubleWall)
+        {
+            let _ = writeln!(
+                t,
+                "  problem at ({:.2}, {:.2}): {}",
+                p.x_mm, p.y_mm, p.message
+            );
+        }
+        if let Some(c) = self.cycle_time_s {
+            let _ = writeln!(
+                t,
+                "  estimated cycle time {c:.1} s (machine twin, with acceleration)"
+            );
+        }
+        for w in &self.written {
+            let _ = writeln!(t, "wrote {}", w.display());
+        }
+        f.write_str(&t)
+    }
+}

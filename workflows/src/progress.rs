@@ -1,0 +1,112 @@
+//! How a workflow tells its caller how far it is, and how the caller stops it.
+//!
+//! The CLI shows indicatif bars; the console sends the same calls down a channel to its
+//! window. A workflow asks [`Progress::cancelled`] between its steps (frames, cuts, load
+//! increments, program lines) and stops cleanly when told: a running machine stops safely
+//! (feed hold, knife up) and keeps its journal.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// What a workflow reports while it runs. Every method has a default that ignores it.
+pub trait Progress: Send + Sync {
+    /// A step begins: `total` items to do, or `None` for a step without a count.
+    fn begin(&self, _step: &str, _total: Option<u64>) {}
+    /// `done` items of the current step are done.
+    fn set(&self, _done: u64) {}
+    /// The current step is over.
+    fn end(&self) {}
+    /// Something went wrong that does not stop the workflow (a Rerun viewer that went
+    /// away, say): said once, the work goes on.
+    fn warn(&self, _message: &str) {}
+    /// Whether the caller asked the workflow to stop.
+    fn cancelled(&self) -> bool {
+        false
+    }
+}
+
+/// Progress nobody watches, with a stop flag.
+#[derive(Clone, Default)]
+pub struct Quiet {
+    pub stop: Cancel,
+}
+
+impl Progress for Quiet {
+    fn cancelled(&self) -> bool {
+        self.stop.is_set()
+    }
+}
+
+/// A stop request shared between the caller and a running workflow.
+#[derive(Clone, Debug, Default)]
+pub struct Cancel(Arc<AtomicBool>);
+
+impl Cancel {
+    pub fn new() -> Self {
+        Cancel::default()
+    }
+    /// Asks the workflow to stop.
+    pub fn set(&self) {
+        self.0.store(true, Ordering::Relaxed)
+    }
+    pub fn is_set(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+    /// The flag itself, for the layers below that take one (the job runner).
+    pub fn flag(&self) -> Arc<AtomicBool> {
+        self.0.clone()
+    }
+}
+
+/// A step that ends when dropped (so an early return ends it too).
+pub(crate) struct Step<'p> {
+    progress: &'p dyn Progress,
+}
+
+impl<'p> Step<'p> {
+    pub(crate) fn new(progress: &'p dyn Progress, step: &str, total: Option<u64>) -> Self {
+        progress.begin(step, total);
+        Step { progress }
+    }
+    pub(crate) fn set(&self, done: u64) {
+        self.progress.set(done)
+    }
+}
+
+impl Drop for Step<'_> {
+    fn drop(&mut self) {
+        self.progress.end()
+    }
+}
+
+/// Says the first of a series of errors of the same kind once, through
+/// [`Progress::warn`], and counts the rest (a recording that fails every frame is one
+/// warning, not thousands).
+pub(crate) struct WarnOnce<'p> {
+    progress: &'p dyn Progress,
+    said: std::sync::atomic::AtomicUsize,
+    what: &'static str,
+}
+
+impl<'p> WarnOnce<'p> {
+    pub(crate) fn new(progress: &'p dyn Progress, what: &'static str) -> Self {
+        WarnOnce {
+            progress,
+            said: Default::default(),
+            what,
+        }
+    }
+    /// Reports `r`'s error the first time one comes.
+    pub(crate) fn check<E: std::fmt::Display>(&self, r: Result<(), E>) {
+        if let Err(e) = r {
+            if self.said.fetch_add(1, Ordering::Relaxed) == 0 {
+                self.progress
+                    .warn(&format!("{}: {e} (the work goes on without it)", self.what));
+            }
+        }
+    }
+    /// How many errors there were.
+    pub(crate) fn count(&self) -> usize {
+        self.said.load(Ordering::Relaxed)
+    }
+}

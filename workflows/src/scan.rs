@@ -1,0 +1,604 @@
+//! `scan` and `calibrate`: the camera over the block (the twin camera, or a real one
+//! carried by the machine), frames recognised into a block map; the lens from pictures
+//! of a checkerboard.
+
+use crate::error::{load_block, read_json, refuse, write_file};
+use crate::machine::{twin_controller, RecordRequest};
+use crate::progress::{Progress, Step, WarnOnce};
+use crate::settings::SettingsSource;
+use crate::{Error, Result};
+use driver::emulator::Faults;
+use driver::machine::Machine;
+use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
+use driver::scan::{accuracy, positions_covering, to_block, ScanOptions};
+use driver::serial::{SerialConfig, SerialMachine};
+use driver::twin::TwinMachine;
+use scenes::geom::Vec2;
+use scenes::Block;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A camera's model from JSON (`calibrate` writes it), checked the same way wherever it
+/// is read.
+pub fn load_camera(path: &Path) -> Result<CameraModel> {
+    let m: CameraModel = read_json(path, "a camera (JSON from `honeycut calibrate`)")?;
+    if !(m.px_per_mm > 0.0 && m.focal_px > 0.0 && m.width_px >= 64 && m.height_px >= 64) {
+        return Err(Error::Content {
+            path: path.to_path_buf(),
+            message: "the camera needs px_per_mm and focal_px > 0 and at least 64 × 64 px".into(),
+        });
+    }
+    Ok(m)
+}
+
+/// Which camera scans.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScanCamera {
+    /// The twin camera, looking at the request's block.
+    Twin,
+    /// A real V4L2 camera (/dev/video0, or its number), moved by the controller on `port`.
+    Device(String),
+}
+
+/// What to scan, and how.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScanRequest {
+    pub camera: ScanCamera,
+    /// Move the camera with the controller on this serial port (default: the twin).
+    pub port: Option<String>,
+    pub baud: u32,
+    /// The block the twin camera looks at (and the truth for `report`).
+    pub block: Option<PathBuf>,
+    /// Region to scan, block frame: x0, y0, x1, y1 mm (default: the whole block).
+    pub region_mm: Option<[f64; 4]>,
+    /// Where to write the recognised map.
+    pub output: Option<PathBuf>,
+    /// Write the map in the block frame instead of machine coordinates.
+    pub block_frame: bool,
+    /// Compare with the block (node error, wall recall and precision, double walls).
+    pub report: bool,
+    /// The panorama with what was recognised drawn over it (.png).
+    pub picture: Option<PathBuf>,
+    /// Sensor noise of the twin camera, grey levels, and its seed.
+    pub noise: f64,
+    pub seed: u64,
+    /// The twin machine's positioning error at each frame, mm (sd per axis).
+    pub position_error_mm: f64,
+    /// Register the frames against each other (else place them where commanded).
+    pub registration: bool,
+    /// The camera (JSON from `calibrate`); the default camera without one.
+    pub camera_model: Option<PathBuf>,
+    pub settings: SettingsSource,
+    pub record: RecordRequest,
+}
+
+impl Default for ScanRequest {
+    fn default() -> Self {
+        ScanRequest {
+            camera: ScanCamera::Twin,
+            port: None,
+            baud: 115_200,
+            block: None,
+            region_mm: None,
+            output: None,
+            block_frame: false,
+            report: false,
+            picture: None,
+            noise: 4.0,
+            seed: 1,
+            position_error_mm: 0.0,
+            registration: true,
+            camera_model: None,
+            settings: SettingsSource::default(),
+            record: RecordRequest::default(),
+        }
+    }
+}
+
+/// What a scan found.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScanReport {
+    pub frames: usize,
+    pub seconds: f64,
+    pub area_mm2: f64,
+    pub nodes: usize,
+    pub walls: usize,
+    pub double_walls: usize,
+    pub unknown_regions: usize,
+    /// Frames left out as out of focus.
+    pub out_of_focus_frames: Vec<usize>,
+    /// Frame pairs registered by phase correlation, the largest correction and what the
+    /// fit leaves, mm.
+    pub registered_pairs: usize,
+    pub largest_correction_mm: f64,
+    pub registration_residual_mm: f64,
+    pub accuracy: Option<driver::scan::Accuracy>,
+    pub output: Option<PathBuf>,
+    pub frame: &'static str,
+    pub picture: Option<PathBuf>,
+    /// The recognised map.
+    #[serde(skip)]
+    pub map: Block,
+    #[serde(skip)]
+    what: String,
+}
+
+/// Scans the block.
+pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
+    let m = r.settings.load()?.machine;
+    let block = r.block.as_deref().map(load_block).transpose()?;
+    if r.camera == ScanCamera::Twin && block.is_none() {
+        refuse!("--twin: give the block the twin camera looks at (--block block.json)");
+    }
+    if r.report && block.is_none() {
+        refuse!("--report compares with the block: give it (--block block.json)");
+    }
+    if matches!(r.camera, ScanCamera::Device(_)) && r.port.is_none() {
+        refuse!(
+            "--device: a real camera is carried by the real machine; give its controller's --port"
+        );
+    }
+    let origin = m.machine_from_block();
+    let (lo, hi) = match r.region_mm {
+        Some(v) => {
+            if !(v.iter().all(|x| x.is_finite()) && v[2] > v[0] && v[3] > v[1]) {
+                refuse!("--region {v:?}: give X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0");
+            }
+            (Vec2::new(v[0], v[1]), Vec2::new(v[2], v[3]))
+        }
+        None => match &block {
+            Some(b) => scenes::geom::bounding_box(b.outline.iter().copied())
+                .ok_or_else(|| Error::Request("the block has no outline".into()))?,
+            None => refuse!("--region X0,Y0,X1,Y1: where to scan (block frame, mm)"),
+        },
+    };
+    if let Some(p) = &r.picture {
+        if p.extension().and_then(|e| e.to_str()) != Some("png") {
+            refuse!(
+                "--picture {}: the panorama is written as PNG; name it .png",
+                p.display()
+            );
+        }
+    }
+    let model = match &r.camera_model {
+        Some(p) => load_camera(p)?,
+        None => CameraModel::default(),
+    };
+    if !(r.position_error_mm >= 0.0 && r.position_error_mm <= 1.0) {
+        refuse!(
+            "--position-error {}: give a standard deviation from 0 to 1 mm",
+            r.position_error_mm
+        );
+    }
+    let imaging = Imaging {
+        noise: r.noise,
+        seed: r.seed,
+        ..Imaging::default()
+    };
+    let mut camera: Box<dyn driver::scan::camera::Camera> = match (&r.camera, &block) {
+        (ScanCamera::Device(device), _) => {
+            Box::new(driver::scan::camera::RealCamera::open(device, model)?)
+        }
+        (ScanCamera::Twin, Some(b)) => {
+            let mut c = TwinCamera::new(b, origin, model, imaging);
+            c.position_error_mm = r.position_error_mm;
+            Box::new(c)
+        }
+        (ScanCamera::Twin, None) => {
+            refuse!("give --twin --block block.json, or --device and --port")
+        }
+    };
+    let opts = ScanOptions {
+        ribbon_deg: block.as_ref().map_or(0.0, |b| b.ribbon_deg),
+        registration: r.registration.then(Default::default),
+        ..ScanOptions::default()
+    };
+    let positions = positions_covering(lo + origin, hi + origin, camera.model(), &opts);
+    // The head carries the camera over each position through the Machine trait: the
+    // machine twin in process, or the controller on the port.
+    let mut twin;
+    let mut serial;
+    let machine: &mut dyn Machine = match &r.port {
+        Some(port) => {
+            let mut cfg = SerialConfig::new(port);
+            cfg.baud = r.baud;
+            serial = SerialMachine::new(cfg);
+            &mut serial
+        }
+        None => {
+            twin = TwinMachine::new(twin_controller(
+                &m,
+                Default::default(),
+                None,
+                Faults::default(),
+            ));
+            &mut twin
+        }
+    };
+    machine.connect()?;
+    machine.home()?;
+    let mut mover = |centre: Vec2| -> Result<(), driver::MachineError> {
+        let head = m.head_for_camera(centre, 0.0);
+        machine.command(&planner::gcode::rapid_to(head, m.safe_z_mm, 0.0))
+    };
+    let rec = r.record.recorder(&m)?;
+    let warn = WarnOnce::new(progress, "the recording");
+    if let (Some(rec), Some(b)) = (&rec, &block) {
+        warn.check(rec.block(b));
+    }
+    let model = camera.model().clone();
+    let mut panorama = match &r.picture {
+        Some(_) => Some(panorama_for(&positions, &model)?),
+        None => None,
+    };
+    let mut picture_error = None;
+    let step = Step::new(progress, "scanning", Some(positions.len() as u64));
+    let t = std::time::Instant::now();
+    let map = driver::scan::scan_watched(
+        camera.as_mut(),
+        &positions,
+        &opts,
+        Some(&mut mover),
+        &mut |done, _| step.set(done as u64),
+        &mut |f, centre, image, det| {
+            if let Some(rec) = &rec {
+                let px: Vec<Vec2> = det.nodes.iter().map(|n| model.distort(n.px)).collect();
+                warn.check(rec.camera_frame(f, image.width, image.height, &image.data, &px));
+            }
+            if let Some(p) = panorama.as_mut() {
+                if let Err(e) = p.add(image, &model, centre) {
+                    picture_error.get_or_insert(e);
+                }
+            }
+        },
+        &|| progress.cancelled(),
+    )?;
+    drop(step);
+    if let Some(e) = picture_error {
+        return Err(e.into());
+    }
+    if let Some(rec) = &rec {
+        let walls: Vec<(usize, usize, bool)> = map.walls.iter().map(|w| (w.0, w.1, w.3)).collect();
+        warn.check(rec.scanned(&map.nodes, &walls));
+        rec.flush();
+    }
+    let seconds = t.elapsed().as_secs_f64();
+    let frame_origin = if r.block_frame { origin } else { Vec2::ZERO };
+    let defaults = Block::empty(Vec::new());
+    let (height_mm, foil_mm) = block
+        .as_ref()
+        .map_or((defaults.height_mm, defaults.foil_mm), |b| {
+            (b.height_mm, b.foil_mm)
+        });
+    let scanned = to_block(&map, height_mm, foil_mm, frame_origin)?;
+    if let Some(p) = &r.output {
+        scanned.save(p)?;
+    }
+    let acc = block
+        .as_ref()
+        .filter(|_| r.report)
+        .map(|b| accuracy(&map, b, origin, 5.0));
+    if let (Some(p), Some(path)) = (&panorama, &r.picture) {
+        let (missed, false_walls) = match &acc {
+            Some(acc) => (acc.missed_walls.clone(), acc.false_walls.clone()),
+            None => (Vec::new(), Vec::new()),
+        };
+        p.save_with(&map, &missed, &false_walls, path)?;
+    }
+    Ok(ScanReport {
+        frames: map.frames,
+        seconds,
+        area_mm2: (hi.x - lo.x) * (hi.y - lo.y),
+        nodes: scanned.nodes.len(),
+        walls: scanned.walls.len(),
+        double_walls: scanned.walls.iter().filter(|w| w.double).count(),
+        unknown_regions: scanned.unknown.len(),
+        out_of_focus_frames: map.out_of_focus.clone(),
+        registered_pairs: map.registration.pairs,
+        largest_correction_mm: map
+            .registration
+            .corrections
+            .iter()
+            .map(|c| c.norm())
+            .fold(0.0, f64::max),
+        registration_residual_mm: map.registration.residual_rms_mm,
+        accuracy: acc,
+        output: r.output.clone(),
+        frame: if r.block_frame {
+            "block frame"
+        } else {
+            "machine coordinates"
+        },
+        picture: r.picture.clone(),
+        map: scanned,
+        what: match (&r.camera, &r.block) {
+            (ScanCamera::Device(d), _) => format!("the block under camera {d}"),
+            (ScanCamera::Twin, Some(b)) => format!("{} with the twin camera", b.display()),
+            (ScanCamera::Twin, None) => "the block".into(),
+        },
+    })
+}
+
+/// A panorama covering every frame, at most ~3000 px across (a large scan's picture
+/// stays a few MB).
+fn panorama_for(
+    positions: &[Vec2],
+    model: &CameraModel,
+) -> Result<driver::scan::panorama::Panorama> {
+    let half = model.view_mm() * 0.5;
+    let lo = positions
+        .iter()
+        .fold(Vec2::new(f64::INFINITY, f64::INFINITY), |l, p| {
+            Vec2::new(l.x.min(p.x), l.y.min(p.y))
+        })
+        - half;
+    let hi = positions
+        .iter()
+        .fold(Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY), |l, p| {
+            Vec2::new(l.x.max(p.x), l.y.max(p.y))
+        })
+        + half;
+    let ppm = (3000.0 / (hi.x - lo.x).max(hi.y - lo.y)).clamp(1.0, 10.0);
+    Ok(driver::scan::panorama::Panorama::new(lo, hi, ppm)?)
+}
+
+impl std::fmt::Display for ScanReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "scanned {:.0} mm² of {}: {} frames in {:.1} s; {} nodes, {} walls ({} double), {} unknown region(s)",
+            self.area_mm2,
+            self.what,
+            self.frames,
+            self.seconds,
+            self.nodes,
+            self.walls,
+            self.double_walls,
+            self.unknown_regions
+        )?;
+        if self.registered_pairs > 0 {
+            writeln!(
+                f,
+                "  frames registered: {} overlapping pairs by phase correlation, corrections up to {:.4} mm, residual {:.4} mm",
+                self.registered_pairs, self.largest_correction_mm, self.registration_residual_mm
+            )?;
+        }
+        if !self.out_of_focus_frames.is_empty() {
+            writeln!(
+                f,
+                "  out of focus, left out: frame(s) {:?} (their area is unknown unless a neighbour saw it)",
+                self.out_of_focus_frames
+            )?;
+        }
+        if let Some(acc) = &self.accuracy {
+            writeln!(
+                f,
+                "  against the block: node error RMS {:.4} mm, p99 {:.4} mm, max {:.4} mm ({} of {} junctions found)\n  walls: recall {:.2} %, precision {:.2} %; single/double right {:.2} %",
+                acc.node_rms_mm,
+                acc.node_p99_mm,
+                acc.node_max_mm,
+                acc.matched_nodes,
+                acc.truth_nodes,
+                100.0 * acc.wall_recall,
+                100.0 * acc.wall_precision,
+                100.0 * acc.double_accuracy
+            )?;
+        }
+        if let Some(p) = &self.output {
+            writeln!(f, "wrote {} ({})", p.display(), self.frame)?;
+        }
+        if let Some(p) = &self.picture {
+            writeln!(f, "wrote {} (panorama and detections)", p.display())?;
+        }
+        Ok(())
+    }
+}
+
+/// A lens calibration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CalibrateRequest {
+    /// Pictures of the checkerboard taken by the camera, at least 3.
+    pub images: Vec<PathBuf>,
+    /// Calibrate the twin camera from six views it renders itself (a check of the
+    /// procedure), with this lens (k1, k2).
+    pub twin_lens: Option<[f64; 2]>,
+    /// Squares of the board, columns × rows.
+    pub board: [i32; 2],
+    pub square_mm: f64,
+    /// The camera's known intrinsics (JSON); the default camera without one.
+    pub camera: Option<PathBuf>,
+    /// Where to write the calibrated camera (JSON).
+    pub output: Option<PathBuf>,
+}
+
+impl Default for CalibrateRequest {
+    fn default() -> Self {
+        CalibrateRequest {
+            images: Vec::new(),
+            twin_lens: None,
+            board: [9, 7],
+            square_mm: 4.0,
+            camera: None,
+            output: None,
+        }
+    }
+}
+
+/// The lens found.
+#[derive(Clone, Debug, Serialize)]
+pub struct CalibrateReport {
+    pub views: usize,
+    pub k1: f64,
+    pub k2: f64,
+    pub reprojection_rms_px: f64,
+    pub corner_shift_px: f64,
+    pub corner_error_px: Option<f64>,
+    pub output: Option<PathBuf>,
+    #[serde(skip)]
+    board: [i32; 2],
+    #[serde(skip)]
+    square_mm: f64,
+    #[serde(skip)]
+    truth: Option<[f64; 2]>,
+}
+
+/// Calibrates the camera's lens.
+pub fn calibrate(r: &CalibrateRequest, progress: &dyn Progress) -> Result<CalibrateReport> {
+    use driver::scan::calibrate::{calibrate as run_calibration, CalibrationError};
+    use driver::scan::camera::read_image;
+    let [cols, rows] = r.board;
+    if cols < 3 || rows < 3 {
+        refuse!("--board {cols}x{rows}: give the squares as COLSxROWS, each at least 3 (e.g. 9x7)");
+    }
+    if !(r.square_mm > 0.0 && r.square_mm.is_finite()) {
+        refuse!(
+            "--square-mm {}: give the side of a square in mm",
+            r.square_mm
+        );
+    }
+    let guess = match &r.camera {
+        Some(p) => load_camera(p)?,
+        None => CameraModel::default(),
+    };
+    let guess = CameraModel {
+        k1: 0.0,
+        k2: 0.0,
+        ..guess
+    };
+    let _step = Step::new(progress, "calibrating", None);
+    let (views, truth) = match r.twin_lens {
+        Some([k1, k2]) => {
+            let lens = CameraModel {
+                k1,
+                k2,
+                ..guess.clone()
+            };
+            (
+                twin_checkerboard_views(&lens, cols, rows, r.square_mm),
+                Some(lens),
+            )
+        }
+        None => {
+            if r.images.len() < 3 {
+                refuse!(
+                    "give at least 3 pictures of the checkerboard (or --twin); got {}",
+                    r.images.len()
+                );
+            }
+            let mut views = Vec::new();
+            for p in &r.images {
+                let v = read_image(p)?;
+                if (v.width, v.height) != (guess.width_px, guess.height_px) {
+                    return Err(Error::Content {
+                        path: p.clone(),
+                        message: format!(
+                            "the picture is {} × {} px but the camera is {} × {} (give its intrinsics with --camera)",
+                            v.width, v.height, guess.width_px, guess.height_px
+                        ),
+                    });
+                }
+                views.push(v);
+            }
+            (views, None)
+        }
+    };
+    let c = run_calibration(&views, (cols - 1, rows - 1), r.square_mm, &guess).map_err(
+        |e| match e {
+            CalibrationError::NoBoard { view, .. } if r.twin_lens.is_none() => Error::Content {
+                path: r.images[view].clone(),
+                message: e.to_string(),
+            },
+            e => e.into(),
+        },
+    )?;
+    let model = CameraModel {
+        k1: c.k1,
+        k2: c.k2,
+        ..guess.clone()
+    };
+    // How far the measured lens moves the image corner, and how far off that is from the
+    // twin's own lens.
+    let corner = Vec2::new(0.0, 0.0);
+    let corner_shift = model.distort(corner).dist(corner);
+    let corner_error = truth
+        .as_ref()
+        .map(|t| model.distort(corner).dist(t.distort(corner)));
+    if let Some(p) = &r.output {
+        let text =
+            serde_json::to_string_pretty(&model).map_err(|e| Error::Request(e.to_string()))?;
+        write_file(p, text + "\n")?;
+    }
+    Ok(CalibrateReport {
+        views: c.views,
+        k1: c.k1,
+        k2: c.k2,
+        reprojection_rms_px: c.rms_px,
+        corner_shift_px: corner_shift,
+        corner_error_px: corner_error,
+        output: r.output.clone(),
+        board: r.board,
+        square_mm: r.square_mm,
+        truth: truth.map(|t| [t.k1, t.k2]),
+    })
+}
+
+/// Six views of a board the twin camera renders: centred, in the four corners, turned.
+fn twin_checkerboard_views(
+    lens: &CameraModel,
+    cols: i32,
+    rows: i32,
+    square_mm: f64,
+) -> Vec<driver::scan::camera::GrayImage> {
+    let cam = TwinCamera::without_block(lens.clone(), Imaging::default());
+    let size = Vec2::new(cols as f64, rows as f64) * square_mm;
+    let half = lens.view_mm() * 0.5;
+    [
+        (0.5, 0.5, 0.0),
+        (0.05, 0.05, 3.0),
+        (0.95, 0.05, -4.0),
+        (0.05, 0.95, 5.0),
+        (0.95, 0.95, -2.0),
+        (0.5, 0.5, 25.0),
+    ]
+    .iter()
+    .enumerate()
+    .map(|(i, &(fx, fy, angle))| {
+        let corner = Vec2::new(
+            -half.x + fx * (2.0 * half.x - size.x),
+            -half.y + fy * (2.0 * half.y - size.y),
+        );
+        cam.render_checkerboard(
+            cols as usize,
+            rows as usize,
+            square_mm,
+            corner,
+            angle,
+            i as u64,
+        )
+    })
+    .collect()
+}
+
+impl std::fmt::Display for CalibrateReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "calibrated from {} views of a {} × {} board of {} mm squares: k1 {:.5}, k2 {:.5}, reprojection {:.3} px RMS\n  the lens moves the image corner by {:.2} px",
+            self.views, self.board[0], self.board[1], self.square_mm, self.k1, self.k2, self.reprojection_rms_px, self.corner_shift_px
+        )?;
+        if let (Some(e), Some(t)) = (self.corner_error_px, self.truth) {
+            writeln!(
+                f,
+                "  the twin's own lens: k1 {:.5}, k2 {:.5}; the calibrated one is {:.2} px off it at the corner",
+                t[0], t[1], e
+            )?;
+        }
+        if let Some(p) = &self.output {
+            writeln!(f, "wrote {} (camera intrinsics and lens)", p.display())?;
+        }
+        Ok(())
+    }
+}
