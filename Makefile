@@ -23,11 +23,14 @@ deps:
 	if [ -n "$$missing" ]; then \
 	  echo "installing system packages:$$missing"; \
 	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
-	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	  log=$$(mktemp); \
+	  if ! { $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; } >"$$log" 2>&1; then \
+	    tail -n 30 "$$log"; echo "installing$$missing failed (the log above)"; exit 1; \
+	  fi; rm -f "$$log"; \
 	fi
 	@if ! "$(HONEYCUT_RERUN)" --version 2>/dev/null | grep -q "$(RERUN_VERSION)"; then \
 	  echo "installing rerun-sdk==$(RERUN_VERSION) into $(RERUN_VENV) (the official Rerun CLI)"; \
-	  python3 -m venv "$(RERUN_VENV)" && "$(RERUN_VENV)/bin/pip" install -q "rerun-sdk==$(RERUN_VERSION)" && \
+	  python3 -m venv "$(RERUN_VENV)" && "$(RERUN_VENV)/bin/pip" install -q --disable-pip-version-check "rerun-sdk==$(RERUN_VERSION)" && \
 	  "$(HONEYCUT_RERUN)" analytics disable >/dev/null 2>&1 || true; \
 	fi
 

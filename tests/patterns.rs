@@ -632,3 +632,75 @@ fn bundled_shapes_are_the_papers_seven() {
     assert!(fastener_holes >= 14, "{fastener_holes}");
     assert!(scenes::shapes::builtin("nope").is_err());
 }
+
+/// Some exporters (ODA-based ones among them) write every entity twice. A real file with
+/// each of its entities written twice gives the same contours as the file itself, and
+/// says how many pieces it dropped; `inspect` says so too.
+#[test]
+fn a_file_with_every_entity_written_twice_gives_the_same_contours() {
+    let src = real_patterns_dir().join("freecad_spotistation_edge-cuts.dxf");
+    let once = load(&src, &LoadOptions::default()).expect("load");
+    assert_eq!(once.duplicates_dropped, 0);
+    let mut d = dxf::Drawing::load_file(&src).expect("read with the dxf crate");
+    let entities: Vec<dxf::entities::Entity> = d.entities().cloned().collect();
+    for e in &entities {
+        d.add_entity(e.clone());
+    }
+    let twice_path = scratch("twice").join("edge-cuts-twice.dxf");
+    d.save_file(&twice_path).expect("write");
+    let twice = load(&twice_path, &LoadOptions::default()).expect("load twice");
+    assert_eq!(twice.duplicates_dropped, entities.len());
+    assert_eq!(twice.contours.len(), once.contours.len());
+    assert!(twice.issues.is_empty(), "{:?}", twice.issues);
+    assert!((twice.net_area_mm2() - once.net_area_mm2()).abs() < 1e-6);
+    let (code, out, _) = crate::util::honeycut(&["inspect", &twice_path.to_string_lossy()]);
+    assert_eq!(code, 0);
+    assert!(
+        out.contains(&format!(
+            "{} exact duplicate piece(s) dropped",
+            entities.len()
+        )),
+        "{out}"
+    );
+}
+
+/// A drawing whose unit header is wrong (a 254 mm panel whose `$INSUNITS` says metres)
+/// is read as what it says, warned as larger than any machine's travel with the way out,
+/// and read right with the units given.
+#[test]
+fn a_wrong_unit_header_is_warned_and_overridden() {
+    let src = real_patterns_dir().join("fusion360_16n-134-top.dxf");
+    let mut d = dxf::Drawing::load_file(&src).expect("read with the dxf crate");
+    d.header.version = dxf::enums::AcadVersion::R2010; // R14 files carry no $INSUNITS
+    d.header.default_drawing_units = dxf::enums::Units::Meters;
+    let path = scratch("units").join("panel-in-metres.dxf");
+    d.save_file(&path).expect("write");
+    let wrong = load(&path, &LoadOptions::default()).expect("load");
+    let (lo, hi) = wrong.bbox().expect("bbox");
+    assert!((hi.x - lo.x - 254_000.0).abs() < 1.0, "{}", hi.x - lo.x);
+    assert_eq!(wrong.warnings.len(), 1, "{:?}", wrong.warnings);
+    assert!(
+        wrong.warnings[0].contains("--units mm"),
+        "{}",
+        wrong.warnings[0]
+    );
+    let right = load(
+        &path,
+        &LoadOptions {
+            units: Some("mm".into()),
+            ..LoadOptions::default()
+        },
+    )
+    .expect("load in mm");
+    let (lo, hi) = right.bbox().expect("bbox");
+    assert!((hi.x - lo.x - 254.0).abs() < 1e-6 && right.warnings.is_empty());
+    let (code, out, _) = crate::util::honeycut(&["inspect", &path.to_string_lossy()]);
+    assert_eq!(code, 0);
+    assert!(
+        out.contains("warning: the drawing is 254000 × 125730 mm"),
+        "{out}"
+    );
+    let (code, _, err) =
+        crate::util::honeycut(&["inspect", &path.to_string_lossy(), "--units", "furlong"]);
+    assert!(code != 0 && err.contains("--units \"furlong\""), "{err}");
+}

@@ -46,7 +46,8 @@ pub enum PlanError {
     Settings(#[from] settings::SettingsError),
 }
 
-/// Plans `pattern` on `block`.
+/// Plans `pattern` on `block`: the fit check, the placement search, the cutting order,
+/// the problem points and the as-cut outline, recorded as a [`Plan`].
 pub fn plan(
     block: &Block,
     pattern: &Pattern,
@@ -59,10 +60,8 @@ pub fn plan(
         return Err(PlanError::EmptyBlock);
     }
     let index = BlockIndex::new(block);
-    // Fit check first: the part's smallest bounding box over rotations against the block's.
     let margin = settings.cut.max_deviation_mm + 1.0;
     let (blo, bhi) = bounding_box(block.outline.iter().copied()).unwrap_or_default();
-    let (plo, phi) = pattern.bbox().unwrap_or_default();
     let geometric = scorer::GeometricScorer {
         optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
     };
@@ -75,17 +74,13 @@ pub fn plan(
         evaluations: 0,
         bound: None,
     };
-    let fits_somewhere = (0..36).any(|i| {
-        let a = std::f64::consts::PI * i as f64 / 36.0;
-        let pts: Vec<Vec2> = pattern
-            .outers()
-            .flat_map(|c| c.points.iter().map(move |p| p.rotated(a)))
-            .collect();
-        let (lo, hi) = bounding_box(pts).unwrap_or_default();
-        hi.x - lo.x + 2.0 * margin <= bhi.x - blo.x && hi.y - lo.y + 2.0 * margin <= bhi.y - blo.y
-    });
-    let best = if fits_somewhere { search.run() } else { None };
+    let best = if fits_somewhere(pattern, bhi - blo, margin) {
+        search.run()
+    } else {
+        None
+    };
     let Some(best) = best else {
+        let (plo, phi) = pattern.bbox().unwrap_or_default();
         return Err(PlanError::DoesNotFit {
             part_w: phi.x - plo.x,
             part_h: phi.y - plo.y,
@@ -95,7 +90,69 @@ pub fn plan(
             unknown_regions: block.unknown.len(),
         });
     };
-    // Order.
+    let (cuts, order) = ordered_cuts(&best, settings, blo);
+    let mut problems = problems_of(&cuts, settings);
+    if let Some(a) = &best.attached {
+        problems.push(Problem {
+            x_mm: a.at.x,
+            y_mm: a.at.y,
+            wall: Some(a.wall),
+            reason: plan::ProblemReason::Attached,
+            message: format!("the part is still joined to the block: node {} at ({:.2}, {:.2}) reaches part material on wall {}", a.node, a.at.x, a.at.y, a.wall),
+        });
+    }
+    let as_cut = as_cut(&best, &cuts);
+    Ok(Plan {
+        format: plan::PLAN_FORMAT.into(),
+        version: plan::PLAN_VERSION,
+        placement: Placement {
+            x_mm: best.translation.x,
+            y_mm: best.translation.y,
+            angle_deg: best.angle_rad.to_degrees(),
+        },
+        contours_mm: best
+            .part
+            .contours
+            .iter()
+            .map(|c| PlanContour {
+                points: c.points.clone(),
+                hole: c.hole,
+            })
+            .collect(),
+        cuts,
+        problems,
+        settings: PlanSettings::from(settings),
+        as_cut,
+        order,
+        objective: Some(ObjectiveRecord::from(&best.objective)),
+        scorer: scorer.name().into(),
+        evaluations: search.evaluations,
+        block_height_mm: block.height_mm,
+        pattern_source: pattern.source.clone(),
+    })
+}
+
+/// Whether the part's bounding box, turned in 5° steps, fits `block_size` with `margin`
+/// on every side at some angle (the cheap check before the search).
+fn fits_somewhere(pattern: &Pattern, block_size: Vec2, margin: f64) -> bool {
+    (0..36).any(|i| {
+        let a = std::f64::consts::PI * i as f64 / 36.0;
+        let pts: Vec<Vec2> = pattern
+            .outers()
+            .flat_map(|c| c.points.iter().map(move |p| p.rotated(a)))
+            .collect();
+        let (lo, hi) = bounding_box(pts).unwrap_or_default();
+        hi.x - lo.x + 2.0 * margin <= block_size.x && hi.y - lo.y + 2.0 * margin <= block_size.y
+    })
+}
+
+/// The placement's cuts in cutting order (from the block's lower-left corner), with the
+/// order's travel and rotation.
+fn ordered_cuts(
+    best: &placement::Evaluation,
+    settings: &Settings,
+    start: Vec2,
+) -> (Vec<PlanCut>, OrderStats) {
     let pts: Vec<(Vec2, f64)> = best
         .cuts
         .iter()
@@ -107,16 +164,16 @@ pub fn plan(
         })
         .collect();
     let m = &settings.machine;
-    let route = order::order(&pts, (blo, 0.0), m.rapid_xy_mm_min, m.rapid_a_deg_min);
+    let route = order::order(&pts, (start, 0.0), m.rapid_xy_mm_min, m.rapid_a_deg_min);
     let mut travel = 0.0;
     let mut rotation = 0.0;
-    let mut prev = (blo, 0.0);
+    let mut prev = (start, 0.0);
     for &i in &route {
         travel += prev.0.dist(pts[i].0);
         rotation += order::fold_delta_deg(prev.1, pts[i].1);
         prev = pts[i];
     }
-    let cuts: Vec<PlanCut> = route
+    let cuts = route
         .iter()
         .map(|&i| {
             let c = &best.cuts[i];
@@ -136,8 +193,18 @@ pub fn plan(
             }
         })
         .collect();
-    let mut problems: Vec<Problem> = cuts
-        .iter()
+    (
+        cuts,
+        OrderStats {
+            travel_mm: travel,
+            rotation_deg: rotation,
+        },
+    )
+}
+
+/// A problem point for every rule a cut breaks, with what it means.
+fn problems_of(cuts: &[PlanCut], settings: &Settings) -> Vec<Problem> {
+    cuts.iter()
         .flat_map(|c| {
             c.problems.iter().map(move |p| Problem {
                 x_mm: c.x_mm,
@@ -164,65 +231,33 @@ pub fn plan(
                 },
             })
         })
+        .collect()
+}
+
+/// The part's outline as it will be cut: per contour, its cut points in order along it.
+fn as_cut(best: &placement::Evaluation, cuts: &[PlanCut]) -> AsCut {
+    let outlines = best
+        .part
+        .contours
+        .iter()
+        .enumerate()
+        .map(|(ci, c)| {
+            let mut along: Vec<(f64, Vec2)> = cuts
+                .iter()
+                .filter(|k| k.contour == ci)
+                .map(|k| {
+                    let p = Vec2::new(k.x_mm, k.y_mm);
+                    (contour_param(&c.points, p), p)
+                })
+                .collect();
+            along.sort_by(|a, b| a.0.total_cmp(&b.0));
+            along.into_iter().map(|(_, p)| p).collect()
+        })
         .collect();
-    if let Some(a) = &best.attached {
-        problems.push(Problem {
-            x_mm: a.at.x,
-            y_mm: a.at.y,
-            wall: Some(a.wall),
-            reason: plan::ProblemReason::Attached,
-            message: format!("the part is still joined to the block: node {} at ({:.2}, {:.2}) reaches part material on wall {}", a.node, a.at.x, a.at.y, a.wall),
-        });
+    AsCut {
+        outlines,
+        max_deviation_mm: cuts.iter().map(|c| c.deviation_mm).fold(0.0, f64::max),
     }
-    // As-cut outline per contour: its cut points in order along the contour.
-    let mut outlines = Vec::new();
-    for (ci, c) in best.part.contours.iter().enumerate() {
-        let mut along: Vec<(f64, Vec2)> = cuts
-            .iter()
-            .filter(|k| k.contour == ci)
-            .map(|k| {
-                let p = Vec2::new(k.x_mm, k.y_mm);
-                (contour_param(&c.points, p), p)
-            })
-            .collect();
-        along.sort_by(|a, b| a.0.total_cmp(&b.0));
-        outlines.push(along.into_iter().map(|(_, p)| p).collect());
-    }
-    let max_dev = cuts.iter().map(|c| c.deviation_mm).fold(0.0, f64::max);
-    Ok(Plan {
-        format: plan::PLAN_FORMAT.into(),
-        version: plan::PLAN_VERSION,
-        placement: Placement {
-            x_mm: best.translation.x,
-            y_mm: best.translation.y,
-            angle_deg: best.angle_rad.to_degrees(),
-        },
-        contours_mm: best
-            .part
-            .contours
-            .iter()
-            .map(|c| PlanContour {
-                points: c.points.clone(),
-                hole: c.hole,
-            })
-            .collect(),
-        cuts,
-        problems,
-        settings: PlanSettings::from(settings),
-        as_cut: AsCut {
-            outlines,
-            max_deviation_mm: max_dev,
-        },
-        order: OrderStats {
-            travel_mm: travel,
-            rotation_deg: rotation,
-        },
-        objective: Some(ObjectiveRecord::from(&best.objective)),
-        scorer: scorer.name().into(),
-        evaluations: search.evaluations,
-        block_height_mm: block.height_mm,
-        pattern_source: pattern.source.clone(),
-    })
 }
 
 /// Arc-length parameter of the point of a closed polygon nearest to `p`.

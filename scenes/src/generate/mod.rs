@@ -133,6 +133,172 @@ pub enum GenerateError {
     TooLarge { width_mm: f64, height_mm: f64 },
 }
 
+/// The random draws that shape a whole block.
+struct Draws {
+    expansion: SmoothField,
+    bow_sign: f64,
+    wave_phase: f64,
+    dents: Vec<Dent>,
+}
+
+/// The parametric extent of the lattice: bond lines `k_lo..=k_hi`, flats `n_lo..=n_hi`
+/// on each, φ from `phi_lo` to `phi_hi`.
+struct Extent {
+    phi_lo: f64,
+    phi_hi: f64,
+    k_lo: i64,
+    k_hi: i64,
+    n_lo: i64,
+    n_hi: i64,
+}
+
+impl Extent {
+    fn lines(&self) -> usize {
+        (self.k_hi - self.k_lo + 1) as usize
+    }
+    fn per_line(&self) -> usize {
+        (self.n_hi - self.n_lo + 1) as usize
+    }
+    /// The flat of line `li` at `phi`, if the extent holds it.
+    fn flat_index(&self, li: usize, phi: f64) -> Option<usize> {
+        let k = self.k_lo + li as i64;
+        let shift = if k.rem_euclid(2) == 1 { 0.5 } else { 0.0 };
+        let n = (phi - shift).round() as i64;
+        (self.n_lo..=self.n_hi)
+            .contains(&n)
+            .then(|| li * self.per_line() + (n - self.n_lo) as usize)
+    }
+}
+
+/// The map (φ, ψ) → reference plane: the cell angle θ sampled on a grid, and every bond
+/// line's points `gx[line][i]`, `gy[line][i]` at φ = `phi_lo + i·dphi`.
+struct ReferenceMap {
+    cell_mm: f64,
+    phi_lo: f64,
+    dphi: f64,
+    steps: usize,
+    lines: usize,
+    k_lo: i64,
+    theta0: f64,
+    theta_grid: Vec<Vec<f64>>,
+    gx: Vec<Vec<f64>>,
+    gy: Vec<Vec<f64>>,
+}
+
+impl ReferenceMap {
+    /// θ at a grid point (φ a multiple of dφ, ψ a multiple of ½: every caller asks there).
+    fn theta_at(&self, phi: f64, psi: f64) -> f64 {
+        let i = (((phi - self.phi_lo) / self.dphi).round().max(0.0) as usize).min(self.steps);
+        let j = (((psi - self.k_lo as f64) * 2.0).round().max(0.0) as usize).min(2 * self.lines);
+        self.theta0 + self.theta_grid[j][i]
+    }
+    /// The period along a bond line of cells at angle `t`.
+    fn period(&self, t: f64) -> f64 {
+        2.0 * self.cell_mm * (1.0 + t.cos())
+    }
+    /// The spacing of bond lines for cells at angle `t`.
+    fn spacing(&self, t: f64) -> f64 {
+        self.cell_mm * t.sin()
+    }
+    /// The point of bond line `li` at `phi`.
+    fn on_line(&self, li: usize, phi: f64) -> Vec2 {
+        let f = ((phi - self.phi_lo) / self.dphi).clamp(0.0, self.steps as f64 - 1e-9);
+        let i = f.floor() as usize;
+        let t = f - i as f64;
+        let j = (i + 1).min(self.steps);
+        let (gx, gy) = (&self.gx[li], &self.gy[li]);
+        Vec2::new(gx[i] + (gx[j] - gx[i]) * t, gy[i] + (gy[j] - gy[i]) * t)
+    }
+}
+
+/// The block-scale distortions of the reference plane (bow, waviness, shear) and the
+/// dents that crush it afterwards.
+struct Distortion<'d> {
+    w: f64,
+    h: f64,
+    /// Sagitta of the bow over one metre of ribbon, signed, mm.
+    bow: f64,
+    waviness: f64,
+    wavelength: f64,
+    wave_phase: f64,
+    /// tan of the shear angle.
+    shear: f64,
+    dents: &'d [Dent],
+}
+
+impl Distortion<'_> {
+    /// Bow (a parabola centred on the block), waviness, then shear.
+    fn distort(&self, q: Vec2) -> Vec2 {
+        let u = 2.0 * (q.x - 0.5 * self.w) / 1000.0;
+        let mut y = q.y + self.bow * (1.0 - u * u);
+        y += self.waviness
+            * (std::f64::consts::TAU * q.x / self.wavelength
+                + std::f64::consts::TAU * q.y / (4.0 * self.wavelength)
+                + self.wave_phase)
+                .sin();
+        let x = q.x + (y - 0.5 * self.h) * self.shear;
+        Vec2::new(x, y)
+    }
+    fn crush(&self, mut r: Vec2) -> Vec2 {
+        for d in self.dents {
+            r = d.apply(r);
+        }
+        r
+    }
+}
+
+/// The truth cells, before clipping (node ids of the unclipped lattice), with the area
+/// and angle each should have.
+fn truth_cells(
+    ext: &Extent,
+    map: &ReferenceMap,
+    shape: &Distortion,
+    flats: &[Flat],
+) -> Vec<TruthCell> {
+    let (lines, per_line) = (ext.lines(), ext.per_line());
+    let mut truth = Vec::new();
+    for li in 1..lines.saturating_sub(1) {
+        let k = ext.k_lo + li as i64;
+        let odd = k.rem_euclid(2) == 1;
+        for ni in 0..per_line {
+            let bottom = (li - 1) * per_line + ni;
+            let top = (li + 1) * per_line + ni;
+            let m = ext.n_lo + ni as i64;
+            let (left_n, right_n) = if odd { (m - 1, m) } else { (m, m + 1) };
+            if left_n < ext.n_lo || right_n > ext.n_hi {
+                continue;
+            }
+            let left = li * per_line + (left_n - ext.n_lo) as usize;
+            let right = li * per_line + (right_n - ext.n_lo) as usize;
+            let phi = flats[bottom].phi;
+            let theta = map.theta_at(phi, k as f64);
+            // Dents act after the other distortions, which preserve area to first order.
+            let mut ratio = 1.0;
+            let mut q = shape.distort(map.on_line(li, phi));
+            let mut dented = false;
+            for d in shape.dents {
+                ratio *= d.area_ratio(q);
+                dented |= (q - d.center).norm() < d.radius_mm;
+                q = d.apply(q);
+            }
+            truth.push(TruthCell {
+                nodes: [
+                    2 * bottom,
+                    2 * bottom + 1,
+                    2 * right,
+                    2 * top + 1,
+                    2 * top,
+                    2 * left + 1,
+                ],
+                expected_area_mm2: map.period(theta) * map.spacing(theta) * ratio,
+                expected_angle_deg: theta.to_degrees(),
+                dented,
+            });
+        }
+    }
+    truth
+}
+
 struct Builder<'a> {
     p: &'a GeneratorParams,
     w: f64,
@@ -170,9 +336,36 @@ impl<'a> Builder<'a> {
     }
 
     fn build(mut self) -> Generated {
+        let draws = self.draw();
+        let ext = self.extent();
+        let map = self.reference_map(&ext, &draws.expansion);
+        let shape = Distortion {
+            w: self.w,
+            h: self.h,
+            bow: self.p.bow_mm * draws.bow_sign,
+            waviness: self.p.waviness_mm,
+            wavelength: self.p.waviness_wavelength_mm,
+            wave_phase: draws.wave_phase,
+            shear: self.p.shear_deg.to_radians().tan(),
+            dents: &draws.dents,
+        };
+        let (flats, uncrushed) = self.flats(&ext, &map, &shape);
+        let (nodes, walls, bond) = self.lattice_walls(&ext, &flats, &uncrushed);
+        let truth = truth_cells(&ext, &map, &shape, &flats);
+        let (block, truth, bond_line) = self.clipped(nodes, walls, bond, truth);
+        // Truth cells must not include cells whose walls were clipped away.
+        let truth = keep_complete_cells(&block, truth);
+        Generated {
+            block,
+            cells: truth,
+            dents: draws.dents,
+            bond_line,
+        }
+    }
+
+    /// The random draws that shape the whole block, in a fixed order.
+    fn draw(&mut self) -> Draws {
         let p = self.p;
-        let a = p.cell_mm;
-        // --- Random draws, in a fixed order.
         // The expansion varies mostly across W (the pull): waves within 40° of the y axis.
         // A wave running along L would accumulate over the rows (each row's height adds
         // up) and bend the bond lines far more than real blocks show.
@@ -200,10 +393,19 @@ impl<'a> Builder<'a> {
                 depth_mm: p.dent_depth_mm * self.rng.random_range(0.5..1.0),
             })
             .collect();
+        Draws {
+            expansion,
+            bow_sign,
+            wave_phase,
+            dents,
+        }
+    }
 
-        // --- Parametric extent, with a margin for every distortion.
+    /// The parametric extent, with a margin for every distortion.
+    fn extent(&self) -> Extent {
+        let p = self.p;
         let shear = p.shear_deg.to_radians().tan();
-        let margin = 3.0 * a
+        let margin = 3.0 * p.cell_mm
             + p.bow_mm * (1.0 + (self.w / 1000.0).powi(2))
             + p.waviness_mm
             + shear.abs() * self.h
@@ -211,42 +413,48 @@ impl<'a> Builder<'a> {
         let stretch = 1.0 + 0.2 * p.expansion_amplitude_deg / 10.0;
         let phi_lo = ((-margin * stretch) / self.period0).floor() - 1.0;
         let phi_hi = ((self.w + margin) * stretch / self.period0).ceil() + 1.0;
-        let k_lo = ((-margin * stretch) / self.spacing0).floor() as i64 - 1;
-        let k_hi = ((self.h + margin) * stretch / self.spacing0).ceil() as i64 + 1;
-        let n_lo = phi_lo as i64;
-        let n_hi = phi_hi as i64;
+        Extent {
+            phi_lo,
+            phi_hi,
+            k_lo: ((-margin * stretch) / self.spacing0).floor() as i64 - 1,
+            k_hi: ((self.h + margin) * stretch / self.spacing0).ceil() as i64 + 1,
+            n_lo: phi_lo as i64,
+            n_hi: phi_hi as i64,
+        }
+    }
 
-        // --- The map (φ, ψ) → reference plane, on a grid in φ for every bond line.
-        let (period0, spacing0, theta0) = (self.period0, self.spacing0, self.theta0);
-        let period = |t: f64| 2.0 * a * (1.0 + t.cos());
-        let spacing = |t: f64| a * t.sin();
-        let steps = ((phi_hi - phi_lo) * SAMPLES_PER_PERIOD).ceil() as usize;
+    /// The map (φ, ψ) → reference plane, on a grid in φ for every bond line.
+    fn reference_map(&self, ext: &Extent, expansion: &SmoothField) -> ReferenceMap {
+        let steps = ((ext.phi_hi - ext.phi_lo) * SAMPLES_PER_PERIOD).ceil() as usize;
         let dphi = 1.0 / SAMPLES_PER_PERIOD;
-        let lines = (k_hi - k_lo + 1) as usize;
+        let lines = ext.lines();
         // θ on the grid: every φ sample, every half line ψ = k_lo + j/2.
         let xs: Vec<f64> = (0..=steps)
-            .map(|i| (phi_lo + i as f64 * dphi) * period0)
+            .map(|i| (ext.phi_lo + i as f64 * dphi) * self.period0)
             .collect();
         let ys: Vec<f64> = (0..=2 * lines)
-            .map(|j| (k_lo as f64 + 0.5 * j as f64) * spacing0)
+            .map(|j| (ext.k_lo as f64 + 0.5 * j as f64) * self.spacing0)
             .collect();
-        let theta_grid = expansion.grid(&xs, &ys);
-        // Every caller asks at a grid point (φ a multiple of dφ, ψ a multiple of ½).
-        let theta_at = |phi: f64, psi: f64| -> f64 {
-            let i = (((phi - phi_lo) / dphi).round().max(0.0) as usize).min(steps);
-            let j = (((psi - k_lo as f64) * 2.0).round().max(0.0) as usize).min(2 * lines);
-            theta0 + theta_grid[j][i]
+        let mut map = ReferenceMap {
+            cell_mm: self.p.cell_mm,
+            phi_lo: ext.phi_lo,
+            dphi,
+            steps,
+            lines,
+            k_lo: ext.k_lo,
+            theta0: self.theta0,
+            theta_grid: expansion.grid(&xs, &ys),
+            gx: vec![vec![0.0; steps + 1]; lines],
+            gy: vec![vec![0.0; steps + 1]; lines],
         };
-        // x[k][i], y[k][i] at φ = phi_lo + i·dφ, ψ = k_lo + k.
-        let mut gx = vec![vec![0.0; steps + 1]; lines];
-        let mut gy = vec![vec![0.0; steps + 1]; lines];
         // x: integrate P along φ from φ = 0 on every line.
-        let i0 = (-phi_lo * SAMPLES_PER_PERIOD).round() as usize;
-        for (li, row) in gx.iter_mut().enumerate() {
-            let psi = (k_lo + li as i64) as f64;
+        let i0 = (-ext.phi_lo * SAMPLES_PER_PERIOD).round() as usize;
+        for li in 0..lines {
+            let psi = (ext.k_lo + li as i64) as f64;
             let pv: Vec<f64> = (0..=steps)
-                .map(|i| period(theta_at(phi_lo + i as f64 * dphi, psi)))
+                .map(|i| map.period(map.theta_at(ext.phi_lo + i as f64 * dphi, psi)))
                 .collect();
+            let row = &mut map.gx[li];
             for i in i0 + 1..=steps {
                 row[i] = row[i - 1] + 0.5 * (pv[i - 1] + pv[i]) * dphi;
             }
@@ -255,75 +463,51 @@ impl<'a> Builder<'a> {
             }
         }
         // y: integrate h across lines from ψ = 0 at every φ (midpoint rule).
-        let l0 = (-k_lo) as usize;
-        #[allow(clippy::needless_range_loop)] // gy is indexed by line and sample alike
+        let l0 = (-ext.k_lo) as usize;
         for i in 0..=steps {
-            let phi = phi_lo + i as f64 * dphi;
+            let phi = ext.phi_lo + i as f64 * dphi;
             for li in l0 + 1..lines {
-                let psi = (k_lo + li as i64) as f64 - 0.5;
-                gy[li][i] = gy[li - 1][i] + spacing(theta_at(phi, psi));
+                let psi = (ext.k_lo + li as i64) as f64 - 0.5;
+                map.gy[li][i] = map.gy[li - 1][i] + map.spacing(map.theta_at(phi, psi));
             }
             for li in (0..l0).rev() {
-                let psi = (k_lo + li as i64) as f64 + 0.5;
-                gy[li][i] = gy[li + 1][i] - spacing(theta_at(phi, psi));
+                let psi = (ext.k_lo + li as i64) as f64 + 0.5;
+                map.gy[li][i] = map.gy[li + 1][i] - map.spacing(map.theta_at(phi, psi));
             }
         }
-        let on_line = |li: usize, phi: f64| -> Vec2 {
-            let f = ((phi - phi_lo) / dphi).clamp(0.0, steps as f64 - 1e-9);
-            let i = f.floor() as usize;
-            let t = f - i as f64;
-            let j = (i + 1).min(steps);
-            Vec2::new(
-                gx[li][i] + (gx[li][j] - gx[li][i]) * t,
-                gy[li][i] + (gy[li][j] - gy[li][i]) * t,
-            )
-        };
+        map
+    }
 
-        // --- Block-scale distortions of the reference plane.
-        let (w, h) = (self.w, self.h);
-        let bow = p.bow_mm * bow_sign;
-        let wav = p.waviness_mm;
-        let wl = p.waviness_wavelength_mm;
-        // Bow: a parabola with sagitta `bow` over one metre of ribbon, centred on the block.
-        let distort = |q: Vec2| -> Vec2 {
-            let u = 2.0 * (q.x - 0.5 * w) / 1000.0;
-            let mut y = q.y + bow * (1.0 - u * u);
-            y += wav
-                * (std::f64::consts::TAU * q.x / wl
-                    + std::f64::consts::TAU * q.y / (4.0 * wl)
-                    + wave_phase)
-                    .sin();
-            let x = q.x + (y - 0.5 * h) * shear;
-            Vec2::new(x, y)
-        };
-        let crush = |mut r: Vec2| -> Vec2 {
-            for d in &dents {
-                r = d.apply(r);
-            }
-            r
-        };
-
-        // --- Flats on every bond line.
-        let per_line = (n_hi - n_lo + 1) as usize;
-        let mut flats: Vec<Flat> = Vec::with_capacity(lines * per_line);
-        for li in 0..lines {
-            let k = k_lo + li as i64;
+    /// The flats (the bonded pairs) on every bond line, scattered, then crushed by the
+    /// dents; and each flat's end points before the crush.
+    fn flats(
+        &mut self,
+        ext: &Extent,
+        map: &ReferenceMap,
+        shape: &Distortion,
+    ) -> (Vec<Flat>, Vec<Vec2>) {
+        let a = self.p.cell_mm;
+        let per_line = ext.per_line();
+        let mut flats: Vec<Flat> = Vec::with_capacity(ext.lines() * per_line);
+        for li in 0..ext.lines() {
+            let k = ext.k_lo + li as i64;
             let shift = if k.rem_euclid(2) == 1 { 0.5 } else { 0.0 };
             for ni in 0..per_line {
-                let phi = (n_lo + ni as i64) as f64 + shift;
-                let half = a / (2.0 * period(theta_at(phi, k as f64)));
+                let phi = (ext.n_lo + ni as i64) as f64 + shift;
+                let half = a / (2.0 * map.period(map.theta_at(phi, k as f64)));
                 let pts: Vec<Vec2> = (0..5)
-                    .map(|s| distort(on_line(li, phi - half + half * 0.5 * s as f64)))
+                    .map(|s| shape.distort(map.on_line(li, phi - half + half * 0.5 * s as f64)))
                     .collect();
                 flats.push(Flat { points: pts, phi });
             }
         }
         // Rigid scatter of each bonded pair along and across its line.
-        if p.node_scatter_mm > 0.0 {
+        let scatter = self.p.node_scatter_mm;
+        if scatter > 0.0 {
             for f in &mut flats {
                 let along = (f.points[4] - f.points[0]).normalized();
-                let d = along * (normal(&mut self.rng) * p.node_scatter_mm)
-                    + along.perp() * (normal(&mut self.rng) * p.node_scatter_mm);
+                let d = along * (normal(&mut self.rng) * scatter)
+                    + along.perp() * (normal(&mut self.rng) * scatter);
                 for q in &mut f.points {
                     *q = *q + d;
                 }
@@ -336,31 +520,30 @@ impl<'a> Builder<'a> {
             uncrushed.push(f.points[0]);
             uncrushed.push(f.points[4]);
             for q in &mut f.points {
-                *q = crush(*q);
+                *q = shape.crush(*q);
             }
         }
-        let flat_index = |li: usize, phi: f64| -> Option<usize> {
-            let k = k_lo + li as i64;
-            let shift = if k.rem_euclid(2) == 1 { 0.5 } else { 0.0 };
-            let n = (phi - shift).round() as i64;
-            if n < n_lo || n > n_hi {
-                None
-            } else {
-                Some(li * per_line + (n - n_lo) as usize)
-            }
-        };
+        (flats, uncrushed)
+    }
 
-        // --- Walls of the unclipped lattice. Node of flat f: start 2f, end 2f+1.
-        let mut nodes: Vec<Vec2> = Vec::with_capacity(flats.len() * 2);
-        for f in &flats {
-            nodes.push(f.points[0]);
-            nodes.push(f.points[4]);
-        }
+    /// The walls of the unclipped lattice (node of flat f: start 2f, end 2f + 1), with
+    /// the bond line of each double wall.
+    fn lattice_walls(
+        &mut self,
+        ext: &Extent,
+        flats: &[Flat],
+        uncrushed: &[Vec2],
+    ) -> (Vec<Vec2>, Vec<Wall>, Vec<Option<i64>>) {
+        let (lines, per_line) = (ext.lines(), ext.per_line());
+        let nodes: Vec<Vec2> = flats
+            .iter()
+            .flat_map(|f| [f.points[0], f.points[4]])
+            .collect();
         let mut walls: Vec<Wall> = Vec::with_capacity(flats.len() * 3);
         let mut bond: Vec<Option<i64>> = Vec::with_capacity(flats.len() * 3);
-        let t1 = p.foil_mm;
+        let t1 = self.p.foil_mm;
         for li in 0..lines {
-            let k = k_lo + li as i64;
+            let k = ext.k_lo + li as i64;
             for ni in 0..per_line {
                 let fi = li * per_line + ni;
                 walls.push(Wall {
@@ -376,7 +559,7 @@ impl<'a> Builder<'a> {
                     .into_iter()
                     .flatten()
                 {
-                    if let Some(fj) = flat_index(lj, phi + 0.5) {
+                    if let Some(fj) = ext.flat_index(lj, phi + 0.5) {
                         let (pa, pb) = (nodes[2 * fi + 1], nodes[2 * fj]);
                         let foil = uncrushed[2 * fi + 1].dist(uncrushed[2 * fj]);
                         let points = self.bowed(pa, pb, foil);
@@ -392,51 +575,20 @@ impl<'a> Builder<'a> {
                 }
             }
         }
+        (nodes, walls, bond)
+    }
 
-        // --- Truth cells (before clipping, node ids of the unclipped lattice).
-        let mut truth = Vec::new();
-        for li in 1..lines.saturating_sub(1) {
-            let k = k_lo + li as i64;
-            let odd = k.rem_euclid(2) == 1;
-            for ni in 0..per_line {
-                let bottom = (li - 1) * per_line + ni;
-                let top = (li + 1) * per_line + ni;
-                let m = n_lo + ni as i64;
-                let (left_n, right_n) = if odd { (m - 1, m) } else { (m, m + 1) };
-                if left_n < n_lo || right_n > n_hi {
-                    continue;
-                }
-                let left = li * per_line + (left_n - n_lo) as usize;
-                let right = li * per_line + (right_n - n_lo) as usize;
-                let phi = flats[bottom].phi;
-                let theta = theta_at(phi, k as f64);
-                let centre_ref = on_line(li, phi);
-                // Dents act after the other distortions, which preserve area to first order.
-                let mut ratio = 1.0;
-                let mut q = distort(centre_ref);
-                let mut dented = false;
-                for d in &dents {
-                    ratio *= d.area_ratio(q);
-                    dented |= (q - d.center).norm() < d.radius_mm;
-                    q = d.apply(q);
-                }
-                truth.push(TruthCell {
-                    nodes: [
-                        2 * bottom,
-                        2 * bottom + 1,
-                        2 * right,
-                        2 * top + 1,
-                        2 * top,
-                        2 * left + 1,
-                    ],
-                    expected_area_mm2: period(theta) * spacing(theta) * ratio,
-                    expected_angle_deg: theta.to_degrees(),
-                    dented,
-                });
-            }
-        }
-
-        // --- Outline and clipping.
+    /// The block: the lattice clipped to the outline, unused nodes dropped and the rest
+    /// numbered in order, coordinates rounded; the truth cells and bond lines renumbered.
+    fn clipped(
+        &mut self,
+        mut nodes: Vec<Vec2>,
+        walls: Vec<Wall>,
+        bond: Vec<Option<i64>>,
+        truth: Vec<TruthCell>,
+    ) -> (Block, Vec<TruthCell>, Vec<Option<i64>>) {
+        let p = self.p;
+        let (w, h) = (self.w, self.h);
         let (outline, clean_edges) = self.outline();
         let clip = Clipper::new(&outline, p.ragged_mm, w, h);
         let mut kept_walls = Vec::with_capacity(walls.len());
@@ -484,7 +636,6 @@ impl<'a> Builder<'a> {
                 Some(TruthCell { nodes: ids, ..c })
             })
             .collect();
-
         let block = Block {
             format: BLOCK_FORMAT.to_string(),
             version: BLOCK_FORMAT_VERSION,
@@ -505,14 +656,7 @@ impl<'a> Builder<'a> {
                 "params": p,
             })),
         };
-        // Truth cells must not include cells whose walls were clipped away.
-        let truth = keep_complete_cells(&block, truth);
-        Generated {
-            block,
-            cells: truth,
-            dents,
-            bond_line: kept_bond,
-        }
+        (block, truth, kept_bond)
     }
 
     /// A single wall from `pa` to `pb` whose foil length is `foil_len`: straight, or bowed
