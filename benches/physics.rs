@@ -6,9 +6,10 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use scenes::generate::{generate, params::Preset};
 use scenes::geom::Vec2;
 use sim::physics::compress::{compress, CompressionOptions};
-use sim::physics::plunge::KnifeSpec;
+use sim::physics::plunge::Knife;
 use sim::physics::region::RegionOptions;
 use sim::physics::scorer::PhysicsScorer;
+use sim::physics::scorer::{PlungeAt, PlungeModel};
 use std::collections::BTreeSet;
 use std::hint::black_box;
 use std::time::Duration;
@@ -42,32 +43,24 @@ fn planner_candidates(block: &scenes::Block, n_walls: usize) -> Vec<(usize, Vec2
 }
 
 /// Runs `f` over `items` on every core.
+/// How many of `items` `f` says yes to, on rayon's pool.
 fn on_all_cores<T: Sync>(items: &[T], f: impl Fn(usize, &T) -> bool + Sync) -> usize {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    std::thread::scope(|s| {
-        for _ in 0..threads {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(x) = items.get(i) else { break };
-                if f(i, x) {
-                    done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                }
-            });
-        }
-    });
-    done.into_inner()
+    use rayon::prelude::*;
+    items
+        .par_iter()
+        .enumerate()
+        .filter(|&(i, x)| f(i, x))
+        .count()
 }
 
 fn bench_physics(c: &mut Criterion) {
     let block = generate(&Preset::Typical.params(), 400.0, 300.0, 7)
         .expect("generate")
         .block;
-    let knife = KnifeSpec::default();
+    let knife = Knife::default();
     let one = planner_candidates(&block, 1)[0];
     {
-        let sc = PhysicsScorer::new(&block, knife.clone());
+        let sc = PhysicsScorer::new(&block, knife);
         let none = BTreeSet::new();
         let _ = sc.simulate_fast(one.0, one.1, one.2, &none);
         c.bench_function("physics/fast_one_candidate_wall_condensed", |b| {
@@ -76,7 +69,7 @@ fn bench_physics(c: &mut Criterion) {
     }
     c.bench_function("physics/fast_one_wall_cold", |b| {
         b.iter(|| {
-            let sc = PhysicsScorer::new(&block, knife.clone());
+            let sc = PhysicsScorer::new(&block, knife);
             black_box(
                 sc.simulate_fast(one.0, one.1, one.2, &BTreeSet::new())
                     .expect("fast"),
@@ -91,7 +84,7 @@ fn bench_physics(c: &mut Criterion) {
     g.throughput(criterion::Throughput::Elements(batch.len() as u64));
     g.bench_function(format!("{}_on_40_walls_all_cores", batch.len()), |b| {
         b.iter(|| {
-            let sc = PhysicsScorer::new(&block, knife.clone());
+            let sc = PhysicsScorer::new(&block, knife);
             let none = BTreeSet::new();
             black_box(on_all_cores(&batch, |_, &(w, p, a)| {
                 sc.simulate_fast(w, p, a, &none).is_ok()
@@ -108,23 +101,24 @@ fn bench_physics(c: &mut Criterion) {
             (w, p, t.perp().angle())
         })
         .collect();
-    let severed: Vec<BTreeSet<usize>> = (0..plan.len())
-        .map(|i| plan[..i].iter().map(|c| c.0).collect())
+    let plunges: Vec<PlungeAt> = plan
+        .iter()
+        .map(|&(_, at, knife_rad)| PlungeAt { at, knife_rad })
         .collect();
     let mut g = c.benchmark_group("physics/score_plan");
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(20));
     g.bench_function(format!("{}_cuts_in_order_all_cores", plan.len()), |b| {
         b.iter(|| {
-            let sc = PhysicsScorer::new(&block, knife.clone());
-            black_box(on_all_cores(&plan, |i, &(w, p, a)| {
-                sc.simulate_fast(w, p, a, &severed[i]).is_ok()
-            }))
+            let sc = PhysicsScorer::new(&block, knife);
+            black_box(
+                sc.simulate_in_order(&plunges, PlungeModel::Fast, false, &|_, _| {}, &|| false),
+            )
         })
     });
     g.finish();
     // The rapier models, for scale.
-    let sc = PhysicsScorer::new(&block, knife.clone());
+    let sc = PhysicsScorer::new(&block, knife);
     let mut g = c.benchmark_group("physics/rapier");
     g.sample_size(10);
     g.bench_function("one_cut_local", |b| {

@@ -248,7 +248,7 @@ impl std::fmt::Display for BlockReport {
 #[derive(Clone, Debug, Serialize)]
 #[serde(untagged)]
 pub enum InspectReport {
-    Block(BlockReport),
+    Block(Box<BlockReport>),
     Plan(Box<PlanSummary>),
     Pattern(Box<PatternReport>),
 }
@@ -283,10 +283,10 @@ pub fn inspect(file: &str, pattern: &PatternOptions) -> Result<InspectReport> {
     }
     if format.as_deref() == Some(scenes::block::BLOCK_FORMAT) {
         let block = crate::error::load_block(Path::new(file))?;
-        return Ok(InspectReport::Block(BlockReport {
+        return Ok(InspectReport::Block(Box::new(BlockReport {
             stats: BlockStats::of(&block),
             file: file.to_string(),
-        }));
+        })));
     }
     let p = pattern.load(file)?;
     Ok(InspectReport::Pattern(Box::new(PatternReport::of(&p))))

@@ -545,43 +545,11 @@ pub fn plunge_fast(
             "along the blade (the blade would slide along the wall)",
         ));
     }
-    // Local points: the retained ones (node a, node b, touches), then the pieces'.
-    let nr = sur.retained.len();
-    let mut points: Vec<Vec2> = sur.retained.iter().map(|&p| sur.frame.points[p]).collect();
-    let pieces = [
-        sub_polyline(&w.points, 0.0, s_mm),
-        sub_polyline(&w.points, s_mm, len)
-            .into_iter()
-            .rev()
-            .collect::<Vec<_>>(),
-    ];
-    let mut elements: Vec<(usize, usize)> = Vec::new();
-    let mut tips = [0usize; 2];
-    let mut piece_points: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
-    for (k, piece) in pieces.iter().enumerate() {
-        let mut prev = k;
-        for seg in piece.windows(2) {
-            if seg[0].dist(seg[1]) < 1e-9 {
-                continue;
-            }
-            let per = pieces_of(seg[0].dist(seg[1]), sur.element_mm);
-            for j in 1..=per {
-                points.push(seg[0].lerp(seg[1], j as f64 / per as f64));
-                let next = points.len() - 1;
-                elements.push((prev, next));
-                piece_points[k].push(next);
-                prev = next;
-            }
-        }
-        tips[k] = prev;
-    }
-    if tips.iter().any(|&t| t < nr) {
+    let pieces = severed_pieces(sur, &w.points, s_mm, len);
+    let Some(pieces) = pieces else {
         return Err(bad("leaving a piece without length"));
-    }
-    let m = 3 * points.len();
-    let mut k = nalgebra::DMatrix::<f64>::zeros(m, m);
-    k.view_mut((0, 0), (3 * nr, 3 * nr))
-        .copy_from(&sur.stiffness);
+    };
+    let nr = sur.retained.len();
     let elem = Element {
         a: 0,
         b: 0,
@@ -589,98 +557,20 @@ pub fn plunge_fast(
         ei_n_mm2: sec.ei_n_mm2,
         foundation_n_per_mm2: sur.foundation_n_per_mm2,
     };
-    for &(a, b) in &elements {
-        let ke = element_stiffness(points[a], points[b], &elem);
-        let d = [3 * a, 3 * a + 1, 3 * a + 2, 3 * b, 3 * b + 1, 3 * b + 2];
-        for i in 0..6 {
-            for j in 0..6 {
-                k[(d[i], d[j])] += ke[i][j];
-            }
-        }
-    }
-    // Contacts. The blade meets each cut end at its centre line (a foil's end face is too
-    // narrow to carry a moment): the end must clear the blade's face, which the wall's
-    // half thickness reaches further by the blade's obliquity. Each pressed point of a
-    // neighbour must clear it by its depth.
-    let wall_normal = tangent.perp();
-    let half_blade = 0.5 * knife.thickness_mm;
-    struct Contact {
-        point: usize,
-        n: Vec2,
-        gap: f64,
-        /// Which cut end (0, 1), or the touch's index + 2.
-        what: usize,
-    }
-    let mut contacts = Vec::new();
-    for (piece, sign) in [(0usize, -1.0), (1, 1.0)] {
-        // Piece a lies behind the cut (−tangent), piece b ahead.
-        let n = normal * (sign * side).signum();
-        contacts.push(Contact {
-            point: tips[piece],
-            n,
-            gap: half_blade + 0.5 * sec.thickness_mm * n.dot(wall_normal).abs(),
-            what: piece,
-        });
-    }
-    for (j, t) in sur.touches.iter().enumerate() {
-        contacts.push(Contact {
-            point: 2 + j,
-            n: t.push,
-            gap: t.depth_mm,
-            what: 2 + j,
-        });
-    }
-    let moved = |c: &Contact, u: &[f64]| c.n.x * u[3 * c.point] + c.n.y * u[3 * c.point + 1];
-    // Active set: every contact touches to begin with.
-    let mut active = vec![true; contacts.len()];
-    let mut u = vec![0.0; m];
-    let mut lambda = vec![0.0; contacts.len()];
-    let mut converged = false;
-    let mut iterations = 0;
-    for _ in 0..(4 + 2 * contacts.len()) {
-        iterations += 1;
-        let act: Vec<usize> = (0..contacts.len()).filter(|&i| active[i]).collect();
-        let na = act.len();
-        let mut kkt = nalgebra::DMatrix::<f64>::zeros(m + na, m + na);
-        kkt.view_mut((0, 0), (m, m)).copy_from(&k);
-        let mut rhs = nalgebra::DVector::<f64>::zeros(m + na);
-        for (r, &ci) in act.iter().enumerate() {
-            let c = &contacts[ci];
-            for (j, v) in [c.n.x, c.n.y].iter().enumerate() {
-                kkt[(m + r, 3 * c.point + j)] = *v;
-                kkt[(3 * c.point + j, m + r)] = -*v;
-            }
-            rhs[m + r] = c.gap;
-        }
-        let Some(x) = kkt.lu().solve(&rhs) else {
-            break;
-        };
-        u.copy_from_slice(&x.as_slice()[..m]);
-        lambda.iter_mut().for_each(|l| *l = 0.0);
-        for (r, &ci) in act.iter().enumerate() {
-            lambda[ci] = x[m + r];
-        }
-        // Release pulling contacts (one at a time, the worst first), add penetrating ones.
-        let pulling = (0..contacts.len())
-            .filter(|&i| active[i] && lambda[i] < -1e-12)
-            .min_by(|&a, &b| lambda[a].total_cmp(&lambda[b]));
-        let mut changed = false;
-        if let Some(i) = pulling {
-            active[i] = false;
-            changed = true;
-        } else {
-            for (i, c) in contacts.iter().enumerate() {
-                if !active[i] && moved(c, &u) < c.gap - 1e-9 {
-                    active[i] = true;
-                    changed = true;
-                }
-            }
-        }
-        if !changed {
-            converged = u.iter().chain(&lambda).all(|x| x.is_finite());
-            break;
-        }
-    }
+    let k = assemble(sur, &pieces, &elem);
+    let contacts = blade_contacts(sur, &pieces, tangent, normal * side.signum(), knife, &sec);
+    let Solved {
+        u,
+        lambda,
+        converged,
+        iterations,
+    } = solve_contacts(&k, &contacts);
+    let Pieces {
+        points,
+        elements,
+        piece_points,
+        ..
+    } = pieces;
     // Loads on the nodes: the blade's push on each piece, with its moment about the node.
     let mut loads = [(Vec2::ZERO, 0.0f64); 2];
     let mut energy = 0.0;
@@ -705,46 +595,8 @@ pub fn plunge_fast(
         .chain(nr..points.len())
         .map(|p| Vec2::new(u[3 * p], u[3 * p + 1]).norm())
         .fold(0.0, f64::max);
-    // The surroundings' field: the pieces and the blade load the retained points with
-    // S·u_r.
-    let ur = nalgebra::DVector::from_column_slice(&u[..3 * nr]);
-    let fr = &sur.stiffness * ur;
-    let n = sur.dofs();
-    let mut field = vec![0.0; n];
-    for (j, col) in sur.columns.iter().enumerate() {
-        for (f, c) in field.iter_mut().zip(col) {
-            *f += fr[j] * c;
-        }
-    }
-    // Bending against the plastic moment, everywhere.
-    let local = Frame {
-        points: points.clone(),
-        elements: elements
-            .iter()
-            .map(|&(a, b)| Element {
-                a,
-                b,
-                ..elem.clone()
-            })
-            .collect(),
-        held: vec![[false; 3]; points.len()],
-    };
-    let mut yielded = 0;
-    let mut ratio = 0.0f64;
-    let mut check = |m: f64, mp: f64| {
-        ratio = ratio.max(m.abs() / mp);
-        yielded += usize::from(m.abs() > mp);
-    };
-    for e in 0..local.elements.len() {
-        let f = end_forces(&local, e, &u);
-        check(f[2], sec.plastic_moment_n_mm);
-        check(f[5], sec.plastic_moment_n_mm);
-    }
-    for (e, mp) in sur.element_plastic_moment.iter().enumerate() {
-        let f = end_forces(&sur.frame, e, &field);
-        check(f[2], *mp);
-        check(f[5], *mp);
-    }
+    let field = surroundings_field(sur, &u);
+    let (yielded, ratio) = bending_check(sur, &points, &elements, &elem, &u, &field, &sec);
     let slip_utilisation = if sur.foundation_n_per_mm2 > 0.0 {
         let worst = (0..sur.frame.points.len())
             .map(|p| Vec2::new(field[3 * p], field[3 * p + 1]).norm())
@@ -785,4 +637,245 @@ pub fn plunge_fast(
                 .collect()
         }),
     })
+}
+
+/// The two pieces the cut leaves of its wall, as frame points after the retained ones
+/// (node a, node b, touches): piece 0 from node a to the cut, piece 1 from node b.
+struct Pieces {
+    points: Vec<Vec2>,
+    elements: Vec<(usize, usize)>,
+    /// The cut end of each piece.
+    tips: [usize; 2],
+    piece_points: [Vec<usize>; 2],
+}
+
+/// The pieces of `wall_points` cut at `s_mm` (of `len`), in elements of at most the
+/// surroundings' element length; `None` if a piece has no length.
+fn severed_pieces(sur: &Surroundings, wall_points: &[Vec2], s_mm: f64, len: f64) -> Option<Pieces> {
+    let nr = sur.retained.len();
+    let mut points: Vec<Vec2> = sur.retained.iter().map(|&p| sur.frame.points[p]).collect();
+    let pieces = [
+        sub_polyline(wall_points, 0.0, s_mm),
+        sub_polyline(wall_points, s_mm, len)
+            .into_iter()
+            .rev()
+            .collect::<Vec<_>>(),
+    ];
+    let mut elements: Vec<(usize, usize)> = Vec::new();
+    let mut tips = [0usize; 2];
+    let mut piece_points: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    for (k, piece) in pieces.iter().enumerate() {
+        let mut prev = k;
+        for seg in piece.windows(2) {
+            if seg[0].dist(seg[1]) < 1e-9 {
+                continue;
+            }
+            let per = pieces_of(seg[0].dist(seg[1]), sur.element_mm);
+            for j in 1..=per {
+                points.push(seg[0].lerp(seg[1], j as f64 / per as f64));
+                let next = points.len() - 1;
+                elements.push((prev, next));
+                piece_points[k].push(next);
+                prev = next;
+            }
+        }
+        tips[k] = prev;
+    }
+    (tips.iter().all(|&t| t >= nr)).then_some(Pieces {
+        points,
+        elements,
+        tips,
+        piece_points,
+    })
+}
+
+/// The stiffness of the condensed surroundings with the pieces' elements on top.
+fn assemble(sur: &Surroundings, pieces: &Pieces, elem: &Element) -> nalgebra::DMatrix<f64> {
+    let nr = sur.retained.len();
+    let m = 3 * pieces.points.len();
+    let mut k = nalgebra::DMatrix::<f64>::zeros(m, m);
+    k.view_mut((0, 0), (3 * nr, 3 * nr))
+        .copy_from(&sur.stiffness);
+    for &(a, b) in &pieces.elements {
+        let ke = element_stiffness(pieces.points[a], pieces.points[b], elem);
+        let d = [3 * a, 3 * a + 1, 3 * a + 2, 3 * b, 3 * b + 1, 3 * b + 2];
+        for i in 0..6 {
+            for j in 0..6 {
+                k[(d[i], d[j])] += ke[i][j];
+            }
+        }
+    }
+    k
+}
+
+/// A frictionless contact: point `point` must move at least `gap` along `n`.
+struct Contact {
+    point: usize,
+    n: Vec2,
+    gap: f64,
+    /// Which cut end (0, 1), or the touch's index + 2.
+    what: usize,
+}
+
+/// The blade's contacts. It meets each cut end at its centre line (a foil's end face is
+/// too narrow to carry a moment): the end must clear the blade's face, which the wall's
+/// half thickness reaches further by the blade's obliquity. Each pressed point of a
+/// neighbour must clear it by its depth. `normal` is the blade's face normal pointing
+/// along the wall's tangent.
+fn blade_contacts(
+    sur: &Surroundings,
+    pieces: &Pieces,
+    tangent: Vec2,
+    normal: Vec2,
+    knife: &Knife,
+    sec: &Section,
+) -> Vec<Contact> {
+    let wall_normal = tangent.perp();
+    let half_blade = 0.5 * knife.thickness_mm;
+    let mut contacts = Vec::new();
+    for (piece, sign) in [(0usize, -1.0), (1, 1.0)] {
+        // Piece a lies behind the cut (−tangent), piece b ahead.
+        let n = normal * sign;
+        contacts.push(Contact {
+            point: pieces.tips[piece],
+            n,
+            gap: half_blade + 0.5 * sec.thickness_mm * n.dot(wall_normal).abs(),
+            what: piece,
+        });
+    }
+    for (j, t) in sur.touches.iter().enumerate() {
+        contacts.push(Contact {
+            point: 2 + j,
+            n: t.push,
+            gap: t.depth_mm,
+            what: 2 + j,
+        });
+    }
+    contacts
+}
+
+/// The contact problem's solution: displacements, contact forces (≥ 0 where active).
+struct Solved {
+    u: Vec<f64>,
+    lambda: Vec<f64>,
+    converged: bool,
+    iterations: usize,
+}
+
+/// Solves `k·u = f` with the contacts by an active set: every contact touches to begin
+/// with; a pulling one is released (the worst first), a penetrating one added, until
+/// nothing changes.
+fn solve_contacts(k: &nalgebra::DMatrix<f64>, contacts: &[Contact]) -> Solved {
+    let m = k.nrows();
+    let moved = |c: &Contact, u: &[f64]| c.n.x * u[3 * c.point] + c.n.y * u[3 * c.point + 1];
+    let mut active = vec![true; contacts.len()];
+    let mut u = vec![0.0; m];
+    let mut lambda = vec![0.0; contacts.len()];
+    let mut converged = false;
+    let mut iterations = 0;
+    for _ in 0..(4 + 2 * contacts.len()) {
+        iterations += 1;
+        let act: Vec<usize> = (0..contacts.len()).filter(|&i| active[i]).collect();
+        let na = act.len();
+        let mut kkt = nalgebra::DMatrix::<f64>::zeros(m + na, m + na);
+        kkt.view_mut((0, 0), (m, m)).copy_from(k);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(m + na);
+        for (r, &ci) in act.iter().enumerate() {
+            let c = &contacts[ci];
+            for (j, v) in [c.n.x, c.n.y].iter().enumerate() {
+                kkt[(m + r, 3 * c.point + j)] = *v;
+                kkt[(3 * c.point + j, m + r)] = -*v;
+            }
+            rhs[m + r] = c.gap;
+        }
+        let Some(x) = kkt.lu().solve(&rhs) else {
+            break;
+        };
+        u.copy_from_slice(&x.as_slice()[..m]);
+        lambda.iter_mut().for_each(|l| *l = 0.0);
+        for (r, &ci) in act.iter().enumerate() {
+            lambda[ci] = x[m + r];
+        }
+        let pulling = (0..contacts.len())
+            .filter(|&i| active[i] && lambda[i] < -1e-12)
+            .min_by(|&a, &b| lambda[a].total_cmp(&lambda[b]));
+        let mut changed = false;
+        if let Some(i) = pulling {
+            active[i] = false;
+            changed = true;
+        } else {
+            for (i, c) in contacts.iter().enumerate() {
+                if !active[i] && moved(c, &u) < c.gap - 1e-9 {
+                    active[i] = true;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            converged = u.iter().chain(&lambda).all(|x| x.is_finite());
+            break;
+        }
+    }
+    Solved {
+        u,
+        lambda,
+        converged,
+        iterations,
+    }
+}
+
+/// The surroundings' field: the pieces and the blade load the retained points with S·u_r.
+fn surroundings_field(sur: &Surroundings, u: &[f64]) -> Vec<f64> {
+    let nr = sur.retained.len();
+    let ur = nalgebra::DVector::from_column_slice(&u[..3 * nr]);
+    let fr = &sur.stiffness * ur;
+    let mut field = vec![0.0; sur.dofs()];
+    for (j, col) in sur.columns.iter().enumerate() {
+        for (f, c) in field.iter_mut().zip(col) {
+            *f += fr[j] * c;
+        }
+    }
+    field
+}
+
+/// Bending against the plastic moment everywhere (the pieces and the surroundings): the
+/// hinges past it and the largest ratio.
+fn bending_check(
+    sur: &Surroundings,
+    points: &[Vec2],
+    elements: &[(usize, usize)],
+    elem: &Element,
+    u: &[f64],
+    field: &[f64],
+    sec: &Section,
+) -> (usize, f64) {
+    let local = Frame {
+        points: points.to_vec(),
+        elements: elements
+            .iter()
+            .map(|&(a, b)| Element {
+                a,
+                b,
+                ..elem.clone()
+            })
+            .collect(),
+        held: vec![[false; 3]; points.len()],
+    };
+    let mut yielded = 0;
+    let mut ratio = 0.0f64;
+    let mut check = |m: f64, mp: f64| {
+        ratio = ratio.max(m.abs() / mp);
+        yielded += usize::from(m.abs() > mp);
+    };
+    for e in 0..local.elements.len() {
+        let f = end_forces(&local, e, u);
+        check(f[2], sec.plastic_moment_n_mm);
+        check(f[5], sec.plastic_moment_n_mm);
+    }
+    for (e, mp) in sur.element_plastic_moment.iter().enumerate() {
+        let f = end_forces(&sur.frame, e, field);
+        check(f[2], *mp);
+        check(f[5], *mp);
+    }
+    (yielded, ratio)
 }

@@ -324,10 +324,16 @@ pub struct PlungeAt {
     pub knife_rad: f64,
 }
 
+/// What one plunge meets: the walls it severs (its cutting edge crosses them and no plunge
+/// before it severed them), with where it crosses each, and the walls severed before it.
+struct Severing {
+    crossed: Vec<(usize, Vec2)>,
+    before: BTreeSet<usize>,
+}
+
 impl PhysicsScorer<'_> {
-    /// The walls each plunge severs (those its cutting edge crosses and no plunge before it
-    /// severed), with where it crosses each, and the walls severed before it.
-    fn severing(&self, plunges: &[PlungeAt]) -> Vec<(Vec<(usize, Vec2)>, BTreeSet<usize>)> {
+    /// What each plunge meets, in order.
+    fn severing(&self, plunges: &[PlungeAt]) -> Vec<Severing> {
         let mut severed = BTreeSet::new();
         plunges
             .iter()
@@ -341,7 +347,7 @@ impl PhysicsScorer<'_> {
                 }
                 let before = severed.clone();
                 severed.extend(crossed.iter().map(|c| c.0));
-                (crossed, before)
+                Severing { crossed, before }
             })
             .collect()
     }
@@ -364,7 +370,7 @@ impl PhysicsScorer<'_> {
         let jobs: Vec<(usize, usize, Vec2)> = severing
             .iter()
             .enumerate()
-            .flat_map(|(k, (crossed, _))| crossed.iter().map(move |&(w, at)| (k, w, at)))
+            .flat_map(|(k, sv)| sv.crossed.iter().map(move |&(w, at)| (k, w, at)))
             .collect();
         let none = BTreeSet::new();
         let options = model.region_options();
@@ -377,7 +383,11 @@ impl PhysicsScorer<'_> {
                     stop.store(true, std::sync::atomic::Ordering::Relaxed);
                     return None;
                 }
-                let before = if independent { &none } else { &severing[k].1 };
+                let before = if independent {
+                    &none
+                } else {
+                    &severing[k].before
+                };
                 let knife = plunges[k].knife_rad;
                 let r = match &options {
                     None => self.simulate_fast(wall, at, knife, before),
