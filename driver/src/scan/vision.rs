@@ -292,25 +292,29 @@ const N8: [(isize, isize); 8] = [
     (1, -1),
 ];
 
-/// The skeleton analysis (pure Rust).
-fn analyse(
-    skel: &[bool],
-    dist: &[f32],
-    grey: &[f64],
+/// The thinned walls of a frame, `w × h` pixels.
+struct Skeleton<'s> {
+    skel: &'s [bool],
     w: usize,
     h: usize,
-    ppm: f64,
-    opts: &VisionOptions,
-) -> FrameDetection {
-    let on = |x: isize, y: isize| {
+}
+
+impl Skeleton<'_> {
+    /// Whether (x, y) is inside the frame and on the skeleton.
+    fn on(&self, x: isize, y: isize) -> bool {
         x >= 0
             && y >= 0
-            && (x as usize) < w
-            && (y as usize) < h
-            && skel[y as usize * w + x as usize]
-    };
-    // Junction pixels: three or more separate runs of skeleton cross the border of the
-    // 7 × 7 square around the pixel (a staircase on a slanted line crosses it twice).
+            && (x as usize) < self.w
+            && (y as usize) < self.h
+            && self.skel[y as usize * self.w + x as usize]
+    }
+}
+
+/// Junction pixels: three or more separate runs of skeleton cross the border of the
+/// 7 × 7 square around the pixel (a staircase on a slanted line crosses it twice).
+fn junction_pixels(sk: &Skeleton) -> Vec<bool> {
+    let (w, h) = (sk.w, sk.h);
+    let on = |x: isize, y: isize| sk.on(x, y);
     let square: Vec<(isize, isize)> = {
         let mut v = Vec::new();
         for x in -3..=3 {
@@ -346,7 +350,11 @@ fn analyse(
             }
         }
     }
-    // Cluster junction pixels (within 3 px) into nodes.
+    junction
+}
+
+/// Junction pixels within 3 px of each other clustered into nodes (pixels of each).
+fn junction_clusters(junction: &[bool], w: usize, h: usize) -> Vec<Vec<(usize, usize)>> {
     let mut label = vec![usize::MAX; w * h];
     let mut clusters: Vec<Vec<(usize, usize)>> = Vec::new();
     for y in 0..h {
@@ -378,7 +386,14 @@ fn analyse(
             clusters.push(members);
         }
     }
-    // A node's zone: skeleton pixels within 2 px of its junction pixels.
+    clusters
+}
+
+/// A node's zone: the skeleton pixels within 2 px of its junction pixels (the cluster's
+/// index for each pixel, `usize::MAX` outside every zone).
+fn node_zones(sk: &Skeleton, clusters: &[Vec<(usize, usize)>]) -> Vec<usize> {
+    let (w, h) = (sk.w, sk.h);
+    let on = |x: isize, y: isize| sk.on(x, y);
     let mut zone = vec![usize::MAX; w * h];
     for (id, members) in clusters.iter().enumerate() {
         for &(x, y) in members {
@@ -392,7 +407,14 @@ fn analyse(
             }
         }
     }
-    // Branches: walk from each zone's boundary along the skeleton.
+    zone
+}
+
+/// Branches: walked from each zone's boundary along the skeleton to another zone or to
+/// the skeleton's end.
+fn trace_branches(sk: &Skeleton, clusters: &[Vec<(usize, usize)>], zone: &[usize]) -> Vec<Branch> {
+    let (w, h) = (sk.w, sk.h);
+    let on = |x: isize, y: isize| sk.on(x, y);
     let mut visited = vec![false; w * h];
     // (node, other node or None, pixels from the node outwards)
     let mut branches: Vec<Branch> = Vec::new();
@@ -483,21 +505,21 @@ fn analyse(
             }
         }
     }
-    // Each node: fit the centre line of every incident branch near it, refined across
-    // the line on the grey image, and meet them.
-    let centre_of = |members: &[(usize, usize)]| {
-        let n = members.len() as f64;
-        Vec2::new(
-            members.iter().map(|m| m.0 as f64).sum::<f64>() / n,
-            members.iter().map(|m| m.1 as f64).sum::<f64>() / n,
-        )
-    };
-    let sample = |p: Vec2| super::camera::bilinear(grey, w, h, p);
-    // Spurs and staircase kinks make junctions that are not nodes: a node has three or
-    // more branches longer than half a millimetre; a junction with two is passed through.
+    branches
+}
+
+/// Which junction clusters are nodes. Spurs and staircase kinks make junctions that are
+/// not nodes: a node has three or more branches longer than half a millimetre (its long
+/// degree; a junction with two is passed through), or is a corner. Returns each cluster's
+/// long degree and whether it is a corner.
+fn node_kinds(
+    clusters: &[Vec<(usize, usize)>],
+    branches: &[Branch],
+    ppm: f64,
+) -> (Vec<usize>, Vec<bool>) {
     let long = (0.5 * ppm) as usize;
     let mut long_degree = vec![0usize; clusters.len()];
-    for (a, b, path) in &branches {
+    for (a, b, path) in branches {
         if path.len() >= long || b.is_some() {
             long_degree[*a] += 1;
             if let Some(b) = b {
@@ -534,6 +556,30 @@ fn analyse(
             headings.len() == 2 && headings[0].dot(headings[1]) > -(40f64.to_radians().cos())
         })
         .collect();
+    (long_degree, corner)
+}
+
+/// The mean of a cluster's pixels.
+fn centre_of(members: &[(usize, usize)]) -> Vec2 {
+    let n = members.len() as f64;
+    Vec2::new(
+        members.iter().map(|m| m.0 as f64).sum::<f64>() / n,
+        members.iter().map(|m| m.1 as f64).sum::<f64>() / n,
+    )
+}
+
+/// A wall seen from a node: (node, pixels in order away from it, node reached).
+type Chain = (usize, Vec<(usize, usize)>, Option<usize>);
+
+/// Every chain of branches from a node, through pass-through junctions, to the node it
+/// reaches (if any).
+fn wall_chains(
+    clusters: &[Vec<(usize, usize)>],
+    branches: &[Branch],
+    long_degree: &[usize],
+    corner: &[bool],
+    long: usize,
+) -> Vec<Chain> {
     let is_node = |c: usize| long_degree[c] >= 3 || corner[c];
     // Edges between clusters: (other end, branch index) per cluster.
     let mut edges: Vec<Vec<(Option<usize>, usize)>> = vec![Vec::new(); clusters.len()];
@@ -577,11 +623,6 @@ fn analyse(
         }
         (pixels, None)
     };
-    let mut node_of = vec![usize::MAX; clusters.len()];
-    let mut nodes = Vec::new();
-    let mut walls = Vec::new();
-    // (node, pixels, node reached)
-    type Chain = (usize, Vec<(usize, usize)>, Option<usize>);
     let mut chains: Vec<Chain> = Vec::new();
     for (c, out) in edges.iter().enumerate() {
         if !is_node(c) {
@@ -592,6 +633,33 @@ fn analyse(
             chains.push((c, pixels, end));
         }
     }
+    chains
+}
+
+/// The skeleton analysis (pure Rust).
+fn analyse(
+    skel: &[bool],
+    dist: &[f32],
+    grey: &[f64],
+    w: usize,
+    h: usize,
+    ppm: f64,
+    opts: &VisionOptions,
+) -> FrameDetection {
+    let sk = Skeleton { skel, w, h };
+    let clusters = junction_clusters(&junction_pixels(&sk), w, h);
+    let zone = node_zones(&sk, &clusters);
+    let branches = trace_branches(&sk, &clusters, &zone);
+    // Each node: fit the centre line of every incident branch near it, refined across
+    // the line on the grey image, and meet them.
+    let sample = |p: Vec2| super::camera::bilinear(grey, w, h, p);
+    let long = (0.5 * ppm) as usize;
+    let (long_degree, corner) = node_kinds(&clusters, &branches, ppm);
+    let is_node = |c: usize| long_degree[c] >= 3 || corner[c];
+    let chains = wall_chains(&clusters, &branches, &long_degree, &corner, long);
+    let mut node_of = vec![usize::MAX; clusters.len()];
+    let mut nodes = Vec::new();
+    let mut walls = Vec::new();
     // The centre line of a wall near a point on it: the skeleton pixels between
     // `skip_near_node_mm` and `skip + fit_length_mm` from it, refined across the line on the
     // grey image (the grey-level centroid of the profile).
