@@ -226,6 +226,83 @@ enum EdgeKind {
     Support(Support),
 }
 
+/// Refuses a spec with a non-finite node, a wall naming a missing node, too few or
+/// non-finite points, segments that do not run from 0 to the wall's length, or a cut
+/// that is not strictly inside.
+fn check_spec(spec: &NetworkSpec) -> Result<(), NetworkError> {
+    for (i, n) in spec.nodes.iter().enumerate() {
+        if !n.position.is_finite() {
+            return Err(NetworkError::BadNode {
+                node: i,
+                message: "position is not finite".into(),
+            });
+        }
+    }
+    for w in &spec.walls {
+        let bad = |m: &str| NetworkError::BadWall {
+            tag: w.tag,
+            message: m.into(),
+        };
+        if w.a >= spec.nodes.len() || w.b >= spec.nodes.len() {
+            return Err(bad("names a node that is not in the network"));
+        }
+        if w.points.len() < 2 || w.points.iter().any(|p| !p.is_finite()) {
+            return Err(bad("needs at least two finite points"));
+        }
+        let len = scenes::geom::polyline_length(&w.points);
+        if w.segments.len() < 3
+            || w.segments[0] != 0.0
+            || (w.segments[w.segments.len() - 1] - len).abs() > 1e-6 * len.max(1.0)
+            || w.segments.windows(2).any(|p| p[1] - p[0] <= 1e-6)
+        {
+            return Err(bad(
+                "segments must run from 0 to the wall's length, increasing, at least two",
+            ));
+        }
+        if let Some(c) = w.cut_at {
+            if c == 0 || c + 1 >= w.segments.len() {
+                return Err(bad("a cut must lie strictly inside the wall, at a segment boundary between two others"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The spanning forest over the bodies (edge `i` in it or not): supports, then hinges,
+/// then welds; what closes a loop is an impulse joint (only welds and supports can), so a
+/// hinge that closes one is an error (`Err` with its edge).
+fn spanning_forest(nb: usize, edges: &[Edge]) -> Result<Vec<bool>, usize> {
+    let mut parent: Vec<usize> = (0..nb).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let rank = |e: &Edge| match e.kind {
+        EdgeKind::Support(_) => 0,
+        EdgeKind::Spring { .. } => 1,
+        EdgeKind::Weld => 2,
+    };
+    let mut order: Vec<usize> = (0..edges.len()).collect();
+    order.sort_by_key(|&i| rank(&edges[i]));
+    let mut tree = vec![false; edges.len()];
+    for &i in &order {
+        let (r1, r2) = (
+            find(&mut parent, edges[i].b1),
+            find(&mut parent, edges[i].b2),
+        );
+        if r1 != r2 {
+            parent[r1] = r2;
+            tree[i] = true;
+        } else if matches!(edges[i].kind, EdgeKind::Spring { .. }) {
+            return Err(i);
+        }
+    }
+    Ok(tree)
+}
+
 struct Edge {
     /// Body indices (0 = ground).
     b1: usize,
@@ -243,42 +320,7 @@ struct PendingSpring {
 
 impl Network {
     pub fn build(spec: NetworkSpec) -> Result<Network, NetworkError> {
-        for (i, n) in spec.nodes.iter().enumerate() {
-            if !n.position.is_finite() {
-                return Err(NetworkError::BadNode {
-                    node: i,
-                    message: "position is not finite".into(),
-                });
-            }
-        }
-        for w in &spec.walls {
-            let bad = |m: &str| NetworkError::BadWall {
-                tag: w.tag,
-                message: m.into(),
-            };
-            if w.a >= spec.nodes.len() || w.b >= spec.nodes.len() {
-                return Err(bad("names a node that is not in the network"));
-            }
-            if w.points.len() < 2 || w.points.iter().any(|p| !p.is_finite()) {
-                return Err(bad("needs at least two finite points"));
-            }
-            let len = scenes::geom::polyline_length(&w.points);
-            if w.segments.len() < 3
-                || w.segments[0] != 0.0
-                || (w.segments[w.segments.len() - 1] - len).abs() > 1e-6 * len.max(1.0)
-                || w.segments.windows(2).any(|p| p[1] - p[0] <= 1e-6)
-            {
-                return Err(bad(
-                    "segments must run from 0 to the wall's length, increasing, at least two",
-                ));
-            }
-            if let Some(c) = w.cut_at {
-                if c == 0 || c + 1 >= w.segments.len() {
-                    return Err(bad("a cut must lie strictly inside the wall, at a segment boundary between two others"));
-                }
-            }
-        }
-
+        check_spec(&spec)?;
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::ZERO;
         world.integration_parameters.dt = 1.0; // ms
@@ -432,40 +474,13 @@ impl Network {
             }
         }
 
-        // Spanning forest: supports, then hinges, then welds; what closes a loop is an
-        // impulse joint (only welds and supports can).
         let nb = handles.len();
-        let mut parent: Vec<usize> = (0..nb).collect();
-        fn find(p: &mut [usize], mut x: usize) -> usize {
-            while p[x] != x {
-                p[x] = p[p[x]];
-                x = p[x];
-            }
-            x
-        }
-        let rank = |e: &Edge| match e.kind {
-            EdgeKind::Support(_) => 0,
-            EdgeKind::Spring { .. } => 1,
-            EdgeKind::Weld => 2,
-        };
-        let mut order: Vec<usize> = (0..edges.len()).collect();
-        order.sort_by_key(|&i| rank(&edges[i]));
-        let mut tree = vec![false; edges.len()];
-        for &i in &order {
-            let (r1, r2) = (
-                find(&mut parent, edges[i].b1),
-                find(&mut parent, edges[i].b2),
-            );
-            if r1 != r2 {
-                parent[r1] = r2;
-                tree[i] = true;
-            } else if matches!(edges[i].kind, EdgeKind::Spring { .. }) {
-                return Err(NetworkError::BadWall {
-                    tag: spec.walls[pending_wall(&edges[i], &pending)].tag,
-                    message: "a hinge closes a loop (two walls join the same nodes without a node between them)".into(),
-                });
-            }
-        }
+        let tree = spanning_forest(nb, &edges).map_err(|i| NetworkError::BadWall {
+            tag: spec.walls[pending_wall(&edges[i], &pending)].tag,
+            message:
+                "a hinge closes a loop (two walls join the same nodes without a node between them)"
+                    .into(),
+        })?;
         // Orient the tree from the ground (or any root of a floating part) outward.
         let mut adj: Vec<Vec<usize>> = vec![Vec::new(); nb];
         for (i, e) in edges.iter().enumerate() {
