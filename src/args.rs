@@ -782,3 +782,86 @@ impl From<&CompressArgs> for workflows::compress::CompressRequest {
         }
     }
 }
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("{s:?}: give the shard as I/N, e.g. 0/4"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("{v:?} is not a count"))
+    };
+    let (i, n) = (num(i)?, num(n)?);
+    if n == 0 || i >= n {
+        return Err(format!("{s:?}: give I/N with 0 ≤ I < N"));
+    }
+    Ok((i, n))
+}
+
+#[derive(Args)]
+pub struct ValidateArgs {
+    /// A part to plan (.dxf, .svg, .json or builtin:NAME); repeat for several.
+    #[arg(long = "pattern", required = true)]
+    patterns: Vec<String>,
+    /// A block preset (regular, typical, harsh); repeat for several.
+    #[arg(long = "preset", default_value = "typical")]
+    presets: Vec<scenes::generate::Preset>,
+    /// Blocks per pattern and preset.
+    #[arg(long, default_value_t = 10)]
+    seeds: usize,
+    /// The study's seed (every block's seed derives from it and the run's index).
+    #[arg(long, default_value_t = 1)]
+    study_seed: u64,
+    /// Block size WIDTHxHEIGHT in mm.
+    #[arg(long, default_value = "1000x800", value_parser = parse_size)]
+    size: [f64; 2],
+    /// Planner settings (TOML).
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// Override any setting (see `honeycut plan --set`).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
+    /// Run the one block of this seed (a failing run's reproduction).
+    #[arg(long)]
+    block_seed: Option<u64>,
+    /// Run only this share of the study, I/N (its own rows file; `honeycut merge` joins them).
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
+    /// Folder for the rows (runs.jsonl) and the summary (summary.json).
+    #[arg(long, default_value = "study")]
+    out: PathBuf,
+    /// Finish a stopped study in --out, keeping its finished runs.
+    #[arg(long)]
+    resume: bool,
+}
+
+impl From<&ValidateArgs> for workflows::validate::StudyRequest {
+    fn from(a: &ValidateArgs) -> Self {
+        workflows::validate::StudyRequest {
+            patterns: a.patterns.clone(),
+            presets: a.presets.clone(),
+            seeds: a.seeds,
+            study_seed: a.study_seed,
+            size_mm: a.size,
+            settings: SettingsSource {
+                file: a.settings.clone(),
+                set: a.set.clone(),
+            },
+            block_seed: a.block_seed,
+            shard: a.shard,
+            out: a.out.clone(),
+            resume: a.resume,
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct MergeArgs {
+    /// The shards' rows files (runs.shard-I-of-N.jsonl).
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Folder for the merged study.
+    #[arg(long, default_value = "study")]
+    pub out: PathBuf,
+}

@@ -47,6 +47,11 @@ enum Command {
     Score(ScoreArgs),
     /// In-plane compression test of a patch of core: curve and effective modulus.
     Compress(CompressArgs),
+    /// Validate the planner on synthetic blocks: plan, check, score and cut every run on
+    /// the twin; success rate with its interval, where it fails, one command per failure.
+    Validate(ValidateArgs),
+    /// Combine the shards of a study (`validate --shard I/N`) into the study.
+    Merge(MergeArgs),
     /// List the bundled test shapes (use them as `builtin:NAME`).
     Shapes,
     /// Run the pipeline as far as it reaches today on an embedded default, into a folder.
@@ -66,11 +71,8 @@ fn run(command: Command, out: &Output) -> Result<()> {
         Command::Generate(a) => {
             let r = generate::GenerateRequest::from(&a);
             if a.print_params {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&generate::params_of(&r)?)?
-                );
-                return Ok(());
+                let params = serde_json::to_string_pretty(&generate::params_of(&r)?)?;
+                return out.print(&format!("{params}\n"));
             }
             out.report(&generate::generate(&r, out)?)
         }
@@ -79,8 +81,7 @@ fn run(command: Command, out: &Output) -> Result<()> {
         Command::Plan(a) => {
             let r = plan::PlanRequest::from(&a);
             if a.print_settings {
-                print!("{}", plan::settings_of(&r)?.to_toml());
-                return Ok(());
+                return out.print(&plan::settings_of(&r)?.to_toml());
             }
             let report = plan::plan(&r, out)?;
             out.report(&report)?;
@@ -114,15 +115,17 @@ fn run(command: Command, out: &Output) -> Result<()> {
         Command::Calibrate(a) => out.report(&scan::calibrate(&(&a).into(), out)?),
         Command::Score(a) => out.report(&score::score(&(&a).into(), out)?),
         Command::Compress(a) => out.report(&compress::compress(&(&a).into(), out)?),
+        Command::Validate(a) => out.report(&validate::validate(&(&a).into(), out)?),
+        Command::Merge(a) => out.report(&validate::merge(&a.shards, &a.out)?),
         Command::Shapes => out.report(&inspect::shapes()?),
         Command::Demo { out: dir, seed } => {
             let report = demo::demo(&dir, seed, out, &mut |step| {
                 if !out.json {
-                    print!("{step}");
+                    let _ = out.print(&step.to_string());
                 }
             })?;
             if out.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                out.print(&format!("{}\n", serde_json::to_string_pretty(&report)?))?;
             }
             Ok(())
         }

@@ -25,11 +25,21 @@ impl Output {
     /// Prints the report as JSON when asked, else its text.
     pub fn report<T: serde::Serialize + std::fmt::Display>(&self, value: &T) -> anyhow::Result<()> {
         if self.json {
-            println!("{}", serde_json::to_string_pretty(value)?);
+            self.print(&format!("{}\n", serde_json::to_string_pretty(value)?))
         } else {
-            print!("{value}");
+            self.print(&value.to_string())
         }
-        Ok(())
+    }
+
+    /// Writes `text` to stdout; a reader that went away (`| head`) ends the output
+    /// quietly instead of a panic.
+    pub fn print(&self, text: &str) -> anyhow::Result<()> {
+        use std::io::Write as _;
+        let mut out = std::io::stdout().lock();
+        match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+            r => Ok(r?),
+        }
     }
 }
 

@@ -175,8 +175,10 @@ impl Settings {
                     ))
                 })?;
             if !table.contains_key(name) {
+                let valid: Vec<&str> = table.keys().map(String::as_str).collect();
                 return Err(bad(format!(
-                    "{section} has no setting {name:?} (see --print-settings)"
+                    "{section} has no setting {name:?}; its settings are {}",
+                    valid.join(", ")
                 )));
             }
             // Integers are accepted where floats are expected.

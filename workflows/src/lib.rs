@@ -36,6 +36,7 @@ pub mod score;
 pub mod settings;
 pub mod simulate;
 mod text;
+pub mod validate;
 
 pub use error::{Error, Result};
 pub use progress::{Cancel, Progress, Quiet};

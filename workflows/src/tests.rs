@@ -209,3 +209,142 @@ fn requests_round_trip_through_json_and_take_their_defaults() {
     assert_eq!(back, r);
     assert!(serde_json::from_str::<PlanRequest>(r#"{"blok": "b.json"}"#).is_err());
 }
+
+/// A study of four runs (two presets, two blocks each) on a block the flange fits.
+fn study(out: PathBuf) -> crate::validate::StudyRequest {
+    crate::validate::StudyRequest {
+        patterns: vec!["builtin:flange".into()],
+        presets: vec![
+            scenes::generate::Preset::Typical,
+            scenes::generate::Preset::Harsh,
+        ],
+        seeds: 2,
+        study_seed: 11,
+        size_mm: [650.0, 560.0],
+        settings: SettingsSource {
+            file: None,
+            set: vec!["search.shifts=2".into()],
+        },
+        out,
+        ..Default::default()
+    }
+}
+
+/// Stops the study after `after` runs.
+struct StopAfter {
+    after: u64,
+    done: std::sync::atomic::AtomicU64,
+}
+
+impl crate::Progress for StopAfter {
+    fn set(&self, done: u64) {
+        self.done.store(done, std::sync::atomic::Ordering::Relaxed);
+    }
+    fn cancelled(&self) -> bool {
+        self.done.load(std::sync::atomic::Ordering::Relaxed) >= self.after
+    }
+}
+
+#[test]
+fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
+    use crate::validate::{merge, read_rows, validate};
+    let dir = scratch("study");
+    let whole = validate(&study(dir.join("whole")), &Quiet::default()).expect("study");
+    assert_eq!(whole.runs, 4);
+    let rows = read_rows(&whole.rows_file).expect("rows");
+    assert_eq!(rows.len(), 4);
+    // Every run was planned, checked by the independent checker, scored and cut.
+    for r in &rows {
+        assert!(
+            r.cuts > 100 && r.cycle_time_s > 0.0 && r.max_damage > 0.0,
+            "{r:?}"
+        );
+        assert!(r.violations.is_empty(), "{:?}", r.violations);
+        assert_eq!(
+            r.uncut_walls, 0,
+            "run {}: the part did not come free",
+            r.index
+        );
+    }
+    // In two shards, merged.
+    let shards: Vec<PathBuf> = (0..2)
+        .map(|i| {
+            let r = crate::validate::StudyRequest {
+                shard: Some((i, 2)),
+                ..study(dir.join("sharded"))
+            };
+            validate(&r, &Quiet::default()).expect("shard").rows_file
+        })
+        .collect();
+    let merged = merge(&shards, &dir.join("merged")).expect("merge");
+    assert_eq!(read_rows(&merged.rows_file).expect("rows"), rows);
+    assert_eq!(merged.success, whole.success);
+    assert_eq!(merged.study, whole.study);
+    // Stopped after one run, then resumed.
+    let stop = StopAfter {
+        after: 1,
+        done: Default::default(),
+    };
+    let e = validate(&study(dir.join("stopped")), &stop).expect_err("stopped");
+    assert!(matches!(e, Error::Cancelled { .. }), "{e}");
+    assert_eq!(
+        read_rows(&dir.join("stopped/runs.jsonl"))
+            .expect("rows")
+            .len(),
+        1
+    );
+    let resumed = validate(
+        &crate::validate::StudyRequest {
+            resume: true,
+            ..study(dir.join("stopped"))
+        },
+        &Quiet::default(),
+    )
+    .expect("resume");
+    assert_eq!(resumed.resumed, 1);
+    assert_eq!(read_rows(&resumed.rows_file).expect("rows"), rows);
+    // What merge refuses: a shard given twice, a shard missing, another study's shard.
+    let twice = merge(&[shards[0].clone(), shards[0].clone()], &dir.join("m2")).expect_err("twice");
+    assert!(twice.to_string().contains("twice"), "{twice}");
+    let missing = merge(&shards[1..], &dir.join("m3")).expect_err("missing");
+    assert!(missing.to_string().contains("missing"), "{missing}");
+    let other = validate(
+        &crate::validate::StudyRequest {
+            study_seed: 12,
+            seeds: 1,
+            presets: vec![scenes::generate::Preset::Typical],
+            shard: Some((0, 2)),
+            ..study(dir.join("other"))
+        },
+        &Quiet::default(),
+    )
+    .expect("other study");
+    let mixed = merge(&[shards[0].clone(), other.rows_file], &dir.join("m4")).expect_err("mixed");
+    assert!(mixed.to_string().contains("of study"), "{mixed}");
+    // Resuming into another study's folder is refused.
+    let wrong = validate(
+        &crate::validate::StudyRequest {
+            resume: true,
+            study_seed: 99,
+            ..study(dir.join("whole"))
+        },
+        &Quiet::default(),
+    )
+    .expect_err("another study");
+    assert!(wrong.to_string().contains("not this one"), "{wrong}");
+}
+
+#[test]
+fn an_unknown_setting_lists_the_valid_ones() {
+    let e = SettingsSource {
+        file: None,
+        set: vec!["cut.knife_angle=20".into()],
+    }
+    .load()
+    .expect_err("unknown");
+    let m = e.to_string();
+    assert!(
+        m.contains("knife_angle_limit_deg") && m.contains("node_clearance_mm"),
+        "{m}"
+    );
+}

@@ -1,0 +1,848 @@
+//! `validate`: a study of the planner on synthetic blocks. Each run generates a block
+//! (its seed derived from the study's seed and the run's index), plans a part on it,
+//! checks the plan by an independent geometric checker, scores every cut on the physics
+//! and runs the program on the twin against the block; the outcome is one row. Rows are
+//! appended to `runs.jsonl` as runs finish, so a stopped study keeps every finished run
+//! and `resume` finishes it; `--shard I/N` runs its share into its own file, and
+//! [`merge`] combines the shards into the same study a single process would have made.
+
+use crate::error::{refuse, write_file};
+use crate::progress::{Progress, Step};
+use crate::settings::SettingsSource;
+use crate::{Error, Result};
+use driver::emulator::Faults;
+use driver::runner::{self, RunOptions};
+use planner::plan::{Plan, ProblemReason};
+use scenes::generate::Preset;
+use scenes::geom::{point_segment_distance, Vec2};
+use scenes::stats::Distribution;
+use scenes::Block;
+use serde::{Deserialize, Serialize};
+use sim::physics::scorer::{PhysicsScorer, PlungeAt, PlungeModel};
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// A study: every pattern on every preset, `seeds` blocks each.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StudyRequest {
+    /// Parts to plan (files or `builtin:NAME`).
+    pub patterns: Vec<String>,
+    pub presets: Vec<Preset>,
+    /// Blocks per pattern and preset.
+    pub seeds: usize,
+    /// The study's seed: every block's seed is derived from it and the run's index.
+    pub study_seed: u64,
+    pub size_mm: [f64; 2],
+    pub settings: SettingsSource,
+    /// Run only this one block seed (reproduces one run of a study alone).
+    pub block_seed: Option<u64>,
+    /// This process's share: (index, count) — runs whose index ≡ index (mod count).
+    pub shard: Option<(usize, usize)>,
+    /// Where rows, the summary and the report go.
+    pub out: PathBuf,
+    /// Finish a stopped study in `out` (its finished runs are kept, not rerun).
+    pub resume: bool,
+}
+
+impl Default for StudyRequest {
+    fn default() -> Self {
+        StudyRequest {
+            patterns: vec![format!("builtin:{}", scenes::shapes::DEFAULT_SHAPE)],
+            presets: vec![Preset::Typical],
+            seeds: 10,
+            study_seed: 1,
+            size_mm: [1000.0, 800.0],
+            settings: SettingsSource::default(),
+            block_seed: None,
+            shard: None,
+            out: PathBuf::from("study"),
+            resume: false,
+        }
+    }
+}
+
+/// How a run ended, worst first when several apply.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Every rule kept, the part came free on the twin, every cut settled.
+    Ok,
+    /// The planner left problem points (listed by kind).
+    Problems,
+    /// A cut's plunge did not settle on the physics.
+    PhysicsUnconverged,
+    /// The part did not come free on the twin: unsevered walls still join it to the
+    /// rest of the block.
+    WallsUncut,
+    /// The independent checker found a rule broken that the plan did not flag.
+    RuleViolated,
+    /// The part does not fit the block.
+    DoesNotFit,
+    /// Something else failed (the message says what).
+    Failed,
+}
+
+/// One run of a study.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunRow {
+    /// The study this row belongs to (a hash of its request, shards and resume aside).
+    pub study: String,
+    pub index: usize,
+    pub preset: Preset,
+    pub pattern: String,
+    pub block_seed: u64,
+    pub outcome: Outcome,
+    /// Problem points by kind.
+    pub problems: BTreeMap<String, usize>,
+    /// What the independent checker found (rules the plan broke without flagging).
+    pub violations: Vec<String>,
+    pub cuts: usize,
+    pub double_wall_cuts: usize,
+    pub max_deviation_mm: f64,
+    pub min_node_distance_mm: f64,
+    pub mean_node_distance_mm: f64,
+    pub mean_damage: f64,
+    pub max_damage: f64,
+    pub unconverged: usize,
+    /// Nodes of the block's rest still joined to the part after the twin's plunges.
+    pub uncut_walls: usize,
+    pub cycle_time_s: f64,
+    pub message: Option<String>,
+    /// The one command that reproduces this run alone.
+    pub reproduce: String,
+}
+
+/// A count with its success rate and 95 % interval.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Rate {
+    pub runs: usize,
+    pub ok: usize,
+    pub rate: f64,
+    /// Wilson score interval, 95 %.
+    pub interval_95: [f64; 2],
+}
+
+impl Rate {
+    fn of<'r>(rows: impl Iterator<Item = &'r RunRow>) -> Rate {
+        let (mut runs, mut ok) = (0, 0);
+        for r in rows {
+            runs += 1;
+            ok += usize::from(r.outcome == Outcome::Ok);
+        }
+        Rate {
+            runs,
+            ok,
+            rate: ok as f64 / runs.max(1) as f64,
+            interval_95: wilson(ok, runs, 1.959_963_985),
+        }
+    }
+}
+
+/// The Wilson score interval of `k` successes in `n` trials at `z` standard deviations.
+pub fn wilson(k: usize, n: usize, z: f64) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (n, p) = (n as f64, k as f64 / n as f64);
+    let z2 = z * z;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
+/// What a study found.
+#[derive(Clone, Debug, Serialize)]
+pub struct StudyReport {
+    pub study: String,
+    pub runs: usize,
+    pub success: Rate,
+    pub by_outcome: BTreeMap<String, usize>,
+    pub by_preset: BTreeMap<String, Rate>,
+    pub by_pattern: BTreeMap<String, Rate>,
+    pub cuts: Distribution,
+    pub double_wall_cuts: Distribution,
+    pub max_deviation_mm: Distribution,
+    pub min_node_distance_mm: Distribution,
+    pub max_damage: Distribution,
+    pub cycle_time_s: Distribution,
+    /// The failing runs (up to 20), worst outcome first, each with its command.
+    pub failing: Vec<RunRow>,
+    /// The runs with the worst damage among those that did not fail (up to 5).
+    pub worst_damage: Vec<RunRow>,
+    pub rows_file: PathBuf,
+    pub summary_file: PathBuf,
+    /// Runs carried over from an earlier, stopped call.
+    pub resumed: usize,
+}
+
+/// What each run of the study is: (index, preset, pattern, block seed).
+fn plan_runs(r: &StudyRequest) -> Vec<(usize, Preset, String, u64)> {
+    let combos: Vec<(Preset, &String)> = r
+        .presets
+        .iter()
+        .flat_map(|&p| r.patterns.iter().map(move |s| (p, s)))
+        .collect();
+    let blocks = if r.block_seed.is_some() { 1 } else { r.seeds };
+    (0..blocks * combos.len())
+        .map(|i| {
+            let (preset, pattern) = combos[i % combos.len()];
+            let seed = r.block_seed.unwrap_or_else(|| block_seed(r.study_seed, i));
+            (i, preset, pattern.clone(), seed)
+        })
+        .collect()
+}
+
+/// A run's block seed: the study's seed and the run's index mixed (splitmix64).
+pub fn block_seed(study_seed: u64, index: usize) -> u64 {
+    let mut z = study_seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) % 1_000_000_000
+}
+
+/// The study's identity: what it runs, not how it is split or resumed (FNV-1a of its
+/// request as JSON).
+fn study_id(r: &StudyRequest) -> String {
+    let key = StudyRequest {
+        shard: None,
+        resume: false,
+        out: PathBuf::new(),
+        ..r.clone()
+    };
+    let text = serde_json::to_string(&key).unwrap_or_default();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+fn rows_file(r: &StudyRequest) -> PathBuf {
+    match r.shard {
+        Some((i, n)) => r.out.join(format!("runs.shard-{i}-of-{n}.jsonl")),
+        None => r.out.join("runs.jsonl"),
+    }
+}
+
+/// Reads a rows file (JSON lines), naming the line of a row that does not read.
+pub fn read_rows(path: &Path) -> Result<Vec<RunRow>> {
+    let text = crate::error::read_text(path, "cannot read the study's rows")?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| Error::Content {
+                path: path.to_path_buf(),
+                message: format!("line {}: not a study row: {e}", i + 1),
+            })
+        })
+        .collect()
+}
+
+/// Runs the study (or this process's shard of it), appending a row as each run finishes.
+pub fn validate(r: &StudyRequest, progress: &dyn Progress) -> Result<StudyReport> {
+    if r.patterns.is_empty() || r.presets.is_empty() {
+        refuse!("give at least one --pattern and one --preset");
+    }
+    if r.seeds == 0 && r.block_seed.is_none() {
+        refuse!("--seeds 0: give at least one block per pattern and preset");
+    }
+    if let Some((i, n)) = r.shard {
+        if n == 0 || i >= n {
+            refuse!("--shard {i}/{n}: give I/N with 0 ≤ I < N");
+        }
+    }
+    let settings = r.settings.load()?;
+    // Every pattern loads before any run starts.
+    let patterns: BTreeMap<&String, scenes::pattern::Pattern> = r
+        .patterns
+        .iter()
+        .map(|p| Ok((p, scenes::shapes::load_any(p, &Default::default())?)))
+        .collect::<Result<_>>()?;
+    std::fs::create_dir_all(&r.out).map_err(|source| Error::File {
+        path: r.out.clone(),
+        what: "cannot create the study folder",
+        source,
+    })?;
+    let id = study_id(r);
+    let path = rows_file(r);
+    let mut done: Vec<RunRow> = if r.resume && path.exists() {
+        read_rows(&path)?
+    } else {
+        Vec::new()
+    };
+    if let Some(other) = done.iter().find(|row| row.study != id) {
+        refuse!(
+            "{}: its rows are of study {}, not this one ({id}): resume with the same patterns, presets, seeds, size and settings, or use another --out",
+            path.display(),
+            other.study
+        );
+    }
+    let resumed = done.len();
+    let finished: BTreeSet<usize> = done.iter().map(|row| row.index).collect();
+    let todo: Vec<_> = plan_runs(r)
+        .into_iter()
+        .filter(|(i, ..)| r.shard.is_none_or(|(k, n)| i % n == k) && !finished.contains(i))
+        .collect();
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(r.resume)
+        .write(true)
+        .truncate(!r.resume)
+        .open(&path)
+        .map_err(|source| Error::File {
+            path: path.clone(),
+            what: "cannot write the study's rows",
+            source,
+        })?;
+    let scratch = r.out.join(".scratch");
+    std::fs::create_dir_all(&scratch).map_err(|source| Error::File {
+        path: scratch.clone(),
+        what: "cannot create a scratch folder",
+        source,
+    })?;
+    let step = Step::new(progress, "validating", Some(todo.len() as u64));
+    for (k, (index, preset, pattern, seed)) in todo.iter().enumerate() {
+        if progress.cancelled() {
+            break;
+        }
+        let run = RunSpec {
+            study: &id,
+            index: *index,
+            preset: *preset,
+            pattern,
+            block_seed: *seed,
+            size_mm: r.size_mm,
+            settings: &settings,
+            settings_source: &r.settings,
+            scratch: &scratch,
+        };
+        let row = one_run(&run, &patterns[pattern]);
+        let line = serde_json::to_string(&row).map_err(|e| Error::Request(e.to_string()))?;
+        // Written and flushed before the next run: a full disk or a stop loses nothing
+        // that finished.
+        writeln!(file, "{line}")
+            .and_then(|()| file.flush())
+            .map_err(|source| Error::File {
+                path: path.clone(),
+                what: "cannot write the study's rows",
+                source,
+            })?;
+        done.push(row);
+        step.set(k as u64 + 1);
+    }
+    drop(step);
+    let _ = std::fs::remove_dir_all(&scratch);
+    if progress.cancelled() {
+        return Err(Error::Cancelled {
+            what: format!(
+                "{} of {} runs are in {}; finish with --resume",
+                done.len(),
+                resumed + todo.len(),
+                path.display()
+            ),
+        });
+    }
+    summarise(id, done, path, &r.out, resumed)
+}
+
+/// What one run needs.
+struct RunSpec<'a> {
+    study: &'a str,
+    index: usize,
+    preset: Preset,
+    pattern: &'a str,
+    block_seed: u64,
+    size_mm: [f64; 2],
+    settings: &'a planner::Settings,
+    settings_source: &'a SettingsSource,
+    scratch: &'a Path,
+}
+
+/// One run: generate, plan, check, score, cut on the twin. Never fails: what went wrong
+/// is the row's outcome.
+fn one_run(s: &RunSpec, pattern: &scenes::pattern::Pattern) -> RunRow {
+    let mut row = RunRow {
+        study: s.study.to_string(),
+        index: s.index,
+        preset: s.preset,
+        pattern: s.pattern.to_string(),
+        block_seed: s.block_seed,
+        outcome: Outcome::Ok,
+        problems: BTreeMap::new(),
+        violations: Vec::new(),
+        cuts: 0,
+        double_wall_cuts: 0,
+        max_deviation_mm: f64::NAN,
+        min_node_distance_mm: f64::NAN,
+        mean_node_distance_mm: f64::NAN,
+        mean_damage: f64::NAN,
+        max_damage: f64::NAN,
+        unconverged: 0,
+        uncut_walls: 0,
+        cycle_time_s: f64::NAN,
+        message: None,
+        reproduce: reproduce_command(s),
+    };
+    if let Err(e) = run_into(s, pattern, &mut row) {
+        row.outcome = match &e {
+            Error::Plan(planner::PlanError::DoesNotFit { .. }) => Outcome::DoesNotFit,
+            _ => Outcome::Failed,
+        };
+        row.message = Some(e.to_string());
+    }
+    row
+}
+
+fn reproduce_command(s: &RunSpec) -> String {
+    let mut c = format!(
+        "honeycut validate --pattern {} --preset {} --block-seed {} --size {}x{}",
+        s.pattern, s.preset, s.block_seed, s.size_mm[0], s.size_mm[1]
+    );
+    if let Some(f) = &s.settings_source.file {
+        c += &format!(" --settings {}", f.display());
+    }
+    for o in &s.settings_source.set {
+        c += &format!(" --set {o}");
+    }
+    c
+}
+
+fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -> Result<()> {
+    let g =
+        scenes::generate::generate(&s.preset.params(), s.size_mm[0], s.size_mm[1], s.block_seed)?;
+    let block = g.block;
+    let geometric = planner::scorer::GeometricScorer {
+        optimal_node_distance_mm: s.settings.cut.optimal_node_distance_mm(),
+    };
+    let plan = planner::plan(&block, pattern, s.settings, &geometric)?;
+    row.cuts = plan.cuts.len();
+    row.double_wall_cuts = plan.cuts.iter().filter(|c| c.double).count();
+    for p in &plan.problems {
+        let kind = serde_json::to_value(p.reason)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default();
+        *row.problems.entry(kind).or_default() += 1;
+    }
+    let nd: Vec<f64> = plan.cuts.iter().map(|c| c.node_distance_mm).collect();
+    row.max_deviation_mm = plan.as_cut.max_deviation_mm;
+    row.min_node_distance_mm = nd.iter().copied().fold(f64::INFINITY, f64::min);
+    row.mean_node_distance_mm = nd.iter().sum::<f64>() / nd.len().max(1) as f64;
+    row.violations = check_rules(&block, &plan, s.settings);
+    // Physics: every cut in cutting order on the fast model.
+    let scorer = PhysicsScorer::new(&block, s.settings.knife());
+    let plunges: Vec<PlungeAt> = plan
+        .cuts
+        .iter()
+        .map(|c| PlungeAt {
+            at: Vec2::new(c.x_mm, c.y_mm),
+            knife_rad: c.knife_deg.to_radians(),
+        })
+        .collect();
+    let scored = scorer
+        .simulate_in_order(&plunges, PlungeModel::Fast, false, &|_, _| {}, &|| false)
+        .unwrap_or_default();
+    let damage: Vec<f64> = scored
+        .iter()
+        .flat_map(|d| d.walls.iter().map(|w| w.damage))
+        .collect();
+    row.unconverged = damage.iter().filter(|d| !d.is_finite()).count();
+    let finite: Vec<f64> = damage.iter().copied().filter(|d| d.is_finite()).collect();
+    row.mean_damage = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+    row.max_damage = finite.iter().copied().fold(0.0, f64::max);
+    // The twin: the program through the job runner, cutting the true block.
+    let (program, _) = planner::gcode::write(&plan, &s.settings.machine)?;
+    let motion = sim::machine::MotionSettings::for_machine(&s.settings.machine);
+    row.cycle_time_s = sim::machine::run(&program, &motion, &s.settings.machine)?.cycle_time_s;
+    let job = driver::job::Job::parse("validation run", &program, &motion, [0.0; 4])?;
+    let ctl = crate::machine::twin_controller(
+        &s.settings.machine,
+        s.settings.knife(),
+        Some(block.clone()),
+        Faults::default(),
+    );
+    let mut twin = driver::twin::TwinMachine::new(ctl);
+    let journal = s.scratch.join(format!("run-{}.journal.json", s.index));
+    runner::run_job(
+        &mut twin,
+        &job,
+        &RunOptions {
+            journal: journal.clone(),
+            machine: s.settings.machine.clone(),
+            home_first: false,
+            stop: None,
+        },
+        &mut |_| {},
+    )?;
+    let _ = std::fs::remove_file(&journal);
+    let reach = s.settings.cut.max_deviation_mm + block.cell_mm;
+    row.uncut_walls = still_attached(&block, &plan, twin.controller().severed_walls(), reach).len();
+    row.outcome = if !row.violations.is_empty() {
+        Outcome::RuleViolated
+    } else if row.uncut_walls > 0 {
+        Outcome::WallsUncut
+    } else if row.unconverged > 0 {
+        Outcome::PhysicsUnconverged
+    } else if !plan.problems.is_empty() {
+        Outcome::Problems
+    } else {
+        Outcome::Ok
+    };
+    Ok(())
+}
+
+/// The paper's rules checked by plain geometry over every node and wall segment (no
+/// index, none of the planner's code): a cut not flagged as a problem keeps the node
+/// clearance, lies within the deviation of the contour, is on a single wall and its
+/// blade (at the planned angle) clears every other wall. Returns what is broken.
+pub fn check_rules(block: &Block, plan: &Plan, settings: &planner::Settings) -> Vec<String> {
+    let c = &settings.cut;
+    let knife = settings.knife();
+    let mut out = Vec::new();
+    let contours: Vec<&Vec<Vec2>> = plan.contours_mm.iter().map(|k| &k.points).collect();
+    for (i, cut) in plan.cuts.iter().enumerate() {
+        let at = Vec2::new(cut.x_mm, cut.y_mm);
+        let flagged = |r: ProblemReason| cut.problems.iter().any(|p| ProblemReason::from(*p) == r);
+        let node = block
+            .nodes
+            .iter()
+            .map(|n| n.dist(at))
+            .fold(f64::INFINITY, f64::min);
+        if node < c.node_clearance_mm - 1e-6 && !flagged(ProblemReason::NodeZone) {
+            out.push(format!(
+                "cut {}: {node:.3} mm from a node (clearance {} mm)",
+                i + 1,
+                c.node_clearance_mm
+            ));
+        }
+        let dev = contours
+            .iter()
+            .flat_map(|k| {
+                (0..k.len()).map(move |j| point_segment_distance(at, k[j], k[(j + 1) % k.len()]).0)
+            })
+            .fold(f64::INFINITY, f64::min);
+        if dev > c.max_deviation_mm + 1e-6 && !flagged(ProblemReason::TooFar) {
+            out.push(format!(
+                "cut {}: {dev:.3} mm from the contour (at most {} mm)",
+                i + 1,
+                c.max_deviation_mm
+            ));
+        }
+        let Some(wall) = block.walls.get(cut.wall) else {
+            out.push(format!(
+                "cut {}: wall {} is not in the block",
+                i + 1,
+                cut.wall
+            ));
+            continue;
+        };
+        if wall.double && !flagged(ProblemReason::DoubleWall) {
+            out.push(format!("cut {}: wall {} is a double wall", i + 1, cut.wall));
+        }
+        if !flagged(ProblemReason::KnifeBlocked) {
+            let f = knife.footprint(at, cut.knife_deg.to_radians());
+            let touched = block.walls.iter().enumerate().find(|(w, other)| {
+                *w != cut.wall
+                    && other.points.windows(2).any(|s| {
+                        (0..4).any(|e| {
+                            scenes::geom::segment_intersection(f[e], f[(e + 1) % 4], s[0], s[1])
+                                .is_some()
+                        }) || scenes::geom::point_in_polygon(s[0], &f)
+                    })
+            });
+            if let Some((w, _)) = touched {
+                out.push(format!("cut {}: the blade touches wall {w}", i + 1));
+            }
+        }
+    }
+    out
+}
+
+/// Whether the part came free after the twin's plunges, by plain geometry and a
+/// union-find over the walls no plunge severed: returns the nodes of the block's rest
+/// (outside the part and more than the deviation plus a cell from its contours) that are
+/// still joined to a node in the part's material. Nodes near the contour outside it may
+/// go with the part (a cut relocated onto an outside node's walls takes that node along).
+pub fn still_attached(
+    block: &Block,
+    plan: &Plan,
+    severed: &BTreeSet<usize>,
+    reach_mm: f64,
+) -> Vec<usize> {
+    let inside = |p: Vec2| {
+        plan.contours_mm
+            .iter()
+            .filter(|c| scenes::geom::point_in_polygon(p, &c.points))
+            .count()
+            % 2
+            == 1
+    };
+    let near = |p: Vec2| {
+        plan.contours_mm.iter().any(|c| {
+            let n = c.points.len();
+            (0..n).any(|i| {
+                point_segment_distance(p, c.points[i], c.points[(i + 1) % n]).0 <= reach_mm
+            })
+        })
+    };
+    let mut parent: Vec<usize> = (0..block.nodes.len()).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    for (w, wall) in block.walls.iter().enumerate() {
+        if !severed.contains(&w) {
+            let (a, b) = (find(&mut parent, wall.a), find(&mut parent, wall.b));
+            parent[a] = b;
+        }
+    }
+    let mut part_roots = BTreeSet::new();
+    let mut rest = Vec::new();
+    for (i, &n) in block.nodes.iter().enumerate() {
+        if inside(n) {
+            part_roots.insert(find(&mut parent, i));
+        } else if !near(n) {
+            rest.push(i);
+        }
+    }
+    rest.into_iter()
+        .filter(|&i| part_roots.contains(&find(&mut parent, i)))
+        .collect()
+}
+
+/// The study's summary from its rows, written beside them.
+fn summarise(
+    id: String,
+    mut rows: Vec<RunRow>,
+    rows_path: PathBuf,
+    out: &Path,
+    resumed: usize,
+) -> Result<StudyReport> {
+    rows.sort_by_key(|r| r.index);
+    let mut by_outcome = BTreeMap::new();
+    for r in &rows {
+        let k = serde_json::to_value(r.outcome)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default();
+        *by_outcome.entry(k).or_insert(0) += 1;
+    }
+    let group = |key: &dyn Fn(&RunRow) -> String| -> BTreeMap<String, Rate> {
+        let keys: BTreeSet<String> = rows.iter().map(key).collect();
+        keys.into_iter()
+            .map(|k| {
+                let rate = Rate::of(rows.iter().filter(|r| key(r) == k));
+                (k, rate)
+            })
+            .collect()
+    };
+    let dist = |f: &dyn Fn(&RunRow) -> f64| {
+        Distribution::of(
+            &rows
+                .iter()
+                .filter(|r| r.cuts > 0)
+                .map(f)
+                .filter(|v| v.is_finite())
+                .collect::<Vec<_>>(),
+        )
+    };
+    let mut failing: Vec<RunRow> = rows
+        .iter()
+        .filter(|r| r.outcome != Outcome::Ok)
+        .cloned()
+        .collect();
+    failing.sort_by(|a, b| b.outcome.cmp(&a.outcome).then(a.index.cmp(&b.index)));
+    failing.truncate(20);
+    let mut worst: Vec<RunRow> = rows
+        .iter()
+        .filter(|r| r.outcome != Outcome::Failed && r.max_damage.is_finite())
+        .cloned()
+        .collect();
+    worst.sort_by(|a, b| b.max_damage.total_cmp(&a.max_damage));
+    worst.truncate(5);
+    let report = StudyReport {
+        study: id,
+        runs: rows.len(),
+        success: Rate::of(rows.iter()),
+        by_outcome,
+        by_preset: group(&|r| r.preset.to_string()),
+        by_pattern: group(&|r| r.pattern.clone()),
+        cuts: dist(&|r| r.cuts as f64),
+        double_wall_cuts: dist(&|r| r.double_wall_cuts as f64),
+        max_deviation_mm: dist(&|r| r.max_deviation_mm),
+        min_node_distance_mm: dist(&|r| r.min_node_distance_mm),
+        max_damage: dist(&|r| r.max_damage),
+        cycle_time_s: dist(&|r| r.cycle_time_s),
+        failing,
+        worst_damage: worst,
+        rows_file: rows_path,
+        summary_file: out.join("summary.json"),
+        resumed,
+    };
+    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Request(e.to_string()))?;
+    write_file(&report.summary_file, json + "\n")?;
+    Ok(report)
+}
+
+/// Combines the shards of one study (their rows files) into the study: refuses shards of
+/// another study, a run found twice and runs missing, naming them.
+pub fn merge(shards: &[PathBuf], out: &Path) -> Result<StudyReport> {
+    let mut rows: Vec<RunRow> = Vec::new();
+    let mut seen: BTreeMap<usize, PathBuf> = BTreeMap::new();
+    let mut id: Option<String> = None;
+    for p in shards {
+        for row in read_rows(p)? {
+            match &id {
+                None => id = Some(row.study.clone()),
+                Some(i) if *i != row.study => refuse!(
+                    "{}: run {} is of study {}, the others of {i}: merge the shards of one study",
+                    p.display(),
+                    row.index,
+                    row.study
+                ),
+                Some(_) => {}
+            }
+            if let Some(first) = seen.insert(row.index, p.clone()) {
+                refuse!(
+                    "run {} is in {} and in {}: a shard given twice?",
+                    row.index,
+                    first.display(),
+                    p.display()
+                );
+            }
+            rows.push(row);
+        }
+    }
+    let Some(id) = id else {
+        refuse!("the shards hold no runs")
+    };
+    let missing: Vec<usize> = (0..seen.keys().max().map_or(0, |m| m + 1))
+        .filter(|i| !seen.contains_key(i))
+        .collect();
+    if !missing.is_empty() {
+        refuse!(
+            "runs {:?} are in none of the {} shard(s): a shard is missing or unfinished (finish it with --resume)",
+            missing,
+            shards.len()
+        );
+    }
+    std::fs::create_dir_all(out).map_err(|source| Error::File {
+        path: out.to_path_buf(),
+        what: "cannot create the study folder",
+        source,
+    })?;
+    let rows_path = out.join("runs.jsonl");
+    let mut text = String::new();
+    let mut sorted = rows;
+    sorted.sort_by_key(|r| r.index);
+    for r in &sorted {
+        text += &serde_json::to_string(r).map_err(|e| Error::Request(e.to_string()))?;
+        text.push('\n');
+    }
+    write_file(&rows_path, text)?;
+    summarise(id, sorted, rows_path, out, 0)
+}
+
+impl std::fmt::Display for StudyReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = &self.success;
+        writeln!(
+            f,
+            "study {}: {} runs, {} ok: success {:.1} % (95 % interval {:.1}–{:.1} %){}",
+            self.study,
+            self.runs,
+            s.ok,
+            100.0 * s.rate,
+            100.0 * s.interval_95[0],
+            100.0 * s.interval_95[1],
+            if self.resumed > 0 {
+                format!(" ({} carried over)", self.resumed)
+            } else {
+                String::new()
+            }
+        )?;
+        let outcomes: Vec<String> = self
+            .by_outcome
+            .iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect();
+        writeln!(f, "  outcomes: {}", outcomes.join(", "))?;
+        for (name, table) in [("preset", &self.by_preset), ("pattern", &self.by_pattern)] {
+            for (k, r) in table {
+                writeln!(
+                    f,
+                    "  {name} {k:<24} {:>4} runs  {:>5.1} % ok  ({:.1}–{:.1} %)",
+                    r.runs,
+                    100.0 * r.rate,
+                    100.0 * r.interval_95[0],
+                    100.0 * r.interval_95[1]
+                )?;
+            }
+        }
+        let d = |name: &str, x: &Distribution, unit: &str| {
+            format!(
+                "  {name:<22} median {:.3} {unit}, p5 {:.3}, p95 {:.3}, max {:.3}
+",
+                x.p50, x.p05, x.p95, x.max
+            )
+        };
+        f.write_str(&d("cuts", &self.cuts, ""))?;
+        f.write_str(&d("double-wall cuts", &self.double_wall_cuts, ""))?;
+        f.write_str(&d("largest deviation", &self.max_deviation_mm, "mm"))?;
+        f.write_str(&d("closest node", &self.min_node_distance_mm, "mm"))?;
+        f.write_str(&d("worst damage", &self.max_damage, ""))?;
+        f.write_str(&d("cycle time", &self.cycle_time_s, "s"))?;
+        for r in self.failing.iter().take(5) {
+            writeln!(
+                f,
+                "  failing: run {} ({:?}{}): {}",
+                r.index,
+                r.outcome,
+                r.message
+                    .as_deref()
+                    .map(|m| format!(": {m}"))
+                    .or_else(|| r.violations.first().map(|v| format!(": {v}")))
+                    .unwrap_or_default(),
+                r.reproduce
+            )?;
+        }
+        writeln!(
+            f,
+            "  rows {}, summary {}",
+            self.rows_file.display(),
+            self.summary_file.display()
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_wilson_interval_matches_its_closed_form() {
+        // 8 of 10 at 95 %: 0.4902 … 0.9433 (Wilson 1927; Newcombe 1998, table I).
+        let [lo, hi] = wilson(8, 10, 1.959_963_985);
+        assert!(
+            (lo - 0.4902).abs() < 5e-4 && (hi - 0.9433).abs() < 5e-4,
+            "{lo} {hi}"
+        );
+        assert_eq!(wilson(0, 0, 1.96), [0.0, 1.0]);
+        let [lo, hi] = wilson(100, 100, 1.959_963_985);
+        assert!((hi - 1.0).abs() < 1e-12 && (lo - 0.9630).abs() < 5e-4, "{lo} {hi}");
+    }
+
+    #[test]
+    fn block_seeds_depend_on_the_study_and_the_index_only() {
+        assert_eq!(block_seed(1, 5), block_seed(1, 5));
+        let seeds: BTreeSet<u64> = (0..1000).map(|i| block_seed(1, i)).collect();
+        assert_eq!(seeds.len(), 1000);
+        assert_ne!(block_seed(1, 5), block_seed(2, 5));
+    }
+}
