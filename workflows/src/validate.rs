@@ -835,7 +835,10 @@ mod tests {
         );
         assert_eq!(wilson(0, 0, 1.96), [0.0, 1.0]);
         let [lo, hi] = wilson(100, 100, 1.959_963_985);
-        assert!((hi - 1.0).abs() < 1e-12 && (lo - 0.9630).abs() < 5e-4, "{lo} {hi}");
+        assert!(
+            (hi - 1.0).abs() < 1e-12 && (lo - 0.9630).abs() < 5e-4,
+            "{lo} {hi}"
+        );
     }
 
     #[test]
