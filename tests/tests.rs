@@ -14,4 +14,5 @@ mod recording;
 mod render;
 mod robustness;
 mod scanning;
+mod slurm;
 mod twin;

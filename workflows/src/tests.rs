@@ -251,7 +251,12 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
     let dir = scratch("study");
     let whole = validate(&study(dir.join("whole")), &Quiet::default()).expect("study");
     assert_eq!(whole.runs, 4);
-    let rows = read_rows(&whole.rows_file).expect("rows");
+    // Rows come in the order runs finish; the study is the set of them.
+    let sorted = |mut rows: Vec<crate::validate::RunRow>| {
+        rows.sort_by_key(|r| r.index);
+        rows
+    };
+    let rows = sorted(read_rows(&whole.rows_file).expect("rows"));
     assert_eq!(rows.len(), 4);
     // Every run was planned, checked by the independent checker, scored and cut.
     for r in &rows {
@@ -277,7 +282,7 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
         })
         .collect();
     let merged = merge(&shards, &dir.join("merged")).expect("merge");
-    assert_eq!(read_rows(&merged.rows_file).expect("rows"), rows);
+    assert_eq!(sorted(read_rows(&merged.rows_file).expect("rows")), rows);
     assert_eq!(merged.success, whole.success);
     assert_eq!(merged.study, whole.study);
     // Stopped after one run, then resumed.
@@ -287,12 +292,11 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
     };
     let e = validate(&study(dir.join("stopped")), &stop).expect_err("stopped");
     assert!(matches!(e, Error::Cancelled { .. }), "{e}");
-    assert_eq!(
-        read_rows(&dir.join("stopped/runs.jsonl"))
-            .expect("rows")
-            .len(),
-        1
-    );
+    // The runs under way when the stop came finish and are kept (one a core).
+    let kept = read_rows(&dir.join("stopped/runs.jsonl"))
+        .expect("rows")
+        .len();
+    assert!((1..4).contains(&kept), "{kept} runs kept");
     let resumed = validate(
         &crate::validate::StudyRequest {
             resume: true,
@@ -301,8 +305,8 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
         &Quiet::default(),
     )
     .expect("resume");
-    assert_eq!(resumed.resumed, 1);
-    assert_eq!(read_rows(&resumed.rows_file).expect("rows"), rows);
+    assert_eq!(resumed.resumed, kept);
+    assert_eq!(sorted(read_rows(&resumed.rows_file).expect("rows")), rows);
     // What merge refuses: a shard given twice, a shard missing, another study's shard.
     let twice = merge(&[shards[0].clone(), shards[0].clone()], &dir.join("m2")).expect_err("twice");
     assert!(twice.to_string().contains("twice"), "{twice}");

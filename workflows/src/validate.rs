@@ -297,45 +297,74 @@ pub fn validate(r: &StudyRequest, progress: &dyn Progress) -> Result<StudyReport
             what: "cannot write the study's rows",
             source,
         })?;
-    let scratch = r.out.join(".scratch");
+    // Each process its own scratch folder: the shards of a study share --out.
+    let scratch = r.out.join(format!(".scratch-{}", std::process::id()));
     std::fs::create_dir_all(&scratch).map_err(|source| Error::File {
         path: scratch.clone(),
         what: "cannot create a scratch folder",
         source,
     })?;
     let step = Step::new(progress, "validating", Some(todo.len() as u64));
-    for (k, (index, preset, pattern, seed)) in todo.iter().enumerate() {
-        if progress.cancelled() {
-            break;
+    // Runs on rayon's pool (one run a core: the study's memory is a run per core plus its
+    // rows); each finished row comes back here and is written and flushed before the next,
+    // so a stop or a full disk loses nothing that finished.
+    let write_failed = std::sync::atomic::AtomicBool::new(false);
+    let (tx, rx) = std::sync::mpsc::channel::<RunRow>();
+    let mut write_error = None;
+    std::thread::scope(|scope| {
+        let (todo, patterns, settings, id, scratch, write_failed) =
+            (&todo, &patterns, &settings, &id, &scratch, &write_failed);
+        scope.spawn(move || {
+            use rayon::prelude::*;
+            todo.par_iter()
+                .for_each_with(tx, |tx, (index, preset, pattern, seed)| {
+                    if progress.cancelled()
+                        || write_failed.load(std::sync::atomic::Ordering::Relaxed)
+                    {
+                        return;
+                    }
+                    let run = RunSpec {
+                        study: id,
+                        index: *index,
+                        preset: *preset,
+                        pattern,
+                        block_seed: *seed,
+                        size_mm: r.size_mm,
+                        settings,
+                        settings_source: &r.settings,
+                        scratch,
+                    };
+                    // The receiver outlives the pool: a send cannot fail.
+                    let _ = tx.send(one_run(&run, &patterns[pattern]));
+                });
+        });
+        for row in rx {
+            if write_error.is_some() {
+                continue;
+            }
+            let line = serde_json::to_string(&row).unwrap_or_default();
+            match writeln!(file, "{line}").and_then(|()| file.flush()) {
+                Ok(()) => {
+                    done.push(row);
+                    step.set((done.len() - resumed) as u64);
+                }
+                Err(source) => {
+                    write_failed.store(true, std::sync::atomic::Ordering::Relaxed);
+                    write_error = Some(Error::File {
+                        path: path.clone(),
+                        what: "cannot write the study's rows (the runs before are kept; free the disk and --resume)",
+                        source,
+                    });
+                }
+            }
         }
-        let run = RunSpec {
-            study: &id,
-            index: *index,
-            preset: *preset,
-            pattern,
-            block_seed: *seed,
-            size_mm: r.size_mm,
-            settings: &settings,
-            settings_source: &r.settings,
-            scratch: &scratch,
-        };
-        let row = one_run(&run, &patterns[pattern]);
-        let line = serde_json::to_string(&row).map_err(|e| Error::Request(e.to_string()))?;
-        // Written and flushed before the next run: a full disk or a stop loses nothing
-        // that finished.
-        writeln!(file, "{line}")
-            .and_then(|()| file.flush())
-            .map_err(|source| Error::File {
-                path: path.clone(),
-                what: "cannot write the study's rows",
-                source,
-            })?;
-        done.push(row);
-        step.set(k as u64 + 1);
+    });
+    if let Some(e) = write_error {
+        return Err(e);
     }
     drop(step);
     let _ = std::fs::remove_dir_all(&scratch);
-    if progress.cancelled() {
+    if done.len() < resumed + todo.len() {
         return Err(Error::Cancelled {
             what: format!(
                 "{} of {} runs are in {}; finish with --resume",
