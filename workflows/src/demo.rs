@@ -1,7 +1,8 @@
 //! `demo`: the pipeline as far as it reaches today, on an embedded default: generate a
 //! block, scan part of it with the twin camera, plan a bundled part on the recognised
 //! map, score every cut, run the program on the twin against the true block (recorded),
-//! and draw the block. Composed of the other workflows, nothing of its own.
+//! draw the block, and end with a small validation study (24 runs). Composed of the other
+//! workflows, nothing of its own.
 
 use crate::generate::{generate, GenerateReport, GenerateRequest};
 use crate::machine::RecordRequest;
@@ -11,6 +12,7 @@ use crate::progress::Progress;
 use crate::scan::{scan, ScanReport, ScanRequest};
 use crate::score::{score, ScoreReport, ScoreRequest};
 use crate::simulate::{simulate, SimulateReport, SimulateRequest};
+use crate::validate::{validate, StudyReport, StudyRequest};
 use crate::{Error, Result};
 use scenes::generate::Preset;
 use serde::Serialize;
@@ -26,6 +28,7 @@ pub struct DemoReport {
     pub score: ScoreReport,
     pub simulate: SimulateReport,
     pub render: RenderReport,
+    pub study: StudyReport,
 }
 
 /// The demo's requests for a folder and a block seed: what it runs, open to inspection.
@@ -36,6 +39,7 @@ pub struct DemoRequests {
     pub score: ScoreRequest,
     pub simulate: SimulateRequest,
     pub render: RenderRequest,
+    pub study: StudyRequest,
 }
 
 impl DemoRequests {
@@ -96,10 +100,20 @@ impl DemoRequests {
             },
             render: RenderRequest {
                 block: Some(block),
-                pattern: Some(shape),
+                pattern: Some(shape.clone()),
                 at_mm: Some([40.0, 40.0]),
                 outputs: vec![dir.join("block.svg"), dir.join("block.png")],
                 ..RenderRequest::default()
+            },
+            // A small study of the planner on blocks of both irregular presets: how often
+            // the part is cut free with no problem point, and where it is not.
+            study: StudyRequest {
+                patterns: vec![shape],
+                presets: vec![Preset::Typical, Preset::Harsh],
+                seeds: 12,
+                study_seed: seed,
+                out: dir.join("study"),
+                ..StudyRequest::default()
             },
         }
     }
@@ -133,6 +147,8 @@ pub fn demo(
     each(&simulate);
     let render = render(&r.render, progress)?;
     each(&render);
+    let study = validate(&r.study, progress)?;
+    each(&study);
     Ok(DemoReport {
         folder: dir.to_path_buf(),
         generate,
@@ -141,5 +157,6 @@ pub fn demo(
         score,
         simulate,
         render,
+        study,
     })
 }

@@ -814,32 +814,37 @@ impl std::fmt::Display for StudyReport {
                 )?;
             }
         }
-        let d = |name: &str, x: &Distribution, unit: &str| {
+        let d = |name: &str, x: &Distribution, unit: &str, places: usize| {
             format!(
-                "  {name:<22} median {:.3} {unit}, p5 {:.3}, p95 {:.3}, max {:.3}
-",
-                x.p50, x.p05, x.p95, x.max
+                "  {name:<18} median {:.p$}{unit}, p5 {:.p$}, p95 {:.p$}, max {:.p$}\n",
+                x.p50,
+                x.p05,
+                x.p95,
+                x.max,
+                p = places
             )
         };
-        f.write_str(&d("cuts", &self.cuts, ""))?;
-        f.write_str(&d("double-wall cuts", &self.double_wall_cuts, ""))?;
-        f.write_str(&d("largest deviation", &self.max_deviation_mm, "mm"))?;
-        f.write_str(&d("closest node", &self.min_node_distance_mm, "mm"))?;
-        f.write_str(&d("worst damage", &self.max_damage, ""))?;
-        f.write_str(&d("cycle time", &self.cycle_time_s, "s"))?;
+        f.write_str(&d("cuts", &self.cuts, "", 0))?;
+        f.write_str(&d("double-wall cuts", &self.double_wall_cuts, "", 0))?;
+        f.write_str(&d("largest deviation", &self.max_deviation_mm, " mm", 2))?;
+        f.write_str(&d("closest node", &self.min_node_distance_mm, " mm", 3))?;
+        f.write_str(&d("worst damage", &self.max_damage, "", 3))?;
+        f.write_str(&d("cycle time", &self.cycle_time_s, " s", 1))?;
         for r in self.failing.iter().take(5) {
-            writeln!(
-                f,
-                "  failing: run {} ({:?}{}): {}",
-                r.index,
-                r.outcome,
-                r.message
-                    .as_deref()
-                    .map(|m| format!(": {m}"))
-                    .or_else(|| r.violations.first().map(|v| format!(": {v}")))
-                    .unwrap_or_default(),
-                r.reproduce
-            )?;
+            let why = r
+                .message
+                .clone()
+                .or_else(|| r.violations.first().cloned())
+                .unwrap_or_else(|| {
+                    let kinds: Vec<String> =
+                        r.problems.iter().map(|(k, n)| format!("{n} {k}")).collect();
+                    kinds.join(", ")
+                });
+            let outcome = serde_json::to_value(r.outcome)
+                .ok()
+                .and_then(|v| v.as_str().map(String::from))
+                .unwrap_or_default();
+            writeln!(f, "  run {} {outcome} ({why}): {}", r.index, r.reproduce)?;
         }
         writeln!(
             f,
