@@ -42,7 +42,7 @@ test: deps check-deps
 	$(CARGO) test --workspace
 
 bench: deps
-	$(CARGO) bench --bench foundation --bench planner --bench twin --bench driver --bench scanning
+	$(CARGO) bench --bench foundation --bench planner --bench twin --bench driver --bench scanning --bench validate
 	HONEYCUT_BENCH_COMPRESS=1 $(CARGO) bench --bench physics
 
 # Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes

@@ -144,14 +144,7 @@ pub fn score(r: &ScoreRequest, progress: &dyn Progress) -> Result<ScoreReport> {
         refuse!("{}: the plan has no cuts to draw", r.plan.display());
     }
     let scorer = PhysicsScorer::with_fast(&block, settings.knife(), r.hold_down.fast_options()?);
-    let plunges: Vec<PlungeAt> = plan
-        .cuts
-        .iter()
-        .map(|c| PlungeAt {
-            at: Vec2::new(c.x_mm, c.y_mm),
-            knife_rad: c.knife_deg.to_radians(),
-        })
-        .collect();
+    let plunges: Vec<PlungeAt> = plan.cuts.iter().map(PlungeAt::from).collect();
     let step = Step::new(progress, "simulating plunges", Some(plan.cuts.len() as u64));
     let t = std::time::Instant::now();
     let done = scorer

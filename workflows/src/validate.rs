@@ -463,14 +463,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
     row.violations = check_rules(&block, &plan, s.settings);
     // Physics: every cut in cutting order on the fast model.
     let scorer = PhysicsScorer::new(&block, s.settings.knife());
-    let plunges: Vec<PlungeAt> = plan
-        .cuts
-        .iter()
-        .map(|c| PlungeAt {
-            at: Vec2::new(c.x_mm, c.y_mm),
-            knife_rad: c.knife_deg.to_radians(),
-        })
-        .collect();
+    let plunges: Vec<PlungeAt> = plan.cuts.iter().map(PlungeAt::from).collect();
     let scored = scorer
         .simulate_in_order(&plunges, PlungeModel::Fast, false, &|_, _| {}, &|| false)
         .unwrap_or_default();

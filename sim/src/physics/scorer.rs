@@ -331,6 +331,16 @@ struct Severing {
     before: BTreeSet<usize>,
 }
 
+impl From<&planner::plan::PlanCut> for PlungeAt {
+    /// A plan's cut as the plunge that makes it.
+    fn from(c: &planner::plan::PlanCut) -> Self {
+        PlungeAt {
+            at: Vec2::new(c.x_mm, c.y_mm),
+            knife_rad: c.knife_deg.to_radians(),
+        }
+    }
+}
+
 impl PhysicsScorer<'_> {
     /// What each plunge meets, in order.
     fn severing(&self, plunges: &[PlungeAt]) -> Vec<Severing> {
