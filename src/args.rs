@@ -799,8 +799,9 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     Ok((i, n))
 }
 
+/// What a study runs (shared by `validate` and `sweep`).
 #[derive(Args)]
-pub struct ValidateArgs {
+pub struct StudyArgs {
     /// A part to plan (.dxf, .svg, .json or builtin:NAME); repeat for several.
     #[arg(long = "pattern", required = true)]
     patterns: Vec<String>,
@@ -819,18 +820,43 @@ pub struct ValidateArgs {
     /// Planner settings (TOML).
     #[arg(long)]
     settings: Option<PathBuf>,
-    /// Override any setting (see `honeycut plan --set`).
+    /// Override any setting (see `honeycut plan --set`); with `sweep`, one of them is a
+    /// range FROM:TO:STEP or a list V1,V2,… of values to sweep.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     set: Vec<String>,
+    /// Folder for the rows (runs.jsonl) and the summary (summary.json).
+    #[arg(long, default_value = "study")]
+    out: PathBuf,
+}
+
+impl StudyArgs {
+    fn request(&self, set: Vec<String>) -> workflows::validate::StudyRequest {
+        workflows::validate::StudyRequest {
+            patterns: self.patterns.clone(),
+            presets: self.presets.clone(),
+            seeds: self.seeds,
+            study_seed: self.study_seed,
+            size_mm: self.size,
+            settings: SettingsSource {
+                file: self.settings.clone(),
+                set,
+            },
+            out: self.out.clone(),
+            ..Default::default()
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct ValidateArgs {
+    #[command(flatten)]
+    study: StudyArgs,
     /// Run the one block of this seed (a failing run's reproduction).
     #[arg(long)]
     block_seed: Option<u64>,
     /// Run only this share of the study, I/N (its own rows file; `honeycut merge` joins them).
     #[arg(long, value_parser = parse_shard)]
     shard: Option<(usize, usize)>,
-    /// Folder for the rows (runs.jsonl) and the summary (summary.json).
-    #[arg(long, default_value = "study")]
-    out: PathBuf,
     /// Finish a stopped study in --out, keeping its finished runs.
     #[arg(long)]
     resume: bool,
@@ -839,20 +865,39 @@ pub struct ValidateArgs {
 impl From<&ValidateArgs> for workflows::validate::StudyRequest {
     fn from(a: &ValidateArgs) -> Self {
         workflows::validate::StudyRequest {
-            patterns: a.patterns.clone(),
-            presets: a.presets.clone(),
-            seeds: a.seeds,
-            study_seed: a.study_seed,
-            size_mm: a.size,
-            settings: SettingsSource {
-                file: a.settings.clone(),
-                set: a.set.clone(),
-            },
             block_seed: a.block_seed,
             shard: a.shard,
-            out: a.out.clone(),
             resume: a.resume,
+            ..a.study.request(a.study.set.clone())
         }
+    }
+}
+
+#[derive(Args)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    study: StudyArgs,
+}
+
+impl TryFrom<&SweepArgs> for workflows::sweep::SweepRequest {
+    type Error = anyhow::Error;
+    fn try_from(a: &SweepArgs) -> Result<Self> {
+        let (swept, fixed): (Vec<&String>, Vec<&String>) = a.study.set.iter().partition(|s| {
+            s.split_once('=')
+                .is_some_and(|(_, v)| v.contains(':') || v.contains(','))
+        });
+        let [one] = swept[..] else {
+            bail!(
+                "give one setting to sweep as --set section.key=FROM:TO:STEP (or =V1,V2,…); got {}",
+                swept.len()
+            );
+        };
+        let (setting, values) = workflows::sweep::parse_sweep(one)?;
+        Ok(workflows::sweep::SweepRequest {
+            study: a.study.request(fixed.into_iter().cloned().collect()),
+            setting,
+            values,
+        })
     }
 }
 

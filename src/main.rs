@@ -52,6 +52,9 @@ enum Command {
     Validate(ValidateArgs),
     /// Combine the shards of a study (`validate --shard I/N`) into the study.
     Merge(MergeArgs),
+    /// Tune a setting: the same study at every value of it (`--set key=FROM:TO:STEP`),
+    /// side by side, with plots and a recommendation.
+    Sweep(SweepArgs),
     /// List the bundled test shapes (use them as `builtin:NAME`).
     Shapes,
     /// Run the pipeline as far as it reaches today on an embedded default, into a folder.
@@ -117,6 +120,7 @@ fn run(command: Command, out: &Output) -> Result<()> {
         Command::Compress(a) => out.report(&compress::compress(&(&a).into(), out)?),
         Command::Validate(a) => out.report(&validate::validate(&(&a).into(), out)?),
         Command::Merge(a) => out.report(&validate::merge(&a.shards, &a.out)?),
+        Command::Sweep(a) => out.report(&sweep::sweep(&(&a).try_into()?, out)?),
         Command::Shapes => out.report(&inspect::shapes()?),
         Command::Demo { out: dir, seed } => {
             let report = demo::demo(&dir, seed, out, &mut |step| {

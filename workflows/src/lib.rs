@@ -35,6 +35,7 @@ pub mod scan;
 pub mod score;
 pub mod settings;
 pub mod simulate;
+pub mod sweep;
 mod text;
 pub mod validate;
 

@@ -352,3 +352,47 @@ fn an_unknown_setting_lists_the_valid_ones() {
         "{m}"
     );
 }
+
+#[test]
+fn a_sweep_runs_the_same_blocks_at_every_value_and_recommends_with_its_evidence() {
+    let dir = scratch("sweep");
+    let r = crate::sweep::SweepRequest {
+        study: crate::validate::StudyRequest {
+            presets: vec![scenes::generate::Preset::Typical],
+            seeds: 1,
+            ..study(dir.join("sweep"))
+        },
+        setting: "cut.max_deviation_mm".into(),
+        values: vec![3.0, 5.0],
+    };
+    let s = crate::sweep::sweep(&r, &Quiet::default()).expect("sweep");
+    assert_eq!(s.points.len(), 2);
+    let seeds = |v: f64| -> Vec<u64> {
+        crate::validate::read_rows(&dir.join(format!("sweep/cut.max_deviation_mm={v}/runs.jsonl")))
+            .expect("rows")
+            .iter()
+            .map(|r| r.block_seed)
+            .collect()
+    };
+    assert_eq!(seeds(3.0), seeds(5.0), "every value meets the same blocks");
+    assert!(
+        s.recommended.is_some() && s.recommendation.contains("from 3 to 5"),
+        "{}",
+        s.recommendation
+    );
+    assert!(s
+        .plots
+        .iter()
+        .all(|p| std::fs::read_to_string(p).is_ok_and(|t| t.contains("<svg"))));
+    let csv = std::fs::read_to_string(&s.table_file).expect("csv");
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    let bad = crate::sweep::sweep(
+        &crate::sweep::SweepRequest {
+            setting: "cut.no_such".into(),
+            ..r.clone()
+        },
+        &Quiet::default(),
+    )
+    .expect_err("unknown setting");
+    assert!(bad.to_string().contains("knife_width_mm"), "{bad}");
+}
