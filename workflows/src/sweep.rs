@@ -176,7 +176,7 @@ pub fn sweep(r: &SweepRequest, progress: &dyn Progress) -> Result<SweepReport> {
     let series = |f: &dyn Fn(&SweepPoint) -> f64| -> Vec<(f64, f64)> {
         points.iter().map(|p| (p.value, f(p))).collect()
     };
-    let plots: Vec<(&str, &str, Vec<(&str, &str, Vec<(f64, f64)>)>)> = vec![
+    let plots: Vec<(&str, &str, Vec<render::plot::Series>)> = vec![
         (
             "success",
             "success, % of runs",
@@ -239,12 +239,19 @@ pub fn sweep(r: &SweepRequest, progress: &dyn Progress) -> Result<SweepReport> {
 }
 
 /// The value whose success rate is surely highest (the largest lower bound of its 95 %
-/// interval; ties to the lower mean worst damage, then the smaller value), said with the
-/// evidence: its rate and interval, and how the worst damage moves over the range.
+/// interval); when no value gave a run without problem points, the one with the fewest
+/// double-wall cuts (the problem points a placement can avoid); ties to the lower mean
+/// worst damage, then the smaller value. Said with the evidence: its figures, and how the
+/// damage and the double-wall cuts move over the range.
 fn recommend(setting: &str, points: &[SweepPoint]) -> (Option<f64>, String) {
+    let all_zero = points.iter().all(|p| p.success.ok == 0);
     let best = points.iter().min_by(|a, b| {
-        b.success.interval_95[0]
-            .total_cmp(&a.success.interval_95[0])
+        let first = if all_zero {
+            a.mean_double_wall_cuts.total_cmp(&b.mean_double_wall_cuts)
+        } else {
+            b.success.interval_95[0].total_cmp(&a.success.interval_95[0])
+        };
+        first
             .then(a.mean_worst_damage.total_cmp(&b.mean_worst_damage))
             .then(a.value.total_cmp(&b.value))
     });
@@ -254,13 +261,17 @@ fn recommend(setting: &str, points: &[SweepPoint]) -> (Option<f64>, String) {
     let (first, last) = (&points[0], &points[points.len() - 1]);
     let trend = format!(
         "from {} to {} the mean worst damage goes from {:.3} to {:.3} and the double-wall cuts from {:.1} to {:.1} a run",
-        first.value, last.value, first.mean_worst_damage, last.mean_worst_damage, first.mean_double_wall_cuts, last.mean_double_wall_cuts
+        first.value,
+        last.value,
+        first.mean_worst_damage,
+        last.mean_worst_damage,
+        first.mean_double_wall_cuts,
+        last.mean_double_wall_cuts
     );
-    let all_zero = points.iter().all(|p| p.success.ok == 0);
     let why = if all_zero {
         format!(
-            "no value gave a run without problem points ({} of {} runs left some at {} = {}), so the choice rests on damage: {} = {} has the lowest mean worst damage, {:.3}",
-            best.runs_with_problems, best.success.runs, setting, best.value, setting, best.value, best.mean_worst_damage
+            "no value gave a run without problem points, so the choice rests on the double walls cut: {setting} = {} cuts the fewest, {:.1} a run (mean worst damage {:.3})",
+            best.value, best.mean_double_wall_cuts, best.mean_worst_damage
         )
     } else {
         format!(
