@@ -803,7 +803,7 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
 #[derive(Args)]
 pub struct StudyArgs {
     /// A part to plan (.dxf, .svg, .json or builtin:NAME); repeat for several.
-    #[arg(long = "pattern", required = true)]
+    #[arg(long = "pattern")]
     patterns: Vec<String>,
     /// A block preset (regular, typical, harsh); repeat for several.
     #[arg(long = "preset", default_value = "typical")]
@@ -860,6 +860,54 @@ pub struct ValidateArgs {
     /// Finish a stopped study in --out, keeping its finished runs.
     #[arg(long)]
     resume: bool,
+    /// Instead of a study: the Monte Carlo of this plan on --block (a scanned map).
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
+    /// The block map the plan was made on (with --plan).
+    #[arg(long, requires = "plan")]
+    block: Option<PathBuf>,
+    /// Trials of the plan's Monte Carlo.
+    #[arg(long, default_value_t = 200)]
+    trials: usize,
+    /// The scan's node error, mm (standard deviation per axis).
+    #[arg(long, default_value_t = 0.0102)]
+    node_error: f64,
+    /// The share of walls the scan misses (1 − recall).
+    #[arg(long, default_value_t = 0.0)]
+    miss_rate: f64,
+    /// The knife's width tolerance, ± mm.
+    #[arg(long, default_value_t = 0.05)]
+    width_tolerance: f64,
+    /// Go only when no cut goes wrong in more than this share of trials …
+    #[arg(long, default_value_t = 0.01)]
+    max_cut_risk: f64,
+    /// … and no more than this share of jobs has a cut that goes wrong.
+    #[arg(long, default_value_t = 0.05)]
+    max_job_risk: f64,
+    /// The plan drawn with its cuts at risk ringed (.svg or .png).
+    #[arg(long)]
+    picture: Option<PathBuf>,
+}
+
+impl ValidateArgs {
+    /// The plan's Monte Carlo this asks for (with --plan).
+    pub fn plan_risk(&self) -> Result<workflows::risk::PlanRiskRequest> {
+        let (Some(plan), Some(block)) = (&self.plan, &self.block) else {
+            bail!("--plan needs the block map it was made on: --block scanned.json");
+        };
+        Ok(workflows::risk::PlanRiskRequest {
+            plan: plan.clone(),
+            block: block.clone(),
+            trials: self.trials,
+            seed: self.study.study_seed,
+            node_error_mm: self.node_error,
+            wall_miss_rate: self.miss_rate,
+            knife_width_tolerance_mm: self.width_tolerance,
+            max_cut_risk: self.max_cut_risk,
+            max_job_risk: self.max_job_risk,
+            picture: self.picture.clone(),
+        })
+    }
 }
 
 impl From<&ValidateArgs> for workflows::validate::StudyRequest {

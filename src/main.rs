@@ -118,6 +118,14 @@ fn run(command: Command, out: &Output) -> Result<()> {
         Command::Calibrate(a) => out.report(&scan::calibrate(&(&a).into(), out)?),
         Command::Score(a) => out.report(&score::score(&(&a).into(), out)?),
         Command::Compress(a) => out.report(&compress::compress(&(&a).into(), out)?),
+        Command::Validate(a) if a.plan.is_some() => {
+            let report = risk::plan_risk(&a.plan_risk()?, out)?;
+            out.report(&report)?;
+            if !report.go {
+                bail!("the plan is a no-go (above); fix the cuts at risk, or accept the risk with higher --max-cut-risk / --max-job-risk");
+            }
+            Ok(())
+        }
         Command::Validate(a) => out.report(&validate::validate(&(&a).into(), out)?),
         Command::Merge(a) => out.report(&validate::merge(&a.shards, &a.out)?),
         Command::Sweep(a) => out.report(&sweep::sweep(&(&a).try_into()?, out)?),

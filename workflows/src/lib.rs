@@ -31,6 +31,7 @@ pub mod machine;
 pub mod picture;
 pub mod plan;
 pub mod progress;
+pub mod risk;
 pub mod scan;
 pub mod score;
 pub mod settings;

@@ -396,3 +396,52 @@ fn a_sweep_runs_the_same_blocks_at_every_value_and_recommends_with_its_evidence(
     .expect_err("unknown setting");
     assert!(bad.to_string().contains("knife_width_mm"), "{bad}");
 }
+
+#[test]
+fn a_plan_without_errors_is_a_go_and_a_coarse_scan_makes_it_a_no_go() {
+    use crate::risk::{plan_risk, PlanRiskRequest};
+    let dir = scratch("risk");
+    let quiet = Quiet::default();
+    let (block, _, _) = planned(&dir);
+    let plan_file = dir.join("exact.json");
+    plan(
+        &PlanRequest {
+            block: block.clone(),
+            pattern: "builtin:flange".into(),
+            settings: SettingsSource {
+                file: None,
+                set: vec![
+                    "search.shifts=2".into(),
+                    "cut.positioning_error_mm=0".into(),
+                    "cut.angle_error_deg=0".into(),
+                ],
+            },
+            output: Some(plan_file.clone()),
+            ..Default::default()
+        },
+        &quiet,
+    )
+    .expect("plan");
+    let exact = PlanRiskRequest {
+        plan: plan_file,
+        block,
+        trials: 20,
+        node_error_mm: 0.0,
+        knife_width_tolerance_mm: 0.0,
+        ..Default::default()
+    };
+    let r = plan_risk(&exact, &quiet).expect("risk");
+    assert!(r.go && r.at_risk.is_empty() && r.job_risk == 0.0, "{r}");
+    // A scan ten times coarser than a cut's distance from its node: cuts land in the node
+    // zone, and the same seed gives the same answer.
+    let coarse = PlanRiskRequest {
+        node_error_mm: 0.5,
+        ..exact
+    };
+    let r = plan_risk(&coarse, &quiet).expect("risk");
+    assert!(!r.go && r.at_risk.iter().any(|c| c.node_zone > 0.0), "{r}");
+    assert_eq!(
+        plan_risk(&coarse, &quiet).expect("again").at_risk,
+        r.at_risk
+    );
+}
