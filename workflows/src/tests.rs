@@ -251,6 +251,12 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
     let dir = scratch("study");
     let whole = validate(&study(dir.join("whole")), &Quiet::default()).expect("study");
     assert_eq!(whole.runs, 4);
+    // The report opens offline: one page, its plots inline.
+    let page = std::fs::read_to_string(&whole.report_file).expect("report");
+    assert!(
+        page.matches("<svg").count() >= 8 && page.contains("4 runs"),
+        "{page}"
+    );
     // Rows come in the order runs finish; the study is the set of them.
     let sorted = |mut rows: Vec<crate::validate::RunRow>| {
         rows.sort_by_key(|r| r.index);

@@ -173,6 +173,8 @@ pub struct StudyReport {
     pub worst_damage: Vec<RunRow>,
     pub rows_file: PathBuf,
     pub summary_file: PathBuf,
+    /// The report: a page of plots and tables (HTML, the SVGs inline: it opens offline).
+    pub report_file: PathBuf,
     /// Runs carried over from an earlier, stopped call.
     pub resumed: usize,
 }
@@ -705,11 +707,113 @@ fn summarise(
         worst_damage: worst,
         rows_file: rows_path,
         summary_file: out.join("summary.json"),
+        report_file: out.join("report.html"),
         resumed,
     };
+    write_file(&report.report_file, report_page(&report, &rows))?;
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Request(e.to_string()))?;
     write_file(&report.summary_file, json + "\n")?;
     Ok(report)
+}
+
+/// The study as one HTML page that opens offline: the figures, a plot of the outcomes, of
+/// success per preset and per pattern with their intervals, histograms of the measures,
+/// and the failing runs with their commands.
+fn report_page(r: &StudyReport, rows: &[RunRow]) -> String {
+    use render::plot::{bar_chart_svg, histogram_svg, Bar};
+    let esc = |t: &str| {
+        t.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+    };
+    let outcomes: Vec<Bar> = r
+        .by_outcome
+        .iter()
+        .map(|(k, &n)| (k.as_str(), n as f64, None))
+        .collect();
+    let rates = |t: &BTreeMap<String, Rate>| -> Vec<(String, f64, (f64, f64))> {
+        t.iter()
+            .map(|(k, v)| {
+                (
+                    k.clone(),
+                    100.0 * v.rate,
+                    (100.0 * v.interval_95[0], 100.0 * v.interval_95[1]),
+                )
+            })
+            .collect()
+    };
+    let bars = |v: &[(String, f64, (f64, f64))]| -> String {
+        let b: Vec<Bar> = v
+            .iter()
+            .map(|(k, x, i)| (k.as_str(), *x, Some(*i)))
+            .collect();
+        bar_chart_svg(
+            "success (95 % interval)",
+            "success, % of runs",
+            &b,
+            "#1a9641",
+        )
+    };
+    let measure = |f: &dyn Fn(&RunRow) -> f64| -> Vec<f64> {
+        rows.iter().filter(|x| x.cuts > 0).map(f).collect()
+    };
+    let mut page = format!(
+        "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>honeycut study {id}</title>\
+         <style>body{{font-family:DejaVu Sans,sans-serif;margin:2em}}svg{{margin:0.5em}}td,th{{padding:0.2em 0.8em;text-align:left}}</style></head><body>\
+         <h1>Study {id}</h1><p>{runs} runs, {ok} ok: success {rate:.1} % (95 % interval {lo:.1}–{hi:.1} %).</p>",
+        id = r.study,
+        runs = r.runs,
+        ok = r.success.ok,
+        rate = 100.0 * r.success.rate,
+        lo = 100.0 * r.success.interval_95[0],
+        hi = 100.0 * r.success.interval_95[1]
+    );
+    page += "<h2>Outcomes</h2>";
+    page += &bar_chart_svg("runs by outcome", "runs", &outcomes, "#2b83ba");
+    page += "<h2>Per preset and per pattern</h2>";
+    page += &bars(&rates(&r.by_preset));
+    page += &bars(&rates(&r.by_pattern));
+    page += "<h2>Measures</h2>";
+    for (title, unit, v) in [
+        ("cuts a run", "cuts", measure(&|x| x.cuts as f64)),
+        (
+            "double-wall cuts a run",
+            "cuts",
+            measure(&|x| x.double_wall_cuts as f64),
+        ),
+        (
+            "closest node a run",
+            "mm",
+            measure(&|x| x.min_node_distance_mm),
+        ),
+        ("worst damage a run", "damage", measure(&|x| x.max_damage)),
+        ("cycle time", "s", measure(&|x| x.cycle_time_s)),
+    ] {
+        page += &histogram_svg(title, unit, &v, 10, "#fdae61");
+    }
+    page += "<h2>Failing runs</h2><table><tr><th>run</th><th>outcome</th><th>why</th><th>reproduce</th></tr>";
+    for f in &r.failing {
+        let why = f
+            .message
+            .clone()
+            .or_else(|| f.violations.first().cloned())
+            .unwrap_or_else(|| {
+                f.problems
+                    .iter()
+                    .map(|(k, n)| format!("{n} {k}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            });
+        page += &format!(
+            "<tr><td>{}</td><td>{:?}</td><td>{}</td><td><code>{}</code></td></tr>",
+            f.index,
+            f.outcome,
+            esc(&why),
+            esc(&f.reproduce)
+        );
+    }
+    page += "</table></body></html>\n";
+    page
 }
 
 /// Combines the shards of one study (their rows files) into the study: refuses shards of
