@@ -945,9 +945,10 @@ impl std::fmt::Display for StudyReport {
         }
         writeln!(
             f,
-            "  rows {}, summary {}",
+            "  rows {}, summary {}, report {}",
             self.rows_file.display(),
-            self.summary_file.display()
+            self.summary_file.display(),
+            self.report_file.display()
         )
     }
 }
