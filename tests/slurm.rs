@@ -189,7 +189,7 @@ fn a_study_run_as_a_slurm_job_array_equals_the_single_process_study() {
             &std::fs::read_to_string(d.join("summary.json")).expect("summary"),
         )
         .expect("json");
-        for k in ["rows_file", "summary_file", "resumed"] {
+        for k in ["rows_file", "summary_file", "report_file", "resumed"] {
             v[k] = serde_json::Value::Null;
         }
         v
