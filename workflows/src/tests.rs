@@ -264,6 +264,28 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
     };
     let rows = sorted(read_rows(&whole.rows_file).expect("rows"));
     assert_eq!(rows.len(), 4);
+    // The rows as Parquet, read back with the parquet crate's own reader.
+    {
+        use arrow_array::cast::AsArray;
+        let file = std::fs::File::open(dir.join("whole/runs.parquet")).expect("parquet");
+        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+            .expect("parquet")
+            .build()
+            .expect("reader");
+        let batches: Vec<_> = reader.map(|b| b.expect("batch")).collect();
+        assert_eq!(batches.iter().map(|b| b.num_rows()).sum::<usize>(), 4);
+        let cuts: Vec<u64> = batches
+            .iter()
+            .flat_map(|b| {
+                b.column_by_name("cuts")
+                    .expect("cuts")
+                    .as_primitive::<arrow_array::types::UInt64Type>()
+                    .values()
+                    .to_vec()
+            })
+            .collect();
+        assert_eq!(cuts, rows.iter().map(|r| r.cuts as u64).collect::<Vec<_>>());
+    }
     // Every run was planned, checked by the independent checker, scored and cut.
     for r in &rows {
         assert!(

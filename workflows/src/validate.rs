@@ -711,9 +711,82 @@ fn summarise(
         resumed,
     };
     write_file(&report.report_file, report_page(&report, &rows))?;
+    write_parquet(&rows, &out.join("runs.parquet"))?;
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Request(e.to_string()))?;
     write_file(&report.summary_file, json + "\n")?;
     Ok(report)
+}
+
+/// Every row as a Parquet file (the same columns as the JSON lines; `problems` as JSON
+/// text, `violations` counted), for dataframes and notebooks.
+pub fn write_parquet(rows: &[RunRow], path: &Path) -> Result<()> {
+    use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
+    use std::sync::Arc;
+    let text = |f: &dyn Fn(&RunRow) -> String| -> ArrayRef {
+        Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>()))
+    };
+    let count = |f: &dyn Fn(&RunRow) -> u64| -> ArrayRef {
+        Arc::new(UInt64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
+    };
+    let real = |f: &dyn Fn(&RunRow) -> f64| -> ArrayRef {
+        Arc::new(Float64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
+    };
+    let tag = |v: &dyn erased::Tag| v.tag();
+    let columns: Vec<(&str, ArrayRef)> = vec![
+        ("study", text(&|r| r.study.clone())),
+        ("index", count(&|r| r.index as u64)),
+        ("preset", text(&|r| r.preset.to_string())),
+        ("pattern", text(&|r| r.pattern.clone())),
+        ("block_seed", count(&|r| r.block_seed)),
+        ("outcome", text(&|r| tag(&r.outcome))),
+        (
+            "problems",
+            text(&|r| serde_json::to_string(&r.problems).unwrap_or_default()),
+        ),
+        ("violations", count(&|r| r.violations.len() as u64)),
+        ("cuts", count(&|r| r.cuts as u64)),
+        ("double_wall_cuts", count(&|r| r.double_wall_cuts as u64)),
+        ("max_deviation_mm", real(&|r| r.max_deviation_mm)),
+        ("min_node_distance_mm", real(&|r| r.min_node_distance_mm)),
+        ("mean_node_distance_mm", real(&|r| r.mean_node_distance_mm)),
+        ("mean_damage", real(&|r| r.mean_damage)),
+        ("max_damage", real(&|r| r.max_damage)),
+        ("unconverged", count(&|r| r.unconverged as u64)),
+        ("uncut_walls", count(&|r| r.uncut_walls as u64)),
+        ("cycle_time_s", real(&|r| r.cycle_time_s)),
+        ("message", text(&|r| r.message.clone().unwrap_or_default())),
+        ("reproduce", text(&|r| r.reproduce.clone())),
+    ];
+    let batch = RecordBatch::try_from_iter(columns)
+        .map_err(|e| Error::Request(format!("the study's Parquet table: {e}")))?;
+    let file = std::fs::File::create(path).map_err(|source| Error::File {
+        path: path.to_path_buf(),
+        what: "cannot write",
+        source,
+    })?;
+    let bad = |e: parquet::errors::ParquetError| Error::Content {
+        path: path.to_path_buf(),
+        message: format!("cannot write Parquet: {e}"),
+    };
+    let mut w = parquet::arrow::ArrowWriter::try_new(file, batch.schema(), None).map_err(bad)?;
+    w.write(&batch).map_err(bad)?;
+    w.close().map_err(bad)?;
+    Ok(())
+}
+
+mod erased {
+    /// The serde name of a unit enum variant (`problems`, `walls_uncut`, …).
+    pub trait Tag {
+        fn tag(&self) -> String;
+    }
+    impl<T: serde::Serialize> Tag for T {
+        fn tag(&self) -> String {
+            serde_json::to_value(self)
+                .ok()
+                .and_then(|v| v.as_str().map(String::from))
+                .unwrap_or_default()
+        }
+    }
 }
 
 /// The study as one HTML page that opens offline: the figures, a plot of the outcomes, of
