@@ -453,8 +453,7 @@ impl TryFrom<&RunArgs> for RunRequest {
     fn try_from(a: &RunArgs) -> Result<Self> {
         let faults: driver::emulator::Faults = (&a.faults).into();
         let target = match &a.port {
-            Some(port) if faults.any() => {
-                let _ = port;
+            Some(_) if faults.any() => {
                 bail!("faults are injected into the twin: give them to `honeycut twin-serve`")
             }
             Some(port) => Target::Port {
