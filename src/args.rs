@@ -930,20 +930,27 @@ impl TryFrom<&SweepArgs> for workflows::sweep::SweepRequest {
     type Error = anyhow::Error;
     fn try_from(a: &SweepArgs) -> Result<Self> {
         let (swept, fixed): (Vec<&String>, Vec<&String>) = a.study.set.iter().partition(|s| {
-            s.split_once('=')
-                .is_some_and(|(_, v)| v.contains(':') || v.contains(','))
+            // A TOML array (`machine.travel_mm=[1500,1200]`) is a fixed value.
+            s.split_once('=').is_some_and(|(_, v)| {
+                !v.trim_start().starts_with('[') && (v.contains(':') || v.contains(','))
+            })
         });
-        let [one] = swept[..] else {
+        if swept.is_empty() || swept.len() > 2 {
             bail!(
-                "give one setting to sweep as --set section.key=FROM:TO:STEP (or =V1,V2,…); got {}",
+                "give one or two settings to sweep as --set section.key=FROM:TO:STEP (or =V1,V2,…); got {}",
                 swept.len()
             );
-        };
-        let (setting, values) = workflows::sweep::parse_sweep(one)?;
+        }
+        let (setting, values) = workflows::sweep::parse_sweep(swept[0])?;
+        let second = swept
+            .get(1)
+            .map(|s| workflows::sweep::parse_sweep(s).map_err(anyhow::Error::from))
+            .transpose()?;
         Ok(workflows::sweep::SweepRequest {
             study: a.study.request(fixed.into_iter().cloned().collect()),
             setting,
             values,
+            second,
         })
     }
 }

@@ -20,6 +20,8 @@ pub struct SweepRequest {
     /// The setting swept, `section.key` (e.g. `cut.knife_angle_limit_deg`).
     pub setting: String,
     pub values: Vec<f64>,
+    /// A second setting swept against the first (every pair of values: a grid).
+    pub second: Option<(String, Vec<f64>)>,
 }
 
 impl Default for SweepRequest {
@@ -28,6 +30,7 @@ impl Default for SweepRequest {
             study: StudyRequest::default(),
             setting: "cut.knife_angle_limit_deg".into(),
             values: vec![10.0, 20.0, 30.0],
+            second: None,
         }
     }
 }
@@ -75,6 +78,8 @@ pub fn parse_sweep(spec: &str) -> Result<(String, Vec<f64>)> {
 #[derive(Clone, Debug, Serialize)]
 pub struct SweepPoint {
     pub value: f64,
+    /// The second setting's value (in a grid).
+    pub second_value: Option<f64>,
     pub success: Rate,
     /// Runs that left problem points.
     pub runs_with_problems: usize,
@@ -89,21 +94,29 @@ pub struct SweepPoint {
 #[derive(Clone, Debug, Serialize)]
 pub struct SweepReport {
     pub setting: String,
+    pub second_setting: Option<String>,
     pub points: Vec<SweepPoint>,
-    /// The value recommended and why, in words.
+    /// The value recommended (and the second setting's, in a grid) and why, in words.
     pub recommended: Option<f64>,
+    pub recommended_second: Option<f64>,
     pub recommendation: String,
     pub table_file: PathBuf,
     pub plots: Vec<PathBuf>,
 }
 
-fn point(value: f64, s: &StudyReport, rows: &[crate::validate::RunRow]) -> SweepPoint {
+fn point(
+    value: f64,
+    second_value: Option<f64>,
+    s: &StudyReport,
+    rows: &[crate::validate::RunRow],
+) -> SweepPoint {
     let mean = |f: &dyn Fn(&crate::validate::RunRow) -> f64| {
         let v: Vec<f64> = rows.iter().map(f).filter(|x| x.is_finite()).collect();
         v.iter().sum::<f64>() / v.len().max(1) as f64
     };
     SweepPoint {
         value,
+        second_value,
         success: s.success.clone(),
         runs_with_problems: rows.iter().filter(|r| !r.problems.is_empty()).count(),
         mean_double_wall_cuts: mean(&|r| r.double_wall_cuts as f64),
@@ -137,28 +150,44 @@ pub fn sweep(r: &SweepRequest, progress: &dyn Progress) -> Result<SweepReport> {
     }
     .load()?;
     let mut points = Vec::new();
+    let seconds: Vec<Option<f64>> = match &r.second {
+        Some((_, vs)) if vs.is_empty() => refuse!("no values for the second setting"),
+        Some((_, vs)) => vs.iter().map(|&v| Some(v)).collect(),
+        None => vec![None],
+    };
     for &v in &r.values {
-        let mut study = r.study.clone();
-        study.settings.set.push(format!("{}={v}", r.setting));
-        study.out = r.study.out.join(format!("{}={v}", r.setting));
-        let report = validate(&study, progress)?;
-        let rows = crate::validate::read_rows(&report.rows_file)?;
-        points.push(point(v, &report, &rows));
+        for &w in &seconds {
+            let mut study = r.study.clone();
+            study.settings.set.push(format!("{}={v}", r.setting));
+            let mut folder = format!("{}={v}", r.setting);
+            if let (Some((key, _)), Some(w)) = (&r.second, w) {
+                study.settings.set.push(format!("{key}={w}"));
+                folder += &format!(",{key}={w}");
+            }
+            study.out = r.study.out.join(folder);
+            let report = validate(&study, progress)?;
+            let rows = crate::validate::read_rows(&report.rows_file)?;
+            points.push(point(v, w, &report, &rows));
+        }
     }
-    let (recommended, recommendation) = recommend(&r.setting, &points);
+    let second_key = r.second.as_ref().map(|s| s.0.clone());
+    let (recommended, recommended_second, recommendation) =
+        recommend(&r.setting, second_key.as_deref(), &points);
     std::fs::create_dir_all(&r.study.out).map_err(|source| Error::File {
         path: r.study.out.clone(),
         what: "cannot create the sweep folder",
         source,
     })?;
     let mut csv = format!(
-        "{},runs,ok,success,success_lo,success_hi,runs_with_problems,mean_double_wall_cuts,mean_worst_damage,worst_damage,mean_cycle_time_s\n",
-        r.setting
+        "{}{},runs,ok,success,success_lo,success_hi,runs_with_problems,mean_double_wall_cuts,mean_worst_damage,worst_damage,mean_cycle_time_s\n",
+        r.setting,
+        second_key.as_ref().map(|k| format!(",{k}")).unwrap_or_default()
     );
     for p in &points {
         csv += &format!(
-            "{},{},{},{:.4},{:.4},{:.4},{},{:.3},{:.4},{:.4},{:.2}\n",
+            "{}{},{},{},{:.4},{:.4},{:.4},{},{:.3},{:.4},{:.4},{:.2}\n",
             p.value,
+            p.second_value.map(|w| format!(",{w}")).unwrap_or_default(),
             p.success.runs,
             p.success.ok,
             p.success.rate,
@@ -173,52 +202,80 @@ pub fn sweep(r: &SweepRequest, progress: &dyn Progress) -> Result<SweepReport> {
     }
     let table_file = r.study.out.join("sweep.csv");
     write_file(&table_file, csv)?;
-    let series = |f: &dyn Fn(&SweepPoint) -> f64| -> Vec<(f64, f64)> {
-        points.iter().map(|p| (p.value, f(p))).collect()
-    };
-    let plots: Vec<(&str, &str, Vec<render::plot::Series>)> = vec![
+    type Measure<'f> = (&'f str, &'f str, &'f dyn Fn(&SweepPoint) -> f64);
+    let success: Measure = ("success", "#1a9641", &|p| 100.0 * p.success.rate);
+    let low: Measure = ("95 % interval, low", "#a6d96a", &|p| {
+        100.0 * p.success.interval_95[0]
+    });
+    let high: Measure = ("95 % interval, high", "#a6d96a", &|p| {
+        100.0 * p.success.interval_95[1]
+    });
+    let mean_worst: Measure = ("worst in a run, mean", "#fdae61", &|p| p.mean_worst_damage);
+    let worst: Measure = ("worst of all runs", "#d7191c", &|p| p.worst_damage);
+    let double: Measure = ("mean", "#2b83ba", &|p| p.mean_double_wall_cuts);
+    let cycle: Measure = ("mean", "#5e3c99", &|p| p.mean_cycle_time_s);
+    let grid = r.second.is_some();
+    let plots: Vec<(&str, &str, Vec<Measure>)> = vec![
         (
             "success",
             "success, % of runs",
-            vec![
-                ("success", "#1a9641", series(&|p| 100.0 * p.success.rate)),
-                (
-                    "95 % interval, low",
-                    "#a6d96a",
-                    series(&|p| 100.0 * p.success.interval_95[0]),
-                ),
-                (
-                    "95 % interval, high",
-                    "#a6d96a",
-                    series(&|p| 100.0 * p.success.interval_95[1]),
-                ),
-            ],
+            if grid {
+                vec![success]
+            } else {
+                vec![success, low, high]
+            },
         ),
         (
             "damage",
             "damage",
-            vec![
-                (
-                    "worst in a run, mean",
-                    "#fdae61",
-                    series(&|p| p.mean_worst_damage),
-                ),
-                ("worst of all runs", "#d7191c", series(&|p| p.worst_damage)),
-            ],
+            if grid {
+                vec![mean_worst]
+            } else {
+                vec![mean_worst, worst]
+            },
         ),
-        (
-            "double_walls",
-            "double-wall cuts a run",
-            vec![("mean", "#2b83ba", series(&|p| p.mean_double_wall_cuts))],
-        ),
-        (
-            "cycle_time",
-            "cycle time, s",
-            vec![("mean", "#5e3c99", series(&|p| p.mean_cycle_time_s))],
-        ),
+        ("double_walls", "double-wall cuts a run", vec![double]),
+        ("cycle_time", "cycle time, s", vec![cycle]),
     ];
+    // In a grid, one line per value of the second setting.
+    let (points_ref, key_ref, seconds_ref) = (&points, &second_key, &seconds);
+    const COLOURS: [&str; 6] = [
+        "#1a9641", "#2b83ba", "#d7191c", "#fdae61", "#5e3c99", "#a6d96a",
+    ];
+    /// A plot's lines: (label, colour, points).
+    type Lines<'c> = Vec<(String, &'c str, Vec<(f64, f64)>)>;
+    let plots: Vec<(&str, &str, Lines)> = plots
+        .into_iter()
+        .map(|(name, y, measures)| {
+            let lines = measures
+                .iter()
+                .flat_map(|&(label, colour, f)| {
+                    seconds_ref.iter().enumerate().map(move |(gi, &w)| {
+                        let pts: Vec<(f64, f64)> = points_ref
+                            .iter()
+                            .filter(|p| p.second_value == w)
+                            .map(|p| (p.value, f(p)))
+                            .collect();
+                        match (w, key_ref) {
+                            (Some(w), Some(k)) => (
+                                format!("{label}, {k} = {w}"),
+                                COLOURS[gi % COLOURS.len()],
+                                pts,
+                            ),
+                            _ => (label.to_string(), colour, pts),
+                        }
+                    })
+                })
+                .collect();
+            (name, y, lines)
+        })
+        .collect();
     let mut written = Vec::new();
-    for (name, y, s) in plots {
+    for (name, y, lines) in plots {
+        let s: Vec<render::plot::Series> = lines
+            .iter()
+            .map(|(l, c, p)| (l.as_str(), *c, p.clone()))
+            .collect();
         let svg =
             render::plot::line_plot_svg(&format!("{y} against {}", r.setting), &r.setting, y, &s);
         let path = r.study.out.join(format!("sweep-{name}.svg"));
@@ -227,8 +284,10 @@ pub fn sweep(r: &SweepRequest, progress: &dyn Progress) -> Result<SweepReport> {
     }
     let report = SweepReport {
         setting: r.setting.clone(),
+        second_setting: second_key.clone(),
         points,
         recommended,
+        recommended_second,
         recommendation,
         table_file,
         plots: written,
@@ -243,7 +302,11 @@ pub fn sweep(r: &SweepRequest, progress: &dyn Progress) -> Result<SweepReport> {
 /// double-wall cuts (the problem points a placement can avoid); ties to the lower mean
 /// worst damage, then the smaller value. Said with the evidence: its figures, and how the
 /// damage and the double-wall cuts move over the range.
-fn recommend(setting: &str, points: &[SweepPoint]) -> (Option<f64>, String) {
+fn recommend(
+    setting: &str,
+    second: Option<&str>,
+    points: &[SweepPoint],
+) -> (Option<f64>, Option<f64>, String) {
     let all_zero = points.iter().all(|p| p.success.ok == 0);
     let best = points.iter().min_by(|a, b| {
         let first = if all_zero {
@@ -254,15 +317,28 @@ fn recommend(setting: &str, points: &[SweepPoint]) -> (Option<f64>, String) {
         first
             .then(a.mean_worst_damage.total_cmp(&b.mean_worst_damage))
             .then(a.value.total_cmp(&b.value))
+            .then(
+                a.second_value
+                    .unwrap_or(0.0)
+                    .total_cmp(&b.second_value.unwrap_or(0.0)),
+            )
     });
     let Some(best) = best else {
-        return (None, "no values".into());
+        return (None, None, "no values".into());
+    };
+    let at = |p: &SweepPoint| match (second, p.second_value) {
+        (Some(k), Some(w)) => format!("{setting} = {}, {k} = {w}", p.value),
+        _ => format!("{setting} = {}", p.value),
     };
     let (first, last) = (&points[0], &points[points.len() - 1]);
+    let short = |p: &SweepPoint| match p.second_value {
+        Some(w) => format!("({}, {w})", p.value),
+        None => p.value.to_string(),
+    };
     let trend = format!(
         "from {} to {} the mean worst damage goes from {:.3} to {:.3} and the double-wall cuts from {:.1} to {:.1} a run",
-        first.value,
-        last.value,
+        short(first),
+        short(last),
         first.mean_worst_damage,
         last.mean_worst_damage,
         first.mean_double_wall_cuts,
@@ -270,43 +346,52 @@ fn recommend(setting: &str, points: &[SweepPoint]) -> (Option<f64>, String) {
     );
     let why = if all_zero {
         format!(
-            "no value gave a run without problem points, so the choice rests on the double walls cut: {setting} = {} cuts the fewest, {:.1} a run (mean worst damage {:.3})",
-            best.value, best.mean_double_wall_cuts, best.mean_worst_damage
+            "no value gave a run without problem points, so the choice rests on the double walls cut: {} cuts the fewest, {:.1} a run (mean worst damage {:.3})",
+            at(best),
+            best.mean_double_wall_cuts,
+            best.mean_worst_damage
         )
     } else {
         format!(
-            "{setting} = {} has the surest success: {:.1} % ({:.1}–{:.1} %, {} runs)",
-            best.value,
+            "{} has the surest success: {:.1} % ({:.1}–{:.1} %, {} runs)",
+            at(best),
             100.0 * best.success.rate,
             100.0 * best.success.interval_95[0],
             100.0 * best.success.interval_95[1],
             best.success.runs
         )
     };
-    (Some(best.value), format!("{why}; {trend}"))
+    (
+        Some(best.value),
+        best.second_value,
+        format!("{why}; {trend}"),
+    )
 }
 
 impl std::fmt::Display for SweepReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = match &self.second_setting {
+            Some(k) => format!(
+                "{} and {k} over {} pair(s)",
+                self.setting,
+                self.points.len()
+            ),
+            None => format!("{} over {} value(s)", self.setting, self.points.len()),
+        };
         writeln!(
             f,
-            "sweep of {} over {} value(s):\n  {:>10}  {:>5}  {:>15}  {:>8}  {:>7}  {:>8}  {:>8}  {:>8}",
-            self.setting,
-            self.points.len(),
-            "value",
-            "runs",
-            "success (95 %)",
-            "problems",
-            "double",
-            "damage",
-            "worst",
-            "cycle s"
+            "sweep of {what}:\n  {:>10}  {:>5}  {:>15}  {:>8}  {:>7}  {:>8}  {:>8}  {:>8}",
+            "value", "runs", "success (95 %)", "problems", "double", "damage", "worst", "cycle s"
         )?;
         for p in &self.points {
+            let value = match p.second_value {
+                Some(w) => format!("{}, {w}", p.value),
+                None => p.value.to_string(),
+            };
             writeln!(
                 f,
                 "  {:>10}  {:>5}  {:>5.1} ({:>3.0}–{:>3.0})  {:>8}  {:>7.1}  {:>8.3}  {:>8.3}  {:>8.1}",
-                p.value,
+                value,
                 p.success.runs,
                 100.0 * p.success.rate,
                 100.0 * p.success.interval_95[0],

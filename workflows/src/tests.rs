@@ -392,6 +392,7 @@ fn a_sweep_runs_the_same_blocks_at_every_value_and_recommends_with_its_evidence(
         },
         setting: "cut.max_deviation_mm".into(),
         values: vec![3.0, 5.0],
+        second: None,
     };
     let s = crate::sweep::sweep(&r, &Quiet::default()).expect("sweep");
     assert_eq!(s.points.len(), 2);
@@ -471,5 +472,44 @@ fn a_plan_without_errors_is_a_go_and_a_coarse_scan_makes_it_a_no_go() {
     assert_eq!(
         plan_risk(&coarse, &quiet).expect("again").at_risk,
         r.at_risk
+    );
+}
+
+#[test]
+fn a_two_setting_sweep_runs_every_pair() {
+    let dir = scratch("grid");
+    let r = crate::sweep::SweepRequest {
+        study: crate::validate::StudyRequest {
+            presets: vec![scenes::generate::Preset::Typical],
+            seeds: 1,
+            ..study(dir.join("grid"))
+        },
+        setting: "cut.max_deviation_mm".into(),
+        values: vec![3.0, 5.0],
+        second: Some(("cut.node_clearance_mm".into(), vec![0.5, 0.7])),
+    };
+    let s = crate::sweep::sweep(&r, &Quiet::default()).expect("sweep");
+    let pairs: Vec<(f64, Option<f64>)> =
+        s.points.iter().map(|p| (p.value, p.second_value)).collect();
+    assert_eq!(
+        pairs,
+        vec![
+            (3.0, Some(0.5)),
+            (3.0, Some(0.7)),
+            (5.0, Some(0.5)),
+            (5.0, Some(0.7))
+        ]
+    );
+    assert!(s.recommended.is_some() && s.recommended_second.is_some());
+    let csv = std::fs::read_to_string(&s.table_file).expect("csv");
+    assert!(
+        csv.starts_with("cut.max_deviation_mm,cut.node_clearance_mm,"),
+        "{csv}"
+    );
+    // One line a value of the second setting in every plot.
+    let plot = std::fs::read_to_string(&s.plots[2]).expect("plot");
+    assert!(
+        plot.contains("cut.node_clearance_mm = 0.5")
+            && plot.contains("cut.node_clearance_mm = 0.7")
     );
 }
