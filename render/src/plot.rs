@@ -20,41 +20,15 @@ pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series
     let y1 = if y1 > 0.0 { y1 * 1.05 } else { 1.0 };
     let sx = |x: f64| ml + (w - ml - mr) * x / x1;
     let sy = |y: f64| h - mb - (h - mt - mb) * y / y1;
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="DejaVu Sans, sans-serif" font-size="12">"#
-    );
-    let _ = write!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="24" font-size="15" text-anchor="middle">{}</text>"#,
-        w / 2.0,
-        esc(title)
-    );
-    let _ = write!(
-        s,
-        r#"<path d="M{ml},{mt} L{ml},{} L{},{}" fill="none" stroke="black"/>"#,
-        h - mb,
-        w - mr,
-        h - mb
-    );
+    let mut s = frame((w, h, ml, mr, mt, mb), title, y_label, y1, &sy);
     for i in 0..=4 {
         let fx = x1 * i as f64 / 4.0;
-        let fy = y1 * i as f64 / 4.0;
         let _ = write!(
             s,
             r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
             sx(fx),
             h - mb + 16.0,
             num(fx)
-        );
-        let _ = write!(
-            s,
-            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"#,
-            ml - 6.0,
-            sy(fy) + 4.0,
-            num(fy)
         );
     }
     let _ = write!(
@@ -63,13 +37,6 @@ pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series
         (ml + w - mr) / 2.0,
         h - 18.0,
         esc(x_label)
-    );
-    let _ = write!(
-        s,
-        r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>"#,
-        (mt + h - mb) / 2.0,
-        (mt + h - mb) / 2.0,
-        esc(y_label)
     );
     for (k, (label, colour, p)) in series.iter().enumerate() {
         let d: Vec<String> = p
@@ -100,6 +67,50 @@ pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series
         );
     }
     s.push_str("</svg>\n");
+    s
+}
+
+/// The parts every plot shares: the SVG element, a white ground, the title, the axes, the
+/// y ticks (0 to `y_top` in quarters, placed by `sy`) and the y label. Returns the open
+/// SVG: the caller adds its marks and closes it.
+fn frame(
+    (w, h, ml, mr, mt, mb): (f64, f64, f64, f64, f64, f64),
+    title: &str,
+    y_label: &str,
+    y_top: f64,
+    sy: &dyn Fn(f64) -> f64,
+) -> String {
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="DejaVu Sans, sans-serif" font-size="12"><rect width="{w}" height="{h}" fill="white"/>"#
+    );
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="24" font-size="15" text-anchor="middle">{}</text><path d="M{ml},{mt} L{ml},{} L{},{}" fill="none" stroke="black"/>"#,
+        w / 2.0,
+        esc(title),
+        h - mb,
+        w - mr,
+        h - mb
+    );
+    for i in 0..=4 {
+        let v = y_top * i as f64 / 4.0;
+        let _ = write!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"#,
+            ml - 6.0,
+            sy(v) + 4.0,
+            num(v)
+        );
+    }
+    let _ = write!(
+        s,
+        r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>"#,
+        (mt + h - mb) / 2.0,
+        (mt + h - mb) / 2.0,
+        esc(y_label)
+    );
     s
 }
 
@@ -138,37 +149,7 @@ pub fn bar_chart_svg(title: &str, y_label: &str, bars: &[Bar], colour: &str) -> 
     let sy = |y: f64| h - mb - (h - mt - mb) * (y / top).clamp(0.0, 1.0);
     let n = bars.len().max(1) as f64;
     let slot = (w - ml - mr) / n;
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="DejaVu Sans, sans-serif" font-size="12"><rect width="{w}" height="{h}" fill="white"/>"#
-    );
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="24" font-size="15" text-anchor="middle">{}</text><path d="M{ml},{mt} L{ml},{} L{},{}" fill="none" stroke="black"/>"#,
-        w / 2.0,
-        esc(title),
-        h - mb,
-        w - mr,
-        h - mb
-    );
-    for i in 0..=4 {
-        let v = top * i as f64 / 4.0;
-        let _ = write!(
-            s,
-            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"#,
-            ml - 6.0,
-            sy(v) + 4.0,
-            num(v)
-        );
-    }
-    let _ = write!(
-        s,
-        r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>"#,
-        (mt + h - mb) / 2.0,
-        (mt + h - mb) / 2.0,
-        esc(y_label)
-    );
+    let mut s = frame((w, h, ml, mr, mt, mb), title, y_label, top, &sy);
     for (k, (label, value, interval)) in bars.iter().enumerate() {
         let x = ml + slot * k as f64;
         let v = if value.is_finite() { *value } else { 0.0 };
