@@ -452,10 +452,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
     row.cuts = plan.cuts.len();
     row.double_wall_cuts = plan.cuts.iter().filter(|c| c.double).count();
     for p in &plan.problems {
-        let kind = serde_json::to_value(p.reason)
-            .ok()
-            .and_then(|v| v.as_str().map(String::from))
-            .unwrap_or_default();
+        let kind = erased::Tag::tag(&p.reason);
         *row.problems.entry(kind).or_default() += 1;
     }
     let nd: Vec<f64> = plan.cuts.iter().map(|c| c.node_distance_mm).collect();
@@ -651,10 +648,7 @@ fn summarise(
     rows.sort_by_key(|r| r.index);
     let mut by_outcome = BTreeMap::new();
     for r in &rows {
-        let k = serde_json::to_value(r.outcome)
-            .ok()
-            .and_then(|v| v.as_str().map(String::from))
-            .unwrap_or_default();
+        let k = erased::Tag::tag(&r.outcome);
         *by_outcome.entry(k).or_insert(0) += 1;
     }
     let group = |key: &dyn Fn(&RunRow) -> String| -> BTreeMap<String, Rate> {
@@ -731,14 +725,13 @@ pub fn write_parquet(rows: &[RunRow], path: &Path) -> Result<()> {
     let real = |f: &dyn Fn(&RunRow) -> f64| -> ArrayRef {
         Arc::new(Float64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
     };
-    let tag = |v: &dyn erased::Tag| v.tag();
     let columns: Vec<(&str, ArrayRef)> = vec![
         ("study", text(&|r| r.study.clone())),
         ("index", count(&|r| r.index as u64)),
         ("preset", text(&|r| r.preset.to_string())),
         ("pattern", text(&|r| r.pattern.clone())),
         ("block_seed", count(&|r| r.block_seed)),
-        ("outcome", text(&|r| tag(&r.outcome))),
+        ("outcome", text(&|r| erased::Tag::tag(&r.outcome))),
         (
             "problems",
             text(&|r| serde_json::to_string(&r.problems).unwrap_or_default()),
@@ -1010,10 +1003,7 @@ impl std::fmt::Display for StudyReport {
                         r.problems.iter().map(|(k, n)| format!("{n} {k}")).collect();
                     kinds.join(", ")
                 });
-            let outcome = serde_json::to_value(r.outcome)
-                .ok()
-                .and_then(|v| v.as_str().map(String::from))
-                .unwrap_or_default();
+            let outcome = erased::Tag::tag(&r.outcome);
             writeln!(f, "  run {} {outcome} ({why}): {}", r.index, r.reproduce)?;
         }
         writeln!(
