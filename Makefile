@@ -7,8 +7,9 @@ CARGO ?= cargo
 export CARGO_TARGET_DIR ?= $(HOME)/.cache/honeycut-target
 # System packages: fonts for the text in PNG pictures; Python for the official Rerun CLI;
 # OpenCV and clang for the scanning (the opencv crate generates its bindings with libclang);
-# a one-node Slurm for the test that runs a validation study as a job array.
-APT_PACKAGES := fonts-dejavu-core python3 python3-venv libopencv-dev libclang-dev clang slurmctld slurmd slurm-client
+# a one-node Slurm for the test that runs a validation study as a job array; cmake and socat
+# to build the real grblHAL core (../shared/peers/grblhal) and serve it on a pty for the driver tests.
+APT_PACKAGES := fonts-dejavu-core python3 python3-venv libopencv-dev libclang-dev clang slurmctld slurmd slurm-client cmake socat
 # The official Rerun CLI of the SDK version the recordings are written with (driver/src/record.rs):
 # the tests read recordings back with it. Viewers: `pip install rerun-sdk==$(RERUN_VERSION)`.
 RERUN_VERSION := 0.36.3

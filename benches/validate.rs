@@ -64,5 +64,70 @@ fn bench_validate(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_validate);
+/// One full run's cost against the walls the part's contour crosses: squares of growing
+/// side on the same 1 m × 0.8 m block (generating the block is the same work for each;
+/// planning, the check, the physics and the twin grow with the cuts). Prints a
+/// least-squares line through the timings and its R².
+fn bench_cost_per_wall(c: &mut Criterion) {
+    let dir = scratch("per-wall");
+    let sides = [100.0, 200.0, 400.0, 700.0];
+    let study = |side: f64| {
+        let part = dir.join(format!("square-{side}.json"));
+        std::fs::write(
+            &part,
+            format!(
+                r#"{{"format": "honeycut-pattern", "version": 1, "contours": [{{"points": [[0,0],[{side},0],[{side},{side}],[0,{side}]]}}]}}"#
+            ),
+        )
+        .expect("pattern");
+        StudyRequest {
+            patterns: vec![part.display().to_string()],
+            seeds: 1,
+            block_seed: Some(42),
+            size_mm: [1000.0, 800.0],
+            out: dir.join(format!("study-{side}")),
+            ..Default::default()
+        }
+    };
+    let mut g = c.benchmark_group("validate_one_run");
+    g.sample_size(10);
+    let mut points = Vec::new();
+    for side in sides {
+        let r = study(side);
+        let cuts = validate(&r, &workflows::Quiet::default())
+            .expect("run")
+            .cuts
+            .p50;
+        g.bench_function(format!("square_{side}_mm_{cuts:.0}_cuts"), |b| {
+            b.iter(|| black_box(validate(&r, &workflows::Quiet::default()).expect("run")))
+        });
+        let mut t: Vec<f64> = (0..3)
+            .map(|_| {
+                let t0 = std::time::Instant::now();
+                validate(&r, &workflows::Quiet::default()).expect("run");
+                t0.elapsed().as_secs_f64()
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        points.push((cuts, t[1]));
+    }
+    g.finish();
+    let n = points.len() as f64;
+    let (mx, my) = (
+        points.iter().map(|p| p.0).sum::<f64>() / n,
+        points.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let syy: f64 = points.iter().map(|p| (p.1 - my).powi(2)).sum();
+    let slope = sxy / sxx;
+    let r2 = sxy * sxy / (sxx * syy);
+    println!(
+        "validate: one run = {:.0} ms + {:.2} ms per cut (walls the contour crosses), R² {r2:.4}; points (cuts, s): {points:?}",
+        1e3 * (my - slope * mx),
+        1e3 * slope
+    );
+}
+
+criterion_group!(benches, bench_validate, bench_cost_per_wall);
 criterion_main!(benches);

@@ -826,6 +826,10 @@ pub struct StudyArgs {
     /// Folder for the rows (runs.jsonl) and the summary (summary.json).
     #[arg(long, default_value = "study")]
     out: PathBuf,
+    /// Scan each block with the twin camera and plan on the recognised map (checked, scored
+    /// and cut on the true block); slower: the scan is most of a run.
+    #[arg(long)]
+    scan: bool,
 }
 
 impl StudyArgs {
@@ -841,6 +845,7 @@ impl StudyArgs {
                 set,
             },
             out: self.out.clone(),
+            scan: self.scan,
             ..Default::default()
         }
     }

@@ -6,6 +6,7 @@ mod util;
 mod block_loader;
 mod cli;
 mod generator;
+mod grblhal;
 mod machines;
 mod patterns;
 mod physics;

@@ -39,6 +39,8 @@ pub struct ControllerConfig {
     pub block: Option<Block>,
     /// The knife: a plunge severs the walls its cutting edge crosses.
     pub knife: Knife,
+    /// The axes it says it drives (`[AXS:N:…]` in reply to `$I`).
+    pub axes: String,
 }
 
 impl ControllerConfig {
@@ -51,6 +53,7 @@ impl ControllerConfig {
             planner_blocks: 35,
             rx_buffer_bytes: 1024,
             homing_required: true,
+            axes: "XYZA".into(),
             block: None,
             knife,
         }
@@ -379,25 +382,19 @@ impl Controller {
     }
 
     fn settings_lines(&self) -> Vec<String> {
-        let m = &self.cfg.motion;
         let mut v = vec![
             "$0=10.0".to_string(),
             "$10=511".to_string(),
-            format!("$11={:.3}", m.junction_deviation_mm),
             "$12=0.002".to_string(),
             "$20=1".to_string(),
             "$21=0".to_string(),
             "$22=1".to_string(),
         ];
-        for (i, a) in m.axes.iter().enumerate() {
-            v.push(format!("${}={:.3}", 110 + i, a.max_rate));
-        }
-        for (i, a) in m.axes.iter().enumerate() {
-            v.push(format!("${}={:.3}", 120 + i, a.accel));
-        }
-        for (i, a) in m.axes.iter().enumerate() {
-            v.push(format!("${}={:.3}", 130 + i, a.max - a.min));
-        }
+        v.extend(
+            grbl::motion_settings(&self.cfg.motion)
+                .into_iter()
+                .map(|(k, x)| format!("${k}={x:.3}")),
+        );
         v
     }
 
@@ -417,6 +414,8 @@ impl Controller {
                     self.cfg.planner_blocks, self.cfg.rx_buffer_bytes
                 );
                 self.say(&opt);
+                let axes = format!("[AXS:{}:{}]", self.cfg.axes.len(), self.cfg.axes);
+                self.say(&axes);
                 self.say("ok");
             }
             "$G" => {

@@ -426,6 +426,40 @@ impl Settings {
     }
 }
 
+/// The `$` settings a GRBL-family controller needs to move as `motion` says: max rates
+/// `$110…$113` (units/min), accelerations `$120…$123` (units/s²), travel `$130…$132` (mm;
+/// a rotary A has none) and the junction deviation `$11` (mm). What the emulator reports
+/// and what `honeycut` writes to a real controller so that it moves as the twin plans.
+pub fn motion_settings(motion: &sim::machine::MotionSettings) -> Vec<(u16, f64)> {
+    let mut v = vec![(11, motion.junction_deviation_mm)];
+    for (i, a) in motion.axes.iter().enumerate() {
+        v.push((110 + i as u16, a.max_rate));
+    }
+    for (i, a) in motion.axes.iter().enumerate() {
+        v.push((120 + i as u16, a.accel));
+    }
+    for (i, a) in motion.axes.iter().enumerate().take(3) {
+        v.push((130 + i as u16, a.max - a.min));
+    }
+    v
+}
+
+/// Where `settings` (as read with `$$`) differ from `wanted` (relative 1e-6, the
+/// controller prints three decimals): `(key, wanted, read)`, read `None` when missing.
+pub fn settings_differences(
+    settings: &Settings,
+    wanted: &[(u16, f64)],
+) -> Vec<(u16, f64, Option<f64>)> {
+    wanted
+        .iter()
+        .filter_map(|&(k, w)| {
+            let got = settings.get(k);
+            let same = got.is_some_and(|g| (g - w).abs() <= 1e-3_f64.max(1e-6 * w.abs()));
+            (!same).then_some((k, w, got))
+        })
+        .collect()
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {

@@ -14,6 +14,9 @@ pub struct ControllerInfo {
     /// Planner blocks and receive-buffer bytes (`[OPT:]`, else GRBL's 15 and 128).
     pub planner_blocks: u32,
     pub rx_buffer_bytes: u32,
+    /// The axes the firmware drives, by letter (`[AXS:4:XYZA]`; None when it does not
+    /// say: GRBL 1.1 is XYZ unless built otherwise).
+    pub axes: Option<String>,
     pub settings: grbl::Settings,
 }
 
@@ -29,6 +32,7 @@ impl ControllerInfo {
             version: banner.version,
             planner_blocks: 15,
             rx_buffer_bytes: 128,
+            axes: None,
             settings: grbl::Settings::default(),
         };
         for r in replies {
@@ -38,6 +42,9 @@ impl ControllerInfo {
                         info.planner_blocks = b;
                         info.rx_buffer_bytes = rx;
                     }
+                }
+                grbl::Reply::Feedback(k, v) if k == "AXS" => {
+                    info.axes = v.split(':').nth(1).map(|a| a.trim().to_ascii_uppercase());
                 }
                 grbl::Reply::Setting(k, v) => info.settings.raw.push((k, v)),
                 _ => {}
@@ -125,12 +132,20 @@ impl MachineError {
 
     /// For a fault met while streaming with the controller still answering, how many
     /// lines its own reply answered (a garbled reply: one, taken as accepted; a refusal:
-    /// none accepted). None when the held controller's queue cannot tell what ran (an
-    /// alarm flushed it; the link or the controller is gone).
+    /// none accepted; a stop asked for by the operator: none). None when the held
+    /// controller's queue cannot tell what ran (an alarm flushed it; the link or the
+    /// controller is gone).
+    ///
+    /// An operator's stop must be counted from the held queue, not from where the head
+    /// stands: at a cut's place with the knife up the head is both before the plunge and
+    /// after its retract (found on the real grblHAL core, whose whole short job sits in
+    /// its 100-block planner, so every line is acknowledged long before it runs).
     pub fn lines_answered(&self) -> Option<usize> {
         match self {
             MachineError::Garbled { .. } => Some(1),
-            MachineError::Rejected { .. } | MachineError::Refused { .. } => Some(0),
+            MachineError::Rejected { .. }
+            | MachineError::Refused { .. }
+            | MachineError::Stopped { .. } => Some(0),
             _ => None,
         }
     }

@@ -34,6 +34,73 @@ pub struct RunReport {
     pub resumed_after: Option<usize>,
     pub wall_s: f64,
     pub journal: PathBuf,
+    /// When the controller's motion settings are not those the program was planned and
+    /// simulated with: which, and what the twin makes of the program under each.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub settings_check: Option<SettingsCheck>,
+}
+
+/// The controller's `$11`, `$110…$113`, `$120…$123`, `$130…$132` against the machine's.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SettingsCheck {
+    /// `(setting, planned, the controller's)`; the controller's is None when it has none.
+    pub differences: Vec<(u16, f64, Option<f64>)>,
+    /// The twin's cycle time for the program with the planned settings, s.
+    pub planned_cycle_s: f64,
+    /// ... and with the controller's own, s (a controller left on factory settings runs
+    /// a job many times slower than planned).
+    pub controller_cycle_s: f64,
+}
+
+impl std::fmt::Display for SettingsCheck {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let list: Vec<String> = self
+            .differences
+            .iter()
+            .map(|(k, want, got)| match got {
+                Some(g) => format!("${k}={g} (planned {want})"),
+                None => format!("${k} missing (planned {want})"),
+            })
+            .collect();
+        write!(
+            f,
+            "the controller's settings are not the machine's: {}; the twin estimates {:.1} s with the controller's against {:.1} s planned (write the machine's settings to the controller, or plan with its own)",
+            list.join(", "),
+            self.controller_cycle_s,
+            self.planned_cycle_s
+        )
+    }
+}
+
+/// Compares the controller's motion settings with the machine's, and times the job under
+/// both on the twin. None when they agree.
+pub fn check_settings(
+    info: &ControllerInfo,
+    job: &Job,
+    m: &MachineSettings,
+) -> Option<SettingsCheck> {
+    let planned = sim::machine::MotionSettings::for_machine(m);
+    let differences = grbl::settings_differences(&info.settings, &grbl::motion_settings(&planned));
+    if differences.is_empty() {
+        return None;
+    }
+    let mut theirs = planned.clone();
+    let s = &info.settings;
+    for (i, a) in theirs.axes.iter_mut().enumerate() {
+        let i = i as u16;
+        a.max_rate = s.get(110 + i).filter(|v| *v > 0.0).unwrap_or(a.max_rate);
+        a.accel = s.get(120 + i).filter(|v| *v > 0.0).unwrap_or(a.accel);
+    }
+    theirs.junction_deviation_mm = s.get(11).unwrap_or(theirs.junction_deviation_mm);
+    let program = job.lines.join("\n");
+    let time = |motion: &sim::machine::MotionSettings| {
+        sim::machine::run(&program, motion, m).map_or(f64::NAN, |r| r.cycle_time_s)
+    };
+    Some(SettingsCheck {
+        differences,
+        planned_cycle_s: time(&planned),
+        controller_cycle_s: time(&theirs),
+    })
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -44,6 +111,12 @@ pub enum RunError {
     Journal(#[from] JournalError),
     #[error("{0}")]
     Machine(#[from] MachineError),
+    #[error("{machine}: the controller drives axes {axes} only, and this program turns the knife on {axis}: use a controller built with a rotary {axis} axis (grblHAL with N_AXIS=4)")]
+    MissingAxis {
+        machine: String,
+        axes: String,
+        axis: char,
+    },
     #[error("the job stopped after {cuts_done} of {cuts_total} cuts: {fault}; knife {knife}; journal {journal} (resume with `honeycut run --resume {journal}`)", knife = if *knife_up { "up" } else { "NOT confirmed up: check the machine" }, journal = journal.display())]
     Stopped {
         fault: MachineError,
@@ -68,6 +141,19 @@ pub fn travel_limits(info: &ControllerInfo, m: &MachineSettings) -> ([f64; 4], [
     (min, max)
 }
 
+/// Refuses a program that turns the knife (A) on a controller that says it has no A.
+fn check_axes(m: &dyn Machine, info: &ControllerInfo, job: &Job) -> Result<(), RunError> {
+    let turns = job.end.iter().any(|e| e[3].abs() > 1e-9);
+    match &info.axes {
+        Some(axes) if turns && !axes.contains('A') => Err(RunError::MissingAxis {
+            machine: m.name(),
+            axes: axes.clone(),
+            axis: 'A',
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Options of a run.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
@@ -89,6 +175,7 @@ pub fn run_job(
 ) -> Result<RunReport, RunError> {
     let t0 = Instant::now();
     let info = m.connect()?;
+    check_axes(m, &info, job)?;
     let (min, max) = travel_limits(&info, &opts.machine);
     job.check_travel(min, max)?;
     let mut homed = false;
@@ -113,9 +200,14 @@ pub fn run_job(
         starts: 1,
     };
     let start = m.status()?.mpos;
+    let settings_check = check_settings(&info, job, &opts.machine);
     drive(
         m, job, job, 0, journal, start, opts, progress, homed, None, t0,
     )
+    .map(|r| RunReport {
+        settings_check,
+        ..r
+    })
 }
 
 /// Finishes a stopped job from its journal. `job` is the original program.
@@ -139,6 +231,7 @@ pub fn resume_job(
         .into());
     }
     let info = m.connect()?;
+    check_axes(m, &info, job)?;
     let (min, max) = travel_limits(&info, &opts.machine);
     job.check_travel(min, max)?;
     let mut st = m.status()?;
@@ -180,6 +273,7 @@ pub fn resume_job(
             resumed_after: Some(journal.cuts_done),
             wall_s: t0.elapsed().as_secs_f64(),
             journal: opts.journal.clone(),
+            settings_check: None,
         });
     }
     let done = journal.cuts_done;
@@ -232,6 +326,12 @@ fn drive(
             .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
     };
     let result = m.stream(job, &mut |ev| {
+        // What the held controller says ran is recorded even after a stop was asked
+        // (it comes after the stop, and it is the exact count).
+        if let StreamEvent::Held { lines } = ev {
+            held = Some(lines);
+            return false;
+        }
         if stop_asked() {
             return false;
         }
@@ -239,7 +339,7 @@ fn drive(
             StreamEvent::Sent { lines } => sent = lines,
             StreamEvent::Acked { line } => acked = line + 1,
             StreamEvent::Status(s) => last = Some(s),
-            StreamEvent::Held { lines } => held = Some(lines),
+            StreamEvent::Held { .. } => {}
             StreamEvent::Executed { lines } => {
                 executed = lines;
                 let done = base + job.cuts_done(lines);
@@ -296,6 +396,7 @@ fn drive(
                 resumed_after,
                 wall_s: t0.elapsed().as_secs_f64(),
                 journal: opts.journal.clone(),
+                settings_check: None,
             })
         }
         Err(fault) => {

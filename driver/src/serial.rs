@@ -191,6 +191,19 @@ impl SerialMachine {
 
     /// Sends a line and collects replies to its `ok` (or fails on `error`/`ALARM`).
     fn request(&mut self, line: &str, timeout_s: f64) -> Result<Vec<Reply>, MachineError> {
+        self.request_with(line, timeout_s, &|_| false)
+    }
+
+    /// `request`, passing over the `ALARM:N` lines that `is_news(N)` says are not its
+    /// answer: a controller locked at power-on announces `ALARM:11` after its banner,
+    /// sometimes only after the next line was sent (the real grblHAL core does); `$I`
+    /// and `$$` work in alarm, and `$H` never fails with 11.
+    fn request_with(
+        &mut self,
+        line: &str,
+        timeout_s: f64,
+        is_news: &dyn Fn(u16) -> bool,
+    ) -> Result<Vec<Reply>, MachineError> {
         self.write(format!("{line}\n").as_bytes())?;
         let t0 = Instant::now();
         let mut out = Vec::new();
@@ -206,6 +219,9 @@ impl SerialMachine {
                 continue;
             };
             let r = Reply::parse(&l);
+            if matches!(r, Reply::Alarm(code) if is_news(code)) {
+                continue;
+            }
             if let Some(fault) = MachineError::from_reply(line, &r) {
                 return Err(fault);
             }
@@ -276,15 +292,16 @@ impl Machine for SerialMachine {
         let banner = banner.ok_or_else(|| self.disconnected("no banner"))?;
         // Let the start-up messages pass.
         while self.next_line(Duration::from_millis(30))?.is_some() {}
-        let mut replies = self.request("$I", 2.0)?;
-        replies.extend(self.request("$$", 2.0)?);
+        let mut replies = self.request_with("$I", 2.0, &|_| true)?;
+        replies.extend(self.request_with("$$", 2.0, &|_| true)?);
         let info = ControllerInfo::from_replies(banner, replies);
         self.info = Some(info.clone());
         Ok(info)
     }
 
     fn home(&mut self) -> Result<(), MachineError> {
-        self.request("$H", 120.0).map(|_| ())
+        self.request_with("$H", 120.0, &|code| code == 11)
+            .map(|_| ())
     }
 
     fn unlock(&mut self) -> Result<(), MachineError> {

@@ -293,6 +293,9 @@ impl std::fmt::Display for RunSummary {
             if r.homed { ", homed first" } else { "" },
             r.journal.display()
         )?;
+        if let Some(c) = &r.settings_check {
+            writeln!(f, "  warning: {c}")?;
+        }
         if let (Some(p), Some(tm)) = (self.plunges_on_twin, self.machine_time_s) {
             write!(f, "  twin: {p} plunges in {tm:.1} s of machine time")?;
             if let Some(s) = self.severed_walls {

@@ -513,3 +513,124 @@ fn a_two_setting_sweep_runs_every_pair() {
             && plot.contains("cut.node_clearance_mm = 0.7")
     );
 }
+
+#[test]
+fn a_scanned_study_plans_on_the_camera_map_and_cuts_the_true_block() {
+    use crate::validate::{read_rows, validate, Outcome};
+    let dir = scratch("scanned-study");
+    let part = dir.join("plate.json");
+    std::fs::write(
+        &part,
+        r#"{"format": "honeycut-pattern", "version": 1, "contours": [{"points": [[0,0],[90,0],[90,60],[0,60]]}]}"#,
+    )
+    .expect("write");
+    let r = crate::validate::StudyRequest {
+        patterns: vec![part.display().to_string()],
+        presets: vec![
+            scenes::generate::Preset::Typical,
+            scenes::generate::Preset::Harsh,
+        ],
+        seeds: 1,
+        study_seed: 5,
+        size_mm: [180.0, 140.0],
+        scan: true,
+        out: dir.join("study"),
+        ..Default::default()
+    };
+    let report = validate(&r, &Quiet::default()).expect("study");
+    let rows = read_rows(&report.rows_file).expect("rows");
+    assert_eq!(rows.len(), 2);
+    for row in &rows {
+        let s = row.scan.as_ref().expect("every run scanned");
+        // The scan's own figures, as `honeycut scan --report` measures them (the scanning
+        // tests hold the mean over many scans to 0.03 mm; one scan of a harsh block may
+        // come near it).
+        assert!(
+            s.frames > 4 && s.node_rms_mm < 0.05 && s.wall_recall > 0.99,
+            "{s:?}"
+        );
+        assert!(row.cuts > 10, "{row:?}");
+        // Checked on the true block: every cut's edge crosses a true wall, clear of nodes.
+        assert!(row.violations.is_empty(), "{:?}", row.violations);
+        assert_eq!(row.uncut_walls, 0, "{row:?}");
+        assert_ne!(row.outcome, Outcome::Failed, "{row:?}");
+        assert!(row.reproduce.ends_with(" --scan"), "{}", row.reproduce);
+    }
+    let scans = report.scan_node_rms_mm.as_ref().expect("scan figures");
+    assert!(scans.count == 2 && scans.max < 0.05, "{scans:?}");
+    // The same study without the scan is another study (its rows cannot be resumed into it).
+    let plain = crate::validate::StudyRequest {
+        scan: false,
+        resume: true,
+        ..r.clone()
+    };
+    let e = validate(&plain, &Quiet::default()).expect_err("another study");
+    assert!(e.to_string().contains("not this one"), "{e}");
+}
+
+#[test]
+fn the_checker_finds_the_cuts_a_plan_misses_on_a_block_that_is_not_its_map() {
+    // A plan made on a map checked against the block as it is: where the map is right,
+    // nothing is broken; where the block lies 2 mm off the map (a scan off by that much),
+    // cuts miss their walls or land in a node's zone, and the checker names them.
+    let g =
+        scenes::generate::generate(&scenes::generate::Preset::Typical.params(), 200.0, 160.0, 3)
+            .expect("block");
+    let pattern = scenes::pattern::from_json_str(
+        r#"{"format": "honeycut-pattern", "version": 1, "contours": [{"points": [[0,0],[90,0],[90,60],[0,60]]}]}"#,
+        "plate",
+        &Default::default(),
+    )
+    .expect("pattern");
+    let settings = planner::Settings::default();
+    let geometric = planner::scorer::GeometricScorer {
+        optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
+    };
+    let plan = planner::plan(&g.block, &pattern, &settings, &geometric).expect("plan");
+    let clean = plan.cuts.iter().filter(|c| c.problems.is_empty()).count();
+    assert!(clean > 10);
+    assert!(crate::validate::check_rules(&g.block, &plan, &settings).is_empty());
+    let mut moved = g.block.clone();
+    let shift = scenes::geom::Vec2::new(2.0, 1.5);
+    for n in &mut moved.nodes {
+        *n = *n + shift;
+    }
+    for w in &mut moved.walls {
+        for p in &mut w.points {
+            *p = *p + shift;
+        }
+    }
+    let broken = crate::validate::check_rules(&moved, &plan, &settings);
+    assert!(
+        broken.len() >= clean / 4
+            && broken
+                .iter()
+                .any(|v| v.contains("misses its wall") || v.contains("from a node")),
+        "{} of {clean} cuts: {broken:?}",
+        broken.len()
+    );
+}
+
+#[test]
+fn a_row_with_measures_a_run_did_not_reach_reads_back() {
+    // A part that does not fit has no deviation, no damage, no cycle time: NaN, which JSON
+    // writes as null; the row must read back (resume and merge read every row).
+    let dir = scratch("nan-row");
+    let r = crate::validate::StudyRequest {
+        patterns: vec!["builtin:flange".into()],
+        seeds: 1,
+        size_mm: [200.0, 200.0],
+        out: dir.join("study"),
+        ..Default::default()
+    };
+    let report = crate::validate::validate(&r, &Quiet::default()).expect("study");
+    let rows = crate::validate::read_rows(&report.rows_file).expect("rows read back");
+    assert_eq!(rows[0].outcome, crate::validate::Outcome::DoesNotFit);
+    assert!(rows[0].max_deviation_mm.is_nan() && rows[0].cycle_time_s.is_nan());
+    let again = crate::validate::validate(
+        &crate::validate::StudyRequest { resume: true, ..r },
+        &Quiet::default(),
+    )
+    .expect("resumed");
+    assert_eq!(again.resumed, 1);
+}

@@ -36,6 +36,10 @@ pub struct StudyRequest {
     pub study_seed: u64,
     pub size_mm: [f64; 2],
     pub settings: SettingsSource,
+    /// Scan each block with the twin camera and plan on the recognised map (the plan is
+    /// then checked, scored and cut on the true block).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub scan: bool,
     /// Run only this one block seed (reproduces one run of a study alone).
     pub block_seed: Option<u64>,
     /// This process's share: (index, count) — runs whose index ≡ index (mod count).
@@ -55,6 +59,7 @@ impl Default for StudyRequest {
             study_seed: 1,
             size_mm: [1000.0, 800.0],
             settings: SettingsSource::default(),
+            scan: false,
             block_seed: None,
             shard: None,
             out: PathBuf::from("study"),
@@ -100,18 +105,47 @@ pub struct RunRow {
     pub violations: Vec<String>,
     pub cuts: usize,
     pub double_wall_cuts: usize,
+    #[serde(deserialize_with = "nan_if_null")]
     pub max_deviation_mm: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub min_node_distance_mm: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean_node_distance_mm: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean_damage: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub max_damage: f64,
     pub unconverged: usize,
     /// Nodes of the block's rest still joined to the part after the twin's plunges.
     pub uncut_walls: usize,
+    #[serde(deserialize_with = "nan_if_null")]
     pub cycle_time_s: f64,
+    /// With `--scan`: what the twin camera's map got right, against the true block.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scan: Option<ScanFigures>,
     pub message: Option<String>,
     /// The one command that reproduces this run alone.
     pub reproduce: String,
+}
+
+/// A run's scan against its true block.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScanFigures {
+    pub frames: usize,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub node_rms_mm: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub node_p99_mm: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub wall_recall: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub double_accuracy: f64,
+}
+
+/// JSON has no NaN: serde_json writes a measure a run did not reach (a part that does not
+/// fit has no deviation) as null, read back here as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// A count with its success rate and 95 % interval.
@@ -167,6 +201,11 @@ pub struct StudyReport {
     pub min_node_distance_mm: Distribution,
     pub max_damage: Distribution,
     pub cycle_time_s: Distribution,
+    /// With `--scan`: the scans' node error (RMS) and wall recall, run by run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scan_node_rms_mm: Option<Distribution>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scan_wall_recall: Option<Distribution>,
     /// The failing runs (up to 20), worst outcome first, each with its command.
     pub failing: Vec<RunRow>,
     /// The runs with the worst damage among those that did not fail (up to 5).
@@ -334,6 +373,7 @@ pub fn validate(r: &StudyRequest, progress: &dyn Progress) -> Result<StudyReport
                         size_mm: r.size_mm,
                         settings,
                         settings_source: &r.settings,
+                        scan: r.scan,
                         scratch,
                     };
                     // The receiver outlives the pool: a send cannot fail.
@@ -389,6 +429,7 @@ struct RunSpec<'a> {
     size_mm: [f64; 2],
     settings: &'a planner::Settings,
     settings_source: &'a SettingsSource,
+    scan: bool,
     scratch: &'a Path,
 }
 
@@ -414,6 +455,7 @@ fn one_run(s: &RunSpec, pattern: &scenes::pattern::Pattern) -> RunRow {
         unconverged: 0,
         uncut_walls: 0,
         cycle_time_s: f64::NAN,
+        scan: None,
         message: None,
         reproduce: reproduce_command(s),
     };
@@ -438,7 +480,69 @@ fn reproduce_command(s: &RunSpec) -> String {
     for o in &s.settings_source.set {
         c += &format!(" --set {o}");
     }
+    if s.scan {
+        c += " --scan";
+    }
     c
+}
+
+/// The map a run plans on with `--scan`: the twin camera over the block's lower-left
+/// region the part needs (its bounding box and 30 mm each way: the map loses the cells cut
+/// by the region's edge, and the planner keeps its distance from the map's edge),
+/// recognised into a block-frame map, with what the scan got right.
+fn scan_for_run(
+    s: &RunSpec,
+    block: &Block,
+    pattern: &scenes::pattern::Pattern,
+) -> Result<(Block, ScanFigures)> {
+    let (plo, phi) = scenes::geom::bounding_box(
+        pattern
+            .contours
+            .iter()
+            .flat_map(|c| c.points.iter().copied()),
+    )
+    .ok_or_else(|| Error::Request(format!("{}: the pattern has no contour", s.pattern)))?;
+    let (blo, bhi) = scenes::geom::bounding_box(block.outline.iter().copied())
+        .ok_or_else(|| Error::Request("the block has no outline".into()))?;
+    let size = phi - plo + Vec2::new(60.0, 60.0);
+    let region = [
+        blo.x,
+        blo.y,
+        (blo.x + size.x).min(bhi.x),
+        (blo.y + size.y).min(bhi.y),
+    ];
+    let path = s.scratch.join(format!("run-{}.block.json", s.index));
+    block.save(&path)?;
+    let request = crate::scan::ScanRequest {
+        block: Some(path.clone()),
+        region_mm: Some(region),
+        block_frame: true,
+        report: true,
+        seed: s.block_seed,
+        position_error_mm: 0.05,
+        settings: s.settings_source.clone(),
+        ..Default::default()
+    };
+    let scanned = crate::scan::scan(&request, &crate::progress::Quiet::default());
+    let _ = std::fs::remove_file(&path);
+    let scanned = scanned?;
+    let figures = scanned.accuracy.as_ref().map_or(
+        ScanFigures {
+            frames: scanned.frames,
+            node_rms_mm: f64::NAN,
+            node_p99_mm: f64::NAN,
+            wall_recall: f64::NAN,
+            double_accuracy: f64::NAN,
+        },
+        |a| ScanFigures {
+            frames: scanned.frames,
+            node_rms_mm: a.node_rms_mm,
+            node_p99_mm: a.node_p99_mm,
+            wall_recall: a.wall_recall,
+            double_accuracy: a.double_accuracy,
+        },
+    );
+    Ok((scanned.map, figures))
 }
 
 fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -> Result<()> {
@@ -448,7 +552,18 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
     let geometric = planner::scorer::GeometricScorer {
         optimal_node_distance_mm: s.settings.cut.optimal_node_distance_mm(),
     };
-    let plan = planner::plan(&block, pattern, s.settings, &geometric)?;
+    // The planner sees the scanned map when there is one; everything after it (the
+    // checker, the physics, the twin's knife) meets the true block.
+    let scanned;
+    let map = if s.scan {
+        let (m, figures) = scan_for_run(s, &block, pattern)?;
+        row.scan = Some(figures);
+        scanned = m;
+        &scanned
+    } else {
+        &block
+    };
+    let plan = planner::plan(map, pattern, s.settings, &geometric)?;
     row.cuts = plan.cuts.len();
     row.double_wall_cuts = plan.cuts.iter().filter(|c| c.double).count();
     for p in &plan.problems {
@@ -517,8 +632,11 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
 
 /// The paper's rules checked by plain geometry over every node and wall segment (no
 /// index, none of the planner's code): a cut not flagged as a problem keeps the node
-/// clearance, lies within the deviation of the contour, is on a single wall and its
-/// blade (at the planned angle) clears every other wall. Returns what is broken.
+/// clearance, lies within the deviation of the contour, its cutting edge crosses the wall
+/// nearest to it, that wall is single, and its blade (at the planned angle) clears every
+/// other wall. `block` is the block as it is, which need not be the map the plan was made
+/// on (a scan): walls are found by where they are, not by the plan's indices. Returns
+/// what is broken.
 pub fn check_rules(block: &Block, plan: &Plan, settings: &planner::Settings) -> Vec<String> {
     let c = &settings.cut;
     let knife = settings.knife();
@@ -552,21 +670,43 @@ pub fn check_rules(block: &Block, plan: &Plan, settings: &planner::Settings) -> 
                 c.max_deviation_mm
             ));
         }
-        let Some(wall) = block.walls.get(cut.wall) else {
-            out.push(format!(
-                "cut {}: wall {} is not in the block",
-                i + 1,
-                cut.wall
-            ));
+        // The wall the cut is on, found on this block by geometry (the plan's wall index
+        // is of the map it was planned on, which may be a scan): the nearest wall, which
+        // the blade's cutting edge must cross.
+        let nearest = block
+            .walls
+            .iter()
+            .enumerate()
+            .flat_map(|(w, wall)| {
+                wall.points
+                    .windows(2)
+                    .map(move |p| (w, point_segment_distance(at, p[0], p[1]).0))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let Some((wall_index, off_mm)) = nearest else {
+            out.push(format!("cut {}: the block has no walls", i + 1));
             continue;
         };
+        let wall = &block.walls[wall_index];
+        let (e0, e1) = knife.edge(at, cut.knife_deg.to_radians());
+        let crosses = wall
+            .points
+            .windows(2)
+            .any(|p| scenes::geom::segment_intersection(e0, e1, p[0], p[1]).is_some());
+        if !crosses {
+            out.push(format!(
+                "cut {}: the blade misses its wall (the nearest wall, {wall_index}, is {off_mm:.3} mm away and the cutting edge does not cross it)",
+                i + 1
+            ));
+            continue;
+        }
         if wall.double && !flagged(ProblemReason::DoubleWall) {
-            out.push(format!("cut {}: wall {} is a double wall", i + 1, cut.wall));
+            out.push(format!("cut {}: wall {wall_index} is a double wall", i + 1));
         }
         if !flagged(ProblemReason::KnifeBlocked) {
             let f = knife.footprint(at, cut.knife_deg.to_radians());
             let touched = block.walls.iter().enumerate().find(|(w, other)| {
-                *w != cut.wall
+                *w != wall_index
                     && other.points.windows(2).any(|s| {
                         (0..4).any(|e| {
                             scenes::geom::segment_intersection(f[e], f[(e + 1) % 4], s[0], s[1])
@@ -697,6 +837,8 @@ fn summarise(
         min_node_distance_mm: dist(&|r| r.min_node_distance_mm),
         max_damage: dist(&|r| r.max_damage),
         cycle_time_s: dist(&|r| r.cycle_time_s),
+        scan_node_rms_mm: scan_dist(&rows, |s| s.node_rms_mm),
+        scan_wall_recall: scan_dist(&rows, |s| s.wall_recall),
         failing,
         worst_damage: worst,
         rows_file: rows_path,
@@ -709,6 +851,16 @@ fn summarise(
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Request(e.to_string()))?;
     write_file(&report.summary_file, json + "\n")?;
     Ok(report)
+}
+
+/// A scan figure over the runs that scanned (none when no run did).
+fn scan_dist(rows: &[RunRow], f: impl Fn(&ScanFigures) -> f64) -> Option<Distribution> {
+    let v: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.scan.as_ref().map(&f))
+        .filter(|v| v.is_finite())
+        .collect();
+    (!v.is_empty()).then(|| Distribution::of(&v))
 }
 
 /// Every row as a Parquet file (the same columns as the JSON lines; `problems` as JSON
@@ -747,6 +899,18 @@ pub fn write_parquet(rows: &[RunRow], path: &Path) -> Result<()> {
         ("unconverged", count(&|r| r.unconverged as u64)),
         ("uncut_walls", count(&|r| r.uncut_walls as u64)),
         ("cycle_time_s", real(&|r| r.cycle_time_s)),
+        (
+            "scan_frames",
+            count(&|r| r.scan.as_ref().map_or(0, |s| s.frames as u64)),
+        ),
+        (
+            "scan_node_rms_mm",
+            real(&|r| r.scan.as_ref().map_or(f64::NAN, |s| s.node_rms_mm)),
+        ),
+        (
+            "scan_wall_recall",
+            real(&|r| r.scan.as_ref().map_or(f64::NAN, |s| s.wall_recall)),
+        ),
         ("message", text(&|r| r.message.clone().unwrap_or_default())),
         ("reproduce", text(&|r| r.reproduce.clone())),
     ];
@@ -856,6 +1020,14 @@ fn report_page(r: &StudyReport, rows: &[RunRow]) -> String {
         ("cycle time", "s", measure(&|x| x.cycle_time_s)),
     ] {
         page += &histogram_svg(title, unit, &v, 10, "#fdae61");
+    }
+    if r.scan_node_rms_mm.is_some() {
+        let scans: Vec<&ScanFigures> = rows.iter().filter_map(|x| x.scan.as_ref()).collect();
+        page += "<h2>Scans (the twin camera's map against the true block)</h2>";
+        let rms: Vec<f64> = scans.iter().map(|s| s.node_rms_mm).collect();
+        let recall: Vec<f64> = scans.iter().map(|s| 100.0 * s.wall_recall).collect();
+        page += &histogram_svg("node error (RMS) a scan", "mm", &rms, 10, "#abd9e9");
+        page += &histogram_svg("walls found a scan", "%", &recall, 10, "#abd9e9");
     }
     page += "<h2>Failing runs</h2><table><tr><th>run</th><th>outcome</th><th>why</th><th>reproduce</th></tr>";
     for f in &r.failing {
@@ -993,6 +1165,12 @@ impl std::fmt::Display for StudyReport {
         f.write_str(&d("closest node", &self.min_node_distance_mm, " mm", 3))?;
         f.write_str(&d("worst damage", &self.max_damage, "", 3))?;
         f.write_str(&d("cycle time", &self.cycle_time_s, " s", 1))?;
+        if let Some(x) = &self.scan_node_rms_mm {
+            f.write_str(&d("scan node RMS", x, " mm", 4))?;
+        }
+        if let Some(x) = &self.scan_wall_recall {
+            f.write_str(&d("scan wall recall", x, "", 4))?;
+        }
         for r in self.failing.iter().take(5) {
             let why = r
                 .message

@@ -1,0 +1,571 @@
+//! The driver against the real grblHAL core: the public grblHAL Simulator, built from the
+//! core's own sources (`../shared/peers/grblhal`, four axes X Y Z A), served on a
+//! pseudo-terminal through socat as a controller on a serial port. Nothing here is
+//! honeycut's model of a controller: what the core does is the truth the driver meets.
+//!
+//! What ran is read from the core's own step report (`-s step.out`: the simulated time
+//! and the step counts of X, Y, Z at every 10 ms and at the end of every planner block),
+//! not from anything the driver says.
+
+use crate::util::scratch;
+use driver::journal::{JobState, Journal};
+use driver::machine::Machine;
+use driver::runner::{resume_job, run_job, RunError, RunOptions};
+use driver::serial::{SerialConfig, SerialMachine};
+use scenes::machine::MachineSettings;
+use sim::machine::MotionSettings;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::Duration;
+
+/// Steps per mm of the core's factory settings (`$100…$102`).
+const STEPS_PER_MM: f64 = 250.0;
+
+/// The peers folder beside the project.
+fn peers_dir() -> PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for cand in [here.join("../shared/peers"), here.join("shared/peers")] {
+        if cand.join("grblhal/build.sh").exists() {
+            return cand;
+        }
+    }
+    panic!("../shared/peers/grblhal/build.sh not found beside the project");
+}
+
+/// The simulator, built once into a cache outside the repository (about 20 s; later
+/// calls reuse it).
+fn simulator() -> &'static Path {
+    static SIM: OnceLock<PathBuf> = OnceLock::new();
+    SIM.get_or_init(|| {
+        let cache = std::env::var_os("HONEYCUT_PEERS_CACHE")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| {
+                PathBuf::from(std::env::var_os("HOME").unwrap_or_else(|| "/tmp".into()))
+                    .join(".cache/honeycut-grblhal")
+            });
+        let out = std::process::Command::new("sh")
+            .arg(peers_dir().join("grblhal/build.sh"))
+            .arg(&cache)
+            .output()
+            .expect("run build.sh (needs sh, cc, cmake, make: `make deps` installs them)");
+        assert!(
+            out.status.success(),
+            "building the grblHAL simulator failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+    })
+}
+
+/// One real core served on a pty; stopped (killed) when dropped. One at a time: the
+/// simulator is a CPU-bound loop, and two of them beside the rest of the test suite on a
+/// 2-core machine starve each other past any sensible watchdog.
+pub struct RealCore {
+    pub link: PathBuf,
+    pub run: PathBuf,
+    socat_pid: String,
+    sim_pid: String,
+    _one_at_a_time: std::sync::MutexGuard<'static, ()>,
+}
+
+static ONE_CORE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+impl RealCore {
+    /// Serves a fresh core (its own EEPROM) in `dir`. `time_factor` 1 runs in real time
+    /// (its timings mean something), 0 as fast as the host allows.
+    pub fn start(dir: &Path, time_factor: u32) -> RealCore {
+        let guard = ONE_CORE.lock().unwrap_or_else(|e| e.into_inner());
+        let link = dir.join("grblhal.tty");
+        let run = dir.join("grblhal");
+        let out = std::process::Command::new("sh")
+            .arg(peers_dir().join("grblhal/serve.sh"))
+            .arg(simulator())
+            .arg(&link)
+            .arg(&run)
+            .arg(time_factor.to_string())
+            .output()
+            .expect("run serve.sh (needs socat)");
+        assert!(
+            out.status.success(),
+            "serving the grblHAL simulator failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let mut pids = text.split_whitespace();
+        let (socat_pid, sim_pid) = (
+            pids.next().expect("socat pid").to_string(),
+            pids.next().expect("simulator pid").to_string(),
+        );
+        RealCore {
+            link,
+            run,
+            socat_pid,
+            sim_pid,
+            _one_at_a_time: guard,
+        }
+    }
+
+    /// A serial machine on the core's link. The simulator is a CPU-bound loop whose
+    /// replies come late when the host is busy (the whole test suite runs beside it):
+    /// the watchdog allows 5 s (measured in `the_real_core_says_what_it_is_…`).
+    pub fn machine(&self) -> SerialMachine {
+        let mut cfg = SerialConfig::new(&self.link.to_string_lossy());
+        cfg.watchdog_s = 5.0;
+        cfg.connect_timeout_s = 10.0;
+        cfg.progress_timeout_s = 60.0;
+        SerialMachine::new(cfg)
+    }
+
+    /// What the core carried out, from its own step report.
+    pub fn steps(&self) -> Vec<StepSample> {
+        read_steps(&self.run.join("step.out"))
+    }
+}
+
+impl Drop for RealCore {
+    fn drop(&mut self) {
+        // The simulator ignores SIGTERM.
+        let _ = std::process::Command::new("kill")
+            .args(["-9", &self.sim_pid])
+            .status();
+        let _ = std::process::Command::new("kill")
+            .arg(&self.socat_pid)
+            .status();
+    }
+}
+
+/// One line of the step report: simulated time and position, mm.
+#[derive(Clone, Copy, Debug)]
+pub struct StepSample {
+    pub t_s: f64,
+    pub xyz_mm: [f64; 3],
+}
+
+fn read_steps(path: &Path) -> Vec<StepSample> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| {
+            let mut parts = l.split_whitespace();
+            let t: f64 = parts.next()?.parse().ok()?;
+            let rest: String = parts.collect::<Vec<_>>().join(" ");
+            let v: Vec<f64> = rest
+                .split(',')
+                .filter_map(|x| x.trim().parse::<f64>().ok())
+                .collect();
+            (v.len() >= 3).then(|| StepSample {
+                t_s: t,
+                xyz_mm: [
+                    v[0] / STEPS_PER_MM,
+                    v[1] / STEPS_PER_MM,
+                    v[2] / STEPS_PER_MM,
+                ],
+            })
+        })
+        .collect()
+}
+
+/// Where the core's knife reached the bottom, in order: XY each time Z comes down to
+/// within 1 mm of `z_bottom` from above. The report samples every 10 ms of simulated
+/// time and rarely at a block's end, so the bottom itself is seldom in it; at the
+/// machine's Z acceleration (10,000 mm/s²) the knife spends about 28 ms in that last
+/// millimetre of each plunge: two samples or more, and the knife is through the block.
+fn plunges(steps: &[StepSample], z_bottom: f64) -> Vec<[f64; 2]> {
+    let mut out = Vec::new();
+    let mut down = false;
+    for s in steps {
+        let at_bottom = s.xyz_mm[2] <= z_bottom + 1.0;
+        if at_bottom && !down {
+            out.push([s.xyz_mm[0], s.xyz_mm[1]]);
+        }
+        down = at_bottom;
+    }
+    out
+}
+
+/// The settings the machine moves with, written to the core (each sent and its `ok`
+/// waited for), as an operator configures a new controller.
+fn configure(m: &mut dyn Machine, machine: &MachineSettings) {
+    for (k, v) in driver::grbl::motion_settings(&MotionSettings::for_machine(machine)) {
+        m.command(&format!("${k}={v:.3}"))
+            .unwrap_or_else(|e| panic!("${k}={v}: {e}"));
+    }
+}
+
+/// A planned part: the 90 × 60 mm plate on a small typical block, its program and job.
+fn planned_job(machine: &MachineSettings) -> (String, driver::job::Job, f64, usize) {
+    planned_plate(machine, [90.0, 60.0])
+}
+
+/// A plate of `size_mm` planned on a typical block 110 mm larger each way.
+fn planned_plate(
+    machine: &MachineSettings,
+    size_mm: [f64; 2],
+) -> (String, driver::job::Job, f64, usize) {
+    let g = scenes::generate::generate(
+        &scenes::generate::Preset::Typical.params(),
+        size_mm[0] + 110.0,
+        size_mm[1] + 100.0,
+        7,
+    )
+    .expect("block");
+    let [w, h] = size_mm;
+    let pattern = scenes::pattern::from_json_str(
+        &format!(
+            r#"{{"format": "honeycut-pattern", "version": 1, "contours": [{{"points": [[0,0],[{w},0],[{w},{h}],[0,{h}]]}}]}}"#
+        ),
+        "plate",
+        &Default::default(),
+    )
+    .expect("pattern");
+    let settings = planner::Settings {
+        machine: machine.clone(),
+        ..Default::default()
+    };
+    let geometric = planner::scorer::GeometricScorer {
+        optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
+    };
+    let plan = planner::plan(&g.block, &pattern, &settings, &geometric).expect("plan");
+    let (program, _) = planner::gcode::write(&plan, machine).expect("gcode");
+    let job = driver::job::Job::parse(
+        "plate.nc",
+        &program,
+        &MotionSettings::for_machine(machine),
+        [0.0; 4],
+    )
+    .expect("job");
+    let z_bottom = -(plan.block_height_mm + machine.backing_depth_mm);
+    let cuts = plan.cuts.len();
+    (program, job, z_bottom, cuts)
+}
+
+/// The XY of each cut's plunge in the job, in order.
+fn job_plunges(job: &driver::job::Job) -> Vec<[f64; 2]> {
+    job.cuts
+        .iter()
+        .map(|c| {
+            let e = job.end[c.plunge];
+            [e[0], e[1]]
+        })
+        .collect()
+}
+
+fn same_places(core: &[[f64; 2]], job: &[[f64; 2]]) -> bool {
+    core.len() == job.len()
+        && core
+            .iter()
+            .zip(job)
+            .all(|(a, b)| (a[0] - b[0]).abs() < 0.01 && (a[1] - b[1]).abs() < 0.01)
+}
+
+fn options(dir: &Path, machine: &MachineSettings) -> RunOptions {
+    RunOptions {
+        journal: dir.join("plate.journal.json"),
+        machine: machine.clone(),
+        home_first: false,
+        stop: None,
+    }
+}
+
+#[test]
+fn the_real_core_says_what_it_is_and_keeps_the_settings_written_to_it() {
+    let dir = scratch("grblhal-identify");
+    let core = RealCore::start(&dir, 0);
+    let mut m = core.machine();
+    let info = m.connect().expect("connect");
+    assert_eq!(info.flavour, driver::grbl::Flavour::GrblHal);
+    assert_eq!(
+        (info.planner_blocks, info.rx_buffer_bytes),
+        (100, 1024),
+        "{info:?}"
+    );
+    assert_eq!(info.axes.as_deref(), Some("XYZA"));
+    // How late its status replies come with the test suite running beside it: the
+    // watchdog of `RealCore::machine` (5 s) must be well past the worst.
+    let mut worst = Duration::ZERO;
+    for _ in 0..50 {
+        let t = std::time::Instant::now();
+        m.status().expect("status");
+        worst = worst.max(t.elapsed());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    eprintln!("real core: worst of 50 status replies {worst:?}");
+    assert!(worst < Duration::from_millis(2500), "{worst:?}");
+    let machine = MachineSettings::default();
+    let wanted = driver::grbl::motion_settings(&MotionSettings::for_machine(&machine));
+    // Factory settings: 500 mm/min, 10 mm/s², 200 mm travel — not the machine's.
+    let before = driver::grbl::settings_differences(&info.settings, &wanted);
+    assert!(
+        before
+            .iter()
+            .any(|&(k, _, got)| k == 110 && got == Some(500.0)),
+        "{before:?}"
+    );
+    configure(&mut m, &machine);
+    // Read back on a new connection: the core stored them.
+    drop(m);
+    let mut m = core.machine();
+    let info = m.connect().expect("reconnect");
+    let after = driver::grbl::settings_differences(&info.settings, &wanted);
+    assert!(after.is_empty(), "{after:?}");
+}
+
+#[test]
+fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
+    let dir = scratch("grblhal-job");
+    let core = RealCore::start(&dir, 0);
+    let machine = MachineSettings::default();
+    let mut m = core.machine();
+    m.connect().expect("connect");
+    configure(&mut m, &machine);
+    let (_, job, z_bottom, cuts) = planned_job(&machine);
+    assert!(cuts > 15, "{cuts}");
+    let report = run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect("run");
+    assert_eq!(report.cuts_done, cuts);
+    let journal = Journal::load(&dir.join("plate.journal.json")).expect("journal");
+    assert_eq!(journal.state, JobState::Completed);
+    // The core's own record: one plunge per cut, at the cut's place, in order.
+    let done = plunges(&core.steps(), z_bottom);
+    assert!(
+        same_places(&done, &job_plunges(&job)),
+        "the core plunged at {done:?}"
+    );
+}
+
+#[test]
+fn a_stop_mid_job_on_the_real_core_ends_knife_up_and_the_resume_cuts_the_rest_once() {
+    // Real time, so that the stop lands in the middle of the motion.
+    let dir = scratch("grblhal-stop");
+    let core = RealCore::start(&dir, 1);
+    let machine = MachineSettings::default();
+    let mut m = core.machine();
+    m.connect().expect("connect");
+    configure(&mut m, &machine);
+    let (_, job, z_bottom, cuts) = planned_job(&machine);
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut opts = options(&dir, &machine);
+    opts.stop = Some(stop.clone());
+    let err = run_job(&mut m, &job, &opts, &mut |p| {
+        if p.cuts_done >= 5 {
+            stop.store(true, Ordering::Relaxed);
+        }
+    })
+    .expect_err("the operator stops the job");
+    let RunError::Stopped {
+        knife_up,
+        cuts_done,
+        ..
+    } = &err
+    else {
+        panic!("{err}")
+    };
+    assert!(*knife_up, "{err}");
+    assert!(*cuts_done >= 5 && *cuts_done < cuts, "{err}");
+    // The journal names exactly the cuts the core carried out, and the knife is up.
+    let done = plunges(&core.steps(), z_bottom);
+    let journal = Journal::load(&opts.journal).expect("journal");
+    assert_eq!(
+        journal.cuts_done,
+        done.len(),
+        "{err}; the core plunged {done:?}"
+    );
+    let last = core.steps().last().copied().expect("steps");
+    assert!(
+        last.xyz_mm[2] >= machine.safe_z_mm - 0.01,
+        "knife at {last:?}"
+    );
+    // The resume (a new connection) cuts the rest, none twice.
+    drop(m);
+    let mut m = core.machine();
+    opts.stop = None;
+    let report = resume_job(&mut m, &job, &opts.journal, &opts, &mut |_| {}).expect("resume");
+    assert_eq!(report.cuts_done, cuts);
+    let done = plunges(&core.steps(), z_bottom);
+    assert!(
+        same_places(&done, &job_plunges(&job)),
+        "the core plunged at {done:?}"
+    );
+}
+
+#[test]
+fn the_twin_times_a_planned_job_as_the_real_core_runs_it() {
+    // The core in real time with the machine's settings: its own simulated motion time
+    // for the program against the twin's estimate (sim::machine) for the same program
+    // and settings.
+    let dir = scratch("grblhal-time");
+    let core = RealCore::start(&dir, 1);
+    let machine = MachineSettings::default();
+    let mut m = core.machine();
+    m.connect().expect("connect");
+    configure(&mut m, &machine);
+    let (program, job, _, _) = planned_job(&machine);
+    let t_start = core.steps().last().map_or(0.0, |s| s.t_s);
+    run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect("run");
+    std::thread::sleep(Duration::from_millis(200));
+    let steps = core.steps();
+    let moving: Vec<&StepSample> = steps.iter().filter(|s| s.t_s > t_start).collect();
+    let (first, last) = (
+        moving.first().expect("motion"),
+        moving.last().expect("motion"),
+    );
+    let core_s = last.t_s - first.t_s;
+    let twin_s = sim::machine::run(&program, &MotionSettings::for_machine(&machine), &machine)
+        .expect("twin")
+        .cycle_time_s;
+    let ratio = twin_s / core_s;
+    eprintln!("planned job: the real core moved for {core_s:.2} s, the twin estimates {twin_s:.2} s (ratio {ratio:.3})");
+    assert!(
+        (ratio - 1.0).abs() < 0.05,
+        "core {core_s:.2} s, twin {twin_s:.2} s"
+    );
+}
+
+#[test]
+fn homing_on_the_real_core_without_switches_is_an_alarm_explained_and_unlock_clears_it() {
+    // The simulator has no limit switches: `$H` runs the seek and raises ALARM:9 (no
+    // switch found).
+    let dir = scratch("grblhal-home");
+    let core = RealCore::start(&dir, 0);
+    let mut m = core.machine();
+    m.connect().expect("connect");
+    m.command("$22=1").expect("enable homing");
+    let e = m.home().expect_err("no switches");
+    assert!(
+        matches!(e, driver::MachineError::Alarm { code: 9, .. })
+            && e.to_string().contains("ALARM:9"),
+        "{e}"
+    );
+    // The core resets itself after the homing alarm (its banner follows ALARM:9); an
+    // `$X` sent into that reset is lost, so the unlock is tried again until it holds.
+    let t0 = std::time::Instant::now();
+    loop {
+        let _ = m.unlock();
+        let st = m.status().expect("status");
+        if st.state == driver::grbl::State::Idle {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(5), "still {st:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // With the start-up lock on as well (`$22=5`: bits 0 and 2 of grblHAL's homing
+    // flags) the core starts locked; a job homes first, and says why it cannot.
+    m.command("$22=5").expect("start-up lock");
+    m.reset().expect("reset");
+    let st = m.status().expect("status");
+    assert_eq!(st.state, driver::grbl::State::Alarm, "locked at start");
+    let machine = MachineSettings::default();
+    let (_, job, _, _) = planned_job(&machine);
+    let err =
+        run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect_err("homing fails");
+    assert!(err.to_string().contains("ALARM:9"), "{err}");
+    // grblHAL with the lock refuses `$X` until homed (ALARM:11 again, or error:46;
+    // stock GRBL and honeycut's emulator let `$X` through): the error says so.
+    let refused = m.unlock().expect_err("locked until homed");
+    let text = refused.to_string().to_lowercase();
+    assert!(
+        text.contains("homing") || text.contains("home machine"),
+        "{refused}"
+    );
+}
+
+#[test]
+fn a_job_that_turns_the_knife_is_refused_by_a_controller_without_an_a_axis() {
+    // GRBL 1.1 on an Arduino is a three-axis build.
+    let info = driver::machine::ControllerInfo::from_replies(
+        driver::grbl::Banner::parse("Grbl 1.1h ['$' for help]").expect("banner"),
+        [driver::grbl::Reply::parse("[AXS:3:XYZ]")],
+    );
+    assert_eq!(info.axes.as_deref(), Some("XYZ"));
+    let machine = MachineSettings::default();
+    let (_, job, _, _) = planned_job(&machine);
+    // The emulator told to say it is such a build.
+    let mut cfg = driver::emulator::ControllerConfig::new(&machine, Default::default());
+    cfg.axes = "XYZ".into();
+    let mut twin =
+        driver::twin::TwinMachine::new(driver::emulator::Controller::new(cfg, Default::default()));
+    let dir = scratch("grblhal-axes");
+    let err = run_job(&mut twin, &job, &options(&dir, &machine), &mut |_| {}).expect_err("refused");
+    assert!(
+        matches!(err, RunError::MissingAxis { axis: 'A', .. }) && err.to_string().contains("XYZ"),
+        "{err}"
+    );
+    assert!(twin.controller().plunges().is_empty(), "nothing moved");
+}
+
+#[test]
+fn a_run_on_factory_settings_says_how_much_slower_the_controller_will_cut() {
+    // The core as it comes (500 mm/min, 10 mm/s²): the run says which settings differ
+    // and what the twin makes of the job under the controller's own settings.
+    let dir = scratch("grblhal-factory");
+    let core = RealCore::start(&dir, 0);
+    let machine = MachineSettings::default();
+    let mut m = core.machine();
+    let info = m.connect().expect("connect");
+    let (_, job, _, _) = planned_job(&machine);
+    let check = driver::runner::check_settings(&info, &job, &machine).expect("differences");
+    assert!(
+        check
+            .differences
+            .iter()
+            .any(|&(k, _, got)| k == 112 && got == Some(500.0)),
+        "{check:?}"
+    );
+    assert!(
+        check.controller_cycle_s > 5.0 * check.planned_cycle_s,
+        "{check}"
+    );
+    assert!(check.to_string().contains("$110=500"), "{check}");
+}
+
+#[test]
+fn an_error_mid_job_on_the_real_core_stops_knife_up_with_the_cuts_it_made() {
+    // A line the core refuses (a word twice: error:25) before the last plunge of a job
+    // longer than the core's 100-block planner, so that the core parses it only once
+    // motion has freed room: cuts have run when the error comes. grblHAL latches the
+    // error (nothing after it runs until a reset).
+    let dir = scratch("grblhal-error");
+    let core = RealCore::start(&dir, 0);
+    let machine = MachineSettings::default();
+    let mut m = core.machine();
+    m.connect().expect("connect");
+    configure(&mut m, &machine);
+    let (program, _, z_bottom, cuts) = planned_plate(&machine, [200.0, 140.0]);
+    assert!(cuts > 40, "{cuts} cuts: not past the planner");
+    let mut lines: Vec<&str> = program.lines().collect();
+    let last = lines
+        .iter()
+        .rposition(|l| l.starts_with("G1 Z"))
+        .expect("a plunge");
+    lines.insert(last, "G0 X10 X20");
+    let bad = lines.join("\n") + "\n";
+    let job = driver::job::Job::parse(
+        "bad.nc",
+        &bad,
+        &MotionSettings::for_machine(&machine),
+        [0.0; 4],
+    )
+    .expect("job");
+    let err = run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {})
+        .expect_err("the core refuses the line");
+    let RunError::Stopped {
+        knife_up,
+        cuts_done,
+        fault,
+        ..
+    } = &err
+    else {
+        panic!("{err}")
+    };
+    assert!(*knife_up, "{err}");
+    assert!(fault.to_string().contains("error:25"), "{fault}");
+    // The journal's count is the core's: the plunges it really made.
+    let done = plunges(&core.steps(), z_bottom);
+    assert_eq!(*cuts_done, done.len(), "{err}; the core plunged {done:?}");
+    assert!(*cuts_done > 0 && *cuts_done < cuts, "{err}");
+    let last = core.steps().last().copied().expect("steps");
+    assert!(
+        last.xyz_mm[2] >= machine.safe_z_mm - 0.01,
+        "knife at {last:?}"
+    );
+}
