@@ -642,6 +642,23 @@ pub fn check_rules(block: &Block, plan: &Plan, settings: &planner::Settings) -> 
     let knife = settings.knife();
     let mut out = Vec::new();
     let contours: Vec<&Vec<Vec2>> = plan.contours_mm.iter().map(|k| &k.points).collect();
+    // Each wall's bounding box: a wall whose box is farther than the best so far, or
+    // clear of the blade's box, cannot be nearer or touched (exact, and no index).
+    let boxes: Vec<(Vec2, Vec2)> = block
+        .walls
+        .iter()
+        .map(|w| {
+            scenes::geom::bounding_box(w.points.iter().copied()).unwrap_or((
+                Vec2::new(f64::INFINITY, f64::INFINITY),
+                Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+            ))
+        })
+        .collect();
+    let box_distance = |b: &(Vec2, Vec2), p: Vec2| {
+        let dx = (b.0.x - p.x).max(p.x - b.1.x).max(0.0);
+        let dy = (b.0.y - p.y).max(p.y - b.1.y).max(0.0);
+        (dx * dx + dy * dy).sqrt()
+    };
     for (i, cut) in plan.cuts.iter().enumerate() {
         let at = Vec2::new(cut.x_mm, cut.y_mm);
         let flagged = |r: ProblemReason| cut.problems.iter().any(|p| ProblemReason::from(*p) == r);
@@ -673,16 +690,18 @@ pub fn check_rules(block: &Block, plan: &Plan, settings: &planner::Settings) -> 
         // The wall the cut is on, found on this block by geometry (the plan's wall index
         // is of the map it was planned on, which may be a scan): the nearest wall, which
         // the blade's cutting edge must cross.
-        let nearest = block
-            .walls
-            .iter()
-            .enumerate()
-            .flat_map(|(w, wall)| {
-                wall.points
-                    .windows(2)
-                    .map(move |p| (w, point_segment_distance(at, p[0], p[1]).0))
-            })
-            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let mut nearest: Option<(usize, f64)> = None;
+        for (w, wall) in block.walls.iter().enumerate() {
+            if nearest.is_some_and(|(_, d)| box_distance(&boxes[w], at) >= d) {
+                continue;
+            }
+            for p in wall.points.windows(2) {
+                let d = point_segment_distance(at, p[0], p[1]).0;
+                if nearest.is_none_or(|(_, best)| d < best) {
+                    nearest = Some((w, d));
+                }
+            }
+        }
         let Some((wall_index, off_mm)) = nearest else {
             out.push(format!("cut {}: the block has no walls", i + 1));
             continue;
@@ -705,8 +724,14 @@ pub fn check_rules(block: &Block, plan: &Plan, settings: &planner::Settings) -> 
         }
         if !flagged(ProblemReason::KnifeBlocked) {
             let f = knife.footprint(at, cut.knife_deg.to_radians());
+            let (flo, fhi) = scenes::geom::bounding_box(f.iter().copied()).unwrap_or((at, at));
             let touched = block.walls.iter().enumerate().find(|(w, other)| {
+                let (lo, hi) = boxes[*w];
                 *w != wall_index
+                    && lo.x <= fhi.x
+                    && hi.x >= flo.x
+                    && lo.y <= fhi.y
+                    && hi.y >= flo.y
                     && other.points.windows(2).any(|s| {
                         (0..4).any(|e| {
                             scenes::geom::segment_intersection(f[e], f[(e + 1) % 4], s[0], s[1])
