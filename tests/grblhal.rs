@@ -184,6 +184,15 @@ fn plunges(steps: &[StepSample], z_bottom: f64) -> Vec<[f64; 2]> {
     out
 }
 
+/// The core's own last position has the knife at safe Z or above.
+fn assert_knife_up(core: &RealCore, machine: &MachineSettings) {
+    let last = core.steps().last().copied().expect("steps");
+    assert!(
+        last.xyz_mm[2] >= machine.safe_z_mm - 0.01,
+        "knife at {last:?}"
+    );
+}
+
 /// The settings the machine moves with, written to the core (each sent and its `ok`
 /// waited for), as an operator configures a new controller.
 fn configure(m: &mut dyn Machine, machine: &MachineSettings) {
@@ -281,8 +290,9 @@ fn the_real_core_says_what_it_is_and_keeps_the_settings_written_to_it() {
         "{info:?}"
     );
     assert_eq!(info.axes.as_deref(), Some("XYZA"));
-    // How late its status replies come with the test suite running beside it: the
-    // watchdog of `RealCore::machine` (5 s) must be well past the worst.
+    // How late its status replies come under whatever else the test run is doing (2.7 ms
+    // at worst with the real-core tests alone here; the whole suite beside them passes with
+    // the 5 s watchdog of `RealCore::machine`, which must stay well past the worst).
     let mut worst = Duration::ZERO;
     for _ in 0..50 {
         let t = std::time::Instant::now();
@@ -370,11 +380,7 @@ fn a_stop_mid_job_on_the_real_core_ends_knife_up_and_the_resume_cuts_the_rest_on
         done.len(),
         "{err}; the core plunged {done:?}"
     );
-    let last = core.steps().last().copied().expect("steps");
-    assert!(
-        last.xyz_mm[2] >= machine.safe_z_mm - 0.01,
-        "knife at {last:?}"
-    );
+    assert_knife_up(&core, &machine);
     // The resume (a new connection) cuts the rest, none twice.
     drop(m);
     let mut m = core.machine();
@@ -563,9 +569,5 @@ fn an_error_mid_job_on_the_real_core_stops_knife_up_with_the_cuts_it_made() {
     let done = plunges(&core.steps(), z_bottom);
     assert_eq!(*cuts_done, done.len(), "{err}; the core plunged {done:?}");
     assert!(*cuts_done > 0 && *cuts_done < cuts, "{err}");
-    let last = core.steps().last().copied().expect("steps");
-    assert!(
-        last.xyz_mm[2] >= machine.safe_z_mm - 0.01,
-        "knife at {last:?}"
-    );
+    assert_knife_up(&core, &machine);
 }
