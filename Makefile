@@ -8,8 +8,11 @@ export CARGO_TARGET_DIR ?= $(HOME)/.cache/honeycut-target
 # System packages: fonts for the text in PNG pictures; Python for the official Rerun CLI;
 # OpenCV and clang for the scanning (the opencv crate generates its bindings with libclang);
 # a one-node Slurm for the test that runs a validation study as a job array; cmake and socat
-# to build the real grblHAL core (../shared/peers/grblhal) and serve it on a pty for the driver tests.
-APT_PACKAGES := fonts-dejavu-core python3 python3-venv libopencv-dev libclang-dev clang slurmctld slurmd slurm-client cmake socat
+# to build the real grblHAL core (../shared/peers/grblhal) and serve it on a pty for the driver tests;
+# an X server in memory, mesa's software Vulkan and ImageMagick for the console's window test
+# and its snapshots (wgpu on lavapipe), and the X libraries winit loads at run time.
+APT_PACKAGES := fonts-dejavu-core python3 python3-venv libopencv-dev libclang-dev clang slurmctld slurmd slurm-client cmake socat \
+	xvfb xauth mesa-vulkan-drivers libvulkan1 imagemagick libxkbcommon-x11-0 libxcursor1 libxrandr2 libxi6 libx11-xcb1
 # The official Rerun CLI of the SDK version the recordings are written with (driver/src/record.rs):
 # the tests read recordings back with it. Viewers: `pip install rerun-sdk==$(RERUN_VERSION)`.
 RERUN_VERSION := 0.36.3

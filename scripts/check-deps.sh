@@ -1,6 +1,6 @@
 #!/bin/sh
-# Dependencies point one way: scenes ← planner ← sim ← driver ← workflows ← honeycut (and
-# the console to come); render draws scenes and plans. Only driver links serial ports,
+# Dependencies point one way: scenes ← planner ← sim ← driver ← workflows ← console ←
+# honeycut; render draws scenes and plans. Only driver links serial ports,
 # cameras, OpenCV and Rerun (the crates above it reach them through driver, never
 # directly); only the console's crate may link a GUI toolkit.
 # Fails when a crate pulls in something it must not.
@@ -29,6 +29,7 @@ check render "^(sim|driver|workflows|honeycut|console) |$hardware|$gui"
 check driver "^(render|workflows|honeycut|console) |$gui"
 check workflows "^(honeycut|console) |$gui"
 check workflows "$hardware" 1
+check console "^(honeycut) |$hardware" 1
 check honeycut "$hardware|$gui" 1
 [ $fail = 0 ] && echo "check-deps: dependency directions hold"
 exit $fail

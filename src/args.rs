@@ -969,3 +969,44 @@ pub struct MergeArgs {
     #[arg(long, default_value = "study")]
     pub out: PathBuf,
 }
+
+/// `honeycut console`.
+#[derive(Args)]
+pub struct ConsoleArgs {
+    /// Folder for the session's files (blocks, plans, programs, journals, recordings).
+    #[arg(long, default_value = "console-session")]
+    pub dir: PathBuf,
+    /// A block map to load at start (default: a generated block).
+    #[arg(long)]
+    pub block: Option<PathBuf>,
+    /// The part: a file (.dxf, .svg, .json) or builtin:NAME.
+    #[arg(long, default_value = "builtin:panel_rounded")]
+    pub pattern: String,
+    /// Seed of the generated block.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Load, plan, validate and simulate by itself, then play the simulation.
+    #[arg(long)]
+    pub auto: bool,
+    /// Close the window this many seconds after it is ready (see --ready-file).
+    #[arg(long)]
+    pub quit_after: Option<f64>,
+    /// Write this file once the window is ready: drawn, and with --auto the simulation
+    /// playing (for scripts that photograph it).
+    #[arg(long)]
+    pub ready_file: Option<PathBuf>,
+}
+
+impl From<&ConsoleArgs> for console::ConsoleOptions {
+    fn from(a: &ConsoleArgs) -> Self {
+        console::ConsoleOptions {
+            dir: a.dir.clone(),
+            seed: a.seed,
+            block: a.block.clone(),
+            pattern: a.pattern.clone(),
+            auto: a.auto,
+            quit_after_s: a.quit_after,
+            ready_file: a.ready_file.clone(),
+        }
+    }
+}

@@ -57,6 +57,9 @@ enum Command {
     Sweep(SweepArgs),
     /// List the bundled test shapes (use them as `builtin:NAME`).
     Shapes,
+    /// Open the operator console: Machine, Load, Scan, Plan, Validate, Simulate and Start
+    /// in one window (on the twin, or a controller on a serial port).
+    Console(ConsoleArgs),
     /// Run the pipeline as far as it reaches today on an embedded default, into a folder.
     Demo {
         /// Folder for the demo's files.
@@ -130,6 +133,7 @@ fn run(command: Command, out: &Output) -> Result<()> {
         Command::Merge(a) => out.report(&validate::merge(&a.shards, &a.out)?),
         Command::Sweep(a) => out.report(&sweep::sweep(&(&a).try_into()?, out)?),
         Command::Shapes => out.report(&inspect::shapes()?),
+        Command::Console(a) => console::run((&a).into()).map_err(anyhow::Error::msg),
         Command::Demo { out: dir, seed } => {
             let report = demo::demo(&dir, seed, out, &mut |step| {
                 if !out.json {

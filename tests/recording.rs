@@ -151,3 +151,63 @@ fn a_run_streams_live_to_a_rerun_viewer() {
     assert!(out.status.success(), "{log}");
     assert!(log.contains("Received first message"), "{log}");
 }
+
+#[test]
+fn a_run_on_a_port_records_the_reported_head_against_the_twin_and_the_plunges_it_reported() {
+    let cli = rerun_cli();
+    let dir = scratch("recording-port");
+    // Five cuts with slow plunges (600 mm/min), so that status polling sees each bottom.
+    let mut program = String::from("G21 G90 G17 G94\nG0 Z5.000 A0.000\n");
+    for i in 0..5 {
+        let x = 100.0 + 40.0 * i as f64;
+        program += &format!(
+            "G0 X{x:.3} Y120.000 A{:.3}\nG1 Z-12.000 F600\nG0 Z5.000\n",
+            30.0 * i as f64
+        );
+    }
+    program += "M2\n";
+    let g = dir.join("part.nc");
+    std::fs::write(&g, program).expect("write");
+    let link = dir.join("tty");
+    // The twin behind a pty at 4× real time: the reports come from a running machine.
+    let server = crate::util::twin_serve_at(&link, 60, 4.0);
+    let rrd = dir.join("run.rrd");
+    let (c, out, e) = honeycut(&[
+        "--json",
+        "run",
+        "--port",
+        &link.to_string_lossy(),
+        "--gcode",
+        &g.to_string_lossy(),
+        "--save",
+        &rrd.to_string_lossy(),
+    ]);
+    let _ = crate::util::stop_twin_serve(server);
+    assert_eq!(c, 0, "{e}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    assert_eq!(v["cuts_done"], 5);
+    assert_eq!(v["reported_plunges"], 5, "{v}");
+    let worst = v["worst_deviation_mm"]
+        .as_f64()
+        .expect("a deviation figure");
+    assert!(worst.is_finite() && worst >= 0.0, "{worst}");
+    let print = std::process::Command::new(&cli)
+        .args(["rrd", "print", "-vv"])
+        .arg(&rrd)
+        .output()
+        .expect("rerun rrd print");
+    assert!(
+        print.status.success(),
+        "{}",
+        String::from_utf8_lossy(&print.stderr)
+    );
+    let text = String::from_utf8_lossy(&print.stdout);
+    for entity in [
+        "/machine/head",
+        "/twin/head",
+        "/scalars/deviation_mm",
+        "/machine/plunges_reported",
+    ] {
+        assert!(text.contains(entity), "{entity} missing from the recording");
+    }
+}

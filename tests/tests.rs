@@ -5,6 +5,7 @@ mod util;
 
 mod block_loader;
 mod cli;
+mod console_window;
 mod generator;
 mod grblhal;
 mod machines;

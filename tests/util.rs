@@ -44,13 +44,18 @@ pub fn honeycut(args: &[&str]) -> (i32, String, String) {
 /// at `link` for at most `serve_for_s`, and waits for the link to appear. Stop it with
 /// [`stop_twin_serve`].
 pub fn twin_serve(link: &Path, serve_for_s: u32) -> std::process::Child {
+    twin_serve_at(link, serve_for_s, 0.0)
+}
+
+/// [`twin_serve`] at `speed` × real time (0: motion takes no time).
+pub fn twin_serve_at(link: &Path, serve_for_s: u32, speed: f64) -> std::process::Child {
     let server = std::process::Command::new(env!("CARGO_BIN_EXE_honeycut"))
         .args(["--json", "twin-serve", "--link", &link.to_string_lossy()])
         .args([
             "--baud",
             "0",
             "--speed",
-            "0",
+            &speed.to_string(),
             "--serve-for",
             &serve_for_s.to_string(),
         ])

@@ -6,7 +6,11 @@
 //! Entity paths (stable; tests check them):
 //! - `block/walls/single`, `block/walls/double`, `block/outline`: the block map;
 //! - `plan/contour`, `plan/cuts`, `plan/knife`, `plan/problems`: the plan;
-//! - `machine/head`, `machine/knife`, `machine/plunges`: on the `machine_time` timeline;
+//! - `machine/head`, `machine/knife`, `machine/plunges`: on the `machine_time` timeline
+//!   (the head as the controller reports it; the plunges the twin made);
+//! - `machine/plunges_reported`: the plunges where the controller reported the knife at
+//!   the bottom (any machine), `twin/head`: where the machine twin has the head at that
+//!   moment of the job, `scalars/deviation_mm`: the distance between the two;
 //! - `scalars/feed_mm_min`, `scalars/z_mm`, `scalars/cuts_done`, `scalars/damage`;
 //! - `camera/frame` (the grey image) and `camera/nodes` (the junctions recognised in it,
 //!   image pixels) on the `frame` timeline, and `scan/nodes`, `scan/walls` (the map);
@@ -240,6 +244,44 @@ impl Recorder {
         self.log(
             "machine/plunges",
             &Points2D::new(pts).with_colors([CUT]).with_radii([0.6f32]),
+            false,
+        )
+    }
+
+    /// Where the machine twin has the head at machine time `t_s` of the job, and how far
+    /// the reported head is from it.
+    pub fn twin_head(
+        &self,
+        t_s: f64,
+        expected: [f64; 4],
+        deviation_mm: f64,
+    ) -> Result<(), RecordError> {
+        self.rec.set_duration_secs("machine_time", t_s);
+        let head = Vec2::new(expected[0], expected[1]);
+        self.log(
+            "twin/head",
+            &Points2D::new([pt(head - self.origin)])
+                .with_radii([2.0f32])
+                .with_colors([CONTOUR]),
+            false,
+        )?;
+        self.log(
+            "scalars/deviation_mm",
+            &Scalars::single(deviation_mm),
+            false,
+        )
+    }
+
+    /// The plunges so far where the controller reported the knife at the bottom (block
+    /// frame).
+    pub fn reported_plunges(&self, t_s: f64, knife_in_block: &[Vec2]) -> Result<(), RecordError> {
+        self.rec.set_duration_secs("machine_time", t_s);
+        let pts: Vec<[f32; 2]> = knife_in_block.iter().map(|p| pt(*p)).collect();
+        self.log(
+            "machine/plunges_reported",
+            &Points2D::new(pts)
+                .with_colors([PROBLEM])
+                .with_radii([0.8f32]),
             false,
         )
     }

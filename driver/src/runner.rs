@@ -338,7 +338,18 @@ fn drive(
         match ev {
             StreamEvent::Sent { lines } => sent = lines,
             StreamEvent::Acked { line } => acked = line + 1,
-            StreamEvent::Status(s) => last = Some(s),
+            StreamEvent::Status(s) => {
+                // Every report goes to the caller (the live view), not only those that
+                // move the count of lines carried out.
+                progress(&Progress {
+                    cuts_done: journal.cuts_done,
+                    cuts_total: total,
+                    lines_acked: acked,
+                    lines_total: job.lines.len(),
+                    status: Some(s.clone()),
+                });
+                last = Some(s);
+            }
             StreamEvent::Held { .. } => {}
             StreamEvent::Executed { lines } => {
                 executed = lines;

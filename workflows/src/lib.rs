@@ -27,6 +27,7 @@ pub mod demo;
 mod error;
 pub mod generate;
 pub mod inspect;
+pub mod live;
 pub mod machine;
 pub mod picture;
 pub mod plan;

@@ -118,6 +118,10 @@ pub struct RunSummary {
     pub severed_walls: Option<usize>,
     pub machine_time_s: Option<f64>,
     pub recording: Option<PathBuf>,
+    /// With a recording: the largest distance of the reported head from where the twin
+    /// had it at that moment of the job, mm, and the plunges seen in the reports.
+    pub worst_deviation_mm: Option<f64>,
+    pub reported_plunges: Option<usize>,
     /// Recording errors (the job went on without the recording).
     pub recording_errors: usize,
     /// The twin's plunges as it made them (knife point, angle, walls severed).
@@ -230,6 +234,14 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
             &mut serial
         }
     };
+    // The live view against the twin's run of the same program (a fresh job only: a
+    // resume starts part way through it).
+    let mut live = match (&r.resume, &rec) {
+        (None, Some(_)) => sim::machine::run(&text, &motion, &m)
+            .ok()
+            .map(|run| crate::live::LiveView::new(run, &m)),
+        _ => None,
+    };
     let step = Step::new(progress, "cutting", Some(job.cuts.len() as u64));
     let result = with_stop_flag(progress, |stop| {
         let opts = RunOptions {
@@ -240,9 +252,19 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
         };
         let mut on_progress = |p: &runner::Progress| {
             step.set(p.cuts_done as u64);
+            if let Some(s) = &p.status {
+                progress.machine_position(s.time_s, s.mpos);
+            }
             if let (Some(rec), Some(s)) = (&rec, &p.status) {
                 warn.check(rec.head(s.time_s, s.mpos, s.feed));
                 warn.check(rec.cuts_done(s.time_s, p.cuts_done));
+                if let Some(live) = &mut live {
+                    let o = live.observe(s.time_s, s.mpos);
+                    warn.check(rec.twin_head(s.time_s, o.expected, o.deviation_mm));
+                    if o.plunge.is_some() {
+                        warn.check(rec.reported_plunges(s.time_s, &live.plunges));
+                    }
+                }
             }
         };
         match &r.resume {
@@ -267,6 +289,8 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
     }
     let report = result?;
     Ok(RunSummary {
+        worst_deviation_mm: live.as_ref().map(|l| l.worst_deviation_mm),
+        reported_plunges: live.as_ref().map(|l| l.plunges.len()),
         plunges_on_twin: twin_state.as_ref().map(|t| t.0.len()),
         severed_walls: twin_state.as_ref().map(|t| t.1),
         machine_time_s: twin_state.as_ref().map(|t| t.2),
@@ -302,6 +326,12 @@ impl std::fmt::Display for RunSummary {
                 write!(f, ", {s} walls severed")?;
             }
             writeln!(f)?;
+        }
+        if let (Some(d), Some(n)) = (self.worst_deviation_mm, self.reported_plunges) {
+            writeln!(
+                f,
+                "  reported head within {d:.3} mm of the twin's at every report; {n} plunges seen in the reports"
+            )?;
         }
         if let Some(p) = &self.recording {
             writeln!(

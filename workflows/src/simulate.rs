@@ -42,6 +42,10 @@ pub struct PlungePhysics {
     /// The worst plunges: (plunge number from 1, wall, damage).
     pub worst: Vec<(usize, usize, f64)>,
     pub seconds: f64,
+    /// Each plunge in order: the walls it severed and its worst damage (NaN when no wall
+    /// it met converged) — what the console colours the cuts by.
+    #[serde(skip)]
+    pub per_plunge: Vec<(Vec<usize>, f64)>,
 }
 
 /// What the twin did.
@@ -63,6 +67,9 @@ pub struct SimulateReport {
     pub recording: Option<PathBuf>,
     /// Each executed plunge simulated on the block as the plunges before it left it.
     pub physics: Option<PlungePhysics>,
+    /// The twin's run itself (every move timed, every plunge): the console animates it.
+    #[serde(skip)]
+    pub run: sim::machine::Run,
     #[serde(skip)]
     gcode: PathBuf,
 }
@@ -102,6 +109,10 @@ fn plunge_physics(
             what: "simulating the plunges".into(),
         })?;
     drop(step);
+    let per_plunge = done
+        .iter()
+        .map(|d| (d.walls.iter().map(|w| w.wall).collect(), d.damage()))
+        .collect();
     let mut all: Vec<(usize, usize, f64)> = done
         .iter()
         .flat_map(|d| {
@@ -125,6 +136,7 @@ fn plunge_physics(
             .take(3)
             .collect(),
         seconds: t.elapsed().as_secs_f64(),
+        per_plunge,
     })
 }
 
@@ -211,6 +223,7 @@ pub fn simulate(r: &SimulateRequest, progress: &dyn Progress) -> Result<Simulate
         rotation_deg: run.rotation_deg,
         speed_up: run.cycle_time_s / wall_s.max(1e-9),
         worst_plunge_error_mm: worst,
+        run,
         gcode: r.gcode.clone(),
     })
 }

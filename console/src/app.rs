@@ -1,0 +1,1393 @@
+//! The console window: the paper's steps down the left (Machine, Load, Scan, Plan,
+//! Validate, Simulate, Start), the block view in the middle, the log and the worker's
+//! progress at the bottom. Every step is a request handed to the worker; the window only
+//! asks and shows.
+
+use crate::session::{JobState, LoadedBlock, Session, StartBlocked};
+use crate::view::{self, colour, Camera2, Lines};
+use crate::worker::{self, Event, Outcome, Running, Task};
+use eframe::egui::{self, Color32, Pos2, RichText, Shape, Stroke};
+use scenes::generate::Preset;
+use scenes::geom::Vec2;
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use workflows::generate::GenerateRequest;
+use workflows::machine::{RecordRequest, RunRequest, Target};
+use workflows::plan::PlanRequest;
+use workflows::risk::PlanRiskRequest;
+use workflows::scan::ScanRequest;
+use workflows::simulate::SimulateRequest;
+
+/// How the console starts.
+#[derive(Clone, Debug)]
+pub struct ConsoleOptions {
+    /// The session folder: every file the console writes (blocks, plans, programs,
+    /// journals, recordings, the overrides log).
+    pub dir: PathBuf,
+    /// Seed of the first generated block.
+    pub seed: u64,
+    /// A block map to load at start instead of generating one.
+    pub block: Option<PathBuf>,
+    /// The pattern to load at start (a file or `builtin:NAME`).
+    pub pattern: String,
+    /// Go through Load, Plan, Validate and Simulate by itself, then play the simulation
+    /// (a demonstration, and what the window test photographs).
+    pub auto: bool,
+    /// Close the window this many seconds after it is ready (tests, screenshots).
+    pub quit_after_s: Option<f64>,
+    /// A file written once the window is ready: its first frames drawn and, with `auto`,
+    /// the walk-through done (the simulation playing).
+    pub ready_file: Option<PathBuf>,
+}
+
+impl Default for ConsoleOptions {
+    fn default() -> Self {
+        ConsoleOptions {
+            dir: std::env::temp_dir().join("honeycut-console"),
+            seed: 1,
+            block: None,
+            pattern: format!("builtin:{}", scenes::shapes::DEFAULT_SHAPE),
+            auto: false,
+            quit_after_s: None,
+            ready_file: None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Level {
+    Info,
+    Warn,
+    Error,
+}
+
+/// Which machine Start runs on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TargetChoice {
+    /// The machine twin, in this process.
+    Twin,
+    /// A GRBL/grblHAL controller (or a `twin-serve` link) on a serial port.
+    Port,
+}
+
+/// The simulation being played back.
+#[derive(Clone, Copy, Debug)]
+pub struct Playback {
+    pub t_s: f64,
+    pub speed: f64,
+    pub playing: bool,
+}
+
+/// What the operator clicked in a list: the view went there.
+#[derive(Clone, Debug)]
+pub struct Selected {
+    pub at: Vec2,
+    pub what: String,
+}
+
+/// The console's whole state. [`Console::ui`] draws it; the window and the tests both
+/// call it.
+pub struct Console {
+    pub session: Session,
+    pub running: Option<Running>,
+    pub log: Vec<(Level, String)>,
+    pub options: ConsoleOptions,
+    // Machine
+    pub target: TargetChoice,
+    pub port: String,
+    pub baud: u32,
+    pub twin_speed: f64,
+    pub home_first: bool,
+    pub record_rerun: bool,
+    // Load
+    pub preset: Preset,
+    pub seed: u64,
+    pub size_mm: [f64; 2],
+    pub block_path: String,
+    pub pattern_spec: String,
+    // Plan
+    pub knife_angle_limit_deg: f64,
+    pub node_clearance_mm: f64,
+    pub max_deviation_mm: f64,
+    pub physics_scorer: bool,
+    // Start
+    pub override_text: String,
+    pub playback: Option<Playback>,
+    pub show_map: bool,
+    pub selected: Option<Selected>,
+    /// Deviation of the reported position from where the twin says the head should be,
+    /// over the job's clock: (s, mm).
+    pub deviation: Vec<(f64, f64)>,
+    pub deviation_warn_mm: f64,
+    /// The running job's reports against the twin (`workflows::live`).
+    pub live: Option<workflows::live::LiveView>,
+    cam: Camera2,
+    fit_pending: bool,
+    ctx: Option<egui::Context>,
+    frames: u64,
+    ready_at: Option<std::time::Instant>,
+    auto_done: bool,
+}
+
+impl Console {
+    pub fn new(options: ConsoleOptions) -> Self {
+        let defaults = planner::Settings::default();
+        Console {
+            session: Session::new(options.dir.clone()),
+            running: None,
+            log: Vec::new(),
+            target: TargetChoice::Twin,
+            port: String::from("/dev/ttyUSB0"),
+            baud: 115_200,
+            twin_speed: 20.0,
+            home_first: false,
+            record_rerun: false,
+            preset: Preset::Typical,
+            seed: options.seed,
+            size_mm: [700.0, 560.0],
+            block_path: options
+                .block
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+            pattern_spec: options.pattern.clone(),
+            knife_angle_limit_deg: defaults.cut.knife_angle_limit_deg,
+            node_clearance_mm: defaults.cut.node_clearance_mm,
+            max_deviation_mm: defaults.cut.max_deviation_mm,
+            physics_scorer: false,
+            override_text: String::new(),
+            playback: None,
+            show_map: false,
+            selected: None,
+            deviation: Vec::new(),
+            deviation_warn_mm: 0.5,
+            live: None,
+            cam: Camera2::default(),
+            fit_pending: true,
+            ctx: None,
+            frames: 0,
+            ready_at: None,
+            auto_done: false,
+            options,
+        }
+    }
+
+    pub fn busy(&self) -> bool {
+        self.running.is_some()
+    }
+
+    fn say(&mut self, level: Level, text: impl Into<String>) {
+        let text = text.into();
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            self.log.push((level, line.to_string()));
+        }
+        if self.log.len() > 2000 {
+            self.log.drain(..self.log.len() - 2000);
+        }
+    }
+
+    /// Hands `task` to the worker (one at a time: the buttons are off while one runs).
+    pub fn submit(&mut self, task: Task) {
+        if self.busy() {
+            return;
+        }
+        if let Err(e) = std::fs::create_dir_all(&self.session.dir) {
+            self.say(
+                Level::Error,
+                format!(
+                    "cannot create the session folder {}: {e}",
+                    self.session.dir.display()
+                ),
+            );
+            return;
+        }
+        let ctx = self.ctx.clone();
+        self.running = Some(worker::spawn(task, move || {
+            if let Some(c) = &ctx {
+                c.request_repaint();
+            }
+        }));
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.session.dir.join(name)
+    }
+
+    // ---- requests -------------------------------------------------------------------
+
+    pub fn generate_task(&self) -> Task {
+        Task::Generate(GenerateRequest {
+            preset: self.preset,
+            params: None,
+            seed: self.seed,
+            size_mm: self.size_mm,
+            output: self.path(&format!("block-{}.json", self.seed)),
+        })
+    }
+
+    pub fn plan_task(&self) -> Option<Task> {
+        let map = self.session.map.as_ref().or(self.session.block.as_ref())?;
+        let (spec, _) = self.session.pattern.as_ref()?;
+        let n = self.session.generation().unwrap_or(0) + 1;
+        Some(Task::Plan(Box::new(PlanRequest {
+            block: map.path.clone(),
+            pattern: spec.clone(),
+            knife_angle_limit_deg: Some(self.knife_angle_limit_deg),
+            node_clearance_mm: Some(self.node_clearance_mm),
+            max_deviation_mm: Some(self.max_deviation_mm),
+            scorer: if self.physics_scorer {
+                workflows::plan::Scorer::Physics
+            } else {
+                workflows::plan::Scorer::Geometric
+            },
+            output: Some(self.path(&format!("plan-{n}.json"))),
+            gcode: Some(self.path(&format!("plan-{n}.nc"))),
+            ..PlanRequest::default()
+        })))
+    }
+
+    pub fn scan_task(&self) -> Option<Task> {
+        let block = self.session.block.as_ref()?;
+        // The region the part needs, whichever way it turns: its diagonal plus 60 mm from
+        // the block's lower-left corner (where the planner places it), within the block.
+        let (lo, hi) = scenes::geom::bounding_box(block.block.outline.iter().copied())?;
+        let need = self
+            .session
+            .pattern
+            .as_ref()
+            .and_then(|(_, p)| {
+                scenes::geom::bounding_box(p.contours.iter().flat_map(|c| c.points.iter().copied()))
+            })
+            .map_or(f64::INFINITY, |(a, b)| a.dist(b) + 60.0);
+        Some(Task::Scan(Box::new(ScanRequest {
+            block: Some(block.path.clone()),
+            region_mm: Some([lo.x, lo.y, (lo.x + need).min(hi.x), (lo.y + need).min(hi.y)]),
+            output: Some(self.path("scanned.json")),
+            block_frame: true,
+            report: true,
+            picture: Some(self.path("scan.png")),
+            seed: self.seed,
+            position_error_mm: 0.05,
+            ..ScanRequest::default()
+        })))
+    }
+
+    pub fn validate_task(&self) -> Option<Task> {
+        let plan = self.session.plan.as_ref()?;
+        let map = self.session.map.as_ref().or(self.session.block.as_ref())?;
+        Some(Task::Validate(PlanRiskRequest {
+            plan: plan.plan_path.clone(),
+            block: map.path.clone(),
+            picture: Some(self.path(&format!("risk-{}.svg", plan.generation))),
+            ..PlanRiskRequest::default()
+        }))
+    }
+
+    pub fn simulate_task(&self) -> Option<Task> {
+        let plan = self.session.plan.as_ref()?;
+        let block = self.session.block.as_ref()?;
+        Some(Task::Simulate(Box::new(SimulateRequest {
+            gcode: plan.gcode_path.clone(),
+            plan: Some(plan.plan_path.clone()),
+            block: Some(block.path.clone()),
+            ..SimulateRequest::default()
+        })))
+    }
+
+    fn run_request(&self, resume: Option<PathBuf>) -> Option<RunRequest> {
+        let plan = self.session.plan.as_ref()?;
+        let block = self.session.block.as_ref()?;
+        let target = match self.target {
+            TargetChoice::Twin => Target::Twin {
+                speed: self.twin_speed,
+                faults: Default::default(),
+            },
+            TargetChoice::Port => Target::Port {
+                port: self.port.clone(),
+                baud: self.baud,
+            },
+        };
+        Some(RunRequest {
+            target,
+            gcode: Some(plan.gcode_path.clone()),
+            journal: Some(self.path(&format!("plan-{}.journal.json", plan.generation))),
+            resume,
+            home: self.home_first,
+            block: Some(block.path.clone()),
+            plan: Some(plan.plan_path.clone()),
+            record: RecordRequest {
+                save: self
+                    .record_rerun
+                    .then(|| self.path(&format!("run-{}.rrd", plan.generation))),
+                ..RecordRequest::default()
+            },
+            ..RunRequest::default()
+        })
+    }
+
+    /// Starts the job (when the rule allows it).
+    pub fn start(&mut self) {
+        if let Some(why) = self.session.start_blocked() {
+            self.say(Level::Warn, format!("Start: {why}"));
+            return;
+        }
+        self.launch(None);
+    }
+
+    /// Finishes a stopped job from its journal.
+    pub fn resume(&mut self) {
+        let Some(journal) = self.session.job.as_ref().map(|j| j.journal.clone()) else {
+            return;
+        };
+        if !journal.exists() {
+            self.say(Level::Error, format!("no journal at {}", journal.display()));
+            return;
+        }
+        self.launch(Some(journal));
+    }
+
+    fn launch(&mut self, resume: Option<PathBuf>) {
+        let Some(r) = self.run_request(resume.clone()) else {
+            return;
+        };
+        let cuts_total = self
+            .session
+            .plan
+            .as_ref()
+            .map_or(0, |p| p.report.plan.cuts.len() as u64);
+        let previous = self.session.job.take();
+        self.session.job = Some(JobState {
+            cuts_total,
+            started: Some(std::time::Instant::now()),
+            journal: r.journal.clone().unwrap_or_default(),
+            trail: if resume.is_some() {
+                previous.map(|p| p.trail).unwrap_or_default()
+            } else {
+                Vec::new()
+            },
+            ..JobState::default()
+        });
+        self.deviation.clear();
+        self.live = match (&resume, self.session.current_simulation()) {
+            (None, Some(sim)) => Some(workflows::live::LiveView::new(
+                sim.run.clone(),
+                &self.machine(),
+            )),
+            _ => None,
+        };
+        self.playback = None;
+        self.say(
+            Level::Info,
+            if resume.is_some() {
+                "resuming the job from its journal"
+            } else {
+                "job started"
+            },
+        );
+        self.submit(Task::Run(Box::new(r)));
+    }
+
+    /// Records an override of the validation for the current plan, with its reason, in
+    /// the session's overrides log.
+    pub fn override_validation(&mut self) {
+        let Some(g) = self.session.generation() else {
+            return;
+        };
+        let reason = self.override_text.trim().to_string();
+        if reason.is_empty() {
+            self.say(Level::Warn, "an override needs a reason");
+            return;
+        }
+        let line = format!(
+            "{} plan {} override: {}\n",
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+            self.session
+                .plan
+                .as_ref()
+                .map(|p| p.plan_path.display().to_string())
+                .unwrap_or_default(),
+            reason
+        );
+        let log = self.path("overrides.log");
+        // Appending a line is quick but is still file I/O: off the UI thread.
+        std::thread::spawn(move || {
+            use std::io::Write;
+            if let Ok(mut f) = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&log)
+            {
+                let _ = f.write_all(line.as_bytes());
+            }
+        });
+        self.say(Level::Warn, format!("validation overridden: {reason}"));
+        self.session.override_reason = Some((g, reason));
+    }
+
+    // ---- the worker's news ----------------------------------------------------------
+
+    /// Takes in everything the worker said since the last frame.
+    pub fn poll(&mut self) {
+        let Some(mut running) = self.running.take() else {
+            return;
+        };
+        let mut done = None;
+        while let Ok(e) = running.rx.try_recv() {
+            match e {
+                Event::Begin(step, total) => running.step = Some((step, total, 0)),
+                Event::Set(n) => {
+                    if let Some(s) = &mut running.step {
+                        s.2 = n;
+                        if s.0 == "cutting" {
+                            if let Some(j) = &mut self.session.job {
+                                j.cuts_done = n;
+                            }
+                        }
+                    }
+                }
+                Event::End => running.step = None,
+                Event::Warn(w) => self.say(Level::Warn, w),
+                Event::Position(t, mpos) => self.position(t, mpos),
+                Event::Done(r) => done = Some(r),
+            }
+        }
+        match done {
+            None => self.running = Some(running),
+            Some(Ok(outcome)) => self.apply(*outcome),
+            Some(Err(e)) => {
+                if running.what == "running the job" {
+                    if let Some(j) = &mut self.session.job {
+                        j.fault = Some(e.clone());
+                    }
+                }
+                self.say(Level::Error, format!("{}: {e}", running.what));
+            }
+        }
+    }
+
+    fn machine(&self) -> scenes::machine::MachineSettings {
+        self.session.plan.as_ref().map_or_else(
+            || planner::Settings::default().machine,
+            |p| p.settings.machine.clone(),
+        )
+    }
+
+    fn position(&mut self, t: f64, mpos: [f64; 4]) {
+        let m = self.machine();
+        let mut knife =
+            m.knife_for_head(Vec2::new(mpos[0], mpos[1]), mpos[3]) - m.machine_from_block();
+        // Against where the twin's simulation of the same program has the head at this
+        // moment of the job (a fresh job: a resume starts part way through it).
+        if let Some(live) = &mut self.live {
+            let o = live.observe(t, mpos);
+            knife = o.knife_in_block;
+            self.deviation.push((o.job_time_s, o.deviation_mm));
+            if self.deviation.len() > 20_000 {
+                self.deviation.drain(..10_000);
+            }
+        }
+        if let Some(j) = &mut self.session.job {
+            j.position = Some((t, mpos));
+            if j.trail.len() < 100_000 {
+                j.trail.push([knife.x, knife.y]);
+            }
+        }
+    }
+
+    fn apply(&mut self, outcome: Outcome) {
+        match outcome {
+            Outcome::Block(block, path, source) => {
+                self.say(
+                    Level::Info,
+                    format!(
+                        "block: {source}: {} walls, {} nodes",
+                        block.walls.len(),
+                        block.nodes.len()
+                    ),
+                );
+                self.session.block = Some(LoadedBlock {
+                    block,
+                    path,
+                    source,
+                });
+                self.session.map = None;
+                self.session.forget_plan();
+                self.session.job = None;
+                self.playback = None;
+                self.fit_pending = true;
+            }
+            Outcome::Pattern(spec, pattern) => {
+                self.say(
+                    Level::Info,
+                    format!(
+                        "pattern {spec}: {} contour(s), {} issue(s)",
+                        pattern.contours.len(),
+                        pattern.issues.len()
+                    ),
+                );
+                for i in &pattern.issues {
+                    self.say(Level::Warn, format!("pattern issue: {i:?}"));
+                }
+                self.session.pattern = Some((spec, pattern));
+                self.session.forget_plan();
+            }
+            Outcome::Scanned(report, block, path) => {
+                self.say(Level::Info, report.to_string());
+                self.session.map = Some(LoadedBlock {
+                    block,
+                    path,
+                    source: "scanned (twin camera)".into(),
+                });
+                self.session.forget_plan();
+            }
+            Outcome::Planned(report, settings, plan_path, gcode_path) => {
+                self.say(Level::Info, report.to_string());
+                self.session
+                    .new_plan(*report, *settings, plan_path, gcode_path);
+                self.playback = None;
+            }
+            Outcome::Validated(v) => {
+                self.say(
+                    Level::Info,
+                    format!(
+                        "validation: {} — {}",
+                        if v.go { "GO" } else { "NO-GO" },
+                        v.verdict
+                    ),
+                );
+                if let Some(g) = self.session.generation() {
+                    self.session.validation = Some((g, v));
+                }
+            }
+            Outcome::Simulated(s) => {
+                self.say(Level::Info, s.to_string());
+                if let Some(g) = self.session.generation() {
+                    self.session.simulation = Some((g, *s));
+                    self.playback = Some(Playback {
+                        t_s: 0.0,
+                        speed: self.twin_speed,
+                        playing: true,
+                    });
+                }
+            }
+            Outcome::Ran(summary) => {
+                self.say(Level::Info, summary.to_string());
+                if let Some(j) = &mut self.session.job {
+                    j.cuts_done = summary.report.cuts_done as u64;
+                    j.summary = Some(*summary);
+                }
+            }
+        }
+    }
+
+    /// The next step of the automatic walk-through, if it has one.
+    fn auto_step(&mut self) {
+        if !self.options.auto || self.busy() || self.auto_done {
+            return;
+        }
+        let s = &self.session;
+        let task = if s.block.is_none() {
+            Some(self.load_block_task())
+        } else if s.pattern.is_none() {
+            Some(Task::LoadPattern(self.pattern_spec.clone()))
+        } else if s.plan.is_none() {
+            self.plan_task()
+        } else if s.current_validation().is_none() {
+            self.validate_task()
+        } else if s.current_simulation().is_none() {
+            self.simulate_task()
+        } else {
+            self.auto_done = true;
+            None
+        };
+        match task {
+            Some(t) => self.submit(t),
+            None => self.auto_done = true,
+        }
+    }
+
+    fn load_block_task(&self) -> Task {
+        if self.block_path.trim().is_empty() {
+            self.generate_task()
+        } else {
+            Task::LoadBlock(PathBuf::from(self.block_path.trim()))
+        }
+    }
+
+    // ---- drawing --------------------------------------------------------------------
+
+    /// The whole window.
+    pub fn ui(&mut self, ui: &mut egui::Ui) {
+        if self.ctx.is_none() {
+            self.ctx = Some(ui.ctx().clone());
+        }
+        self.poll();
+        self.auto_step();
+        let dt = ui.input(|i| i.stable_dt).min(0.1) as f64;
+        if let (Some(p), Some(sim)) = (&mut self.playback, self.session.current_simulation()) {
+            if p.playing {
+                p.t_s = (p.t_s + dt * p.speed).min(sim.run.cycle_time_s);
+                if p.t_s >= sim.run.cycle_time_s {
+                    p.playing = false;
+                }
+            }
+        }
+        egui::Panel::bottom("log")
+            .resizable(true)
+            .default_size(110.0)
+            .show(ui, |ui| self.log_panel(ui));
+        egui::Panel::left("steps")
+            .resizable(true)
+            .default_size(330.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| self.steps_panel(ui));
+            });
+        egui::CentralPanel::no_frame().show(ui, |ui| self.view_panel(ui));
+        if self.busy() || self.playback.is_some_and(|p| p.playing) {
+            ui.ctx().request_repaint();
+        }
+        self.frames += 1;
+        self.housekeeping(ui.ctx());
+    }
+
+    fn housekeeping(&mut self, ctx: &egui::Context) {
+        // Ready: the first frames drawn, and with `auto` the walk-through done.
+        if self.ready_at.is_none() && self.frames >= 30 && (!self.options.auto || self.auto_done) {
+            self.ready_at = Some(std::time::Instant::now());
+            if let Some(p) = self.options.ready_file.clone() {
+                std::thread::spawn(move || {
+                    let _ = std::fs::write(p, b"ready\n");
+                });
+            }
+        }
+        if let Some(q) = self.options.quit_after_s {
+            match self.ready_at {
+                Some(t) if t.elapsed().as_secs_f64() >= q => {
+                    if let Some(r) = &self.running {
+                        r.cancel.set();
+                    }
+                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+                _ => ctx.request_repaint_after(std::time::Duration::from_millis(100)),
+            }
+        }
+    }
+
+    fn log_panel(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            match &self.running {
+                Some(r) => {
+                    ui.spinner();
+                    let (text, frac) = match &r.step {
+                        Some((step, Some(total), done)) if *total > 0 => (
+                            format!("{}: {step} {done}/{total}", r.what),
+                            *done as f32 / *total as f32,
+                        ),
+                        Some((step, _, _)) => (format!("{}: {step}", r.what), 0.0),
+                        None => (r.what.to_string(), 0.0),
+                    };
+                    ui.add(egui::ProgressBar::new(frac).text(text).desired_width(420.0));
+                    if ui.button("Cancel").clicked() {
+                        r.cancel.set();
+                    }
+                }
+                None => {
+                    ui.label("idle");
+                }
+            }
+            ui.separator();
+            ui.label(format!("session folder {}", self.session.dir.display()));
+        });
+        ui.separator();
+        egui::ScrollArea::vertical()
+            .stick_to_bottom(true)
+            .auto_shrink([false, false])
+            .show(ui, |ui| {
+                for (level, line) in &self.log {
+                    let c = match level {
+                        Level::Info => ui.visuals().text_color(),
+                        Level::Warn => Color32::from_rgb(230, 190, 70),
+                        Level::Error => Color32::from_rgb(240, 90, 90),
+                    };
+                    ui.label(RichText::new(line).color(c).monospace());
+                }
+            });
+    }
+
+    fn steps_panel(&mut self, ui: &mut egui::Ui) {
+        let idle = !self.busy();
+        ui.heading("honeycut");
+        // ---- Machine
+        ui.separator();
+        ui.strong("Machine");
+        ui.horizontal(|ui| {
+            ui.radio_value(&mut self.target, TargetChoice::Twin, "Twin (in process)");
+            ui.radio_value(&mut self.target, TargetChoice::Port, "Serial port");
+        });
+        match self.target {
+            TargetChoice::Twin => {
+                ui.add(
+                    egui::Slider::new(&mut self.twin_speed, 1.0..=200.0)
+                        .logarithmic(true)
+                        .text("twin speed ×"),
+                );
+            }
+            TargetChoice::Port => {
+                ui.horizontal(|ui| {
+                    let l = ui.label("port");
+                    ui.text_edit_singleline(&mut self.port).labelled_by(l.id);
+                });
+                ui.horizontal(|ui| {
+                    let l = ui.label("baud");
+                    ui.add(egui::DragValue::new(&mut self.baud).range(1200..=2_000_000))
+                        .labelled_by(l.id);
+                });
+            }
+        }
+        ui.checkbox(&mut self.home_first, "Home before Start");
+        ui.horizontal(|ui| {
+            let l = ui.label("warn when the machine is off the twin by");
+            ui.add(
+                egui::DragValue::new(&mut self.deviation_warn_mm)
+                    .range(0.01..=50.0)
+                    .speed(0.05)
+                    .suffix(" mm"),
+            )
+            .labelled_by(l.id);
+        });
+        ui.checkbox(&mut self.record_rerun, "Record the run for Rerun (.rrd)");
+        // ---- Load
+        ui.separator();
+        ui.strong("Load");
+        egui::ComboBox::from_label("preset")
+            .selected_text(format!("{:?}", self.preset))
+            .show_ui(ui, |ui| {
+                for p in [Preset::Regular, Preset::Typical, Preset::Harsh] {
+                    ui.selectable_value(&mut self.preset, p, format!("{p:?}"));
+                }
+            });
+        ui.horizontal(|ui| {
+            let l = ui.label("seed");
+            ui.add(egui::DragValue::new(&mut self.seed))
+                .labelled_by(l.id);
+            let l = ui.label("size");
+            ui.add(
+                egui::DragValue::new(&mut self.size_mm[0])
+                    .range(100.0..=3000.0)
+                    .suffix(" mm"),
+            )
+            .labelled_by(l.id);
+            ui.add(
+                egui::DragValue::new(&mut self.size_mm[1])
+                    .range(100.0..=3000.0)
+                    .suffix(" mm"),
+            )
+            .labelled_by(l.id);
+        });
+        if ui
+            .add_enabled(idle, egui::Button::new("Generate block"))
+            .clicked()
+        {
+            self.submit(self.generate_task());
+        }
+        ui.horizontal(|ui| {
+            let l = ui.label("map");
+            ui.text_edit_singleline(&mut self.block_path)
+                .labelled_by(l.id);
+        });
+        if ui
+            .add_enabled(
+                idle && !self.block_path.trim().is_empty(),
+                egui::Button::new("Load block"),
+            )
+            .clicked()
+        {
+            self.submit(Task::LoadBlock(PathBuf::from(self.block_path.trim())));
+        }
+        let shown = self
+            .pattern_spec
+            .strip_prefix("builtin:")
+            .unwrap_or("(a file)")
+            .to_string();
+        egui::ComboBox::from_label("bundled shape")
+            .width(160.0)
+            .selected_text(shown)
+            .show_ui(ui, |ui| {
+                for n in scenes::shapes::names() {
+                    ui.selectable_value(&mut self.pattern_spec, format!("builtin:{n}"), n);
+                }
+            });
+        ui.horizontal(|ui| {
+            let l = ui.label("pattern");
+            ui.text_edit_singleline(&mut self.pattern_spec)
+                .labelled_by(l.id);
+        });
+        if ui
+            .add_enabled(idle, egui::Button::new("Load pattern"))
+            .clicked()
+        {
+            self.submit(Task::LoadPattern(self.pattern_spec.clone()));
+        }
+        if let Some(b) = &self.session.block {
+            ui.label(format!("block: {}", b.source));
+        }
+        if let Some((spec, p)) = &self.session.pattern {
+            ui.label(format!("pattern: {spec}"));
+            pattern_preview(ui, p);
+        }
+        // ---- Scan
+        ui.separator();
+        ui.strong("Scan");
+        let can_scan = idle && self.session.block.is_some();
+        if ui
+            .add_enabled(can_scan, egui::Button::new("Scan (twin camera)"))
+            .on_hover_text("the twin camera over the region the part needs; the plan is then made on the recognised map, the twin cuts the true block")
+            .clicked()
+        {
+            if let Some(t) = self.scan_task() {
+                self.submit(t);
+            }
+        }
+        if let Some(m) = &self.session.map {
+            ui.label(format!(
+                "planning on: {} ({} walls)",
+                m.source,
+                m.block.walls.len()
+            ));
+            ui.checkbox(
+                &mut self.show_map,
+                "draw the scanned map (else the true block)",
+            );
+        }
+        // ---- Plan
+        ui.separator();
+        ui.strong("Plan");
+        let limit = ui.add(
+            egui::Slider::new(&mut self.knife_angle_limit_deg, 0.0..=90.0)
+                .text("knife-angle limit °"),
+        );
+        ui.add(egui::Slider::new(&mut self.node_clearance_mm, 0.1..=2.0).text("node clearance mm"));
+        ui.add(egui::Slider::new(&mut self.max_deviation_mm, 0.5..=10.0).text("max deviation mm"));
+        ui.checkbox(&mut self.physics_scorer, "physics scorer (fast model)");
+        let can_plan = idle && self.session.pattern.is_some() && self.session.block.is_some();
+        let replan = limit.drag_stopped() || (limit.changed() && !limit.dragged());
+        if ui
+            .add_enabled(can_plan, egui::Button::new("Plan"))
+            .clicked()
+            || (replan && can_plan && self.session.plan.is_some())
+        {
+            if let Some(t) = self.plan_task() {
+                self.submit(t);
+            }
+        }
+        let mut goto = None;
+        if let Some(p) = &self.session.plan {
+            let r = &p.report;
+            ui.label(format!(
+                "{} cuts, {} problem point(s), largest deviation {:.2} mm{}",
+                r.cuts,
+                r.problems.len(),
+                r.max_deviation_mm,
+                r.cycle_time_s
+                    .map(|c| format!(", cycle {c:.0} s"))
+                    .unwrap_or_default()
+            ));
+            if !r.problems.is_empty() {
+                egui::CollapsingHeader::new(format!("problem points ({})", r.problems.len()))
+                    .default_open(r.problems.len() <= 8)
+                    .show(ui, |ui| {
+                        for (i, pr) in r.problems.iter().enumerate().take(200) {
+                            let label = format!(
+                                "{}: ({:.1}, {:.1}) {:?}",
+                                i + 1,
+                                pr.x_mm,
+                                pr.y_mm,
+                                pr.reason
+                            );
+                            if ui.link(label).on_hover_text(&pr.message).clicked() {
+                                goto = Some(Selected {
+                                    at: Vec2::new(pr.x_mm, pr.y_mm),
+                                    what: pr.message.clone(),
+                                });
+                            }
+                        }
+                    });
+            }
+        }
+        // ---- Validate
+        ui.separator();
+        ui.strong("Validate");
+        let has_plan = self.session.plan.is_some();
+        if ui
+            .add_enabled(idle && has_plan, egui::Button::new("Validate"))
+            .clicked()
+        {
+            if let Some(t) = self.validate_task() {
+                self.submit(t);
+            }
+        }
+        if let Some(v) = self.session.current_validation() {
+            let (text, c) = if v.go {
+                ("GO", Color32::from_rgb(90, 210, 90))
+            } else {
+                ("NO-GO", Color32::from_rgb(240, 90, 90))
+            };
+            ui.label(RichText::new(text).color(c).strong());
+            ui.label(&v.verdict);
+            egui::CollapsingHeader::new(format!("cuts at risk ({})", v.at_risk.len())).show(ui, |ui| {
+                for c in v.at_risk.iter().take(100) {
+                    let label = format!("cut {}: {:.1} % (wall {})", c.cut, 100.0 * c.any, c.wall);
+                    if ui.link(label).clicked() {
+                        goto = Some(Selected {
+                            at: Vec2::new(c.x_mm, c.y_mm),
+                            what: format!(
+                                "cut {}: node zone {:.1} %, misses its wall {:.1} %, touches a neighbour {:.1} %",
+                                c.cut,
+                                100.0 * c.node_zone,
+                                100.0 * c.misses_wall,
+                                100.0 * c.touches_neighbour
+                            ),
+                        });
+                    }
+                }
+            });
+        }
+        // ---- Simulate
+        ui.separator();
+        ui.strong("Simulate");
+        if ui
+            .add_enabled(idle && has_plan, egui::Button::new("Simulate"))
+            .clicked()
+        {
+            if let Some(t) = self.simulate_task() {
+                self.submit(t);
+            }
+        }
+        if let (Some(sim), Some(p)) = (self.session.current_simulation(), &mut self.playback) {
+            ui.horizontal(|ui| {
+                let label = if p.playing { "Pause" } else { "Play" };
+                if ui.button(label).clicked() {
+                    if !p.playing && p.t_s >= sim.run.cycle_time_s {
+                        p.t_s = 0.0;
+                    }
+                    p.playing = !p.playing;
+                }
+                ui.add(
+                    egui::Slider::new(&mut p.speed, 0.5..=200.0)
+                        .logarithmic(true)
+                        .text("×"),
+                );
+            });
+            ui.add(
+                egui::Slider::new(&mut p.t_s, 0.0..=sim.run.cycle_time_s)
+                    .text("s")
+                    .show_value(true),
+            );
+            let done = sim.run.plunges.iter().filter(|k| k.time_s <= p.t_s).count();
+            ui.label(format!(
+                "t = {:.1} s of {:.1} s, plunge {} of {}",
+                p.t_s,
+                sim.run.cycle_time_s,
+                done,
+                sim.run.plunges.len()
+            ));
+            if let Some(ph) = &sim.physics {
+                ui.label(format!(
+                    "damage (fast model): mean {:.3}, worst {:.3}; {} unconverged",
+                    ph.mean_damage, ph.max_damage, ph.unconverged
+                ));
+            }
+        }
+        // ---- Start
+        ui.separator();
+        ui.strong("Start");
+        let blocked = self.session.start_blocked();
+        if let Some(why) = &blocked {
+            ui.label(RichText::new(format!("Start is off: {why}")).italics());
+        }
+        let overridable = matches!(
+            blocked,
+            Some(StartBlocked::NotValidated | StartBlocked::ValidationFailed)
+        );
+        if overridable {
+            ui.horizontal(|ui| {
+                let l = ui.label("reason");
+                ui.text_edit_singleline(&mut self.override_text)
+                    .labelled_by(l.id);
+            });
+            if ui
+                .add_enabled(
+                    !self.override_text.trim().is_empty(),
+                    egui::Button::new("Override validation"),
+                )
+                .clicked()
+            {
+                self.override_validation();
+            }
+        }
+        ui.horizontal(|ui| {
+            if ui
+                .add_enabled(idle && blocked.is_none(), egui::Button::new("Start"))
+                .clicked()
+            {
+                self.start();
+            }
+            let job_running = self.session.job_running();
+            if ui
+                .add_enabled(job_running, egui::Button::new("Stop (knife up)"))
+                .clicked()
+            {
+                if let Some(r) = &self.running {
+                    r.cancel.set();
+                }
+            }
+            let can_resume = idle
+                && self
+                    .session
+                    .job
+                    .as_ref()
+                    .is_some_and(|j| j.fault.is_some() && j.journal.exists());
+            if ui
+                .add_enabled(can_resume, egui::Button::new("Resume from journal"))
+                .clicked()
+            {
+                self.resume();
+            }
+        });
+        if let Some(j) = &self.session.job {
+            ui.label(format!(
+                "cut {} of {}{}",
+                j.cuts_done,
+                j.cuts_total,
+                j.eta_s()
+                    .filter(|_| j.summary.is_none() && j.fault.is_none())
+                    .map(|e| format!(", about {e:.0} s left"))
+                    .unwrap_or_default()
+            ));
+            if let Some((t, p)) = j.position {
+                ui.label(format!(
+                    "machine X {:.2} Y {:.2} Z {:.2} A {:.1}° at {t:.1} s",
+                    p[0], p[1], p[2], p[3]
+                ));
+            }
+            if let Some(&(_, d)) = self.deviation.last() {
+                let worst = self.deviation.iter().map(|x| x.1).fold(0.0, f64::max);
+                let text = format!("deviation from the twin: now {d:.3} mm, worst {worst:.3} mm");
+                if worst > self.deviation_warn_mm {
+                    ui.label(
+                        RichText::new(text + " — above the warning")
+                            .color(Color32::from_rgb(240, 150, 60)),
+                    );
+                } else {
+                    ui.label(text);
+                }
+                deviation_plot(ui, &self.deviation, self.deviation_warn_mm);
+            }
+            if let Some(s) = &j.summary {
+                ui.label(format!(
+                    "finished: {} of {} cuts",
+                    s.report.cuts_done, s.report.cuts_total
+                ));
+            }
+            if let Some(f) = &j.fault {
+                ui.label(
+                    RichText::new(format!("stopped: {f}")).color(Color32::from_rgb(240, 90, 90)),
+                );
+            }
+        }
+        if let Some(s) = goto {
+            self.cam.center_mm = s.at;
+            self.cam.px_per_mm = self.cam.px_per_mm.max(12.0);
+            self.selected = Some(s);
+        }
+    }
+
+    fn view_panel(&mut self, ui: &mut egui::Ui) {
+        let show_map = self.show_map && self.session.map.is_some();
+        let block = if show_map {
+            self.session.map.as_ref()
+        } else {
+            self.session.block.as_ref()
+        }
+        .map(|b| &b.block);
+        if self.fit_pending && ui.available_width() > 10.0 {
+            if let Some((lo, hi)) =
+                block.and_then(|b| scenes::geom::bounding_box(b.outline.iter().copied()))
+            {
+                let rect = ui.available_rect_before_wrap();
+                self.cam.fit(rect, lo, hi);
+                self.fit_pending = false;
+            }
+        }
+        let severed = if show_map {
+            BTreeSet::new()
+        } else {
+            self.severed_walls()
+        };
+        let mut cam = self.cam;
+        let (rect, response, mut shapes) =
+            view::block_layer(ui, &mut cam, block, &|w| severed.contains(&w));
+        self.cam = cam;
+        if response.double_clicked() {
+            self.fit_pending = true;
+        }
+        let mut lines = Lines::default();
+        // The pattern before a plan: where the drawing's own frame puts it.
+        if self.session.plan.is_none() {
+            if let Some((_, p)) = &self.session.pattern {
+                for c in &p.contours {
+                    lines.polyline(
+                        c.points.iter().map(|q| cam.to_screen(rect, *q)),
+                        true,
+                        1.5,
+                        colour::CONTOUR.gamma_multiply(0.6),
+                    );
+                }
+            }
+        }
+        if let Some(p) = &self.session.plan {
+            let plan = &p.report.plan;
+            for c in &plan.contours_mm {
+                lines.polyline(
+                    c.points.iter().map(|q| cam.to_screen(rect, *q)),
+                    true,
+                    1.5,
+                    colour::CONTOUR,
+                );
+            }
+            for o in &plan.as_cut.outlines {
+                lines.polyline(
+                    o.iter().map(|q| cam.to_screen(rect, *q)),
+                    true,
+                    1.0,
+                    colour::AS_CUT,
+                );
+            }
+            let knife = p.settings.knife();
+            let sim = self.session.current_simulation();
+            let damage: Vec<f64> = sim
+                .and_then(|s| s.physics.as_ref())
+                .map(|ph| ph.per_plunge.iter().map(|x| x.1).collect())
+                .unwrap_or_default();
+            let worst = damage
+                .iter()
+                .copied()
+                .filter(|d| d.is_finite())
+                .fold(0.0, f64::max);
+            let done = self.cuts_done();
+            for (i, c) in plan.cuts.iter().enumerate() {
+                let at = Vec2::new(c.x_mm, c.y_mm);
+                let corners = knife.footprint(at, c.knife_deg.to_radians());
+                let col = if !c.problems.is_empty() {
+                    colour::PROBLEM
+                } else if let Some(d) = damage.get(i) {
+                    view::damage_colour(*d, worst)
+                } else {
+                    colour::CUT
+                };
+                let width = if i < done { 3.0 } else { 1.5 };
+                // The footprint is 0.3 mm thick: at low zoom a marker the blade's length.
+                let pts: Vec<Pos2> = corners.iter().map(|q| cam.to_screen(rect, *q)).collect();
+                lines.polyline(pts, true, width, col);
+            }
+        }
+        // The head: from the playback, or the machine's reported position during a job.
+        let m = self.machine();
+        let mut head: Option<(Vec2, f64, Color32)> = None;
+        if let Some(j) = &self.session.job {
+            let trail: Vec<Pos2> = j
+                .trail
+                .iter()
+                .map(|q| cam.to_screen(rect, Vec2::new(q[0], q[1])))
+                .collect();
+            lines.polyline(trail, false, 1.0, colour::TRAIL.gamma_multiply(0.6));
+            if let Some(s) = &j.summary {
+                for k in &s.twin_plunges {
+                    let p = cam.to_screen(rect, k.knife_in_block);
+                    shapes.push(Shape::circle_stroke(
+                        p,
+                        4.0,
+                        Stroke::new(1.5, colour::REPORTED),
+                    ));
+                }
+            }
+            if let Some(live) = &self.live {
+                // The plunges where the controller reported the knife at the bottom.
+                for k in &live.plunges {
+                    let p = cam.to_screen(rect, *k);
+                    shapes.push(Shape::circle_filled(p, 2.5, colour::REPORTED));
+                }
+            }
+            if let Some((_, mpos)) = j.position {
+                let k =
+                    m.knife_for_head(Vec2::new(mpos[0], mpos[1]), mpos[3]) - m.machine_from_block();
+                head = Some((k, mpos[3], colour::REPORTED));
+            }
+        }
+        if let (Some(pb), Some(sim)) = (&self.playback, self.session.current_simulation()) {
+            let s = sim.run.state_at(pb.t_s);
+            let k = m.knife_for_head(Vec2::new(s[0], s[1]), s[3]) - m.machine_from_block();
+            head = Some((k, s[3], colour::HEAD));
+        }
+        shapes.push(lines.into_shape());
+        if let Some((k, a, col)) = head {
+            let p = cam.to_screen(rect, k);
+            let dir = Vec2::from_angle(a.to_radians());
+            let half = 12.0_f32;
+            let d = egui::vec2(dir.x as f32, -dir.y as f32) * half;
+            shapes.push(Shape::line_segment([p - d, p + d], Stroke::new(3.0, col)));
+            shapes.push(Shape::circle_stroke(p, 7.0, Stroke::new(2.0, col)));
+        }
+        if let Some(s) = &self.selected {
+            let p = cam.to_screen(rect, s.at);
+            shapes.push(Shape::circle_stroke(
+                p,
+                14.0,
+                Stroke::new(2.0, Color32::WHITE),
+            ));
+        }
+        ui.painter().extend(shapes);
+        // Overlays: the selection's reason, the pointer's place.
+        let mut y = rect.top() + 8.0;
+        if let Some(s) = &self.selected {
+            ui.painter().text(
+                Pos2::new(rect.left() + 8.0, y),
+                egui::Align2::LEFT_TOP,
+                &s.what,
+                egui::FontId::proportional(14.0),
+                Color32::WHITE,
+            );
+            y += 20.0;
+        }
+        if let Some(p) = response.hover_pos() {
+            let b = cam.to_block(rect, p);
+            ui.painter().text(
+                Pos2::new(rect.left() + 8.0, y),
+                egui::Align2::LEFT_TOP,
+                format!(
+                    "block ({:.2}, {:.2}) mm   drag: pan, wheel: zoom, double-click: fit",
+                    b.x, b.y
+                ),
+                egui::FontId::monospace(12.0),
+                Color32::from_gray(180),
+            );
+        }
+    }
+
+    /// Cuts done: by the playback's clock, or by the job's count.
+    fn cuts_done(&self) -> usize {
+        if let Some(j) = &self.session.job {
+            return j.cuts_done as usize;
+        }
+        match (&self.playback, self.session.current_simulation()) {
+            (Some(p), Some(sim)) => sim.run.plunges.iter().filter(|k| k.time_s <= p.t_s).count(),
+            _ => 0,
+        }
+    }
+
+    /// Walls of the true block severed so far: by the simulation's plunges up to the
+    /// playback's clock, or by the twin's plunges of a finished job.
+    fn severed_walls(&self) -> BTreeSet<usize> {
+        let mut out = BTreeSet::new();
+        if let Some(s) = self.session.job.as_ref().and_then(|j| j.summary.as_ref()) {
+            for k in &s.twin_plunges {
+                out.extend(k.severed_walls.iter().copied());
+            }
+            return out;
+        }
+        if let (Some(p), Some(sim)) = (&self.playback, self.session.current_simulation()) {
+            if let Some(ph) = &sim.physics {
+                for (k, (walls, _)) in sim.run.plunges.iter().zip(&ph.per_plunge) {
+                    if k.time_s <= p.t_s {
+                        out.extend(walls.iter().copied());
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The pattern's contours, each with its start (a dot) and cutting direction (an arrow).
+fn pattern_preview(ui: &mut egui::Ui, p: &scenes::pattern::Pattern) {
+    let (response, painter) = ui.allocate_painter(
+        egui::vec2(ui.available_width().min(300.0), 90.0),
+        egui::Sense::hover(),
+    );
+    let rect = response.rect;
+    painter.rect_filled(rect, 2.0, colour::BACKGROUND);
+    let Some((lo, hi)) =
+        scenes::geom::bounding_box(p.contours.iter().flat_map(|c| c.points.iter().copied()))
+    else {
+        return;
+    };
+    let mut cam = Camera2::default();
+    cam.fit(rect, lo, hi);
+    for c in &p.contours {
+        let pts: Vec<Pos2> = c.points.iter().map(|q| cam.to_screen(rect, *q)).collect();
+        let col = if c.hole {
+            colour::AS_CUT
+        } else {
+            colour::CONTOUR
+        };
+        painter.add(Shape::closed_line(pts.clone(), Stroke::new(1.2, col)));
+        if pts.len() >= 2 {
+            painter.circle_filled(pts[0], 3.5, colour::HEAD);
+            // The arrow a fifth of the way along the first edge long enough to carry it.
+            if let Some(w) = pts.windows(2).find(|w| (w[1] - w[0]).length() > 8.0) {
+                let d = (w[1] - w[0]).normalized();
+                let tip = w[0] + (w[1] - w[0]) * 0.5;
+                let n = egui::vec2(-d.y, d.x);
+                painter.add(Shape::convex_polygon(
+                    vec![
+                        tip + d * 7.0,
+                        tip - d * 3.0 + n * 4.0,
+                        tip - d * 3.0 - n * 4.0,
+                    ],
+                    colour::HEAD,
+                    Stroke::NONE,
+                ));
+            }
+        }
+    }
+}
+
+/// A small plot of the deviation over the job's clock, with the warning level.
+fn deviation_plot(ui: &mut egui::Ui, d: &[(f64, f64)], warn_mm: f64) {
+    let (response, painter) = ui.allocate_painter(
+        egui::vec2(ui.available_width().min(300.0), 60.0),
+        egui::Sense::hover(),
+    );
+    let rect = response.rect;
+    painter.rect_filled(rect, 2.0, colour::BACKGROUND);
+    let (Some(first), Some(last)) = (d.first(), d.last()) else {
+        return;
+    };
+    let t0 = first.0;
+    let span = (last.0 - t0).max(1e-6);
+    let top = d.iter().map(|x| x.1).fold(warn_mm * 1.2, f64::max);
+    let at = |t: f64, v: f64| {
+        Pos2::new(
+            rect.left() + ((t - t0) / span) as f32 * rect.width(),
+            rect.bottom() - (v / top) as f32 * rect.height(),
+        )
+    };
+    painter.add(Shape::line_segment(
+        [at(t0, warn_mm), at(last.0, warn_mm)],
+        Stroke::new(1.0, Color32::from_rgb(240, 150, 60)),
+    ));
+    let step = (d.len() / 600).max(1);
+    let pts: Vec<Pos2> = d.iter().step_by(step).map(|x| at(x.0, x.1)).collect();
+    painter.add(Shape::line(pts, Stroke::new(1.0, colour::REPORTED)));
+}
+
+/// The console as an eframe application.
+pub struct ConsoleApp(pub Console);
+
+impl eframe::App for ConsoleApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.0.ui(ui)
+    }
+}

@@ -1,0 +1,249 @@
+//! The console's one worker: a workflow at a time on its own thread, reporting back over
+//! a channel. Nothing that can block (files, planning, physics, scanning, a serial
+//! link) runs on the UI thread; the window keeps drawing while the worker runs.
+
+use scenes::pattern::Pattern;
+use scenes::Block;
+use std::path::PathBuf;
+use std::sync::mpsc::{channel, Receiver, Sender};
+use workflows::generate::GenerateRequest;
+use workflows::machine::{RunRequest, RunSummary};
+use workflows::plan::{PlanReport, PlanRequest};
+use workflows::risk::{PlanRiskReport, PlanRiskRequest};
+use workflows::scan::{ScanReport, ScanRequest};
+use workflows::simulate::{SimulateReport, SimulateRequest};
+use workflows::{Cancel, Progress};
+
+/// A workflow to run, as the request its workflow takes.
+#[derive(Clone, Debug)]
+pub enum Task {
+    Generate(GenerateRequest),
+    LoadBlock(PathBuf),
+    LoadPattern(String),
+    Scan(Box<ScanRequest>),
+    Plan(Box<PlanRequest>),
+    Validate(PlanRiskRequest),
+    Simulate(Box<SimulateRequest>),
+    Run(Box<RunRequest>),
+}
+
+impl Task {
+    /// What the worker is doing, for the status line.
+    pub fn describe(&self) -> &'static str {
+        match self {
+            Task::Generate(_) => "generating a block",
+            Task::LoadBlock(_) => "loading the block map",
+            Task::LoadPattern(_) => "loading the pattern",
+            Task::Scan(_) => "scanning",
+            Task::Plan(_) => "planning",
+            Task::Validate(_) => "validating the plan",
+            Task::Simulate(_) => "simulating on the twin",
+            Task::Run(_) => "running the job",
+        }
+    }
+}
+
+/// What a finished task gives back.
+#[derive(Debug)]
+pub enum Outcome {
+    Block(Block, PathBuf, String),
+    Pattern(String, Pattern),
+    Scanned(Box<ScanReport>, Block, PathBuf),
+    Planned(Box<PlanReport>, Box<planner::Settings>, PathBuf, PathBuf),
+    Validated(PlanRiskReport),
+    Simulated(Box<SimulateReport>),
+    Ran(Box<RunSummary>),
+}
+
+/// What the worker says while it runs and when it is done.
+#[derive(Debug)]
+pub enum Event {
+    Begin(String, Option<u64>),
+    Set(u64),
+    End,
+    Warn(String),
+    /// The machine's reported position (machine frame) at its clock's time.
+    Position(f64, [f64; 4]),
+    /// The task ended: its outcome or the error's whole chain.
+    Done(Result<Box<Outcome>, String>),
+}
+
+/// [`Progress`] that sends everything down the channel and wakes the window.
+struct ChannelProgress {
+    tx: Sender<Event>,
+    cancel: Cancel,
+    wake: Box<dyn Fn() + Send + Sync>,
+}
+
+impl ChannelProgress {
+    fn send(&self, e: Event) {
+        // The window went away: nobody to tell; the workflow finishes or is stopped.
+        let _ = self.tx.send(e);
+        (self.wake)();
+    }
+}
+
+impl Progress for ChannelProgress {
+    fn begin(&self, step: &str, total: Option<u64>) {
+        self.send(Event::Begin(step.to_string(), total))
+    }
+    fn set(&self, done: u64) {
+        self.send(Event::Set(done))
+    }
+    fn end(&self) {
+        self.send(Event::End)
+    }
+    fn warn(&self, message: &str) {
+        self.send(Event::Warn(message.to_string()))
+    }
+    fn machine_position(&self, time_s: f64, mpos: [f64; 4]) {
+        self.send(Event::Position(time_s, mpos))
+    }
+    fn cancelled(&self) -> bool {
+        self.cancel.is_set()
+    }
+}
+
+/// The task running now, if any.
+pub struct Running {
+    pub what: &'static str,
+    pub rx: Receiver<Event>,
+    pub cancel: Cancel,
+    pub step: Option<(String, Option<u64>, u64)>,
+}
+
+/// Starts `task` on a new thread; `wake` asks the window for a repaint.
+pub fn spawn(task: Task, wake: impl Fn() + Send + Sync + 'static) -> Running {
+    let (tx, rx) = channel();
+    let cancel = Cancel::new();
+    let what = task.describe();
+    let progress = ChannelProgress {
+        tx,
+        cancel: cancel.clone(),
+        wake: Box::new(wake),
+    };
+    std::thread::spawn(move || {
+        let result = perform(task, &progress)
+            .map(Box::new)
+            .map_err(|e| format!("{e:#}"));
+        progress.send(Event::Done(result));
+    });
+    Running {
+        what,
+        rx,
+        cancel,
+        step: None,
+    }
+}
+
+fn perform(task: Task, progress: &dyn Progress) -> anyhow::Result<Outcome> {
+    Ok(match task {
+        Task::Generate(r) => {
+            let report = workflows::generate::generate(&r, progress)?;
+            let block = Block::load(&r.output)?;
+            let source = format!(
+                "generated ({}, seed {}, {} walls)",
+                format!("{:?}", r.preset).to_lowercase(),
+                r.seed,
+                report.stats.walls
+            );
+            Outcome::Block(block, r.output, source)
+        }
+        Task::LoadBlock(path) => {
+            let block = Block::load(&path)?;
+            let source = path.display().to_string();
+            Outcome::Block(block, path, source)
+        }
+        Task::LoadPattern(spec) => {
+            let pattern = workflows::inspect::PatternOptions::default().load(&spec)?;
+            Outcome::Pattern(spec, pattern)
+        }
+        Task::Scan(r) => {
+            let report = workflows::scan::scan(&r, progress)?;
+            let path = r
+                .output
+                .clone()
+                .ok_or_else(|| anyhow::anyhow!("the scan request names no output map"))?;
+            let block = Block::load(&path)?;
+            Outcome::Scanned(Box::new(report), block, path)
+        }
+        Task::Plan(r) => {
+            let settings = workflows::plan::settings_of(&r)?;
+            let report = workflows::plan::plan(&r, progress)?;
+            let plan = r.output.clone().unwrap_or_default();
+            let gcode = r.gcode.clone().unwrap_or_default();
+            Outcome::Planned(Box::new(report), Box::new(settings), plan, gcode)
+        }
+        Task::Validate(r) => Outcome::Validated(workflows::risk::plan_risk(&r, progress)?),
+        Task::Simulate(r) => {
+            Outcome::Simulated(Box::new(workflows::simulate::simulate(&r, progress)?))
+        }
+        Task::Run(r) => Outcome::Ran(Box::new(workflows::machine::run(&r, progress)?)),
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn finish(r: Running) -> (Vec<Event>, Result<Box<Outcome>, String>) {
+        let mut seen = Vec::new();
+        loop {
+            match r
+                .rx
+                .recv_timeout(std::time::Duration::from_secs(60))
+                .unwrap()
+            {
+                Event::Done(d) => return (seen, d),
+                e => seen.push(e),
+            }
+        }
+    }
+
+    #[test]
+    fn a_bad_file_comes_back_as_an_error_that_names_it() {
+        let r = spawn(
+            Task::LoadBlock(PathBuf::from("/nonexistent/block.json")),
+            || {},
+        );
+        let (_, done) = finish(r);
+        let e = done.unwrap_err();
+        assert!(e.contains("/nonexistent/block.json"), "{e}");
+        let r = spawn(Task::LoadPattern("builtin:no_such_shape".into()), || {});
+        let e = finish(r).1.unwrap_err();
+        assert!(e.contains("no_such_shape"), "{e}");
+    }
+
+    #[test]
+    fn progress_and_the_outcome_come_down_the_channel_and_wake_the_window() {
+        let dir =
+            std::env::temp_dir().join(format!("honeycut-console-worker-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let woken = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let w = woken.clone();
+        let r = spawn(
+            Task::Generate(GenerateRequest {
+                size_mm: [150.0, 120.0],
+                output: dir.join("b.json"),
+                ..GenerateRequest::default()
+            }),
+            move || {
+                w.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            },
+        );
+        let (events, done) = finish(r);
+        match *done.unwrap() {
+            Outcome::Block(b, p, _) => {
+                assert!(b.walls.len() > 100);
+                assert_eq!(p, dir.join("b.json"));
+            }
+            o => panic!("{o:?}"),
+        }
+        assert!(
+            events.iter().any(|e| matches!(e, Event::Begin(..))),
+            "{events:?}"
+        );
+        assert!(woken.load(std::sync::atomic::Ordering::Relaxed) > events.len());
+    }
+}
