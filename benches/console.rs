@@ -4,7 +4,9 @@
 //! - `console_frame_full_block`: one whole frame — the UI pass, the view's meshes, egui's
 //!   tessellation, wgpu's render on the machine's adapter (lavapipe, software Vulkan,
 //!   where there is no GPU) and the read-back of the image (which a window does not pay);
-//! - `console_view_mesh_full_block`: the CPU side alone: the walls as one mesh.
+//! - `console_ui_pass_full_block`: the CPU side of a frame: the UI pass with the view's
+//!   meshes and egui's tessellation, no rendering;
+//! - `console_view_mesh_full_block`: the walls alone as one mesh.
 //!
 //! Run: `cargo bench --bench console`.
 
@@ -73,6 +75,7 @@ fn bench(c: &mut Criterion) {
     h.step();
     let mut g = c.benchmark_group("console");
     g.sample_size(20);
+    g.bench_function("console_ui_pass_full_block", |b| b.iter(|| h.step()));
     g.bench_function("console_frame_full_block", |b| {
         b.iter(|| {
             h.step();
