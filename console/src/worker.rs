@@ -244,6 +244,17 @@ mod tests {
             events.iter().any(|e| matches!(e, Event::Begin(..))),
             "{events:?}"
         );
-        assert!(woken.load(std::sync::atomic::Ordering::Relaxed) > events.len());
+        // Each event wakes the window after it is sent (so a woken window finds it):
+        // the last wake may come just after the outcome was received.
+        let t = std::time::Instant::now();
+        while woken.load(std::sync::atomic::Ordering::Relaxed) < events.len() + 1 {
+            assert!(
+                t.elapsed().as_secs() < 10,
+                "{} wakes for {} events",
+                woken.load(std::sync::atomic::Ordering::Relaxed),
+                events.len() + 1
+            );
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
     }
 }
