@@ -69,7 +69,9 @@ pub struct RealCore {
     _one_at_a_time: std::sync::MutexGuard<'static, ()>,
 }
 
-static ONE_CORE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+/// Held while a real core runs, and by the other tests that load both cores (the console's
+/// window test): the simulator is a CPU-bound loop, and starved it stalls past the watchdog.
+pub static ONE_CORE: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 impl RealCore {
     /// Serves a fresh core (its own EEPROM) in `dir`. `time_factor` 1 runs in real time
