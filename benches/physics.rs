@@ -132,11 +132,9 @@ fn bench_physics(c: &mut Criterion) {
         let mut g = c.benchmark_group("physics/compress");
         g.sample_size(10);
         g.measurement_time(Duration::from_secs(60));
-        g.bench_function("6x7_cells_2_segments", |b| {
-            let opt = CompressionOptions {
-                wall_segments: 2,
-                ..Default::default()
-            };
+        // The defaults: one segment a wall, Gauss hinges.
+        g.bench_function("6x7_cells_defaults", |b| {
+            let opt = CompressionOptions::default();
             b.iter(|| black_box(compress(&regular, &opt, |_, _| {}).expect("compress")))
         });
         g.finish();

@@ -724,6 +724,24 @@ impl From<&ScoreArgs> for workflows::score::ScoreRequest {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+pub enum CompressModelArg {
+    Rapier,
+    Linear,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum HingeArg {
+    Midpoint,
+    Gauss,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum MaterialArg {
+    Aluminium,
+    Aramid,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 pub enum AxisArg {
     /// Along the ribbon.
     L,
@@ -733,9 +751,25 @@ pub enum AxisArg {
 
 #[derive(Args)]
 pub struct CompressArgs {
-    /// Block map (.json); without it, a regular aluminium block (10 mm cells, 0.1 mm foil).
+    /// Block map (.json); without it, a block generated from --preset (regular: 10 mm
+    /// cells of 0.1 mm aluminium).
     #[arg(long)]
     block: Option<PathBuf>,
+    /// Preset of the generated block: regular, typical or harsh.
+    #[arg(long, default_value = "regular", conflicts_with = "block")]
+    preset: scenes::generate::Preset,
+    /// Seed of the generated block.
+    #[arg(long, default_value_t = 1, conflicts_with = "block")]
+    seed: u64,
+    /// Foil of the generated block, replacing the preset's.
+    #[arg(long, value_enum, conflicts_with = "block")]
+    material: Option<MaterialArg>,
+    /// Cell size of the generated block (the side of its hexagon), mm.
+    #[arg(long, conflicts_with = "block")]
+    cell_mm: Option<f64>,
+    /// Foil thickness of the generated block, mm.
+    #[arg(long, conflicts_with = "block")]
+    foil_mm: Option<f64>,
     /// Loading direction: L (along the ribbon) or W (across it).
     #[arg(long, value_enum, ignore_case = true, default_value = "W")]
     axis: AxisArg,
@@ -746,14 +780,28 @@ pub struct CompressArgs {
     #[arg(long, default_value_t = 7)]
     cells_along: usize,
     /// Bending segments per wall.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 1)]
     segments: usize,
+    /// Where the hinges sit in the segments: midpoint (one each) or gauss (two each, at
+    /// the Gauss points: exact for walls loaded at their ends).
+    #[arg(long, value_enum, default_value = "gauss")]
+    hinges: HingeArg,
+    /// The model: rapier (the multibody patch, its curve) or linear (the linear frame of
+    /// the same patch only: fast, for patches far larger than rapier can take).
+    #[arg(long, value_enum, default_value = "rapier")]
+    model: CompressModelArg,
     /// Largest nominal strain.
     #[arg(long, default_value_t = 0.004)]
     max_strain: f64,
     /// Solver iterations a step (more close the cells' welds better; each costs a step).
     #[arg(long, default_value_t = 1)]
     solver_iterations: usize,
+    /// Steps allowed per load increment to settle.
+    #[arg(long, default_value_t = 80)]
+    max_steps: usize,
+    /// Relative change of the displacement between steps that counts as settled.
+    #[arg(long, default_value_t = 2e-4)]
+    tolerance: f64,
     /// Write the force–displacement curve as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
@@ -767,6 +815,14 @@ impl From<&CompressArgs> for workflows::compress::CompressRequest {
         use sim::physics::compress::Axis;
         workflows::compress::CompressRequest {
             block: a.block.clone(),
+            preset: a.preset,
+            seed: a.seed,
+            material: a.material.map(|m| match m {
+                MaterialArg::Aluminium => scenes::block::Material::Aluminium,
+                MaterialArg::Aramid => scenes::block::Material::Aramid,
+            }),
+            cell_mm: a.cell_mm,
+            foil_mm: a.foil_mm,
             axis: match a.axis {
                 AxisArg::L => Axis::L,
                 AxisArg::W => Axis::W,
@@ -774,8 +830,18 @@ impl From<&CompressArgs> for workflows::compress::CompressRequest {
             cells_across: a.cells_across,
             cells_along: a.cells_along,
             segments: a.segments,
+            hinges: match a.hinges {
+                HingeArg::Midpoint => sim::physics::network::HingeRule::Midpoint,
+                HingeArg::Gauss => sim::physics::network::HingeRule::Gauss,
+            },
             max_strain: a.max_strain,
             solver_iterations: a.solver_iterations,
+            max_steps: a.max_steps,
+            tolerance: a.tolerance,
+            model: match a.model {
+                CompressModelArg::Rapier => sim::physics::compress::CompressionModel::Rapier,
+                CompressModelArg::Linear => sim::physics::compress::CompressionModel::Linear,
+            },
             csv: a.csv.clone(),
             plot: a.plot.clone(),
         }

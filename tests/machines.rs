@@ -445,3 +445,43 @@ fn work_offsets_shift_the_program_on_both_machines() {
         assert_eq!(m.status().expect("status").state, driver::grbl::State::Idle);
     }
 }
+
+#[test]
+fn a_long_slow_move_is_progress_not_a_stall() {
+    // One line that takes 2 s with the planner holding it: no ok and no new executed
+    // line come for as long as it moves. The progress watchdog (0.6 s here) must count
+    // the reported motion, or it stops a healthy machine in the middle of a slow line.
+    let dir = scratch("driver-slow-line");
+    let link = dir.join("tty");
+    let _server = TwinServer::start(
+        ServeConfig {
+            link: link.clone(),
+            baud: 0,
+            speed: 1.0,
+            replug_after_s: 0.2,
+        },
+        controller(Faults::default(), 1024),
+    )
+    .expect("serve");
+    let mut cfg = SerialConfig::new(&link.to_string_lossy());
+    cfg.watchdog_s = 0.5;
+    cfg.progress_timeout_s = 0.6;
+    let mut m = SerialMachine::new(cfg);
+    m.connect().expect("connect");
+    let program = "G21 G90 G17 G94\nG0 Z5.000\nG1 X40.000 F1200\nM2\n";
+    let settings = MachineSettings::default();
+    let j = Job::parse(
+        "slow.nc",
+        program,
+        &MotionSettings::for_machine(&settings),
+        [0.0; 4],
+    )
+    .expect("job");
+    let t0 = std::time::Instant::now();
+    run_job(&mut m, &j, &options(&dir), &mut |_| {}).expect("a slow line is not a stall");
+    assert!(
+        t0.elapsed().as_secs_f64() > 1.5,
+        "the line took {:.2} s: it should take 2 s in real time",
+        t0.elapsed().as_secs_f64()
+    );
+}

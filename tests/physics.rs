@@ -3,7 +3,7 @@
 use scenes::generate::{generate, params::Preset};
 use scenes::geom::Vec2;
 use scenes::index::BlockIndex;
-use sim::physics::network::{graded_segments, uniform_segments};
+use sim::physics::network::{graded_segments, uniform_segments, HingeRule};
 use sim::physics::plunge::{plunge, Knife, PlungeSteps};
 use sim::physics::region::{around_cut, RegionOptions};
 use sim::physics::*;
@@ -11,7 +11,14 @@ use sim::physics::*;
 /// A straight wall of span `l` from (-l/2, 0) to (l/2, 0): node a clamped, node b held in
 /// rotation and across but free to slide along the wall (beam theory's clamped-clamped).
 fn clamped_wall(l: f64, segments: Vec<f64>) -> Network {
+    wall_between(l, segments, HingeRule::Midpoint, Vec2::new(1.0, 0.0))
+}
+
+/// The same wall with node b held in rotation and sliding along `slide`, with hinges by
+/// `hinges`.
+fn wall_between(l: f64, segments: Vec<f64>, hinges: HingeRule, slide: Vec2) -> Network {
     Network::build(NetworkSpec {
+        hinges,
         nodes: vec![
             NodeSpec {
                 position: Vec2::new(-l / 2.0, 0.0),
@@ -19,9 +26,7 @@ fn clamped_wall(l: f64, segments: Vec<f64>) -> Network {
             },
             NodeSpec {
                 position: Vec2::new(l / 2.0, 0.0),
-                support: Support::Roller {
-                    axis: Vec2::new(1.0, 0.0),
-                },
+                support: Support::Roller { axis: slide },
             },
         ],
         walls: vec![WallSpec {
@@ -85,6 +90,74 @@ fn clamped_wall_mid_span_load_matches_euler_bernoulli_and_converges() {
 }
 
 #[test]
+fn an_end_loaded_wall_is_exact_with_gauss_hinges_and_converges_as_the_midpoint_rule_says() {
+    // A wall loaded only at its ends, as every wall of a compressed honeycomb is: here a
+    // cantilever from a clamped node, pushed across at its free node. Euler–Bernoulli:
+    // δ = P·l³/(3·EI). The moment is linear along the wall, so the two-point Gauss rule of
+    // the hinges is exact at one segment; the midpoint rule's error for the cantilever is
+    // −1/(4N²) of the compliance (for the S-bend of a honeycomb wall, −1/N²).
+    let (l, p) = (10.0f64, 0.01);
+    let exact = p * l.powi(3) / (3.0 * ei());
+    let tip = |hinges: HingeRule, n: usize| {
+        let mut net = Network::build(NetworkSpec {
+            hinges,
+            nodes: vec![
+                NodeSpec {
+                    position: Vec2::new(0.0, 0.0),
+                    support: Support::Clamped,
+                },
+                NodeSpec {
+                    position: Vec2::new(l, 0.0),
+                    support: Support::Free,
+                },
+            ],
+            walls: vec![WallSpec {
+                a: 0,
+                b: 1,
+                points: vec![Vec2::new(0.0, 0.0), Vec2::new(l, 0.0)],
+                double: false,
+                segments: uniform_segments(l, n),
+                cut_at: None,
+                tag: 0,
+            }],
+            material: Material::aluminium(),
+            foil_mm: 0.1,
+            height_mm: 40.0,
+        })
+        .expect("build");
+        let node_b = net.node_bodies[1];
+        let piece = net
+            .pieces
+            .iter()
+            .position(|q| q.body == node_b)
+            .expect("node b's piece");
+        for _ in 0..8 {
+            net.clear_loads();
+            let at = Vec2::new(l, 0.0) + net.node_displacement(1);
+            net.push_piece(piece, at, Vec2::new(0.0, p));
+            net.step();
+        }
+        net.node_displacement(1).y
+    };
+    for n in [1usize, 2, 4] {
+        let got = tip(HingeRule::Gauss, n);
+        assert!(
+            (got / exact - 1.0).abs() < 0.003,
+            "Gauss, {n} segments: {got:.6} mm vs {exact:.6} mm ({:+.2} %)",
+            (got / exact - 1.0) * 100.0
+        );
+    }
+    for n in [2usize, 4, 8] {
+        let got = tip(HingeRule::Midpoint, n);
+        let predicted = exact * (1.0 - 1.0 / (4.0 * (n * n) as f64));
+        assert!(
+            (got / predicted - 1.0).abs() < 0.003,
+            "midpoint, {n} segments: {got:.6} mm vs {predicted:.6} mm ({exact:.6} mm continuous)"
+        );
+    }
+}
+
+#[test]
 fn clamped_wall_load_one_mm_from_a_node_matches_euler_bernoulli() {
     let (l, p) = (10.0, 0.2);
     let exact = beam::clamped_clamped_deflection_at_load(p, 1.0, l, ei());
@@ -105,6 +178,7 @@ fn clamped_wall_load_one_mm_from_a_node_matches_euler_bernoulli() {
 #[test]
 fn network_rejects_bad_specs_naming_the_wall() {
     let mut spec = NetworkSpec {
+        hinges: HingeRule::Midpoint,
         nodes: vec![
             NodeSpec {
                 position: Vec2::new(0.0, 0.0),
@@ -307,35 +381,39 @@ fn a_blade_that_touches_a_neighbour_reports_collateral_force() {
 }
 
 #[test]
-fn compression_of_a_regular_patch_is_near_gibson_ashby() {
+fn compression_of_a_regular_patch_follows_its_linear_frame_and_says_how_far_it_is_from_gibson_ashby(
+) {
+    // The default test: a 6 × 7-cell patch, one segment a wall with Gauss hinges (exact for
+    // walls loaded at their ends: test `an_end_loaded_wall_is_exact_…`), one solver
+    // iteration a step.
     let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
         .expect("generate")
         .block;
-    let opt = compress::CompressionOptions {
-        wall_segments: 2,
-        ..Default::default()
-    };
+    let opt = compress::CompressionOptions::default();
     let r = compress::compress(&block, &opt, |_, _| {}).expect("compress");
     assert!(r.converged, "{r:?}");
-    // The same patch on the linear frame (measured −13.3 % from Gibson–Ashby: a 6 × 7
-    // patch is softer than the infinite core by its free sides).
-    let lin = r.linear_modulus_mpa.expect("linear modulus");
-    assert!((lin / r.gibson_ashby_mpa - 1.0).abs() < 0.15, "{r:?}");
-    // The rapier solve (measured −4.6 % from Gibson–Ashby, +10 % from the frame) is two
-    // errors partly cancelling: two segments a wall are too stiff in bending, and one
-    // solver iteration leaves the cells' welds open (with four, +28 % from the frame).
     let e = r.modulus_mpa.expect("modulus");
-    let rel = e / r.gibson_ashby_mpa - 1.0;
+    let lin = r.linear_modulus_mpa.expect("linear modulus");
+    let ga = r.gibson_ashby_mpa;
+    // The same patch on the linear frame (exact for a linear elastic patch) is 12 % below
+    // the infinite honeycomb's closed form even in its interior (measured −12.1 %): a patch
+    // this small is softer by its free sides, and the interior carries more than the mean
+    // stress. The gap closes as the patch grows (`the_linear_frame_of_a_regular_patch_…`).
+    assert!((lin / ga - 1.0).abs() < 0.15, "frame {lin:.4} vs {ga:.4}");
+    // The rapier solve is below its frame: measured −9.2 % at one solver iteration (the
+    // welds that close the cells are not fully resolved; −3.5 % at four, ten times slower).
+    let rel = e / lin - 1.0;
     assert!(
-        rel.abs() < 0.15,
-        "E = {e:.4} MPa vs Gibson–Ashby {:.4} ({:+.1} %)",
-        r.gibson_ashby_mpa,
+        (-0.12..0.02).contains(&rel),
+        "rapier {e:.4} MPa vs the frame's {lin:.4} ({:+.1} %)",
         rel * 100.0
     );
-    // Nearly linear at small strain: each increment's secant within 6 % of the last one's
-    // (measured: 4.5 % softening from 0.1 % to 0.4 % strain).
+    // Poisson's ratio of regular hexagons is 1 (measured 1.02 in the interior).
+    let nu = r.poisson_ratio.expect("Poisson's ratio");
+    assert!((nu - 1.0).abs() < 0.1, "ν = {nu:.3}");
+    // Nearly linear at small strain: each increment's secant within 6 % of the last one's.
     let last = r.curve.last().expect("curve");
-    let sec = |p: &compress::CurvePoint| p.stress_mpa / p.strain;
+    let sec = |p: &compress::CurvePoint| p.stress_mpa / p.interior_strain;
     for p in &r.curve {
         assert!((sec(p) / sec(last) - 1.0).abs() < 0.06, "{:?}", r.curve);
     }
@@ -828,12 +906,13 @@ fn a_wall_severed_earlier_carries_no_load_on_the_fast_model() {
 fn the_linear_frame_of_a_regular_patch_approaches_gibson_ashby_as_it_grows() {
     // The fast model's lattice against the closed form: a patch between plates, free at
     // its sides, is softer than the infinite honeycomb by its edges; the gap closes as
-    // the patch grows.
+    // the patch grows. Its interior (the middle half both ways) is the core's own
+    // response already in a small patch.
     let block = generate(&Preset::Regular.params(), 900.0, 900.0, 1)
         .expect("generate")
         .block;
     for axis in [compress::Axis::W, compress::Axis::L] {
-        let mut gaps = Vec::new();
+        let (mut plate, mut interior, mut poisson) = (Vec::new(), Vec::new(), Vec::new());
         for k in [1usize, 2, 3, 5] {
             let opt = compress::CompressionOptions {
                 axis,
@@ -841,23 +920,63 @@ fn the_linear_frame_of_a_regular_patch_approaches_gibson_ashby_as_it_grows() {
                 cells_along: 7 * k,
                 ..Default::default()
             };
-            let e = compress::linear_modulus_of(&block, &opt).expect("modulus");
+            let e = compress::linear_moduli_of(&block, &opt).expect("modulus");
             let (gw, gl) =
                 beam::gibson_ashby_moduli(block.foil_mm / block.cell_mm, 1.0, 30f64.to_radians());
             let ga = Material::aluminium().youngs_modulus_mpa
                 * if axis == compress::Axis::W { gw } else { gl };
-            gaps.push(e / ga - 1.0);
+            plate.push(e.plate_mpa / ga - 1.0);
+            interior.push(e.interior_mpa / ga - 1.0);
+            poisson.push(e.poisson_ratio);
         }
         eprintln!(
-            "{axis:?}: linear frame vs Gibson–Ashby at 6×7, 12×14, 18×21, 30×35 cells: {gaps:?}"
+            "{axis:?}: linear frame vs Gibson–Ashby at 6×7, 12×14, 18×21, 30×35 cells: between the plates {plate:?}, interior {interior:?}, Poisson {poisson:?}"
         );
-        // Measured: W −13.2, −4.0, −2.0, −0.9 %; L −24.9, −11.2, −7.5, −4.3 %.
-        assert!(gaps.windows(2).all(|w| w[1].abs() < w[0].abs()), "{gaps:?}");
+        // Measured between the plates: W −13.2, −4.0, −2.0, −0.9 %; L −24.9, −11.2, −7.5,
+        // −4.3 %. In the interior: W −12.3, −4.6, −2.1, −0.7 %; L −6.9, −5.7, −6.2, −2.8 %.
+        assert!(
+            plate.windows(2).all(|w| w[1].abs() < w[0].abs()),
+            "{plate:?}"
+        );
         let limit = if axis == compress::Axis::W {
             0.02
         } else {
             0.05
         };
-        assert!(gaps[3].abs() < limit, "{gaps:?}");
+        assert!(plate[3].abs() < limit, "{plate:?}");
+        assert!(interior[3].abs() < 0.04, "{interior:?}");
+        assert!(interior[1].abs() < 0.10, "{interior:?}");
+        // Poisson's ratio of regular hexagons: 1 (measured within 0.6 % at 30 × 35).
+        assert!((poisson[3] - 1.0).abs() < 0.03, "{poisson:?}");
+    }
+    // A second cell and foil (5 mm walls of 0.05 mm aramid): Gibson–Ashby scales as
+    // E_s·(t/l)³, and so does the frame — the same gaps within 0.5 %.
+    let mut params = Preset::Regular.params();
+    params.material = scenes::block::Material::Aramid;
+    params.cell_mm = 5.0;
+    params.foil_mm = 0.05;
+    let small = generate(&params, 450.0, 450.0, 1).expect("generate").block;
+    for axis in [compress::Axis::W, compress::Axis::L] {
+        let opt = compress::CompressionOptions {
+            axis,
+            cells_across: 30,
+            cells_along: 35,
+            ..Default::default()
+        };
+        let gap = |b: &scenes::block::Block, m: Material| {
+            let e = compress::linear_moduli_of(b, &opt).expect("modulus");
+            let (gw, gl) =
+                beam::gibson_ashby_moduli(b.foil_mm / b.cell_mm, 1.0, 30f64.to_radians());
+            let ga = m.youngs_modulus_mpa * if axis == compress::Axis::W { gw } else { gl };
+            e.interior_mpa / ga - 1.0
+        };
+        let (g_al, g_ar) = (
+            gap(&block, Material::aluminium()),
+            gap(&small, Material::aramid()),
+        );
+        assert!(
+            (g_al - g_ar).abs() < 0.005 && g_ar.abs() < 0.04,
+            "{axis:?}: aluminium 10/0.1 {g_al:+.4}, aramid 5/0.05 {g_ar:+.4}"
+        );
     }
 }

@@ -456,6 +456,9 @@ impl SerialMachine {
         let mut last_status = Instant::now();
         let mut awaiting_status = false;
         let mut last_progress = Instant::now();
+        // Motion counts as progress: one long slow line with the planner full sends no ok
+        // and executes no new line for as long as it moves.
+        let mut last_mpos: Option<[f64; 4]> = None;
         let mut idle_seen = false;
         let stop = |why: &str| MachineError::Stopped { why: why.into() };
         loop {
@@ -502,6 +505,12 @@ impl SerialMachine {
                     let Some(st) = self.parse_status(s) else {
                         return Err(MachineError::Garbled { reply: l });
                     };
+                    let moved = last_mpos
+                        .is_some_and(|p| p.iter().zip(&st.mpos).any(|(a, b)| (a - b).abs() > 1e-3));
+                    if moved {
+                        last_progress = Instant::now();
+                    }
+                    last_mpos = Some(st.mpos);
                     if let Some(free) = st.planner_free {
                         let queued = info.planner_blocks.saturating_sub(free) as usize;
                         let done = executed_lines(&job.blocks_prefix, acked, queued);

@@ -5,11 +5,21 @@
 //! the block's centre (dangling walls pruned). The bottom plate holds the nodes nearest
 //! it along the axis (free to slide along the plate; one is pinned so the patch cannot
 //! drift); the top plate presses the nodes nearest it with equal forces (uniform pressure,
-//! frictionless). Stress = force / (block height × patch width); strain = mean top-node
-//! displacement / patch length.
+//! frictionless). Stress = force / (block height × patch width).
+//!
+//! Strain is measured twice. Between the plates (mean top-node displacement / patch
+//! length) it includes the patch's free sides and the cells the plates cut, which make a
+//! small patch softer than the core. In the interior — the nodes within the middle half
+//! of the patch both along and across the axis, as a strain gauge on a test piece — it is
+//! the least-squares slope of the nodes' displacement against their position, along the
+//! axis (the strain) and across it (the lateral strain, for Poisson's ratio). The interior
+//! figure is the modulus reported and checked against Gibson and Ashby; the plate figure
+//! is reported beside it.
 
 use super::material::Material;
-use super::network::{uniform_segments, Network, NetworkSpec, NodeSpec, Support, WallSpec};
+use super::network::{
+    uniform_segments, HingeRule, Network, NetworkSpec, NodeSpec, Support, WallSpec,
+};
 use scenes::block::Block;
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
@@ -23,6 +33,17 @@ pub enum Axis {
     W,
 }
 
+/// Which model a compression result comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CompressionModel {
+    /// The rapier multibody patch, loaded in increments (the curve).
+    #[default]
+    Rapier,
+    /// The linear frame of the same patch only (no curve, no rapier figures).
+    Linear,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CompressionOptions {
     pub axis: Axis,
@@ -31,6 +52,9 @@ pub struct CompressionOptions {
     pub cells_along: usize,
     /// Bending segments per wall.
     pub wall_segments: usize,
+    /// Where the hinges sit in the segments (Gauss: exact for walls loaded at their ends).
+    #[serde(default)]
+    pub hinges: HingeRule,
     /// Load increments up to the largest strain.
     pub increments: usize,
     /// Largest nominal strain (estimated from Gibson–Ashby for the force), e.g. 0.005.
@@ -54,7 +78,8 @@ impl Default for CompressionOptions {
             axis: Axis::W,
             cells_across: 6,
             cells_along: 7,
-            wall_segments: 4,
+            wall_segments: 1,
+            hinges: HingeRule::Gauss,
             increments: 4,
             max_strain: 0.004,
             max_steps_per_increment: 80,
@@ -70,12 +95,19 @@ pub struct CurvePoint {
     pub force_n: f64,
     pub strain: f64,
     pub stress_mpa: f64,
+    /// The interior's strain along the axis (compression positive) and across it.
+    #[serde(default)]
+    pub interior_strain: f64,
+    #[serde(default)]
+    pub interior_lateral_strain: f64,
     pub steps: usize,
     pub converged: bool,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CompressionResult {
+    #[serde(default)]
+    pub model: CompressionModel,
     pub axis: Axis,
     pub walls: usize,
     pub nodes: usize,
@@ -83,16 +115,30 @@ pub struct CompressionResult {
     pub patch_length_mm: f64,
     pub patch_width_mm: f64,
     pub curve: Vec<CurvePoint>,
-    /// Secant modulus at the largest load (least squares through the origin), MPa.
+    /// Nodes in the interior gauge (the middle half of the patch both ways).
+    #[serde(default)]
+    pub interior_nodes: usize,
+    /// Secant modulus from the interior's strain (least squares through the origin), MPa.
     /// `None` when a load increment did not converge.
     pub modulus_mpa: Option<f64>,
+    /// The same from the plates' displacement (the whole patch, free sides included), MPa.
+    #[serde(default)]
+    pub plate_modulus_mpa: Option<f64>,
+    /// Poisson's ratio in the interior (lateral over axial strain; Gibson–Ashby: 1 for
+    /// regular hexagons).
+    #[serde(default)]
+    pub poisson_ratio: Option<f64>,
     /// Gibson–Ashby's modulus for a regular hexagonal core of this cell, foil and
     /// material, MPa (the closed form the patch is checked against).
     pub gibson_ashby_mpa: f64,
     /// The same patch, supports and load on the linear frame ([`super::frame`], exact
-    /// for a linear elastic patch), MPa: what the rapier solve should approach.
+    /// for a linear elastic patch), interior strain, MPa: what the rapier solve should
+    /// approach.
     #[serde(default)]
     pub linear_modulus_mpa: Option<f64>,
+    /// The linear frame's modulus from the plates' displacement, MPa.
+    #[serde(default)]
+    pub linear_plate_modulus_mpa: Option<f64>,
     pub converged: bool,
 }
 
@@ -122,6 +168,8 @@ struct Patch {
     pinned: Option<usize>,
     bottom: Vec<usize>,
     top: Vec<usize>,
+    /// Indices into `block_nodes`: the interior gauge.
+    gauge: Vec<usize>,
     length_mm: f64,
     width_mm: f64,
 }
@@ -212,6 +260,13 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
     let top: Vec<usize> = (0..block_nodes.len())
         .filter(|&i| coord(block_nodes[i]) >= max_c - tol)
         .collect();
+    let mid_c = 0.5 * (min_c + max_c);
+    let gauge: Vec<usize> = (0..block_nodes.len())
+        .filter(|&i| {
+            let n = block_nodes[i];
+            (coord(n) - mid_c).abs() <= 0.25 * (max_c - min_c) && lat(n).abs() <= 0.25 * len_across
+        })
+        .collect();
     let pinned = bottom.iter().copied().min_by(|&x, &y| {
         lat(block_nodes[x])
             .abs()
@@ -226,16 +281,103 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
         pinned,
         bottom,
         top,
+        gauge,
         length_mm: max_c - min_c,
         width_mm: len_across,
     })
 }
 
-/// The modulus of the test patch on the linear frame alone (no rapier solve), MPa: fast,
-/// so it can take patches far larger than the rapier test can.
-pub fn linear_modulus_of(block: &Block, opt: &CompressionOptions) -> Result<f64, CompressionError> {
+/// The test patch's moduli on the linear frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LinearModuli {
+    /// From the interior's strain, MPa.
+    pub interior_mpa: f64,
+    /// From the plates' displacement, MPa.
+    pub plate_mpa: f64,
+    /// The interior's Poisson's ratio.
+    pub poisson_ratio: f64,
+}
+
+/// The test patch's moduli on the linear frame alone (no rapier solve): fast, so it can
+/// take patches far larger than the rapier test can.
+pub fn linear_moduli_of(
+    block: &Block,
+    opt: &CompressionOptions,
+) -> Result<LinearModuli, CompressionError> {
     let p = select_patch(block, opt)?;
     linear_modulus(block, &Material::of(block.material), &p).ok_or(CompressionError::Empty)
+}
+
+/// The compression test on the linear frame alone: the moduli of the same patch, no
+/// curve.
+pub fn compress_linear(
+    block: &Block,
+    opt: &CompressionOptions,
+) -> Result<CompressionResult, CompressionError> {
+    let p = select_patch(block, opt)?;
+    let material = Material::of(block.material);
+    let lin = linear_modulus(block, &material, &p).ok_or(CompressionError::Empty)?;
+    Ok(CompressionResult {
+        model: CompressionModel::Linear,
+        axis: opt.axis,
+        walls: p.walls.len(),
+        nodes: p.block_nodes.len(),
+        dofs: 3 * p.block_nodes.len(),
+        patch_length_mm: p.length_mm,
+        patch_width_mm: p.width_mm,
+        curve: Vec::new(),
+        interior_nodes: p.gauge.len(),
+        modulus_mpa: None,
+        plate_modulus_mpa: None,
+        poisson_ratio: Some(lin.poisson_ratio),
+        gibson_ashby_mpa: gibson_ashby(block, &material, opt.axis),
+        linear_modulus_mpa: Some(lin.interior_mpa),
+        linear_plate_modulus_mpa: Some(lin.plate_mpa),
+        converged: true,
+    })
+}
+
+/// Gibson and Ashby's modulus of a regular hexagonal core of the block's cell, foil and
+/// material along `axis`, MPa.
+fn gibson_ashby(block: &Block, material: &Material, axis: Axis) -> f64 {
+    let (ga_w, ga_l) =
+        super::beam::gibson_ashby_moduli(block.foil_mm / block.cell_mm, 1.0, 30f64.to_radians());
+    material.youngs_modulus_mpa
+        * match axis {
+            Axis::W => ga_w,
+            Axis::L => ga_l,
+        }
+}
+
+/// The interior's strains, from its nodes' positions and displacements in the patch's
+/// axes (x across the loading axis, y along it): the least-squares slopes of the
+/// displacement against the position, as (compression along the axis, positive; the
+/// strain across it). `None` with fewer than three distinct positions either way.
+fn interior_strains(nodes: impl Iterator<Item = (Vec2, Vec2)>) -> Option<(f64, f64)> {
+    let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sux, mut suy, mut sx_ux, mut sy_uy) =
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for (p, u) in nodes {
+        n += 1.0;
+        sx += p.x;
+        sy += p.y;
+        sxx += p.x * p.x;
+        syy += p.y * p.y;
+        sux += u.x;
+        suy += u.y;
+        sx_ux += p.x * u.x;
+        sy_uy += p.y * u.y;
+    }
+    if n < 3.0 {
+        return None;
+    }
+    let var_x = sxx - sx * sx / n;
+    let var_y = syy - sy * sy / n;
+    if var_x <= 1e-9 || var_y <= 1e-9 {
+        return None;
+    }
+    let along = (sy_uy - sy * suy / n) / var_y;
+    let across = (sx_ux - sx * sux / n) / var_x;
+    Some((-along, across))
 }
 
 /// Runs the compression test; `progress(i, n)` after each increment.
@@ -245,7 +387,6 @@ pub fn compress(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<CompressionResult, CompressionError> {
     let material = Material::of(block.material);
-    let a = block.cell_mm;
     let patch = select_patch(block, opt)?;
     let Patch {
         ref walls,
@@ -256,6 +397,7 @@ pub fn compress(
         pinned,
         ref bottom,
         ref top,
+        ref gauge,
         length_mm: _,
         width_mm: len_across,
     } = patch;
@@ -296,6 +438,7 @@ pub fn compress(
         })
         .collect();
     let spec = NetworkSpec {
+        hinges: opt.hinges,
         nodes,
         walls: specs,
         material: material.clone(),
@@ -307,12 +450,7 @@ pub fn compress(
     net.set_solver_iterations(opt.solver_iterations);
     let patch_length = patch.length_mm;
     let width = len_across;
-    let (ga_w, ga_l) = super::beam::gibson_ashby_moduli(block.foil_mm / a, 1.0, 30f64.to_radians());
-    let ga = material.youngs_modulus_mpa
-        * match opt.axis {
-            Axis::W => ga_w,
-            Axis::L => ga_l,
-        };
+    let ga = gibson_ashby(block, &material, opt.axis);
     let f_max = ga * opt.max_strain * block.height_mm * width;
     let mut curve = Vec::new();
     let mut all_converged = true;
@@ -350,11 +488,21 @@ pub fn compress(
         }
         all_converged &= converged;
         let strain = disp / patch_length;
+        let local = |p: Vec2| Vec2::new(p.dot(across_dir), p.dot(axis_dir));
+        let (interior_strain, interior_lateral_strain) = interior_strains(gauge.iter().map(|&g| {
+            (
+                local(net.spec.nodes[g].position),
+                local(net.node_displacement(g)),
+            )
+        }))
+        .unwrap_or((f64::NAN, f64::NAN));
         curve.push(CurvePoint {
             displacement_mm: disp,
             force_n: f,
             strain,
             stress_mpa: f / (block.height_mm * width),
+            interior_strain,
+            interior_lateral_strain,
             steps,
             converged,
         });
@@ -363,15 +511,25 @@ pub fn compress(
             break;
         }
     }
-    let modulus = if all_converged && !curve.is_empty() {
+    // Least squares through the origin of stress against a strain.
+    let secant = |strain: &dyn Fn(&CurvePoint) -> f64| {
+        if !all_converged || curve.is_empty() {
+            return None;
+        }
         let (sxy, sxx) = curve.iter().fold((0.0, 0.0), |(a, b), p| {
-            (a + p.strain * p.stress_mpa, b + p.strain * p.strain)
+            (a + strain(p) * p.stress_mpa, b + strain(p) * strain(p))
         });
-        (sxx > 0.0).then(|| sxy / sxx)
-    } else {
-        None
+        let e = sxy / sxx;
+        (sxx > 0.0 && e.is_finite() && e > 0.0).then_some(e)
     };
+    let modulus = secant(&|p| p.interior_strain);
+    let plate_modulus = secant(&|p| p.strain);
+    let poisson_ratio = curve
+        .last()
+        .map(|p| p.interior_lateral_strain / p.interior_strain)
+        .filter(|v| v.is_finite() && modulus.is_some());
     Ok(CompressionResult {
+        model: CompressionModel::Rapier,
         axis: opt.axis,
         walls: walls.len(),
         nodes: block_nodes.len(),
@@ -379,16 +537,20 @@ pub fn compress(
         patch_length_mm: patch_length,
         patch_width_mm: width,
         curve,
+        interior_nodes: gauge.len(),
         modulus_mpa: modulus,
+        plate_modulus_mpa: plate_modulus,
+        poisson_ratio,
         gibson_ashby_mpa: ga,
-        linear_modulus_mpa: linear,
+        linear_modulus_mpa: linear.map(|l| l.interior_mpa),
+        linear_plate_modulus_mpa: linear.map(|l| l.plate_mpa),
         converged: all_converged,
     })
 }
 
 /// The patch's modulus on the linear frame, in axes (across, along) so the bottom plate
 /// holds one axis: unit total force on the top nodes, mean top displacement.
-fn linear_modulus(block: &Block, material: &Material, s: &Patch) -> Option<f64> {
+fn linear_modulus(block: &Block, material: &Material, s: &Patch) -> Option<LinearModuli> {
     let (walls, block_nodes) = (&s.walls, &s.block_nodes);
     let (width_mm, length_mm) = (s.width_mm, s.length_mm);
     use super::frame::{Element, Frame};
@@ -443,5 +605,14 @@ fn linear_modulus(block: &Block, material: &Material, s: &Patch) -> Option<f64> 
         / s.top.len().max(1) as f64;
     let stress = 1.0 / (block.height_mm * width_mm);
     let strain = disp / length_mm;
-    (strain > 0.0 && strain.is_finite()).then(|| stress / strain)
+    let (interior, lateral) = interior_strains(s.gauge.iter().map(|&i| {
+        let q = point_of[&block_nodes[i]];
+        (frame.points[q], Vec2::new(u[3 * q], u[3 * q + 1]))
+    }))?;
+    let ok = |e: f64| e > 0.0 && e.is_finite();
+    (ok(strain) && ok(interior)).then(|| LinearModuli {
+        interior_mpa: stress / interior,
+        plate_mpa: stress / strain,
+        poisson_ratio: lateral / interior,
+    })
 }

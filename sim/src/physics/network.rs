@@ -61,11 +61,32 @@ pub struct WallSpec {
 
 #[derive(Clone, Debug)]
 pub struct NetworkSpec {
+    /// Where the hinges sit in the walls' bending segments.
+    pub hinges: HingeRule,
     pub nodes: Vec<NodeSpec>,
     pub walls: Vec<WallSpec>,
     pub material: Material,
     pub foil_mm: f64,
     pub height_mm: f64,
+}
+
+/// Where a wall's hinges sit in its bending segments: the quadrature of its bending
+/// energy. A chain of rigid pieces joined by hinges of stiffness EI/w has the compliance
+/// Σ w·M(s)·m(s)/EI over its hinges s, with weights w — a quadrature of the beam's
+/// ∫ M·m/EI ds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HingeRule {
+    /// One hinge at each segment's midpoint, k = EI/Δs: the midpoint rule, exact for a
+    /// moment constant over the segment; an end-loaded wall of N segments comes out
+    /// stiffer by 1/(N² − 1) in its S-bend (+6.7 % at four).
+    #[default]
+    Midpoint,
+    /// Two hinges at each segment's Gauss–Legendre points (Δs/2·(1 ± 1/√3) from its
+    /// start), k = 2·EI/Δs each: the two-point Gauss rule, exact for any moment linear
+    /// over the segment — a wall loaded only at its ends and at segment boundaries, as
+    /// in compression. Twice the hinges of the midpoint rule for the same segments.
+    Gauss,
 }
 
 /// Why a network cannot be built.
@@ -122,9 +143,9 @@ pub struct Network {
     pub dofs: usize,
 }
 
-/// Uniform segment boundaries: `n` segments over `length`.
+/// Uniform segment boundaries: `n` segments (at least one) over `length`.
 pub fn uniform_segments(length_mm: f64, n: usize) -> Vec<f64> {
-    let n = n.max(2);
+    let n = n.max(1);
     (0..=n).map(|i| length_mm * i as f64 / n as f64).collect()
 }
 
@@ -250,13 +271,17 @@ fn check_spec(spec: &NetworkSpec) -> Result<(), NetworkError> {
             return Err(bad("needs at least two finite points"));
         }
         let len = scenes::geom::polyline_length(&w.points);
-        if w.segments.len() < 3
+        let least = match spec.hinges {
+            HingeRule::Midpoint => 3,
+            HingeRule::Gauss => 2,
+        };
+        if w.segments.len() < least
             || w.segments[0] != 0.0
             || (w.segments[w.segments.len() - 1] - len).abs() > 1e-6 * len.max(1.0)
             || w.segments.windows(2).any(|p| p[1] - p[0] <= 1e-6)
         {
             return Err(bad(
-                "segments must run from 0 to the wall's length, increasing, at least two",
+                "segments must run from 0 to the wall's length, increasing, at least two (one with Gauss hinges)",
             ));
         }
         if let Some(c) = w.cut_at {
@@ -368,21 +393,38 @@ impl Network {
             let sec = Section::of(&spec.material, spec.foil_mm, spec.height_mm, w.double);
             let b = &w.segments;
             let m = b.len() - 1;
-            let mids: Vec<f64> = (1..=m).map(|j| 0.5 * (b[j - 1] + b[j])).collect();
-            // Rigid arcs between hinges: [0, mid1] (node a), [mid_j, mid_j+1], [mid_m, L] (node b).
-            // Split an interior piece at a boundary: the cut, or a weld in the middle.
-            let split_at = w.cut_at.unwrap_or(m / 2);
-            let split_piece = split_at; // piece j (1-based among interior) holds boundary b[j]
-                                        // Each interior arc with what joins it to the previous body: a hinge (index
-                                        // into `mids`) or the split.
+            // Hinges (arc length, the length of wall whose bending each carries).
+            let hinges: Vec<(f64, f64)> = match spec.hinges {
+                HingeRule::Midpoint => (1..=m)
+                    .map(|j| (0.5 * (b[j - 1] + b[j]), b[j] - b[j - 1]))
+                    .collect(),
+                HingeRule::Gauss => (1..=m)
+                    .flat_map(|j| {
+                        let (c, half) = (0.5 * (b[j - 1] + b[j]), 0.5 * (b[j] - b[j - 1]));
+                        let g = half / 3f64.sqrt();
+                        [(c - g, half), (c + g, half)]
+                    })
+                    .collect(),
+            };
+            let nh = hinges.len();
+            // Rigid arcs between hinges: [0, h1] (node a), [h_i, h_i+1], [h_n, L] (node b).
+            // The interior arc holding the split is split there: the cut, or a weld in
+            // the middle of the wall.
+            let split_s = match w.cut_at {
+                Some(c) => b[c],
+                None if m >= 2 => b[m / 2],
+                None => 0.5 * (hinges[0].0 + hinges[nh - 1].0),
+            };
+            // Each interior arc with what joins it to the previous body: a hinge (index
+            // into `hinges`) or the split.
             let mut arcs: Vec<(f64, f64, Option<usize>)> = Vec::new();
-            for j in 1..m {
-                let (s0, s1) = (mids[j - 1], mids[j]);
-                if j == split_piece {
-                    arcs.push((s0, b[j], Some(j - 1)));
-                    arcs.push((b[j], s1, None));
+            for i in 1..nh {
+                let (s0, s1) = (hinges[i - 1].0, hinges[i].0);
+                if s0 < split_s && split_s < s1 {
+                    arcs.push((s0, split_s, Some(i - 1)));
+                    arcs.push((split_s, s1, None));
                 } else {
-                    arcs.push((s0, s1, Some(j - 1)));
+                    arcs.push((s0, s1, Some(i - 1)));
                 }
             }
             let radius = (0.5 * sec.thickness_mm) as f32;
@@ -422,13 +464,12 @@ impl Network {
                 }
             };
             // Node halves.
-            for (node, s0, s1) in [(w.a, 0.0, mids[0]), (w.b, mids[m - 1], b[m])] {
+            for (node, s0, s1) in [(w.a, 0.0, hinges[0].0), (w.b, hinges[nh - 1].0, b[m])] {
                 let origin = spec.nodes[node].position;
                 let body = handles[node + 1];
                 pieces.push(add_piece(&mut world, body, origin, s0, s1));
             }
             // Interior pieces, in order along the wall, each joined to the one before.
-            let sec_k = |h: usize| sec.ei_n_mm2 / (b[h + 1] - b[h]);
             let mut prev = w.a + 1;
             let mut joins: Vec<(usize, usize, Option<usize>)> = Vec::new();
             for &(s0, s1, join) in &arcs {
@@ -444,20 +485,20 @@ impl Network {
                 joins.push((prev, bi, join));
                 prev = bi;
             }
-            joins.push((prev, w.b + 1, Some(m - 1)));
+            joins.push((prev, w.b + 1, Some(nh - 1)));
             for (b1, b2, join) in joins {
                 match join {
                     Some(h) => {
                         pending.push(PendingSpring {
                             wall: wi,
-                            s: mids[h],
-                            k: sec_k(h),
+                            s: hinges[h].0,
+                            k: sec.ei_n_mm2 / hinges[h].1,
                             mp: sec.plastic_moment_n_mm,
                         });
                         edges.push(Edge {
                             b1,
                             b2,
-                            at: point_at(&w.points, mids[h]).0,
+                            at: point_at(&w.points, hinges[h].0).0,
                             kind: EdgeKind::Spring {
                                 spring: pending.len() - 1,
                             },
@@ -466,7 +507,7 @@ impl Network {
                     None if w.cut_at.is_none() => edges.push(Edge {
                         b1,
                         b2,
-                        at: point_at(&w.points, b[split_at]).0,
+                        at: point_at(&w.points, split_s).0,
                         kind: EdgeKind::Weld,
                     }),
                     None => {}
