@@ -723,6 +723,51 @@ impl From<&ScoreArgs> for workflows::score::ScoreRequest {
     }
 }
 
+#[derive(Args)]
+pub struct NodeDistanceArgs {
+    /// Preset of the generated block.
+    #[arg(long, default_value = "regular")]
+    preset: scenes::generate::Preset,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Nearest distance from the node, mm.
+    #[arg(long, default_value_t = 0.5)]
+    from_mm: f64,
+    /// Farthest distance, mm.
+    #[arg(long, default_value_t = 5.0)]
+    to_mm: f64,
+    #[arg(long, default_value_t = 0.25)]
+    step_mm: f64,
+    /// The blade turned from square to the wall, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    turn_deg: f64,
+    /// Also run each plunge on the rapier patch (seconds a plunge).
+    #[arg(long)]
+    rapier: bool,
+    /// Write the rows as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Write the plot (.svg or .png).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+impl From<&NodeDistanceArgs> for workflows::node_distance::NodeDistanceRequest {
+    fn from(a: &NodeDistanceArgs) -> Self {
+        workflows::node_distance::NodeDistanceRequest {
+            preset: a.preset,
+            seed: a.seed,
+            from_mm: a.from_mm,
+            to_mm: a.to_mm,
+            step_mm: a.step_mm,
+            turn_deg: a.turn_deg,
+            rapier: a.rapier,
+            csv: a.csv.clone(),
+            plot: a.plot.clone(),
+        }
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 pub enum CompressModelArg {
     Rapier,

@@ -47,6 +47,9 @@ enum Command {
     Score(ScoreArgs),
     /// In-plane compression test of a patch of core: curve and effective modulus.
     Compress(CompressArgs),
+    /// Why the physics scorer places a cut where it does: one square plunge at each
+    /// distance from a node of a regular block's wall, the damage and its terms.
+    NodeDistance(NodeDistanceArgs),
     /// Validate the planner on synthetic blocks: plan, check, score and cut every run on
     /// the twin; success rate with its interval, where it fails, one command per failure.
     Validate(ValidateArgs),
@@ -121,6 +124,9 @@ fn run(command: Command, out: &Output) -> Result<()> {
         Command::Calibrate(a) => out.report(&scan::calibrate(&(&a).into(), out)?),
         Command::Score(a) => out.report(&score::score(&(&a).into(), out)?),
         Command::Compress(a) => out.report(&compress::compress(&(&a).into(), out)?),
+        Command::NodeDistance(a) => {
+            out.report(&workflows::node_distance::node_distance(&(&a).into(), out)?)
+        }
         Command::Validate(a) if a.plan.is_some() => {
             let report = risk::plan_risk(&a.plan_risk()?, out)?;
             out.report(&report)?;

@@ -505,35 +505,88 @@ fn rapier_plunges_on_random_blocks_stay_finite_and_say_when_they_do_not_settle()
     );
 }
 
-#[test]
-fn the_same_plunge_gives_the_same_digest() {
+/// A fixed set of plunges on both models (the fast linear frame and the rapier patch):
+/// eight walls of a typical block, the knife 0.75 mm and 2.5 mm from node a, square and
+/// turned 0.3 rad, each plunge's whole result as JSON.
+fn fixed_plunges() -> serde_json::Value {
     let block = sample_block(Preset::Typical, 5);
     let sc = scorer::PhysicsScorer::new(&block, Knife::default());
-    let digest = || {
-        let mut h: u64 = 0xcbf29ce484222325;
-        for w in (0..block.walls.len())
-            .step_by(block.walls.len() / 8 + 1)
-            .take(8)
-        {
-            let wall = &block.walls[w];
-            let (p, t) = sim::physics::network::point_at(&wall.points, 0.75);
-            let fast = sc.simulate_fast(w, p, t.perp().angle(), &Default::default());
-            let rapier = sc.simulate(w, p, t.perp().angle(), &RegionOptions::local());
-            for j in [
-                fast.map(|r| serde_json::to_string(&r).expect("json")),
-                rapier.map(|r| serde_json::to_string(&r).expect("json")),
-            ]
-            .into_iter()
-            .flatten()
-            {
-                for b in j.bytes() {
-                    h = (h ^ b as u64).wrapping_mul(0x100000001b3);
-                }
-            }
+    let mut out = Vec::new();
+    for w in (0..block.walls.len())
+        .step_by(block.walls.len() / 8 + 1)
+        .take(8)
+    {
+        let wall = &block.walls[w];
+        for (k, (s_mm, turn)) in [(0.75, 0.0), (2.5, 0.3)].into_iter().enumerate() {
+            let (p, t) = sim::physics::network::point_at(&wall.points, s_mm);
+            let knife = t.perp().angle() + turn;
+            let json = |r: Result<scorer::CutScore, scorer::ScoreError>| match r {
+                Ok(r) => serde_json::to_value(&r).expect("json"),
+                Err(e) => serde_json::json!({ "error": e.to_string() }),
+            };
+            let fast = json(sc.simulate_fast(w, p, knife, &Default::default()));
+            // Rapier on the first place of each wall (seconds a plunge).
+            let rapier = (k == 0).then(|| json(sc.simulate(w, p, knife, &RegionOptions::local())));
+            out.push(serde_json::json!({
+                "wall": w, "s_mm": s_mm, "knife_rad": knife, "fast": fast, "rapier": rapier,
+            }));
         }
-        h
-    };
-    assert_eq!(digest(), digest());
+    }
+    serde_json::Value::Array(out)
+}
+
+#[test]
+fn a_fixed_set_of_plunges_gives_the_results_stored_in_its_golden_file() {
+    // Bit for bit: rapier is built with `enhanced-determinism` (libm's math instead of the
+    // platform's), the fast model is plain f64, and serde_json writes every f64 so that
+    // it reads back exactly. A change that moves a result fails here, naming the plunge;
+    // if the change is meant, rewrite the file: HONEYCUT_BLESS=1 cargo test -- golden.
+    let golden =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/physics_plunges.json");
+    let now = fixed_plunges();
+    assert_eq!(
+        now,
+        fixed_plunges(),
+        "the same plunges twice in one run differ"
+    );
+    if std::env::var_os("HONEYCUT_BLESS").is_some() {
+        std::fs::create_dir_all(golden.parent().expect("parent")).expect("mkdir");
+        std::fs::write(
+            &golden,
+            serde_json::to_string_pretty(&now).expect("json") + "\n",
+        )
+        .expect("write the golden file");
+        return;
+    }
+    let text = std::fs::read_to_string(&golden).unwrap_or_else(|e| {
+        panic!(
+            "{}: {e} (write it with HONEYCUT_BLESS=1 cargo test -- golden)",
+            golden.display()
+        )
+    });
+    let stored: serde_json::Value = serde_json::from_str(&text).expect("golden JSON");
+    let (now_list, stored_list) = (
+        now.as_array().expect("list"),
+        stored.as_array().expect("golden list"),
+    );
+    assert_eq!(
+        now_list.len(),
+        stored_list.len(),
+        "plunges in the golden file"
+    );
+    for (i, (a, b)) in now_list.iter().zip(stored_list).enumerate() {
+        for model in ["fast", "rapier"] {
+            assert!(
+                a[model] == b[model],
+                "plunge {i} (wall {}, {} mm, knife {} rad), {model} model: now {}\n  stored {}",
+                a["wall"],
+                a["s_mm"],
+                a["knife_rad"],
+                a[model],
+                b[model]
+            );
+        }
+    }
 }
 
 #[test]
@@ -979,4 +1032,174 @@ fn the_linear_frame_of_a_regular_patch_approaches_gibson_ashby_as_it_grows() {
             "{axis:?}: aluminium 10/0.1 {g_al:+.4}, aramid 5/0.05 {g_ar:+.4}"
         );
     }
+}
+
+/// A straight single wall of span `l` on the x axis whose two nodes are held as good as
+/// rigidly: at each, three stubby double walls of 0.01 mm to nodes that a wall beyond holds
+/// (the edge of a one-ring model, clamped). Wall 0 is the wall.
+fn wall_on_stiff_spiders(l: f64) -> scenes::Block {
+    let mut nodes = vec![Vec2::new(0.0, 0.0), Vec2::new(l, 0.0)];
+    let mut walls = Vec::new();
+    let wall = |a: usize, b: usize, nodes: &[Vec2], double: bool| scenes::Wall {
+        a,
+        b,
+        double,
+        points: vec![nodes[a], nodes[b]],
+        thickness_mm: if double { 0.2 } else { 0.1 },
+    };
+    walls.push(wall(0, 1, &nodes, false));
+    for (node, out) in [(0usize, std::f64::consts::PI), (1, 0.0)] {
+        for k in [-1.0, 0.0, 1.0] {
+            let dir = Vec2::from_angle(out + k * std::f64::consts::FRAC_PI_3);
+            let leg = nodes.len();
+            nodes.push(nodes[node] + dir * 0.01);
+            let far = nodes.len();
+            nodes.push(nodes[node] + dir * 3.0);
+            walls.push(wall(node, leg, &nodes, true));
+            walls.push(wall(leg, far, &nodes, true));
+        }
+    }
+    scenes::Block {
+        format: scenes::block::BLOCK_FORMAT.into(),
+        version: scenes::block::BLOCK_FORMAT_VERSION,
+        material: scenes::Material::Aluminium,
+        cell_mm: l,
+        foil_mm: 0.1,
+        height_mm: 40.0,
+        ribbon_deg: 0.0,
+        nodes,
+        walls,
+        outline: vec![
+            Vec2::new(-5.0, -5.0),
+            Vec2::new(l + 5.0, -5.0),
+            Vec2::new(l + 5.0, 5.0),
+            Vec2::new(-5.0, 5.0),
+        ],
+        clean_edges: Vec::new(),
+        unknown: Vec::new(),
+        source: None,
+    }
+}
+
+#[test]
+fn the_intact_wall_between_rigid_nodes_gives_as_a_clamped_clamped_beam_under_a_point_load() {
+    // The paper's reason to cut close to a node ("a wall cut far from its junction deforms
+    // strongly") is the intact wall's compliance across it, a³b³/(3EIL³) between rigid
+    // nodes: 0.5 mm from a node of a 6 mm wall it is 1/35 of mid-span. The fast model's intact wall
+    // (the severed pieces tied back together in its condensed surroundings) must give it.
+    use sim::physics::fast::{intact_compliance_mm_per_n, FastOptions, Surroundings};
+    let l = 6.0;
+    let block = wall_on_stiff_spiders(l);
+    let index = BlockIndex::new(&block);
+    let material = Material::aluminium();
+    let opt = FastOptions {
+        rings: 1,
+        boundary: Support::Clamped,
+        hold_down: None,
+        element_mm: f64::INFINITY,
+    };
+    let sur = Surroundings::new(&index, &material, 0, &Default::default(), &[], &opt)
+        .expect("surroundings");
+    let ei = Section::of(&material, 0.1, 40.0, false).ei_n_mm2;
+    // (The spiders give a little, rotating: 0.36 % at 0.5 mm with 0.02 mm legs, 1.6 % with 0.1 mm:
+    // their error falls with the legs. Closer to the node than 0.5 mm it is no longer small.)
+    for s in [0.5, 1.0, 2.0, 3.0, 4.5, 5.5] {
+        let got = intact_compliance_mm_per_n(&sur, &block, &material, s).expect("compliance");
+        let want = beam::clamped_clamped_deflection_at_load(1.0, s, l, ei);
+        assert!(
+            (got / want - 1.0).abs() < 5e-3,
+            "{s} mm from the node: {got:.6e} mm/N, the closed form {want:.6e}"
+        );
+    }
+    // Off the wall, or at a node, is refused, not answered.
+    for s in [0.0, l, -1.0, f64::NAN] {
+        assert!(
+            intact_compliance_mm_per_n(&sur, &block, &material, s).is_err(),
+            "{s}"
+        );
+    }
+}
+
+#[test]
+fn node_distance_says_why_the_scorer_places_a_cut_where_it_does_and_refuses_bad_ranges() {
+    use crate::util::{honeycut, scratch};
+    let dir = scratch("node-distance");
+    let plot = dir.join("plots/nd.svg");
+    let csv = dir.join("nd.csv");
+    let (code, out, err) = honeycut(&[
+        "--json",
+        "node-distance",
+        "--step-mm",
+        "0.5",
+        "--plot",
+        plot.to_str().expect("path"),
+        "--csv",
+        csv.to_str().expect("path"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    let rows = v["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 10, "0.5 … 5 mm by 0.5 mm");
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k}: {r}"));
+    for r in rows {
+        let terms = f(r, "bond_term") + f(r, "set_term") + f(r, "collateral_term");
+        assert!(
+            (f(r, "damage") - terms).abs() < 1e-12,
+            "damage is its terms: {r}"
+        );
+        // The friction under a piece only takes from the push before it reaches the bond.
+        for side in ["near", "far"] {
+            let (push, bond) = (
+                f(r, &format!("{side}_node_force_n")),
+                f(r, &format!("{side}_bond_force_n")),
+            );
+            assert!(bond > 0.0 && bond <= push + 1e-9, "{side}: {r}");
+        }
+        // The lattice's nodes give: the intact wall is softer than between rigid nodes.
+        assert!(
+            f(r, "intact_compliance_um_per_n") > f(r, "clamped_compliance_um_per_n"),
+            "{r}"
+        );
+    }
+    let (first, mid) = (&rows[0], &rows[9]);
+    assert!(
+        (f(mid, "distance_mm") - 5.0).abs() < 1e-9
+            && (v["wall_length_mm"].as_f64().expect("length") - 10.0).abs() < 1e-3
+    );
+    // At mid-wall the lattice is symmetric: both pieces take the same push.
+    assert!(
+        (f(mid, "near_node_force_n") - f(mid, "far_node_force_n")).abs() < 1e-3,
+        "{mid}"
+    );
+    // Why the damage falls toward mid-wall: near a node the blade pushes the long far
+    // piece harder than the short near one, but through the bonds the two forces are
+    // nearly equal; the difference is the hold-down's friction under the longer piece.
+    let push_gap = f(first, "far_node_force_n") - f(first, "near_node_force_n");
+    let bond_gap = f(first, "far_bond_force_n") - f(first, "near_bond_force_n");
+    assert!(push_gap > 0.1 && bond_gap.abs() < 0.1 * push_gap, "{first}");
+    assert!(f(first, "damage") > f(mid, "damage"), "least at mid-wall");
+    assert!((v["least_damage_at_mm"].as_f64().expect("least") - 5.0).abs() < 1e-9);
+    // The paper's reason to cut near the node is the intact wall: it gives more and more
+    // toward mid-wall, in the lattice and between rigid nodes.
+    for w in rows.windows(2) {
+        for k in ["intact_compliance_um_per_n", "clamped_compliance_um_per_n"] {
+            assert!(f(&w[1], k) > f(&w[0], k), "{k}: {} then {}", w[0], w[1]);
+        }
+    }
+    for p in [plot.clone(), dir.join("plots/nd-compliance.svg")] {
+        let svg = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        assert!(svg.starts_with("<svg"), "{}", p.display());
+    }
+    let lines = std::fs::read_to_string(&csv).expect("csv").lines().count();
+    assert_eq!(lines, 11, "a header and a row per distance");
+    // A range off the wall, or from the node itself, is refused and says why.
+    let (code, _, err) = honeycut(&["node-distance", "--to-mm", "9.8"]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("--to-mm 9.8") && err.contains("10.0 mm long"),
+        "{err}"
+    );
+    let (code, _, err) = honeycut(&["node-distance", "--from-mm", "0"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--from-mm 0"), "{err}");
 }

@@ -87,8 +87,18 @@ pub(crate) fn read_text(path: &Path, what: &'static str) -> Result<String> {
     })
 }
 
-/// Writes a file, naming it when it cannot be written.
+/// Writes a file (and the folders above it), naming it when it cannot be written.
 pub(crate) fn write_file(path: &Path, contents: impl AsRef<[u8]>) -> Result<()> {
+    if let Some(dir) = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty() && !d.exists())
+    {
+        std::fs::create_dir_all(dir).map_err(|source| Error::File {
+            path: dir.to_path_buf(),
+            what: "cannot create the folder",
+            source,
+        })?;
+    }
     std::fs::write(path, contents).map_err(|source| Error::File {
         path: path.to_path_buf(),
         what: "cannot write",

@@ -29,6 +29,7 @@ pub mod generate;
 pub mod inspect;
 pub mod live;
 pub mod machine;
+pub mod node_distance;
 pub mod picture;
 pub mod plan;
 pub mod progress;

@@ -380,6 +380,11 @@ impl Surroundings {
         })
     }
 
+    /// The hold-down's foundation under every wall, N/mm² (0 without one).
+    pub fn foundation_n_per_mm2(&self) -> f64 {
+        self.foundation_n_per_mm2
+    }
+
     /// Degrees of freedom of the frame (its size).
     pub fn dofs(&self) -> usize {
         3 * self.frame.points.len()
@@ -395,6 +400,11 @@ pub struct FastPlunge {
     /// The two severed pieces of the cut wall, node to cut end: each point at rest and its
     /// displacement with the blade in.
     pub pieces: [Vec<(Vec2, Vec2)>; 2],
+    /// What each piece passes to its node through the bond (node a, node b): the force,
+    /// N, and the moment, N·mm. The result's node loads are the blade's push on each
+    /// piece; on the hold-down part of that push goes into the table's friction under
+    /// the piece before it reaches the bond (the push less this force).
+    pub bond_loads: [(Vec2, f64); 2],
 }
 
 impl FastPlunge {
@@ -523,40 +533,23 @@ pub fn plunge_fast(
 ) -> Result<FastPlunge, FastError> {
     let wall = sur.wall;
     let w = &block.walls[wall];
-    let len = polyline_length(&w.points);
-    let bad = |reason: &str| {
-        FastError::from(RegionError::BadCut {
-            wall,
-            s_mm,
-            reason: reason.into(),
-        })
-    };
-    if !(s_mm.is_finite() && s_mm > 0.02 && s_mm < len - 0.02) {
-        return Err(bad("within 0.02 mm of a node or off the wall"));
-    }
-    let sec = Section::of(material, block.foil_mm, block.height_mm, w.double);
-    let ea = material.youngs_modulus_mpa * block.height_mm * sec.thickness_mm;
-    let (_, tangent) = point_at(&w.points, s_mm);
+    let Cut {
+        sec,
+        elem,
+        tangent,
+        pieces,
+    } = cut_at(sur, block, material, s_mm)?;
     let blade = Vec2::from_angle(knife_rad);
     let normal = blade.perp();
     let side = normal.dot(tangent);
     if side.abs() < 1e-3 || !knife_rad.is_finite() {
-        return Err(bad(
-            "along the blade (the blade would slide along the wall)",
-        ));
+        return Err(FastError::from(RegionError::BadCut {
+            wall,
+            s_mm,
+            reason: "along the blade (the blade would slide along the wall)".into(),
+        }));
     }
-    let pieces = severed_pieces(sur, &w.points, s_mm, len);
-    let Some(pieces) = pieces else {
-        return Err(bad("leaving a piece without length"));
-    };
     let nr = sur.retained.len();
-    let elem = Element {
-        a: 0,
-        b: 0,
-        ea_n: ea,
-        ei_n_mm2: sec.ei_n_mm2,
-        foundation_n_per_mm2: sur.foundation_n_per_mm2,
-    };
     let k = assemble(sur, &pieces, &elem);
     let contacts = blade_contacts(sur, &pieces, tangent, normal * side.signum(), knife, &sec);
     let Solved {
@@ -595,6 +588,20 @@ pub fn plunge_fast(
         .chain(nr..points.len())
         .map(|p| Vec2::new(u[3 * p], u[3 * p + 1]).norm())
         .fold(0.0, f64::max);
+    // Through each bond: the force and moment the piece's first element puts on its node.
+    let bond_loads = [0usize, 1].map(|k| {
+        let Some(&(a, b)) = elements.iter().find(|e| e.0 == k) else {
+            return (Vec2::ZERO, 0.0);
+        };
+        let ke = element_stiffness(points[a], points[b], &elem);
+        let ue: Vec<f64> = [3 * a, 3 * a + 1, 3 * a + 2, 3 * b, 3 * b + 1, 3 * b + 2]
+            .iter()
+            .map(|&d| u[d])
+            .collect();
+        let on_element = |i: usize| -> f64 { (0..6).map(|j| ke[i][j] * ue[j]).sum() };
+        // The node pushes the element with K·u at its end; the element pushes back.
+        (Vec2::new(-on_element(0), -on_element(1)), -on_element(2))
+    });
     let field = surroundings_field(sur, &u);
     let (yielded, ratio) = bending_check(sur, &points, &elements, &elem, &u, &field, &sec);
     let slip_utilisation = if sur.foundation_n_per_mm2 > 0.0 {
@@ -630,12 +637,106 @@ pub fn plunge_fast(
             steps: iterations,
         },
         field,
+        bond_loads,
         pieces: [0usize, 1].map(|k| {
             std::iter::once(k)
                 .chain(piece_points[k].iter().copied())
                 .map(|p| (points[p], Vec2::new(u[3 * p], u[3 * p + 1])))
                 .collect()
         }),
+    })
+}
+
+/// How far the intact wall gives at `s_mm` (arc length from node a) under a unit force
+/// across it, before the blade has severed it, mm/N: the wall in its condensed
+/// surroundings, on the hold-down's foundation where there is one. Between rigid nodes it
+/// is the clamped-clamped closed form a³·b³/(3·E·I·L³) ([`super::beam`]); it grows as the
+/// place moves away from the node, which is the paper's reason to cut close to a node ("a
+/// wall cut far from its junction deforms strongly"). The plunge's damage does not use it
+/// yet: that needs the blade's force on the foil before it shears.
+pub fn intact_compliance_mm_per_n(
+    sur: &Surroundings,
+    block: &Block,
+    material: &Material,
+    s_mm: f64,
+) -> Result<f64, FastError> {
+    let wall = sur.wall;
+    let Cut {
+        elem,
+        tangent,
+        pieces,
+        ..
+    } = cut_at(sur, block, material, s_mm)?;
+    let k = assemble(sur, &pieces, &elem);
+    // The two cut ends tied back together (all three dofs): the wall whole again.
+    let m = k.nrows();
+    let mut kkt = nalgebra::DMatrix::<f64>::zeros(m + 3, m + 3);
+    kkt.view_mut((0, 0), (m, m)).copy_from(&k);
+    let [t0, t1] = pieces.tips;
+    for j in 0..3 {
+        for (t, v) in [(t0, 1.0), (t1, -1.0)] {
+            kkt[(m + j, 3 * t + j)] = v;
+            kkt[(3 * t + j, m + j)] = v;
+        }
+    }
+    let across = tangent.perp();
+    let mut rhs = nalgebra::DVector::<f64>::zeros(m + 3);
+    rhs[3 * t0] = across.x;
+    rhs[3 * t0 + 1] = across.y;
+    let x = kkt.lu().solve(&rhs).ok_or_else(|| FastError::Frame {
+        wall,
+        source: FrameError::BadElement {
+            element: 0,
+            message: "the intact wall in its surroundings is singular".into(),
+        },
+    })?;
+    Ok(across.x * x[3 * t0] + across.y * x[3 * t0 + 1])
+}
+
+/// The cut wall at a place: its section, its elements' properties (on the surroundings'
+/// foundation), the tangent there and the two pieces the cut leaves.
+struct Cut {
+    sec: Section,
+    elem: Element,
+    tangent: Vec2,
+    pieces: Pieces,
+}
+
+fn cut_at(
+    sur: &Surroundings,
+    block: &Block,
+    material: &Material,
+    s_mm: f64,
+) -> Result<Cut, FastError> {
+    let wall = sur.wall;
+    let w = &block.walls[wall];
+    let len = polyline_length(&w.points);
+    let bad = |reason: &str| {
+        FastError::from(RegionError::BadCut {
+            wall,
+            s_mm,
+            reason: reason.into(),
+        })
+    };
+    if !(s_mm.is_finite() && s_mm > 0.02 && s_mm < len - 0.02) {
+        return Err(bad("within 0.02 mm of a node or off the wall"));
+    }
+    let sec = Section::of(material, block.foil_mm, block.height_mm, w.double);
+    let elem = Element {
+        a: 0,
+        b: 0,
+        ea_n: material.youngs_modulus_mpa * block.height_mm * sec.thickness_mm,
+        ei_n_mm2: sec.ei_n_mm2,
+        foundation_n_per_mm2: sur.foundation_n_per_mm2,
+    };
+    let (_, tangent) = point_at(&w.points, s_mm);
+    let pieces = severed_pieces(sur, &w.points, s_mm, len)
+        .ok_or_else(|| bad("leaving a piece without length"))?;
+    Ok(Cut {
+        sec,
+        elem,
+        tangent,
+        pieces,
     })
 }
 
