@@ -744,6 +744,8 @@ pub struct NodeDistanceArgs {
     /// Also run each plunge on the rapier patch (seconds a plunge).
     #[arg(long)]
     rapier: bool,
+    #[command(flatten)]
+    hold_down: HoldDownArgs,
     /// Write the rows as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
@@ -762,6 +764,7 @@ impl From<&NodeDistanceArgs> for workflows::node_distance::NodeDistanceRequest {
             step_mm: a.step_mm,
             turn_deg: a.turn_deg,
             rapier: a.rapier,
+            hold_down: (&a.hold_down).into(),
             csv: a.csv.clone(),
             plot: a.plot.clone(),
         }

@@ -1150,7 +1150,7 @@ fn node_distance_says_why_the_scorer_places_a_cut_where_it_does_and_refuses_bad_
         // The friction under a piece only takes from the push before it reaches the bond.
         for side in ["near", "far"] {
             let (push, bond) = (
-                f(r, &format!("{side}_node_force_n")),
+                f(r, &format!("{side}_push_n")),
                 f(r, &format!("{side}_bond_force_n")),
             );
             assert!(bond > 0.0 && bond <= push + 1e-9, "{side}: {r}");
@@ -1168,17 +1168,60 @@ fn node_distance_says_why_the_scorer_places_a_cut_where_it_does_and_refuses_bad_
     );
     // At mid-wall the lattice is symmetric: both pieces take the same push.
     assert!(
-        (f(mid, "near_node_force_n") - f(mid, "far_node_force_n")).abs() < 1e-3,
+        (f(mid, "near_push_n") - f(mid, "far_push_n")).abs() < 1e-3,
         "{mid}"
     );
-    // Why the damage falls toward mid-wall: near a node the blade pushes the long far
-    // piece harder than the short near one, but through the bonds the two forces are
-    // nearly equal; the difference is the hold-down's friction under the longer piece.
-    let push_gap = f(first, "far_node_force_n") - f(first, "near_node_force_n");
+    // Near a node the blade pushes the long far piece harder than the short near one, but
+    // through the bonds the two forces are nearly equal: the difference is the hold-down's
+    // friction under the longer piece, and the bond force is the same all along the wall.
+    let push_gap = f(first, "far_push_n") - f(first, "near_push_n");
     let bond_gap = f(first, "far_bond_force_n") - f(first, "near_bond_force_n");
     assert!(push_gap > 0.1 && bond_gap.abs() < 0.1 * push_gap, "{first}");
-    assert!(f(first, "damage") > f(mid, "damage"), "least at mid-wall");
-    assert!((v["least_damage_at_mm"].as_f64().expect("least") - 5.0).abs() < 1e-9);
+    for r in rows {
+        for side in ["near_bond_force_n", "far_bond_force_n"] {
+            assert!(
+                (f(r, side) / f(mid, side) - 1.0).abs() < 0.02,
+                "{side}: {r}"
+            );
+        }
+    }
+    // What the damage sees near a node is the far bond's moment: its node swings the long
+    // far piece against the same friction. At mid-wall both bonds bend alike, less.
+    assert!(
+        f(first, "damage") > 1.05 * f(mid, "damage"),
+        "{first}\n{mid}"
+    );
+    assert_eq!(first["worst_bond"], "far", "{first}");
+    assert!(
+        f(first, "far_bond_moment_n_mm") > 2.0 * f(mid, "far_bond_moment_n_mm"),
+        "{first}\n{mid}"
+    );
+    // Without a hold-down nothing holds a piece but its bond: push and bond force agree,
+    // no moment builds up, and the place along the wall makes no difference.
+    let (code, out, err) = honeycut(&[
+        "--json",
+        "node-distance",
+        "--step-mm",
+        "1.5",
+        "--hold-down-kpa",
+        "0",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let free: serde_json::Value = serde_json::from_str(&out).expect("json");
+    let free_rows = free["rows"].as_array().expect("rows");
+    for r in free_rows {
+        for side in ["near", "far"] {
+            let (push, bond) = (
+                f(r, &format!("{side}_push_n")),
+                f(r, &format!("{side}_bond_force_n")),
+            );
+            assert!((push - bond).abs() < 1e-6 * push, "{side}: {r}");
+        }
+        assert!(
+            (f(r, "damage") / f(&free_rows[0], "damage") - 1.0).abs() < 0.01,
+            "{r}"
+        );
+    }
     // The paper's reason to cut near the node is the intact wall: it gives more and more
     // toward mid-wall, in the lattice and between rigid nodes.
     for w in rows.windows(2) {

@@ -28,6 +28,8 @@ pub struct NodeDistanceRequest {
     pub turn_deg: f64,
     /// Also run each plunge on the rapier patch (seconds a plunge).
     pub rapier: bool,
+    /// The hold-down the fast model stands on.
+    pub hold_down: crate::settings::HoldDownRequest,
     /// The rows as CSV, and the plot (.svg or .png).
     pub csv: Option<PathBuf>,
     pub plot: Option<PathBuf>,
@@ -43,6 +45,7 @@ impl Default for NodeDistanceRequest {
             step_mm: 0.25,
             turn_deg: 0.0,
             rapier: false,
+            hold_down: Default::default(),
             csv: None,
             plot: None,
         }
@@ -60,14 +63,15 @@ pub struct DistanceRow {
     pub collateral_term: f64,
     /// Which node's bond is the worse one: "near" or "far".
     pub worst_bond: &'static str,
-    /// The near node's force and moment, N and N·mm.
-    pub near_node_force_n: f64,
-    pub near_node_moment_n_mm: f64,
-    pub far_node_force_n: f64,
-    /// What reaches each bond of that push: the rest goes into the hold-down's friction
-    /// under the piece, N.
+    /// The blade's push on the near and the far piece, N.
+    pub near_push_n: f64,
+    pub far_push_n: f64,
+    /// What reaches each bond (the damage's bond term): the rest of the push goes into the
+    /// hold-down's friction under the piece, N; the near bond's moment, N·mm.
     pub near_bond_force_n: f64,
     pub far_bond_force_n: f64,
+    pub near_bond_moment_n_mm: f64,
+    pub far_bond_moment_n_mm: f64,
     pub peak_deflection_mm: f64,
     /// How far the intact wall gives there under 1 N across it before the blade severs it,
     /// µm/N: in its surroundings on the hold-down (fast model), and between rigid nodes
@@ -137,7 +141,7 @@ pub fn node_distance(
             r.to_mm
         );
     }
-    let sc = PhysicsScorer::new(&block, Knife::default());
+    let sc = PhysicsScorer::with_fast(&block, Knife::default(), r.hold_down.fast_options()?);
     let ei =
         sim::physics::Section::of(&sc.material, block.foil_mm, block.height_mm, false).ei_n_mm2;
     let n = ((r.to_mm - r.from_mm) / r.step_mm + 1e-9).floor() as usize + 1;
@@ -162,7 +166,7 @@ pub fn node_distance(
         let (near, far) = (&res.node_loads[0], &res.node_loads[1]);
         let near_is_a = s.nodes[0] == w.a;
         let (near, far) = if near_is_a { (near, far) } else { (far, near) };
-        let bond = |k: usize| fp.bond_loads[if near_is_a { k } else { 1 - k }].0.norm();
+        let push = |k: usize| fp.blade_push[if near_is_a { k } else { 1 - k }].0.norm();
         let set_term = (res.max_moment_ratio - 1.0).max(0.0);
         let collateral_term = res.max_collateral_n() / sc.weights.collateral_n;
         let rapier_damage = if r.rapier {
@@ -187,11 +191,12 @@ pub fn node_distance(
             } else {
                 "far"
             },
-            near_node_force_n: near.force_n,
-            near_node_moment_n_mm: near.moment_n_mm,
-            far_node_force_n: far.force_n,
-            near_bond_force_n: bond(0),
-            far_bond_force_n: bond(1),
+            near_push_n: push(0),
+            near_bond_moment_n_mm: near.moment_n_mm,
+            far_bond_moment_n_mm: far.moment_n_mm,
+            far_push_n: push(1),
+            near_bond_force_n: near.force_n,
+            far_bond_force_n: far.force_n,
             peak_deflection_mm: res.peak_deflection_mm,
             intact_compliance_um_per_n: 1e3 * intact,
             clamped_compliance_um_per_n: 1e3 * clamped,
@@ -229,22 +234,23 @@ pub fn node_distance(
         plots: Vec::new(),
     };
     if let Some(p) = &r.csv {
-        let mut csv = String::from("distance_mm,damage,bond_term,set_term,collateral_term,worst_bond,near_node_force_n,near_node_moment_n_mm,far_node_force_n,near_bond_force_n,far_bond_force_n,peak_deflection_mm,intact_compliance_um_per_n,clamped_compliance_um_per_n,rapier_damage\n");
+        let mut csv = String::from("distance_mm,damage,bond_term,set_term,collateral_term,worst_bond,near_push_n,far_push_n,near_bond_force_n,far_bond_force_n,near_bond_moment_n_mm,far_bond_moment_n_mm,peak_deflection_mm,intact_compliance_um_per_n,clamped_compliance_um_per_n,rapier_damage\n");
         for row in &report.rows {
             let _ = writeln!(
                 csv,
-                "{},{:.6},{:.6},{:.6},{:.6},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{}",
+                "{},{:.6},{:.6},{:.6},{:.6},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{}",
                 row.distance_mm,
                 row.damage,
                 row.bond_term,
                 row.set_term,
                 row.collateral_term,
                 row.worst_bond,
-                row.near_node_force_n,
-                row.near_node_moment_n_mm,
-                row.far_node_force_n,
+                row.near_push_n,
+                row.far_push_n,
                 row.near_bond_force_n,
                 row.far_bond_force_n,
+                row.near_bond_moment_n_mm,
+                row.far_bond_moment_n_mm,
                 row.peak_deflection_mm,
                 row.intact_compliance_um_per_n,
                 row.clamped_compliance_um_per_n,
@@ -342,8 +348,8 @@ impl std::fmt::Display for NodeDistanceReport {
                 r.bond_term,
                 r.set_term,
                 r.collateral_term,
-                r.near_node_force_n,
-                r.far_node_force_n,
+                r.near_push_n,
+                r.far_push_n,
                 r.near_bond_force_n,
                 r.far_bond_force_n,
                 r.intact_compliance_um_per_n,
@@ -356,15 +362,25 @@ impl std::fmt::Display for NodeDistanceReport {
             "  least damage at {:.2} mm from the node; toward the node the {} term grows most",
             self.least_damage_at_mm, self.dominant_term_near_node
         );
-        if let Some(r) = self.rows.first() {
+        if let (Some(r), Some(last)) = (self.rows.first(), self.rows.last()) {
             let _ = writeln!(
                 t,
-                "  at {:.2} mm the blade pushes the far piece {:.3} N harder than the near one; through the bonds the difference is {:.3} N: the rest is the hold-down's friction under the longer piece (foundation {:.3} N/mm², peak deflection {:.4} mm)",
+                "  at {:.2} mm the blade pushes the far piece {:.3} N harder than the near one, and {:.3} N of that reaches the bond: the rest is the hold-down's friction under the longer piece (foundation {:.3} N/mm², peak deflection {:.4} mm)",
                 r.distance_mm,
-                r.far_node_force_n - r.near_node_force_n,
+                r.far_push_n - r.near_push_n,
                 r.far_bond_force_n - r.near_bond_force_n,
                 self.foundation_n_per_mm2,
                 r.peak_deflection_mm
+            );
+            let _ = writeln!(
+                t,
+                "  the bonds' moments: near {:.3} / far {:.3} N·mm at {:.2} mm, {:.3} / {:.3} N·mm at {:.2} mm",
+                r.near_bond_moment_n_mm,
+                r.far_bond_moment_n_mm,
+                r.distance_mm,
+                last.near_bond_moment_n_mm,
+                last.far_bond_moment_n_mm,
+                last.distance_mm
             );
         }
         for p in &self.plots {

@@ -400,11 +400,11 @@ pub struct FastPlunge {
     /// The two severed pieces of the cut wall, node to cut end: each point at rest and its
     /// displacement with the blade in.
     pub pieces: [Vec<(Vec2, Vec2)>; 2],
-    /// What each piece passes to its node through the bond (node a, node b): the force,
-    /// N, and the moment, N·mm. The result's node loads are the blade's push on each
-    /// piece; on the hold-down part of that push goes into the table's friction under
-    /// the piece before it reaches the bond (the push less this force).
-    pub bond_loads: [(Vec2, f64); 2],
+    /// The blade's push on each piece (node a's, node b's): the force, N, and its moment
+    /// about the piece's node, N·mm. On the hold-down part of it goes into the table's
+    /// friction under the piece before it reaches the bond; the result's node loads are
+    /// what reaches the bond.
+    pub blade_push: [(Vec2, f64); 2],
 }
 
 impl FastPlunge {
@@ -615,11 +615,12 @@ pub fn plunge_fast(
     };
     let bond_f = material.bond_strength_n_per_mm * block.height_mm;
     let bond_m = material.bond_peel_n_mm_per_mm * block.height_mm;
+    // The bond carries what the piece passes to its node, not the blade's whole push.
     let node_load = |k: usize, node: usize| NodeLoad {
         node,
-        force_n: loads[k].0.norm(),
-        moment_n_mm: loads[k].1.abs(),
-        utilisation: (loads[k].0.norm() / bond_f).max(loads[k].1.abs() / bond_m),
+        force_n: bond_loads[k].0.norm(),
+        moment_n_mm: bond_loads[k].1.abs(),
+        utilisation: (bond_loads[k].0.norm() / bond_f).max(bond_loads[k].1.abs() / bond_m),
     };
     Ok(FastPlunge {
         result: PlungeResult {
@@ -637,7 +638,7 @@ pub fn plunge_fast(
             steps: iterations,
         },
         field,
-        bond_loads,
+        blade_push: loads,
         pieces: [0usize, 1].map(|k| {
             std::iter::once(k)
                 .chain(piece_points[k].iter().copied())
