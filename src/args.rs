@@ -529,12 +529,20 @@ impl From<&TwinServeArgs> for TwinServeRequest {
 #[derive(Args)]
 pub struct ScanArgs {
     /// Scan with the twin camera (it sees --block, placed at the machine's block origin).
-    #[arg(long, conflicts_with = "device", required_unless_present = "device")]
+    #[arg(long, conflicts_with_all = ["device", "frames"], required_unless_present_any = ["device", "frames"])]
     twin: bool,
     /// Scan with a real camera: a V4L2 device (/dev/video0, or its number), moved by the
     /// controller on --port.
-    #[arg(long, value_name = "DEVICE")]
+    #[arg(long, value_name = "DEVICE", conflicts_with = "frames")]
     device: Option<String>,
+    /// Recognise frames saved earlier (`--save-frames DIR`, here or on the machine) without
+    /// a machine: the pictures and the positions in DIR/manifest.json.
+    #[arg(long, value_name = "DIR")]
+    frames: Option<PathBuf>,
+    /// Save every frame as it is taken: a PNG each and DIR/manifest.json (where each was
+    /// taken, the camera), for `--frames DIR` later.
+    #[arg(long, value_name = "DIR")]
+    save_frames: Option<PathBuf>,
     /// Move the camera with a GRBL-family controller on this serial port (default: the
     /// machine twin in process).
     #[arg(long)]
@@ -589,9 +597,10 @@ impl From<&ScanArgs> for workflows::scan::ScanRequest {
     fn from(a: &ScanArgs) -> Self {
         use workflows::scan::ScanCamera;
         workflows::scan::ScanRequest {
-            camera: match &a.device {
-                Some(d) => ScanCamera::Device(d.clone()),
-                None => ScanCamera::Twin,
+            camera: match (&a.device, &a.frames) {
+                (Some(d), _) => ScanCamera::Device(d.clone()),
+                (None, Some(dir)) => ScanCamera::Frames(dir.clone()),
+                (None, None) => ScanCamera::Twin,
             },
             port: a.port.clone(),
             baud: a.baud,
@@ -606,6 +615,7 @@ impl From<&ScanArgs> for workflows::scan::ScanRequest {
             position_error_mm: a.position_error,
             registration: !a.no_registration,
             camera_model: a.camera.clone(),
+            save_frames: a.save_frames.clone(),
             settings: SettingsSource::file(a.settings.clone()),
             record: (&a.record).into(),
         }

@@ -545,3 +545,144 @@ fn a_scan_moves_a_controller_on_a_serial_port_and_a_real_camera_is_named() {
     assert_eq!(c, 1);
     assert!(e.contains("--port"), "{e}");
 }
+
+#[test]
+fn saved_frames_are_recognised_again_without_a_machine_and_bad_ones_are_named() {
+    use crate::util::{honeycut, scratch};
+    let dir = scratch("scan-frames");
+    let block = dir.join("block.json");
+    let b = block.to_string_lossy().to_string();
+    let (c, _, e) = honeycut(&[
+        "generate", "--preset", "typical", "--seed", "4", "--size", "150x100", "-o", &b,
+    ]);
+    assert_eq!(c, 0, "{e}");
+    // A scan on the twin (the machine off by 0.05 mm at each frame), every frame saved.
+    let frames = dir.join("frames");
+    let (live_map, replay_map) = (dir.join("live.json"), dir.join("replay.json"));
+    let (c, live, e) = honeycut(&[
+        "--json",
+        "scan",
+        "--twin",
+        "--block",
+        &b,
+        "--region",
+        "0,0,90,70",
+        "--position-error",
+        "0.05",
+        "--report",
+        "--save-frames",
+        &frames.to_string_lossy(),
+        "-o",
+        &live_map.to_string_lossy(),
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let live: serde_json::Value = serde_json::from_str(&live).expect("json");
+    let manifest: driver::scan::recorded::FrameManifest = serde_json::from_str(
+        &std::fs::read_to_string(frames.join("manifest.json")).expect("manifest"),
+    )
+    .expect("a frames manifest");
+    assert_eq!(
+        manifest.frames.len() as u64,
+        live["frames"].as_u64().expect("frames")
+    );
+    // The same frames from disk, no machine: the same map, bit for bit, and the same figures.
+    let replay = |d: &std::path::Path, out: Option<&std::path::Path>| {
+        let mut args = vec![
+            "--json".to_string(),
+            "scan".into(),
+            "--frames".into(),
+            d.to_string_lossy().into(),
+            "--block".into(),
+            b.clone(),
+            "--report".into(),
+        ];
+        if let Some(o) = out {
+            args.extend(["-o".into(), o.to_string_lossy().into()]);
+        }
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        honeycut(&refs)
+    };
+    let (c, again, e) = replay(&frames, Some(&replay_map));
+    assert_eq!(c, 0, "{e}");
+    let again: serde_json::Value = serde_json::from_str(&again).expect("json");
+    assert_eq!(
+        std::fs::read(&live_map).expect("live map"),
+        std::fs::read(&replay_map).expect("replayed map")
+    );
+    for k in [
+        "nodes",
+        "walls",
+        "double_walls",
+        "frames",
+        "largest_correction_mm",
+    ] {
+        assert_eq!(live[k], again[k], "{k}");
+    }
+    assert_eq!(live["accuracy"], again["accuracy"]);
+    // A frame as JPEG is read too (lossy: close, not equal).
+    let copy = |name: &str| {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).expect("mkdir");
+        for f in std::fs::read_dir(&frames).expect("frames") {
+            let f = f.expect("entry").path();
+            std::fs::copy(&f, d.join(f.file_name().expect("name"))).expect("copy");
+        }
+        d
+    };
+    let jpeg = copy("jpeg");
+    let first = &manifest.frames[0].file;
+    let image = driver::scan::camera::read_image(&jpeg.join(first)).expect("png");
+    image.save(&jpeg.join("frame-0001.jpg")).expect("jpeg");
+    let text = std::fs::read_to_string(jpeg.join("manifest.json")).expect("manifest");
+    std::fs::write(
+        jpeg.join("manifest.json"),
+        text.replacen(first, "frame-0001.jpg", 1),
+    )
+    .expect("write");
+    let (c, j, e) = replay(&jpeg, None);
+    assert_eq!(c, 0, "{e}");
+    let j: serde_json::Value = serde_json::from_str(&j).expect("json");
+    let rms = |v: &serde_json::Value| v["accuracy"]["node_rms_mm"].as_f64().expect("rms");
+    assert!(
+        j["accuracy"]["wall_recall"] == live["accuracy"]["wall_recall"]
+            && (rms(&j) - rms(&live)).abs() < 0.01,
+        "JPEG {j}\nPNG {live}"
+    );
+    // Bad ones are named: a missing frame, a frame of another size, an unreadable one,
+    // a manifest that is not one, and a machine or a region given with saved frames.
+    let missing = copy("missing");
+    std::fs::remove_file(missing.join(&manifest.frames[1].file)).expect("rm");
+    let (c, _, e) = replay(&missing, None);
+    assert_eq!(c, 1);
+    assert!(
+        e.contains("1 of") && e.contains(&format!("2 ({})", manifest.frames[1].file)),
+        "{e}"
+    );
+    let small = copy("small");
+    let half = driver::scan::camera::GrayImage::new(image.width / 2, image.height / 2, 128);
+    half.save(&small.join(&manifest.frames[1].file))
+        .expect("save");
+    let (c, _, e) = replay(&small, None);
+    assert_eq!(c, 1);
+    assert!(e.contains("frame 2") && e.contains("px, the camera"), "{e}");
+    let garbled = copy("garbled");
+    std::fs::write(garbled.join(first), b"not a picture").expect("write");
+    let (c, _, e) = replay(&garbled, None);
+    assert_eq!(c, 1);
+    assert!(e.contains("frame 1") && e.contains("not a picture"), "{e}");
+    let wrong = copy("wrong");
+    std::fs::write(
+        wrong.join("manifest.json"),
+        "{\"format\": \"honeycut-frames\",\n \"frames\": 3}",
+    )
+    .expect("write");
+    let (c, _, e) = replay(&wrong, None);
+    assert_eq!(c, 1);
+    assert!(e.contains("manifest.json") && e.contains("line 2"), "{e}");
+    let f = frames.to_string_lossy().to_string();
+    for extra in [["--port", "/dev/null"], ["--region", "0,0,10,10"]] {
+        let (c, _, e) = honeycut(&["scan", "--frames", &f, extra[0], extra[1]]);
+        assert_eq!(c, 1);
+        assert!(e.contains(&format!("leave out {}", extra[0])), "{e}");
+    }
+}

@@ -65,6 +65,8 @@ pub enum Error {
     #[error(transparent)]
     Panorama(#[from] driver::scan::panorama::PanoramaError),
     #[error(transparent)]
+    Frames(#[from] driver::scan::recorded::FramesError),
+    #[error(transparent)]
     Calibration(#[from] driver::scan::calibrate::CalibrationError),
 }
 

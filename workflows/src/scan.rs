@@ -39,6 +39,9 @@ pub enum ScanCamera {
     Twin,
     /// A real V4L2 camera (/dev/video0, or its number), moved by the controller on `port`.
     Device(String),
+    /// Frames saved earlier (`save_frames`, here or on another machine): recognised again
+    /// without a machine, at the positions their manifest gives.
+    Frames(PathBuf),
 }
 
 /// What to scan, and how.
@@ -70,6 +73,8 @@ pub struct ScanRequest {
     pub registration: bool,
     /// The camera (JSON from `calibrate`); the default camera without one.
     pub camera_model: Option<PathBuf>,
+    /// Save every frame (a PNG each and a manifest of where it was taken) into this folder.
+    pub save_frames: Option<PathBuf>,
     pub settings: SettingsSource,
     pub record: RecordRequest,
 }
@@ -91,6 +96,7 @@ impl Default for ScanRequest {
             position_error_mm: 0.0,
             registration: true,
             camera_model: None,
+            save_frames: None,
             settings: SettingsSource::default(),
             record: RecordRequest::default(),
         }
@@ -140,18 +146,54 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
             "--device: a real camera is carried by the real machine; give its controller's --port"
         );
     }
-    let origin = m.machine_from_block();
-    let (lo, hi) = match r.region_mm {
-        Some(v) => {
-            if !(v.iter().all(|x| x.is_finite()) && v[2] > v[0] && v[3] > v[1]) {
-                refuse!("--region {v:?}: give X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0");
-            }
-            (Vec2::new(v[0], v[1]), Vec2::new(v[2], v[3]))
+    if let ScanCamera::Frames(dir) = &r.camera {
+        if r.port.is_some() {
+            refuse!(
+                "--frames {}: saved frames are recognised without a machine; leave out --port",
+                dir.display()
+            );
         }
-        None => match &block {
-            Some(b) => scenes::geom::bounding_box(b.outline.iter().copied())
-                .ok_or_else(|| Error::Request("the block has no outline".into()))?,
-            None => refuse!("--region X0,Y0,X1,Y1: where to scan (block frame, mm)"),
+        if r.region_mm.is_some() {
+            refuse!(
+                "--frames {}: the saved frames decide where the scan is; leave out --region",
+                dir.display()
+            );
+        }
+        if r.save_frames.is_some() {
+            refuse!(
+                "--frames {}: the frames are saved already; leave out --save-frames",
+                dir.display()
+            );
+        }
+    }
+    let origin = m.machine_from_block();
+    let recorded = match &r.camera {
+        ScanCamera::Frames(dir) => Some(driver::scan::recorded::RecordedCamera::open(
+            dir,
+            r.camera_model.as_deref().map(load_camera).transpose()?,
+        )?),
+        _ => None,
+    };
+    let (lo, hi) = match (&recorded, r.region_mm) {
+        // The frames' own area, block frame.
+        (Some(rec), _) => {
+            let half = rec.manifest().camera.view_mm() * 0.5;
+            let (lo, hi) = scenes::geom::bounding_box(rec.positions())
+                .ok_or_else(|| Error::Request("the saved scan has no frames".into()))?;
+            (lo - half - origin, hi + half - origin)
+        }
+        (None, region) => match region {
+            Some(v) => {
+                if !(v.iter().all(|x| x.is_finite()) && v[2] > v[0] && v[3] > v[1]) {
+                    refuse!("--region {v:?}: give X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0");
+                }
+                (Vec2::new(v[0], v[1]), Vec2::new(v[2], v[3]))
+            }
+            None => match &block {
+                Some(b) => scenes::geom::bounding_box(b.outline.iter().copied())
+                    .ok_or_else(|| Error::Request("the block has no outline".into()))?,
+                None => refuse!("--region X0,Y0,X1,Y1: where to scan (block frame, mm)"),
+            },
         },
     };
     if let Some(p) = &r.picture {
@@ -177,7 +219,14 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
         seed: r.seed,
         ..Imaging::default()
     };
+    let ribbon_deg = match (&block, &recorded) {
+        (Some(b), _) => b.ribbon_deg,
+        (None, Some(rec)) => rec.manifest().ribbon_deg,
+        (None, None) => 0.0,
+    };
+    let frame_positions = recorded.as_ref().map(|rec| rec.positions());
     let mut camera: Box<dyn driver::scan::camera::Camera> = match (&r.camera, &block) {
+        (ScanCamera::Frames(_), _) => Box::new(recorded.expect("opened above")),
         (ScanCamera::Device(device), _) => {
             Box::new(driver::scan::camera::RealCamera::open(device, model)?)
         }
@@ -191,37 +240,55 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
         }
     };
     let opts = ScanOptions {
-        ribbon_deg: block.as_ref().map_or(0.0, |b| b.ribbon_deg),
+        ribbon_deg,
         registration: r.registration.then(Default::default),
         ..ScanOptions::default()
     };
-    let positions = positions_covering(lo + origin, hi + origin, camera.model(), &opts);
+    let positions = match frame_positions {
+        Some(p) => p,
+        None => positions_covering(lo + origin, hi + origin, camera.model(), &opts),
+    };
     // The head carries the camera over each position through the Machine trait: the
-    // machine twin in process, or the controller on the port.
+    // machine twin in process, or the controller on the port; saved frames need no machine.
     let mut twin;
     let mut serial;
-    let machine: &mut dyn Machine = match &r.port {
-        Some(port) => {
+    let machine: Option<&mut dyn Machine> = match (&r.port, &r.camera) {
+        (_, ScanCamera::Frames(_)) => None,
+        (Some(port), _) => {
             let mut cfg = SerialConfig::new(port);
             cfg.baud = r.baud;
             serial = SerialMachine::new(cfg);
-            &mut serial
+            Some(&mut serial)
         }
-        None => {
+        (None, _) => {
             twin = TwinMachine::new(twin_controller(
                 &m,
                 Default::default(),
                 None,
                 Faults::default(),
             ));
-            &mut twin
+            Some(&mut twin)
         }
     };
-    machine.connect()?;
-    machine.home()?;
-    let mut mover = |centre: Vec2| -> Result<(), driver::MachineError> {
-        let head = m.head_for_camera(centre, 0.0);
-        machine.command(&planner::gcode::rapid_to(head, m.safe_z_mm, 0.0))
+    let ms = &m;
+    let mut mover = match machine {
+        Some(machine) => {
+            machine.connect()?;
+            machine.home()?;
+            Some(move |centre: Vec2| -> Result<(), driver::MachineError> {
+                let head = ms.head_for_camera(centre, 0.0);
+                machine.command(&planner::gcode::rapid_to(head, ms.safe_z_mm, 0.0))
+            })
+        }
+        None => None,
+    };
+    let mut saving;
+    let camera: &mut dyn driver::scan::camera::Camera = match &r.save_frames {
+        Some(dir) => {
+            saving = driver::scan::recorded::FrameRecorder::new(camera.as_mut(), dir, ribbon_deg)?;
+            &mut saving
+        }
+        None => camera.as_mut(),
     };
     let rec = r.record.recorder(&m)?;
     let warn = WarnOnce::new(progress, "the recording");
@@ -237,10 +304,12 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
     let step = Step::new(progress, "scanning", Some(positions.len() as u64));
     let t = std::time::Instant::now();
     let map = driver::scan::scan_watched(
-        camera.as_mut(),
+        camera,
         &positions,
         &opts,
-        Some(&mut mover),
+        mover
+            .as_mut()
+            .map(|m| m as &mut dyn FnMut(Vec2) -> Result<(), driver::MachineError>),
         &mut |done, _| step.set(done as u64),
         &mut |f, centre, image, det| {
             if let Some(rec) = &rec {
@@ -314,6 +383,7 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
         picture: r.picture.clone(),
         map: scanned,
         what: match (&r.camera, &r.block) {
+            (ScanCamera::Frames(d), _) => format!("the frames saved in {}", d.display()),
             (ScanCamera::Device(d), _) => format!("the block under camera {d}"),
             (ScanCamera::Twin, Some(b)) => format!("{} with the twin camera", b.display()),
             (ScanCamera::Twin, None) => "the block".into(),

@@ -12,6 +12,7 @@
 pub mod calibrate;
 pub mod camera;
 pub mod panorama;
+pub mod recorded;
 pub mod registration;
 pub mod vision;
 
