@@ -430,6 +430,11 @@ pub struct RunArgs {
     /// Home before starting even when the controller is not locked.
     #[arg(long)]
     home: bool,
+    /// Run the program through the controller's check mode (`$C`) first: its own parser
+    /// reads every line without moving, and a line it refuses stops the job before it
+    /// starts.
+    #[arg(long, conflicts_with = "resume")]
+    check: bool,
     /// Twin: machine seconds per wall second (1 = real time; 0 = as fast as possible).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -472,6 +477,7 @@ impl TryFrom<&RunArgs> for RunRequest {
             journal: a.journal.clone(),
             settings: SettingsSource::file(a.settings.clone()),
             home: a.home,
+            check: a.check,
             block: a.block.clone(),
             plan: a.plan.clone(),
             watchdog_s: a.watchdog,

@@ -166,8 +166,49 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", describe(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes, each said once: a library error's message often ends with its
+/// source's already (`file: cannot write: No such file or directory`), and anyhow's chain
+/// would say it twice.
+fn describe(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.contains(&c) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&c);
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_cause_the_message_already_says_is_said_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
+        let e = anyhow::Error::from(workflows::Error::File {
+            path: "out/plot.svg".into(),
+            what: "cannot write",
+            source: io,
+        });
+        assert_eq!(
+            super::describe(&e),
+            "out/plot.svg: cannot write: No such file or directory"
+        );
+        // A context above a cause it does not repeat keeps both.
+        let e = anyhow::anyhow!("the port is busy").context("connecting to /dev/ttyUSB0");
+        assert_eq!(
+            super::describe(&e),
+            "connecting to /dev/ttyUSB0: the port is busy"
+        );
     }
 }

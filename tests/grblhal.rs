@@ -276,6 +276,7 @@ fn options(dir: &Path, machine: &MachineSettings) -> RunOptions {
         machine: machine.clone(),
         home_first: false,
         stop: None,
+        check_first: false,
     }
 }
 
@@ -572,4 +573,46 @@ fn an_error_mid_job_on_the_real_core_stops_knife_up_with_the_cuts_it_made() {
     assert_eq!(*cuts_done, done.len(), "{err}; the core plunged {done:?}");
     assert!(*cuts_done > 0 && *cuts_done < cuts, "{err}");
     assert_knife_up(&core, &machine);
+}
+
+#[test]
+fn a_checked_run_on_the_real_core_refuses_a_bad_line_unmoved_then_cuts_every_cut_once() {
+    let dir = scratch("grblhal-check");
+    let core = RealCore::start(&dir, 0);
+    let machine = MachineSettings::default();
+    let mut m = core.machine();
+    m.connect().expect("connect");
+    configure(&mut m, &machine);
+    let (_, job, z_bottom, cuts) = planned_job(&machine);
+    let mut opts = options(&dir, &machine);
+    opts.check_first = true;
+    // A line no GRBL takes, in the middle of the program: the core's parser refuses it in
+    // check mode, and nothing has moved.
+    let mut bad = job.clone();
+    bad.lines.insert(10, "G999".into());
+    bad.source_line.insert(10, 9999);
+    let err = run_job(&mut m, &bad, &opts, &mut |_| {}).expect_err("G999 refused");
+    let RunError::CheckFailed {
+        source_line,
+        message,
+        ..
+    } = &err
+    else {
+        panic!("{err}")
+    };
+    assert_eq!(*source_line, 9999, "{err}");
+    assert!(message.contains("error:20"), "{message}");
+    assert!(
+        plunges(&core.steps(), z_bottom).is_empty(),
+        "check mode moved the knife"
+    );
+    // Out of check mode (the core resets itself on leaving it): the good program, checked
+    // first, runs to the end, one plunge per cut at its place.
+    let report = run_job(&mut m, &job, &opts, &mut |_| {}).expect("checked run");
+    assert_eq!(report.cuts_done, cuts);
+    let done = plunges(&core.steps(), z_bottom);
+    assert!(
+        same_places(&done, &job_plunges(&job)),
+        "the core plunged at {done:?}"
+    );
 }

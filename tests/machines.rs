@@ -149,6 +149,7 @@ fn options(dir: &Path) -> RunOptions {
         machine: MachineSettings::default(),
         home_first: false,
         stop: None,
+        check_first: false,
     }
 }
 
@@ -484,4 +485,56 @@ fn a_long_slow_move_is_progress_not_a_stall() {
         "the line took {:.2} s: it should take 2 s in real time",
         t0.elapsed().as_secs_f64()
     );
+}
+
+#[test]
+fn a_checked_run_stops_at_a_line_the_controller_refuses_before_anything_moves() {
+    let j = job(20);
+    let dir = scratch("driver-check");
+    let refusing = Faults {
+        error_on_line: Some((30, 33)),
+        ..Faults::default()
+    };
+    for mut rig in [
+        Rig::twin(refusing.clone()),
+        Rig::serial(refusing, &dir, 1024),
+    ] {
+        let name = rig.name();
+        let mut opts = options(&dir);
+        opts.check_first = true;
+        let _ = std::fs::remove_file(&opts.journal);
+        let err =
+            run_job(rig.machine(), &j, &opts, &mut |_| {}).expect_err("refused in check mode");
+        let RunError::CheckFailed {
+            source_line,
+            text,
+            message,
+            ..
+        } = &err
+        else {
+            panic!("{name}: {err}")
+        };
+        // The 30th line the controller received in check mode is the job's 30th.
+        assert_eq!(
+            (text, *source_line),
+            (&j.lines[29], j.source_line[29]),
+            "{name}"
+        );
+        assert!(message.contains("error:33"), "{name}: {message}");
+        assert!(err.to_string().contains("nothing moved"), "{err}");
+        assert!(
+            rig.plunges().is_empty(),
+            "{name}: check mode moved the knife"
+        );
+        assert!(!opts.journal.exists(), "{name}: no job was started");
+        // The controller left check mode: the same job, checked again, passes and cuts
+        // every cut once.
+        let report = run_job(rig.machine(), &j, &opts, &mut |_| {}).expect("checked run");
+        assert_eq!(report.cuts_done, 20, "{name}");
+        assert_eq!(
+            cut_indices(&j, &rig.plunges()),
+            (0..20).collect::<Vec<_>>(),
+            "{name}"
+        );
+    }
 }

@@ -439,13 +439,17 @@ impl Controller {
                 self.say("ok");
             }
             "$C" if !idle => self.say("error:8"),
+            "$C" if self.check_mode => {
+                // GRBL and grblHAL reset themselves on leaving check mode.
+                self.say("[MSG:Disabled]");
+                self.say("ok");
+                self.soft_reset();
+            }
+            // Entering check mode needs an idle controller, not one in alarm.
+            "$C" if self.alarm.is_some() => self.say("error:8"),
             "$C" => {
-                self.check_mode = !self.check_mode;
-                self.say(if self.check_mode {
-                    "[MSG:Enabled]"
-                } else {
-                    "[MSG:Disabled]"
-                });
+                self.check_mode = true;
+                self.say("[MSG:Enabled]");
                 self.say("ok");
             }
             _ => self.say("error:3"),

@@ -175,6 +175,9 @@ pub trait Machine {
     fn status(&mut self) -> Result<MachineStatus, MachineError>;
     /// Sends one line and waits for its `ok`, then until the motion is done.
     fn command(&mut self, line: &str) -> Result<(), MachineError>;
+    /// Sends one line and waits for its answer only, not for any motion: the fault for an
+    /// `error:N` or `ALARM:N` (check mode: the controller parses lines without moving).
+    fn send(&mut self, line: &str) -> Result<(), MachineError>;
     /// Streams the job, keeping the controller's buffers full, until every line is
     /// acknowledged and carried out; any fault returns at once (the caller stops safely).
     /// `events` returning false stops the stream ([`MachineError::Stopped`]).

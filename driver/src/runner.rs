@@ -38,6 +38,9 @@ pub struct RunReport {
     /// simulated with: which, and what the twin makes of the program under each.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub settings_check: Option<SettingsCheck>,
+    /// Lines the controller's check mode read and took before the job (`check_first`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checked_lines: Option<usize>,
 }
 
 /// The controller's `$11`, `$110…$113`, `$120…$123`, `$130…$132` against the machine's.
@@ -117,6 +120,14 @@ pub enum RunError {
         axes: String,
         axis: char,
     },
+    #[error("{machine} refused line {source_line} of {program} in check mode (nothing moved; the lines after it were not checked): `{text}`: {message}")]
+    CheckFailed {
+        machine: String,
+        program: String,
+        source_line: usize,
+        text: String,
+        message: String,
+    },
     #[error("the job stopped after {cuts_done} of {cuts_total} cuts: {fault}; knife {knife}; journal {journal} (resume with `honeycut run --resume {journal}`)", knife = if *knife_up { "up" } else { "NOT confirmed up: check the machine" }, journal = journal.display())]
     Stopped {
         fault: MachineError,
@@ -164,6 +175,61 @@ pub struct RunOptions {
     /// Set by the operator (Stop, Ctrl-C) to end the job with the safe stop: feed hold,
     /// reset, knife up, the journal kept for a resume.
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// Run the program through the controller's check mode (`$C`) first: its own parser
+    /// reads every line without moving, and a line it refuses stops the job before it
+    /// starts.
+    pub check_first: bool,
+}
+
+/// Runs `job` through the controller's check mode (`$C`): the controller parses every line
+/// as it would when cutting, and nothing moves. Stops at the first line it refuses (grblHAL
+/// refuses every line after an error until a reset, so later answers would say nothing),
+/// then leaves check mode (GRBL resets itself on leaving it). Returns the lines checked.
+pub fn check_program(m: &mut dyn Machine, job: &Job) -> Result<usize, RunError> {
+    m.send("$C")?;
+    let mut refused = None;
+    let mut fault = None;
+    let mut checked = 0;
+    for (i, line) in job.lines.iter().enumerate() {
+        match m.send(line) {
+            Ok(()) => checked += 1,
+            Err(MachineError::Refused { message, .. }) => {
+                refused = Some((i, message));
+                break;
+            }
+            Err(e) => {
+                fault = Some(e);
+                break;
+            }
+        }
+    }
+    // Out of check mode whatever was found; then wait for the reset that follows.
+    let left = m.send("$C");
+    if let Some(e) = fault {
+        return Err(e.into());
+    }
+    left?;
+    let t0 = Instant::now();
+    while !matches!(m.status()?.state, State::Idle | State::Alarm) {
+        if t0.elapsed() > Duration::from_secs(5) {
+            return Err(MachineError::Watchdog {
+                what: "the controller did not leave check mode",
+                secs: 5.0,
+            }
+            .into());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    match refused {
+        Some((i, message)) => Err(RunError::CheckFailed {
+            machine: m.name(),
+            program: job.source.clone(),
+            source_line: job.source_line[i],
+            text: job.lines[i].clone(),
+            message,
+        }),
+        None => Ok(checked),
+    }
 }
 
 /// Starts a job from its first line.
@@ -183,6 +249,16 @@ pub fn run_job(
     if opts.home_first || st.state == State::Alarm {
         m.home()?;
         homed = true;
+    }
+    let mut checked_lines = None;
+    if opts.check_first {
+        checked_lines = Some(check_program(m, job)?);
+        // Leaving check mode resets the controller: one that homes at power-on may be
+        // locked again.
+        if m.status()?.state == State::Alarm {
+            m.home()?;
+            homed = true;
+        }
     }
     let journal = Journal {
         format: FORMAT.into(),
@@ -206,6 +282,7 @@ pub fn run_job(
     )
     .map(|r| RunReport {
         settings_check,
+        checked_lines,
         ..r
     })
 }
@@ -274,6 +351,7 @@ pub fn resume_job(
             wall_s: t0.elapsed().as_secs_f64(),
             journal: opts.journal.clone(),
             settings_check: None,
+            checked_lines: None,
         });
     }
     let done = journal.cuts_done;
@@ -408,6 +486,7 @@ fn drive(
                 wall_s: t0.elapsed().as_secs_f64(),
                 journal: opts.journal.clone(),
                 settings_check: None,
+                checked_lines: None,
             })
         }
         Err(fault) => {

@@ -345,6 +345,10 @@ impl Machine for SerialMachine {
         self.wait_idle(self.cfg.progress_timeout_s).map(|_| ())
     }
 
+    fn send(&mut self, line: &str) -> Result<(), MachineError> {
+        self.request(line, self.cfg.watchdog_s).map(|_| ())
+    }
+
     fn stream(
         &mut self,
         job: &Job,

@@ -158,6 +158,10 @@ impl Machine for TwinMachine {
         self.expect_ok("$X")
     }
 
+    fn send(&mut self, line: &str) -> Result<(), MachineError> {
+        self.expect_ok(line)
+    }
+
     fn set_work_origin(&mut self, offset: [f64; 4]) -> Result<(), MachineError> {
         self.expect_ok(&format!(
             "G10 L2 P1 X{:.4} Y{:.4} Z{:.4} A{:.4}",

@@ -80,6 +80,8 @@ pub struct RunRequest {
     pub settings: SettingsSource,
     /// Home before starting even when the controller is not locked.
     pub home: bool,
+    /// Run the program through the controller's check mode (`$C`) before cutting.
+    pub check: bool,
     /// The block being cut (the twin's plunges sever its walls; drawn in Rerun).
     pub block: Option<PathBuf>,
     /// The plan the program came from (drawn in Rerun; its knife is the twin's).
@@ -101,6 +103,7 @@ impl Default for RunRequest {
             journal: None,
             settings: SettingsSource::default(),
             home: false,
+            check: false,
             block: None,
             plan: None,
             watchdog_s: 2.0,
@@ -249,6 +252,7 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
             machine: m.clone(),
             home_first: r.home,
             stop: Some(stop),
+            check_first: r.check,
         };
         let mut on_progress = |p: &runner::Progress| {
             step.set(p.cuts_done as u64);
@@ -319,6 +323,12 @@ impl std::fmt::Display for RunSummary {
         )?;
         if let Some(c) = &r.settings_check {
             writeln!(f, "  warning: {c}")?;
+        }
+        if let Some(n) = r.checked_lines {
+            writeln!(
+                f,
+                "  checked first: the controller's check mode ($C) took all {n} lines"
+            )?;
         }
         if let (Some(p), Some(tm)) = (self.plunges_on_twin, self.machine_time_s) {
             write!(f, "  twin: {p} plunges in {tm:.1} s of machine time")?;
@@ -518,6 +528,7 @@ pub fn record_twin_run(
             machine: r.machine.clone(),
             home_first: false,
             stop: Some(stop),
+            check_first: false,
         };
         let mut on_progress = |p: &runner::Progress| {
             if let Some(s) = &p.status {

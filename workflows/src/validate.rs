@@ -610,6 +610,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
             machine: s.settings.machine.clone(),
             home_first: false,
             stop: None,
+            check_first: false,
         },
         &mut |_| {},
     )?;
