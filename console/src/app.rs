@@ -101,6 +101,8 @@ pub struct Console {
     pub baud: u32,
     pub twin_speed: f64,
     pub home_first: bool,
+    /// Run the program through the controller's check mode (`$C`) before cutting.
+    pub check_first: bool,
     pub record_rerun: bool,
     // Load
     pub preset: Preset,
@@ -144,6 +146,7 @@ impl Console {
             baud: 115_200,
             twin_speed: 20.0,
             home_first: false,
+            check_first: false,
             record_rerun: false,
             preset: Preset::Typical,
             seed: options.seed,
@@ -298,6 +301,8 @@ impl Console {
     }
 
     fn run_request(&self, resume: Option<PathBuf>) -> Option<RunRequest> {
+        // A resume finishes a job that started (checked or not): nothing to check then.
+        let check = self.check_first && resume.is_none();
         let plan = self.session.plan.as_ref()?;
         let block = self.session.block.as_ref()?;
         let target = match self.target {
@@ -316,6 +321,7 @@ impl Console {
             journal: Some(self.path(&format!("plan-{}.journal.json", plan.generation))),
             resume,
             home: self.home_first,
+            check,
             block: Some(block.path.clone()),
             plan: Some(plan.plan_path.clone()),
             record: RecordRequest {

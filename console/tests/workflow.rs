@@ -166,6 +166,14 @@ fn an_operator_plans_simulates_validates_and_cuts_a_part_on_the_twin() {
         "Start after simulation and validation"
     );
     h.state_mut().twin_speed = 200.0;
+    // The program checked in the controller's check mode ($C) before it cuts.
+    h.get_by_role_and_label(
+        eframe::egui::accesskit::Role::CheckBox,
+        "Check in the controller ($C) first",
+    )
+    .click_accesskit();
+    h.step();
+    assert!(h.state().check_first, "the check box took the click");
     click(&mut h, "Start");
     run_until(&mut h, "the job", |c| {
         c.session.job.as_ref().is_some_and(|j| j.summary.is_some()) && !c.busy()
@@ -173,6 +181,11 @@ fn an_operator_plans_simulates_validates_and_cuts_a_part_on_the_twin() {
     let c = h.state();
     let job = c.session.job.as_ref().unwrap();
     let summary = job.summary.as_ref().unwrap();
+    assert!(
+        summary.report.checked_lines.is_some_and(|n| n > cuts),
+        "checked {:?} lines",
+        summary.report.checked_lines
+    );
     assert_eq!(summary.report.cuts_done, cuts);
     assert_eq!(job.cuts_done as usize, cuts, "cut k of n reached n");
     assert_eq!(summary.plunges_on_twin, Some(cuts));

@@ -36,6 +36,7 @@ impl Console {
             }
         }
         ui.checkbox(&mut self.home_first, "Home before Start");
+        ui.checkbox(&mut self.check_first, "Check in the controller ($C) first");
         ui.horizontal(|ui| {
             let l = ui.label("warn when the machine is off the twin by");
             ui.add(
