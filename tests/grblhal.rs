@@ -197,6 +197,17 @@ fn assert_knife_up(core: &RealCore, machine: &MachineSettings) {
 
 /// The settings the machine moves with, written to the core (each sent and its `ok`
 /// waited for), as an operator configures a new controller.
+/// A core started at `time_factor` (0: as fast as it goes), connected and given the
+/// default machine's motion settings.
+fn configured_core(dir: &Path, time_factor: u32) -> (RealCore, MachineSettings, SerialMachine) {
+    let core = RealCore::start(dir, time_factor);
+    let machine = MachineSettings::default();
+    let mut m = core.machine();
+    m.connect().expect("connect");
+    configure(&mut m, &machine);
+    (core, machine, m)
+}
+
 fn configure(m: &mut dyn Machine, machine: &MachineSettings) {
     for (k, v) in driver::grbl::motion_settings(&MotionSettings::for_machine(machine)) {
         m.command(&format!("${k}={v:.3}"))
@@ -327,11 +338,7 @@ fn the_real_core_says_what_it_is_and_keeps_the_settings_written_to_it() {
 #[test]
 fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
     let dir = scratch("grblhal-job");
-    let core = RealCore::start(&dir, 0);
-    let machine = MachineSettings::default();
-    let mut m = core.machine();
-    m.connect().expect("connect");
-    configure(&mut m, &machine);
+    let (core, machine, mut m) = configured_core(&dir, 0);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     assert!(cuts > 15, "{cuts}");
     let report = run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect("run");
@@ -350,11 +357,7 @@ fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
 fn a_stop_mid_job_on_the_real_core_ends_knife_up_and_the_resume_cuts_the_rest_once() {
     // Real time, so that the stop lands in the middle of the motion.
     let dir = scratch("grblhal-stop");
-    let core = RealCore::start(&dir, 1);
-    let machine = MachineSettings::default();
-    let mut m = core.machine();
-    m.connect().expect("connect");
-    configure(&mut m, &machine);
+    let (core, machine, mut m) = configured_core(&dir, 1);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     let stop = Arc::new(AtomicBool::new(false));
     let mut opts = options(&dir, &machine);
@@ -403,11 +406,7 @@ fn the_twin_times_a_planned_job_as_the_real_core_runs_it() {
     // for the program against the twin's estimate (sim::machine) for the same program
     // and settings.
     let dir = scratch("grblhal-time");
-    let core = RealCore::start(&dir, 1);
-    let machine = MachineSettings::default();
-    let mut m = core.machine();
-    m.connect().expect("connect");
-    configure(&mut m, &machine);
+    let (core, machine, mut m) = configured_core(&dir, 1);
     let (program, job, _, _) = planned_job(&machine);
     let t_start = core.steps().last().map_or(0.0, |s| s.t_s);
     run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect("run");
@@ -534,11 +533,7 @@ fn an_error_mid_job_on_the_real_core_stops_knife_up_with_the_cuts_it_made() {
     // motion has freed room: cuts have run when the error comes. grblHAL latches the
     // error (nothing after it runs until a reset).
     let dir = scratch("grblhal-error");
-    let core = RealCore::start(&dir, 0);
-    let machine = MachineSettings::default();
-    let mut m = core.machine();
-    m.connect().expect("connect");
-    configure(&mut m, &machine);
+    let (core, machine, mut m) = configured_core(&dir, 0);
     let (program, _, z_bottom, cuts) = planned_plate(&machine, [200.0, 140.0]);
     assert!(cuts > 40, "{cuts} cuts: not past the planner");
     let mut lines: Vec<&str> = program.lines().collect();
@@ -578,11 +573,7 @@ fn an_error_mid_job_on_the_real_core_stops_knife_up_with_the_cuts_it_made() {
 #[test]
 fn a_checked_run_on_the_real_core_refuses_a_bad_line_unmoved_then_cuts_every_cut_once() {
     let dir = scratch("grblhal-check");
-    let core = RealCore::start(&dir, 0);
-    let machine = MachineSettings::default();
-    let mut m = core.machine();
-    m.connect().expect("connect");
-    configure(&mut m, &machine);
+    let (core, machine, mut m) = configured_core(&dir, 0);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     let mut opts = options(&dir, &machine);
     opts.check_first = true;
