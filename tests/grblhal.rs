@@ -186,9 +186,25 @@ fn plunges(steps: &[StepSample], z_bottom: f64) -> Vec<[f64; 2]> {
     out
 }
 
+/// The core's step report in work coordinates: machine − `offset`.
+fn in_work(steps: Vec<StepSample>, offset: [f64; 4]) -> Vec<StepSample> {
+    steps
+        .into_iter()
+        .map(|s| StepSample {
+            t_s: s.t_s,
+            xyz_mm: std::array::from_fn(|i| s.xyz_mm[i] - offset[i]),
+        })
+        .collect()
+}
+
 /// The core's own last position has the knife at safe Z or above.
 fn assert_knife_up(core: &RealCore, machine: &MachineSettings) {
-    let last = core.steps().last().copied().expect("steps");
+    assert_knife_up_in(&core.steps(), machine)
+}
+
+/// ... from its step report.
+fn assert_knife_up_in(steps: &[StepSample], machine: &MachineSettings) {
+    let last = steps.last().copied().expect("steps");
     assert!(
         last.xyz_mm[2] >= machine.safe_z_mm - 0.01,
         "knife at {last:?}"
@@ -355,9 +371,17 @@ fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
 
 #[test]
 fn a_stop_mid_job_on_the_real_core_ends_knife_up_and_the_resume_cuts_the_rest_once() {
-    // Real time, so that the stop lands in the middle of the motion.
+    // Real time, so that the stop lands in the middle of the motion. Under a work offset
+    // that puts the whole job in negative machine space (as on a homed stock machine):
+    // the core moves in machine coordinates, the program, the journal and the knife-up
+    // check are in work coordinates.
     let dir = scratch("grblhal-stop");
     let (core, machine, mut m) = configured_core(&dir, 1);
+    const G54: [f64; 4] = [-400.0, -300.0, -80.0, 0.0];
+    m.set_work_origin(G54).expect("G10 L2 P1");
+    let st = m.status().expect("status");
+    assert_eq!(st.wco, G54, "the core reports the offset set");
+    let steps = || in_work(core.steps(), G54);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     let stop = Arc::new(AtomicBool::new(false));
     let mut opts = options(&dir, &machine);
@@ -379,21 +403,28 @@ fn a_stop_mid_job_on_the_real_core_ends_knife_up_and_the_resume_cuts_the_rest_on
     assert!(*knife_up, "{err}");
     assert!(*cuts_done >= 5 && *cuts_done < cuts, "{err}");
     // The journal names exactly the cuts the core carried out, and the knife is up.
-    let done = plunges(&core.steps(), z_bottom);
+    let done = plunges(&steps(), z_bottom);
     let journal = Journal::load(&opts.journal).expect("journal");
     assert_eq!(
         journal.cuts_done,
         done.len(),
         "{err}; the core plunged {done:?}"
     );
-    assert_knife_up(&core, &machine);
+    assert_eq!(journal.work_offset_mm, Some(G54));
+    assert!(
+        core.steps()
+            .iter()
+            .all(|s| s.xyz_mm.iter().all(|&x| x <= 1e-9)),
+        "the core moved in negative machine space"
+    );
+    assert_knife_up_in(&steps(), &machine);
     // The resume (a new connection) cuts the rest, none twice.
     drop(m);
     let mut m = core.machine();
     opts.stop = None;
     let report = resume_job(&mut m, &job, &opts.journal, &opts, &mut |_| {}).expect("resume");
     assert_eq!(report.cuts_done, cuts);
-    let done = plunges(&core.steps(), z_bottom);
+    let done = plunges(&steps(), z_bottom);
     assert!(
         same_places(&done, &job_plunges(&job)),
         "the core plunged at {done:?}"
@@ -456,14 +487,26 @@ fn homing_on_the_real_core_without_switches_is_an_alarm_explained_and_unlock_cle
         assert!(t0.elapsed() < Duration::from_secs(5), "still {st:?}");
         std::thread::sleep(Duration::from_millis(100));
     }
+    // With homing on, the core's machine space is -200..0 (its factory travel): the plate's
+    // program, all positive, fits only through a work offset, and without one it is
+    // refused before anything moves, the offset named.
+    let machine = MachineSettings::default();
+    let (_, job, _, _) = planned_job(&machine);
+    let err = run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {})
+        .expect_err("outside the machine space");
+    assert!(
+        err.to_string().contains("machine space after homing")
+            && err.to_string().contains("work offset 0.000,0.000,0.000"),
+        "{err}"
+    );
+    m.set_work_origin([-200.0, -200.0, -10.0, 0.0])
+        .expect("G10 L2 P1");
     // With the start-up lock on as well (`$22=5`: bits 0 and 2 of grblHAL's homing
     // flags) the core starts locked; a job homes first, and says why it cannot.
     m.command("$22=5").expect("start-up lock");
     m.reset().expect("reset");
     let st = m.status().expect("status");
     assert_eq!(st.state, driver::grbl::State::Alarm, "locked at start");
-    let machine = MachineSettings::default();
-    let (_, job, _, _) = planned_job(&machine);
     let err =
         run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect_err("homing fails");
     assert!(err.to_string().contains("ALARM:9"), "{err}");

@@ -47,11 +47,32 @@ enum Rig {
 }
 
 fn controller(faults: Faults, rx: usize) -> Controller {
+    controller_shifted(faults, rx, [0.0; 4])
+}
+
+/// Stock GRBL 1.1 (an Arduino's): 15 planner blocks, a 128-byte receive buffer, and no
+/// error latch: after an `error:N` the lines after it run.
+fn controller_grbl(faults: Faults) -> Controller {
+    let mut cfg = ControllerConfig::new(
+        &MachineSettings::default(),
+        scenes::machine::Knife::default(),
+    );
+    cfg.flavour = driver::grbl::Flavour::Grbl;
+    cfg.planner_blocks = 15;
+    cfg.rx_buffer_bytes = 128;
+    Controller::new(cfg, faults)
+}
+
+/// A controller whose stored G54 puts the work origin `shift` away from the table's
+/// corner (as an operator sets it).
+fn controller_shifted(faults: Faults, rx: usize, shift: [f64; 4]) -> Controller {
     let mut cfg = ControllerConfig::new(
         &MachineSettings::default(),
         scenes::machine::Knife::default(),
     );
     cfg.rx_buffer_bytes = rx;
+    let o = cfg.default_work_offset_mm();
+    cfg.work_offset_mm = Some(std::array::from_fn(|i| o[i] + shift[i]));
     Controller::new(cfg, faults)
 }
 
@@ -64,12 +85,20 @@ fn serial(link: &Path) -> SerialMachine {
 
 impl Rig {
     fn twin(faults: Faults) -> Rig {
-        let mut t = TwinMachine::new(controller(faults, 1024));
+        Rig::twin_on(controller(faults, 1024))
+    }
+
+    fn twin_on(ctl: Controller) -> Rig {
+        let mut t = TwinMachine::new(ctl);
         t.watchdog_s = 0.5;
         Rig::Twin(t)
     }
 
     fn serial(faults: Faults, dir: &Path, rx: usize) -> Rig {
+        Rig::serial_on(controller(faults, rx), dir)
+    }
+
+    fn serial_on(ctl: Controller, dir: &Path) -> Rig {
         let link = dir.join("tty");
         let server = TwinServer::start(
             ServeConfig {
@@ -78,7 +107,7 @@ impl Rig {
                 speed: f64::INFINITY,
                 replug_after_s: 0.2,
             },
-            controller(faults, rx),
+            ctl,
         )
         .expect("serve");
         Rig::Serial(Some(serial(&link)), server, link)
@@ -116,9 +145,10 @@ impl Rig {
         }
     }
 
+    /// Where the head is, in work coordinates.
     fn position(&self) -> [f64; 4] {
         match self {
-            Rig::Twin(t) => t.controller().position(),
+            Rig::Twin(t) => t.controller().work_position(),
             Rig::Serial(_, s, _) => {
                 std::thread::sleep(Duration::from_millis(60));
                 s.state().position
@@ -215,8 +245,14 @@ fn fault_then_resume(rig: &mut Rig, dir: &Path, expect_knife_up: bool) {
     assert_eq!(journal.cuts_done, *cuts_done);
     assert!(journal.fault.is_some());
     let done = rig.plunges();
-    // The journal names exactly the cuts the machine carried out.
-    assert_eq!(journal.cuts_done, done.len(), "{name}: {err}");
+    // The journal names exactly the cuts the machine carried out (in order, and any that
+    // ran past a refused line on a controller without an error latch).
+    assert_eq!(
+        journal.cuts_done + journal.cuts_done_beyond.len(),
+        done.len(),
+        "{name}: {err}; beyond {:?}",
+        journal.cuts_done_beyond
+    );
     assert!(
         journal.cuts_done > 0 && journal.cuts_done < 300,
         "{name}: {}",
@@ -237,7 +273,12 @@ fn fault_then_resume(rig: &mut Rig, dir: &Path, expect_knife_up: bool) {
     assert_eq!(report.cuts_done, 300);
     assert_eq!(report.resumed_after, Some(journal.cuts_done));
     assert_eq!(report.homed, !expect_knife_up);
-    let cuts = cut_indices(&j, &rig.plunges());
+    let mut cuts = cut_indices(&j, &rig.plunges());
+    if !journal.cuts_done_beyond.is_empty() {
+        // Cuts that ran past a refused line came before it; the resume made the refused
+        // one after them.
+        cuts.sort_unstable();
+    }
     assert_eq!(
         cuts,
         (0..300).collect::<Vec<_>>(),
@@ -345,6 +386,124 @@ fn a_program_outside_the_travel_is_refused_before_anything_moves() {
 }
 
 #[test]
+fn a_stop_and_resume_under_an_operators_work_offset_cut_every_cut_once() {
+    // The operator's G54 puts the program 7.5 mm along X, 4 mm back along Y and 2 mm up
+    // from the table's corner: the positions the journal keeps, the knife-up check and
+    // the resume's place in the job are all in work coordinates.
+    let dir = scratch("driver-offset-fault");
+    let faults = Faults {
+        error_on_line: Some((400, 20)),
+        ..Faults::default()
+    };
+    let shift = [7.5, -4.0, 2.0, 0.0];
+    for mut rig in [
+        Rig::twin_on(controller_shifted(faults.clone(), 1024, shift)),
+        Rig::serial_on(controller_shifted(faults.clone(), 1024, shift), &dir),
+    ] {
+        fault_then_resume(&mut rig, &dir, true);
+    }
+}
+
+#[test]
+fn an_error_on_grbl_1_1_which_runs_on_past_it_stops_with_the_cuts_it_made() {
+    // GRBL 1.1 does not latch an error: the lines after the refused one run until the
+    // driver's feed hold. The journal must count what ran, not what was acknowledged
+    // before the error.
+    let dir = scratch("driver-grbl11");
+    let faults = Faults {
+        error_on_line: Some((400, 20)),
+        ..Faults::default()
+    };
+    for mut rig in [
+        Rig::twin_on(controller_grbl(faults.clone())),
+        Rig::serial_on(controller_grbl(faults.clone()), &dir),
+    ] {
+        fault_then_resume(&mut rig, &dir, true);
+    }
+}
+
+#[test]
+fn a_resume_under_another_work_offset_is_refused_until_it_is_set_back() {
+    let dir = scratch("driver-offset-changed");
+    for mut rig in [
+        Rig::twin(Faults {
+            error_on_line: Some((200, 20)),
+            ..Faults::default()
+        }),
+        Rig::serial(
+            Faults {
+                error_on_line: Some((200, 20)),
+                ..Faults::default()
+            },
+            &dir,
+            1024,
+        ),
+    ] {
+        let name = rig.name();
+        let j = job(100);
+        let opts = options(&dir);
+        let _ = std::fs::remove_file(&opts.journal);
+        run_job(rig.machine(), &j, &opts, &mut |_| {}).expect_err("stopped");
+        let journal = Journal::load(&opts.journal).expect("journal");
+        let was = journal
+            .work_offset_mm
+            .expect("the journal keeps the offset");
+        let done = rig.plunges().len();
+        // The operator touches off again, 1 mm away.
+        let m = rig.machine();
+        m.set_work_origin([was[0] + 1.0, was[1], was[2], was[3]])
+            .expect("G10");
+        let e = resume_job(rig.machine(), &j, &opts.journal, &opts, &mut |_| {})
+            .expect_err("another offset");
+        assert!(
+            matches!(e, RunError::WorkOffsetChanged { .. }),
+            "{name}: {e}"
+        );
+        assert!(e.to_string().contains("set the offset back"), "{name}: {e}");
+        assert_eq!(rig.plunges().len(), done, "{name}: nothing moved");
+        rig.machine().set_work_origin(was).expect("G10 back");
+        let r = resume_job(rig.machine(), &j, &opts.journal, &opts, &mut |_| {})
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(r.cuts_done, 100);
+        assert_eq!(
+            cut_indices(&j, &rig.plunges()),
+            (0..100).collect::<Vec<_>>()
+        );
+    }
+}
+
+#[test]
+fn the_travel_check_follows_the_work_offset_into_machine_space() {
+    // X1480 fits the 1500 mm travel from the table's corner, but not with the work origin
+    // 30 mm along X: the machine would have to go 10 mm past its end.
+    let text = "G21 G90\nG0 Z5\nG0 X1480 Y100\nG1 Z-12 F9000\nG0 Z5\n";
+    let j = Job::parse(
+        "edge.nc",
+        text,
+        &MotionSettings::for_machine(&MachineSettings::default()),
+        [0.0; 4],
+    )
+    .expect("job");
+    let dir = scratch("driver-travel-offset");
+    let mut rig = Rig::twin(Faults::default());
+    run_job(rig.machine(), &j, &options(&dir), &mut |_| {}).expect("fits");
+    let mut rig = Rig::twin_on(controller_shifted(
+        Faults::default(),
+        1024,
+        [30.0, 0.0, 0.0, 0.0],
+    ));
+    let e = run_job(rig.machine(), &j, &options(&dir), &mut |_| {}).expect_err("refused");
+    let text = e.to_string();
+    assert!(
+        text.contains("edge.nc: line 3 moves X to 1480.000"),
+        "{text}"
+    );
+    assert!(text.contains("-30.000..1470.000"), "{text}");
+    assert!(text.contains("work offset -1470.000"), "{text}");
+    assert!(rig.plunges().is_empty());
+}
+
+#[test]
 fn a_journal_for_another_program_is_refused() {
     let dir = scratch("driver-wrong-journal");
     let mut rig = Rig::twin(Faults::default());
@@ -420,7 +579,7 @@ fn any_sender_can_drive_twin_serve() {
 }
 
 #[test]
-fn work_offsets_shift_the_program_on_both_machines() {
+fn work_offsets_shift_the_program_in_negative_machine_space_on_both_machines() {
     let dir = scratch("driver-offset");
     for mut rig in [
         Rig::twin(Faults::default()),
@@ -432,11 +591,30 @@ fn work_offsets_shift_the_program_on_both_machines() {
         // Locked at power-on: motion is refused until homed.
         assert!(m.command("G0 X5").is_err(), "{name}");
         m.home().expect("home");
-        m.set_work_origin([10.0, 20.0, 0.0, 0.0]).expect("G10");
+        // Stock GRBL's machine space: negative after homing, the program's frame through
+        // the stored G54 (work X0 Y0 on the table's corner).
+        let st = m.status().expect("status");
+        assert!(st.wco_known, "{name}: the offset is read on connecting");
+        assert!(
+            st.mpos[..3].iter().all(|&x| x <= 1e-9),
+            "{name}: {:?}",
+            st.mpos
+        );
+        for (got, want) in st.work().iter().zip([0.0, 0.0, 100.0, 0.0]) {
+            assert!((got - want).abs() < 1e-3, "{name}: {:?}", st.work());
+        }
+        // The operator moves the work origin 10 mm along X and 20 mm along Y.
+        let g54 = st.wco;
+        m.set_work_origin([g54[0] + 10.0, g54[1] + 20.0, g54[2], 0.0])
+            .expect("G10");
         m.command("G0 X5 Y5 Z5 A30").expect("move");
         let st = m.status().expect("status");
         assert_eq!(st.state, driver::grbl::State::Idle, "{name}");
-        for (got, want) in st.mpos.iter().zip([15.0, 25.0, 5.0, 30.0]) {
+        for (got, want) in st.work().iter().zip([5.0, 5.0, 5.0, 30.0]) {
+            assert!((got - want).abs() < 1e-3, "{name}: {:?}", st.work());
+        }
+        let want = [g54[0] + 15.0, g54[1] + 25.0, g54[2] + 5.0, 30.0];
+        for (got, want) in st.mpos.iter().zip(want) {
             assert!((got - want).abs() < 1e-3, "{name}: {:?}", st.mpos);
         }
         // Real-time commands when idle change nothing; a reset leaves it idle.

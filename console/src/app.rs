@@ -458,7 +458,7 @@ impl Console {
                 }
                 Event::End => running.step = None,
                 Event::Warn(w) => self.say(Level::Warn, w),
-                Event::Position(t, mpos) => self.position(t, mpos),
+                Event::Position(t, work_mm) => self.position(t, work_mm),
                 Event::Done(r) => done = Some(r),
             }
         }
@@ -483,14 +483,14 @@ impl Console {
         )
     }
 
-    fn position(&mut self, t: f64, mpos: [f64; 4]) {
+    fn position(&mut self, t: f64, work_mm: [f64; 4]) {
         let m = self.machine();
-        let mut knife =
-            m.knife_for_head(Vec2::new(mpos[0], mpos[1]), mpos[3]) - m.machine_from_block();
+        let mut knife = m.knife_for_head(Vec2::new(work_mm[0], work_mm[1]), work_mm[3])
+            - m.machine_from_block();
         // Against where the twin's simulation of the same program has the head at this
         // moment of the job (a fresh job: a resume starts part way through it).
         if let Some(live) = &mut self.live {
-            let o = live.observe(t, mpos);
+            let o = live.observe(t, work_mm);
             knife = o.knife_in_block;
             self.deviation.push((o.job_time_s, o.deviation_mm));
             if self.deviation.len() > 20_000 {
@@ -498,7 +498,7 @@ impl Console {
             }
         }
         if let Some(j) = &mut self.session.job {
-            j.position = Some((t, mpos));
+            j.position = Some((t, work_mm));
             if j.trail.len() < 100_000 {
                 j.trail.push([knife.x, knife.y]);
             }

@@ -96,8 +96,8 @@ impl Progress for ChannelProgress {
     fn warn(&self, message: &str) {
         self.send(Event::Warn(message.to_string()))
     }
-    fn machine_position(&self, time_s: f64, mpos: [f64; 4]) {
-        self.send(Event::Position(time_s, mpos))
+    fn machine_position(&self, time_s: f64, work_mm: [f64; 4]) {
+        self.send(Event::Position(time_s, work_mm))
     }
     fn cancelled(&self) -> bool {
         self.cancel.is_set()

@@ -24,9 +24,18 @@ use sim::machine::{
 use std::collections::{BTreeSet, VecDeque};
 
 /// What the emulated controller is.
+///
+/// Its machine space is stock GRBL's: homing (`$22=1`) sends X and Y towards the table's
+/// corner and Z up (`$23=3`), and the machine position is negative, `-travel..0` on each
+/// axis. The program's frame (honeycut's machine frame: the table's corner at X0 Y0) is
+/// work coordinates, through the G54 offset the controller keeps: by default the one that
+/// puts work X0 Y0 on the table's corner and work Z where `motion` says.
 #[derive(Clone, Debug)]
 pub struct ControllerConfig {
+    /// Rates, accelerations and the travel in the program's frame with the default G54.
     pub motion: MotionSettings,
+    /// The G54 offset stored at power-on (machine = work + offset); None for the default.
+    pub work_offset_mm: Option<[f64; 4]>,
     pub machine: MachineSettings,
     pub flavour: Flavour,
     /// Planner blocks the sender can fill (`[OPT:…,blocks,…]`, `Bf:` counts them free).
@@ -48,6 +57,7 @@ impl ControllerConfig {
     pub fn new(machine: &MachineSettings, knife: Knife) -> Self {
         ControllerConfig {
             motion: MotionSettings::for_machine(machine),
+            work_offset_mm: None,
             machine: machine.clone(),
             flavour: Flavour::GrblHal,
             planner_blocks: 35,
@@ -57,6 +67,23 @@ impl ControllerConfig {
             block: None,
             knife,
         }
+    }
+
+    /// The G54 offset that makes work coordinates the program's frame: machine space is
+    /// `-travel..0`, so machine = work − (the travel's upper end).
+    pub fn default_work_offset_mm(&self) -> [f64; 4] {
+        let a = &self.motion.axes;
+        [-a[0].max, -a[1].max, -a[2].max, 0.0]
+    }
+
+    /// The travel in the machine's own frame (negative space).
+    fn machine_motion(&self) -> MotionSettings {
+        let mut m = self.motion.clone();
+        for (ax, o) in m.axes.iter_mut().zip(self.default_work_offset_mm()) {
+            ax.min += o;
+            ax.max += o;
+        }
+        m
     }
 }
 
@@ -96,6 +123,7 @@ pub enum LinkFault {
 pub struct ExecutedPlunge {
     /// Machine time at the bottom, s.
     pub time_s: f64,
+    /// The head and the knife at the bottom, in work coordinates (the program's frame).
     pub head: [f64; 2],
     pub a_deg: f64,
     pub z_mm: f64,
@@ -135,6 +163,10 @@ pub struct Controller {
     check_mode: bool,
     /// Work coordinate offset (G10 L2 P1): machine = work + offset.
     wco: [f64; 4],
+    /// The travel in machine coordinates.
+    machine_motion: MotionSettings,
+    /// The offset changed: the next status report carries it (as grblHAL does).
+    wco_news: bool,
     /// The motion limits shifted into work coordinates.
     work_motion: MotionSettings,
     time_s: f64,
@@ -161,7 +193,9 @@ fn twin_error_code(e: &TwinError) -> u16 {
 
 impl Controller {
     pub fn new(cfg: ControllerConfig, faults: Faults) -> Self {
-        let home = Self::home_position(&cfg);
+        let machine_motion = cfg.machine_motion();
+        let home = Self::home_position(&machine_motion);
+        let wco = cfg.work_offset_mm.unwrap_or(cfg.default_work_offset_mm());
         let walls = WallIndex::new(cfg.block.as_ref().unwrap_or(&Block::empty(Vec::new())));
         let mut c = Controller {
             alarm: cfg.homing_required.then_some(11),
@@ -173,7 +207,9 @@ impl Controller {
             hold: false,
             latched_error: None,
             check_mode: false,
-            wco: [0.0; 4],
+            wco,
+            machine_motion,
+            wco_news: false,
             work_motion: MotionSettings {
                 axes: [sim::machine::Axis {
                     max_rate: 0.0,
@@ -193,14 +229,14 @@ impl Controller {
             severed: BTreeSet::new(),
             walls,
         };
-        c.set_wco([0.0; 4]);
+        c.set_wco(wco);
         c.greet();
         c
     }
 
     fn set_wco(&mut self, wco: [f64; 4]) {
         self.wco = wco;
-        self.work_motion = self.cfg.motion.clone();
+        self.work_motion = self.machine_motion.clone();
         for (ax, o) in self.work_motion.axes.iter_mut().zip(wco) {
             ax.min -= o;
             ax.max -= o;
@@ -236,12 +272,19 @@ impl Controller {
             return "error:8".into();
         }
         self.set_wco(wco);
+        self.wco_news = true;
         "ok".into()
     }
 
-    /// Where homing leaves the head: X and Y at 0, Z at the top of its travel, A at 0.
-    fn home_position(cfg: &ControllerConfig) -> [f64; 4] {
-        [0.0, 0.0, cfg.motion.axes[2].max, 0.0]
+    /// Where homing leaves the head (machine coordinates): X and Y at the table's corner
+    /// (the low end of their travel), Z at the top (0), A at 0.
+    fn home_position(machine: &MotionSettings) -> [f64; 4] {
+        [
+            machine.axes[0].min,
+            machine.axes[1].min,
+            machine.axes[2].max,
+            0.0,
+        ]
     }
 
     fn greet(&mut self) {
@@ -277,8 +320,19 @@ impl Controller {
         &self.severed
     }
 
+    /// The machine position (the controller's own frame: negative after homing).
     pub fn position(&self) -> [f64; 4] {
         self.pos
+    }
+
+    /// The position in work coordinates (the program's frame).
+    pub fn work_position(&self) -> [f64; 4] {
+        std::array::from_fn(|i| self.pos[i] - self.wco[i])
+    }
+
+    /// The work coordinate offset (machine = work + offset).
+    pub fn work_offset(&self) -> [f64; 4] {
+        self.wco
     }
 
     pub fn time_s(&self) -> f64 {
@@ -327,7 +381,8 @@ impl Controller {
                 rx_free as u32,
             )),
             feed_speed: Some((feed, 0.0)),
-            wco: (self.reports % 10 == 1).then(|| self.wco.to_vec()),
+            wco: (self.reports % 10 == 1 || std::mem::take(&mut self.wco_news))
+                .then(|| self.wco.to_vec()),
             overrides: (self.reports % 10 == 1).then_some((100, 100, 100)),
             ..StatusReport::default()
         }
@@ -389,6 +444,7 @@ impl Controller {
             "$20=1".to_string(),
             "$21=0".to_string(),
             "$22=1".to_string(),
+            "$23=3".to_string(),
         ];
         v.extend(
             grbl::motion_settings(&self.cfg.motion)
@@ -418,13 +474,29 @@ impl Controller {
                 self.say(&axes);
                 self.say("ok");
             }
+            "$#" => {
+                let list = |v: &[f64]| {
+                    v.iter()
+                        .map(|x| format!("{x:.3}"))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                };
+                let g54 = format!("[G54:{}]", list(&self.wco));
+                self.say(&g54);
+                for g in ["G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92"] {
+                    self.say(&format!("[{g}:{}]", list(&[0.0; 4])));
+                }
+                self.say("[TLO:0.000]");
+                self.say("[PRB:0.000,0.000,0.000,0.000:0]");
+                self.say("ok");
+            }
             "$G" => {
                 self.say("[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]");
                 self.say("ok");
             }
             "$H" if !idle => self.say("error:8"),
             "$H" => {
-                let home = Self::home_position(&self.cfg);
+                let home = Self::home_position(&self.machine_motion);
                 self.time_s += 2.0;
                 self.pos = home;
                 self.interp = Interpreter::new(home);
@@ -640,17 +712,19 @@ impl Controller {
 
     fn record_plunge(&mut self, mv: &LineMove) {
         let m = &self.cfg.machine;
-        let head = Vec2::new(mv.to[0], mv.to[1]);
-        let knife = m.knife_for_head(head, mv.to[3])
-            - Vec2::new(m.block_origin_mm[0], m.block_origin_mm[1]);
-        let (p, q) = self.cfg.knife.edge(knife, mv.to[3].to_radians());
+        // The program's frame: work coordinates.
+        let to: [f64; 4] = std::array::from_fn(|i| mv.to[i] - self.wco[i]);
+        let head = Vec2::new(to[0], to[1]);
+        let knife =
+            m.knife_for_head(head, to[3]) - Vec2::new(m.block_origin_mm[0], m.block_origin_mm[1]);
+        let (p, q) = self.cfg.knife.edge(knife, to[3].to_radians());
         let severed = self.walls.walls_crossed(p, q);
         self.severed.extend(severed.iter().copied());
         self.plunges.push(ExecutedPlunge {
             time_s: self.time_s,
             head: [head.x, head.y],
-            a_deg: mv.to[3],
-            z_mm: mv.to[2],
+            a_deg: to[3],
+            z_mm: to[2],
             knife_in_block: knife,
             severed_walls: severed,
         });
@@ -693,7 +767,11 @@ mod tests {
         assert_eq!(s.buffer, Some((2, 1024)));
         c.advance(100.0);
         assert_eq!(c.state(), State::Idle);
-        assert_eq!(c.position(), [100.0, 50.0, 5.0, 0.0]);
+        assert_eq!(c.work_position(), [100.0, 50.0, 5.0, 0.0]);
+        // Stock GRBL's machine space: negative, the program in work coordinates.
+        let (m, o) = (c.position(), c.work_offset());
+        assert!(m[..3].iter().all(|&x| x <= 0.0), "{m:?}");
+        assert!((0..4).all(|i| (m[i] - (c.work_position()[i] + o[i])).abs() < 1e-9));
     }
 
     #[test]

@@ -424,6 +424,81 @@ impl Settings {
     pub fn accel(&self, axis: usize) -> Option<f64> {
         self.get(120 + axis as u16)
     }
+
+    fn bits(&self, n: u16) -> u32 {
+        self.get(n).map_or(0, |v| v.max(0.0) as u32)
+    }
+
+    /// Where a homed controller lets X, Y and Z go, in machine coordinates (A is rotary:
+    /// unlimited). None when homing is off (`$22` bit 0): the machine position is then
+    /// wherever power-on left it and means nothing. The firmware's rule, as in grblHAL's
+    /// `limits_set_work_envelope` and GRBL 1.1's soft limits: machine space is
+    /// `-travel..0` after homing (`$130…$132`); grblHAL with "set machine origin" (`$22`
+    /// bit 3) makes it `0..travel` for an axis that homes towards its minimum (`$23`);
+    /// with hard limits on (`$21`) the pull-off (`$27`) is kept clear of the switches.
+    pub fn machine_envelope(&self, flavour: Flavour) -> Option<([f64; 4], [f64; 4])> {
+        let homing = self.bits(22);
+        if homing & 1 == 0 {
+            return None;
+        }
+        let force_origin = flavour == Flavour::GrblHal && homing & 8 != 0;
+        let towards_min = self.bits(23);
+        let pulloff = if self.bits(21) & 1 != 0 {
+            self.get(27).unwrap_or(0.0).max(0.0)
+        } else {
+            0.0
+        };
+        let mut min = [f64::NEG_INFINITY; 4];
+        let mut max = [f64::INFINITY; 4];
+        for i in 0..3 {
+            let t = self.max_travel(i)?;
+            (min[i], max[i]) = if force_origin && towards_min & (1 << i) != 0 {
+                (0.0, t - pulloff)
+            } else if force_origin {
+                (-t + pulloff, 0.0)
+            } else {
+                (-t + pulloff, -pulloff)
+            };
+        }
+        Some((min, max))
+    }
+}
+
+/// The offsets `$#` reports (`[G54:x,y,z,a]` … `[G59:…]`, `[G92:…]`, `[TLO:z]`) and the
+/// active coordinate system `$G` reports (`[GC:… G54 …]`) as the work coordinate offset:
+/// machine = work + G5x + G92 + tool length (on Z). None without the active system's line.
+pub fn work_offset_from(replies: &[Reply]) -> Option<[f64; 4]> {
+    let values = |v: &str| -> Vec<f64> {
+        v.split(':')
+            .next()
+            .unwrap_or("")
+            .split(',')
+            .map(|x| x.trim().parse().unwrap_or(0.0))
+            .collect()
+    };
+    let find = |key: &str| {
+        replies.iter().find_map(|r| match r {
+            Reply::Feedback(k, v) if k == key => Some(values(v)),
+            _ => None,
+        })
+    };
+    let system = replies
+        .iter()
+        .find_map(|r| match r {
+            Reply::Feedback(k, v) if k == "GC" => v
+                .split_whitespace()
+                .find(|w| w.starts_with("G5") && w.len() == 3)
+                .map(str::to_string),
+            _ => None,
+        })
+        .unwrap_or_else(|| "G54".into());
+    let g5x = find(&system)?;
+    let g92 = find("G92").unwrap_or_default();
+    let tlo = find("TLO").and_then(|v| v.first().copied()).unwrap_or(0.0);
+    let at = |v: &[f64], i: usize| v.get(i).copied().unwrap_or(0.0);
+    Some(std::array::from_fn(|i| {
+        at(&g5x, i) + at(&g92, i) + if i == 2 { tlo } else { 0.0 }
+    }))
 }
 
 /// The `$` settings a GRBL-family controller needs to move as `motion` says: max rates
@@ -559,5 +634,68 @@ mod tests {
         assert!(alarm_message(2).starts_with("Soft limit"));
         assert!(error_message(999).contains("not in"));
         assert!(alarm_loses_position(3) && !alarm_loses_position(2));
+    }
+
+    fn settings(list: &[(u16, &str)]) -> Settings {
+        Settings {
+            raw: list.iter().map(|(k, v)| (*k, v.to_string())).collect(),
+        }
+    }
+
+    #[test]
+    fn the_machine_envelope_follows_the_firmware_homing_rule() {
+        let travel = [(130, "1000"), (131, "800"), (132, "150")];
+        let with = |more: &[(u16, &str)]| {
+            let mut l = travel.to_vec();
+            l.extend_from_slice(more);
+            settings(&l)
+        };
+        // Homing off: the machine position means nothing.
+        assert_eq!(with(&[(22, "0")]).machine_envelope(Flavour::GrblHal), None);
+        // Stock: negative machine space on every axis, whichever way it homes.
+        let (min, max) = with(&[(22, "1"), (23, "3")])
+            .machine_envelope(Flavour::Grbl)
+            .expect("homed");
+        assert_eq!(&min[..3], &[-1000.0, -800.0, -150.0]);
+        assert_eq!(&max[..3], &[0.0, 0.0, 0.0]);
+        assert!(min[3].is_infinite() && max[3].is_infinite());
+        // Hard limits keep the pull-off clear at both ends.
+        let (min, max) = with(&[(21, "1"), (22, "1"), (27, "2")])
+            .machine_envelope(Flavour::GrblHal)
+            .expect("homed");
+        assert_eq!((min[0], max[0]), (-998.0, -2.0));
+        // grblHAL's "set machine origin": positive for the axes that home to their minimum.
+        let (min, max) = with(&[(22, "9"), (23, "3")])
+            .machine_envelope(Flavour::GrblHal)
+            .expect("homed");
+        assert_eq!((min[0], max[0], min[1], max[1]), (0.0, 1000.0, 0.0, 800.0));
+        assert_eq!((min[2], max[2]), (-150.0, 0.0));
+        // GRBL 1.1 has no such setting (bit 3 of its $22 is something else).
+        let (min, _) = with(&[(22, "9"), (23, "3")])
+            .machine_envelope(Flavour::Grbl)
+            .expect("homed");
+        assert_eq!(min[0], -1000.0);
+    }
+
+    #[test]
+    fn the_work_offset_is_the_active_system_plus_g92_and_the_tool_length() {
+        let replies: Vec<Reply> = [
+            "[G54:-1000.000,-800.000,-100.000,0.000]",
+            "[G55:5.000,6.000,7.000,0.000]",
+            "[G92:1.000,2.000,0.000,0.000]",
+            "[TLO:0.500]",
+            "[PRB:0.000,0.000,0.000,0.000:0]",
+            "[GC:G0 G55 G17 G21 G90 G94 M5 M9 T0 F0 S0]",
+        ]
+        .iter()
+        .map(|l| Reply::parse(l))
+        .collect();
+        assert_eq!(work_offset_from(&replies), Some([6.0, 8.0, 7.5, 0.0]));
+        // Without `$G`'s answer: G54.
+        assert_eq!(
+            work_offset_from(&replies[..5]),
+            Some([-999.0, -798.0, -99.5, 0.0])
+        );
+        assert_eq!(work_offset_from(&replies[5..]), None);
     }
 }

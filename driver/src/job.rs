@@ -17,7 +17,7 @@ pub enum JobError {
     },
     #[error("{file}: the program has no motion")]
     Empty { file: String },
-    #[error("{file}: line {line} moves {axis} to {value:.3}, outside the controller's travel {min:.3}..{max:.3} (its $13x settings); move the part or check the settings")]
+    #[error("{file}: line {line} moves {axis} to {value:.3}, outside the travel {min:.3}..{max:.3} in work coordinates ({basis}); move the part or check the settings")]
     OutOfTravel {
         file: String,
         line: usize,
@@ -25,6 +25,8 @@ pub enum JobError {
         value: f64,
         min: f64,
         max: f64,
+        /// Where the limits come from.
+        basis: String,
     },
 }
 
@@ -47,9 +49,15 @@ pub struct Job {
     pub source_line: Vec<usize>,
     /// Planner blocks made by lines `0..i`.
     pub blocks_prefix: Vec<usize>,
-    /// Machine position after each line (work = machine here).
+    /// Position after each line, in work coordinates (the program's own).
     pub end: Vec<[f64; 4]>,
+    /// The position assumed before the first line.
+    pub start: [f64; 4],
     pub cuts: Vec<CutLines>,
+    /// Each cut's number in the whole program (a resumed job has only the cuts left).
+    pub cut_ids: Vec<usize>,
+    /// Cuts in the whole program.
+    pub cuts_in_program: usize,
     /// FNV-1a of the source text: a journal belongs to one program.
     pub program_hash: String,
     /// Z the knife travels at between cuts (before the first plunge).
@@ -98,7 +106,10 @@ impl Job {
             source_line: Vec::new(),
             blocks_prefix: vec![0],
             end: Vec::new(),
+            start,
             cuts: Vec::new(),
+            cut_ids: Vec::new(),
+            cuts_in_program: 0,
             program_hash: fnv1a(program),
             safe_z_mm: start[2],
         };
@@ -148,6 +159,8 @@ impl Job {
                 file: source.to_string(),
             });
         }
+        job.cut_ids = (0..job.cuts.len()).collect();
+        job.cuts_in_program = job.cuts.len();
         Ok(job)
     }
 
@@ -166,10 +179,23 @@ impl Job {
         self.cuts.partition_point(|c| c.retract < lines)
     }
 
-    /// Checks every position against travel limits (machine frame), naming the line.
-    pub fn check_travel(&self, min: [f64; 4], max: [f64; 4]) -> Result<(), JobError> {
+    /// The program's cut number of this job's `k`-th cut (the program's count past the end).
+    pub fn program_cut(&self, k: usize) -> usize {
+        self.cut_ids.get(k).copied().unwrap_or(self.cuts_in_program)
+    }
+
+    /// Checks every position against travel limits in work coordinates, naming the line;
+    /// `basis` says where the limits come from.
+    pub fn check_travel(&self, min: [f64; 4], max: [f64; 4], basis: &str) -> Result<(), JobError> {
+        // An axis is checked from the line that first moves it: until then it stays
+        // wherever the machine stands when the job starts (the start assumed is a guess).
+        let mut moved = [false; 4];
         for (k, p) in self.end.iter().enumerate() {
             for i in 0..4 {
+                moved[i] |= (p[i] - self.start[i]).abs() > 1e-9;
+                if !moved[i] {
+                    continue;
+                }
                 if p[i] < min[i] - 1e-6 || p[i] > max[i] + 1e-6 {
                     return Err(JobError::OutOfTravel {
                         file: self.source.clone(),
@@ -178,6 +204,7 @@ impl Job {
                         value: p[i],
                         min: min[i],
                         max: max[i],
+                        basis: basis.to_string(),
                     });
                 }
             }
@@ -246,20 +273,46 @@ impl Job {
 
     /// The job that finishes this one after `cuts_done` cuts, for a machine standing at
     /// `pos`: the modal preamble (with the feed), the knife to safe Z first, then every
-    /// line from the next cut's approach, keeping their source line numbers.
-    pub fn resume_after(&self, cuts_done: usize, feed_mm_min: f64, pos: [f64; 4]) -> Job {
+    /// line from the next cut's approach, keeping their source line numbers. The cuts in
+    /// `done_beyond` (after `cuts_done`, already carried out: a controller without an
+    /// error latch ran on past a refused line) lose their plunge. Called on the whole
+    /// program.
+    pub fn resume_after(
+        &self,
+        cuts_done: usize,
+        feed_mm_min: f64,
+        pos: [f64; 4],
+        done_beyond: &[usize],
+    ) -> Job {
         let first = self
             .cuts
             .get(cuts_done)
             .map_or(self.lines.len(), |c| c.approach);
         let safe = [pos[0], pos[1], self.safe_z_mm, pos[3]];
+        let skipped: Vec<usize> = done_beyond
+            .iter()
+            .filter(|&&c| c >= cuts_done)
+            .filter_map(|&c| self.cuts.get(c).map(|l| l.plunge))
+            .collect();
+        let kept: Vec<usize> = (first..self.lines.len())
+            .filter(|k| !skipped.contains(k))
+            .collect();
         let mut lines = vec![
             format!("G21 G90 G17 G94 F{feed_mm_min:.0}"),
             format!("G0 Z{:.3}", self.safe_z_mm),
         ];
-        lines.extend(self.lines[first..].iter().cloned());
+        lines.extend(kept.iter().map(|&k| self.lines[k].clone()));
         let mut end = vec![pos, safe];
-        end.extend(self.end[first..].iter().copied());
+        // Without its plunge a cut's retract stays where its approach ended.
+        let mut last = safe;
+        for &k in &kept {
+            last = if skipped.contains(&k.wrapping_sub(1)) {
+                last
+            } else {
+                self.end[k]
+            };
+            end.push(last);
+        }
         // Blocks: a line makes one when it moves the machine (as `parse` counts them).
         let mut blocks_prefix = vec![0];
         let mut prev = pos;
@@ -268,23 +321,32 @@ impl Job {
             blocks_prefix.push(blocks_prefix[blocks_prefix.len() - 1] + usize::from(moves));
             prev = *e;
         }
-        let shift = |k: usize| k - first + 2;
+        let shift = |k: usize| kept.partition_point(|&j| j < k) + 2;
         let mut source_line = vec![0, 0];
-        source_line.extend(self.source_line[first..].iter().copied());
+        source_line.extend(kept.iter().map(|&k| self.source_line[k]));
+        let left: Vec<usize> = (cuts_done.min(self.cuts.len())..self.cuts.len())
+            .filter(|c| !skipped.contains(&self.cuts[*c].plunge))
+            .collect();
         Job {
             source: format!("{} (resumed after cut {cuts_done})", self.source),
             lines,
             source_line,
             blocks_prefix,
             end,
-            cuts: self.cuts[cuts_done.min(self.cuts.len())..]
+            start: pos,
+            cuts: left
                 .iter()
-                .map(|c| CutLines {
-                    approach: shift(c.approach),
-                    plunge: shift(c.plunge),
-                    retract: shift(c.retract),
+                .map(|&c| {
+                    let c = self.cuts[c];
+                    CutLines {
+                        approach: shift(c.approach),
+                        plunge: shift(c.plunge),
+                        retract: shift(c.retract),
+                    }
                 })
                 .collect(),
+            cut_ids: left.iter().map(|&c| self.cut_ids[c]).collect(),
+            cuts_in_program: self.cuts_in_program,
             program_hash: self.program_hash.clone(),
             safe_z_mm: self.safe_z_mm,
         }
@@ -366,9 +428,37 @@ mod tests {
     }
 
     #[test]
+    fn a_cut_done_past_a_refused_line_loses_its_plunge_on_resume() {
+        // Cut 0 was refused, cut 1 ran on past it: the resume cuts 0 and not 1.
+        let j = job();
+        let r = j.resume_after(0, 9000.0, [120.0, 100.0, 5.0, 30.0], &[1]);
+        assert_eq!(r.cuts.len(), 1);
+        assert_eq!(r.cut_ids, vec![0]);
+        assert_eq!(r.cuts_in_program, 2);
+        assert_eq!(r.program_cut(1), 2);
+        let plunges = r.lines.iter().filter(|l| l.starts_with("G1 Z-12")).count();
+        assert_eq!(plunges, 1, "{:?}", r.lines);
+        let m = MachineSettings::default();
+        let again = Job::parse(
+            "r.nc",
+            &r.lines.join("\n"),
+            &MotionSettings::for_machine(&m),
+            [120.0, 100.0, 5.0, 30.0],
+        )
+        .unwrap();
+        // From the plunge of the cut left on, the resumed job is the program it sends.
+        let from = r.cuts[0].plunge;
+        assert_eq!(again.end[from..], r.end[from..]);
+        assert_eq!(
+            (again.cuts[0].plunge, again.cuts[0].retract),
+            (r.cuts[0].plunge, r.cuts[0].retract)
+        );
+    }
+
+    #[test]
     fn a_resumed_job_starts_with_the_knife_up_and_skips_the_done_cuts() {
         let j = job();
-        let r = j.resume_after(1, 9000.0, [100.0, 100.0, -12.0, 0.0]);
+        let r = j.resume_after(1, 9000.0, [100.0, 100.0, -12.0, 0.0], &[]);
         assert_eq!(r.lines[1], "G0 Z5.000");
         assert_eq!(r.lines[2], "G0 X120 Y100 A30");
         assert_eq!(r.cuts.len(), 1);
@@ -400,7 +490,7 @@ mod tests {
         ));
         let j = Job::parse("t.nc", PROGRAM, &m, [0.0; 4]).unwrap();
         let e = j
-            .check_travel([0.0, 0.0, -50.0, -1e9], [110.0, 1000.0, 100.0, 1e9])
+            .check_travel([0.0, 0.0, -50.0, -1e9], [110.0, 1000.0, 100.0, 1e9], "test")
             .unwrap_err();
         assert!(e.to_string().contains("line 9 moves X to 120.000"), "{e}");
     }

@@ -36,8 +36,16 @@ pub struct Journal {
     pub fault: Option<String>,
     /// Whether the knife was seen at safe Z after the stop (None while running).
     pub knife_up: Option<bool>,
-    /// The machine position last reported, X Y Z A.
+    /// The position last reported, X Y Z A, in work coordinates (the program's frame).
     pub position_mm: Option<[f64; 4]>,
+    /// Cuts after `cuts_done` that were carried out all the same (a controller without an
+    /// error latch, GRBL 1.1, runs on past a refused line): the resume skips them.
+    #[serde(default)]
+    pub cuts_done_beyond: Vec<usize>,
+    /// The controller's work offset when the job ran (machine = work + offset): a resume
+    /// under another offset would cut the rest of the part somewhere else, so it refuses.
+    #[serde(default)]
+    pub work_offset_mm: Option<[f64; 4]>,
     /// The controller must be homed before resuming (its position was lost).
     pub needs_homing: bool,
     /// How many times this job has been started (1 = never resumed).
@@ -128,6 +136,8 @@ mod tests {
             fault: Some("ALARM:1".into()),
             knife_up: Some(true),
             position_mm: Some([1.0, 2.0, 5.0, 0.0]),
+            work_offset_mm: None,
+            cuts_done_beyond: Vec::new(),
             needs_homing: false,
             starts: 1,
         };

@@ -58,14 +58,28 @@ impl ControllerInfo {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MachineStatus {
     pub state: State,
-    /// Machine position X, Y, Z, A (mm, degrees).
+    /// Machine position X, Y, Z, A (mm, degrees): the controller's own frame (after
+    /// homing, stock GRBL's machine space is negative).
     pub mpos: [f64; 4],
+    /// The work coordinate offset (`WCO:`, machine = work + offset) last reported; the
+    /// program's coordinates are work coordinates. Zero until the controller reports one
+    /// (every machine reads it on connecting).
+    pub wco: [f64; 4],
+    /// Whether the controller has reported its work offset (else `wco` is zero).
+    pub wco_known: bool,
     /// Planner blocks free, when reported.
     pub planner_free: Option<u32>,
     /// Current feed, units/min.
     pub feed: f64,
     /// Machine time (twin) or wall time since connecting (serial), s.
     pub time_s: f64,
+}
+
+impl MachineStatus {
+    /// The position in work coordinates (the program's frame): machine − offset.
+    pub fn work(&self) -> [f64; 4] {
+        std::array::from_fn(|i| self.mpos[i] - self.wco[i])
+    }
 }
 
 /// Progress while streaming.
@@ -142,10 +156,10 @@ impl MachineError {
     /// its 100-block planner, so every line is acknowledged long before it runs).
     pub fn lines_answered(&self) -> Option<usize> {
         match self {
-            MachineError::Garbled { .. } => Some(1),
-            MachineError::Rejected { .. }
-            | MachineError::Refused { .. }
-            | MachineError::Stopped { .. } => Some(0),
+            // The refused line is answered (by its error) and made no block: count it
+            // with `blocks_without`.
+            MachineError::Garbled { .. } | MachineError::Rejected { .. } => Some(1),
+            MachineError::Refused { .. } | MachineError::Stopped { .. } => Some(0),
             _ => None,
         }
     }
@@ -231,13 +245,31 @@ pub fn machine_status(
     time_s: f64,
 ) -> Option<MachineStatus> {
     let p = r.machine_position(last_wco)?;
+    let wco = r.wco.as_deref().or(last_wco).unwrap_or(&[]);
     Some(MachineStatus {
         state: r.state?,
         mpos: std::array::from_fn(|i| p.get(i).copied().unwrap_or(0.0)),
+        wco: std::array::from_fn(|i| wco.get(i).copied().unwrap_or(0.0)),
+        wco_known: r.wco.is_some() || last_wco.is_some(),
         planner_free: r.buffer.map(|b| b.0),
         feed: r.feed_speed.map_or(0.0, |f| f.0),
         time_s,
     })
+}
+
+/// `blocks_prefix` with line `refused` making no block: the controller refused it. The
+/// count of lines carried out after an error needs it: GRBL 1.1 has no error latch and
+/// runs the lines after the refused one.
+pub fn blocks_without(blocks_prefix: &[usize], refused: Option<usize>) -> Vec<usize> {
+    let Some(r) = refused.filter(|&r| r + 1 < blocks_prefix.len()) else {
+        return blocks_prefix.to_vec();
+    };
+    let made = blocks_prefix[r + 1] - blocks_prefix[r];
+    blocks_prefix
+        .iter()
+        .enumerate()
+        .map(|(i, &b)| if i > r { b - made } else { b })
+        .collect()
 }
 
 /// Lines of a job carried out, from the count of planner blocks acknowledged and those

@@ -45,6 +45,7 @@ pub struct ServeState {
     pub overflows: usize,
     pub plunges: Vec<ExecutedPlunge>,
     pub severed_walls: Vec<usize>,
+    /// The head in work coordinates (the program's frame).
     pub position: [f64; 4],
     pub machine_time_s: f64,
     /// The pty device now behind the link.
@@ -320,7 +321,7 @@ fn serve(
 fn publish(local: &mut ServeState, ctl: &Controller, state: &Mutex<ServeState>) {
     local.plunges = ctl.plunges().to_vec();
     local.severed_walls = ctl.severed_walls().iter().copied().collect();
-    local.position = ctl.position();
+    local.position = ctl.work_position();
     local.machine_time_s = ctl.time_s();
     if let Ok(mut s) = state.lock() {
         let device = local.device.clone().or_else(|| s.device.clone());

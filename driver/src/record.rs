@@ -208,18 +208,18 @@ impl Recorder {
         )
     }
 
-    /// The head at machine time `t_s`: its centre and the knife point (block frame),
-    /// feed and Z.
-    pub fn head(&self, t_s: f64, mpos: [f64; 4], feed_mm_min: f64) -> Result<(), RecordError> {
+    /// The head at machine time `t_s` from its position in work coordinates (the
+    /// program's frame): its centre and the knife point (block frame), feed and Z.
+    pub fn head(&self, t_s: f64, work_mm: [f64; 4], feed_mm_min: f64) -> Result<(), RecordError> {
         self.rec.set_duration_secs("machine_time", t_s);
-        let head = Vec2::new(mpos[0], mpos[1]);
-        let knife = self.machine.knife_for_head(head, mpos[3]);
+        let head = Vec2::new(work_mm[0], work_mm[1]);
+        let knife = self.machine.knife_for_head(head, work_mm[3]);
         self.log(
             "machine/head",
             &Points2D::new([pt(head - self.origin)]).with_radii([2.0f32]),
             false,
         )?;
-        let down = mpos[2] < 0.0;
+        let down = work_mm[2] < 0.0;
         self.log(
             "machine/knife",
             &Points2D::new([pt(knife - self.origin)])
@@ -228,7 +228,7 @@ impl Recorder {
             false,
         )?;
         self.log("scalars/feed_mm_min", &Scalars::single(feed_mm_min), false)?;
-        self.log("scalars/z_mm", &Scalars::single(mpos[2]), false)
+        self.log("scalars/z_mm", &Scalars::single(work_mm[2]), false)
     }
 
     /// Cuts done so far at machine time `t_s`.

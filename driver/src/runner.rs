@@ -120,6 +120,12 @@ pub enum RunError {
         axes: String,
         axis: char,
     },
+    #[error("{journal}: the job ran with the work offset {was} and the controller now has {now}: the rest of the part would be cut somewhere else; set the offset back (G10 L2 P1 X… Y… Z…) and resume, or start the job again", journal = journal.display(), was = fmt_offset(was), now = fmt_offset(now))]
+    WorkOffsetChanged {
+        journal: PathBuf,
+        was: [f64; 4],
+        now: [f64; 4],
+    },
     #[error("{machine} refused line {source_line} of {program} in check mode (nothing moved; the lines after it were not checked): `{text}`: {message}")]
     CheckFailed {
         machine: String,
@@ -138,10 +144,45 @@ pub enum RunError {
     },
 }
 
-/// Travel limits in the machine frame from the controller's `$130…$133` (axis lengths)
-/// and honeycut's machine settings (where each axis starts: X and Y at 0, Z at its
-/// lowest point). A rotary A without a travel setting is unlimited.
-pub fn travel_limits(info: &ControllerInfo, m: &MachineSettings) -> ([f64; 4], [f64; 4]) {
+fn fmt_offset(o: &[f64; 4]) -> String {
+    format!("X{:.3} Y{:.3} Z{:.3} A{:.3}", o[0], o[1], o[2], o[3])
+}
+
+/// The travel a job must keep to, in work coordinates (the program's frame).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Travel {
+    pub min: [f64; 4],
+    pub max: [f64; 4],
+    /// Where the limits come from, for messages.
+    pub basis: String,
+}
+
+/// The travel in work coordinates. A controller that homes (`$22`) knows its machine
+/// space (the firmware's rule: [`grbl::Settings::machine_envelope`]), and the work offset
+/// `wco` (machine = work + offset) carries it into the program's frame. One that does not
+/// home has no machine frame to speak of: then the axis lengths `$130…$132` from
+/// honeycut's machine settings (X and Y from the table's corner, Z from its lowest point).
+/// A rotary A is unlimited.
+pub fn travel_limits(info: &ControllerInfo, m: &MachineSettings, wco: [f64; 4]) -> Travel {
+    if let Some((min, max)) = info.settings.machine_envelope(info.flavour) {
+        let list = |v: [f64; 4]| {
+            v[..3]
+                .iter()
+                .map(|x| format!("{:.3}", x + 0.0))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        return Travel {
+            min: std::array::from_fn(|i| min[i] - wco[i]),
+            max: std::array::from_fn(|i| max[i] - wco[i]),
+            basis: format!(
+                "the controller's machine space after homing {}..{} ($130…$132, $22, $23) less its work offset {}",
+                list(min),
+                list(max),
+                list(wco)
+            ),
+        };
+    }
     let min = [0.0, 0.0, m.z_min_mm, f64::NEG_INFINITY];
     let mut max = [f64::INFINITY; 4];
     for i in 0..3 {
@@ -149,7 +190,21 @@ pub fn travel_limits(info: &ControllerInfo, m: &MachineSettings) -> ([f64; 4], [
             max[i] = min[i] + t;
         }
     }
-    (min, max)
+    Travel {
+        min,
+        max,
+        basis: "the controller's $130…$132 from the table's corner and machine.z_min_mm (homing is off: its machine position means nothing)".into(),
+    }
+}
+
+fn check_travel(
+    job: &Job,
+    info: &ControllerInfo,
+    st: &MachineStatus,
+    m: &MachineSettings,
+) -> Result<(), JobError> {
+    let t = travel_limits(info, m, st.wco);
+    job.check_travel(t.min, t.max, &t.basis)
 }
 
 /// Refuses a program that turns the knife (A) on a controller that says it has no A.
@@ -242,10 +297,9 @@ pub fn run_job(
     let t0 = Instant::now();
     let info = m.connect()?;
     check_axes(m, &info, job)?;
-    let (min, max) = travel_limits(&info, &opts.machine);
-    job.check_travel(min, max)?;
     let mut homed = false;
     let st = m.status()?;
+    check_travel(job, &info, &st, &opts.machine)?;
     if opts.home_first || st.state == State::Alarm {
         m.home()?;
         homed = true;
@@ -272,10 +326,17 @@ pub fn run_job(
         fault: None,
         knife_up: None,
         position_mm: None,
+        work_offset_mm: None,
+        cuts_done_beyond: Vec::new(),
         needs_homing: false,
         starts: 1,
     };
-    let start = m.status()?.mpos;
+    let st = m.status()?;
+    let journal = Journal {
+        work_offset_mm: Some(st.wco),
+        ..journal
+    };
+    let start = st.work();
     let settings_check = check_settings(&info, job, &opts.machine);
     drive(
         m, job, job, 0, journal, start, opts, progress, homed, None, t0,
@@ -309,9 +370,17 @@ pub fn resume_job(
     }
     let info = m.connect()?;
     check_axes(m, &info, job)?;
-    let (min, max) = travel_limits(&info, &opts.machine);
-    job.check_travel(min, max)?;
     let mut st = m.status()?;
+    check_travel(job, &info, &st, &opts.machine)?;
+    if let Some(was) = journal.work_offset_mm {
+        if (0..4).any(|i| (st.wco[i] - was[i]).abs() > 1e-3) {
+            return Err(RunError::WorkOffsetChanged {
+                journal: journal_path.to_path_buf(),
+                was,
+                now: st.wco,
+            });
+        }
+    }
     let mut homed = false;
     if st.state == State::Alarm || journal.needs_homing {
         m.home()?;
@@ -320,13 +389,13 @@ pub fn resume_job(
     } else if let Some(p) = journal.position_mm {
         // Position re-check: has the machine moved since the stop (it runs on what it had
         // buffered when the link dropped)? Then find where in the job it stands.
-        let moved = (0..4).any(|i| (st.mpos[i] - p[i]).abs() > 0.01);
+        let moved = (0..4).any(|i| (st.work()[i] - p[i]).abs() > 0.01);
         if moved {
             let from = job
                 .cuts
                 .get(journal.cuts_done)
                 .map_or(job.lines.len(), |c| c.approach);
-            match job.locate(st.mpos, from, job.lines.len(), p, 0.01, 0) {
+            match job.locate(st.work(), from, job.lines.len(), p, 0.01, 0) {
                 Some(lines) => journal.cuts_done = journal.cuts_done.max(job.cuts_done(lines)),
                 None => {
                     // Somewhere the job never goes: trust nothing but homing.
@@ -356,7 +425,8 @@ pub fn resume_job(
     }
     let done = journal.cuts_done;
     let feed = opts.machine.plunge_feed_mm_min;
-    let resumed = job.resume_after(done, feed, st.mpos);
+    let resumed = job.resume_after(done, feed, st.work(), &journal.cuts_done_beyond);
+    journal.work_offset_mm = Some(st.wco);
     journal.starts += 1;
     journal.fault = None;
     journal.knife_up = None;
@@ -367,7 +437,7 @@ pub fn resume_job(
         job,
         done,
         journal,
-        st.mpos,
+        st.work(),
         opts,
         progress,
         homed,
@@ -431,11 +501,12 @@ fn drive(
             StreamEvent::Held { .. } => {}
             StreamEvent::Executed { lines } => {
                 executed = lines;
-                let done = base + job.cuts_done(lines);
+                let done = job.program_cut(job.cuts_done(lines));
                 if done != journal.cuts_done {
                     journal.cuts_done = done;
-                    journal.cuts_acknowledged = base + job.cuts_through(acked);
-                    journal.position_mm = last.as_ref().map(|s| s.mpos);
+                    journal.cuts_done_beyond.retain(|&c| c > done);
+                    journal.cuts_acknowledged = job.program_cut(job.cuts_through(acked));
+                    journal.position_mm = last.as_ref().map(|s| s.work());
                     if let Err(e) = journal.save(&opts.journal) {
                         journal_error = Some(e);
                         return false;
@@ -462,11 +533,12 @@ fn drive(
     match result {
         Ok(()) => {
             let st = m.status().ok();
-            journal.cuts_done = base + job.cuts.len();
+            journal.cuts_done = job.cuts_in_program;
+            journal.cuts_done_beyond.clear();
             journal.cuts_acknowledged = journal.cuts_done;
             journal.state = JobState::Completed;
-            journal.position_mm = st.as_ref().map(|s| s.mpos);
-            journal.knife_up = st.map(|s| s.mpos[2] >= job.safe_z_mm - 0.01);
+            journal.position_mm = st.as_ref().map(|s| s.work());
+            journal.knife_up = st.map(|s| s.work()[2] >= job.safe_z_mm - 0.01);
             journal.save(&opts.journal)?;
             progress(&Progress {
                 cuts_done: journal.cuts_done,
@@ -491,8 +563,26 @@ fn drive(
         }
         Err(fault) => {
             let stop = safe_stop(m, &fault, job, (executed, held, acked, sent), start, opts);
-            journal.cuts_done = base + job.cuts_done(stop.executed.max(executed));
-            journal.cuts_acknowledged = (base + job.cuts_through(acked)).max(journal.cuts_done);
+            let ran = stop.executed.max(executed);
+            let mut done = job.cuts_done(ran);
+            if let MachineError::Rejected { line, .. } = &fault {
+                // A refused line did not run, though the lines after it may have: GRBL 1.1
+                // has no error latch. The count of lines carried out passes it, so the cuts
+                // from the refused line on are not counted in order; those whose plunge
+                // ran are kept apart, for the resume to skip.
+                if let Some(k) = job.source_line.iter().position(|l| l == line) {
+                    done = done.min(job.cuts_done(k));
+                    for (c, cut) in job.cuts.iter().enumerate().skip(done) {
+                        if cut.plunge > k && cut.plunge < ran {
+                            journal.cuts_done_beyond.push(job.program_cut(c));
+                        }
+                    }
+                }
+            }
+            journal.cuts_done = job.program_cut(done);
+            journal.cuts_acknowledged = job
+                .program_cut(job.cuts_through(acked))
+                .max(journal.cuts_done);
             journal.state = JobState::Stopped;
             journal.fault = Some(fault.to_string());
             journal.knife_up = Some(stop.knife_up);
@@ -567,12 +657,12 @@ fn safe_stop(
     let Some(st) = st else {
         return stop;
     };
-    stop.position = Some(st.mpos);
+    stop.position = Some(st.work());
     // What ran, when the held controller could not say (its queue was flushed by an
     // alarm or a reset, or the link dropped): where the machine stands among the lines
     // sent.
     if held.is_none() {
-        if let Some(k) = job.locate(st.mpos, executed, sent.max(executed), start, 0.01, acked) {
+        if let Some(k) = job.locate(st.work(), executed, sent.max(executed), start, 0.01, acked) {
             stop.executed = stop.executed.max(k);
         }
     }
@@ -590,8 +680,8 @@ fn safe_stop(
     let up = format!("G0 Z{:.3}", job.safe_z_mm.max(opts.machine.safe_z_mm));
     if m.command(&up).is_ok() {
         if let Ok(s) = m.status() {
-            stop.knife_up = s.mpos[2] >= job.safe_z_mm - 0.01;
-            stop.position = Some(s.mpos);
+            stop.knife_up = s.work()[2] >= job.safe_z_mm - 0.01;
+            stop.position = Some(s.work());
         }
     }
     stop

@@ -7,8 +7,8 @@
 use crate::grbl::{self, Reply};
 use crate::job::Job;
 use crate::machine::{
-    classify, executed_lines, machine_status, ControllerInfo, Machine, MachineError, MachineStatus,
-    StreamEvent,
+    blocks_without, classify, executed_lines, machine_status, ControllerInfo, Machine,
+    MachineError, MachineStatus, StreamEvent,
 };
 use std::collections::VecDeque;
 use std::io::{Read, Write};
@@ -237,6 +237,22 @@ impl SerialMachine {
         }
     }
 
+    /// The work offset (the program is in work coordinates): from the status reports,
+    /// which carry `WCO:` in the first one or two after a reset (grblHAL puts the
+    /// overrides first) and then every 10 to 30; else (`$10` without it) from `$#` and `$G`.
+    fn read_work_offset(&mut self) -> Result<(), MachineError> {
+        self.wco = None;
+        for _ in 0..3 {
+            if self.status()?.wco_known {
+                return Ok(());
+            }
+        }
+        let mut replies = self.request_with("$#", 2.0, &|_| true)?;
+        replies.extend(self.request_with("$G", 2.0, &|_| true)?);
+        self.wco = grbl::work_offset_from(&replies).map(|o| o.to_vec());
+        Ok(())
+    }
+
     fn parse_status(&mut self, s: &grbl::StatusReport) -> Option<MachineStatus> {
         if s.wco.is_some() {
             self.wco = s.wco.clone();
@@ -296,6 +312,7 @@ impl Machine for SerialMachine {
         replies.extend(self.request_with("$$", 2.0, &|_| true)?);
         let info = ControllerInfo::from_replies(banner, replies);
         self.info = Some(info.clone());
+        self.read_work_offset()?;
         Ok(info)
     }
 
@@ -315,8 +332,9 @@ impl Machine for SerialMachine {
                 offset[0], offset[1], offset[2], offset[3]
             ),
             2.0,
-        )
-        .map(|_| ())
+        )?;
+        // Read back what the controller now applies (G54 and any G92 or tool offset).
+        self.read_work_offset()
     }
 
     fn status(&mut self) -> Result<MachineStatus, MachineError> {
@@ -358,8 +376,9 @@ impl Machine for SerialMachine {
         let r = self.stream_counting(job, events, &mut acked);
         if let Err(fault) = &r {
             if let Some(extra) = fault.lines_answered() {
+                let refused = matches!(fault, MachineError::Rejected { .. }).then_some(acked);
                 acked += extra;
-                if let Some(lines) = self.hold_and_count(job, &mut acked, events) {
+                if let Some(lines) = self.hold_and_count(job, &mut acked, refused, events) {
                     events(StreamEvent::Held { lines });
                 }
             }
@@ -393,6 +412,7 @@ impl SerialMachine {
         &mut self,
         job: &Job,
         acked: &mut usize,
+        refused: Option<usize>,
         events: &mut dyn FnMut(StreamEvent) -> bool,
     ) -> Option<usize> {
         let planner_blocks = self.info.as_ref()?.planner_blocks;
@@ -419,7 +439,8 @@ impl SerialMachine {
                     );
                     if settled && last_reply.elapsed() > Duration::from_millis(60) {
                         let queued = planner_blocks.saturating_sub(st.planner_free?) as usize;
-                        return Some(executed_lines(&job.blocks_prefix, *acked, queued));
+                        let prefix = blocks_without(&job.blocks_prefix, refused);
+                        return Some(executed_lines(&prefix, *acked, queued));
                     }
                     if st.state == grbl::State::Alarm {
                         return None;

@@ -7,8 +7,8 @@ use crate::emulator::{Accept, Controller, LinkFault};
 use crate::grbl::{self, Reply, State};
 use crate::job::Job;
 use crate::machine::{
-    classify, executed_lines, machine_status, ControllerInfo, Machine, MachineError, MachineStatus,
-    StreamEvent,
+    blocks_without, classify, executed_lines, machine_status, ControllerInfo, Machine,
+    MachineError, MachineStatus, StreamEvent,
 };
 use std::time::Duration;
 
@@ -20,6 +20,8 @@ pub struct TwinMachine {
     pub watchdog_s: f64,
     connected: bool,
     info: Option<ControllerInfo>,
+    /// The work offset last reported (`WCO:`).
+    wco: Option<Vec<f64>>,
 }
 
 impl TwinMachine {
@@ -29,6 +31,7 @@ impl TwinMachine {
             speed: f64::INFINITY,
             watchdog_s: 2.0,
             connected: false,
+            wco: None,
             info: None,
         }
     }
@@ -108,6 +111,21 @@ impl TwinMachine {
         })
     }
 
+    /// The work offset (the program is in work coordinates), as the serial machine reads
+    /// it: from the status reports, else from `$#` and `$G`.
+    fn read_work_offset(&mut self) -> Result<(), MachineError> {
+        self.wco = None;
+        for _ in 0..3 {
+            if self.status()?.wco_known {
+                return Ok(());
+            }
+        }
+        let mut replies = self.request("$#")?;
+        replies.extend(self.request("$G")?);
+        self.wco = grbl::work_offset_from(&replies).map(|o| o.to_vec());
+        Ok(())
+    }
+
     fn run_to_idle(&mut self) {
         while self.ctl.time_to_next_block_s() > 0.0 {
             let dt = self.ctl.time_to_next_block_s();
@@ -147,6 +165,7 @@ impl Machine for TwinMachine {
         replies.extend(self.request("$$")?);
         let info = ControllerInfo::from_replies(banner, replies);
         self.info = Some(info.clone());
+        self.read_work_offset()?;
         Ok(info)
     }
 
@@ -166,7 +185,8 @@ impl Machine for TwinMachine {
         self.expect_ok(&format!(
             "G10 L2 P1 X{:.4} Y{:.4} Z{:.4} A{:.4}",
             offset[0], offset[1], offset[2], offset[3]
-        ))
+        ))?;
+        self.read_work_offset()
     }
 
     fn status(&mut self) -> Result<MachineStatus, MachineError> {
@@ -175,12 +195,15 @@ impl Machine for TwinMachine {
         self.ctl.realtime(grbl::realtime::STATUS, rx);
         let out = self.ctl.take_output();
         let time = self.ctl.time_s();
-        out.iter()
-            .rev()
-            .find_map(|l| match Reply::parse(l) {
-                Reply::Status(s) => machine_status(&s, None, time),
-                _ => None,
-            })
+        let report = out.iter().rev().find_map(|l| match Reply::parse(l) {
+            Reply::Status(s) => Some(s),
+            _ => None,
+        });
+        if let Some(o) = report.as_ref().and_then(|s| s.wco.clone()) {
+            self.wco = Some(o);
+        }
+        report
+            .and_then(|s| machine_status(&s, self.wco.as_deref(), time))
             .ok_or_else(|| {
                 self.ctl.advance(self.watchdog_s);
                 MachineError::Watchdog {
@@ -207,8 +230,12 @@ impl Machine for TwinMachine {
             if let (Some(extra), true) = (fault.lines_answered(), self.connected) {
                 // Feed hold; the held controller's queue tells what ran.
                 self.ctl.realtime(grbl::realtime::FEED_HOLD, 0);
-                let lines =
-                    executed_lines(&job.blocks_prefix, acked + extra, self.ctl.queued_blocks());
+                let refused = matches!(fault, MachineError::Rejected { .. }).then_some(acked);
+                let lines = executed_lines(
+                    &blocks_without(&job.blocks_prefix, refused),
+                    acked + extra,
+                    self.ctl.queued_blocks(),
+                );
                 events(StreamEvent::Held { lines });
             }
         }

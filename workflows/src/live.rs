@@ -69,23 +69,23 @@ impl LiveView {
         self.twin.cycle_time_s
     }
 
-    /// Takes in a report: the controller's time and position (machine frame).
-    pub fn observe(&mut self, time_s: f64, mpos: [f64; 4]) -> Observation {
+    /// Takes in a report: the controller's time and position in work coordinates (the program's frame).
+    pub fn observe(&mut self, time_s: f64, work_mm: [f64; 4]) -> Observation {
         let t0 = *self.t0.get_or_insert(time_s);
         let job_time_s = time_s - t0;
         let expected = self.twin.state_at(job_time_s);
         let deviation_mm =
-            ((expected[0] - mpos[0]).powi(2) + (expected[1] - mpos[1]).powi(2)).sqrt();
+            ((expected[0] - work_mm[0]).powi(2) + (expected[1] - work_mm[1]).powi(2)).sqrt();
         self.worst_deviation_mm = self.worst_deviation_mm.max(deviation_mm);
         let knife_in_block = self
             .machine
-            .knife_for_head(Vec2::new(mpos[0], mpos[1]), mpos[3])
+            .knife_for_head(Vec2::new(work_mm[0], work_mm[1]), work_mm[3])
             - self.machine.machine_from_block();
         let mut plunge = None;
-        if mpos[2] < self.z_down_mm {
+        if work_mm[2] < self.z_down_mm {
             self.down = true;
-            if self.deepest.is_none_or(|(z, _)| mpos[2] < z) {
-                self.deepest = Some((mpos[2], knife_in_block));
+            if self.deepest.is_none_or(|(z, _)| work_mm[2] < z) {
+                self.deepest = Some((work_mm[2], knife_in_block));
             }
         } else if self.down {
             // Back up: the plunge is where the knife was deepest.

@@ -257,13 +257,13 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
         let mut on_progress = |p: &runner::Progress| {
             step.set(p.cuts_done as u64);
             if let Some(s) = &p.status {
-                progress.machine_position(s.time_s, s.mpos);
+                progress.machine_position(s.time_s, s.work());
             }
             if let (Some(rec), Some(s)) = (&rec, &p.status) {
-                warn.check(rec.head(s.time_s, s.mpos, s.feed));
+                warn.check(rec.head(s.time_s, s.work(), s.feed));
                 warn.check(rec.cuts_done(s.time_s, p.cuts_done));
                 if let Some(live) = &mut live {
-                    let o = live.observe(s.time_s, s.mpos);
+                    let o = live.observe(s.time_s, s.work());
                     warn.check(rec.twin_head(s.time_s, o.expected, o.deviation_mm));
                     if o.plunge.is_some() {
                         warn.check(rec.reported_plunges(s.time_s, &live.plunges));
@@ -532,7 +532,7 @@ pub fn record_twin_run(
         };
         let mut on_progress = |p: &runner::Progress| {
             if let Some(s) = &p.status {
-                warn.check(rec.head(s.time_s, s.mpos, s.feed));
+                warn.check(rec.head(s.time_s, s.work(), s.feed));
                 warn.check(rec.cuts_done(s.time_s, p.cuts_done));
             }
         };

@@ -19,10 +19,10 @@ pub trait Progress: Send + Sync {
     /// Something went wrong that does not stop the workflow (a Rerun viewer that went
     /// away, say): said once, the work goes on.
     fn warn(&self, _message: &str) {}
-    /// Where a running machine says its head is (machine frame: X, Y, Z mm and A
-    /// degrees), at `time_s` of its clock: the console draws it live. Sent at the rate
-    /// the controller is polled.
-    fn machine_position(&self, _time_s: f64, _mpos: [f64; 4]) {}
+    /// Where a running machine says its head is, in work coordinates (the program's
+    /// frame: X, Y, Z mm and A degrees), at `time_s` of its clock: the console draws it
+    /// live. Sent at the rate the controller is polled.
+    fn machine_position(&self, _time_s: f64, _work_mm: [f64; 4]) {}
     /// Whether the caller asked the workflow to stop.
     fn cancelled(&self) -> bool {
         false

@@ -120,10 +120,10 @@ impl Console {
                     shapes.push(Shape::circle_filled(p, 2.5, colour::REPORTED));
                 }
             }
-            if let Some((_, mpos)) = j.position {
-                let k =
-                    m.knife_for_head(Vec2::new(mpos[0], mpos[1]), mpos[3]) - m.machine_from_block();
-                head = Some((k, mpos[3], colour::REPORTED));
+            if let Some((_, work_mm)) = j.position {
+                let k = m.knife_for_head(Vec2::new(work_mm[0], work_mm[1]), work_mm[3])
+                    - m.machine_from_block();
+                head = Some((k, work_mm[3], colour::REPORTED));
             }
         }
         if let (Some(pb), Some(sim)) = (&self.playback, self.session.current_simulation()) {
