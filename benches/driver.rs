@@ -53,7 +53,9 @@ fn stream_once(status_hz: f64, job: &Job, n: usize) -> (f64, usize) {
     let mut machine = SerialMachine::new(sc);
     machine.connect().expect("connect");
     let t0 = Instant::now();
-    machine.stream(job, &mut |_| true).expect("stream");
+    machine
+        .stream(job, &mut |_| driver::machine::Flow::Go)
+        .expect("stream");
     let secs = t0.elapsed().as_secs_f64();
     drop(machine);
     let _ = server.stop();

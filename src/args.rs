@@ -372,6 +372,30 @@ impl From<&SimulateArgs> for workflows::simulate::SimulateRequest {
     }
 }
 
+/// `X+10`, `y-2.5`, `A90`: an axis and a signed distance.
+fn parse_jog(s: &str) -> std::result::Result<(usize, f64), String> {
+    let mut chars = s.trim().chars();
+    let axis = match chars.next().map(|c| c.to_ascii_uppercase()) {
+        Some('X') => 0,
+        Some('Y') => 1,
+        Some('Z') => 2,
+        Some('A') => 3,
+        _ => {
+            return Err(format!(
+                "{s:?}: start with the axis, X Y Z or A (as in X+10)"
+            ))
+        }
+    };
+    let d: f64 = chars
+        .as_str()
+        .parse()
+        .map_err(|_| format!("{s:?}: the axis then a distance, as in X+10 or Y-2.5"))?;
+    if !d.is_finite() {
+        return Err(format!("{s:?}: the distance must be a number"));
+    }
+    Ok((axis, d))
+}
+
 /// Faults to inject into the twin (each once; lines count G-code lines received).
 #[derive(Args, Clone, Default)]
 pub struct FaultArgs {
@@ -390,6 +414,10 @@ pub struct FaultArgs {
     /// Hang after this many lines (until a soft reset).
     #[arg(long, value_name = "N")]
     stall_after: Option<usize>,
+    /// With --drop-after: the board restarts when the link is opened again (as an
+    /// Arduino's does), locked until homed.
+    #[arg(long, requires = "drop_after")]
+    restart_on_reopen: bool,
 }
 
 impl From<&FaultArgs> for driver::emulator::Faults {
@@ -400,21 +428,42 @@ impl From<&FaultArgs> for driver::emulator::Faults {
             alarm_on_line: a.alarm_on_line,
             garble_reply_to_line: a.garble_line,
             stall_after_lines: a.stall_after,
+            restart_on_reopen: a.restart_on_reopen,
+        }
+    }
+}
+
+/// The machine: the twin in process, or a controller on a serial port.
+#[derive(Args)]
+pub struct MachineArgs {
+    /// The machine twin, in process.
+    #[arg(long, conflicts_with = "port", required_unless_present_any = ["port"])]
+    twin: bool,
+    /// A GRBL/grblHAL controller on this serial port (or a `twin-serve` link).
+    #[arg(long, value_name = "DEVICE")]
+    port: Option<String>,
+    /// Baud rate of the serial port.
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+}
+
+impl MachineArgs {
+    /// The target; the twin's with `speed` and `faults`.
+    fn target(&self, speed: f64, faults: driver::emulator::Faults) -> Target {
+        match &self.port {
+            Some(port) => Target::Port {
+                port: port.clone(),
+                baud: self.baud,
+            },
+            None => Target::Twin { speed, faults },
         }
     }
 }
 
 #[derive(Args)]
 pub struct RunArgs {
-    /// Run on the machine twin, in process.
-    #[arg(long, conflicts_with = "port", required_unless_present_any = ["port"])]
-    twin: bool,
-    /// Run on a GRBL/grblHAL controller on this serial port (or a `twin-serve` link).
-    #[arg(long, value_name = "DEVICE")]
-    port: Option<String>,
-    /// Baud rate of the serial port.
-    #[arg(long, default_value_t = 115_200)]
-    baud: u32,
+    #[command(flatten)]
+    machine: MachineArgs,
     /// The program (from `honeycut plan --gcode`); with --resume, defaults to the journal's.
     #[arg(long, required_unless_present = "resume")]
     gcode: Option<PathBuf>,
@@ -457,19 +506,10 @@ impl TryFrom<&RunArgs> for RunRequest {
     type Error = anyhow::Error;
     fn try_from(a: &RunArgs) -> Result<Self> {
         let faults: driver::emulator::Faults = (&a.faults).into();
-        let target = match &a.port {
-            Some(_) if faults.any() => {
-                bail!("faults are injected into the twin: give them to `honeycut twin-serve`")
-            }
-            Some(port) => Target::Port {
-                port: port.clone(),
-                baud: a.baud,
-            },
-            None => Target::Twin {
-                speed: a.speed,
-                faults,
-            },
-        };
+        if a.machine.port.is_some() && faults.any() {
+            bail!("faults are injected into the twin: give them to `honeycut twin-serve`");
+        }
+        let target = a.machine.target(a.speed, faults);
         Ok(RunRequest {
             target,
             gcode: a.gcode.clone(),
@@ -483,6 +523,55 @@ impl TryFrom<&RunArgs> for RunRequest {
             watchdog_s: a.watchdog,
             record: (&a.record).into(),
         })
+    }
+}
+
+#[derive(Args)]
+pub struct ConnectArgs {
+    #[command(flatten)]
+    machine: MachineArgs,
+    /// Planner settings (TOML): the machine section, compared with the controller's.
+    #[arg(long)]
+    settings: Option<PathBuf>,
+    /// Clear an alarm without homing (`$X`): only when the position is known to be right.
+    #[arg(long, conflicts_with_all = ["home", "reset"])]
+    unlock: bool,
+    /// Run the homing cycle (`$H`) first.
+    #[arg(long, conflicts_with = "reset")]
+    home: bool,
+    /// Soft reset (Ctrl-X) first.
+    #[arg(long, conflicts_with = "jog")]
+    reset: bool,
+    /// Jog one axis with the knife up: `X+10`, `Y-2.5`, `Z+5`, `A+90` (mm, degrees).
+    #[arg(long, value_name = "AXIS±DIST", value_parser = parse_jog, conflicts_with_all = ["home", "unlock"])]
+    jog: Option<(usize, f64)>,
+    /// Feed of the jog, mm/min.
+    #[arg(long, default_value_t = 2000.0)]
+    jog_feed: f64,
+    /// Seconds without a status reply before giving up.
+    #[arg(long, default_value_t = 2.0)]
+    watchdog: f64,
+}
+
+impl From<&ConnectArgs> for workflows::controller::ConnectRequest {
+    fn from(a: &ConnectArgs) -> Self {
+        use workflows::controller::MachineAction;
+        workflows::controller::ConnectRequest {
+            target: a.machine.target(0.0, Default::default()),
+            settings: SettingsSource::file(a.settings.clone()),
+            action: if a.unlock {
+                Some(MachineAction::Unlock)
+            } else if a.home {
+                Some(MachineAction::Home)
+            } else if a.reset {
+                Some(MachineAction::Reset)
+            } else {
+                a.jog
+                    .map(|(axis, distance)| MachineAction::Jog { axis, distance })
+            },
+            jog_feed: a.jog_feed,
+            watchdog_s: a.watchdog,
+        }
     }
 }
 

@@ -36,6 +36,9 @@ enum Command {
     Simulate(SimulateArgs),
     /// Run a program on the twin or a GRBL/grblHAL controller: journal, safe stop, resume.
     Run(RunArgs),
+    /// What a controller is and where it stands: firmware, axes, state, the position in
+    /// machine and work coordinates, its travel; optionally unlock, home or reset first.
+    Connect(ConnectArgs),
     /// Serve the machine twin on a pseudo-terminal as a grblHAL controller (for any sender).
     TwinServe(TwinServeArgs),
     /// Scan a block with the (twin) camera: recognise nodes, walls and double walls into a block map.
@@ -104,6 +107,7 @@ fn run(command: Command, out: &Output) -> Result<()> {
         }
         Command::Simulate(a) => out.report(&simulate::simulate(&(&a).into(), out)?),
         Command::Run(a) => out.report(&machine::run(&(&a).try_into()?, out)?),
+        Command::Connect(a) => out.report(&workflows::controller::connect(&(&a).into())?),
         Command::TwinServe(a) => {
             let r = machine::TwinServeRequest::from(&a);
             if !out.json {

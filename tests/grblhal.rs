@@ -304,6 +304,7 @@ fn options(dir: &Path, machine: &MachineSettings) -> RunOptions {
         home_first: false,
         stop: None,
         check_first: false,
+        hold: None,
     }
 }
 
@@ -352,6 +353,46 @@ fn the_real_core_says_what_it_is_and_keeps_the_settings_written_to_it() {
 }
 
 #[test]
+fn connect_reads_the_real_core_and_its_work_offset() {
+    // `honeycut connect` on the real core: what it is, its state, the position in both
+    // frames after the operator sets a G54, and (homing off) no machine space.
+    let dir = scratch("grblhal-connect");
+    let (core, _, mut m) = configured_core(&dir, 0);
+    m.set_work_origin([-10.0, -20.0, -30.0, 0.0]).expect("G10");
+    drop(m);
+    // `honeycut --json connect --port LINK ARGS…`, its JSON.
+    let connect = |more: &[&str]| -> serde_json::Value {
+        let link = core.link.to_string_lossy().to_string();
+        let mut args = vec!["--json", "connect", "--port", &link, "--watchdog", "5"];
+        args.extend_from_slice(more);
+        let (code, stdout, stderr) = crate::util::honeycut(&args);
+        assert_eq!(code, 0, "{stderr}");
+        serde_json::from_str(&stdout).expect("json")
+    };
+    let v = connect(&[]);
+    assert_eq!(v["flavour"], "GrblHal", "{v}");
+    assert_eq!(v["axes"], "XYZA");
+    assert_eq!(v["planner_blocks"], 100);
+    assert_eq!(v["state"], "Idle", "{v}");
+    assert_eq!(v["status_fields"]["mask"], 511);
+    assert_eq!(
+        v["work_offset_mm"],
+        serde_json::json!([-10.0, -20.0, -30.0, 0.0])
+    );
+    assert_eq!(v["work_mm"], serde_json::json!([10.0, 20.0, 30.0, 0.0]));
+    assert!(v["machine_space_mm"].is_null(), "homing is off: {v}");
+    // The motion settings were written to it: none differ from the machine's.
+    assert_eq!(v["settings_differ"], serde_json::json!([]), "{v}");
+    // A jog (`$J=`) on the real core, with the knife up (Z 30 in work coordinates).
+    let v = connect(&["--jog", "X+12.5"]);
+    assert_eq!(
+        v["work_mm"],
+        serde_json::json!([22.5, 20.0, 30.0, 0.0]),
+        "{v}"
+    );
+}
+
+#[test]
 fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
     let dir = scratch("grblhal-job");
     let (core, machine, mut m) = configured_core(&dir, 0);
@@ -371,12 +412,28 @@ fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
 
 #[test]
 fn a_stop_mid_job_on_the_real_core_ends_knife_up_and_the_resume_cuts_the_rest_once() {
-    // Real time, so that the stop lands in the middle of the motion. Under a work offset
-    // that puts the whole job in negative machine space (as on a homed stock machine):
-    // the core moves in machine coordinates, the program, the journal and the knife-up
-    // check are in work coordinates.
-    let dir = scratch("grblhal-stop");
+    stop_and_resume_on_the_real_core("grblhal-stop", None);
+}
+
+#[test]
+fn without_bf_the_real_core_counts_what_ran_from_its_line_numbers() {
+    // `$10=509`: the factory 511 without bit 1, so no `Bf:` in the reports; the numbered
+    // lines' `Ln:` alone says what ran.
+    stop_and_resume_on_the_real_core("grblhal-stop-ln", Some(509));
+}
+
+/// Real time, so that the stop lands in the middle of the motion. Under a work offset
+/// that puts the whole job in negative machine space (as on a homed stock machine): the
+/// core moves in machine coordinates, the program, the journal and the knife-up check are
+/// in work coordinates. `status_mask`: a `$10` to write first.
+fn stop_and_resume_on_the_real_core(name: &str, status_mask: Option<u32>) {
+    let dir = scratch(name);
     let (core, machine, mut m) = configured_core(&dir, 1);
+    if let Some(mask) = status_mask {
+        m.command(&format!("$10={mask}")).expect("$10");
+        let st = m.status().expect("status");
+        assert_eq!(st.planner_free, None, "Bf still reported");
+    }
     const G54: [f64; 4] = [-400.0, -300.0, -80.0, 0.0];
     m.set_work_origin(G54).expect("G10 L2 P1");
     let st = m.status().expect("status");
@@ -411,6 +468,10 @@ fn a_stop_mid_job_on_the_real_core_ends_knife_up_and_the_resume_cuts_the_rest_on
         "{err}; the core plunged {done:?}"
     );
     assert_eq!(journal.work_offset_mm, Some(G54));
+    assert_eq!(
+        journal.executed_from,
+        Some(driver::journal::ExecutedFrom::LineNumbers)
+    );
     assert!(
         core.steps()
             .iter()
@@ -425,6 +486,66 @@ fn a_stop_mid_job_on_the_real_core_ends_knife_up_and_the_resume_cuts_the_rest_on
     let report = resume_job(&mut m, &job, &opts.journal, &opts, &mut |_| {}).expect("resume");
     assert_eq!(report.cuts_done, cuts);
     let done = plunges(&steps(), z_bottom);
+    assert!(
+        same_places(&done, &job_plunges(&job)),
+        "the core plunged at {done:?}"
+    );
+}
+
+#[test]
+fn a_feed_hold_on_the_real_core_stops_its_motion_and_the_resume_finishes_every_cut_once() {
+    // Real time. The operator holds after 3 cuts for 1.5 s: the core decelerates and stands
+    // (its own step report shows it still for over a second, which a running job never
+    // is), then resumes; every cut once, at its place.
+    let dir = scratch("grblhal-hold");
+    let (core, machine, mut m) = configured_core(&dir, 1);
+    let (_, job, z_bottom, cuts) = planned_job(&machine);
+    let hold = Arc::new(AtomicBool::new(false));
+    let mut opts = options(&dir, &machine);
+    opts.hold = Some(hold.clone());
+    let mut since: Option<std::time::Instant> = None;
+    let mut states = Vec::new();
+    let report = run_job(&mut m, &job, &opts, &mut |p| {
+        if p.cuts_done >= 3 && since.is_none() {
+            hold.store(true, Ordering::Relaxed);
+            since = Some(std::time::Instant::now());
+        }
+        if let Some(t) = since.filter(|_| hold.load(Ordering::Relaxed)) {
+            if let Some(s) = &p.status {
+                states.push(s.state);
+            }
+            if t.elapsed() > Duration::from_millis(1500) {
+                hold.store(false, Ordering::Relaxed);
+            }
+        }
+    })
+    .expect("run");
+    assert_eq!(report.cuts_done, cuts);
+    assert!(
+        states.contains(&driver::grbl::State::Hold { complete: true }),
+        "the core never said it was held: {states:?}"
+    );
+    // Inside the job only (the core stands before it and after it too): from its first
+    // move to its last.
+    let steps = core.steps();
+    let moving: Vec<usize> = (1..steps.len())
+        .filter(|&i| steps[i].xyz_mm != steps[i - 1].xyz_mm)
+        .collect();
+    let (first, last) = (moving[0], moving[moving.len() - 1]);
+    let still_s = steps[first..=last]
+        .windows(2)
+        .fold((0.0_f64, 0.0_f64), |(best, run), w| {
+            let run = if w[0].xyz_mm == w[1].xyz_mm {
+                run + (w[1].t_s - w[0].t_s)
+            } else {
+                0.0
+            };
+            (best.max(run), run)
+        })
+        .0;
+    eprintln!("feed hold on the real core: held 1.5 s, the core stood still {still_s:.2} s inside the job");
+    assert!(still_s > 1.0, "the longest standstill was {still_s:.2} s");
+    let done = plunges(&steps, z_bottom);
     assert!(
         same_places(&done, &job_plunges(&job)),
         "the core plunged at {done:?}"

@@ -50,17 +50,30 @@ fn controller(faults: Faults, rx: usize) -> Controller {
     controller_shifted(faults, rx, [0.0; 4])
 }
 
-/// Stock GRBL 1.1 (an Arduino's): 15 planner blocks, a 128-byte receive buffer, and no
-/// error latch: after an `error:N` the lines after it run.
-fn controller_grbl(faults: Faults) -> Controller {
+/// A controller whose status reports carry `status_mask` (`$10`); `grbl_1_1`: stock GRBL
+/// 1.1 (an Arduino's): 15 planner blocks, a 128-byte receive buffer, and no error latch
+/// (after an `error:N` the lines after it run). For GRBL 1.1, 3 is `MPos` and `Bf` only (a
+/// build without line numbers), 7 with `Ln` too.
+fn controller_reporting_as(faults: Faults, status_mask: u32, grbl_1_1: bool) -> Controller {
     let mut cfg = ControllerConfig::new(
         &MachineSettings::default(),
         scenes::machine::Knife::default(),
     );
-    cfg.flavour = driver::grbl::Flavour::Grbl;
-    cfg.planner_blocks = 15;
-    cfg.rx_buffer_bytes = 128;
+    if grbl_1_1 {
+        cfg.flavour = driver::grbl::Flavour::Grbl;
+        cfg.planner_blocks = 15;
+        cfg.rx_buffer_bytes = 128;
+    }
+    cfg.status_mask = status_mask;
     Controller::new(cfg, faults)
+}
+
+fn controller_grbl(faults: Faults, status_mask: u32) -> Controller {
+    controller_reporting_as(faults, status_mask, true)
+}
+
+fn controller_reporting(faults: Faults, status_mask: u32) -> Controller {
+    controller_reporting_as(faults, status_mask, false)
 }
 
 /// A controller whose stored G54 puts the work origin `shift` away from the table's
@@ -83,6 +96,19 @@ fn serial(link: &Path) -> SerialMachine {
     SerialMachine::new(cfg)
 }
 
+/// Faults: `error:20` (latched on grblHAL) to the `line`-th line received.
+fn refuse_line(line: usize) -> Faults {
+    Faults {
+        error_on_line: Some((line, 20)),
+        ..Faults::default()
+    }
+}
+
+/// The same controller on both machines: in process, and behind a pty in `dir`.
+fn both_rigs(dir: &Path, make: impl Fn() -> Controller) -> [Rig; 2] {
+    [Rig::twin_on(make()), Rig::serial_on(make(), dir)]
+}
+
 impl Rig {
     fn twin(faults: Faults) -> Rig {
         Rig::twin_on(controller(faults, 1024))
@@ -99,12 +125,17 @@ impl Rig {
     }
 
     fn serial_on(ctl: Controller, dir: &Path) -> Rig {
+        Rig::serial_paced(ctl, dir, f64::INFINITY)
+    }
+
+    /// Behind a pty whose motion takes `speed` × less than real time.
+    fn serial_paced(ctl: Controller, dir: &Path, speed: f64) -> Rig {
         let link = dir.join("tty");
         let server = TwinServer::start(
             ServeConfig {
                 link: link.clone(),
                 baud: 0,
-                speed: f64::INFINITY,
+                speed,
                 replug_after_s: 0.2,
             },
             ctl,
@@ -180,6 +211,7 @@ fn options(dir: &Path) -> RunOptions {
         home_first: false,
         stop: None,
         check_first: false,
+        hold: None,
     }
 }
 
@@ -203,7 +235,7 @@ fn a_300_cut_job_is_acknowledged_in_order_and_every_cut_runs_once() {
             if let StreamEvent::Acked { line } = ev {
                 acks.push(line);
             }
-            true
+            driver::machine::Flow::Go
         })
         .expect("stream");
         assert_eq!(
@@ -223,9 +255,41 @@ fn a_300_cut_job_is_acknowledged_in_order_and_every_cut_runs_once() {
     }
 }
 
+/// What a fault must leave.
+#[derive(Clone, Copy, Debug)]
+struct Expect {
+    /// The knife raised after the stop.
+    knife_up: bool,
+    /// The resume homes first (the position is lost, or treated as lost).
+    homing: bool,
+    /// The journal knows exactly what ran (else: at most what ran, and the resume may
+    /// repeat the cuts after its count — a controller that restarted cannot say).
+    exact: bool,
+}
+
+/// The knife up, the position kept, the count exact.
+const KNIFE_UP: Expect = Expect {
+    knife_up: true,
+    homing: false,
+    exact: true,
+};
+
 /// Runs a job that `faults` interrupts, checks the safe stop and the journal against what
 /// the machine really did, resumes, and checks that every cut ran exactly once.
 fn fault_then_resume(rig: &mut Rig, dir: &Path, expect_knife_up: bool) {
+    let expect = if expect_knife_up {
+        KNIFE_UP
+    } else {
+        Expect {
+            knife_up: false,
+            homing: true,
+            exact: true,
+        }
+    };
+    fault_then_resume_expecting(rig, dir, expect)
+}
+
+fn fault_then_resume_expecting(rig: &mut Rig, dir: &Path, expect: Expect) {
     let j = job(300);
     let opts = options(dir);
     let _ = std::fs::remove_file(&opts.journal);
@@ -239,7 +303,7 @@ fn fault_then_resume(rig: &mut Rig, dir: &Path, expect_knife_up: bool) {
         panic!("{}: {err}", rig.name())
     };
     let name = rig.name();
-    assert_eq!(*knife_up, expect_knife_up, "{name}: {err}");
+    assert_eq!(*knife_up, expect.knife_up, "{name}: {err}");
     let journal = Journal::load(&opts.journal).expect("journal");
     assert_eq!(journal.state, JobState::Stopped);
     assert_eq!(journal.cuts_done, *cuts_done);
@@ -247,34 +311,51 @@ fn fault_then_resume(rig: &mut Rig, dir: &Path, expect_knife_up: bool) {
     let done = rig.plunges();
     // The journal names exactly the cuts the machine carried out (in order, and any that
     // ran past a refused line on a controller without an error latch).
-    assert_eq!(
-        journal.cuts_done + journal.cuts_done_beyond.len(),
-        done.len(),
-        "{name}: {err}; beyond {:?}",
-        journal.cuts_done_beyond
-    );
+    if expect.exact {
+        assert_eq!(
+            journal.cuts_done + journal.cuts_done_beyond.len(),
+            done.len(),
+            "{name}: {err}; beyond {:?}",
+            journal.cuts_done_beyond
+        );
+    } else {
+        assert!(journal.cuts_done <= done.len(), "{name}: {err}");
+    }
     assert!(
         journal.cuts_done > 0 && journal.cuts_done < 300,
         "{name}: {}",
         journal.cuts_done
     );
-    if expect_knife_up {
+    if expect.knife_up {
         assert!(
             rig.position()[2] >= 5.0 - 1e-6,
             "{name}: knife at {:?}",
             rig.position()
         );
-    } else {
-        assert!(journal.needs_homing);
     }
+    assert_eq!(journal.needs_homing, expect.homing, "{name}: {err}");
     rig.reopen();
     let report = resume_job(rig.machine(), &j, &opts.journal, &opts, &mut |_| {})
         .unwrap_or_else(|e| panic!("{name}: resume: {e}"));
     assert_eq!(report.cuts_done, 300);
     assert_eq!(report.resumed_after, Some(journal.cuts_done));
-    assert_eq!(report.homed, !expect_knife_up);
+    assert_eq!(report.homed, expect.homing);
     let mut cuts = cut_indices(&j, &rig.plunges());
-    if !journal.cuts_done_beyond.is_empty() {
+    if !expect.exact {
+        // Repeated: only cuts after the journal's count that ran before the stop.
+        let again: Vec<usize> = cuts[done.len()..]
+            .iter()
+            .copied()
+            .filter(|c| cuts[..done.len()].contains(c))
+            .collect();
+        assert!(
+            again.iter().all(|&c| c >= journal.cuts_done),
+            "{name}: {again:?} before {}",
+            journal.cuts_done
+        );
+        cuts.sort_unstable();
+        cuts.dedup();
+    } else if !journal.cuts_done_beyond.is_empty() {
         // Cuts that ran past a refused line came before it; the resume made the refused
         // one after them.
         cuts.sort_unstable();
@@ -301,13 +382,7 @@ fn each_rig(faults: Faults, expect_knife_up: bool) {
 
 #[test]
 fn an_error_reply_stops_with_the_knife_up_and_resume_finishes() {
-    each_rig(
-        Faults {
-            error_on_line: Some((400, 20)),
-            ..Faults::default()
-        },
-        true,
-    );
+    each_rig(refuse_line(400), true);
 }
 
 #[test]
@@ -356,13 +431,54 @@ fn a_stalled_controller_trips_the_watchdog() {
 
 #[test]
 fn a_dropped_link_stops_the_job_and_the_position_tells_what_ran() {
-    each_rig(
-        Faults {
-            drop_after_lines: Some(420),
-            ..Faults::default()
-        },
-        true,
-    );
+    // Re-opened, the link raises the knife and the position says what ran; but a position
+    // across a dropped link is not trusted for the rest: the resume homes first.
+    let dir = scratch("driver-drop");
+    let faults = Faults {
+        drop_after_lines: Some(420),
+        ..Faults::default()
+    };
+    for mut rig in [
+        Rig::twin(faults.clone()),
+        Rig::serial(faults.clone(), &dir, 1024),
+    ] {
+        fault_then_resume_expecting(
+            &mut rig,
+            &dir,
+            Expect {
+                knife_up: true,
+                homing: true,
+                exact: true,
+            },
+        );
+    }
+}
+
+#[test]
+fn a_controller_that_restarted_while_the_link_was_down_is_not_moved_until_homed() {
+    // An Arduino resets when its port opens: the re-opened link meets a banner and a
+    // controller that believes a position it never measured. Nothing is sent to move it;
+    // the resume homes and finishes the job, no cut skipped.
+    let dir = scratch("driver-restart");
+    let faults = Faults {
+        drop_after_lines: Some(420),
+        restart_on_reopen: true,
+        ..Faults::default()
+    };
+    for mut rig in [
+        Rig::twin(faults.clone()),
+        Rig::serial(faults.clone(), &dir, 1024),
+    ] {
+        fault_then_resume_expecting(
+            &mut rig,
+            &dir,
+            Expect {
+                knife_up: false,
+                homing: true,
+                exact: false,
+            },
+        );
+    }
 }
 
 #[test]
@@ -391,15 +507,9 @@ fn a_stop_and_resume_under_an_operators_work_offset_cut_every_cut_once() {
     // from the table's corner: the positions the journal keeps, the knife-up check and
     // the resume's place in the job are all in work coordinates.
     let dir = scratch("driver-offset-fault");
-    let faults = Faults {
-        error_on_line: Some((400, 20)),
-        ..Faults::default()
-    };
+    let faults = refuse_line(400);
     let shift = [7.5, -4.0, 2.0, 0.0];
-    for mut rig in [
-        Rig::twin_on(controller_shifted(faults.clone(), 1024, shift)),
-        Rig::serial_on(controller_shifted(faults.clone(), 1024, shift), &dir),
-    ] {
+    for mut rig in both_rigs(&dir, || controller_shifted(faults.clone(), 1024, shift)) {
         fault_then_resume(&mut rig, &dir, true);
     }
 }
@@ -410,15 +520,55 @@ fn an_error_on_grbl_1_1_which_runs_on_past_it_stops_with_the_cuts_it_made() {
     // driver's feed hold. The journal must count what ran, not what was acknowledged
     // before the error.
     let dir = scratch("driver-grbl11");
-    let faults = Faults {
-        error_on_line: Some((400, 20)),
-        ..Faults::default()
-    };
-    for mut rig in [
-        Rig::twin_on(controller_grbl(faults.clone())),
-        Rig::serial_on(controller_grbl(faults.clone()), &dir),
-    ] {
+    let faults = refuse_line(400);
+    // Counted from the line numbers (`Ln:`), and from the planner queue alone (`Bf:`: the
+    // refused line made no block).
+    for mask in [7, 3] {
+        for mut rig in both_rigs(&dir, || controller_grbl(faults.clone(), mask)) {
+            fault_then_resume(&mut rig, &dir, true);
+        }
+    }
+}
+
+#[test]
+fn a_controller_without_bf_counts_what_ran_from_the_line_numbers() {
+    // `$10=5`: MPos and Ln, no Bf. Every line goes out numbered, and the report's `Ln:`
+    // says which runs: the stop and the resume are as exact as with Bf.
+    let dir = scratch("driver-ln");
+    let faults = refuse_line(400);
+    for mut rig in both_rigs(&dir, || controller_reporting(faults.clone(), 5)) {
         fault_then_resume(&mut rig, &dir, true);
+        let journal = Journal::load(&dir.join("job.journal.json")).expect("journal");
+        assert_eq!(
+            journal.executed_from,
+            Some(driver::journal::ExecutedFrom::LineNumbers)
+        );
+    }
+}
+
+#[test]
+fn a_controller_reporting_neither_bf_nor_ln_is_refused_with_the_setting_to_change() {
+    let dir = scratch("driver-thin");
+    for mut rig in both_rigs(&dir, || controller_reporting(Faults::default(), 1)) {
+        let name = rig.name();
+        let j = job(5);
+        let e = run_job(rig.machine(), &j, &options(&dir), &mut |_| {}).expect_err("refused");
+        assert!(
+            matches!(e, RunError::StatusReportsTooThin { .. }),
+            "{name}: {e}"
+        );
+        assert!(e.to_string().contains("set $10=7"), "{name}: {e}");
+        assert!(rig.plunges().is_empty(), "{name}: nothing moved");
+        // Locked at power-on (the refused job did not home it): home, then set it.
+        rig.machine().home().expect("home");
+        rig.machine().command("$10=3").expect("$10");
+        let r = run_job(rig.machine(), &j, &options(&dir), &mut |_| {}).expect("run");
+        assert_eq!(r.cuts_done, 5);
+        let journal = Journal::load(&options(&dir).journal).expect("journal");
+        assert_eq!(
+            journal.executed_from,
+            Some(driver::journal::ExecutedFrom::PlannerBuffer)
+        );
     }
 }
 
@@ -426,18 +576,8 @@ fn an_error_on_grbl_1_1_which_runs_on_past_it_stops_with_the_cuts_it_made() {
 fn a_resume_under_another_work_offset_is_refused_until_it_is_set_back() {
     let dir = scratch("driver-offset-changed");
     for mut rig in [
-        Rig::twin(Faults {
-            error_on_line: Some((200, 20)),
-            ..Faults::default()
-        }),
-        Rig::serial(
-            Faults {
-                error_on_line: Some((200, 20)),
-                ..Faults::default()
-            },
-            &dir,
-            1024,
-        ),
+        Rig::twin(refuse_line(200)),
+        Rig::serial(refuse_line(200), &dir, 1024),
     ] {
         let name = rig.name();
         let j = job(100);
@@ -501,6 +641,58 @@ fn the_travel_check_follows_the_work_offset_into_machine_space() {
     assert!(text.contains("-30.000..1470.000"), "{text}");
     assert!(text.contains("work offset -1470.000"), "{text}");
     assert!(rig.plunges().is_empty());
+}
+
+#[test]
+fn a_feed_hold_mid_job_stops_the_motion_until_resumed_and_every_cut_runs_once() {
+    // The operator holds after 5 cuts for 0.8 s: nothing moves and nothing is
+    // counted meanwhile (the status still comes), then the job goes on to the end.
+    let dir = scratch("driver-hold");
+    // Paced (twice real time): a hold needs motion in time to hold.
+    let mut twin = TwinMachine::new(controller(Faults::default(), 1024));
+    twin.speed = 2.0;
+    for mut rig in [
+        Rig::Twin(twin),
+        Rig::serial_paced(controller(Faults::default(), 1024), &dir, 2.0),
+    ] {
+        let name = rig.name();
+        let j = job(20);
+        let hold = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let mut opts = options(&dir);
+        opts.hold = Some(hold.clone());
+        let mut held_since: Option<std::time::Instant> = None;
+        let mut seen_held: Vec<(usize, [f64; 4])> = Vec::new();
+        let report = run_job(rig.machine(), &j, &opts, &mut |p| {
+            use std::sync::atomic::Ordering::Relaxed;
+            if p.cuts_done >= 5 && held_since.is_none() {
+                hold.store(true, Relaxed);
+                held_since = Some(std::time::Instant::now());
+            }
+            if let (Some(t), true) = (held_since, hold.load(Relaxed)) {
+                // Past the first 0.1 s (the hold decelerating), everything stands still.
+                if t.elapsed() > Duration::from_millis(100) {
+                    if let Some(s) = &p.status {
+                        seen_held.push((p.cuts_done, s.work()));
+                    }
+                }
+                if t.elapsed() > Duration::from_millis(800) {
+                    hold.store(false, Relaxed);
+                }
+            }
+        })
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(report.cuts_done, 20, "{name}");
+        assert!(
+            seen_held.len() >= 2,
+            "{name}: {} reports while held",
+            seen_held.len()
+        );
+        assert!(
+            seen_held.windows(2).all(|w| w[0] == w[1]),
+            "{name}: moved while held: {seen_held:?}"
+        );
+        assert_eq!(cut_indices(&j, &rig.plunges()), (0..20).collect::<Vec<_>>());
+    }
 }
 
 #[test]
@@ -576,6 +768,112 @@ fn any_sender_can_drive_twin_serve() {
     assert_eq!(s["plunges"], 30);
     assert_eq!(s["overflows"], 0);
     assert!(!link.exists(), "twin-serve removes its link");
+}
+
+#[test]
+fn connect_says_what_the_controller_is_and_where_it_stands() {
+    // The twin at power-on: locked, at home (the table's corner, Z at the top).
+    let (code, stdout, stderr) = honeycut(&["--json", "connect", "--twin"]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).expect("json");
+    assert_eq!(v["flavour"], "GrblHal", "{v}");
+    assert_eq!(v["axes"], "XYZA");
+    assert_eq!(v["state"], "Alarm", "{v}");
+    assert!(
+        v["advice"].as_str().is_some_and(|a| a.contains("$H")),
+        "{v}"
+    );
+    let num = |k: &str, i: usize| v[k][i].as_f64().expect("number");
+    assert_eq!(
+        (num("work_mm", 0), num("work_mm", 1), num("work_mm", 2)),
+        (0.0, 0.0, 100.0)
+    );
+    assert!(
+        num("machine_mm", 0) < 0.0 && num("machine_mm", 1) < 0.0,
+        "{v}"
+    );
+    assert_eq!(num("travel_max_mm", 0), 1500.0);
+    // Over a link, homed: idle, the same positions; the text says it all.
+    let dir = scratch("driver-connect");
+    let link = dir.join("tty");
+    let server = crate::util::twin_serve(&link, 20);
+    let (code, stdout, stderr) =
+        honeycut(&["connect", "--port", &link.to_string_lossy(), "--home"]);
+    crate::util::stop_twin_serve(server);
+    assert_eq!(code, 0, "{stderr}");
+    for want in [
+        "GrblHal",
+        "axes XYZA",
+        "homed ($H)",
+        "state Idle",
+        "work    X0.000 Y0.000 Z100.000",
+        "status reports ($10=511): MPos, Bf yes, Ln yes",
+        "machine space after homing X-1500.000 Y-1200.000 Z-150.000",
+    ] {
+        assert!(stdout.contains(want), "{want:?} not in\n{stdout}");
+    }
+}
+
+#[test]
+fn a_jog_moves_one_axis_with_the_knife_up_and_is_refused_otherwise() {
+    let dir = scratch("driver-jog");
+    for mut rig in both_rigs(&dir, || controller(Faults::default(), 1024)) {
+        let name = rig.name();
+        let machine = MachineSettings::default();
+        let m = rig.machine();
+        let info = m.connect().expect("connect");
+        let refused = |r: Result<driver::machine::MachineStatus, RunError>| match r {
+            Err(RunError::JogRefused { why }) => why,
+            other => panic!("{name}: {other:?}"),
+        };
+        // Locked at power-on.
+        let why = refused(driver::runner::jog(m, &info, &machine, 0, 10.0, 2000.0));
+        assert!(why.contains("alarm"), "{name}: {why}");
+        m.home().expect("home");
+        let st = driver::runner::jog(m, &info, &machine, 0, 25.0, 2000.0).expect("jog X");
+        assert!(
+            (st.work()[0] - 25.0).abs() < 1e-6,
+            "{name}: {:?}",
+            st.work()
+        );
+        // Past the table's corner: outside the travel.
+        let why = refused(driver::runner::jog(m, &info, &machine, 1, -5.0, 2000.0));
+        assert!(why.contains("outside the travel"), "{name}: {why}");
+        // Not below safe Z, and nothing sideways with the knife down.
+        let why = refused(driver::runner::jog(m, &info, &machine, 2, -200.0, 2000.0));
+        assert!(why.contains("below safe Z"), "{name}: {why}");
+        m.command("G0 Z-5").expect("knife down");
+        let why = refused(driver::runner::jog(m, &info, &machine, 0, 5.0, 2000.0));
+        assert!(why.contains("the knife is down"), "{name}: {why}");
+        let st = driver::runner::jog(m, &info, &machine, 2, 15.0, 2000.0).expect("jog Z up");
+        assert!(
+            (st.work()[2] - 10.0).abs() < 1e-6,
+            "{name}: {:?}",
+            st.work()
+        );
+        // A jog leaves the program's modes alone: its own G91 does not stay, the next
+        // line is still absolute.
+        m.command("G0 X40").expect("absolute move");
+        assert!(
+            (m.status().expect("status").work()[0] - 40.0).abs() < 1e-6,
+            "{name}"
+        );
+    }
+    // The CLI over a link: home, then jog.
+    let link = dir.join("tty-cli");
+    let server = crate::util::twin_serve(&link, 20);
+    let l = link.to_string_lossy().to_string();
+    let (code, _, stderr) = honeycut(&["connect", "--port", &l, "--home"]);
+    assert_eq!(code, 0, "{stderr}");
+    let (code, stdout, stderr) = honeycut(&["--json", "connect", "--port", &l, "--jog", "X+12.5"]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).expect("json");
+    assert_eq!(v["work_mm"][0], 12.5, "{v}");
+    assert_eq!(v["action"], "jogged X +12.500");
+    let (code, _, stderr) = honeycut(&["connect", "--port", &l, "--jog", "Q5"]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("start with the axis"), "{stderr}");
+    crate::util::stop_twin_serve(server);
 }
 
 #[test]

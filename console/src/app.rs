@@ -104,6 +104,8 @@ pub struct Console {
     /// Run the program through the controller's check mode (`$C`) before cutting.
     pub check_first: bool,
     pub record_rerun: bool,
+    /// What the controller said the last time the console talked to it (Connect).
+    pub controller: Option<workflows::controller::ControllerReport>,
     // Load
     pub preset: Preset,
     pub seed: u64,
@@ -148,6 +150,7 @@ impl Console {
             home_first: false,
             check_first: false,
             record_rerun: false,
+            controller: None,
             preset: Preset::Typical,
             seed: options.seed,
             size_mm: [700.0, 560.0],
@@ -300,12 +303,9 @@ impl Console {
         })))
     }
 
-    fn run_request(&self, resume: Option<PathBuf>) -> Option<RunRequest> {
-        // A resume finishes a job that started (checked or not): nothing to check then.
-        let check = self.check_first && resume.is_none();
-        let plan = self.session.plan.as_ref()?;
-        let block = self.session.block.as_ref()?;
-        let target = match self.target {
+    /// The machine chosen in the Machine step.
+    fn machine_target(&self) -> Target {
+        match self.target {
             TargetChoice::Twin => Target::Twin {
                 speed: self.twin_speed,
                 faults: Default::default(),
@@ -314,7 +314,27 @@ impl Console {
                 port: self.port.clone(),
                 baud: self.baud,
             },
-        };
+        }
+    }
+
+    /// Connect to the chosen machine (with an action first) and read what it is.
+    pub(crate) fn connect_task(
+        &self,
+        action: Option<workflows::controller::MachineAction>,
+    ) -> Task {
+        Task::Connect(Box::new(workflows::controller::ConnectRequest {
+            target: self.machine_target(),
+            action,
+            ..Default::default()
+        }))
+    }
+
+    fn run_request(&self, resume: Option<PathBuf>) -> Option<RunRequest> {
+        // A resume finishes a job that started (checked or not): nothing to check then.
+        let check = self.check_first && resume.is_none();
+        let plan = self.session.plan.as_ref()?;
+        let block = self.session.block.as_ref()?;
+        let target = self.machine_target();
         Some(RunRequest {
             target,
             gcode: Some(plan.gcode_path.clone()),
@@ -580,6 +600,10 @@ impl Console {
                         playing: true,
                     });
                 }
+            }
+            Outcome::Controller(report) => {
+                self.say(Level::Info, report.to_string());
+                self.controller = Some(*report);
             }
             Outcome::Ran(summary) => {
                 self.say(Level::Info, summary.to_string());

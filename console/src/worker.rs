@@ -25,6 +25,8 @@ pub enum Task {
     Validate(PlanRiskRequest),
     Simulate(Box<SimulateRequest>),
     Run(Box<RunRequest>),
+    /// Connect, optionally unlock, home or reset, and read what the controller is.
+    Connect(Box<workflows::controller::ConnectRequest>),
 }
 
 impl Task {
@@ -39,6 +41,7 @@ impl Task {
             Task::Validate(_) => "validating the plan",
             Task::Simulate(_) => "simulating on the twin",
             Task::Run(_) => "running the job",
+            Task::Connect(_) => "talking to the controller",
         }
     }
 }
@@ -53,6 +56,7 @@ pub enum Outcome {
     Validated(PlanRiskReport),
     Simulated(Box<SimulateReport>),
     Ran(Box<RunSummary>),
+    Controller(Box<workflows::controller::ControllerReport>),
 }
 
 /// What the worker says while it runs and when it is done.
@@ -62,7 +66,7 @@ pub enum Event {
     Set(u64),
     End,
     Warn(String),
-    /// The machine's reported position (machine frame) at its clock's time.
+    /// The machine's reported position (work coordinates) at its clock's time.
     Position(f64, [f64; 4]),
     /// The task ended: its outcome or the error's whole chain.
     Done(Result<Box<Outcome>, String>),
@@ -72,6 +76,8 @@ pub enum Event {
 struct ChannelProgress {
     tx: Sender<Event>,
     cancel: Cancel,
+    /// Set while the operator holds the job (feed hold).
+    hold: Cancel,
     wake: Box<dyn Fn() + Send + Sync>,
 }
 
@@ -102,6 +108,9 @@ impl Progress for ChannelProgress {
     fn cancelled(&self) -> bool {
         self.cancel.is_set()
     }
+    fn held(&self) -> bool {
+        self.hold.is_set()
+    }
 }
 
 /// The task running now, if any.
@@ -109,6 +118,8 @@ pub struct Running {
     pub what: &'static str,
     pub rx: Receiver<Event>,
     pub cancel: Cancel,
+    /// The operator's feed hold on a running job: set, it holds; cleared, it resumes.
+    pub hold: Cancel,
     pub step: Option<(String, Option<u64>, u64)>,
 }
 
@@ -116,10 +127,12 @@ pub struct Running {
 pub fn spawn(task: Task, wake: impl Fn() + Send + Sync + 'static) -> Running {
     let (tx, rx) = channel();
     let cancel = Cancel::new();
+    let hold = Cancel::new();
     let what = task.describe();
     let progress = ChannelProgress {
         tx,
         cancel: cancel.clone(),
+        hold: hold.clone(),
         wake: Box::new(wake),
     };
     std::thread::spawn(move || {
@@ -132,6 +145,7 @@ pub fn spawn(task: Task, wake: impl Fn() + Send + Sync + 'static) -> Running {
         what,
         rx,
         cancel,
+        hold,
         step: None,
     }
 }
@@ -179,6 +193,7 @@ fn perform(task: Task, progress: &dyn Progress) -> anyhow::Result<Outcome> {
             Outcome::Simulated(Box::new(workflows::simulate::simulate(&r, progress)?))
         }
         Task::Run(r) => Outcome::Ran(Box::new(workflows::machine::run(&r, progress)?)),
+        Task::Connect(r) => Outcome::Controller(Box::new(workflows::controller::connect(&r)?)),
     })
 }
 

@@ -209,6 +209,119 @@ fn an_operator_plans_simulates_validates_and_cuts_a_part_on_the_twin() {
 }
 
 #[test]
+fn a_fault_on_a_twin_serve_link_stops_the_job_knife_up_and_the_resume_finishes_it() {
+    // The console on a serial port: `twin-serve`'s workflow on a pseudo-terminal, which
+    // refuses the 50th line of the job (error:20, latched as grblHAL does). The job stops
+    // with the safe stop, the journal says what ran; Resume finishes it over the link.
+    let (dir, options) = session("serve-fault");
+    let link = dir.join("tty");
+    let stop = workflows::progress::Cancel::new();
+    let server = {
+        let request = workflows::machine::TwinServeRequest {
+            link: link.clone(),
+            baud: 0,
+            speed: 0.0,
+            serve_for_s: Some(100.0),
+            faults: driver_faults(50),
+            ..Default::default()
+        };
+        let quiet = workflows::progress::Quiet { stop: stop.clone() };
+        std::thread::spawn(move || {
+            workflows::machine::twin_serve(&request, &quiet).map_err(|e| format!("{e:#}"))
+        })
+    };
+    let t = Instant::now();
+    while !link.exists() {
+        assert!(t.elapsed() < Duration::from_secs(10), "no link");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut h = harness(options);
+    let cuts = load_and_plan(&mut h);
+    h.state_mut().target = console::TargetChoice::Port;
+    h.state_mut().port = link.display().to_string();
+    // The port's fields move the buttons below them: a frame first, so that the clicks
+    // reach the buttons as drawn now.
+    h.step();
+    h.step();
+    click(&mut h, "Simulate");
+    run_until(&mut h, "the simulation", |c| {
+        c.session.current_simulation().is_some() && !c.busy()
+    });
+    type_reason(&mut h, "testing a fault on the link");
+    click(&mut h, "Override validation");
+    click(&mut h, "Start");
+    run_until(&mut h, "the stop by the fault", |c| {
+        c.session.job.as_ref().is_some_and(|j| j.fault.is_some()) && !c.busy()
+    });
+    let job = h.state().session.job.clone().unwrap();
+    let fault = job.fault.clone().unwrap();
+    assert!(fault.contains("error:20"), "{fault}");
+    let journal: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&job.journal).unwrap()).unwrap();
+    assert_eq!(journal["knife_up"], true, "{journal}");
+    let done_before = journal["cuts_done"].as_u64().unwrap() as usize;
+    assert!(done_before > 0 && done_before < cuts, "{journal}");
+    let summary = resume_to_the_end(&mut h);
+    assert_eq!(summary.report.cuts_done, cuts, "every cut done in the end");
+    assert_eq!(summary.report.resumed_after, Some(done_before));
+    stop.set();
+    let served = server.join().unwrap().unwrap();
+    // Every plunge once over the link: those before the fault and the rest.
+    assert_eq!(served.plunges, cuts, "{served:?}");
+}
+
+/// Resume from journal, and the job's summary when it is done.
+fn resume_to_the_end(h: &mut Harness<'_, Console>) -> workflows::machine::RunSummary {
+    click(h, "Resume from journal");
+    run_until(h, "the resumed job", |c| {
+        c.session.job.as_ref().is_some_and(|j| j.summary.is_some()) && !c.busy()
+    });
+    let job = h.state().session.job.as_ref().unwrap();
+    job.summary.clone().unwrap()
+}
+
+/// The emulator's faults: `error:20` on line `line` of what it receives.
+fn driver_faults(line: usize) -> workflows::machine::Faults {
+    workflows::machine::Faults {
+        error_on_line: Some((line, 20)),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn the_machine_step_says_what_the_controller_is_and_homes_it() {
+    // Connect: the twin at power-on is locked, and the panel says what to do; Home: idle,
+    // with the position in the machine's own frame (negative) and in work coordinates.
+    let (_dir, options) = session("connect");
+    let mut h = harness(options);
+    h.step();
+    click(&mut h, "Connect");
+    run_until(&mut h, "the controller", |c| {
+        c.controller.is_some() && !c.busy()
+    });
+    let c = h.state().controller.clone().unwrap();
+    assert_eq!(c.state.format(), "Alarm");
+    // The panel's own lines (the log below repeats the whole report).
+    let advice = c.advice.clone().unwrap();
+    assert!(
+        advice.contains("nothing moves until it is homed"),
+        "{advice}"
+    );
+    h.get_by_label(&advice);
+    h.get_by_label("GrblHal 1.1f · axes XYZA · Alarm");
+    click(&mut h, "Home");
+    run_until(&mut h, "homing", |c| {
+        c.controller
+            .as_ref()
+            .is_some_and(|r| r.state.format() == "Idle")
+            && !c.busy()
+    });
+    h.get_by_label("machine X-1500.000 Y-1200.000 Z0.000 A0.00");
+    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.00");
+    assert!(h.query_by_label(&advice).is_none(), "homed: no advice");
+}
+
+#[test]
 fn a_stopped_job_ends_knife_up_and_resumes_from_its_journal() {
     let (_dir, options) = session("stop");
     let mut h = harness(options);
@@ -231,6 +344,29 @@ fn a_stopped_job_ends_knife_up_and_resumes_from_its_journal() {
     run_until(&mut h, "the first cuts", |c| {
         c.session.job.as_ref().is_some_and(|j| j.cuts_done >= 2)
     });
+    // Feed hold: once it has taken (the twin notices it at the next line), nothing more
+    // is cut while held; Resume motion goes on.
+    click(&mut h, "Feed hold");
+    assert!(disabled(&h, "Feed hold") && !disabled(&h, "Resume motion"));
+    let cuts_done = |h: &Harness<'_, Console>| h.state().session.job.as_ref().unwrap().cuts_done;
+    let pause = |h: &mut Harness<'_, Console>, ms: u64| {
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_millis(ms) {
+            h.step();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    };
+    pause(&mut h, 500);
+    let held_at = cuts_done(&h);
+    pause(&mut h, 800);
+    assert_eq!(cuts_done(&h), held_at, "cut while held");
+    click(&mut h, "Resume motion");
+    run_until(&mut h, "a cut after the hold", |c| {
+        c.session
+            .job
+            .as_ref()
+            .is_some_and(|j| j.cuts_done > held_at)
+    });
     click(&mut h, "Stop (knife up)");
     run_until(&mut h, "the stop", |c| !c.busy());
     let job = h.state().session.job.clone().unwrap();
@@ -246,19 +382,7 @@ fn a_stopped_job_ends_knife_up_and_resumes_from_its_journal() {
     let overrides = std::fs::read_to_string(h.state().session.dir.join("overrides.log")).unwrap();
     assert!(overrides.contains("testing the stop"), "{overrides}");
     h.state_mut().twin_speed = 200.0;
-    click(&mut h, "Resume from journal");
-    run_until(&mut h, "the resumed job", |c| {
-        c.session.job.as_ref().is_some_and(|j| j.summary.is_some()) && !c.busy()
-    });
-    let summary = h
-        .state()
-        .session
-        .job
-        .as_ref()
-        .unwrap()
-        .summary
-        .clone()
-        .unwrap();
+    let summary = resume_to_the_end(&mut h);
     assert_eq!(summary.report.cuts_done, cuts, "every cut done in the end");
     assert!(summary.report.resumed_after.is_some());
     assert_eq!(

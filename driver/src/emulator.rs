@@ -50,6 +50,9 @@ pub struct ControllerConfig {
     pub knife: Knife,
     /// The axes it says it drives (`[AXS:N:…]` in reply to `$I`).
     pub axes: String,
+    /// `$10`, what the status reports carry (grblHAL's bits: 1 `Bf:`, 2 `Ln:`; the rest
+    /// are always sent here). An operator can change it (`$10=…`).
+    pub status_mask: u32,
 }
 
 impl ControllerConfig {
@@ -64,6 +67,7 @@ impl ControllerConfig {
             rx_buffer_bytes: 1024,
             homing_required: true,
             axes: "XYZA".into(),
+            status_mask: 511,
             block: None,
             knife,
         }
@@ -103,6 +107,10 @@ pub struct Faults {
     /// Hang after answering this many lines: no replies, no status, no motion, until
     /// a soft reset (real-time bytes still reach the controller).
     pub stall_after_lines: Option<usize>,
+    /// When the dropped link is opened again, the board restarts (as an Arduino's does
+    /// when its port opens): queue gone, locked until homed, a banner.
+    #[serde(default)]
+    pub restart_on_reopen: bool,
 }
 
 impl Faults {
@@ -144,6 +152,8 @@ pub enum Accept {
 
 struct Queued {
     mv: LineMove,
+    /// The line's number (`N…`), reported as `Ln:` while its block runs.
+    number: Option<u32>,
     nominal: f64,
     accel: f64,
     duration_s: f64,
@@ -373,13 +383,19 @@ impl Controller {
             _ => 0.0,
         };
         self.reports += 1;
+        let mask = self.cfg.status_mask;
         StatusReport {
             state: Some(self.state()),
             mpos: Some(self.pos.to_vec()),
-            buffer: Some((
+            buffer: (mask & 2 != 0).then_some((
                 (self.usable_blocks() - self.queue.len().min(self.usable_blocks())) as u32,
                 rx_free as u32,
             )),
+            line: self
+                .queue
+                .front()
+                .and_then(|q| q.number)
+                .filter(|_| mask & 4 != 0),
             feed_speed: Some((feed, 0.0)),
             wco: (self.reports % 10 == 1 || std::mem::take(&mut self.wco_news))
                 .then(|| self.wco.to_vec()),
@@ -411,6 +427,23 @@ impl Controller {
         }
     }
 
+    /// The link was opened again: a board that restarts on opening does (once).
+    pub fn link_opened(&mut self) {
+        if std::mem::take(&mut self.faults.restart_on_reopen) {
+            // Power-on: nothing queued, nothing held; the position it reports now is
+            // not measured (here: where the head is), so it stays locked until homed.
+            self.queue.clear();
+            self.hold = false;
+            self.latched_error = None;
+            self.check_mode = false;
+            self.stalled = false;
+            self.alarm = Some(11);
+            self.interp = Interpreter::new(self.pos);
+            self.set_wco(self.wco);
+            self.greet();
+        }
+    }
+
     fn soft_reset(&mut self) {
         let moving = !self.queue.is_empty() && !self.hold;
         if moving {
@@ -439,7 +472,7 @@ impl Controller {
     fn settings_lines(&self) -> Vec<String> {
         let mut v = vec![
             "$0=10.0".to_string(),
-            "$10=511".to_string(),
+            format!("$10={}", self.cfg.status_mask),
             "$12=0.002".to_string(),
             "$20=1".to_string(),
             "$21=0".to_string(),
@@ -524,6 +557,13 @@ impl Controller {
                 self.say("[MSG:Enabled]");
                 self.say("ok");
             }
+            c if c.starts_with("$10=") => match c[4..].trim().parse::<u32>() {
+                Ok(v) if v < 1 << 16 => {
+                    self.cfg.status_mask = v;
+                    self.say("ok");
+                }
+                _ => self.say("error:3"),
+            },
             _ => self.say("error:3"),
         }
     }
@@ -538,11 +578,23 @@ impl Controller {
             self.say("ok");
             return Accept::Done;
         }
+        if let Some(words) = t.strip_prefix("$J=").or_else(|| t.strip_prefix("$j=")) {
+            return self.jog(words);
+        }
         if t.starts_with('$') {
             self.system_command(t);
             return Accept::Done;
         }
-        let g10 = t.to_ascii_uppercase().starts_with("G10");
+        // A line number first (`N123`), as senders that want `Ln:` reports write it.
+        let number = t
+            .strip_prefix(['N', 'n'])
+            .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|d| d.parse::<u32>().ok());
+        let g10 = t
+            .trim_start_matches(|c: char| c == 'N' || c == 'n' || c.is_ascii_digit())
+            .trim_start()
+            .to_ascii_uppercase()
+            .starts_with("G10");
         // Would this line queue a block, and is there room?
         let mut trial = self.interp.clone();
         let parsed = if g10 {
@@ -564,7 +616,7 @@ impl Controller {
         let reply = if g10 && self.alarm.is_none() && self.latched_error.is_none() {
             self.work_offset_line(t)
         } else {
-            self.answer(n, parsed, trial, makes_block)
+            self.answer(n, parsed, trial, makes_block, number)
         };
         let reply = if self.faults.garble_reply_to_line == Some(n) {
             self.faults.garble_reply_to_line = None;
@@ -591,6 +643,7 @@ impl Controller {
         parsed: Result<Option<LineMove>, TwinError>,
         trial: Interpreter,
         makes_block: bool,
+        number: Option<u32>,
     ) -> String {
         if let Some((m, code)) = self.faults.alarm_on_line {
             if m == n {
@@ -625,27 +678,68 @@ impl Controller {
             }
             Ok(mv) => {
                 self.interp = trial;
-                if let (Some(mut mv), true, false) = (mv, makes_block, self.check_mode) {
-                    for i in 0..4 {
-                        mv.from[i] += self.wco[i];
-                        mv.to[i] += self.wco[i];
-                    }
-                    let d: Vec<f64> = (0..4).map(|i| mv.to[i] - mv.from[i]).collect();
-                    let l = mv.length();
-                    let unit = [d[0] / l, d[1] / l, d[2] / l, d[3] / l];
-                    let (nominal, accel) =
-                        nominal_and_accel(unit, mv.feed_per_min, &self.cfg.motion);
-                    self.queue.push_back(Queued {
-                        mv,
-                        nominal,
-                        accel,
-                        duration_s: profile_time(l, 0.0, 0.0, nominal, accel),
-                        elapsed_s: 0.0,
-                    });
+                if let (Some(mv), true, false) = (mv, makes_block, self.check_mode) {
+                    self.enqueue(mv, number);
                 }
                 "ok".into()
             }
         }
+    }
+
+    /// Queues a move given in work coordinates.
+    fn enqueue(&mut self, mut mv: LineMove, number: Option<u32>) {
+        for i in 0..4 {
+            mv.from[i] += self.wco[i];
+            mv.to[i] += self.wco[i];
+        }
+        let d: Vec<f64> = (0..4).map(|i| mv.to[i] - mv.from[i]).collect();
+        let l = mv.length();
+        let unit = [d[0] / l, d[1] / l, d[2] / l, d[3] / l];
+        let (nominal, accel) = nominal_and_accel(unit, mv.feed_per_min, &self.cfg.motion);
+        self.queue.push_back(Queued {
+            mv,
+            number,
+            nominal,
+            accel,
+            duration_s: profile_time(l, 0.0, 0.0, nominal, accel),
+            elapsed_s: 0.0,
+        });
+    }
+
+    /// `$J=…`: a jog, a feed move (`F` required) that leaves the modal state as it was;
+    /// past the travel it is refused (`error:15`), no alarm, and an error does not latch.
+    fn jog(&mut self, words: &str) -> Accept {
+        let reply = if self.alarm.is_some() {
+            "error:9".to_string()
+        } else if !self.queue.is_empty() || self.check_mode {
+            "error:8".to_string()
+        } else if !words.to_ascii_uppercase().contains('F') {
+            "error:22".to_string()
+        } else {
+            // A feed move: `G1` after the jog's own G words (the interpreter moves on the
+            // G word that carries the axis words).
+            let (g, rest): (Vec<&str>, Vec<&str>) = words
+                .split_whitespace()
+                .partition(|w| w.starts_with(['G', 'g']));
+            let line = format!("{} G1 {}", g.join(" "), rest.join(" "));
+            let mut trial = self.interp.clone();
+            match trial.line(&line, self.lines + 1, &self.work_motion) {
+                Err(TwinError::OutOfTravel { .. }) => "error:15".to_string(),
+                Err(e) => format!("error:{}", twin_error_code(&e)),
+                Ok(mv) => {
+                    if let Some(mv) = mv.filter(|m| !m.is_empty()) {
+                        if self.queue.len() >= self.usable_blocks() {
+                            return Accept::Busy;
+                        }
+                        self.interp.pos = trial.pos;
+                        self.enqueue(mv, None);
+                    }
+                    "ok".to_string()
+                }
+            }
+        };
+        self.say(&reply);
+        Accept::Done
     }
 
     fn latch(&mut self, code: u16) {
@@ -772,6 +866,37 @@ mod tests {
         let (m, o) = (c.position(), c.work_offset());
         assert!(m[..3].iter().all(|&x| x <= 0.0), "{m:?}");
         assert!((0..4).all(|i| (m[i] - (c.work_position()[i] + o[i])).abs() < 1e-9));
+    }
+
+    #[test]
+    fn numbered_lines_run_and_the_report_names_the_line_running() {
+        let mut c = controller(Faults::default());
+        c.line("$H");
+        c.line("N7 G0 X100 Y50 Z5");
+        c.line("N8 G0 X10");
+        c.take_output();
+        c.realtime(b'?', 1024);
+        let out = replies(&mut c);
+        let Reply::Status(s) = &out[0] else {
+            panic!("{out:?}")
+        };
+        assert_eq!(s.line, Some(7));
+        c.advance(100.0);
+        assert_eq!(c.work_position(), [10.0, 50.0, 5.0, 0.0]);
+    }
+
+    #[test]
+    fn a_jog_moves_and_leaves_the_modes_alone() {
+        let mut c = controller(Faults::default());
+        c.line("$H");
+        c.line("$J=G91 G21 X25.000 F2000");
+        let out = replies(&mut c);
+        assert_eq!(out.last(), Some(&Reply::Ok), "{out:?}");
+        c.advance(100.0);
+        assert_eq!(c.work_position()[0], 25.0);
+        c.line("G0 X40");
+        c.advance(100.0);
+        assert_eq!(c.work_position()[0], 40.0, "the jog's G91 stayed");
     }
 
     #[test]

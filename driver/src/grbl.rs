@@ -87,7 +87,8 @@ impl State {
         })
     }
 
-    fn format(self) -> &'static str {
+    /// The state as a report writes it (`Idle`, `Hold:0`, …).
+    pub fn format(self) -> &'static str {
         match self {
             State::Idle => "Idle",
             State::Run => "Run",
@@ -457,7 +458,8 @@ impl Settings {
             } else if force_origin {
                 (-t + pulloff, 0.0)
             } else {
-                (-t + pulloff, -pulloff)
+                // `0.0 - p`, not `-p`: no negative zero in the messages.
+                (-t + pulloff, 0.0 - pulloff)
             };
         }
         Some((min, max))
@@ -494,10 +496,14 @@ pub fn work_offset_from(replies: &[Reply]) -> Option<[f64; 4]> {
         .unwrap_or_else(|| "G54".into());
     let g5x = find(&system)?;
     let g92 = find("G92").unwrap_or_default();
-    let tlo = find("TLO").and_then(|v| v.first().copied()).unwrap_or(0.0);
+    // GRBL's tool length offset is one number, on Z; grblHAL's one per axis.
+    let tlo = match find("TLO").unwrap_or_default() {
+        v if v.len() == 1 => vec![0.0, 0.0, v[0]],
+        v => v,
+    };
     let at = |v: &[f64], i: usize| v.get(i).copied().unwrap_or(0.0);
     Some(std::array::from_fn(|i| {
-        at(&g5x, i) + at(&g92, i) + if i == 2 { tlo } else { 0.0 }
+        at(&g5x, i) + at(&g92, i) + at(&tlo, i)
     }))
 }
 
@@ -697,5 +703,14 @@ mod tests {
             Some([-999.0, -798.0, -99.5, 0.0])
         );
         assert_eq!(work_offset_from(&replies[5..]), None);
+        // grblHAL's tool length offset, one per axis (as its `$#` says it).
+        let hal: Vec<Reply> = [
+            "[G54:-10.000,-20.000,-30.000,0.000]",
+            "[TLO:0.000,0.000,1.250,0.000]",
+        ]
+        .iter()
+        .map(|l| Reply::parse(l))
+        .collect();
+        assert_eq!(work_offset_from(&hal), Some([-10.0, -20.0, -28.75, 0.0]));
     }
 }

@@ -62,6 +62,9 @@ pub struct Job {
     pub program_hash: String,
     /// Z the knife travels at between cuts (before the first plunge).
     pub safe_z_mm: f64,
+    /// Send every line with its number (`N1`, `N2`, … for the job's lines in order), so
+    /// that the controller's status reports say which line runs (`Ln:`).
+    pub numbered: bool,
 }
 
 /// FNV-1a 64-bit, hex.
@@ -112,6 +115,7 @@ impl Job {
             cuts_in_program: 0,
             program_hash: fnv1a(program),
             safe_z_mm: start[2],
+            numbered: false,
         };
         let mut approach = 0;
         let mut open_plunge: Option<usize> = None;
@@ -162,6 +166,22 @@ impl Job {
         job.cut_ids = (0..job.cuts.len()).collect();
         job.cuts_in_program = job.cuts.len();
         Ok(job)
+    }
+
+    /// Line `i` as sent: numbered `N{i+1}` when the job is [`Job::numbered`].
+    pub fn wire(&self, i: usize) -> std::borrow::Cow<'_, str> {
+        match self.lines.get(i) {
+            Some(l) if self.numbered => format!("N{} {l}", i + 1).into(),
+            Some(l) => l.as_str().into(),
+            None => "".into(),
+        }
+    }
+
+    /// Lines carried out when the controller reports line `ln` (1-based, as sent) running:
+    /// the lines before it.
+    pub fn executed_at_line_number(&self, ln: u32) -> Option<usize> {
+        self.numbered
+            .then(|| (ln as usize).saturating_sub(1).min(self.lines.len()))
     }
 
     /// Planner blocks made by the whole job.
@@ -349,6 +369,7 @@ impl Job {
             cuts_in_program: self.cuts_in_program,
             program_hash: self.program_hash.clone(),
             safe_z_mm: self.safe_z_mm,
+            numbered: self.numbered,
         }
     }
 }

@@ -15,6 +15,27 @@ pub enum JobState {
     Stopped,
 }
 
+/// How the lines carried out were known while the job ran.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExecutedFrom {
+    /// Each line sent with its number, the status reports naming the line that runs
+    /// (`Ln:`): exact, even past a line a controller without an error latch refused.
+    LineNumbers,
+    /// The planner blocks still queued (`Bf:`) against those acknowledged: exact while
+    /// every acknowledged line made the blocks the program says.
+    PlannerBuffer,
+}
+
+impl std::fmt::Display for ExecutedFrom {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ExecutedFrom::LineNumbers => "the line numbers the controller reports (Ln:)",
+            ExecutedFrom::PlannerBuffer => "the controller's planner queue (Bf:)",
+        })
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Journal {
@@ -42,6 +63,9 @@ pub struct Journal {
     /// error latch, GRBL 1.1, runs on past a refused line): the resume skips them.
     #[serde(default)]
     pub cuts_done_beyond: Vec<usize>,
+    /// How the cuts done were counted (None: the controller did not list `$10`).
+    #[serde(default)]
+    pub executed_from: Option<ExecutedFrom>,
     /// The controller's work offset when the job ran (machine = work + offset): a resume
     /// under another offset would cut the rest of the part somewhere else, so it refuses.
     #[serde(default)]
@@ -138,6 +162,7 @@ mod tests {
             position_mm: Some([1.0, 2.0, 5.0, 0.0]),
             work_offset_mm: None,
             cuts_done_beyond: Vec::new(),
+            executed_from: None,
             needs_homing: false,
             starts: 1,
         };

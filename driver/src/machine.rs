@@ -54,6 +54,37 @@ impl ControllerInfo {
     }
 }
 
+/// What the controller's status reports carry, from its `$10`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct StatusFields {
+    /// `$10` as read.
+    pub mask: u32,
+    /// `MPos:` (else `WPos:`, the machine position then from `WCO:`).
+    pub machine_position: bool,
+    /// `Bf:`, the planner blocks and receive bytes free: the count of lines carried out.
+    pub buffer: bool,
+    /// `Ln:` for numbered lines: which line runs (grblHAL's bit 2; GRBL 1.1 sends it when
+    /// built with it, as by default, whatever `$10` says).
+    pub line_numbers: bool,
+}
+
+impl ControllerInfo {
+    /// The status report's fields from `$10` (GRBL 1.1: bit 0 MPos, bit 1 Bf; grblHAL adds
+    /// bit 2 Ln and more). None when the controller did not list `$10`.
+    pub fn status_fields(&self) -> Option<StatusFields> {
+        let mask = self.settings.get(10)?.max(0.0) as u32;
+        Some(StatusFields {
+            mask,
+            machine_position: mask & 1 != 0,
+            buffer: mask & 2 != 0,
+            line_numbers: match self.flavour {
+                Flavour::GrblHal => mask & 4 != 0,
+                Flavour::Grbl => true,
+            },
+        })
+    }
+}
+
 /// A snapshot of the machine.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MachineStatus {
@@ -67,8 +98,10 @@ pub struct MachineStatus {
     pub wco: [f64; 4],
     /// Whether the controller has reported its work offset (else `wco` is zero).
     pub wco_known: bool,
-    /// Planner blocks free, when reported.
+    /// Planner blocks free, when reported (`Bf:`).
     pub planner_free: Option<u32>,
+    /// The number of the line whose block runs, when reported (`Ln:`, for numbered lines).
+    pub line: Option<u32>,
     /// Current feed, units/min.
     pub feed: f64,
     /// Machine time (twin) or wall time since connecting (serial), s.
@@ -80,6 +113,18 @@ impl MachineStatus {
     pub fn work(&self) -> [f64; 4] {
         std::array::from_fn(|i| self.mpos[i] - self.wco[i])
     }
+}
+
+/// What the caller of [`Machine::stream`] wants after each event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Flow {
+    /// Go on (after a hold: resume, `~`).
+    Go,
+    /// Feed hold (`!`): motion decelerates to a stop, the buffer is kept, the stream waits
+    /// (its watchdogs too) until `Go`.
+    Hold,
+    /// End the stream ([`MachineError::Stopped`]; the caller stops safely).
+    Stop,
 }
 
 /// Progress while streaming.
@@ -194,11 +239,12 @@ pub trait Machine {
     fn send(&mut self, line: &str) -> Result<(), MachineError>;
     /// Streams the job, keeping the controller's buffers full, until every line is
     /// acknowledged and carried out; any fault returns at once (the caller stops safely).
-    /// `events` returning false stops the stream ([`MachineError::Stopped`]).
+    /// What `events` returns holds, resumes or stops the stream ([`Flow`]); while held the
+    /// status is still polled and reported.
     fn stream(
         &mut self,
         job: &Job,
-        events: &mut dyn FnMut(StreamEvent) -> bool,
+        events: &mut dyn FnMut(StreamEvent) -> Flow,
     ) -> Result<(), MachineError>;
     /// Feed hold (`!`): motion decelerates to a stop, the buffer is kept.
     fn feed_hold(&mut self) -> Result<(), MachineError>;
@@ -206,8 +252,18 @@ pub trait Machine {
     fn resume(&mut self) -> Result<(), MachineError>;
     /// Soft reset (Ctrl-X): stops everything and flushes the buffers.
     fn reset(&mut self) -> Result<(), MachineError>;
-    /// Closes the link and opens it again (after a disconnect).
-    fn reconnect(&mut self) -> Result<ControllerInfo, MachineError>;
+    /// Closes the link and opens it again (after a disconnect), without resetting the
+    /// controller (it may be moving).
+    fn reconnect(&mut self) -> Result<Reconnected, MachineError>;
+}
+
+/// A link opened again.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reconnected {
+    pub info: ControllerInfo,
+    /// The controller greeted us (a banner): it restarted while the link was down (an
+    /// Arduino resets when its port opens), and its position is gone.
+    pub restarted: bool,
 }
 
 /// Reads one reply while streaming: `Ok(true)` for an `ok`, `Ok(false)` for lines that
@@ -252,6 +308,7 @@ pub fn machine_status(
         wco: std::array::from_fn(|i| wco.get(i).copied().unwrap_or(0.0)),
         wco_known: r.wco.is_some() || last_wco.is_some(),
         planner_free: r.buffer.map(|b| b.0),
+        line: r.line,
         feed: r.feed_speed.map_or(0.0, |f| f.0),
         time_s,
     })

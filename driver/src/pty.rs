@@ -286,6 +286,7 @@ fn serve(
                 pty = Some(p);
                 replug_at = None;
                 out.clear();
+                ctl.link_opened();
             }
         }
         // Motion.

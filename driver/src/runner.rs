@@ -6,8 +6,8 @@
 
 use crate::grbl::{self, State};
 use crate::job::{Job, JobError};
-use crate::journal::{JobState, Journal, JournalError, FORMAT};
-use crate::machine::{ControllerInfo, Machine, MachineError, MachineStatus, StreamEvent};
+use crate::journal::{ExecutedFrom, JobState, Journal, JournalError, FORMAT};
+use crate::machine::{ControllerInfo, Flow, Machine, MachineError, MachineStatus, StreamEvent};
 use scenes::machine::MachineSettings;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -41,6 +41,8 @@ pub struct RunReport {
     /// Lines the controller's check mode read and took before the job (`check_first`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub checked_lines: Option<usize>,
+    /// How the lines carried out were counted (from `$10`; None when it was not listed).
+    pub executed_from: Option<ExecutedFrom>,
 }
 
 /// The controller's `$11`, `$110…$113`, `$120…$123`, `$130…$132` against the machine's.
@@ -126,6 +128,14 @@ pub enum RunError {
         was: [f64; 4],
         now: [f64; 4],
     },
+    #[error("{machine}: its status reports carry neither the planner buffer (Bf:) nor line numbers (Ln:) ($10={mask}), so what ran cannot be counted and a stop could not be resumed exactly: set {fix} and run again")]
+    StatusReportsTooThin {
+        machine: String,
+        mask: u32,
+        fix: String,
+    },
+    #[error("jog refused: {why}")]
+    JogRefused { why: String },
     #[error("{machine} refused line {source_line} of {program} in check mode (nothing moved; the lines after it were not checked): `{text}`: {message}")]
     CheckFailed {
         machine: String,
@@ -207,6 +217,91 @@ fn check_travel(
     job.check_travel(t.min, t.max, &t.basis)
 }
 
+/// Jogs one axis (`0..4` = X Y Z A) by `distance` (mm or degrees) at `feed` per minute, as
+/// `$J=` (a jog leaves the program's modal state alone), and waits until it stands. With
+/// the knife up only: X, Y and A move only with Z at safe Z or above, and Z never goes
+/// below it; the target must lie in the travel (work coordinates, [`travel_limits`]).
+pub fn jog(
+    m: &mut dyn Machine,
+    info: &ControllerInfo,
+    machine: &MachineSettings,
+    axis: usize,
+    distance: f64,
+    feed: f64,
+) -> Result<MachineStatus, RunError> {
+    let refuse = |why: String| Err(RunError::JogRefused { why });
+    let letter = match ['X', 'Y', 'Z', 'A'].get(axis) {
+        Some(&l) => l,
+        None => return refuse(format!("no axis {axis} (X Y Z A are 0 to 3)")),
+    };
+    if !distance.is_finite() || !feed.is_finite() || feed <= 0.0 {
+        return refuse(format!(
+            "{letter}{distance} at F{feed}: give a finite distance and a positive feed"
+        ));
+    }
+    let st = m.status()?;
+    if st.state == State::Alarm {
+        return refuse("the controller is in alarm: home it ($H) or unlock it ($X) first".into());
+    }
+    let work = st.work();
+    let safe = machine.safe_z_mm;
+    if axis != 2 && work[2] < safe - 0.01 {
+        return refuse(format!(
+            "the knife is down (Z {:.3} below safe Z {safe:.3}): jog Z up first",
+            work[2]
+        ));
+    }
+    let mut target = work;
+    target[axis] += distance;
+    if axis == 2 && target[2] < safe - 0.01 && distance < 0.0 {
+        return refuse(format!(
+            "Z {:.3} is below safe Z {safe:.3}: the console and `connect` jog with the knife up",
+            target[2]
+        ));
+    }
+    let t = travel_limits(info, machine, st.wco);
+    if target[axis] < t.min[axis] - 1e-6 || target[axis] > t.max[axis] + 1e-6 {
+        return refuse(format!(
+            "{letter} {:.3} is outside the travel {:.3}..{:.3} in work coordinates ({})",
+            target[axis], t.min[axis], t.max[axis], t.basis
+        ));
+    }
+    m.command(&format!("$J=G91 G21 {letter}{distance:.3} F{feed:.0}"))?;
+    Ok(m.status()?)
+}
+
+/// What the controller reports to count the lines carried out (`$10`), and the job as it
+/// is sent: every line numbered, so that `Ln:` says which runs where the firmware reports
+/// it (N words are plain G-code to any controller). Refuses a controller whose reports
+/// carry neither `Bf:` nor `Ln:`.
+fn counting(
+    m: &dyn Machine,
+    info: &ControllerInfo,
+    job: &Job,
+) -> Result<(Job, Option<ExecutedFrom>), RunError> {
+    let mut sent = job.clone();
+    sent.numbered = true;
+    let Some(f) = info.status_fields() else {
+        return Ok((sent, None));
+    };
+    let from = match (f.line_numbers, f.buffer) {
+        (true, _) => ExecutedFrom::LineNumbers,
+        (false, true) => ExecutedFrom::PlannerBuffer,
+        (false, false) => {
+            let wanted = match info.flavour {
+                grbl::Flavour::GrblHal => 2 | 4,
+                grbl::Flavour::Grbl => 2,
+            };
+            return Err(RunError::StatusReportsTooThin {
+                machine: m.name(),
+                mask: f.mask,
+                fix: format!("$10={}", f.mask | wanted),
+            });
+        }
+    };
+    Ok((sent, Some(from)))
+}
+
 /// Refuses a program that turns the knife (A) on a controller that says it has no A.
 fn check_axes(m: &dyn Machine, info: &ControllerInfo, job: &Job) -> Result<(), RunError> {
     let turns = job.end.iter().any(|e| e[3].abs() > 1e-9);
@@ -234,6 +329,9 @@ pub struct RunOptions {
     /// reads every line without moving, and a line it refuses stops the job before it
     /// starts.
     pub check_first: bool,
+    /// Set by the operator to hold the job (feed hold: the motion decelerates to a stop,
+    /// nothing more is sent); cleared, it resumes where it was.
+    pub hold: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// Runs `job` through the controller's check mode (`$C`): the controller parses every line
@@ -297,6 +395,7 @@ pub fn run_job(
     let t0 = Instant::now();
     let info = m.connect()?;
     check_axes(m, &info, job)?;
+    let (sent, executed_from) = counting(m, &info, job)?;
     let mut homed = false;
     let st = m.status()?;
     check_travel(job, &info, &st, &opts.machine)?;
@@ -328,18 +427,20 @@ pub fn run_job(
         position_mm: None,
         work_offset_mm: None,
         cuts_done_beyond: Vec::new(),
+        executed_from: None,
         needs_homing: false,
         starts: 1,
     };
     let st = m.status()?;
     let journal = Journal {
         work_offset_mm: Some(st.wco),
+        executed_from,
         ..journal
     };
     let start = st.work();
     let settings_check = check_settings(&info, job, &opts.machine);
     drive(
-        m, job, job, 0, journal, start, opts, progress, homed, None, t0,
+        m, &sent, &sent, 0, journal, start, opts, progress, homed, None, t0,
     )
     .map(|r| RunReport {
         settings_check,
@@ -370,6 +471,7 @@ pub fn resume_job(
     }
     let info = m.connect()?;
     check_axes(m, &info, job)?;
+    let (sent, executed_from) = counting(m, &info, job)?;
     let mut st = m.status()?;
     check_travel(job, &info, &st, &opts.machine)?;
     if let Some(was) = journal.work_offset_mm {
@@ -421,11 +523,13 @@ pub fn resume_job(
             journal: opts.journal.clone(),
             settings_check: None,
             checked_lines: None,
+            executed_from: journal.executed_from,
         });
     }
     let done = journal.cuts_done;
     let feed = opts.machine.plunge_feed_mm_min;
-    let resumed = job.resume_after(done, feed, st.work(), &journal.cuts_done_beyond);
+    let resumed = sent.resume_after(done, feed, st.work(), &journal.cuts_done_beyond);
+    journal.executed_from = executed_from;
     journal.work_offset_mm = Some(st.wco);
     journal.starts += 1;
     journal.fault = None;
@@ -434,7 +538,7 @@ pub fn resume_job(
     drive(
         m,
         &resumed,
-        job,
+        &sent,
         done,
         journal,
         st.work(),
@@ -473,15 +577,20 @@ fn drive(
             .as_ref()
             .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
     };
+    let hold_asked = || {
+        opts.hold
+            .as_ref()
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+    };
     let result = m.stream(job, &mut |ev| {
         // What the held controller says ran is recorded even after a stop was asked
         // (it comes after the stop, and it is the exact count).
         if let StreamEvent::Held { lines } = ev {
             held = Some(lines);
-            return false;
+            return Flow::Stop;
         }
         if stop_asked() {
-            return false;
+            return Flow::Stop;
         }
         match ev {
             StreamEvent::Sent { lines } => sent = lines,
@@ -509,7 +618,7 @@ fn drive(
                     journal.position_mm = last.as_ref().map(|s| s.work());
                     if let Err(e) = journal.save(&opts.journal) {
                         journal_error = Some(e);
-                        return false;
+                        return Flow::Stop;
                     }
                 }
                 progress(&Progress {
@@ -521,7 +630,11 @@ fn drive(
                 });
             }
         }
-        true
+        if hold_asked() {
+            Flow::Hold
+        } else {
+            Flow::Go
+        }
     });
     if let Some(e) = journal_error {
         let fault = MachineError::Stopped {
@@ -559,6 +672,7 @@ fn drive(
                 journal: opts.journal.clone(),
                 settings_check: None,
                 checked_lines: None,
+                executed_from: journal.executed_from,
             })
         }
         Err(fault) => {
@@ -627,8 +741,15 @@ fn safe_stop(
         needs_homing: false,
     };
     // A dropped link may come back (a USB re-plug); without it nothing more can be done.
-    if m.status().is_err_and(|e| !e.link_alive()) && m.reconnect().is_err() {
-        return stop;
+    // After one the position is treated as lost: the resume homes first. A controller
+    // that restarted meanwhile (it greeted us) believes a position it never measured: it
+    // is not moved at all, not even to raise the knife.
+    if m.status().is_err_and(|e| !e.link_alive()) {
+        stop.needs_homing = true;
+        match m.reconnect() {
+            Ok(r) if !r.restarted => {}
+            _ => return stop,
+        }
     }
     let _ = m.feed_hold();
     // Wait for the hold to complete (the controller decelerates).

@@ -7,8 +7,8 @@
 use crate::grbl::{self, Reply};
 use crate::job::Job;
 use crate::machine::{
-    blocks_without, classify, executed_lines, machine_status, ControllerInfo, Machine,
-    MachineError, MachineStatus, StreamEvent,
+    blocks_without, classify, executed_lines, machine_status, ControllerInfo, Flow, Machine,
+    MachineError, MachineStatus, Reconnected, StreamEvent,
 };
 use std::collections::VecDeque;
 use std::io::{Read, Write};
@@ -370,7 +370,7 @@ impl Machine for SerialMachine {
     fn stream(
         &mut self,
         job: &Job,
-        events: &mut dyn FnMut(StreamEvent) -> bool,
+        events: &mut dyn FnMut(StreamEvent) -> Flow,
     ) -> Result<(), MachineError> {
         let mut acked = 0usize;
         let r = self.stream_counting(job, events, &mut acked);
@@ -398,7 +398,7 @@ impl Machine for SerialMachine {
         self.reset_and_wait()
     }
 
-    fn reconnect(&mut self) -> Result<ControllerInfo, MachineError> {
+    fn reconnect(&mut self) -> Result<Reconnected, MachineError> {
         self.reconnect_port()
     }
 }
@@ -413,7 +413,7 @@ impl SerialMachine {
         job: &Job,
         acked: &mut usize,
         refused: Option<usize>,
-        events: &mut dyn FnMut(StreamEvent) -> bool,
+        events: &mut dyn FnMut(StreamEvent) -> Flow,
     ) -> Option<usize> {
         let planner_blocks = self.info.as_ref()?.planner_blocks;
         self.write(&[grbl::realtime::FEED_HOLD]).ok()?;
@@ -438,6 +438,14 @@ impl SerialMachine {
                         grbl::State::Hold { complete: true } | grbl::State::Idle
                     );
                     if settled && last_reply.elapsed() > Duration::from_millis(60) {
+                        // Held in a line: those before it ran (its number says which).
+                        let by_line = st
+                            .line
+                            .filter(|_| matches!(st.state, grbl::State::Hold { .. }))
+                            .and_then(|n| job.executed_at_line_number(n));
+                        if let Some(done) = by_line {
+                            return Some(done.min(*acked));
+                        }
                         let queued = planner_blocks.saturating_sub(st.planner_free?) as usize;
                         let prefix = blocks_without(&job.blocks_prefix, refused);
                         return Some(executed_lines(&prefix, *acked, queued));
@@ -464,7 +472,7 @@ impl SerialMachine {
     fn stream_counting(
         &mut self,
         job: &Job,
-        events: &mut dyn FnMut(StreamEvent) -> bool,
+        events: &mut dyn FnMut(StreamEvent) -> Flow,
         acked_out: &mut usize,
     ) -> Result<(), MachineError> {
         let info = self
@@ -485,16 +493,19 @@ impl SerialMachine {
         // and executes no new line for as long as it moves.
         let mut last_mpos: Option<[f64; 4]> = None;
         let mut idle_seen = false;
-        let stop = |why: &str| MachineError::Stopped { why: why.into() };
+        // The caller's feed hold: `!` once, `~` when it lets go.
+        let mut held = false;
         loop {
-            // Character counting: send while the controller's buffer has room.
+            // Character counting: send while the controller's buffer has room (and not
+            // while held: a hold that met an empty planner would not stop new lines).
             let mut batch = Vec::new();
-            while sent < n {
-                let len = job.lines[sent].len() + 1;
+            while sent < n && !held {
+                let text = job.wire(sent);
+                let len = text.len() + 1;
                 if buffered + len > rx_size && !in_flight.is_empty() {
                     break;
                 }
-                batch.extend_from_slice(job.lines[sent].as_bytes());
+                batch.extend_from_slice(text.as_bytes());
                 batch.push(b'\n');
                 in_flight.push_back(len);
                 buffered += len;
@@ -503,9 +514,7 @@ impl SerialMachine {
             if !batch.is_empty() {
                 self.write(&batch)?;
                 idle_seen = false;
-                if !events(StreamEvent::Sent { lines: sent }) {
-                    return Err(stop("by the caller"));
-                }
+                self.follow(events(StreamEvent::Sent { lines: sent }), &mut held)?;
             }
             // Every line answered: only the motion is left; ask at once (then every 20 ms)
             // rather than at the polling rate.
@@ -536,7 +545,19 @@ impl SerialMachine {
                         last_progress = Instant::now();
                     }
                     last_mpos = Some(st.mpos);
-                    if let Some(free) = st.planner_free {
+                    let running = matches!(st.state, grbl::State::Run | grbl::State::Hold { .. });
+                    let by_line = st
+                        .line
+                        .filter(|_| running)
+                        .and_then(|n| job.executed_at_line_number(n))
+                        .map(|k| k.min(acked));
+                    if let Some(done) = by_line {
+                        // The line running, by its number: exact, Bf or not.
+                        if done != executed {
+                            executed = done;
+                            last_progress = Instant::now();
+                        }
+                    } else if let Some(free) = st.planner_free {
                         let queued = info.planner_blocks.saturating_sub(free) as usize;
                         let done = executed_lines(&job.blocks_prefix, acked, queued);
                         if done != executed {
@@ -547,11 +568,13 @@ impl SerialMachine {
                         executed = acked;
                     }
                     idle_seen = st.state == grbl::State::Idle;
-                    if !events(StreamEvent::Status(st))
-                        || !events(StreamEvent::Executed { lines: executed })
-                    {
-                        return Err(stop("by the caller"));
+                    if matches!(st.state, grbl::State::Hold { .. }) {
+                        // Held (by the caller, or at the controller): waiting is not a
+                        // stall.
+                        last_progress = Instant::now();
                     }
+                    self.follow(events(StreamEvent::Status(st)), &mut held)?;
+                    self.follow(events(StreamEvent::Executed { lines: executed }), &mut held)?;
                 } else if classify(&r, job, acked)? {
                     let len = in_flight.pop_front().ok_or_else(|| MachineError::Garbled {
                         reply: format!("{l} (an ok for no line sent)"),
@@ -560,9 +583,7 @@ impl SerialMachine {
                     acked += 1;
                     *acked_out = acked;
                     last_progress = Instant::now();
-                    if !events(StreamEvent::Acked { line: acked - 1 }) {
-                        return Err(stop("by the caller"));
-                    }
+                    self.follow(events(StreamEvent::Acked { line: acked - 1 }), &mut held)?;
                 }
             }
             if acked == n && executed == n && idle_seen {
@@ -580,6 +601,24 @@ impl SerialMachine {
                     secs: self.cfg.progress_timeout_s,
                 });
             }
+        }
+    }
+
+    /// What the streaming caller wants: hold (`!` once), resume (`~`), or stop.
+    fn follow(&mut self, flow: Flow, held: &mut bool) -> Result<(), MachineError> {
+        match flow {
+            Flow::Stop => Err(MachineError::Stopped {
+                why: "by the caller".into(),
+            }),
+            Flow::Hold if !*held => {
+                *held = true;
+                self.write(&[grbl::realtime::FEED_HOLD])
+            }
+            Flow::Go if *held => {
+                *held = false;
+                self.write(&[grbl::realtime::CYCLE_START])
+            }
+            _ => Ok(()),
         }
     }
 
@@ -601,7 +640,7 @@ impl SerialMachine {
         })
     }
 
-    fn reconnect_port(&mut self) -> Result<ControllerInfo, MachineError> {
+    fn reconnect_port(&mut self) -> Result<Reconnected, MachineError> {
         self.link = None;
         let t0 = Instant::now();
         loop {
@@ -613,11 +652,20 @@ impl SerialMachine {
                 Err(_) => std::thread::sleep(Duration::from_millis(100)),
             }
         }
-        // Do not reset: the controller may be moving. Drop what is waiting.
-        while self.next_line(Duration::from_millis(30))?.is_some() {}
-        match &self.info {
-            Some(i) => Ok(i.clone()),
-            None => self.connect(),
+        // Do not reset: the controller may be moving. Drop what is waiting, but see
+        // whether it greeted us (it restarted when the port opened).
+        let mut restarted = false;
+        let t0 = Instant::now();
+        while let Some(l) = self.next_line(Duration::from_millis(30))? {
+            restarted |= grbl::Banner::parse(&l).is_some();
+            if t0.elapsed() > Duration::from_secs(2) {
+                break;
+            }
         }
+        let info = match &self.info {
+            Some(i) => i.clone(),
+            None => self.connect()?,
+        };
+        Ok(Reconnected { info, restarted })
     }
 }

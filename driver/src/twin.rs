@@ -7,8 +7,8 @@ use crate::emulator::{Accept, Controller, LinkFault};
 use crate::grbl::{self, Reply, State};
 use crate::job::Job;
 use crate::machine::{
-    blocks_without, classify, executed_lines, machine_status, ControllerInfo, Machine,
-    MachineError, MachineStatus, StreamEvent,
+    blocks_without, classify, executed_lines, machine_status, ControllerInfo, Flow, Machine,
+    MachineError, MachineStatus, Reconnected, StreamEvent,
 };
 use std::time::Duration;
 
@@ -222,7 +222,7 @@ impl Machine for TwinMachine {
     fn stream(
         &mut self,
         job: &Job,
-        events: &mut dyn FnMut(StreamEvent) -> bool,
+        events: &mut dyn FnMut(StreamEvent) -> Flow,
     ) -> Result<(), MachineError> {
         let mut acked = 0usize;
         let r = self.stream_counting(job, events, &mut acked);
@@ -260,15 +260,22 @@ impl Machine for TwinMachine {
         Ok(())
     }
 
-    fn reconnect(&mut self) -> Result<ControllerInfo, MachineError> {
+    fn reconnect(&mut self) -> Result<Reconnected, MachineError> {
         // While unplugged the controller ran on for a moment; what it said is lost.
         self.ctl.advance(1.0);
         self.ctl.take_output();
+        self.ctl.link_opened();
+        let restarted = self
+            .ctl
+            .take_output()
+            .iter()
+            .any(|l| grbl::Banner::parse(l).is_some());
         self.connected = true;
-        match &self.info {
-            Some(info) => Ok(info.clone()),
-            None => self.connect(),
-        }
+        let info = match &self.info {
+            Some(info) => info.clone(),
+            None => self.connect()?,
+        };
+        Ok(Reconnected { info, restarted })
     }
 }
 
@@ -280,18 +287,37 @@ impl TwinMachine {
         acked: usize,
         executed: &mut usize,
         last_progress: &mut f64,
-        events: &mut dyn FnMut(StreamEvent) -> bool,
+        held: &mut bool,
+        events: &mut dyn FnMut(StreamEvent) -> Flow,
     ) -> Result<(), MachineError> {
         let done = executed_lines(&job.blocks_prefix, acked, self.ctl.queued_blocks());
         if done != *executed {
             *executed = done;
             *last_progress = self.ctl.time_s();
             let st = self.status()?;
-            if !events(StreamEvent::Status(st)) || !events(StreamEvent::Executed { lines: done }) {
+            self.follow(events(StreamEvent::Status(st)), held)?;
+            self.follow(events(StreamEvent::Executed { lines: done }), held)?;
+        }
+        Ok(())
+    }
+
+    /// What the caller wants: hold (`!`), resume (`~`) or stop.
+    fn follow(&mut self, flow: Flow, held: &mut bool) -> Result<(), MachineError> {
+        match flow {
+            Flow::Stop => {
                 return Err(MachineError::Stopped {
                     why: "by the caller".into(),
-                });
+                })
             }
+            Flow::Hold if !*held => {
+                *held = true;
+                self.ctl.realtime(grbl::realtime::FEED_HOLD, 0);
+            }
+            Flow::Go if *held => {
+                *held = false;
+                self.ctl.realtime(grbl::realtime::CYCLE_START, 0);
+            }
+            _ => {}
         }
         Ok(())
     }
@@ -299,18 +325,34 @@ impl TwinMachine {
     fn stream_counting(
         &mut self,
         job: &Job,
-        events: &mut dyn FnMut(StreamEvent) -> bool,
+        events: &mut dyn FnMut(StreamEvent) -> Flow,
         acked_out: &mut usize,
     ) -> Result<(), MachineError> {
         self.link()?;
         let n = job.lines.len();
         let (mut sent, mut acked, mut executed) = (0usize, 0usize, 0usize);
         let mut last_progress = self.ctl.time_s();
-        let stop = |why: &str| MachineError::Stopped { why: why.into() };
+        let mut held = false;
         loop {
+            if held {
+                // Held by the caller: no new lines, the status reported (every 20 ms of
+                // wall time) until it lets go; waiting is not a stall.
+                let st = self.status()?;
+                self.follow(events(StreamEvent::Status(st)), &mut held)?;
+                last_progress = self.ctl.time_s();
+                std::thread::sleep(Duration::from_millis(20));
+                self.ctl.advance(
+                    0.02 * if self.speed.is_finite() {
+                        self.speed
+                    } else {
+                        1.0
+                    },
+                );
+                continue;
+            }
             // Offer lines while the controller takes them.
-            while sent < n {
-                if self.ctl.line(&job.lines[sent]) == Accept::Busy {
+            while sent < n && !held {
+                if self.ctl.line(&job.wire(sent)) == Accept::Busy {
                     break;
                 }
                 sent += 1;
@@ -320,18 +362,14 @@ impl TwinMachine {
                     let t = self.ctl.time_to_idle_s();
                     self.ctl.advance(t);
                 }
-                if !events(StreamEvent::Sent { lines: sent }) {
-                    return Err(stop("by the caller"));
-                }
+                self.follow(events(StreamEvent::Sent { lines: sent }), &mut held)?;
                 for l in self.ctl.take_output() {
                     let r = Reply::parse(&l);
                     if classify(&r, job, acked)? {
                         acked += 1;
                         *acked_out = acked;
                         last_progress = self.ctl.time_s();
-                        if !events(StreamEvent::Acked { line: acked - 1 }) {
-                            return Err(stop("by the caller"));
-                        }
+                        self.follow(events(StreamEvent::Acked { line: acked - 1 }), &mut held)?;
                     }
                 }
                 if self.ctl.take_link_fault() == Some(LinkFault::Drop) {
@@ -342,10 +380,24 @@ impl TwinMachine {
                     });
                 }
                 if !self.speed.is_finite() {
-                    self.report(job, acked, &mut executed, &mut last_progress, events)?;
+                    self.report(
+                        job,
+                        acked,
+                        &mut executed,
+                        &mut last_progress,
+                        &mut held,
+                        events,
+                    )?;
                 }
             }
-            self.report(job, acked, &mut executed, &mut last_progress, events)?;
+            self.report(
+                job,
+                acked,
+                &mut executed,
+                &mut last_progress,
+                &mut held,
+                events,
+            )?;
             if acked == n && self.ctl.queued_blocks() == 0 {
                 return Ok(());
             }

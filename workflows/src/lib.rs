@@ -13,6 +13,7 @@
 //! | [`score::score`] | [`score::ScoreRequest`] → [`score::ScoreReport`] |
 //! | [`simulate::simulate`] | [`simulate::SimulateRequest`] → [`simulate::SimulateReport`] |
 //! | [`machine::run`] (and resume) | [`machine::RunRequest`] → [`machine::RunSummary`] |
+//! | [`controller::connect`] | [`controller::ConnectRequest`] → [`controller::ControllerReport`] |
 //! | [`machine::twin_serve`] | [`machine::TwinServeRequest`] → [`machine::TwinServeReport`] |
 //! | [`scan::scan`], [`scan::calibrate`] | [`scan::ScanRequest`] → [`scan::ScanReport`], … |
 //! | [`compress::compress`] | [`compress::CompressRequest`] → [`compress::CompressReport`] |
@@ -23,6 +24,7 @@
 //! The CLI and the console differ only in how they ask and how they show.
 
 pub mod compress;
+pub mod controller;
 pub mod demo;
 mod error;
 pub mod generate;

@@ -6,7 +6,9 @@ use crate::error::{load_block, read_text, refuse};
 use crate::progress::{Progress, Step, WarnOnce};
 use crate::settings::SettingsSource;
 use crate::Result;
-use driver::emulator::{Controller, ControllerConfig, Faults};
+/// The faults the twin's controller can be given (the requests name them).
+pub use driver::emulator::Faults;
+use driver::emulator::{Controller, ControllerConfig};
 use driver::job::Job;
 use driver::journal::Journal;
 use driver::machine::Machine;
@@ -149,7 +151,17 @@ pub(crate) fn with_stop_flag<T>(
     progress: &dyn Progress,
     work: impl FnOnce(Arc<AtomicBool>) -> T,
 ) -> T {
+    with_flags(progress, |stop, _| work(stop))
+}
+
+/// Runs `work` with a stop flag that follows `progress.cancelled()` and a hold flag that
+/// follows `progress.held()` (both polled every 50 ms).
+pub(crate) fn with_flags<T>(
+    progress: &dyn Progress,
+    work: impl FnOnce(Arc<AtomicBool>, Arc<AtomicBool>) -> T,
+) -> T {
     let flag = Arc::new(AtomicBool::new(false));
+    let hold = Arc::new(AtomicBool::new(false));
     let finished = AtomicBool::new(false);
     std::thread::scope(|s| {
         s.spawn(|| {
@@ -158,10 +170,11 @@ pub(crate) fn with_stop_flag<T>(
                     flag.store(true, Ordering::Relaxed);
                     return;
                 }
+                hold.store(progress.held(), Ordering::Relaxed);
                 std::thread::sleep(std::time::Duration::from_millis(50));
             }
         });
-        let r = work(flag.clone());
+        let r = work(flag.clone(), hold.clone());
         finished.store(true, Ordering::Relaxed);
         r
     })
@@ -246,13 +259,14 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
         _ => None,
     };
     let step = Step::new(progress, "cutting", Some(job.cuts.len() as u64));
-    let result = with_stop_flag(progress, |stop| {
+    let result = with_flags(progress, |stop, hold| {
         let opts = RunOptions {
             journal: journal_path,
             machine: m.clone(),
             home_first: r.home,
             stop: Some(stop),
             check_first: r.check,
+            hold: Some(hold),
         };
         let mut on_progress = |p: &runner::Progress| {
             step.set(p.cuts_done as u64);
@@ -323,6 +337,9 @@ impl std::fmt::Display for RunSummary {
         )?;
         if let Some(c) = &r.settings_check {
             writeln!(f, "  warning: {c}")?;
+        }
+        if let Some(from) = r.executed_from {
+            writeln!(f, "  cuts counted from {from}")?;
         }
         if let Some(n) = r.checked_lines {
             writeln!(
@@ -529,6 +546,7 @@ pub fn record_twin_run(
             home_first: false,
             stop: Some(stop),
             check_first: false,
+            hold: None,
         };
         let mut on_progress = |p: &runner::Progress| {
             if let Some(s) = &p.status {

@@ -27,6 +27,11 @@ pub trait Progress: Send + Sync {
     fn cancelled(&self) -> bool {
         false
     }
+    /// Whether the caller asks a running job to hold (feed hold) now; it resumes when this
+    /// turns false again. Polled while a job runs.
+    fn held(&self) -> bool {
+        false
+    }
 }
 
 /// Progress nobody watches, with a stop flag.
@@ -55,6 +60,10 @@ impl Cancel {
     }
     pub fn is_set(&self) -> bool {
         self.0.load(Ordering::Relaxed)
+    }
+    /// Takes the request back (a hold let go).
+    pub fn clear(&self) {
+        self.0.store(false, Ordering::Relaxed)
     }
     /// The flag itself, for the layers below that take one (the job runner).
     pub fn flag(&self) -> Arc<AtomicBool> {

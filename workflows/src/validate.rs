@@ -611,6 +611,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
             home_first: false,
             stop: None,
             check_first: false,
+            hold: None,
         },
         &mut |_| {},
     )?;

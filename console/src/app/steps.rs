@@ -35,6 +35,35 @@ impl Console {
                 });
             }
         }
+        ui.horizontal(|ui| {
+            use workflows::controller::MachineAction;
+            for (label, action) in [
+                ("Connect", None),
+                ("Unlock", Some(MachineAction::Unlock)),
+                ("Home", Some(MachineAction::Home)),
+                ("Reset", Some(MachineAction::Reset)),
+            ] {
+                if ui.add_enabled(idle, egui::Button::new(label)).clicked() {
+                    let task = self.connect_task(action);
+                    self.submit(task);
+                }
+            }
+        });
+        if let Some(c) = &self.controller {
+            let xyz = |v: &[f64; 4]| format!("X{:.3} Y{:.3} Z{:.3} A{:.2}", v[0], v[1], v[2], v[3]);
+            ui.label(format!(
+                "{:?} {} · axes {} · {}",
+                c.flavour,
+                c.version,
+                c.axes.as_deref().unwrap_or("?"),
+                c.state.format()
+            ));
+            if let Some(a) = &c.advice {
+                ui.colored_label(egui::Color32::from_rgb(200, 120, 0), a);
+            }
+            ui.label(format!("machine {}", xyz(&c.machine_mm)));
+            ui.label(format!("work    {}", xyz(&c.work_mm)));
+        }
         ui.checkbox(&mut self.home_first, "Home before Start");
         ui.checkbox(&mut self.check_first, "Check in the controller ($C) first");
         ui.horizontal(|ui| {
@@ -331,6 +360,25 @@ impl Console {
             {
                 if let Some(r) = &self.running {
                     r.cancel.set();
+                }
+            }
+            // Feed hold and resume: the motion decelerates to a stop and waits, the
+            // buffer kept (nothing more is sent); resume goes on where it was.
+            let held = self.running.as_ref().is_some_and(|r| r.hold.is_set());
+            if ui
+                .add_enabled(job_running && !held, egui::Button::new("Feed hold"))
+                .clicked()
+            {
+                if let Some(r) = &self.running {
+                    r.hold.set();
+                }
+            }
+            if ui
+                .add_enabled(job_running && held, egui::Button::new("Resume motion"))
+                .clicked()
+            {
+                if let Some(r) = &self.running {
+                    r.hold.clear();
                 }
             }
             let can_resume = idle
