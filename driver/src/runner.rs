@@ -255,7 +255,7 @@ pub fn jog(
     target[axis] += distance;
     if axis == 2 && target[2] < safe - 0.01 && distance < 0.0 {
         return refuse(format!(
-            "Z {:.3} is below safe Z {safe:.3}: the console and `connect` jog with the knife up",
+            "Z {:.3} is below safe Z {safe:.3}: honeycut jogs with the knife up only",
             target[2]
         ));
     }
