@@ -91,7 +91,9 @@ fn controller_shifted(faults: Faults, rx: usize, shift: [f64; 4]) -> Controller 
 
 fn serial(link: &Path) -> SerialMachine {
     let mut cfg = SerialConfig::new(&link.to_string_lossy());
-    cfg.watchdog_s = 0.5;
+    // 2 s: with the real core's CPU-bound simulator beside the suite on 2 cores, 0.5 s
+    // fired on a healthy pty (seen: a status reply later than that, 6 runs in 6).
+    cfg.watchdog_s = 2.0;
     cfg.progress_timeout_s = 5.0;
     SerialMachine::new(cfg)
 }
@@ -429,29 +431,33 @@ fn a_stalled_controller_trips_the_watchdog() {
     );
 }
 
-#[test]
-fn a_dropped_link_stops_the_job_and_the_position_tells_what_ran() {
-    // Re-opened, the link raises the knife and the position says what ran; but a position
-    // across a dropped link is not trusted for the rest: the resume homes first.
-    let dir = scratch("driver-drop");
+/// The link drops after 420 lines (and comes back); `restart`: the board restarts when it
+/// is opened again.
+fn drop_then_resume(name: &str, restart: bool, expect: Expect) {
+    let dir = scratch(name);
     let faults = Faults {
         drop_after_lines: Some(420),
+        restart_on_reopen: restart,
         ..Faults::default()
     };
     for mut rig in [
         Rig::twin(faults.clone()),
         Rig::serial(faults.clone(), &dir, 1024),
     ] {
-        fault_then_resume_expecting(
-            &mut rig,
-            &dir,
-            Expect {
-                knife_up: true,
-                homing: true,
-                exact: true,
-            },
-        );
+        fault_then_resume_expecting(&mut rig, &dir, expect);
     }
+}
+
+#[test]
+fn a_dropped_link_stops_the_job_and_the_position_tells_what_ran() {
+    // Re-opened, the link raises the knife and the position says what ran; but a position
+    // across a dropped link is not trusted for the rest: the resume homes first.
+    let expect = Expect {
+        knife_up: true,
+        homing: true,
+        exact: true,
+    };
+    drop_then_resume("driver-drop", false, expect);
 }
 
 #[test]
@@ -459,26 +465,12 @@ fn a_controller_that_restarted_while_the_link_was_down_is_not_moved_until_homed(
     // An Arduino resets when its port opens: the re-opened link meets a banner and a
     // controller that believes a position it never measured. Nothing is sent to move it;
     // the resume homes and finishes the job, no cut skipped.
-    let dir = scratch("driver-restart");
-    let faults = Faults {
-        drop_after_lines: Some(420),
-        restart_on_reopen: true,
-        ..Faults::default()
+    let expect = Expect {
+        knife_up: false,
+        homing: true,
+        exact: false,
     };
-    for mut rig in [
-        Rig::twin(faults.clone()),
-        Rig::serial(faults.clone(), &dir, 1024),
-    ] {
-        fault_then_resume_expecting(
-            &mut rig,
-            &dir,
-            Expect {
-                knife_up: false,
-                homing: true,
-                exact: false,
-            },
-        );
-    }
+    drop_then_resume("driver-restart", true, expect);
 }
 
 #[test]

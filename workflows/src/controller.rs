@@ -5,14 +5,12 @@
 //! (unlock, home, soft reset, a jog with the knife up). The console's Machine buttons and
 //! `honeycut connect` both ask this.
 
-use crate::machine::{twin_controller, Target};
+use crate::machine::{Opened, Target};
 use crate::settings::SettingsSource;
 use crate::Result;
 use driver::grbl::{self, Flavour, State};
-use driver::machine::{Machine, StatusFields};
+use driver::machine::StatusFields;
 use driver::runner;
-use driver::serial::{SerialConfig, SerialMachine};
-use driver::twin::TwinMachine;
 use serde::{Deserialize, Serialize};
 
 /// One thing for the operator to do on connecting.
@@ -111,23 +109,8 @@ pub struct ControllerReport {
 pub fn connect(r: &ConnectRequest) -> Result<ControllerReport> {
     let settings = r.settings.load()?;
     let m = settings.machine.clone();
-    let mut twin;
-    let mut serial;
-    let machine: &mut dyn Machine = match &r.target {
-        Target::Twin { faults, .. } => {
-            let ctl = twin_controller(&m, settings.knife(), None, faults.clone());
-            twin = TwinMachine::new(ctl);
-            twin.watchdog_s = r.watchdog_s;
-            &mut twin
-        }
-        Target::Port { port, baud } => {
-            let mut cfg = SerialConfig::new(port);
-            cfg.baud = *baud;
-            cfg.watchdog_s = r.watchdog_s;
-            serial = SerialMachine::new(cfg);
-            &mut serial
-        }
-    };
+    let mut opened = Opened::open(&r.target, &m, settings.knife(), None, r.watchdog_s);
+    let machine = opened.machine();
     let info = machine.connect()?;
     if let Some(a) = r.action {
         match a {

@@ -146,6 +146,55 @@ pub fn twin_controller(
     Controller::new(cfg, faults)
 }
 
+/// A machine a workflow opened: the twin in process (kept, to read what it did) or a
+/// controller on a serial port.
+pub(crate) enum Opened {
+    Twin(Box<TwinMachine>),
+    Serial(Box<SerialMachine>),
+}
+
+impl Opened {
+    /// The machine `target` names: the twin cutting `block` with `knife` (at its speed;
+    /// 0 = as fast as possible), or the port; both with the watchdog `watchdog_s`.
+    pub(crate) fn open(
+        target: &Target,
+        machine: &MachineSettings,
+        knife: Knife,
+        block: Option<Block>,
+        watchdog_s: f64,
+    ) -> Opened {
+        match target {
+            Target::Twin { speed, faults } => {
+                let ctl = twin_controller(machine, knife, block, faults.clone());
+                let mut t = TwinMachine::new(ctl);
+                t.speed = if *speed > 0.0 { *speed } else { f64::INFINITY };
+                t.watchdog_s = watchdog_s;
+                Opened::Twin(Box::new(t))
+            }
+            Target::Port { port, baud } => {
+                let mut cfg = SerialConfig::new(port);
+                cfg.baud = *baud;
+                cfg.watchdog_s = watchdog_s;
+                Opened::Serial(Box::new(SerialMachine::new(cfg)))
+            }
+        }
+    }
+
+    pub(crate) fn machine(&mut self) -> &mut dyn Machine {
+        match self {
+            Opened::Twin(t) => t.as_mut(),
+            Opened::Serial(s) => s.as_mut(),
+        }
+    }
+
+    pub(crate) fn twin(&self) -> Option<&TwinMachine> {
+        match self {
+            Opened::Twin(t) => Some(t),
+            Opened::Serial(_) => None,
+        }
+    }
+}
+
 /// Runs `work` with a stop flag that follows `progress.cancelled()` (polled every 50 ms).
 pub(crate) fn with_stop_flag<T>(
     progress: &dyn Progress,
@@ -227,29 +276,14 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
             warn.check(rec.plan(p));
         }
     }
-    let mut twin = None;
-    let mut serial;
-    let machine: &mut dyn Machine = match &r.target {
-        Target::Twin { speed, faults } => {
-            let ctl = twin_controller(
-                &m,
-                knife_for(&settings, plan.as_ref()),
-                block,
-                faults.clone(),
-            );
-            let mut t = TwinMachine::new(ctl);
-            t.speed = if *speed > 0.0 { *speed } else { f64::INFINITY };
-            t.watchdog_s = r.watchdog_s;
-            twin.insert(t)
-        }
-        Target::Port { port, baud } => {
-            let mut cfg = SerialConfig::new(port);
-            cfg.baud = *baud;
-            cfg.watchdog_s = r.watchdog_s;
-            serial = SerialMachine::new(cfg);
-            &mut serial
-        }
-    };
+    let mut opened = Opened::open(
+        &r.target,
+        &m,
+        knife_for(&settings, plan.as_ref()),
+        block,
+        r.watchdog_s,
+    );
+    let machine = opened.machine();
     // The live view against the twin's run of the same program (a fresh job only: a
     // resume starts part way through it).
     let mut live = match (&r.resume, &rec) {
@@ -291,7 +325,7 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
         }
     });
     drop(step);
-    let twin_state = twin.as_ref().map(|t| {
+    let twin_state = opened.twin().map(|t| {
         let c = t.controller();
         (c.plunges().to_vec(), c.severed_walls().len(), c.time_s())
     });
