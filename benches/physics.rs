@@ -1,6 +1,6 @@
 //! Physics figures (issue 4, part A): candidate cuts per second on the fast model as the
 //! planner asks for them, scoring a ~300-cut plan in cutting order, and the compression
-//! test of a 6 × 7-cell patch. Run with `make bench`.
+//! test with its defaults (a periodic strip of 2 × 7 cells). Run with `make bench`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use scenes::generate::{generate, params::Preset};
@@ -132,8 +132,9 @@ fn bench_physics(c: &mut Criterion) {
         let mut g = c.benchmark_group("physics/compress");
         g.sample_size(10);
         g.measurement_time(Duration::from_secs(60));
-        // The defaults: one segment a wall, Gauss hinges.
-        g.bench_function("6x7_cells_defaults", |b| {
+        // The defaults: a periodic strip of 2 × 7 cells, one segment a wall, Gauss hinges,
+        // four solver iterations.
+        g.bench_function("2x7_cells_periodic_defaults", |b| {
             let opt = CompressionOptions::default();
             b.iter(|| black_box(compress(&regular, &opt, |_, _| {}).expect("compress")))
         });

@@ -902,6 +902,13 @@ pub enum AxisArg {
     W,
 }
 
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum SidesArg {
+    Auto,
+    Periodic,
+    Free,
+}
+
 #[derive(Args)]
 pub struct CompressArgs {
     /// Block map (.json); without it, a block generated from --preset (regular: 10 mm
@@ -926,12 +933,18 @@ pub struct CompressArgs {
     /// Loading direction: L (along the ribbon) or W (across it).
     #[arg(long, value_enum, ignore_case = true, default_value = "W")]
     axis: AxisArg,
-    /// Patch size in cells across the loading axis.
-    #[arg(long, default_value_t = 6)]
+    /// Patch size in cells across the loading axis (with periodic sides, whole periods:
+    /// an even number across W loading, whose rows alternate).
+    #[arg(long, default_value_t = 2)]
     cells_across: usize,
     /// Patch size in cells along the loading axis.
     #[arg(long, default_value_t = 7)]
     cells_along: usize,
+    /// How the patch's sides are held: auto (periodic where the block repeats across the
+    /// patch, as a regular block does; else free), periodic (one period of an endless
+    /// strip) or free (a test piece cut from the block).
+    #[arg(long, value_enum, default_value = "auto")]
+    sides: SidesArg,
     /// Bending segments per wall.
     #[arg(long, default_value_t = 1)]
     segments: usize,
@@ -946,14 +959,15 @@ pub struct CompressArgs {
     /// Largest nominal strain.
     #[arg(long, default_value_t = 0.004)]
     max_strain: f64,
-    /// Solver iterations a step (more close the cells' welds better; each costs a step).
-    #[arg(long, default_value_t = 1)]
+    /// Solver iterations a step (more close the cells' welds and ties better; each costs
+    /// a step).
+    #[arg(long, default_value_t = 4)]
     solver_iterations: usize,
     /// Steps allowed per load increment to settle.
-    #[arg(long, default_value_t = 80)]
+    #[arg(long, default_value_t = 600)]
     max_steps: usize,
     /// Relative change of the displacement between steps that counts as settled.
-    #[arg(long, default_value_t = 2e-4)]
+    #[arg(long, default_value_t = 2e-5)]
     tolerance: f64,
     /// Write the force–displacement curve as CSV.
     #[arg(long)]
@@ -982,6 +996,11 @@ impl From<&CompressArgs> for workflows::compress::CompressRequest {
             },
             cells_across: a.cells_across,
             cells_along: a.cells_along,
+            sides: match a.sides {
+                SidesArg::Auto => sim::physics::compress::Sides::Auto,
+                SidesArg::Periodic => sim::physics::compress::Sides::Periodic,
+                SidesArg::Free => sim::physics::compress::Sides::Free,
+            },
             segments: a.segments,
             hinges: match a.hinges {
                 HingeArg::Midpoint => sim::physics::network::HingeRule::Midpoint,

@@ -18,6 +18,7 @@ fn clamped_wall(l: f64, segments: Vec<f64>) -> Network {
 /// `hinges`.
 fn wall_between(l: f64, segments: Vec<f64>, hinges: HingeRule, slide: Vec2) -> Network {
     Network::build(NetworkSpec {
+        ties: Vec::new(),
         hinges,
         nodes: vec![
             NodeSpec {
@@ -100,6 +101,7 @@ fn an_end_loaded_wall_is_exact_with_gauss_hinges_and_converges_as_the_midpoint_r
     let exact = p * l.powi(3) / (3.0 * ei());
     let tip = |hinges: HingeRule, n: usize| {
         let mut net = Network::build(NetworkSpec {
+            ties: Vec::new(),
             hinges,
             nodes: vec![
                 NodeSpec {
@@ -178,6 +180,7 @@ fn clamped_wall_load_one_mm_from_a_node_matches_euler_bernoulli() {
 #[test]
 fn network_rejects_bad_specs_naming_the_wall() {
     let mut spec = NetworkSpec {
+        ties: Vec::new(),
         hinges: HingeRule::Midpoint,
         nodes: vec![
             NodeSpec {
@@ -381,42 +384,136 @@ fn a_blade_that_touches_a_neighbour_reports_collateral_force() {
 }
 
 #[test]
-fn compression_of_a_regular_patch_follows_its_linear_frame_and_says_how_far_it_is_from_gibson_ashby(
-) {
-    // The default test: a 6 × 7-cell patch, one segment a wall with Gauss hinges (exact for
-    // walls loaded at their ends: test `an_end_loaded_wall_is_exact_…`), one solver
-    // iteration a step.
+fn compression_with_the_defaults_is_within_ten_percent_of_gibson_ashby_both_ways() {
+    // The default test: one period of a regular block across (two cells) with periodic
+    // sides, seven cells long, one segment a wall with Gauss hinges (exact for walls
+    // loaded at their ends: `an_end_loaded_wall_is_exact_…`), four solver iterations.
     let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
         .expect("generate")
         .block;
-    let opt = compress::CompressionOptions::default();
-    let r = compress::compress(&block, &opt, |_, _| {}).expect("compress");
-    assert!(r.converged, "{r:?}");
-    let e = r.modulus_mpa.expect("modulus");
-    let lin = r.linear_modulus_mpa.expect("linear modulus");
-    let ga = r.gibson_ashby_mpa;
-    // The same patch on the linear frame (exact for a linear elastic patch) is 12 % below
-    // the infinite honeycomb's closed form even in its interior (measured −12.1 %): a patch
-    // this small is softer by its free sides, and the interior carries more than the mean
-    // stress. The gap closes as the patch grows (`the_linear_frame_of_a_regular_patch_…`).
-    assert!((lin / ga - 1.0).abs() < 0.15, "frame {lin:.4} vs {ga:.4}");
-    // The rapier solve is below its frame: measured −9.2 % at one solver iteration (the
-    // welds that close the cells are not fully resolved; −3.5 % at four, ten times slower).
-    let rel = e / lin - 1.0;
-    assert!(
-        (-0.12..0.02).contains(&rel),
-        "rapier {e:.4} MPa vs the frame's {lin:.4} ({:+.1} %)",
-        rel * 100.0
-    );
-    // Poisson's ratio of regular hexagons is 1 (measured 1.02 in the interior).
-    let nu = r.poisson_ratio.expect("Poisson's ratio");
-    assert!((nu - 1.0).abs() < 0.1, "ν = {nu:.3}");
-    // Nearly linear at small strain: each increment's secant within 6 % of the last one's.
-    let last = r.curve.last().expect("curve");
-    let sec = |p: &compress::CurvePoint| p.stress_mpa / p.interior_strain;
-    for p in &r.curve {
-        assert!((sec(p) / sec(last) - 1.0).abs() < 0.06, "{:?}", r.curve);
+    for axis in [compress::Axis::W, compress::Axis::L] {
+        let opt = compress::CompressionOptions {
+            axis,
+            ..Default::default()
+        };
+        let r = compress::compress(&block, &opt, |_, _| {}).expect("compress");
+        assert!(r.converged, "{r:?}");
+        assert_eq!(r.sides, compress::Sides::Periodic, "{r:?}");
+        assert!(r.ties >= 5, "{r:?}");
+        let e = r.modulus_mpa.expect("modulus");
+        let lin = r.linear_modulus_mpa.expect("linear modulus");
+        let ga = r.gibson_ashby_mpa;
+        // Measured: rapier W −3.9 %, L −0.8 %; the frame of the same strip −0.0 % both
+        // ways (the strip is the endless lattice; its extensometer reads the interior).
+        assert!(
+            (e / ga - 1.0).abs() < 0.10,
+            "{axis:?}: rapier {e:.4} vs {ga:.4} MPa"
+        );
+        assert!(
+            (lin / ga - 1.0).abs() < 0.01,
+            "{axis:?}: frame {lin:.4} vs {ga:.4} MPa"
+        );
+        // Rapier below its frame by what its welds and ties leave unresolved.
+        let rel = e / lin - 1.0;
+        assert!(
+            (-0.07..0.01).contains(&rel),
+            "{axis:?}: rapier {:+.1} % from its frame",
+            rel * 100.0
+        );
+        // Poisson's ratio of regular hexagons is 1 (measured W 0.968, L 0.985).
+        let nu = r.poisson_ratio.expect("Poisson's ratio");
+        assert!((nu - 1.0).abs() < 0.06, "{axis:?}: ν = {nu:.3}");
+        // Linear at small strain: each increment's secant within 3 % of the last one's.
+        let last = r.curve.last().expect("curve");
+        let sec = |p: &compress::CurvePoint| p.stress_mpa / p.interior_strain;
+        for p in &r.curve {
+            assert!((sec(p) / sec(last) - 1.0).abs() < 0.03, "{:?}", r.curve);
+        }
     }
+}
+
+#[test]
+fn a_periodic_strip_on_the_linear_frame_is_gibson_ashby_at_every_length_width_and_cell() {
+    // The frame (exact for a linear elastic lattice) of a periodic strip: the extensometer
+    // in its interior reads the endless lattice's modulus at any length and width, and
+    // Poisson's ratio 1; between the plates the cells they cut make it softer, less so as
+    // the strip grows.
+    let block = generate(&Preset::Regular.params(), 900.0, 900.0, 1)
+        .expect("generate")
+        .block;
+    let mut params = Preset::Regular.params();
+    params.material = scenes::block::Material::Aramid;
+    params.cell_mm = 5.0;
+    params.foil_mm = 0.05;
+    let small = generate(&params, 450.0, 450.0, 1).expect("generate").block;
+    for (b, material) in [
+        (&block, Material::aluminium()),
+        (&small, Material::aramid()),
+    ] {
+        for axis in [compress::Axis::W, compress::Axis::L] {
+            let (gw, gl) =
+                beam::gibson_ashby_moduli(b.foil_mm / b.cell_mm, 1.0, 30f64.to_radians());
+            let ga = material.youngs_modulus_mpa * if axis == compress::Axis::W { gw } else { gl };
+            let mut plates = Vec::new();
+            for (across, along) in [(2, 4), (2, 7), (4, 7), (2, 14), (2, 28)] {
+                let opt = compress::CompressionOptions {
+                    axis,
+                    cells_across: across,
+                    cells_along: along,
+                    sides: compress::Sides::Periodic,
+                    ..Default::default()
+                };
+                let e = compress::linear_moduli_of(b, &opt).expect("modulus");
+                let gap = e.interior_mpa / ga - 1.0;
+                // Measured: within 0.05 % at every size but W 2 × 4 (+0.45 %); ν within 0.3 %.
+                assert!(
+                    gap.abs() < 0.006,
+                    "{axis:?} {across}×{along}: {:+.2} %",
+                    gap * 100.0
+                );
+                assert!(
+                    (e.poisson_ratio - 1.0).abs() < 0.005,
+                    "{axis:?} {across}×{along}: ν {}",
+                    e.poisson_ratio
+                );
+                if across == 2 {
+                    plates.push(e.plate_mpa / ga - 1.0);
+                }
+            }
+            assert!(
+                plates.windows(2).all(|w| w[1].abs() < w[0].abs()),
+                "{axis:?}: {plates:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn periodic_sides_are_refused_where_the_block_does_not_repeat_and_auto_falls_back_to_free() {
+    let typical = generate(&Preset::Typical.params(), 300.0, 300.0, 2)
+        .expect("generate")
+        .block;
+    let opt = |sides, cells_across| compress::CompressionOptions {
+        sides,
+        cells_across,
+        ..Default::default()
+    };
+    let e = compress::compress_linear(&typical, &opt(compress::Sides::Periodic, 6))
+        .expect_err("a typical block does not repeat");
+    assert!(
+        matches!(e, compress::CompressionError::NotPeriodic { .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("--sides free"), "{e}");
+    let r = compress::compress_linear(&typical, &opt(compress::Sides::Auto, 6)).expect("auto");
+    assert_eq!((r.sides, r.ties), (compress::Sides::Free, 0));
+    // A regular block across W repeats every two cells (its rows alternate).
+    let regular = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
+        .expect("generate")
+        .block;
+    let e = compress::compress_linear(&regular, &opt(compress::Sides::Periodic, 3))
+        .expect_err("three cells across W are not a period");
+    assert!(e.to_string().contains("even number of cells"), "{e}");
 }
 
 /// Random plunges (wall, place along it, blade turned up to ±0.6 rad from square) over
@@ -956,7 +1053,7 @@ fn a_wall_severed_earlier_carries_no_load_on_the_fast_model() {
 }
 
 #[test]
-fn the_linear_frame_of_a_regular_patch_approaches_gibson_ashby_as_it_grows() {
+fn the_linear_frame_of_a_free_sided_regular_patch_approaches_gibson_ashby_as_it_grows() {
     // The fast model's lattice against the closed form: a patch between plates, free at
     // its sides, is softer than the infinite honeycomb by its edges; the gap closes as
     // the patch grows. Its interior (the middle half both ways) is the core's own
@@ -971,6 +1068,7 @@ fn the_linear_frame_of_a_regular_patch_approaches_gibson_ashby_as_it_grows() {
                 axis,
                 cells_across: 6 * k,
                 cells_along: 7 * k,
+                sides: compress::Sides::Free,
                 ..Default::default()
             };
             let e = compress::linear_moduli_of(&block, &opt).expect("modulus");
@@ -985,8 +1083,9 @@ fn the_linear_frame_of_a_regular_patch_approaches_gibson_ashby_as_it_grows() {
         eprintln!(
             "{axis:?}: linear frame vs Gibson–Ashby at 6×7, 12×14, 18×21, 30×35 cells: between the plates {plate:?}, interior {interior:?}, Poisson {poisson:?}"
         );
-        // Measured between the plates: W −13.2, −4.0, −2.0, −0.9 %; L −24.9, −11.2, −7.5,
-        // −4.3 %. In the interior: W −12.3, −4.6, −2.1, −0.7 %; L −6.9, −5.7, −6.2, −2.8 %.
+        // Measured between the plates: W −13.2, −4.3, −2.0, −0.9 %; L −24.9, −11.2, −7.4,
+        // −4.3 %. In the interior (the extensometer): W −16.3, −5.8, −2.5, −0.8 %; L −18.8,
+        // −8.6, −5.6, −3.3 %.
         assert!(
             plate.windows(2).all(|w| w[1].abs() < w[0].abs()),
             "{plate:?}"
@@ -1014,6 +1113,7 @@ fn the_linear_frame_of_a_regular_patch_approaches_gibson_ashby_as_it_grows() {
             axis,
             cells_across: 30,
             cells_along: 35,
+            sides: compress::Sides::Free,
             ..Default::default()
         };
         let gap = |b: &scenes::block::Block, m: Material| {

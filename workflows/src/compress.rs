@@ -7,7 +7,8 @@ use crate::Result;
 use scenes::generate::Preset;
 use serde::{Deserialize, Serialize};
 use sim::physics::compress::{
-    compress as run, compress_linear, Axis, CompressionModel, CompressionOptions, CompressionResult,
+    compress as run, compress_linear, Axis, CompressionModel, CompressionOptions,
+    CompressionResult, Sides,
 };
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -27,6 +28,9 @@ pub struct CompressRequest {
     pub axis: Axis,
     pub cells_across: usize,
     pub cells_along: usize,
+    /// How the patch's sides are held: periodic where the block repeats (auto), or as
+    /// asked.
+    pub sides: Sides,
     /// Bending segments per wall.
     pub segments: usize,
     /// Where the hinges sit in them.
@@ -58,6 +62,7 @@ impl Default for CompressRequest {
             axis: d.axis,
             cells_across: d.cells_across,
             cells_along: d.cells_along,
+            sides: d.sides,
             segments: d.wall_segments,
             hinges: d.hinges,
             max_strain: 0.004,
@@ -131,6 +136,7 @@ pub fn compress(r: &CompressRequest, progress: &dyn Progress) -> Result<Compress
         axis: r.axis,
         cells_across: r.cells_across,
         cells_along: r.cells_along,
+        sides: r.sides,
         wall_segments: r.segments,
         hinges: r.hinges,
         max_strain: r.max_strain,
@@ -223,10 +229,20 @@ pub fn compress(r: &CompressRequest, progress: &dyn Progress) -> Result<Compress
 impl std::fmt::Display for CompressReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let r = &self.result;
+        let sides = match r.sides {
+            Sides::Periodic => format!("periodic sides, {} ties", r.ties),
+            _ => "free sides".to_string(),
+        };
         let mut t = format!(
-            "compression along {:?} of a {:.0} × {:.0} mm patch ({} walls, {} nodes, {} degrees of freedom) in {:.1} s\n",
+            "compression along {:?} of a {:.0} × {:.0} mm patch ({} walls, {} nodes, {} degrees of freedom, {sides}) in {:.1} s\n",
             r.axis, r.patch_width_mm, r.patch_length_mm, r.walls, r.nodes, r.dofs, self.seconds
         );
+        if r.sides == Sides::Free && r.patch_width_mm < 60.0 {
+            let _ = writeln!(
+                t,
+                "  note: the block does not repeat across the patch, so its sides are free; a patch this narrow with free sides is far softer than the core (take --cells-across 6 or more, or --model linear with 30 or more)"
+            );
+        }
         for c in &r.curve {
             let _ = writeln!(
                 t,
@@ -274,7 +290,7 @@ impl std::fmt::Display for CompressReport {
                 if let Some(p) = r.plate_modulus_mpa {
                     let _ = writeln!(
                         t,
-                        "  between the plates (free sides included) {:.4} MPa ({:+.1} %)",
+                        "  between the plates (the cells the plates cut included) {:.4} MPa ({:+.1} %)",
                         p,
                         pct(p, ga)
                     );

@@ -2,19 +2,23 @@
 //! force–displacement curve and the effective Young's modulus, in L or W.
 //!
 //! The patch is every wall wholly inside a window of `cells_across × cells_along` cells at
-//! the block's centre (dangling walls pruned). The bottom plate holds the nodes nearest
+//! the block's centre (dangling walls pruned). Its sides are periodic where the block
+//! repeats across the window ([`Sides`]): the walls crossing one side keep their outer
+//! node, tied to its image one period across, so the patch is a slice of an endless strip
+//! with no soft free edges; else they are free. The bottom plate holds the nodes nearest
 //! it along the axis (free to slide along the plate; one is pinned so the patch cannot
 //! drift); the top plate presses the nodes nearest it with equal forces (uniform pressure,
 //! frictionless). Stress = force / (block height × patch width).
 //!
 //! Strain is measured twice. Between the plates (mean top-node displacement / patch
-//! length) it includes the patch's free sides and the cells the plates cut, which make a
-//! small patch softer than the core. In the interior — the nodes within the middle half
-//! of the patch both along and across the axis, as a strain gauge on a test piece — it is
-//! the least-squares slope of the nodes' displacement against their position, along the
-//! axis (the strain) and across it (the lateral strain, for Poisson's ratio). The interior
-//! figure is the modulus reported and checked against Gibson and Ashby; the plate figure
-//! is reported beside it.
+//! length) it includes the cells the plates cut (and free sides), which make a short patch
+//! softer than the core. In the interior, an extensometer: two bands across the patch one
+//! lattice period long each, whole periods apart in the middle half, the difference of
+//! their mean displacements over the distance between them (a regular lattice's bands
+//! hold the same places of its cells, so their departures from the mean strain cancel).
+//! Across: the ties' stretch over the period, or the least-squares slope over the middle
+//! half with free sides (for Poisson's ratio). The interior figure is the modulus reported
+//! and checked against Gibson and Ashby; the plate figure is reported beside it.
 
 use super::material::Material;
 use super::network::{
@@ -31,6 +35,24 @@ pub enum Axis {
     L,
     /// Across the ribbon (expansion direction).
     W,
+}
+
+/// How the patch's sides (parallel to the loading axis) are held.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sides {
+    /// Periodic where the block repeats across the patch (a regular block), else free.
+    #[default]
+    Auto,
+    /// Periodic: the patch is one period of an endless strip. The walls that cross one
+    /// side keep their outer node, tied to its image one period across (the same motion
+    /// along the axis, free across it, neither turning: `network::TieSpec`); those that
+    /// cross the other side are that side's images and are left out. Refused where the
+    /// block does not repeat across the patch.
+    Periodic,
+    /// Free: the walls that cross the sides are left out (a test piece cut from the
+    /// block; the incomplete cells at the sides are soft).
+    Free,
 }
 
 /// Which model a compression result comes from.
@@ -66,6 +88,9 @@ pub struct CompressionOptions {
     /// Solver iterations a step (the welds closing the cells converge with them).
     #[serde(default = "one")]
     pub solver_iterations: usize,
+    /// How the sides are held.
+    #[serde(default)]
+    pub sides: Sides,
 }
 
 fn one() -> usize {
@@ -76,15 +101,20 @@ impl Default for CompressionOptions {
     fn default() -> Self {
         CompressionOptions {
             axis: Axis::W,
-            cells_across: 6,
+            // One period of the lattice across (two cells) with periodic sides.
+            cells_across: 2,
             cells_along: 7,
             wall_segments: 1,
             hinges: HingeRule::Gauss,
             increments: 4,
             max_strain: 0.004,
-            max_steps_per_increment: 80,
-            tolerance: 2e-4,
-            solver_iterations: 1,
+            max_steps_per_increment: 600,
+            tolerance: 2e-5,
+            // For the welds and ties that close the strip's loops (rapier does not
+            // warm-start joints on a multibody): at one iteration W does not settle and L
+            // is −26 % from the frame, at four −3.8 % and −0.7 % (measured).
+            solver_iterations: 4,
+            sides: Sides::Auto,
         }
     }
 }
@@ -109,6 +139,12 @@ pub struct CompressionResult {
     #[serde(default)]
     pub model: CompressionModel,
     pub axis: Axis,
+    /// How the sides were held (periodic or free; never auto).
+    #[serde(default)]
+    pub sides: Sides,
+    /// Periodic ties across the sides (0 with free sides).
+    #[serde(default)]
+    pub ties: usize,
     pub walls: usize,
     pub nodes: usize,
     pub dofs: usize,
@@ -153,6 +189,8 @@ pub enum CompressionError {
     },
     #[error("the patch window holds no connected walls")]
     Empty,
+    #[error("the block does not repeat across the {cells_across}-cell patch ({reason}), so its sides cannot be periodic; use free sides (--sides free) or a regular block")]
+    NotPeriodic { cells_across: usize, reason: String },
     #[error(transparent)]
     Network(#[from] super::network::NetworkError),
 }
@@ -170,8 +208,114 @@ struct Patch {
     top: Vec<usize>,
     /// Indices into `block_nodes`: the interior gauge.
     gauge: Vec<usize>,
+    /// The extensometer: indices into `block_nodes` of the nodes in two bands across the
+    /// axis, each one lattice period long, whole periods apart, in the interior.
+    lower_band: Vec<usize>,
+    upper_band: Vec<usize>,
+    /// Periodic ties (indices into `block_nodes`): the outer node of a wall crossing a
+    /// side, and its image one period across.
+    ties: Vec<(usize, usize)>,
+    sides: Sides,
     length_mm: f64,
     width_mm: f64,
+}
+
+/// The walls a periodic patch takes across its sides, with its ties as block nodes.
+struct PeriodicSides {
+    walls: Vec<usize>,
+    ties: Vec<(usize, usize)>,
+}
+
+/// The walls wholly inside the window along the axis that cross its `left` side, each
+/// with its outer node's image one `period` across, and a check that the walls crossing
+/// the `right` side are those images. `lat` is a point's coordinate across the axis,
+/// `tol` how close an image must be.
+fn periodic_sides(
+    block: &Block,
+    candidates: &[usize],
+    lat: &dyn Fn(Vec2) -> f64,
+    (left, right): (f64, f64),
+    shift: Vec2,
+    tol: f64,
+) -> Result<PeriodicSides, String> {
+    let near = |p: Vec2| {
+        (0..block.nodes.len())
+            .filter(|&n| block.nodes[n].dist(p) <= tol)
+            .min_by(|&x, &y| block.nodes[x].dist(p).total_cmp(&block.nodes[y].dist(p)))
+    };
+    let mut walls = Vec::new();
+    let mut ties = Vec::new();
+    let mut crossing_right = Vec::new();
+    for &w in candidates {
+        let o = &block.walls[w];
+        let (la, lb) = (lat(block.nodes[o.a]), lat(block.nodes[o.b]));
+        let beyond_right = o.points.iter().any(|&p| lat(p) > right);
+        let beyond_left = o.points.iter().any(|&p| lat(p) < left);
+        if beyond_left && beyond_right {
+            return Err(format!("wall {w} spans the whole patch"));
+        }
+        if beyond_right {
+            if la <= right || lb <= right {
+                crossing_right.push(w);
+            }
+            continue;
+        }
+        if !beyond_left {
+            continue;
+        }
+        let outer = match (la < left, lb < left) {
+            (true, false) => o.a,
+            (false, true) => o.b,
+            _ => continue,
+        };
+        let image = near(block.nodes[outer] + shift)
+            .ok_or_else(|| format!("node {outer} on one side has no image on the other"))?;
+        walls.push(w);
+        if !ties.contains(&(outer, image)) {
+            ties.push((outer, image));
+        }
+    }
+    // Every wall crossing the right side must be the image of one crossing the left.
+    for &w in &crossing_right {
+        let o = &block.walls[w];
+        let matched = walls.iter().any(|&l| {
+            let m = &block.walls[l];
+            let (pa, pb) = (block.nodes[m.a] + shift, block.nodes[m.b] + shift);
+            let (qa, qb) = (block.nodes[o.a], block.nodes[o.b]);
+            (pa.dist(qa) <= tol && pb.dist(qb) <= tol) || (pa.dist(qb) <= tol && pb.dist(qa) <= tol)
+        });
+        if !matched {
+            return Err(format!(
+                "wall {w} crosses one side with no wall crossing the other there"
+            ));
+        }
+    }
+    if walls.len() != crossing_right.len() {
+        return Err(format!(
+            "{} walls cross one side and {} the other",
+            walls.len(),
+            crossing_right.len()
+        ));
+    }
+    Ok(PeriodicSides { walls, ties })
+}
+
+/// Where to put a periodic patch's sides across the axis: midway in the widest gap
+/// between the nodes' coordinates near the left side (for a regular block: the middles
+/// of the walls that cross it, where they carry no moment), as an offset from `left`.
+fn side_offset(lats: &[f64], left: f64, pitch: f64) -> f64 {
+    let mut near: Vec<f64> = lats
+        .iter()
+        .copied()
+        .filter(|&l| (l - left).abs() <= pitch)
+        .collect();
+    near.sort_by(f64::total_cmp);
+    near.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+    near.windows(2)
+        .map(|w| (w[1] - w[0], 0.5 * (w[0] + w[1])))
+        .filter(|&(_, mid)| (mid - left).abs() <= 0.5 * pitch)
+        .max_by(|x, y| x.0.total_cmp(&y.0))
+        .map_or(0.0, |(_, mid)| mid - left)
 }
 
 fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, CompressionError> {
@@ -193,7 +337,17 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
     let len_along = p_along * opt.cells_along as f64;
     let len_across = p_across * opt.cells_across as f64;
     let (lo, hi) = scenes::geom::bounding_box(block.outline.iter().copied()).unwrap_or_default();
-    let centre = scenes::geom::centroid(&block.outline);
+    let mut centre = scenes::geom::centroid(&block.outline);
+    if opt.sides != Sides::Free {
+        // Periodic sides midway between nodes, so no node sits on a side.
+        let lats: Vec<f64> = block
+            .nodes
+            .iter()
+            .filter(|&&p| (p - centre).dot(axis_dir).abs() <= 0.5 * len_along)
+            .map(|&p| (p - centre).dot(across_dir))
+            .collect();
+        centre = centre + across_dir * side_offset(&lats, -0.5 * len_across, p_across);
+    }
     let inside = |p: Vec2| {
         let d = p - centre;
         d.dot(axis_dir).abs() <= 0.5 * len_along && d.dot(across_dir).abs() <= 0.5 * len_across
@@ -217,22 +371,70 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
     let mut walls: Vec<usize> = (0..block.walls.len())
         .filter(|&w| block.walls[w].points.iter().all(|&p| inside(p)))
         .collect();
-    // Prune dangling walls (a node of degree 1) until none is left.
+    let lat_of = |p: Vec2| (p - centre).dot(across_dir);
+    let along_inside: Vec<usize> = (0..block.walls.len())
+        .filter(|&w| {
+            block.walls[w]
+                .points
+                .iter()
+                .all(|&p| (p - centre).dot(axis_dir).abs() <= 0.5 * len_along)
+        })
+        .collect();
+    let periodic = match opt.sides {
+        Sides::Free => None,
+        rule => match periodic_sides(
+            block,
+            &along_inside,
+            &lat_of,
+            (-0.5 * len_across, 0.5 * len_across),
+            across_dir * len_across,
+            0.02 * a,
+        ) {
+            Ok(p) => Some(p),
+            Err(reason) if rule == Sides::Periodic => {
+                let hint = if opt.axis == Axis::W && opt.cells_across % 2 == 1 {
+                    "; across W loading the rows alternate, so take an even number of cells"
+                } else {
+                    ""
+                };
+                return Err(CompressionError::NotPeriodic {
+                    cells_across: opt.cells_across,
+                    reason: format!("{reason}{hint}"),
+                });
+            }
+            Err(_) => None,
+        },
+    };
+    let mut ties: Vec<(usize, usize)> = Vec::new();
+    if let Some(p) = periodic {
+        walls.extend(p.walls);
+        ties = p.ties;
+    }
+    // Prune dangling walls (a node of degree 1, a tied pair counting as one node) and
+    // ties whose image left the patch, until none is left.
     loop {
         let mut degree: BTreeMap<usize, usize> = BTreeMap::new();
         for &w in &walls {
             *degree.entry(block.walls[w].a).or_default() += 1;
             *degree.entry(block.walls[w].b).or_default() += 1;
         }
-        let before = walls.len();
+        let (walls_before, ties_before) = (walls.len(), ties.len());
+        ties.retain(|&(from, to)| degree.contains_key(&from) && degree.contains_key(&to));
+        // A node and its image are one node of the lattice: the walls at both count.
+        for &(from, to) in &ties {
+            let both = degree[&from] + degree[&to];
+            degree.insert(from, both);
+            degree.insert(to, both);
+        }
         walls.retain(|&w| degree[&block.walls[w].a] > 1 && degree[&block.walls[w].b] > 1);
-        if walls.len() == before {
+        if walls.len() == walls_before && ties.len() == ties_before {
             break;
         }
     }
     if walls.is_empty() {
         return Err(CompressionError::Empty);
     }
+    let outer: std::collections::BTreeSet<usize> = ties.iter().map(|t| t.0).collect();
     let mut node_of: BTreeMap<usize, usize> = BTreeMap::new();
     let mut block_nodes: Vec<usize> = Vec::new();
     for &w in &walls {
@@ -245,27 +447,82 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
     }
     let coord = |n: usize| (block.nodes[n] - centre).dot(axis_dir);
     let lat = |n: usize| (block.nodes[n] - centre).dot(across_dir);
-    let min_c = block_nodes
+    // The outer nodes of the ties are images of nodes inside: held, loaded and gauged
+    // through those.
+    let own: Vec<usize> = (0..block_nodes.len())
+        .filter(|&i| !outer.contains(&block_nodes[i]))
+        .collect();
+    let min_c = own
         .iter()
-        .map(|&n| coord(n))
+        .map(|&i| coord(block_nodes[i]))
         .fold(f64::INFINITY, f64::min);
-    let max_c = block_nodes
+    let max_c = own
         .iter()
-        .map(|&n| coord(n))
+        .map(|&i| coord(block_nodes[i]))
         .fold(f64::NEG_INFINITY, f64::max);
     let tol = 0.25 * a;
-    let bottom: Vec<usize> = (0..block_nodes.len())
+    let bottom: Vec<usize> = own
+        .iter()
+        .copied()
         .filter(|&i| coord(block_nodes[i]) <= min_c + tol)
         .collect();
-    let top: Vec<usize> = (0..block_nodes.len())
+    let top: Vec<usize> = own
+        .iter()
+        .copied()
         .filter(|&i| coord(block_nodes[i]) >= max_c - tol)
         .collect();
     let mid_c = 0.5 * (min_c + max_c);
-    let gauge: Vec<usize> = (0..block_nodes.len())
+    // Across, the middle half with free sides; the whole period with periodic ones (no
+    // side to keep away from).
+    let gauge_across = if ties.is_empty() { 0.25 } else { 0.5 } * len_across;
+    let gauge: Vec<usize> = own
+        .iter()
+        .copied()
         .filter(|&i| {
             let n = block_nodes[i];
-            (coord(n) - mid_c).abs() <= 0.25 * (max_c - min_c) && lat(n).abs() <= 0.25 * len_across
+            (coord(n) - mid_c).abs() <= 0.25 * (max_c - min_c) && lat(n).abs() <= gauge_across
         })
+        .collect();
+    // The extensometer's bands: one period of the lattice along the axis each (so a
+    // regular lattice's bands hold the same places of its cells, whose displacement
+    // departs alike from the mean strain), whole periods apart, centred, within the
+    // middle half where it holds two periods or more; edges midway between node rows.
+    let period_along = match opt.axis {
+        Axis::W => pitch_w,
+        Axis::L => 2.0 * pitch_l,
+    };
+    let span = 0.5 * (max_c - min_c);
+    let apart = ((span / period_along).floor() - 1.0).max(1.0);
+    let gauged = |i: &usize| lat(block_nodes[*i]).abs() <= gauge_across;
+    let rows: Vec<f64> = own
+        .iter()
+        .filter(|i| gauged(i))
+        .map(|&i| coord(block_nodes[i]))
+        .collect();
+    let start = mid_c - 0.5 * (apart + 1.0) * period_along;
+    let start = start + side_offset(&rows, start, period_along);
+    let band = |from: f64| -> Vec<usize> {
+        own.iter()
+            .copied()
+            .filter(|i| gauged(i))
+            .filter(|&i| (from..from + period_along).contains(&coord(block_nodes[i])))
+            .collect()
+    };
+    let lower_band = band(start);
+    let upper_band = band(start + apart * period_along);
+    let index_of: BTreeMap<usize, usize> = block_nodes
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| (n, i))
+        .collect();
+    let sides = if ties.is_empty() {
+        Sides::Free
+    } else {
+        Sides::Periodic
+    };
+    let ties: Vec<(usize, usize)> = ties
+        .iter()
+        .map(|&(from, to)| (index_of[&from], index_of[&to]))
         .collect();
     let pinned = bottom.iter().copied().min_by(|&x, &y| {
         lat(block_nodes[x])
@@ -282,6 +539,10 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
         bottom,
         top,
         gauge,
+        lower_band,
+        upper_band,
+        ties,
+        sides,
         length_mm: max_c - min_c,
         width_mm: len_across,
     })
@@ -320,6 +581,8 @@ pub fn compress_linear(
     Ok(CompressionResult {
         model: CompressionModel::Linear,
         axis: opt.axis,
+        sides: p.sides,
+        ties: p.ties.len(),
         walls: p.walls.len(),
         nodes: p.block_nodes.len(),
         dofs: 3 * p.block_nodes.len(),
@@ -347,6 +610,59 @@ fn gibson_ashby(block: &Block, material: &Material, axis: Axis) -> f64 {
             Axis::W => ga_w,
             Axis::L => ga_l,
         }
+}
+
+impl Patch {
+    /// The interior's strains (compression along the axis, positive; the strain across
+    /// it) from the nodes' positions and displacements in the patch's axes (x across the
+    /// loading axis, y along it). Along: the extensometer, the difference of the bands'
+    /// mean displacements over the distance of their mean positions. Across: with
+    /// periodic sides, the ties' mean stretch over the period (the lattice's own lateral
+    /// strain); with free sides, the least-squares slope over the gauge. `None` where a
+    /// band is empty or the gauge too thin.
+    fn strains(
+        &self,
+        pos: impl Fn(usize) -> Vec2,
+        disp: impl Fn(usize) -> Vec2,
+    ) -> Option<(f64, f64)> {
+        let mean = |band: &[usize], f: &dyn Fn(usize) -> f64| {
+            (!band.is_empty()).then(|| band.iter().map(|&i| f(i)).sum::<f64>() / band.len() as f64)
+        };
+        let (lo, hi) = (&self.lower_band, &self.upper_band);
+        let length = mean(hi, &|i| pos(i).y)? - mean(lo, &|i| pos(i).y)?;
+        let shortening = mean(lo, &|i| disp(i).y)? - mean(hi, &|i| disp(i).y)?;
+        if length <= 1e-9 {
+            return None;
+        }
+        let along = shortening / length;
+        let across = if self.ties.is_empty() {
+            interior_strains(self.gauge.iter().map(|&i| (pos(i), disp(i))))?.1
+        } else {
+            // The ties between the bands (all where none is: a short patch).
+            let (y0, y1) = lo
+                .iter()
+                .chain(hi.iter())
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &i| {
+                    (a.min(pos(i).y), b.max(pos(i).y))
+                });
+            let between: Vec<(usize, usize)> = self
+                .ties
+                .iter()
+                .copied()
+                .filter(|&(_, to)| (y0..=y1).contains(&pos(to).y))
+                .collect();
+            let ties = if between.is_empty() {
+                &self.ties
+            } else {
+                &between
+            };
+            ties.iter()
+                .map(|&(from, to)| (disp(to).x - disp(from).x) / self.width_mm)
+                .sum::<f64>()
+                / ties.len() as f64
+        };
+        Some((along, across))
+    }
 }
 
 /// The interior's strains, from its nodes' positions and displacements in the patch's
@@ -380,6 +696,9 @@ fn interior_strains(nodes: impl Iterator<Item = (Vec2, Vec2)>) -> Option<(f64, f
     Some((-along, across))
 }
 
+/// Steps in a row within the tolerance that count as settled.
+const CALM_STEPS: usize = 5;
+
 /// Runs the compression test; `progress(i, n)` after each increment.
 pub fn compress(
     block: &Block,
@@ -398,6 +717,10 @@ pub fn compress(
         ref bottom,
         ref top,
         ref gauge,
+        lower_band: _,
+        upper_band: _,
+        ref ties,
+        sides,
         length_mm: _,
         width_mm: len_across,
     } = patch;
@@ -441,6 +764,14 @@ pub fn compress(
         hinges: opt.hinges,
         nodes,
         walls: specs,
+        ties: ties
+            .iter()
+            .map(|&(from, to)| super::network::TieSpec {
+                from,
+                to,
+                axis: across_dir,
+            })
+            .collect(),
         material: material.clone(),
         foil_mm: block.foil_mm,
         height_mm: block.height_mm,
@@ -462,6 +793,7 @@ pub fn compress(
         let mut steps = 0;
         let mut converged = false;
         let mut disp = 0.0;
+        let mut calm = 0;
         for _ in 0..opt.max_steps_per_increment {
             net.clear_loads();
             for &t in top {
@@ -480,22 +812,29 @@ pub fn compress(
                 .map(|&t| -net.node_displacement(t).dot(axis_dir))
                 .sum::<f64>()
                 / top.len().max(1) as f64;
+            // Settled when calm for several steps in a row: the loops' slow creep can
+            // pause for a step (measured: one increment "settled" after 16 steps 8 %
+            // stiff).
             if prev.is_finite() && (disp - prev).abs() <= opt.tolerance * disp.abs().max(1e-9) {
-                converged = true;
-                break;
+                calm += 1;
+                if calm >= CALM_STEPS {
+                    converged = true;
+                    break;
+                }
+            } else {
+                calm = 0;
             }
             prev = disp;
         }
         all_converged &= converged;
         let strain = disp / patch_length;
         let local = |p: Vec2| Vec2::new(p.dot(across_dir), p.dot(axis_dir));
-        let (interior_strain, interior_lateral_strain) = interior_strains(gauge.iter().map(|&g| {
-            (
-                local(net.spec.nodes[g].position),
-                local(net.node_displacement(g)),
+        let (interior_strain, interior_lateral_strain) = patch
+            .strains(
+                |g| local(net.spec.nodes[g].position),
+                |g| local(net.node_displacement(g)),
             )
-        }))
-        .unwrap_or((f64::NAN, f64::NAN));
+            .unwrap_or((f64::NAN, f64::NAN));
         curve.push(CurvePoint {
             displacement_mm: disp,
             force_n: f,
@@ -531,6 +870,8 @@ pub fn compress(
     Ok(CompressionResult {
         model: CompressionModel::Rapier,
         axis: opt.axis,
+        sides,
+        ties: ties.len(),
         walls: walls.len(),
         nodes: block_nodes.len(),
         dofs: net.dofs,
@@ -590,6 +931,17 @@ fn linear_modulus(block: &Block, material: &Material, s: &Patch) -> Option<Linea
     if let Some(i) = s.pinned {
         frame.held[point_of[&block_nodes[i]]][0] = true;
     }
+    // Ties in the patch's axes (x across, y along): the same motion along, the image held
+    // from turning (as in the rapier patch, `network::TieSpec`).
+    for &(from, to) in &s.ties {
+        let from = point_of[&block_nodes[from]];
+        frame.ties.push(super::frame::Tie {
+            from,
+            to: point_of[&block_nodes[to]],
+            dofs: [false, true, true],
+        });
+        frame.held[from][2] = true;
+    }
     let fac = frame.factor(1e-9).ok()?;
     let mut load = vec![0.0; 3 * frame.points.len()];
     let per = 1.0 / s.top.len().max(1) as f64;
@@ -605,10 +957,13 @@ fn linear_modulus(block: &Block, material: &Material, s: &Patch) -> Option<Linea
         / s.top.len().max(1) as f64;
     let stress = 1.0 / (block.height_mm * width_mm);
     let strain = disp / length_mm;
-    let (interior, lateral) = interior_strains(s.gauge.iter().map(|&i| {
-        let q = point_of[&block_nodes[i]];
-        (frame.points[q], Vec2::new(u[3 * q], u[3 * q + 1]))
-    }))?;
+    let (interior, lateral) = s.strains(
+        |i| frame.points[point_of[&block_nodes[i]]],
+        |i| {
+            let q = point_of[&block_nodes[i]];
+            Vec2::new(u[3 * q], u[3 * q + 1])
+        },
+    )?;
     let ok = |e: f64| e > 0.0 && e.is_finite();
     (ok(strain) && ok(interior)).then(|| LinearModuli {
         interior_mpa: stress / interior,

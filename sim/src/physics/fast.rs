@@ -962,6 +962,7 @@ fn bending_check(
             })
             .collect(),
         held: vec![[false; 3]; points.len()],
+        ties: Vec::new(),
     };
     let mut yielded = 0;
     let mut ratio = 0.0f64;

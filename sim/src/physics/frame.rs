@@ -29,12 +29,26 @@ pub struct Frame {
     pub points: Vec<Vec2>,
     pub elements: Vec<Element>,
     pub held: Vec<[bool; 3]>,
+    /// Degrees of freedom shared between two points (a periodic boundary).
+    pub ties: Vec<Tie>,
+}
+
+/// Point `from` moves with point `to` in the degrees of freedom marked (ux, uy, θ): one
+/// equation for both (held where `to`'s is held). A point tied to one that is itself tied
+/// is not allowed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tie {
+    pub from: usize,
+    pub to: usize,
+    pub dofs: [bool; 3],
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FrameError {
     #[error("element {element}: {message}")]
     BadElement { element: usize, message: String },
+    #[error("tie {tie}: needs two distinct points of the frame, neither tied to a third")]
+    BadTie { tie: usize },
     #[error("point {point} is not held by anything (a free part): {source}")]
     Unheld {
         point: usize,
@@ -183,14 +197,35 @@ impl Frame {
             adj[e.a].push(e.b);
             adj[e.b].push(e.a);
         }
+        let mut tied = vec![[None; 3]; n];
+        for (i, t) in self.ties.iter().enumerate() {
+            let chained = self.ties.iter().any(|u| u.from == t.to);
+            if t.from >= n || t.to >= n || t.from == t.to || chained {
+                return Err(FrameError::BadTie { tie: i });
+            }
+            for (slot, &on) in tied[t.from].iter_mut().zip(&t.dofs) {
+                if on {
+                    *slot = Some(t.to);
+                }
+            }
+            adj[t.from].push(t.to);
+            adj[t.to].push(t.from);
+        }
         let order = reverse_cuthill_mckee(&adj);
         let mut eq = vec![None; 3 * n];
         let mut next = 0;
         for &p in &order {
             for d in 0..3 {
-                if !self.held[p][d] {
+                if !self.held[p][d] && tied[p][d].is_none() {
                     eq[3 * p + d] = Some(next);
                     next += 1;
+                }
+            }
+        }
+        for p in 0..n {
+            for d in 0..3 {
+                if let Some(to) = tied[p][d] {
+                    eq[3 * p + d] = eq[3 * to + d];
                 }
             }
         }
@@ -208,6 +243,7 @@ impl Frame {
             }
         }
         let mut m = Skyline::new(first);
+        let mut seen = vec![false; next];
         for e in &self.elements {
             let k = element_stiffness(self.points[e.a], self.points[e.b], e);
             let dofs = [
@@ -227,8 +263,11 @@ impl Frame {
             }
         }
         if regularisation_n_per_mm > 0.0 {
-            for q in eq.iter().flatten() {
-                m.add(*q, *q, regularisation_n_per_mm);
+            // Once an equation (a tied one stands for two dofs).
+            for &q in eq.iter().flatten() {
+                if !std::mem::replace(&mut seen[q], true) {
+                    m.add(q, q, regularisation_n_per_mm);
+                }
             }
         }
         m.factor().map_err(|source| {
@@ -252,7 +291,7 @@ impl Factored {
         let mut b = vec![0.0; self.matrix.len()];
         for (dof, q) in self.eq.iter().enumerate() {
             if let (Some(q), Some(f)) = (q, loads.get(dof)) {
-                b[*q] = *f;
+                b[*q] += *f;
             }
         }
         self.matrix.solve(&mut b);
@@ -372,6 +411,55 @@ mod tests {
             let got = Vec2::new(u[3 * n], u[3 * n + 1]).dot(load);
             assert!((got - exact).abs() < 0.005 * exact, "{got} vs {exact}");
         }
+    }
+
+    #[test]
+    fn a_tie_makes_two_cantilevers_one_and_a_chain_of_ties_is_refused() {
+        // Two cantilevers of span l side by side, their tips tied in deflection and
+        // rotation: a load P on one tip shares out evenly, w = P l³ / (2 · 3 E I); the
+        // tips' axial motion stays their own.
+        let (l, ei, p) = (10.0, 233.3, 1.0);
+        let mut f = Frame::default();
+        for y in [0.0, 20.0] {
+            let root = f.point(Vec2::new(0.0, y));
+            let tip = f.point(Vec2::new(l, y));
+            f.held[root] = [true; 3];
+            f.elements.push(Element {
+                a: root,
+                b: tip,
+                ea_n: 1e6,
+                ei_n_mm2: ei,
+                foundation_n_per_mm2: 0.0,
+            });
+        }
+        f.ties.push(Tie {
+            from: 3,
+            to: 1,
+            dofs: [false, true, true],
+        });
+        let fac = f.factor(0.0).expect("factor");
+        let mut loads = vec![0.0; 12];
+        loads[3 * 3 + 1] = p;
+        loads[3 * 3] = p;
+        let u = fac.solve(&loads);
+        let exact = p * l.powi(3) / (6.0 * ei);
+        assert!(
+            (u[3 + 1] - exact).abs() < 1e-9 * exact,
+            "{} vs {exact}",
+            u[4]
+        );
+        assert!((u[3 + 1] - u[3 * 3 + 1]).abs() < 1e-12);
+        assert!(
+            u[3].abs() < 1e-12,
+            "the untied axial motion of the other tip"
+        );
+        assert!(u[3 * 3] > 0.0);
+        f.ties.push(Tie {
+            from: 1,
+            to: 2,
+            dofs: [true; 3],
+        });
+        assert!(matches!(f.factor(0.0), Err(FrameError::BadTie { tie: 0 })));
     }
 
     #[test]

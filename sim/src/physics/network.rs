@@ -59,12 +59,28 @@ pub struct WallSpec {
     pub tag: usize,
 }
 
+/// A periodic boundary: node `from` (outside the patch) is the image of node `to` (inside
+/// it) one period along `axis` (unit); it moves with `to` across `axis`, free along it,
+/// and neither turns. The patch then repeats across its sides as the lattice does, each
+/// side free to move along `axis` (no stress across the sides). Holding the pair from
+/// turning is exact for a regular block loaded along or across its ribbon, whose nodes
+/// all lie on mirror lines of the lattice and its load and so do not turn, away from
+/// the plates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TieSpec {
+    pub from: usize,
+    pub to: usize,
+    pub axis: Vec2,
+}
+
 #[derive(Clone, Debug)]
 pub struct NetworkSpec {
     /// Where the hinges sit in the walls' bending segments.
     pub hinges: HingeRule,
     pub nodes: Vec<NodeSpec>,
     pub walls: Vec<WallSpec>,
+    /// Periodic boundaries between nodes (empty: none).
+    pub ties: Vec<TieSpec>,
     pub material: Material,
     pub foil_mm: f64,
     pub height_mm: f64,
@@ -242,9 +258,15 @@ pub(crate) fn p2(p: Vector) -> Vec2 {
 }
 
 enum EdgeKind {
-    Spring { spring: usize },
+    Spring {
+        spring: usize,
+    },
     Weld,
     Support(Support),
+    /// A support's joint between two bodies (a tie's parts).
+    Link(Support),
+    /// Rotation shared, translation free.
+    Turnless,
 }
 
 /// Refuses a spec with a non-finite node, a wall naming a missing node, too few or
@@ -256,6 +278,19 @@ fn check_spec(spec: &NetworkSpec) -> Result<(), NetworkError> {
             return Err(NetworkError::BadNode {
                 node: i,
                 message: "position is not finite".into(),
+            });
+        }
+    }
+    for (i, t) in spec.ties.iter().enumerate() {
+        if t.from >= spec.nodes.len()
+            || t.to >= spec.nodes.len()
+            || t.from == t.to
+            || !t.axis.is_finite()
+            || (t.axis.norm() - 1.0).abs() > 1e-6
+        {
+            return Err(NetworkError::BadNode {
+                node: t.from.min(spec.nodes.len()),
+                message: format!("tie {i} needs two distinct nodes of the network and a unit axis"),
             });
         }
     }
@@ -306,7 +341,7 @@ fn spanning_forest(nb: usize, edges: &[Edge]) -> Result<Vec<bool>, usize> {
         x
     }
     let rank = |e: &Edge| match e.kind {
-        EdgeKind::Support(_) => 0,
+        EdgeKind::Support(_) | EdgeKind::Link(_) | EdgeKind::Turnless => 0,
         EdgeKind::Spring { .. } => 1,
         EdgeKind::Weld => 2,
     };
@@ -387,6 +422,29 @@ impl Network {
                     kind: EdgeKind::Support(n.support),
                 });
             }
+        }
+
+        // A tie: node `from` held from turning (to the ground, translation free) and a
+        // prismatic joint along the axis from it to node `to`, anchored where `to` is: `to`
+        // moves with `from` across the axis, free along it, and does not turn either. The
+        // joint's frame is `from`'s, which does not turn, and its anchors meet at `to`, so
+        // no rotation swings an anchor across the period (a joint anchored on two turning
+        // nodes a period apart lets a rotation θ move them period × θ apart: a soft shear
+        // mode of the strip, measured at −50 % of the modulus). `from` is the joint's first
+        // body whether it closes a loop or not (it hangs from the ground).
+        for t in &spec.ties {
+            edges.push(Edge {
+                b1: 0,
+                b2: t.from + 1,
+                at: spec.nodes[t.from].position,
+                kind: EdgeKind::Turnless,
+            });
+            edges.push(Edge {
+                b1: t.from + 1,
+                b2: t.to + 1,
+                at: spec.nodes[t.to].position,
+                kind: EdgeKind::Link(Support::Roller { axis: t.axis }),
+            });
         }
 
         for (wi, w) in spec.walls.iter().enumerate() {
@@ -746,6 +804,11 @@ fn pending_wall(e: &Edge, pending: &[PendingSpring]) -> usize {
 
 fn joint_of(kind: &EdgeKind, a1: Vec2, a2: Vec2) -> GenericJoint {
     match kind {
+        EdgeKind::Link(s) => joint_of(&EdgeKind::Support(*s), a1, a2),
+        EdgeKind::Turnless => GenericJointBuilder::new(JointAxesMask::ANG_X)
+            .local_anchor1(v(a1))
+            .local_anchor2(v(a2))
+            .build(),
         EdgeKind::Spring { .. } => RevoluteJointBuilder::new()
             .local_anchor1(v(a1))
             .local_anchor2(v(a2))

@@ -291,6 +291,7 @@ pub fn around_cut(
     }
     Ok(Region {
         spec: NetworkSpec {
+            ties: Vec::new(),
             hinges: super::network::HingeRule::Midpoint,
             nodes,
             walls: specs,
