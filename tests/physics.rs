@@ -507,6 +507,12 @@ fn periodic_sides_are_refused_where_the_block_does_not_repeat_and_auto_falls_bac
     assert!(e.to_string().contains("--sides free"), "{e}");
     let r = compress::compress_linear(&typical, &opt(compress::Sides::Auto, 6)).expect("auto");
     assert_eq!((r.sides, r.ties), (compress::Sides::Free, 0));
+    assert!(
+        r.free_because
+            .as_deref()
+            .is_some_and(|w| w.contains("image")),
+        "{r:?}"
+    );
     // A regular block across W repeats every two cells (its rows alternate).
     let regular = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
         .expect("generate")

@@ -237,10 +237,16 @@ impl std::fmt::Display for CompressReport {
             "compression along {:?} of a {:.0} × {:.0} mm patch ({} walls, {} nodes, {} degrees of freedom, {sides}) in {:.1} s\n",
             r.axis, r.patch_width_mm, r.patch_length_mm, r.walls, r.nodes, r.dofs, self.seconds
         );
+        if let Some(why) = &r.free_because {
+            let _ = writeln!(
+                t,
+                "  free sides: the block does not repeat across the patch ({why})"
+            );
+        }
         if r.sides == Sides::Free && r.patch_width_mm < 60.0 {
             let _ = writeln!(
                 t,
-                "  note: the block does not repeat across the patch, so its sides are free; a patch this narrow with free sides is far softer than the core (take --cells-across 6 or more, or --model linear with 30 or more)"
+                "  note: a patch this narrow with free sides is far softer than the core (take --cells-across 6 or more, or --model linear with 30 or more)"
             );
         }
         for c in &r.curve {

@@ -145,6 +145,9 @@ pub struct CompressionResult {
     /// Periodic ties across the sides (0 with free sides).
     #[serde(default)]
     pub ties: usize,
+    /// Why the sides are free under `Sides::Auto` (the block does not repeat: where).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub free_because: Option<String>,
     pub walls: usize,
     pub nodes: usize,
     pub dofs: usize,
@@ -216,6 +219,8 @@ struct Patch {
     /// side, and its image one period across.
     ties: Vec<(usize, usize)>,
     sides: Sides,
+    /// Why the sides are free where periodic ones were asked for where possible.
+    free_because: Option<String>,
     length_mm: f64,
     width_mm: f64,
 }
@@ -380,6 +385,7 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
                 .all(|&p| (p - centre).dot(axis_dir).abs() <= 0.5 * len_along)
         })
         .collect();
+    let mut free_because = None;
     let periodic = match opt.sides {
         Sides::Free => None,
         rule => match periodic_sides(
@@ -391,18 +397,22 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
             0.02 * a,
         ) {
             Ok(p) => Some(p),
-            Err(reason) if rule == Sides::Periodic => {
+            Err(reason) => {
                 let hint = if opt.axis == Axis::W && opt.cells_across % 2 == 1 {
                     "; across W loading the rows alternate, so take an even number of cells"
                 } else {
                     ""
                 };
-                return Err(CompressionError::NotPeriodic {
-                    cells_across: opt.cells_across,
-                    reason: format!("{reason}{hint}"),
-                });
+                let reason = format!("{reason}{hint}");
+                if rule == Sides::Periodic {
+                    return Err(CompressionError::NotPeriodic {
+                        cells_across: opt.cells_across,
+                        reason,
+                    });
+                }
+                free_because = Some(reason);
+                None
             }
-            Err(_) => None,
         },
     };
     let mut ties: Vec<(usize, usize)> = Vec::new();
@@ -543,6 +553,7 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
         upper_band,
         ties,
         sides,
+        free_because,
         length_mm: max_c - min_c,
         width_mm: len_across,
     })
@@ -583,6 +594,7 @@ pub fn compress_linear(
         axis: opt.axis,
         sides: p.sides,
         ties: p.ties.len(),
+        free_because: p.free_because.clone(),
         walls: p.walls.len(),
         nodes: p.block_nodes.len(),
         dofs: 3 * p.block_nodes.len(),
@@ -721,6 +733,7 @@ pub fn compress(
         upper_band: _,
         ref ties,
         sides,
+        ref free_because,
         length_mm: _,
         width_mm: len_across,
     } = patch;
@@ -872,6 +885,7 @@ pub fn compress(
         axis: opt.axis,
         sides,
         ties: ties.len(),
+        free_because: free_because.clone(),
         walls: walls.len(),
         nodes: block_nodes.len(),
         dofs: net.dofs,
