@@ -465,7 +465,7 @@ fn a_periodic_strip_on_the_linear_frame_is_gibson_ashby_at_every_length_width_an
                 };
                 let e = compress::linear_moduli_of(b, &opt).expect("modulus");
                 let gap = e.interior_mpa / ga - 1.0;
-                // Measured: within 0.05 % at every size but W 2 × 4 (+0.45 %); ν within 0.3 %.
+                // Measured: within 0.1 % at every size but W 2 × 4 (+0.17 %); ν within 0.3 %.
                 assert!(
                     gap.abs() < 0.006,
                     "{axis:?} {across}×{along}: {:+.2} %",

@@ -945,16 +945,16 @@ fn linear_modulus(block: &Block, material: &Material, s: &Patch) -> Option<Linea
     if let Some(i) = s.pinned {
         frame.held[point_of[&block_nodes[i]]][0] = true;
     }
-    // Ties in the patch's axes (x across, y along): the same motion along, the image held
-    // from turning (as in the rapier patch, `network::TieSpec`).
+    // Ties in the patch's axes (x across, y along): the same motion along and neither
+    // node turning, as in the rapier patch (`network::TieSpec`).
     for &(from, to) in &s.ties {
-        let from = point_of[&block_nodes[from]];
+        let to = point_of[&block_nodes[to]];
         frame.ties.push(super::frame::Tie {
-            from,
-            to: point_of[&block_nodes[to]],
+            from: point_of[&block_nodes[from]],
+            to,
             dofs: [false, true, true],
         });
-        frame.held[from][2] = true;
+        frame.held[to][2] = true;
     }
     let fac = frame.factor(1e-9).ok()?;
     let mut load = vec![0.0; 3 * frame.points.len()];

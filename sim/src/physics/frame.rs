@@ -243,7 +243,6 @@ impl Frame {
             }
         }
         let mut m = Skyline::new(first);
-        let mut seen = vec![false; next];
         for e in &self.elements {
             let k = element_stiffness(self.points[e.a], self.points[e.b], e);
             let dofs = [
@@ -264,6 +263,7 @@ impl Frame {
         }
         if regularisation_n_per_mm > 0.0 {
             // Once an equation (a tied one stands for two dofs).
+            let mut seen = vec![false; next];
             for &q in eq.iter().flatten() {
                 if !std::mem::replace(&mut seen[q], true) {
                     m.add(q, q, regularisation_n_per_mm);
