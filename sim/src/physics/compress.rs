@@ -305,22 +305,23 @@ fn periodic_sides(
     Ok(PeriodicSides { walls, ties })
 }
 
-/// Where to put a periodic patch's sides across the axis: midway in the widest gap
-/// between the nodes' coordinates near the left side (for a regular block: the middles
-/// of the walls that cross it, where they carry no moment), as an offset from `left`.
-fn side_offset(lats: &[f64], left: f64, pitch: f64) -> f64 {
-    let mut near: Vec<f64> = lats
+/// How far to move a line at `at` so it lies midway in the widest gap between the rows of
+/// `coords` within half a `pitch` of it: a periodic patch's side (for a regular block,
+/// the middles of the walls that cross it, where they carry no moment) or an
+/// extensometer band's edge, so no node sits on either.
+fn to_widest_gap(coords: &[f64], at: f64, pitch: f64) -> f64 {
+    let mut near: Vec<f64> = coords
         .iter()
         .copied()
-        .filter(|&l| (l - left).abs() <= pitch)
+        .filter(|&l| (l - at).abs() <= pitch)
         .collect();
     near.sort_by(f64::total_cmp);
     near.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
     near.windows(2)
         .map(|w| (w[1] - w[0], 0.5 * (w[0] + w[1])))
-        .filter(|&(_, mid)| (mid - left).abs() <= 0.5 * pitch)
+        .filter(|&(_, mid)| (mid - at).abs() <= 0.5 * pitch)
         .max_by(|x, y| x.0.total_cmp(&y.0))
-        .map_or(0.0, |(_, mid)| mid - left)
+        .map_or(0.0, |(_, mid)| mid - at)
 }
 
 fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, CompressionError> {
@@ -351,7 +352,7 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
             .filter(|&&p| (p - centre).dot(axis_dir).abs() <= 0.5 * len_along)
             .map(|&p| (p - centre).dot(across_dir))
             .collect();
-        centre = centre + across_dir * side_offset(&lats, -0.5 * len_across, p_across);
+        centre = centre + across_dir * to_widest_gap(&lats, -0.5 * len_across, p_across);
     }
     let inside = |p: Vec2| {
         let d = p - centre;
@@ -510,7 +511,7 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
         .map(|&i| coord(block_nodes[i]))
         .collect();
     let start = mid_c - 0.5 * (apart + 1.0) * period_along;
-    let start = start + side_offset(&rows, start, period_along);
+    let start = start + to_widest_gap(&rows, start, period_along);
     let band = |from: f64| -> Vec<usize> {
         own.iter()
             .copied()
@@ -520,11 +521,6 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
     };
     let lower_band = band(start);
     let upper_band = band(start + apart * period_along);
-    let index_of: BTreeMap<usize, usize> = block_nodes
-        .iter()
-        .enumerate()
-        .map(|(i, &n)| (n, i))
-        .collect();
     let sides = if ties.is_empty() {
         Sides::Free
     } else {
@@ -532,7 +528,7 @@ fn select_patch(block: &Block, opt: &CompressionOptions) -> Result<Patch, Compre
     };
     let ties: Vec<(usize, usize)> = ties
         .iter()
-        .map(|&(from, to)| (index_of[&from], index_of[&to]))
+        .map(|&(from, to)| (node_of[&from], node_of[&to]))
         .collect();
     let pinned = bottom.iter().copied().min_by(|&x, &y| {
         lat(block_nodes[x])
