@@ -39,6 +39,15 @@ fn parse_point(s: &str) -> Result<[f64; 2], String> {
     pair(s, &[','], "a point as X,Y in mm, e.g. 20,30").map(|(x, y)| [x, y])
 }
 
+fn parse_tilt(s: &str) -> Result<[f64; 2], String> {
+    pair(
+        s,
+        &[','],
+        "the tilts toward X and Y in degrees, e.g. 0.5,-0.3",
+    )
+    .map(|(x, y)| [x, y])
+}
+
 fn parse_region(s: &str) -> Result<[f64; 4], String> {
     let v: Vec<f64> = s
         .split(',')
@@ -681,11 +690,68 @@ pub struct ScanArgs {
     /// The camera (JSON from `honeycut calibrate`): the twin camera is one like it.
     #[arg(long)]
     camera: Option<PathBuf>,
+    /// How the twin camera sees the block: the walls of the block's height in
+    /// perspective, lit, or the first twin's flat bands (top edges only), for comparison.
+    #[arg(long, value_enum, default_value_t = OpticsArg::Perspective)]
+    optics: OpticsArg,
+    /// The twin's light: a ring round the lens, or a diffuse dome.
+    #[arg(long, value_enum, default_value_t = LightArg::Ring)]
+    light: LightArg,
+    /// The foil the twin camera sees: aluminium (top edges glint) or aramid (matte).
+    #[arg(long, value_enum, default_value_t = SurfaceArg::Aluminium)]
+    surface: SurfaceArg,
+    #[command(flatten)]
+    pose: TwinPoseArgs,
     /// Planner settings (TOML) for the machine section (camera offset, block origin).
     #[arg(long)]
     settings: Option<PathBuf>,
     #[command(flatten)]
     record: RecordArgs,
+}
+
+/// How the twin camera really sits on the head (what a calibration must find; a camera
+/// model without that pose maps the block off).
+#[derive(Args, Clone, Debug)]
+pub struct TwinPoseArgs {
+    /// The twin camera's optical axis tilted toward +X and +Y, degrees.
+    #[arg(long, value_name = "X,Y", value_parser = parse_tilt, default_value = "0,0", allow_hyphen_values = true)]
+    tilt: [f64; 2],
+    /// The twin camera's image turned about its axis, degrees (counter-clockwise).
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "DEG",
+        allow_negative_numbers = true
+    )]
+    roll: f64,
+}
+
+impl From<&TwinPoseArgs> for driver::scan::optics::Pose {
+    fn from(a: &TwinPoseArgs) -> Self {
+        driver::scan::optics::Pose {
+            tilt_x_deg: a.tilt[0],
+            tilt_y_deg: a.tilt[1],
+            roll_deg: a.roll,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum OpticsArg {
+    Perspective,
+    Flat,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LightArg {
+    Ring,
+    Diffuse,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SurfaceArg {
+    Aluminium,
+    Aramid,
 }
 
 impl From<&ScanArgs> for workflows::scan::ScanRequest {
@@ -710,6 +776,24 @@ impl From<&ScanArgs> for workflows::scan::ScanRequest {
             position_error_mm: a.position_error,
             registration: !a.no_registration,
             camera_model: a.camera.clone(),
+            twin: {
+                use driver::scan::scene::{Light, Optics, Surface};
+                workflows::scan::TwinScene {
+                    optics: match a.optics {
+                        OpticsArg::Perspective => Optics::Perspective,
+                        OpticsArg::Flat => Optics::Flat,
+                    },
+                    light: match a.light {
+                        LightArg::Ring => Light::Ring,
+                        LightArg::Diffuse => Light::Diffuse,
+                    },
+                    surface: match a.surface {
+                        SurfaceArg::Aluminium => Surface::Aluminium,
+                        SurfaceArg::Aramid => Surface::Aramid,
+                    },
+                    pose: (&a.pose).into(),
+                }
+            },
             save_frames: a.save_frames.clone(),
             settings: SettingsSource::file(a.settings.clone()),
             record: (&a.record).into(),
@@ -745,6 +829,12 @@ pub struct CalibrateArgs {
     /// Where to write the calibrated camera (JSON, the same fields).
     #[arg(short, long)]
     output: Option<PathBuf>,
+    /// How far below the block's top face the board lay, mm: 0 on the top face, the
+    /// block's height on the table (the camera's scale at the top face follows).
+    #[arg(long, default_value_t = 0.0, value_name = "MM")]
+    board_depth: f64,
+    #[command(flatten)]
+    twin_pose: TwinPoseArgs,
 }
 
 impl From<&CalibrateArgs> for workflows::scan::CalibrateRequest {
@@ -756,6 +846,8 @@ impl From<&CalibrateArgs> for workflows::scan::CalibrateRequest {
             square_mm: a.square_mm,
             camera: a.camera.clone(),
             output: a.output.clone(),
+            board_depth_mm: a.board_depth,
+            twin_pose: (&a.twin_pose).into(),
         }
     }
 }

@@ -1,6 +1,8 @@
 //! Scanning with the twin camera: recognition against the generator's ground truth.
 
 use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
+use driver::scan::optics::{Pose, ScanHeight};
+use driver::scan::scene::{Light, Optics, Surface};
 use driver::scan::{accuracy, scan, scan_positions, ScanOptions};
 use scenes::generate::{generate, Preset};
 use scenes::geom::Vec2;
@@ -13,15 +15,26 @@ fn seeds() -> u64 {
         .unwrap_or(30)
 }
 
-#[test]
-fn recognition_meets_the_accuracy_targets_over_seeds_and_presets() {
+/// What a study of scans over seeds and presets found.
+#[derive(Debug)]
+struct Study {
+    scans: usize,
+    rms: f64,
+    worst_p99: f64,
+    recall: f64,
+    precision: f64,
+    double: f64,
+}
+
+/// Scans `seeds` blocks of each preset with the twin camera (`imaging` for a seed, the
+/// camera `model`) and pools the accuracy.
+fn study(seeds: u64, model: &CameraModel, imaging: &(dyn Fn(u64) -> Imaging + Sync)) -> Study {
     let origin = Vec2::new(50.0, 50.0);
     let size = Vec2::new(100.0, 75.0);
     let opts = ScanOptions::default();
-    let n = seeds();
     let cases: Vec<(Preset, u64)> = Preset::ALL
         .iter()
-        .flat_map(|&p| (0..n).map(move |s| (p, s)))
+        .flat_map(|&p| (0..seeds).map(move |s| (p, s)))
         .collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results = std::sync::Mutex::new(Vec::new());
@@ -35,11 +48,7 @@ fn recognition_meets_the_accuracy_targets_over_seeds_and_presets() {
                 let block = generate(&preset.params(), size.x, size.y, seed)
                     .expect("generate")
                     .block;
-                let imaging = Imaging {
-                    seed,
-                    ..Imaging::default()
-                };
-                let mut cam = TwinCamera::new(&block, origin, CameraModel::default(), imaging);
+                let mut cam = TwinCamera::new(&block, origin, model.clone(), imaging(seed));
                 let pos = scan_positions(origin, origin + size, cam.model.view_mm(), opts.overlap);
                 let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect("scan");
                 let acc = accuracy(&map, &block, origin, 5.0);
@@ -50,41 +59,198 @@ fn recognition_meets_the_accuracy_targets_over_seeds_and_presets() {
     let results = results.into_inner().expect("lock");
     let mut errors_sq = 0.0;
     let mut matched = 0usize;
-    let (mut truth_walls_hit, mut truth_walls, mut seen_hit, mut seen) = (0.0, 0.0, 0.0, 0.0);
-    let (mut classed, mut hits) = (0.0, 0.0);
-    let mut p99s = Vec::new();
-    for (preset, seed, a) in &results {
-        eprintln!("{preset:?} {seed}: {a:?}");
+    let (mut recall, mut precision, mut double) = (0.0, 0.0, 0.0);
+    let mut worst_p99 = 0.0f64;
+    for (_, _, a) in &results {
         errors_sq += a.node_rms_mm.powi(2) * a.matched_nodes as f64;
         matched += a.matched_nodes;
-        p99s.push(a.node_p99_mm);
-        truth_walls_hit += a.wall_recall * 1.0;
-        truth_walls += 1.0;
-        seen_hit += a.wall_precision;
-        seen += 1.0;
-        classed += a.double_accuracy;
-        hits += 1.0;
+        worst_p99 = worst_p99.max(if a.node_p99_mm.is_nan() {
+            f64::INFINITY
+        } else {
+            a.node_p99_mm
+        });
+        recall += a.wall_recall;
+        precision += a.wall_precision;
+        double += a.double_accuracy;
     }
-    let rms = (errors_sq / matched.max(1) as f64).sqrt();
-    p99s.sort_by(f64::total_cmp);
-    let recall = truth_walls_hit / truth_walls;
-    let precision = seen_hit / seen;
-    let double = classed / hits;
+    let n = results.len().max(1) as f64;
+    Study {
+        scans: results.len(),
+        rms: (errors_sq / matched.max(1) as f64).sqrt(),
+        worst_p99,
+        recall: recall / n,
+        precision: precision / n,
+        double: double / n,
+    }
+}
+
+fn assert_targets(what: &str, s: &Study) {
     eprintln!(
-        "{} scans: node RMS {rms:.4} mm, worst per-scan p99 {:.4} mm, wall recall {:.4}, precision {:.4}, double/single {:.4}",
-        results.len(),
-        p99s.last().copied().unwrap_or(f64::NAN),
-        recall,
-        precision,
-        double
+        "{what}: {} scans: node RMS {:.4} mm, worst per-scan p99 {:.4} mm, wall recall {:.4}, precision {:.4}, double/single {:.4}",
+        s.scans, s.rms, s.worst_p99, s.recall, s.precision, s.double
     );
-    assert!(rms <= 0.03, "node RMS {rms} mm");
-    assert!(p99s.iter().all(|p| *p <= 0.1), "p99 {p99s:?}");
+    assert!(s.rms <= 0.03, "{what}: node RMS {} mm", s.rms);
+    assert!(s.worst_p99 <= 0.1, "{what}: p99 {} mm", s.worst_p99);
     assert!(
-        recall >= 0.995 && precision >= 0.995,
-        "walls: recall {recall}, precision {precision}"
+        s.recall >= 0.995 && s.precision >= 0.995,
+        "{what}: walls: recall {}, precision {}",
+        s.recall,
+        s.precision
     );
-    assert!(double >= 0.99, "double/single {double}");
+    assert!(s.double >= 0.99, "{what}: double/single {}", s.double);
+}
+
+#[test]
+fn recognition_meets_the_accuracy_targets_over_seeds_and_presets() {
+    let flat = study(seeds(), &CameraModel::default(), &|seed| Imaging {
+        seed,
+        ..Imaging::default()
+    });
+    assert_targets("flat camera", &flat);
+}
+
+/// The twin camera in perspective over 40 mm walls (a 16 mm lens, 213 mm over the top
+/// face): the faces inside the cells in view away from the axis, lit by a ring light
+/// or a dome, aluminium or aramid.
+fn perspective(seed: u64, light: Light, surface: Surface) -> Imaging {
+    let mut im = Imaging {
+        seed,
+        optics: Optics::Perspective,
+        ..Imaging::default()
+    };
+    im.scene.light = light;
+    im.scene.surface = surface;
+    im
+}
+
+#[test]
+fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets() {
+    let model = CameraModel::on_lens(16.0, 3.75);
+    let al = study(seeds(), &model, &|seed| {
+        perspective(seed, Light::Ring, Surface::Aluminium)
+    });
+    assert_targets("perspective, aluminium, ring light", &al);
+    // The other light and foil on fewer seeds each.
+    let few = seeds().div_ceil(3);
+    let aramid = study(few, &model, &|seed| {
+        perspective(seed, Light::Ring, Surface::Aramid)
+    });
+    assert_targets("perspective, aramid, ring light", &aramid);
+    let dome = study(few, &model, &|seed| {
+        perspective(seed, Light::Diffuse, Surface::Aluminium)
+    });
+    assert_targets("perspective, aluminium, diffuse light", &dome);
+    // Matte aramid under the dome shows the faces' upper parts nearly as bright as the
+    // edges: with this lens the parallax is beyond what recognition handles, and the
+    // scan plan says so.
+    let scene = perspective(0, Light::Diffuse, Surface::Aramid).scene;
+    let plan = ScanHeight::plan(
+        &model,
+        40.0,
+        ScanOptions::default().border_mm,
+        scene.parallax_handled_mm(),
+    );
+    assert!(!plan.within(), "{plan:?}");
+    let ring = perspective(0, Light::Ring, Surface::Aramid).scene;
+    let plan = ScanHeight::plan(
+        &model,
+        40.0,
+        ScanOptions::default().border_mm,
+        ring.parallax_handled_mm(),
+    );
+    assert!(plan.within(), "{plan:?}");
+    // Where the camera stands: focused on the top face at 20 px/mm.
+    assert!(
+        (plan.over_top_mm - 16.0 / 0.00375 / 20.0).abs() < 1e-9,
+        "{plan:?}"
+    );
+    assert!(
+        (plan.over_table_mm - plan.over_top_mm - 40.0).abs() < 1e-9,
+        "{plan:?}"
+    );
+}
+
+#[test]
+fn calibration_finds_the_cameras_pose_and_a_scan_is_true_only_with_it() {
+    use driver::scan::calibrate::calibrate;
+    let lens = CameraModel::on_lens(16.0, 3.75);
+    let pose = Pose {
+        tilt_x_deg: 0.6,
+        tilt_y_deg: -0.4,
+        roll_deg: 0.5,
+    };
+    let mut imaging = perspective(1, Light::Ring, Surface::Aluminium);
+    imaging.scene.pose = pose;
+    // The board on the table, 40 mm under the block's top face: the first view square
+    // to X, the others about the view.
+    let cam = TwinCamera::without_block(lens.clone(), imaging.clone());
+    let views: Vec<_> = [
+        (Vec2::new(-22.0, -17.0), 0.0),
+        (Vec2::new(-37.0, -28.0), 3.0),
+        (Vec2::new(-5.0, -28.0), -4.0),
+        (Vec2::new(-37.0, -5.0), 5.0),
+        (Vec2::new(-5.0, -5.0), -2.0),
+        (Vec2::new(-19.0, -14.0), 25.0),
+    ]
+    .iter()
+    .enumerate()
+    .map(|(i, &(corner, angle))| cam.render_checkerboard(9, 7, 4.0, corner, angle, -40.0, i as u64))
+    .collect();
+    let guess = CameraModel {
+        k1: 0.0,
+        k2: 0.0,
+        ..lens.clone()
+    };
+    let c = calibrate(&views, (8, 6), 4.0, &guess).expect("calibrate");
+    eprintln!("{c:?}");
+    let over_table = lens.working_distance_mm() + 40.0;
+    assert!(
+        (c.height_mm - over_table).abs() < 0.2,
+        "height {} for {over_table}",
+        c.height_mm
+    );
+    assert!(
+        (c.pose.tilt_x_deg - pose.tilt_x_deg).abs() < 0.06,
+        "{:?}",
+        c.pose
+    );
+    assert!(
+        (c.pose.tilt_y_deg - pose.tilt_y_deg).abs() < 0.06,
+        "{:?}",
+        c.pose
+    );
+    assert!(
+        (c.pose.roll_deg - pose.roll_deg).abs() < 0.02,
+        "{:?}",
+        c.pose
+    );
+    // A scan with the calibrated camera against one that believes it looks straight down.
+    let block = generate(&Preset::Typical.params(), 100.0, 75.0, 3)
+        .expect("generate")
+        .block;
+    let origin = Vec2::new(50.0, 50.0);
+    let calibrated = CameraModel {
+        pose: c.pose,
+        px_per_mm: lens.focal_px / (c.height_mm - 40.0),
+        ..lens.clone()
+    };
+    let opts = ScanOptions::default();
+    let mut errors = Vec::new();
+    for model in [calibrated, lens.clone()] {
+        let mut cam = TwinCamera::new(&block, origin, model.clone(), imaging.clone());
+        let pos = scan_positions(
+            origin,
+            origin + Vec2::new(100.0, 75.0),
+            model.view_mm(),
+            opts.overlap,
+        );
+        let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect("scan");
+        let acc = accuracy(&map, &block, origin, 5.0);
+        eprintln!("pose {:?}: {acc:?}", model.pose);
+        errors.push(acc.node_rms_mm);
+    }
+    assert!(errors[0] <= 0.03, "calibrated: node RMS {} mm", errors[0]);
+    assert!(errors[1] > 0.1, "uncalibrated: node RMS {} mm", errors[1]);
 }
 
 #[test]
@@ -188,7 +354,7 @@ fn checkerboard_views(model: &CameraModel) -> Vec<driver::scan::camera::GrayImag
     ]
     .iter()
     .enumerate()
-    .map(|(i, &(corner, angle))| cam.render_checkerboard(9, 7, 4.0, corner, angle, i as u64))
+    .map(|(i, &(corner, angle))| cam.render_checkerboard(9, 7, 4.0, corner, angle, 0.0, i as u64))
     .collect()
 }
 
@@ -685,4 +851,94 @@ fn saved_frames_are_recognised_again_without_a_machine_and_bad_ones_are_named() 
         assert_eq!(c, 1);
         assert!(e.contains(&format!("leave out {}", extra[0])), "{e}");
     }
+}
+
+#[test]
+fn the_calibrate_command_finds_a_tilted_twins_pose_and_the_scan_maps_through_it() {
+    use crate::util::{honeycut, scratch};
+    let dir = scratch("scan-pose");
+    let path = |name: &str| dir.join(name).display().to_string();
+    std::fs::write(
+        dir.join("lens.json"),
+        r#"{"focal_px": 4266.67, "k1": -0.36, "k2": 0.5}"#,
+    )
+    .expect("write lens");
+    let run = |args: &[&str]| {
+        let (c, o, e) = honeycut(args);
+        assert_eq!(c, 0, "honeycut {args:?}: {e}");
+        (o, e)
+    };
+    let (b, lens, cam) = (path("block.json"), path("lens.json"), path("camera.json"));
+    run(&[
+        "generate", "--preset", "typical", "--seed", "3", "--size", "100x80", "-o", &b,
+    ]);
+    let (o, _) = run(&[
+        "calibrate",
+        "--twin",
+        "--tilt",
+        "0.5,-0.3",
+        "--roll",
+        "0.4",
+        "--board-depth",
+        "40",
+        "--camera",
+        &lens,
+        "-o",
+        &cam,
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&o).expect("json");
+    let pose = &v["pose"];
+    let close = |got: &serde_json::Value, want: f64, tol: f64| {
+        let g = got.as_f64().expect("number");
+        assert!((g - want).abs() < tol, "{g} for {want}: {v}");
+    };
+    close(&pose["tilt_x_deg"], 0.5, 0.06);
+    close(&pose["tilt_y_deg"], -0.3, 0.06);
+    close(&pose["roll_deg"], 0.4, 0.02);
+    close(&v["height_over_top_mm"], 4266.67 / 20.0, 0.2);
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cam).expect("camera")).expect("json");
+    close(&written["pose"]["roll_deg"], 0.4, 0.02);
+    // The same tilted twin, scanned through the calibrated camera and through one that
+    // believes it looks straight down.
+    let rms = |camera: &str| {
+        let (o, _) = run(&[
+            "scan", "--twin", "--block", &b, "--report", "--tilt", "0.5,-0.3", "--roll", "0.4",
+            "--camera", camera, "--json",
+        ]);
+        let v: serde_json::Value = serde_json::from_str(&o).expect("json");
+        assert_eq!(v["optics"], "perspective", "{v}");
+        v["accuracy"]["node_rms_mm"].as_f64().expect("rms")
+    };
+    let (good, bad) = (rms(&cam), rms(&lens));
+    assert!(good <= 0.03, "calibrated: {good} mm");
+    assert!(bad > 0.1, "uncalibrated: {bad} mm");
+    // Matte aramid under the dome with this lens: the scan warns that the parallax is
+    // beyond what recognition handles; under the ring light it does not.
+    let (_, e) = run(&[
+        "scan",
+        "--twin",
+        "--block",
+        &b,
+        "--report",
+        "--light",
+        "diffuse",
+        "--surface",
+        "aramid",
+    ]);
+    assert!(
+        e.contains("more than recognition was measured to handle"),
+        "{e}"
+    );
+    let (_, e) = run(&[
+        "scan",
+        "--twin",
+        "--block",
+        &b,
+        "--report",
+        "--surface",
+        "aramid",
+    ]);
+    assert!(!e.contains("more than recognition"), "{e}");
 }

@@ -71,8 +71,12 @@ pub struct ScanRequest {
     pub position_error_mm: f64,
     /// Register the frames against each other (else place them where commanded).
     pub registration: bool,
-    /// The camera (JSON from `calibrate`); the default camera without one.
+    /// The camera (JSON from `calibrate`); without one the default camera (for the
+    /// perspective twin a 16 mm lens on 3.75 µm pixels, 20 px/mm at the top face).
     pub camera_model: Option<PathBuf>,
+    /// What the twin camera sees: flat bands, or the walls in perspective (the default),
+    /// their light, foil and the camera's true pose.
+    pub twin: TwinScene,
     /// Save every frame (a PNG each and a manifest of where it was taken) into this folder.
     pub save_frames: Option<PathBuf>,
     pub settings: SettingsSource,
@@ -96,6 +100,7 @@ impl Default for ScanRequest {
             position_error_mm: 0.0,
             registration: true,
             camera_model: None,
+            twin: TwinScene::default(),
             save_frames: None,
             settings: SettingsSource::default(),
             record: RecordRequest::default(),
@@ -103,9 +108,36 @@ impl Default for ScanRequest {
     }
 }
 
+/// How the twin camera sees the block (the real camera sees what it sees).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TwinScene {
+    pub optics: driver::scan::scene::Optics,
+    pub light: driver::scan::scene::Light,
+    pub surface: driver::scan::scene::Surface,
+    /// How the twin camera really sits on the head: a camera model whose pose differs
+    /// (an uncalibrated one, pose zero) maps the block off by what it does not know.
+    pub pose: driver::scan::optics::Pose,
+}
+
+impl Default for TwinScene {
+    fn default() -> Self {
+        TwinScene {
+            optics: driver::scan::scene::Optics::Perspective,
+            light: Default::default(),
+            surface: Default::default(),
+            pose: Default::default(),
+        }
+    }
+}
+
 /// What a scan found.
 #[derive(Clone, Debug, Serialize)]
 pub struct ScanReport {
+    /// The twin camera's optics, and for one in perspective where it stands over the
+    /// block and the parallax where nodes are taken.
+    pub optics: Option<driver::scan::scene::Optics>,
+    pub height: Option<driver::scan::optics::ScanHeight>,
     pub frames: usize,
     pub seconds: f64,
     pub area_mm2: f64,
@@ -204,19 +236,54 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
             );
         }
     }
+    let perspective = r.twin.optics == driver::scan::scene::Optics::Perspective;
     let model = match &r.camera_model {
         Some(p) => load_camera(p)?,
+        None if perspective => CameraModel::on_lens(16.0, 3.75),
         None => CameraModel::default(),
     };
+    for (what, v) in [
+        ("tilt X", r.twin.pose.tilt_x_deg),
+        ("tilt Y", r.twin.pose.tilt_y_deg),
+        ("roll", r.twin.pose.roll_deg),
+    ] {
+        if !(v.is_finite() && v.abs() <= 10.0) {
+            refuse!("the twin camera's {what} {v}°: give −10° to 10°");
+        }
+    }
     if !(r.position_error_mm >= 0.0 && r.position_error_mm <= 1.0) {
         refuse!(
             "--position-error {}: give a standard deviation from 0 to 1 mm",
             r.position_error_mm
         );
     }
+    let wall_height_mm = block.as_ref().map_or(40.0, |b| b.height_mm);
+    let scene = driver::scan::scene::Scene {
+        wall_height_mm,
+        light: r.twin.light,
+        surface: r.twin.surface,
+        pose: r.twin.pose,
+        ..Default::default()
+    };
+    let height = (r.camera == ScanCamera::Twin && perspective).then(|| {
+        driver::scan::optics::ScanHeight::plan(
+            &model,
+            wall_height_mm,
+            ScanOptions::default().border_mm,
+            scene.parallax_handled_mm(),
+        )
+    });
+    if let Some(h) = height.as_ref().filter(|h| !h.within()) {
+        progress.warn(&format!(
+            "the walls' feet appear up to {:.1} mm from their top edges where nodes are taken, more than recognition was measured to handle with this light and foil ({:.1} mm): a longer lens (the camera higher), or the ring light",
+            h.parallax_mm, h.parallax_handled_mm
+        ));
+    }
     let imaging = Imaging {
         noise: r.noise,
         seed: r.seed,
+        optics: r.twin.optics,
+        scene,
         ..Imaging::default()
     };
     let ribbon_deg = match (&block, &recorded) {
@@ -357,6 +424,8 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
         p.save_with(&map, &missed, &false_walls, path)?;
     }
     Ok(ScanReport {
+        optics: (r.camera == ScanCamera::Twin).then_some(r.twin.optics),
+        height,
         frames: map.frames,
         seconds,
         area_mm2: (hi.x - lo.x) * (hi.y - lo.y),
@@ -428,6 +497,25 @@ impl std::fmt::Display for ScanReport {
             self.double_walls,
             self.unknown_regions
         )?;
+        match (&self.optics, &self.height) {
+            (_, Some(h)) => writeln!(
+                f,
+                "  twin camera in perspective: {:.1} mm over the top face, {:.1} mm over the table for a {:.0} mm block; the walls' feet appear up to {:.1} mm from their top edges where nodes are taken ({})",
+                h.over_top_mm,
+                h.over_table_mm,
+                h.block_height_mm,
+                h.parallax_mm,
+                if h.within() {
+                    format!("recognition handles {:.0} mm with this light", h.parallax_handled_mm)
+                } else {
+                    format!("more than the {:.1} mm recognition handles with this light and foil", h.parallax_handled_mm)
+                }
+            )?,
+            (Some(driver::scan::scene::Optics::Flat), None) => {
+                writeln!(f, "  twin camera: flat (the walls' top edges only, orthographic)")?
+            }
+            _ => {}
+        }
         if self.registered_pairs > 0 {
             writeln!(
                 f,
@@ -442,7 +530,13 @@ impl std::fmt::Display for ScanReport {
                 self.out_of_focus_frames
             )?;
         }
-        if let Some(acc) = &self.accuracy {
+        if let Some(acc) = self.accuracy.as_ref().filter(|a| a.matched_nodes == 0) {
+            writeln!(
+                f,
+                "  against the block: none of its {} junctions was found within 1 mm: the map is off as a whole (is the camera calibrated: its pose, --camera; the camera offset and the block origin in the settings?)",
+                acc.truth_nodes
+            )?;
+        } else if let Some(acc) = &self.accuracy {
             writeln!(
                 f,
                 "  against the block: node error RMS {:.4} mm, p99 {:.4} mm, max {:.4} mm ({} of {} junctions found)\n  walls: recall {:.2} %, precision {:.2} %; single/double right {:.2} %",
@@ -482,6 +576,12 @@ pub struct CalibrateRequest {
     pub camera: Option<PathBuf>,
     /// Where to write the calibrated camera (JSON).
     pub output: Option<PathBuf>,
+    /// How far below the block's top face the board lies, mm: 0 on the top face, the
+    /// block's height on the table. The camera's height over the top face (so its scale
+    /// there) is the measured height over the board less this.
+    pub board_depth_mm: f64,
+    /// For the twin: how its camera really sits (what the calibration should find).
+    pub twin_pose: driver::scan::optics::Pose,
 }
 
 impl Default for CalibrateRequest {
@@ -493,6 +593,8 @@ impl Default for CalibrateRequest {
             square_mm: 4.0,
             camera: None,
             output: None,
+            board_depth_mm: 0.0,
+            twin_pose: Default::default(),
         }
     }
 }
@@ -506,6 +608,16 @@ pub struct CalibrateReport {
     pub reprojection_rms_px: f64,
     pub corner_shift_px: f64,
     pub corner_error_px: Option<f64>,
+    /// The camera's pose (extrinsics): its height over the board (and how the views
+    /// spread), over the block's top face, the scale there, its tilt and roll.
+    pub height_over_board_mm: f64,
+    pub height_spread_mm: f64,
+    pub height_over_top_mm: f64,
+    pub px_per_mm: f64,
+    pub pose: driver::scan::optics::Pose,
+    /// For the twin: its true height over the top face and pose.
+    pub twin_height_over_top_mm: Option<f64>,
+    pub twin_pose: Option<driver::scan::optics::Pose>,
     pub output: Option<PathBuf>,
     #[serde(skip)]
     board: [i32; 2],
@@ -538,6 +650,16 @@ pub fn calibrate(r: &CalibrateRequest, progress: &dyn Progress) -> Result<Calibr
         k2: 0.0,
         ..guess
     };
+    if !(r.board_depth_mm.is_finite()
+        && r.board_depth_mm >= 0.0
+        && r.board_depth_mm < guess.working_distance_mm())
+    {
+        refuse!(
+            "--board-depth {}: give how far below the block's top face the board lies, from 0 (on the top face) to less than the camera's height ({:.0} mm)",
+            r.board_depth_mm,
+            guess.working_distance_mm()
+        );
+    }
     let _step = Step::new(progress, "calibrating", None);
     let (views, truth) = match r.twin_lens {
         Some([k1, k2]) => {
@@ -547,7 +669,14 @@ pub fn calibrate(r: &CalibrateRequest, progress: &dyn Progress) -> Result<Calibr
                 ..guess.clone()
             };
             (
-                twin_checkerboard_views(&lens, cols, rows, r.square_mm),
+                twin_checkerboard_views(
+                    &lens,
+                    cols,
+                    rows,
+                    r.square_mm,
+                    r.board_depth_mm,
+                    &r.twin_pose,
+                ),
                 Some(lens),
             )
         }
@@ -584,9 +713,19 @@ pub fn calibrate(r: &CalibrateRequest, progress: &dyn Progress) -> Result<Calibr
             e => e.into(),
         },
     )?;
+    let over_top = c.height_mm - r.board_depth_mm;
+    if over_top.is_nan() || over_top <= 0.0 {
+        refuse!(
+            "the board was seen {:.1} mm from the camera, no more than the {} mm given with --board-depth: check where the board lay",
+            c.height_mm,
+            r.board_depth_mm
+        );
+    }
     let model = CameraModel {
         k1: c.k1,
         k2: c.k2,
+        px_per_mm: guess.focal_px / over_top,
+        pose: c.pose,
         ..guess.clone()
     };
     // How far the measured lens moves the image corner, and how far off that is from the
@@ -608,6 +747,13 @@ pub fn calibrate(r: &CalibrateRequest, progress: &dyn Progress) -> Result<Calibr
         reprojection_rms_px: c.rms_px,
         corner_shift_px: corner_shift,
         corner_error_px: corner_error,
+        height_over_board_mm: c.height_mm,
+        height_spread_mm: c.height_spread_mm,
+        height_over_top_mm: over_top,
+        px_per_mm: model.px_per_mm,
+        pose: c.pose,
+        twin_height_over_top_mm: truth.as_ref().map(|t| t.working_distance_mm()),
+        twin_pose: r.twin_lens.map(|_| r.twin_pose),
         output: r.output.clone(),
         board: r.board,
         square_mm: r.square_mm,
@@ -621,10 +767,19 @@ fn twin_checkerboard_views(
     cols: i32,
     rows: i32,
     square_mm: f64,
+    depth_mm: f64,
+    pose: &driver::scan::optics::Pose,
 ) -> Vec<driver::scan::camera::GrayImage> {
-    let cam = TwinCamera::without_block(lens.clone(), Imaging::default());
+    let mut imaging = Imaging {
+        optics: driver::scan::scene::Optics::Perspective,
+        ..Imaging::default()
+    };
+    imaging.scene.pose = *pose;
+    let cam = TwinCamera::without_block(lens.clone(), imaging);
     let size = Vec2::new(cols as f64, rows as f64) * square_mm;
-    let half = lens.view_mm() * 0.5;
+    // The view on the board's plane (wider the lower it lies).
+    let half = lens.view_mm()
+        * (0.5 * (lens.working_distance_mm() + depth_mm) / lens.working_distance_mm());
     [
         (0.5, 0.5, 0.0),
         (0.05, 0.05, 3.0),
@@ -646,6 +801,7 @@ fn twin_checkerboard_views(
             square_mm,
             corner,
             angle,
+            -depth_mm,
             i as u64,
         )
     })
@@ -666,8 +822,30 @@ impl std::fmt::Display for CalibrateReport {
                 t[0], t[1], e
             )?;
         }
+        writeln!(
+            f,
+            "  the camera: {:.2} mm over the board (the views within {:.2} mm), {:.2} mm over the block's top face, {:.4} px/mm there; optical axis tilted {:.3}° toward X, {:.3}° toward Y, image turned {:.3}°",
+            self.height_over_board_mm,
+            self.height_spread_mm,
+            self.height_over_top_mm,
+            self.px_per_mm,
+            self.pose.tilt_x_deg,
+            self.pose.tilt_y_deg,
+            self.pose.roll_deg
+        )?;
+        if let (Some(h), Some(p)) = (self.twin_height_over_top_mm, self.twin_pose) {
+            writeln!(
+                f,
+                "  the twin's own: {:.2} mm over the top face; tilted {:.3}° toward X, {:.3}° toward Y, turned {:.3}°",
+                h, p.tilt_x_deg, p.tilt_y_deg, p.roll_deg
+            )?;
+        }
         if let Some(p) = &self.output {
-            writeln!(f, "wrote {} (camera intrinsics and lens)", p.display())?;
+            writeln!(
+                f,
+                "wrote {} (camera intrinsics, lens and pose)",
+                p.display()
+            )?;
         }
         Ok(())
     }

@@ -1,9 +1,13 @@
 //! Camera calibration from a checkerboard (OpenCV's `findChessboardCornersSB` and
-//! `calibrateCamera`). The board lies on the block's top face, seen square-on, so the
-//! focal length and principal point are taken as given and the lens distortion (k1, k2)
-//! is what is measured.
+//! `calibrateCamera`). The board lies flat (on the table, or on the block's top face),
+//! seen nearly square-on, so the focal length and principal point are taken as given and
+//! the lens distortion (k1, k2) is what is measured — and, from where each view puts the
+//! board, the camera's pose (extrinsics): its height over the board's plane and the tilt
+//! of its optical axis (every view), and its roll (from the first view, whose board must
+//! lie square to the machine's X axis, against the table's fence).
 
 use super::camera::{CameraModel, GrayImage};
+use super::optics::{Pinhole, Pose};
 use opencv::calib3d;
 use opencv::core::{self, Mat, Point2f, Point3f, Size, TermCriteria, Vector};
 use opencv::prelude::*;
@@ -25,6 +29,12 @@ pub struct Calibration {
     /// Reprojection error, pixels (RMS).
     pub rms_px: f64,
     pub views: usize,
+    /// The pinhole's height over the board's plane, mm (mean over the views), and how
+    /// far the views' heights spread (max − min).
+    pub height_mm: f64,
+    pub height_spread_mm: f64,
+    /// The camera's pose: tilts from every view (mean), roll from the first.
+    pub pose: Pose,
 }
 
 /// Calibrates from views of a board with `inner` corners (columns, rows) `square_mm`
@@ -95,10 +105,43 @@ pub fn calibrate(
             1e-12,
         )?,
     )?;
+    let (mut heights, mut poses) = (Vec::new(), Vec::new());
+    for (r, t) in rvecs.iter().zip(tvecs.iter()) {
+        let mut rot = Mat::default();
+        calib3d::rodrigues(&r, &mut rot, &mut core::no_array())?;
+        let m = |i: i32, j: i32| -> Result<f64, CalibrationError> { Ok(*rot.at_2d::<f64>(i, j)?) };
+        let camera_from_board = nalgebra::Matrix3::new(
+            m(0, 0)?,
+            m(0, 1)?,
+            m(0, 2)?,
+            m(1, 0)?,
+            m(1, 1)?,
+            m(1, 2)?,
+            m(2, 0)?,
+            m(2, 1)?,
+            m(2, 2)?,
+        );
+        let t = nalgebra::Vector3::new(*t.at::<f64>(0)?, *t.at::<f64>(1)?, *t.at::<f64>(2)?);
+        // The board's plane is z = 0 in its own frame: the camera's distance to it.
+        heights.push(camera_from_board.column(2).dot(&t).abs());
+        poses.push(Pinhole::pose_from_board(&camera_from_board));
+    }
+    let n = heights.len().max(1) as f64;
+    let height_mm = heights.iter().sum::<f64>() / n;
+    let spread = heights.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        - heights.iter().copied().fold(f64::INFINITY, f64::min);
+    let pose = Pose {
+        tilt_x_deg: poses.iter().map(|p| p.tilt_x_deg).sum::<f64>() / n,
+        tilt_y_deg: poses.iter().map(|p| p.tilt_y_deg).sum::<f64>() / n,
+        roll_deg: poses.first().map_or(0.0, |p| p.roll_deg),
+    };
     Ok(Calibration {
         k1: *dist.at::<f64>(0)?,
         k2: *dist.at::<f64>(1)?,
         rms_px: rms,
         views: views.len(),
+        height_mm,
+        height_spread_mm: spread.max(0.0),
+        pose,
     })
 }

@@ -6,6 +6,8 @@
 //! in normalised coordinates as OpenCV uses them). The image's x runs with the machine's X,
 //! its y against the machine's Y (image rows go down), when the head is at A = 0.
 
+use super::optics::{Pinhole, Pose};
+use super::scene::{Item, Optics, Scene};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use scenes::geom::Vec2;
@@ -69,8 +71,13 @@ pub struct CameraModel {
     /// Radial distortion (normalised by the focal length in pixels).
     pub k1: f64,
     pub k2: f64,
-    /// Focal length in pixels (sets the normalisation of the distortion).
+    /// Focal length in pixels: the normalisation of the distortion and, for a camera in
+    /// perspective, the pinhole's (its height over the top face is `focal_px /
+    /// px_per_mm`, [`Self::working_distance_mm`]).
     pub focal_px: f64,
+    /// How the camera sits on the head (extrinsics, from `calibrate`): zero looks
+    /// straight down with the image's x along X.
+    pub pose: Pose,
 }
 
 impl Default for CameraModel {
@@ -82,6 +89,7 @@ impl Default for CameraModel {
             k1: -0.05,
             k2: 0.01,
             focal_px: 1600.0,
+            pose: Pose::default(),
         }
     }
 }
@@ -132,8 +140,44 @@ impl CameraModel {
         Vec2::new(c.x + x * self.focal_px, c.y + y * self.focal_px)
     }
 
-    /// Machine position of an ideal pixel, for a frame centred on `centre_in_machine`.
+    /// The default sensor (1280 × 960 pixels of `pixel_um`) behind a lens of `focal_mm`,
+    /// at the default scale on the top face, its distortion moving each pixel as the
+    /// default camera's does: a camera to render in perspective.
+    pub fn on_lens(focal_mm: f64, pixel_um: f64) -> CameraModel {
+        let d = CameraModel::default();
+        let focal_px = focal_mm * 1000.0 / pixel_um;
+        let s = (focal_px / d.focal_px).powi(2);
+        CameraModel {
+            focal_px,
+            k1: d.k1 * s,
+            k2: d.k2 * s * s,
+            ..d
+        }
+    }
+
+    /// The pinhole's height over the block's top face, mm.
+    pub fn working_distance_mm(&self) -> f64 {
+        self.focal_px / self.px_per_mm
+    }
+
+    /// The camera as a pinhole at its pose.
+    pub fn pinhole(&self) -> Pinhole {
+        Pinhole::new(
+            self.centre_px(),
+            self.focal_px,
+            self.working_distance_mm(),
+            &self.pose,
+        )
+    }
+
+    /// Machine position on the block's top face of an ideal pixel, for a frame whose
+    /// optical axis meets the top face at `centre_in_machine`.
     pub fn machine_from_ideal_px(&self, centre_in_machine: Vec2, px: Vec2) -> Vec2 {
+        if !self.pose.is_straight() {
+            if let Some(p) = self.pinhole().on_plane(centre_in_machine, px, 0.0) {
+                return p;
+            }
+        }
         let c = self.centre_px();
         centre_in_machine
             + Vec2::new(
@@ -144,6 +188,11 @@ impl CameraModel {
 
     /// Ideal pixel of a machine position.
     pub fn ideal_px_from_machine(&self, centre_in_machine: Vec2, p: Vec2) -> Vec2 {
+        if !self.pose.is_straight() {
+            if let Some(px) = self.pinhole().project(centre_in_machine, p, 0.0) {
+                return px;
+            }
+        }
         let c = self.centre_px();
         let d = p - centre_in_machine;
         Vec2::new(c.x + d.x * self.px_per_mm, c.y - d.y * self.px_per_mm)
@@ -179,7 +228,8 @@ pub trait Camera {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Imaging {
-    /// Grey level of the cell bottoms and of the wall tops.
+    /// Grey level of the cell bottoms and of the wall tops (in perspective: of a top edge
+    /// on the optical axis under the ring light, the scene's light doing the rest).
     pub background: f64,
     pub wall: f64,
     /// Glue fillet radius at nodes, mm (0: none).
@@ -193,6 +243,11 @@ pub struct Imaging {
     /// Uneven light: brightness change across the frame along X, relative.
     pub light_gradient: f64,
     pub seed: u64,
+    /// Flat bands (the top edges, orthographic) or the walls in perspective ([`Scene`]).
+    pub optics: Optics,
+    /// What the perspective camera sees: the walls' height, the light, the foil, the
+    /// camera's true pose. Unused by the flat camera.
+    pub scene: Scene,
 }
 
 impl Default for Imaging {
@@ -206,6 +261,8 @@ impl Default for Imaging {
             vignetting: 0.25,
             light_gradient: 0.15,
             seed: 1,
+            optics: Optics::Flat,
+            scene: Scene::default(),
         }
     }
 }
@@ -232,6 +289,10 @@ pub struct TwinCamera {
     pub taken_at: Vec<Vec2>,
     /// For each image pixel, the ideal pixel it sees (the lens, computed once).
     lens_map: Vec<Vec2>,
+    /// What the perspective camera can see (machine frame), and how far across a cell
+    /// is (median wall × √3, for the dome's light into the cells).
+    items: Vec<Item>,
+    cell_mm: f64,
 }
 
 const GRID_MM: f64 = 10.0;
@@ -260,7 +321,38 @@ impl TwinCamera {
                 }
             }
         }
+        let mut items: Vec<Item> = segments
+            .iter()
+            .map(|&(a, b, t)| Item {
+                a,
+                b,
+                half_mm: 0.5 * t,
+                value: 1.0,
+                wall: true,
+            })
+            .collect();
+        if imaging.fillet_mm > 0.0 {
+            items.extend(block.nodes.iter().map(|p| Item {
+                a: *p + block_origin_mm,
+                b: *p + block_origin_mm,
+                half_mm: imaging.fillet_mm,
+                value: 0.8,
+                wall: false,
+            }));
+        }
+        let mut lengths: Vec<f64> = block
+            .walls
+            .iter()
+            .map(|w| block.nodes[w.a].dist(block.nodes[w.b]))
+            .filter(|l| *l > 0.0)
+            .collect();
+        lengths.sort_by(f64::total_cmp);
+        let cell_mm = lengths
+            .get(lengths.len() / 2)
+            .map_or(10.0, |l| l * 3f64.sqrt());
         TwinCamera {
+            items,
+            cell_mm,
             imaging,
             block: block.clone(),
             origin: block_origin_mm,
@@ -340,7 +432,19 @@ impl TwinCamera {
 
     /// Renders the frame centred on `centre` (machine frame).
     pub fn render(&self, centre: Vec2, frame_no: u64) -> GrayImage {
-        self.finish(&self.coverage(centre), frame_no)
+        match self.imaging.optics {
+            Optics::Flat => self.finish(&self.coverage(centre), frame_no, self.imaging.background),
+            Optics::Perspective => {
+                let seen = super::scene::radiance(
+                    &self.items,
+                    &self.model,
+                    &self.imaging.scene,
+                    centre,
+                    self.cell_mm,
+                );
+                self.finish(&seen, frame_no, 0.0)
+            }
+        }
     }
 
     /// A twin camera looking at no block: for what is rendered on purpose (a
@@ -350,9 +454,11 @@ impl TwinCamera {
         TwinCamera::new(&Block::empty(outline), Vec2::ZERO, model, imaging)
     }
 
-    /// A checkerboard of `cols` × `rows` squares of `square_mm` lying on the block's top
-    /// face, its corner at `corner_mm` from the optical axis, turned by `angle_deg`, as
-    /// this camera sees it (for calibration).
+    /// A checkerboard of `cols` × `rows` squares of `square_mm` lying on the plane `z_mm`
+    /// (the block's top face is 0, the table −height), its corner at `corner_mm` from
+    /// where the optical axis meets the top face, turned by `angle_deg`, as this camera
+    /// sees it (for calibration; the perspective camera from its true pose).
+    #[allow(clippy::too_many_arguments)]
     pub fn render_checkerboard(
         &self,
         cols: usize,
@@ -360,12 +466,21 @@ impl TwinCamera {
         square_mm: f64,
         corner_mm: Vec2,
         angle_deg: f64,
+        z_mm: f64,
         frame_no: u64,
     ) -> GrayImage {
         let m = &self.model;
         let (w, h) = (m.width_px, m.height_px);
         let c = m.centre_px();
         let rot = -angle_deg.to_radians();
+        let scene = &self.imaging.scene;
+        let pin = Pinhole::new(
+            c,
+            m.focal_px,
+            m.working_distance_mm() + scene.height_error_mm,
+            &scene.pose,
+        );
+        let perspective = self.imaging.optics == Optics::Perspective;
         let mut cov = vec![0f32; w * h];
         for y in 0..h {
             for x in 0..w {
@@ -377,7 +492,14 @@ impl TwinCamera {
                             x as f64 + (sx as f64 - 1.0) / 3.0,
                             y as f64 + (sy as f64 - 1.0) / 3.0,
                         );
-                        let mm = Vec2::new((px.x - c.x) / m.px_per_mm, -(px.y - c.y) / m.px_per_mm);
+                        let mm = if perspective {
+                            match pin.on_plane(Vec2::ZERO, px, z_mm) {
+                                Some(p) => p,
+                                None => continue,
+                            }
+                        } else {
+                            Vec2::new((px.x - c.x) / m.px_per_mm, -(px.y - c.y) / m.px_per_mm)
+                        };
                         let b = (mm - corner_mm).rotated(rot) * (1.0 / square_mm);
                         let (i, j) = (b.x.floor(), b.y.floor());
                         let inside = i >= 0.0 && j >= 0.0 && i < cols as f64 && j < rows as f64;
@@ -393,11 +515,12 @@ impl TwinCamera {
                 cov[y * w + x] = acc / 9.0;
             }
         }
-        self.finish(&cov, frame_no)
+        self.finish(&cov, frame_no, self.imaging.background)
     }
 
-    /// The lens, blur, light and noise applied to an ideal picture (coverage 0..1).
-    fn finish(&self, cov: &[f32], frame_no: u64) -> GrayImage {
+    /// The lens, blur, light and noise applied to an ideal picture (0..1: from `black`
+    /// to the imaging's wall grey).
+    fn finish(&self, cov: &[f32], frame_no: u64, black: f64) -> GrayImage {
         let m = &self.model;
         let im = &self.imaging;
         let (w, h) = (m.width_px, m.height_px);
@@ -435,7 +558,7 @@ impl TwinCamera {
                 let r = Vec2::new(x as f64, y as f64).dist(c) / rmax;
                 let light = (1.0 - im.vignetting * r * r)
                     * (1.0 + im.light_gradient * ((x as f64 / w as f64) - 0.5));
-                let v = im.background + (im.wall - im.background) * f64::from(img[y * w + x]);
+                let v = black + (im.wall - black) * f64::from(img[y * w + x]);
                 out.data[y * w + x] =
                     (v * light + im.noise * normal()).round().clamp(0.0, 255.0) as u8;
             }

@@ -11,9 +11,11 @@
 
 pub mod calibrate;
 pub mod camera;
+pub mod optics;
 pub mod panorama;
 pub mod recorded;
 pub mod registration;
+pub mod scene;
 pub mod vision;
 
 use camera::{Camera, CameraError};

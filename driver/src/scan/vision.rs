@@ -72,6 +72,10 @@ pub struct VisionOptions {
     /// 0.8 px blur, 0.94 at 1 px, 0.67 at 1.5 px, where double walls can no longer be told
     /// by their width).
     pub min_sharpness: f64,
+    /// The white top-hat's kernel, mm: what is narrower stays (walls, double walls, glue
+    /// fillets), what is wider (uneven light, and a camera in perspective's view of the
+    /// walls' faces) goes.
+    pub tophat_mm: f64,
 }
 
 impl Default for VisionOptions {
@@ -81,6 +85,7 @@ impl Default for VisionOptions {
             fit_length_mm: 2.5,
             min_contrast: 30.0,
             min_sharpness: 0.8,
+            tophat_mm: 0.8,
         }
     }
 }
@@ -115,9 +120,9 @@ pub fn undistort(img: &GrayImage, model: &CameraModel) -> Result<Mat, VisionErro
 
 /// The frame without lens distortion and without uneven light and vignetting: a white
 /// top-hat keeps what is narrower than its kernel (0.8 mm: walls and fillets).
-pub fn evened(img: &GrayImage, model: &CameraModel) -> Result<Mat, VisionError> {
+pub fn evened(img: &GrayImage, model: &CameraModel, tophat_mm: f64) -> Result<Mat, VisionError> {
     let ideal = undistort(img, model)?;
-    let k = ((0.8 * model.px_per_mm).round() as i32) | 1;
+    let k = ((tophat_mm * model.px_per_mm).round() as i32) | 1;
     let kernel = imgproc::get_structuring_element(
         imgproc::MORPH_ELLIPSE,
         Size::new(k, k),
@@ -154,7 +159,7 @@ pub fn recognise_evened(
     opts: &VisionOptions,
 ) -> Result<(FrameDetection, Mat), VisionError> {
     let ppm = model.px_per_mm;
-    let tophat = evened(img, model)?;
+    let tophat = evened(img, model, opts.tophat_mm)?;
     let mut binary = Mat::default();
     let level = imgproc::threshold(
         &tophat,
@@ -687,9 +692,16 @@ fn analyse(
                         (o, sample(q + n * o))
                     })
                     .collect();
+                // Above 65 % of the peak only: a camera in perspective sees a wall's
+                // face beside its top edge, a shoulder on one side that a plain
+                // centroid would lean towards (measured on the perspective twin,
+                // aluminium under the ring light: node RMS 0.012 mm with the plain
+                // centroid, 0.006 above half the peak, 0.0054 above 65 %).
                 let base = prof.iter().map(|v| v.1).fold(f64::INFINITY, f64::min);
+                let peak = prof.iter().map(|v| v.1).fold(f64::NEG_INFINITY, f64::max);
+                let half = base + 0.65 * (peak - base);
                 for (o, v) in prof {
-                    let wgt = (v - base).max(0.0);
+                    let wgt = (v - half).max(0.0);
                     sw += wgt;
                     so += wgt * o;
                 }
