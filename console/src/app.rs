@@ -121,6 +121,10 @@ pub struct Console {
     pub override_text: String,
     pub playback: Option<Playback>,
     pub show_map: bool,
+    /// The scan's latest frame as it was taken, and how many frames came so far.
+    pub live_frame: Option<crate::worker::LiveFrame>,
+    pub frames_seen: usize,
+    live_texture: Option<egui::TextureHandle>,
     pub selected: Option<Selected>,
     /// Deviation of the reported position from where the twin says the head should be,
     /// over the job's clock: (s, mm).
@@ -167,6 +171,9 @@ impl Console {
             override_text: String::new(),
             playback: None,
             show_map: false,
+            live_frame: None,
+            frames_seen: 0,
+            live_texture: None,
             selected: None,
             deviation: Vec::new(),
             deviation_warn_mm: 0.5,
@@ -479,6 +486,11 @@ impl Console {
                 Event::End => running.step = None,
                 Event::Warn(w) => self.say(Level::Warn, w),
                 Event::Position(t, work_mm) => self.position(t, work_mm),
+                Event::Frame(f) => {
+                    self.frames_seen += 1;
+                    self.live_frame = Some(f);
+                    self.live_texture = None;
+                }
                 Event::Done(r) => done = Some(r),
             }
         }

@@ -68,8 +68,47 @@ pub enum Event {
     Warn(String),
     /// The machine's reported position (work coordinates) at its clock's time.
     Position(f64, [f64; 4]),
+    /// A camera frame as the scan took it (scaled down).
+    Frame(LiveFrame),
     /// The task ended: its outcome or the error's whole chain.
     Done(Result<Box<Outcome>, String>),
+}
+
+/// A scan's frame as it is taken, a quarter of its size each way (what the window shows;
+/// the full frames are the scan's).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LiveFrame {
+    pub info: workflows::progress::FrameInfo,
+    pub width: usize,
+    pub height: usize,
+    pub grey: Vec<u8>,
+}
+
+impl LiveFrame {
+    /// Scaled down by `k` each way (the mean of each k × k block).
+    pub fn of(f: &workflows::progress::CameraFrame<'_>, k: usize) -> LiveFrame {
+        let k = k.max(1);
+        let (w, h) = (f.width / k, f.height / k);
+        let mut grey = vec![0u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut sum = 0u32;
+                for dy in 0..k {
+                    let row = (y * k + dy) * f.width;
+                    for dx in 0..k {
+                        sum += u32::from(f.grey.get(row + x * k + dx).copied().unwrap_or(0));
+                    }
+                }
+                grey[y * w + x] = (sum / (k * k) as u32) as u8;
+            }
+        }
+        LiveFrame {
+            info: f.info,
+            width: w,
+            height: h,
+            grey,
+        }
+    }
 }
 
 /// [`Progress`] that sends everything down the channel and wakes the window.
@@ -104,6 +143,9 @@ impl Progress for ChannelProgress {
     }
     fn machine_position(&self, time_s: f64, work_mm: [f64; 4]) {
         self.send(Event::Position(time_s, work_mm))
+    }
+    fn camera_frame(&self, frame: &workflows::progress::CameraFrame<'_>) {
+        self.send(Event::Frame(LiveFrame::of(frame, 4)))
     }
     fn cancelled(&self) -> bool {
         self.cancel.is_set()

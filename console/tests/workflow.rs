@@ -434,3 +434,74 @@ fn the_main_screens_look_as_they_did() {
     h.step();
     h.snapshot("simulating");
 }
+
+#[test]
+fn a_scan_shows_its_frames_as_they_are_taken_and_the_plan_is_made_on_its_map() {
+    let (_dir, options) = session("scan");
+    let mut h = harness(options);
+    click(&mut h, "Generate block");
+    run_until(&mut h, "the block", |c| {
+        c.session.block.is_some() && !c.busy()
+    });
+    click(&mut h, "Load pattern");
+    run_until(&mut h, "the pattern", |c| {
+        c.session.pattern.is_some() && !c.busy()
+    });
+    click(&mut h, "Scan (twin camera)");
+    // While the scan runs, its frames come in one by one (the window is drawn between).
+    let mut seen_while_running = Vec::new();
+    run_until(&mut h, "a frame", |c| {
+        c.frames_seen > 0 || c.session.map.is_some()
+    });
+    while h.state().busy() {
+        if let Some(f) = &h.state().live_frame {
+            if seen_while_running.last() != Some(&f.info.frame) {
+                seen_while_running.push(f.info.frame);
+            }
+        }
+        h.step();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    h.step();
+    let c = h.state();
+    let map = c.session.map.as_ref().expect("the scanned map");
+    assert!(
+        map.block.walls.len() > 50,
+        "{} walls",
+        map.block.walls.len()
+    );
+    let f = c.live_frame.as_ref().expect("the last frame");
+    assert_eq!(c.frames_seen, f.info.total, "every frame shown");
+    assert_eq!(f.info.frame, f.info.total);
+    assert!(
+        seen_while_running.len() >= 2,
+        "frames seen while scanning: {seen_while_running:?}"
+    );
+    // A picture of the block (a quarter of the camera's 1280 × 960), not a blank one.
+    assert_eq!((f.width, f.height), (320, 240));
+    let mean = f.grey.iter().map(|&v| f64::from(v)).sum::<f64>() / f.grey.len() as f64;
+    let sd = (f
+        .grey
+        .iter()
+        .map(|&v| (f64::from(v) - mean).powi(2))
+        .sum::<f64>()
+        / f.grey.len() as f64)
+        .sqrt();
+    assert!(sd > 10.0, "frame grey {mean:.0} ± {sd:.1}");
+    let label = format!("frame {} of {}", f.info.total, f.info.total);
+    assert!(
+        h.query_by_label_contains(&label).is_some(),
+        "no label {label:?}"
+    );
+    // The plan is made on the recognised map.
+    click(&mut h, "Plan");
+    run_until(&mut h, "the plan", |c| {
+        c.session.plan.is_some() && !c.busy()
+    });
+    assert!(h
+        .state()
+        .session
+        .plan
+        .as_ref()
+        .is_some_and(|p| !p.report.plan.cuts.is_empty()));
+}

@@ -23,6 +23,10 @@ pub trait Progress: Send + Sync {
     /// frame: X, Y, Z mm and A degrees), at `time_s` of its clock: the console draws it
     /// live. Sent at the rate the controller is polled.
     fn machine_position(&self, _time_s: f64, _work_mm: [f64; 4]) {}
+    /// A camera frame as a scan takes it: frame `frame` (from 1) of `total`, where its
+    /// optical axis met the block (machine frame, mm), what it covers there (mm), and its
+    /// grey picture, `width` × `height` pixels row by row: the console shows it live.
+    fn camera_frame(&self, _frame: &CameraFrame<'_>) {}
     /// Whether the caller asked the workflow to stop.
     fn cancelled(&self) -> bool {
         false
@@ -32,6 +36,25 @@ pub trait Progress: Send + Sync {
     fn held(&self) -> bool {
         false
     }
+}
+
+/// Which frame of a scan, and where: frame `frame` (from 1) of `total`, where its optical
+/// axis met the block (machine frame) and what it covers there, mm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameInfo {
+    pub frame: usize,
+    pub total: usize,
+    pub axis_at_mm: [f64; 2],
+    pub view_mm: [f64; 2],
+}
+
+/// A camera frame as a scan takes it ([`Progress::camera_frame`]).
+#[derive(Clone, Copy, Debug)]
+pub struct CameraFrame<'a> {
+    pub info: FrameInfo,
+    pub width: usize,
+    pub height: usize,
+    pub grey: &'a [u8],
 }
 
 /// Progress nobody watches, with a stop flag.

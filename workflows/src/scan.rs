@@ -357,6 +357,13 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
         }
         None => camera.as_mut(),
     };
+    let mut shown = Shown {
+        camera,
+        progress,
+        frames: 0,
+        total: positions.len(),
+    };
+    let camera: &mut dyn driver::scan::camera::Camera = &mut shown;
     let rec = r.record.recorder(&m)?;
     let warn = WarnOnce::new(progress, "the recording");
     if let (Some(rec), Some(b)) = (&rec, &block) {
@@ -458,6 +465,42 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
             (ScanCamera::Twin, None) => "the block".into(),
         },
     })
+}
+
+/// A camera whose every frame is also handed to [`Progress::camera_frame`] as it is
+/// taken (the console shows it).
+struct Shown<'a> {
+    camera: &'a mut dyn driver::scan::camera::Camera,
+    progress: &'a dyn Progress,
+    frames: usize,
+    total: usize,
+}
+
+impl driver::scan::camera::Camera for Shown<'_> {
+    fn model(&self) -> &CameraModel {
+        self.camera.model()
+    }
+
+    fn grab(
+        &mut self,
+        centre_in_machine: Vec2,
+    ) -> std::result::Result<driver::scan::camera::Frame, driver::scan::camera::CameraError> {
+        let f = self.camera.grab(centre_in_machine)?;
+        self.frames += 1;
+        let view = self.camera.model().view_mm();
+        self.progress.camera_frame(&crate::progress::CameraFrame {
+            info: crate::progress::FrameInfo {
+                frame: self.frames,
+                total: self.total,
+                axis_at_mm: [centre_in_machine.x, centre_in_machine.y],
+                view_mm: [view.x, view.y],
+            },
+            width: f.image.width,
+            height: f.image.height,
+            grey: &f.image.data,
+        });
+        Ok(f)
+    }
 }
 
 /// A panorama covering every frame, at most ~3000 px across (a large scan's picture

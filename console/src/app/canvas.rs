@@ -131,6 +131,23 @@ impl Console {
             let k = m.knife_for_head(Vec2::new(s[0], s[1]), s[3]) - m.machine_from_block();
             head = Some((k, s[3], colour::HEAD));
         }
+        // The scan's latest frame: what the camera covers on the block.
+        if let Some(f) = self.live_frame.as_ref().filter(|_| self.running.is_some()) {
+            let c = Vec2::new(f.info.axis_at_mm[0], f.info.axis_at_mm[1]) - m.machine_from_block();
+            let h = Vec2::new(f.info.view_mm[0], f.info.view_mm[1]) * 0.5;
+            let corners = [
+                c + Vec2::new(-h.x, -h.y),
+                c + Vec2::new(h.x, -h.y),
+                c + Vec2::new(h.x, h.y),
+                c + Vec2::new(-h.x, h.y),
+            ];
+            lines.polyline(
+                corners.iter().map(|q| cam.to_screen(rect, *q)),
+                true,
+                2.0,
+                colour::HEAD,
+            );
+        }
         shapes.push(lines.into_shape());
         if let Some((k, a, col)) = head {
             let p = cam.to_screen(rect, k);

@@ -166,9 +166,12 @@ impl Console {
             .clicked()
         {
             if let Some(t) = self.scan_task() {
+                self.frames_seen = 0;
+                self.live_frame = None;
                 self.submit(t);
             }
         }
+        self.live_frame_ui(ui);
         if let Some(m) = &self.session.map {
             ui.label(format!(
                 "planning on: {} ({} walls)",
@@ -514,4 +517,25 @@ fn deviation_plot(ui: &mut egui::Ui, d: &[(f64, f64)], warn_mm: f64) {
     let step = (d.len() / 600).max(1);
     let pts: Vec<Pos2> = d.iter().step_by(step).map(|x| at(x.0, x.1)).collect();
     painter.add(Shape::line(pts, Stroke::new(1.0, colour::REPORTED)));
+}
+
+impl Console {
+    /// The scan's latest frame as it was taken: which of how many, where, the picture.
+    fn live_frame_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(f) = &self.live_frame else {
+            return;
+        };
+        ui.label(format!(
+            "frame {} of {} at X {:.1} Y {:.1}",
+            f.info.frame, f.info.total, f.info.axis_at_mm[0], f.info.axis_at_mm[1]
+        ));
+        let texture = self.live_texture.get_or_insert_with(|| {
+            let image = egui::ColorImage::from_gray([f.width, f.height], &f.grey);
+            ui.ctx()
+                .load_texture("live camera frame", image, egui::TextureOptions::LINEAR)
+        });
+        let w = ui.available_width().min(320.0);
+        let size = egui::vec2(w, w * f.height as f32 / f.width.max(1) as f32);
+        ui.add(egui::Image::new((texture.id(), size)));
+    }
 }
