@@ -121,6 +121,8 @@ pub struct Console {
     pub override_text: String,
     pub playback: Option<Playback>,
     pub show_map: bool,
+    /// The jog step, mm (degrees for A).
+    pub jog_step_mm: f64,
     /// The scan's latest frame as it was taken, and how many frames came so far.
     pub live_frame: Option<crate::worker::LiveFrame>,
     pub frames_seen: usize,
@@ -171,6 +173,7 @@ impl Console {
             override_text: String::new(),
             playback: None,
             show_map: false,
+            jog_step_mm: 1.0,
             live_frame: None,
             frames_seen: 0,
             live_texture: None,

@@ -505,3 +505,62 @@ fn a_scan_shows_its_frames_as_they_are_taken_and_the_plan_is_made_on_its_map() {
         .as_ref()
         .is_some_and(|p| !p.report.plan.cuts.is_empty()));
 }
+
+#[test]
+fn the_jog_buttons_move_a_controller_on_a_link_with_the_knife_up() {
+    let (dir, options) = session("jog");
+    let link = dir.join("tty");
+    let stop = workflows::progress::Cancel::new();
+    let server = {
+        let request = workflows::machine::TwinServeRequest {
+            link: link.clone(),
+            baud: 0,
+            speed: 0.0,
+            serve_for_s: Some(60.0),
+            ..Default::default()
+        };
+        let quiet = workflows::progress::Quiet { stop: stop.clone() };
+        std::thread::spawn(move || {
+            workflows::machine::twin_serve(&request, &quiet).map_err(|e| format!("{e:#}"))
+        })
+    };
+    let t = Instant::now();
+    while !link.exists() {
+        assert!(t.elapsed() < Duration::from_secs(10), "no link");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut h = harness(options);
+    h.step();
+    // The in-process twin starts afresh for every step: nothing to jog there.
+    assert!(disabled(&h, "X+"), "jog on the in-process twin");
+    h.state_mut().target = console::TargetChoice::Port;
+    h.state_mut().port = link.display().to_string();
+    h.state_mut().baud = 115_200;
+    h.step();
+    click(&mut h, "Home");
+    run_until(&mut h, "homing", |c| {
+        c.controller
+            .as_ref()
+            .is_some_and(|r| r.state.format() == "Idle")
+            && !c.busy()
+    });
+    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.00");
+    h.state_mut().jog_step_mm = 10.0;
+    h.step();
+    for (label, want) in [
+        ("X+", "work    X10.000 Y0.000 Z100.000 A0.00"),
+        ("Y+", "work    X10.000 Y10.000 Z100.000 A0.00"),
+        ("A−", "work    X10.000 Y10.000 Z100.000 A-10.00"),
+        ("X−", "work    X0.000 Y10.000 Z100.000 A-10.00"),
+    ] {
+        click(&mut h, label);
+        run_until(&mut h, label, |c| !c.busy());
+        assert!(
+            h.query_by_label(want).is_some(),
+            "after {label}: {:?}",
+            h.state().controller.as_ref().map(|c| c.work_mm)
+        );
+    }
+    stop.set();
+    let _ = server.join();
+}

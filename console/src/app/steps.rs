@@ -49,6 +49,7 @@ impl Console {
                 }
             }
         });
+        self.jog_ui(ui, idle);
         if let Some(c) = &self.controller {
             let xyz = |v: &[f64; 4]| format!("X{:.3} Y{:.3} Z{:.3} A{:.2}", v[0], v[1], v[2], v[3]);
             ui.label(format!(
@@ -537,5 +538,48 @@ impl Console {
         let w = ui.available_width().min(320.0);
         let size = egui::vec2(w, w * f.height as f32 / f.width.max(1) as f32);
         ui.add(egui::Image::new((texture.id(), size)));
+    }
+}
+
+impl Console {
+    /// Jog (knife up): a step along one axis at a time on the controller on the port.
+    /// The in-process twin starts afresh for every step of the console (Connect, Start:
+    /// each its own twin), so a jog there would move nothing that lasts: the buttons
+    /// want a controller that stays (a port, a `twin-serve` link).
+    fn jog_ui(&mut self, ui: &mut egui::Ui, idle: bool) {
+        use workflows::controller::MachineAction;
+        let on_port = self.target == TargetChoice::Port;
+        ui.horizontal(|ui| {
+            let l = ui.label("jog (knife up)");
+            egui::ComboBox::from_id_salt("jog step")
+                .selected_text(format!("{} mm", self.jog_step_mm))
+                .show_ui(ui, |ui| {
+                    for step in [0.1, 1.0, 10.0, 50.0] {
+                        ui.selectable_value(&mut self.jog_step_mm, step, format!("{step} mm"));
+                    }
+                })
+                .response
+                .labelled_by(l.id);
+        });
+        ui.horizontal(|ui| {
+            for (axis, letter) in ['X', 'Y', 'Z', 'A'].into_iter().enumerate() {
+                for (sign, arrow) in [(-1.0, '−'), (1.0, '+')] {
+                    let label = format!("{letter}{arrow}");
+                    let b = ui
+                        .add_enabled(idle && on_port, egui::Button::new(&label))
+                        .on_disabled_hover_text(
+                            "jogging wants a controller that stays: a serial port or a twin-serve link (the in-process twin starts afresh for every step)",
+                        );
+                    if b.clicked() {
+                        // A is turned in degrees: one step of the mm choice is as many.
+                        let task = self.connect_task(Some(MachineAction::Jog {
+                            axis,
+                            distance: sign * self.jog_step_mm,
+                        }));
+                        self.submit(task);
+                    }
+                }
+            }
+        });
     }
 }
