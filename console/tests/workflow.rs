@@ -214,27 +214,7 @@ fn a_fault_on_a_twin_serve_link_stops_the_job_knife_up_and_the_resume_finishes_i
     // refuses the 50th line of the job (error:20, latched as grblHAL does). The job stops
     // with the safe stop, the journal says what ran; Resume finishes it over the link.
     let (dir, options) = session("serve-fault");
-    let link = dir.join("tty");
-    let stop = workflows::progress::Cancel::new();
-    let server = {
-        let request = workflows::machine::TwinServeRequest {
-            link: link.clone(),
-            baud: 0,
-            speed: 0.0,
-            serve_for_s: Some(100.0),
-            faults: driver_faults(50),
-            ..Default::default()
-        };
-        let quiet = workflows::progress::Quiet { stop: stop.clone() };
-        std::thread::spawn(move || {
-            workflows::machine::twin_serve(&request, &quiet).map_err(|e| format!("{e:#}"))
-        })
-    };
-    let t = Instant::now();
-    while !link.exists() {
-        assert!(t.elapsed() < Duration::from_secs(10), "no link");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (link, stop, server) = serve_twin(&dir, driver_faults(50), 100.0);
     let mut h = harness(options);
     let cuts = load_and_plan(&mut h);
     h.state_mut().target = console::TargetChoice::Port;
@@ -271,6 +251,41 @@ fn a_fault_on_a_twin_serve_link_stops_the_job_knife_up_and_the_resume_finishes_i
 }
 
 /// Resume from journal, and the job's summary when it is done.
+/// `twin-serve`'s workflow on a pseudo-terminal in `dir` (with `faults`, for `for_s`
+/// seconds at most): the link's path, its stop flag and the serving thread.
+fn serve_twin(
+    dir: &std::path::Path,
+    faults: workflows::machine::Faults,
+    for_s: f64,
+) -> (
+    PathBuf,
+    workflows::progress::Cancel,
+    std::thread::JoinHandle<Result<workflows::machine::TwinServeReport, String>>,
+) {
+    let link = dir.join("tty");
+    let stop = workflows::progress::Cancel::new();
+    let server = {
+        let request = workflows::machine::TwinServeRequest {
+            link: link.clone(),
+            baud: 0,
+            speed: 0.0,
+            serve_for_s: Some(for_s),
+            faults,
+            ..Default::default()
+        };
+        let quiet = workflows::progress::Quiet { stop: stop.clone() };
+        std::thread::spawn(move || {
+            workflows::machine::twin_serve(&request, &quiet).map_err(|e| format!("{e:#}"))
+        })
+    };
+    let t = Instant::now();
+    while !link.exists() {
+        assert!(t.elapsed() < Duration::from_secs(10), "no link");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    (link, stop, server)
+}
+
 fn resume_to_the_end(h: &mut Harness<'_, Console>) -> workflows::machine::RunSummary {
     click(h, "Resume from journal");
     run_until(h, "the resumed job", |c| {
@@ -509,26 +524,7 @@ fn a_scan_shows_its_frames_as_they_are_taken_and_the_plan_is_made_on_its_map() {
 #[test]
 fn the_jog_buttons_move_a_controller_on_a_link_with_the_knife_up() {
     let (dir, options) = session("jog");
-    let link = dir.join("tty");
-    let stop = workflows::progress::Cancel::new();
-    let server = {
-        let request = workflows::machine::TwinServeRequest {
-            link: link.clone(),
-            baud: 0,
-            speed: 0.0,
-            serve_for_s: Some(60.0),
-            ..Default::default()
-        };
-        let quiet = workflows::progress::Quiet { stop: stop.clone() };
-        std::thread::spawn(move || {
-            workflows::machine::twin_serve(&request, &quiet).map_err(|e| format!("{e:#}"))
-        })
-    };
-    let t = Instant::now();
-    while !link.exists() {
-        assert!(t.elapsed() < Duration::from_secs(10), "no link");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (link, stop, server) = serve_twin(&dir, Default::default(), 60.0);
     let mut h = harness(options);
     h.step();
     // The in-process twin starts afresh for every step: nothing to jog there.
