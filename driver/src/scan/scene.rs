@@ -15,8 +15,8 @@
 //!   ring and the inverse square of the distance, and the share of the ring's light that
 //!   reaches depth d past the opposite wall, 1 − d·tan α / w for light coming down at
 //!   tan α = ring radius / height into a cell w across; a vertical face is lit by the
-//!   ring's far side, so faces are dark near the top edge's foot and the cells' bottoms
-//!   darkest;
+//!   ring's far side at a grazing angle, so faces are darker than the cells' bottoms,
+//!   which the ring lights through the opening;
 //! - diffuse dome: the share of the sky a point sees — all of it from a top edge, from a
 //!   face at depth d in a cell w across (1 − sin β)/2 with tan β = d/w, from the cell's
 //!   bottom the sky through the opening.
