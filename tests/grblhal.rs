@@ -771,3 +771,73 @@ fn a_checked_run_on_the_real_core_refuses_a_bad_line_unmoved_then_cuts_every_cut
         "the core plunged at {done:?}"
     );
 }
+
+#[test]
+fn a_link_lost_with_the_core_restarted_mid_job_keeps_the_journal_and_nothing_moves_until_homed() {
+    // The controller goes away mid-job (the simulator and its pty killed, as a board
+    // that loses power or a cable pulled out and a board that resets when it comes back)
+    // and comes back on the same link, restarted: its settings kept (EEPROM), its
+    // position not. The job stops; the journal keeps the cuts the core made; the resume
+    // on the restarted core does not move it until it is homed.
+    let dir = scratch("grblhal-link-lost");
+    let (core, machine, mut m) = configured_core(&dir, 1);
+    let (_, job, z_bottom, cuts) = planned_job(&machine);
+    let opts = options(&dir, &machine);
+    let mut core = Some(core);
+    let mut before = Vec::new();
+    let err = run_job(&mut m, &job, &opts, &mut |p| {
+        if p.cuts_done >= 3 {
+            if let Some(c) = core.take() {
+                drop(c);
+                before = read_steps(&dir.join("grblhal/step.out"));
+                core = Some(RealCore::start(&dir, 1));
+            }
+        }
+    })
+    .expect_err("the link went away");
+    eprintln!("{err}");
+    let done_before = plunges(&before, z_bottom);
+    let journal = Journal::load(&opts.journal).expect("journal");
+    eprintln!(
+        "journal: {} done, state {:?}; the core plunged {} times before it went",
+        journal.cuts_done,
+        journal.state,
+        done_before.len()
+    );
+    assert!(
+        journal.cuts_done <= done_before.len(),
+        "the journal counts a cut that did not run"
+    );
+    assert!(
+        journal.cuts_done >= 3 && journal.cuts_done < cuts,
+        "{}",
+        journal.cuts_done
+    );
+    assert!(
+        journal.needs_homing,
+        "a position across a lost link is not trusted"
+    );
+    assert_ne!(journal.knife_up, Some(true), "the knife cannot be known up");
+    assert!(err.to_string().contains("NOT confirmed up"), "{err}");
+    // The restarted core has not moved since it came back (it printed its banner before
+    // the link was re-opened, so only its position off the program's path says it
+    // restarted; before that check the driver raised its knife, moving a controller
+    // that believed a position it never measured).
+    let core = core.expect("the core came back");
+    let still = |steps: &[StepSample]| {
+        steps.iter().all(|s| {
+            s.xyz_mm
+                .iter()
+                .zip(&steps[0].xyz_mm)
+                .all(|(a, b)| (a - b).abs() < 1e-9)
+        })
+    };
+    assert!(still(&core.steps()), "the restarted core moved");
+    drop(m);
+    let mut m = core.machine();
+    let e = resume_job(&mut m, &job, &opts.journal, &opts, &mut |_| {}).expect_err("not homed");
+    eprintln!("{e}");
+    // The resume homes first; this core has no homing cycle ($22=0), so it refuses.
+    assert!(e.to_string().contains("$H refused"), "{e}");
+    assert!(still(&core.steps()), "the resume moved the core");
+}

@@ -750,6 +750,23 @@ fn safe_stop(
             Ok(r) if !r.restarted => {}
             _ => return stop,
         }
+        // A controller that restarted while nobody listened said so to no one (the real
+        // grblHAL core prints its banner when it starts, before the link is re-opened):
+        // where it stands must then be on the program's path among the lines sent, or
+        // it is taken as restarted and left alone.
+        let on_path = m.status().ok().and_then(|s| {
+            job.locate(
+                s.work(),
+                executed.min(acked),
+                sent.max(executed),
+                start,
+                0.05,
+                acked,
+            )
+        });
+        if on_path.is_none() {
+            return stop;
+        }
     }
     let _ = m.feed_hold();
     // Wait for the hold to complete (the controller decelerates).
