@@ -183,19 +183,7 @@ fn calibration_finds_the_cameras_pose_and_a_scan_is_true_only_with_it() {
     imaging.scene.pose = pose;
     // The board on the table, 40 mm under the block's top face: the first view square
     // to X, the others about the view.
-    let cam = TwinCamera::without_block(lens.clone(), imaging.clone());
-    let views: Vec<_> = [
-        (Vec2::new(-22.0, -17.0), 0.0),
-        (Vec2::new(-37.0, -28.0), 3.0),
-        (Vec2::new(-5.0, -28.0), -4.0),
-        (Vec2::new(-37.0, -5.0), 5.0),
-        (Vec2::new(-5.0, -5.0), -2.0),
-        (Vec2::new(-19.0, -14.0), 25.0),
-    ]
-    .iter()
-    .enumerate()
-    .map(|(i, &(corner, angle))| cam.render_checkerboard(9, 7, 4.0, corner, angle, -40.0, i as u64))
-    .collect();
+    let views = checkerboard_views(&lens, &imaging, -40.0);
     let guess = CameraModel {
         k1: 0.0,
         k2: 0.0,
@@ -341,9 +329,16 @@ fn the_scan_command_writes_a_block_map_that_loads_and_reports_its_accuracy() {
 }
 
 /// Six views of a 9 × 7 board of 4 mm squares at several places and angles, reaching the
-/// corners of the view, by a camera with the lens of `model`.
-fn checkerboard_views(model: &CameraModel) -> Vec<driver::scan::camera::GrayImage> {
-    let cam = TwinCamera::without_block(model.clone(), Imaging::default());
+/// corners of the view, by a camera with the lens of `model` seeing as `imaging` says,
+/// the board on the plane `z_mm` (0: the top face; lower, the view on it is wider and the
+/// board's places spread with it).
+fn checkerboard_views(
+    model: &CameraModel,
+    imaging: &Imaging,
+    z_mm: f64,
+) -> Vec<driver::scan::camera::GrayImage> {
+    let cam = TwinCamera::without_block(model.clone(), imaging.clone());
+    let spread = (model.working_distance_mm() - z_mm) / model.working_distance_mm();
     [
         (Vec2::new(-18.0, -14.0), 0.0),
         (Vec2::new(-31.0, -23.0), 3.0),
@@ -354,7 +349,9 @@ fn checkerboard_views(model: &CameraModel) -> Vec<driver::scan::camera::GrayImag
     ]
     .iter()
     .enumerate()
-    .map(|(i, &(corner, angle))| cam.render_checkerboard(9, 7, 4.0, corner, angle, 0.0, i as u64))
+    .map(|(i, &(corner, angle))| {
+        cam.render_checkerboard(9, 7, 4.0, corner * spread, angle, z_mm, i as u64)
+    })
     .collect()
 }
 
@@ -366,7 +363,7 @@ fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
         k2: 0.02,
         ..CameraModel::default()
     };
-    let views = checkerboard_views(&model);
+    let views = checkerboard_views(&model, &Imaging::default(), 0.0);
     // Calibrate from a camera believed distortion-free.
     let guess = CameraModel {
         k1: 0.0,
@@ -632,7 +629,10 @@ fn the_calibrate_command_measures_a_lens_from_pictures_of_a_checkerboard() {
         ..CameraModel::default()
     };
     let mut pictures = Vec::new();
-    for (i, view) in checkerboard_views(&lens).iter().enumerate() {
+    for (i, view) in checkerboard_views(&lens, &Imaging::default(), 0.0)
+        .iter()
+        .enumerate()
+    {
         let p = dir.join(format!("view{i}.png"));
         view.save(&p).expect("save");
         pictures.push(p.to_str().expect("path").to_string());

@@ -98,6 +98,17 @@ fn type_reason(h: &mut Harness<'_, Console>, text: &str) {
     h.step();
 }
 
+/// Home, and wait until the controller says it is idle.
+fn home(h: &mut Harness<'_, Console>) {
+    click(h, "Home");
+    run_until(h, "homing", |c| {
+        c.controller
+            .as_ref()
+            .is_some_and(|r| r.state.format() == "Idle")
+            && !c.busy()
+    });
+}
+
 fn disabled(h: &Harness<'_, Console>, label: &str) -> bool {
     button(h, label).accesskit_node().is_disabled()
 }
@@ -324,13 +335,7 @@ fn the_machine_step_says_what_the_controller_is_and_homes_it() {
     );
     h.get_by_label(&advice);
     h.get_by_label("GrblHal 1.1f · axes XYZA · Alarm");
-    click(&mut h, "Home");
-    run_until(&mut h, "homing", |c| {
-        c.controller
-            .as_ref()
-            .is_some_and(|r| r.state.format() == "Idle")
-            && !c.busy()
-    });
+    home(&mut h);
     h.get_by_label("machine X-1500.000 Y-1200.000 Z0.000 A0.00");
     h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.00");
     assert!(h.query_by_label(&advice).is_none(), "homed: no advice");
@@ -533,13 +538,7 @@ fn the_jog_buttons_move_a_controller_on_a_link_with_the_knife_up() {
     h.state_mut().port = link.display().to_string();
     h.state_mut().baud = 115_200;
     h.step();
-    click(&mut h, "Home");
-    run_until(&mut h, "homing", |c| {
-        c.controller
-            .as_ref()
-            .is_some_and(|r| r.state.format() == "Idle")
-            && !c.busy()
-    });
+    home(&mut h);
     h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.00");
     h.state_mut().jog_step_mm = 10.0;
     h.step();
