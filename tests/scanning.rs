@@ -172,7 +172,6 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
 
 #[test]
 fn calibration_finds_the_cameras_pose_and_a_scan_is_true_only_with_it() {
-    use driver::scan::calibrate::calibrate;
     let lens = CameraModel::on_lens(16.0, 3.75);
     let pose = Pose {
         tilt_x_deg: 0.6,
@@ -183,14 +182,7 @@ fn calibration_finds_the_cameras_pose_and_a_scan_is_true_only_with_it() {
     imaging.scene.pose = pose;
     // The board on the table, 40 mm under the block's top face: the first view square
     // to X, the others about the view.
-    let views = checkerboard_views(&lens, &imaging, -40.0);
-    let guess = CameraModel {
-        k1: 0.0,
-        k2: 0.0,
-        ..lens.clone()
-    };
-    let c = calibrate(&views, (8, 6), 4.0, &guess).expect("calibrate");
-    eprintln!("{c:?}");
+    let (_, c) = calibrated(&lens, &imaging, -40.0);
     let over_table = lens.working_distance_mm() + 40.0;
     assert!(
         (c.height_mm - over_table).abs() < 0.2,
@@ -328,6 +320,27 @@ fn the_scan_command_writes_a_block_map_that_loads_and_reports_its_accuracy() {
     assert!(e.contains("--region"), "{e}");
 }
 
+/// [`checkerboard_views`] calibrated (8 × 6 inner corners) from a camera like `model`
+/// believed distortion-free: the views and what calibration found.
+fn calibrated(
+    model: &CameraModel,
+    imaging: &Imaging,
+    z_mm: f64,
+) -> (
+    Vec<driver::scan::camera::GrayImage>,
+    driver::scan::calibrate::Calibration,
+) {
+    let views = checkerboard_views(model, imaging, z_mm);
+    let guess = CameraModel {
+        k1: 0.0,
+        k2: 0.0,
+        ..model.clone()
+    };
+    let c = driver::scan::calibrate::calibrate(&views, (8, 6), 4.0, &guess).expect("calibrate");
+    eprintln!("{c:?}");
+    (views, c)
+}
+
 /// Six views of a 9 × 7 board of 4 mm squares at several places and angles, reaching the
 /// corners of the view, by a camera with the lens of `model` seeing as `imaging` says,
 /// the board on the plane `z_mm` (0: the top face; lower, the view on it is wider and the
@@ -363,15 +376,13 @@ fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
         k2: 0.02,
         ..CameraModel::default()
     };
-    let views = checkerboard_views(&model, &Imaging::default(), 0.0);
-    // Calibrate from a camera believed distortion-free.
+    // Calibrated from a camera believed distortion-free.
+    let (views, c) = calibrated(&model, &Imaging::default(), 0.0);
     let guess = CameraModel {
         k1: 0.0,
         k2: 0.0,
         ..model.clone()
     };
-    let c = calibrate(&views, (8, 6), 4.0, &guess).expect("calibrate");
-    eprintln!("{c:?}");
     assert!(
         (c.k1 - model.k1).abs() < 0.01,
         "k1 {} for {}",

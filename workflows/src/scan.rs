@@ -274,9 +274,17 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
         )
     });
     if let Some(h) = height.as_ref().filter(|h| !h.within()) {
+        let handled = if h.parallax_handled_mm > 0.0 {
+            format!(
+                "{:.1} mm): a longer lens (the camera higher), or the ring light",
+                h.parallax_handled_mm
+            )
+        } else {
+            "none: it missed its targets at every lens tried): use the ring light".into()
+        };
         progress.warn(&format!(
-            "the walls' feet appear up to {:.1} mm from their top edges where nodes are taken, more than recognition was measured to handle with this light and foil ({:.1} mm): a longer lens (the camera higher), or the ring light",
-            h.parallax_mm, h.parallax_handled_mm
+            "the walls' feet appear up to {:.1} mm from their top edges where nodes are taken, more than recognition was measured to handle with this light and foil ({handled}",
+            h.parallax_mm
         ));
     }
     let imaging = Imaging {
@@ -551,7 +559,7 @@ impl std::fmt::Display for ScanReport {
                 if h.within() {
                     format!("recognition handles {:.0} mm with this light", h.parallax_handled_mm)
                 } else {
-                    format!("more than the {:.1} mm recognition handles with this light and foil", h.parallax_handled_mm)
+                    format!("more than the {:.1} mm recognition was measured to handle with this light and foil", h.parallax_handled_mm)
                 }
             )?,
             (Some(driver::scan::scene::Optics::Flat), None) => {

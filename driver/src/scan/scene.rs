@@ -112,16 +112,18 @@ impl Default for Scene {
 
 impl Scene {
     /// How far a wall's foot may appear from its top edge (mm on the top face, at the
-    /// farthest place nodes are taken) with recognition still within its targets, as
-    /// measured on this twin (typical and harsh blocks, node RMS ≤ 0.03 mm and all walls
-    /// found): under the ring light 26 mm (a 4 mm lens) was still handled; under the
-    /// dome aluminium 13 mm (an 8 mm lens), aramid only about 3 mm (a 32 mm lens at
-    /// 20 px/mm: 3.3 mm gave RMS 0.03–0.035 mm, 6.6 mm missed 6 % of the walls).
+    /// farthest place nodes are taken) with recognition still within its targets (node
+    /// RMS ≤ 0.03 mm, every wall found), as measured on this twin with `honeycut scan
+    /// --report --camera` on the README's typical 150 × 120 mm block (seed 3) and lenses
+    /// of 4, 8, 16 and 32 mm: under the ring light 26.3 mm (the 4 mm lens: RMS 0.018 mm);
+    /// under the dome, aluminium 13.2 mm (the 8 mm lens: 0.020 mm); aramid under the dome
+    /// missed at every lens tried (3.3 mm, the 32 mm lens: 0.045 mm and 99 % of the
+    /// walls; 6.6 mm: 0.061 mm, 94 %), so none.
     pub fn parallax_handled_mm(&self) -> f64 {
         match (self.light, self.surface) {
-            (Light::Ring, _) => 26.0,
-            (Light::Diffuse, Surface::Aluminium) => 13.0,
-            (Light::Diffuse, Surface::Aramid) => 3.0,
+            (Light::Ring, _) => 26.3,
+            (Light::Diffuse, Surface::Aluminium) => 13.2,
+            (Light::Diffuse, Surface::Aramid) => 0.0,
         }
     }
 }
