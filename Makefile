@@ -42,8 +42,12 @@ deps:
 demo: deps
 	$(CARGO) run --release --quiet -- demo --out demo-out
 
+# The real grblHAL core's tests run in a pass of their own, after the rest: its simulator is
+# a CPU-bound loop that stalls past any sensible watchdog beside tests that load every core
+# (seen in CI: no status reply for 5 s beside the perspective scanning study).
 test: deps check-deps
-	$(CARGO) test --workspace
+	$(CARGO) test --workspace -- --skip grblhal::
+	$(CARGO) test --test integration -- grblhal::
 
 bench: deps
 	$(CARGO) bench --bench foundation --bench planner --bench twin --bench driver --bench scanning --bench validate

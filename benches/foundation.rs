@@ -8,7 +8,10 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 fn real_patterns() -> Vec<PathBuf> {
-    let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    // At run time first: a shared target directory reuses this build for other clones.
+    let here = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")));
     let dir = [
         here.join("../shared/patterns/real"),
         here.join("shared/patterns/real"),

@@ -68,9 +68,7 @@ fn colours(png: &std::path::Path) -> usize {
 fn the_console_opens_a_window_that_shows_the_simulation_and_closes_cleanly() {
     // Not beside a real grblHAL core: a software-rendered window playing back a
     // simulation takes both cores, and the core's CPU-bound loop then stalls.
-    let _one_at_a_time = crate::grblhal::ONE_CORE
-        .lock()
-        .unwrap_or_else(|e| e.into_inner());
+    let _one_at_a_time = crate::grblhal::loads_every_core();
     let dir = scratch("console-window");
     let x = Xvfb::start();
     let ready = dir.join("ready");

@@ -24,7 +24,7 @@ const STEPS_PER_MM: f64 = 250.0;
 
 /// The peers folder beside the project.
 fn peers_dir() -> PathBuf {
-    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let here = crate::util::repo_dir();
     for cand in [here.join("../shared/peers"), here.join("shared/peers")] {
         if cand.join("grblhal/build.sh").exists() {
             return cand;
@@ -69,15 +69,23 @@ pub struct RealCore {
     _one_at_a_time: std::sync::MutexGuard<'static, ()>,
 }
 
-/// Held while a real core runs, and by the other tests that load both cores (the console's
-/// window test): the simulator is a CPU-bound loop, and starved it stalls past the watchdog.
-pub static ONE_CORE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+/// Held while a real core runs, and by the other tests that load every core (the console's
+/// window, the scanning and planning studies): the simulator is a CPU-bound loop, and
+/// starved it stalls past the watchdog (seen in CI: no status reply for 5 s beside the
+/// perspective scanning study). `make test` also runs the real-core tests in a pass of
+/// their own; this keeps a plain `cargo test` sound.
+static ONE_CORE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Takes [`ONE_CORE`] until the guard is dropped.
+pub fn loads_every_core() -> std::sync::MutexGuard<'static, ()> {
+    ONE_CORE.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 impl RealCore {
     /// Serves a fresh core (its own EEPROM) in `dir`. `time_factor` 1 runs in real time
     /// (its timings mean something), 0 as fast as the host allows.
     pub fn start(dir: &Path, time_factor: u32) -> RealCore {
-        let guard = ONE_CORE.lock().unwrap_or_else(|e| e.into_inner());
+        let guard = loads_every_core();
         let link = dir.join("grblhal.tty");
         let run = dir.join("grblhal");
         let out = std::process::Command::new("sh")

@@ -1006,3 +1006,41 @@ fn a_checked_run_stops_at_a_line_the_controller_refuses_before_anything_moves() 
         );
     }
 }
+
+#[test]
+fn a_port_another_sender_holds_is_named_and_one_just_closed_is_waited_for() {
+    let dir = scratch("port-held");
+    let link = dir.join("tty");
+    let _server = TwinServer::start(
+        ServeConfig {
+            link: link.clone(),
+            baud: 0,
+            speed: f64::INFINITY,
+            replug_after_s: 0.2,
+        },
+        controller(Faults::default(), 1024),
+    )
+    .expect("serve");
+    let mut first = serial(&link);
+    first.connect().expect("the first sender connects");
+    // A second sender on the same port is told who is in the way and what to do.
+    let t0 = std::time::Instant::now();
+    let err = serial(&link).connect().expect_err("the port is held");
+    let text = err.to_string();
+    assert!(
+        text.contains(&*link.to_string_lossy()) && text.contains("another program holds it open"),
+        "{text}"
+    );
+    assert!(t0.elapsed() >= Duration::from_secs(2), "{:?}", t0.elapsed());
+    // One that opens while the first is closing waits for it and connects.
+    let closing = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(400));
+        drop(first);
+    });
+    let mut second = serial(&link);
+    let info = second
+        .connect()
+        .expect("connects once the first has closed");
+    assert_eq!(info.axes.as_deref(), Some("XYZA"));
+    closing.join().expect("closing thread");
+}

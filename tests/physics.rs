@@ -644,8 +644,7 @@ fn a_fixed_set_of_plunges_gives_the_results_stored_in_its_golden_file() {
     // platform's), the fast model is plain f64, and serde_json writes every f64 so that
     // it reads back exactly. A change that moves a result fails here, naming the plunge;
     // if the change is meant, rewrite the file: HONEYCUT_BLESS=1 cargo test -- golden.
-    let golden =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/physics_plunges.json");
+    let golden = crate::util::repo_dir().join("tests/golden/physics_plunges.json");
     let now = fixed_plunges();
     assert_eq!(
         now,

@@ -246,6 +246,7 @@ fn plans_keep_every_promise_over_seeds_shapes_and_presets() {
         .map(|n| (n.to_string(), scenes::shapes::builtin(n).expect("shape")))
         .collect();
     // Cases are shared out over the machine's cores.
+    let _every_core = crate::grblhal::loads_every_core();
     let cases: Vec<(Preset, u64)> = Preset::ALL
         .iter()
         .flat_map(|&p| (0..seeds).map(move |s| (p, s)))
@@ -488,7 +489,7 @@ fn same_program(got: &str, want: &str) -> Result<(), String> {
 
 #[test]
 fn golden_programs_for_two_fixed_scenes() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    let dir = crate::util::repo_dir().join("tests/golden");
     let cases = [
         ("regular_rect", Preset::Regular, 1u64, "panel_rounded", 0.25),
         ("typical_flange", Preset::Typical, 42u64, "flange", 0.3),

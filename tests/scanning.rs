@@ -29,6 +29,7 @@ struct Study {
 /// Scans `seeds` blocks of each preset with the twin camera (`imaging` for a seed, the
 /// camera `model`) and pools the accuracy.
 fn study(seeds: u64, model: &CameraModel, imaging: &(dyn Fn(u64) -> Imaging + Sync)) -> Study {
+    let _every_core = crate::grblhal::loads_every_core();
     let origin = Vec2::new(50.0, 50.0);
     let size = Vec2::new(100.0, 75.0);
     let opts = ScanOptions::default();

@@ -137,7 +137,7 @@ fn a_study_run_as_a_slurm_job_array_equals_the_single_process_study() {
     assert_eq!(code, 0, "{err}");
     let cluster = Cluster::start(&dir.join("cluster"));
     let sharded = dir.join("sharded");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm/validate.sbatch");
+    let script = crate::util::repo_dir().join("scripts/slurm/validate.sbatch");
     let out = Command::new("sbatch")
         .args(["--wait", "--array=0-1", "-o"])
         .arg(dir.join("task-%a.out"))

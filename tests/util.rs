@@ -13,9 +13,19 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// The checkout under test: where cargo runs the tests from (`CARGO_MANIFEST_DIR` at run
+/// time), else where they were compiled. Not the compile-time path alone: cargo reuses a
+/// shared target directory's build for a clone of the same commit elsewhere, and the
+/// baked path then names the other clone.
+pub fn repo_dir() -> PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+}
+
 /// The real CAD files shipped beside the project.
 pub fn real_patterns_dir() -> PathBuf {
-    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let here = repo_dir();
     for cand in [
         here.join("../shared/patterns/real"),
         here.join("shared/patterns/real"),

@@ -9,6 +9,7 @@ use crate::grbl;
 use serialport::{SerialPort, TTYPort};
 use std::collections::VecDeque;
 use std::io::{Read, Write};
+use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -135,6 +136,15 @@ struct Pty {
 
 fn open_pty(link: &Path) -> Result<Pty, PtyError> {
     let (mut master, slave) = TTYPort::pair().map_err(|e| PtyError::Open(e.to_string()))?;
+    // serialport opens both sides without close-on-exec: a program this process starts
+    // would inherit them and hold the pty open after the twin has dropped it.
+    for fd in [master.as_raw_fd(), slave.as_raw_fd()] {
+        nix::fcntl::fcntl(
+            fd,
+            nix::fcntl::FcntlArg::F_SETFD(nix::fcntl::FdFlag::FD_CLOEXEC),
+        )
+        .map_err(|e| PtyError::Open(format!("cannot set close-on-exec: {e}")))?;
+    }
     master
         .set_timeout(Duration::from_micros(500))
         .map_err(|e| PtyError::Open(e.to_string()))?;

@@ -71,6 +71,47 @@ impl Drop for Link {
     }
 }
 
+/// How long an open waits for the port's lock to come free: a sender that has just
+/// closed it can hold it a little longer (a child process it was starting holds its
+/// descriptors until it runs its program).
+const PORT_LOCK_WAIT: Duration = Duration::from_secs(2);
+
+/// Opens `port` for this sender alone (serialport's exclusive lock), waiting up to
+/// [`PORT_LOCK_WAIT`] while another opener still holds it.
+fn open_port(port: &str, baud: u32) -> Result<serialport::TTYPort, MachineError> {
+    let t0 = Instant::now();
+    loop {
+        match serialport::new(port, baud)
+            .timeout(Duration::from_millis(50))
+            .open_native()
+        {
+            Ok(p) => return Ok(p),
+            Err(e) if is_held(&e) && t0.elapsed() < PORT_LOCK_WAIT => {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            Err(e) => {
+                let why = if is_held(&e) {
+                    format!(
+                        "another program holds it open ({e}); close that program (a sender, \
+                         a terminal, socat) or choose another port"
+                    )
+                } else {
+                    e.to_string()
+                };
+                return Err(MachineError::Open {
+                    port: port.to_string(),
+                    why,
+                });
+            }
+        }
+    }
+}
+
+/// serialport's error when another opener holds the port's lock (`flock`).
+fn is_held(e: &serialport::Error) -> bool {
+    e.kind() == serialport::ErrorKind::NoDevice && e.description.contains("lock")
+}
+
 pub struct SerialMachine {
     cfg: SerialConfig,
     link: Option<Link>,
@@ -99,13 +140,7 @@ impl SerialMachine {
 
     fn open(&mut self) -> Result<(), MachineError> {
         self.link = None;
-        let port = serialport::new(&self.cfg.port, self.cfg.baud)
-            .timeout(Duration::from_millis(50))
-            .open_native()
-            .map_err(|e| MachineError::Open {
-                port: self.cfg.port.clone(),
-                why: e.to_string(),
-            })?;
+        let port = open_port(&self.cfg.port, self.cfg.baud)?;
         let mut reader_port = port.try_clone_native().map_err(|e| MachineError::Open {
             port: self.cfg.port.clone(),
             why: e.to_string(),
