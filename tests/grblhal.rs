@@ -849,3 +849,39 @@ fn a_link_lost_with_the_core_restarted_mid_job_keeps_the_journal_and_nothing_mov
     assert!(e.to_string().contains("$H refused"), "{e}");
     assert!(still(&core.steps()), "the resume moved the core");
 }
+
+#[test]
+fn a_held_jog_on_the_real_core_stops_at_the_jog_cancel_where_it_stands() {
+    // The console's held jog button on the real core (real time): the jog is sent to the
+    // end of the travel, and grblHAL's own jog cancel (0x85) stops it, decelerating, with
+    // nothing run on after.
+    let dir = scratch("grblhal-jog-held");
+    let (_core, machine, mut m) = configured_core(&dir, 1);
+    m.set_work_origin([0.0, 0.0, -30.0, 0.0]).expect("G10");
+    let info = m.connect().expect("reconnect");
+    let before = m.status().expect("status").work();
+    let polls = std::cell::Cell::new(0usize);
+    let stop = || {
+        polls.set(polls.get() + 1);
+        polls.get() > 5
+    };
+    let mut states = Vec::new();
+    let st = driver::runner::jog_until(&mut m, &info, &machine, 0, true, 2000.0, &stop, &mut |s| {
+        states.push(s.state)
+    })
+    .expect("held jog");
+    let x = st.work()[0] - before[0];
+    eprintln!("real core: held jog moved {x:.3} mm; states {states:?}");
+    assert_eq!(st.state, driver::grbl::State::Idle);
+    assert!(states.contains(&driver::grbl::State::Jog), "{states:?}");
+    // Half a second or so at 33 mm/s, far short of the travel's end.
+    assert!(x > 5.0 && x < 60.0, "moved {x} mm");
+    m.dwell(0.5);
+    let later = m.status().expect("status").work();
+    assert!(
+        (later[0] - st.work()[0]).abs() < 1e-3,
+        "{later:?} after {:?}",
+        st.work()
+    );
+    assert!((later[2] - 30.0).abs() < 1e-3, "{later:?}");
+}

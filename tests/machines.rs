@@ -1044,3 +1044,84 @@ fn a_port_another_sender_holds_is_named_and_one_just_closed_is_waited_for() {
     assert_eq!(info.axes.as_deref(), Some("XYZA"));
     closing.join().expect("closing thread");
 }
+
+#[test]
+fn a_held_jog_moves_until_let_go_and_stops_where_it_stands_with_the_knife_up() {
+    // The continuous jog of a held button: sent to the end of the travel, stopped by a jog
+    // cancel (0x85) when let go; on the in-process twin (its clock advanced by the polls)
+    // and on the twin behind a pty in real time.
+    let dir = scratch("driver-jog-held");
+    let rigs = [
+        Rig::twin_on(controller(Faults::default(), 1024)),
+        Rig::serial_paced(controller(Faults::default(), 1024), &dir, 1.0),
+    ];
+    for mut rig in rigs {
+        let name = rig.name();
+        let machine = MachineSettings::default();
+        let m = rig.machine();
+        let info = m.connect().expect("connect");
+        m.home().expect("home");
+        let before = m.status().expect("status").work();
+        // Let go after five polls (half a second of jogging at 2000 mm/min: 16.7 mm).
+        let polls = std::cell::Cell::new(0usize);
+        let mut seen = Vec::new();
+        let stop = || {
+            polls.set(polls.get() + 1);
+            polls.get() > 5
+        };
+        let st = driver::runner::jog_until(m, &info, &machine, 0, true, 2000.0, &stop, &mut |s| {
+            seen.push((s.state, s.work()[0]))
+        })
+        .expect("held jog");
+        let x = st.work()[0] - before[0];
+        assert_eq!(st.state, driver::grbl::State::Idle, "{name}");
+        assert!(x > 5.0 && x < 40.0, "{name}: moved {x} mm");
+        assert!(
+            seen.iter().any(|s| s.0 == driver::grbl::State::Jog),
+            "{name}: {seen:?}"
+        );
+        assert!(
+            seen.windows(2).all(|w| w[1].1 >= w[0].1 - 1e-9),
+            "{name}: {seen:?}"
+        );
+        let w = st.work();
+        assert!((w[1] - before[1]).abs() < 1e-9 && (w[2] - before[2]).abs() < 1e-9);
+        // It stands there: nothing queued ran on after the cancel.
+        m.dwell(0.3);
+        let later = m.status().expect("status").work();
+        assert!(
+            (later[0] - w[0]).abs() < 1e-9,
+            "{name}: {later:?} after {w:?}"
+        );
+        // The same rules as a step: not toward the table's corner from it, not sideways
+        // with the knife down, and Z down no lower than safe Z.
+        let refused =
+            |m: &mut dyn Machine, axis: usize, positive: bool| match driver::runner::jog_until(
+                m,
+                &info,
+                &machine,
+                axis,
+                positive,
+                2000.0,
+                &|| true,
+                &mut |_| {},
+            ) {
+                Err(RunError::JogRefused { why }) => why,
+                other => panic!("{name}: {other:?}"),
+            };
+        m.command("G0 X0").expect("back to X0");
+        let why = refused(m, 0, false);
+        assert!(why.contains("end of its travel"), "{name}: {why}");
+        let st =
+            driver::runner::jog_until(m, &info, &machine, 2, false, 2000.0, &|| false, &mut |_| {})
+                .expect("Z down to safe Z");
+        assert!(
+            (st.work()[2] - machine.safe_z_mm).abs() < 1e-6,
+            "{name}: {:?}",
+            st.work()
+        );
+        m.command("G0 Z-5").expect("knife down");
+        let why = refused(m, 1, true);
+        assert!(why.contains("the knife is down"), "{name}: {why}");
+    }
+}

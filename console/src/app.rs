@@ -93,6 +93,14 @@ pub struct Selected {
 pub struct Console {
     pub session: Session,
     pub running: Option<Running>,
+    /// The connection to the machine, held between steps.
+    pub link: worker::SharedLink,
+    /// A held jog runs while its button is held down.
+    pub jog_held: bool,
+    /// Which button holds it: (axis, toward +).
+    pub held_jog: Option<(usize, bool)>,
+    /// Jog while a button is held (continuous), not a step a click.
+    pub jog_hold: bool,
     pub log: Vec<(Level, String)>,
     pub options: ConsoleOptions,
     // Machine
@@ -148,6 +156,10 @@ impl Console {
         Console {
             session: Session::new(options.dir.clone()),
             running: None,
+            link: worker::SharedLink::default(),
+            jog_held: false,
+            held_jog: None,
+            jog_hold: false,
             log: Vec::new(),
             target: TargetChoice::Twin,
             port: String::from("/dev/ttyUSB0"),
@@ -221,7 +233,7 @@ impl Console {
             return;
         }
         let ctx = self.ctx.clone();
-        self.running = Some(worker::spawn(task, move || {
+        self.running = Some(worker::spawn_on(task, self.link.clone(), move || {
             if let Some(c) = &ctx {
                 c.request_repaint();
             }
@@ -519,6 +531,11 @@ impl Console {
     }
 
     fn position(&mut self, t: f64, work_mm: [f64; 4]) {
+        // The readout follows the head (a jog, a job) between the controller's reports.
+        if let Some(c) = &mut self.controller {
+            c.work_mm = work_mm;
+            c.machine_mm = std::array::from_fn(|i| work_mm[i] + c.work_offset_mm[i]);
+        }
         let m = self.machine();
         let mut knife = m.knife_for_head(Vec2::new(work_mm[0], work_mm[1]), work_mm[3])
             - m.machine_from_block();

@@ -167,6 +167,15 @@ pub struct Running {
 
 /// Starts `task` on a new thread; `wake` asks the window for a repaint.
 pub fn spawn(task: Task, wake: impl Fn() + Send + Sync + 'static) -> Running {
+    spawn_on(task, SharedLink::default(), wake)
+}
+
+/// The console's connection to its machine, held between tasks (connect, home, jog and
+/// the job go over one link): a machine task takes it for as long as it runs.
+pub type SharedLink = std::sync::Arc<std::sync::Mutex<workflows::link::Link>>;
+
+/// [`spawn`], the machine tasks going over `link`.
+pub fn spawn_on(task: Task, link: SharedLink, wake: impl Fn() + Send + Sync + 'static) -> Running {
     let (tx, rx) = channel();
     let cancel = Cancel::new();
     let hold = Cancel::new();
@@ -178,7 +187,7 @@ pub fn spawn(task: Task, wake: impl Fn() + Send + Sync + 'static) -> Running {
         wake: Box::new(wake),
     };
     std::thread::spawn(move || {
-        let result = perform(task, &progress)
+        let result = perform(task, &link, &progress)
             .map(Box::new)
             .map_err(|e| format!("{e:#}"));
         progress.send(Event::Done(result));
@@ -192,7 +201,9 @@ pub fn spawn(task: Task, wake: impl Fn() + Send + Sync + 'static) -> Running {
     }
 }
 
-fn perform(task: Task, progress: &dyn Progress) -> anyhow::Result<Outcome> {
+fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Result<Outcome> {
+    // A task that panicked holding the link left it as it was; carry on with it.
+    let held = || link.lock().unwrap_or_else(|e| e.into_inner());
     Ok(match task {
         Task::Generate(r) => {
             let report = workflows::generate::generate(&r, progress)?;
@@ -234,8 +245,16 @@ fn perform(task: Task, progress: &dyn Progress) -> anyhow::Result<Outcome> {
         Task::Simulate(r) => {
             Outcome::Simulated(Box::new(workflows::simulate::simulate(&r, progress)?))
         }
-        Task::Run(r) => Outcome::Ran(Box::new(workflows::machine::run(&r, progress)?)),
-        Task::Connect(r) => Outcome::Controller(Box::new(workflows::controller::connect(&r)?)),
+        Task::Run(r) => Outcome::Ran(Box::new(workflows::machine::run_on(
+            &mut held(),
+            &r,
+            progress,
+        )?)),
+        Task::Connect(r) => Outcome::Controller(Box::new(workflows::controller::connect_on(
+            &mut held(),
+            &r,
+            progress,
+        )?)),
     })
 }
 

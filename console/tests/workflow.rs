@@ -532,8 +532,6 @@ fn the_jog_buttons_move_a_controller_on_a_link_with_the_knife_up() {
     let (link, stop, server) = serve_twin(&dir, Default::default(), 60.0);
     let mut h = harness(options);
     h.step();
-    // The in-process twin starts afresh for every step: nothing to jog there.
-    assert!(disabled(&h, "X+"), "jog on the in-process twin");
     h.state_mut().target = console::TargetChoice::Port;
     h.state_mut().port = link.display().to_string();
     h.state_mut().baud = 115_200;
@@ -558,4 +556,69 @@ fn the_jog_buttons_move_a_controller_on_a_link_with_the_knife_up() {
     }
     stop.set();
     let _ = server.join();
+}
+
+#[test]
+fn the_in_process_twin_stays_between_steps_and_a_held_jog_moves_until_let_go() {
+    // One link for the session: what Home and a jog did to the twin is still there at the
+    // next step (a fresh twin would stand at its start again).
+    let (_dir, options) = session("jog-held");
+    let mut h = harness(options);
+    h.step();
+    home(&mut h);
+    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.00");
+    h.state_mut().jog_step_mm = 10.0;
+    h.step();
+    click(&mut h, "Y+");
+    run_until(&mut h, "Y+", |c| !c.busy());
+    click(&mut h, "Connect");
+    run_until(&mut h, "connect", |c| !c.busy());
+    h.get_by_label("work    X0.000 Y10.000 Z100.000 A0.00");
+    // Held: the twin moves in real time (2000 mm/min) while the button is down, and
+    // stops where it stands when it is let go.
+    h.state_mut().jog_hold = true;
+    h.step();
+    let at = button(&h, "X+").rect().center();
+    h.event(eframe::egui::Event::PointerMoved(at));
+    h.event(eframe::egui::Event::PointerButton {
+        pos: at,
+        button: eframe::egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: eframe::egui::Modifiers::default(),
+    });
+    let x = |c: &Console| c.controller.as_ref().map_or(0.0, |r| r.work_mm[0]);
+    run_until(&mut h, "the head moving", |c| c.busy() && x(c) > 2.0);
+    let moving_at = x(h.state());
+    std::thread::sleep(Duration::from_millis(300));
+    h.event(eframe::egui::Event::PointerButton {
+        pos: at,
+        button: eframe::egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: eframe::egui::Modifiers::default(),
+    });
+    run_until(&mut h, "the held jog to stop", |c| !c.busy());
+    let c = h.state().controller.clone().expect("report");
+    assert_eq!(c.state.format(), "Idle");
+    assert!(
+        c.work_mm[0] > moving_at && c.work_mm[0] < 100.0,
+        "stopped at X {} (moving at {moving_at})",
+        c.work_mm[0]
+    );
+    assert!((c.work_mm[1] - 10.0).abs() < 1e-6 && (c.work_mm[2] - 100.0).abs() < 1e-6);
+    assert!(
+        c.action
+            .as_deref()
+            .is_some_and(|a| a.contains("jog cancel")),
+        "{:?}",
+        c.action
+    );
+    // And it stays there.
+    click(&mut h, "Connect");
+    run_until(&mut h, "connect", |c| !c.busy());
+    let again = h.state().controller.clone().expect("report");
+    assert!(
+        (again.work_mm[0] - c.work_mm[0]).abs() < 1e-6,
+        "{:?}",
+        again.work_mm
+    );
 }

@@ -168,6 +168,8 @@ pub struct Controller {
     queue: VecDeque<Queued>,
     pos: [f64; 4],
     hold: bool,
+    /// The queue holds jog moves (`$J=`): reported as `Jog`, stopped by a jog cancel.
+    jogging: bool,
     alarm: Option<u16>,
     latched_error: Option<u16>,
     check_mode: bool,
@@ -215,6 +217,7 @@ impl Controller {
             queue: VecDeque::new(),
             pos: home,
             hold: false,
+            jogging: false,
             latched_error: None,
             check_mode: false,
             wco,
@@ -325,6 +328,19 @@ impl Controller {
         &self.plunges
     }
 
+    /// From now on the plunges cut `block` with `knife` (a held twin given the next job's
+    /// block). A different block starts afresh: no walls severed, no plunges; the same
+    /// one keeps what earlier plunges did to it (a resumed job).
+    pub fn cut_into(&mut self, block: Option<Block>, knife: scenes::machine::Knife) {
+        self.cfg.knife = knife;
+        if self.cfg.block != block {
+            self.walls = WallIndex::new(block.as_ref().unwrap_or(&Block::empty(Vec::new())));
+            self.cfg.block = block;
+            self.severed.clear();
+            self.plunges.clear();
+        }
+    }
+
     /// Walls severed so far (with a block).
     pub fn severed_walls(&self) -> &BTreeSet<usize> {
         &self.severed
@@ -371,6 +387,8 @@ impl Controller {
             State::Hold { complete: true }
         } else if self.queue.is_empty() {
             State::Idle
+        } else if self.jogging {
+            State::Jog
         } else {
             State::Run
         }
@@ -423,8 +441,22 @@ impl Controller {
             grbl::realtime::FEED_HOLD if !self.queue.is_empty() => self.hold = true,
             grbl::realtime::CYCLE_START => self.hold = false,
             grbl::realtime::SOFT_RESET => self.soft_reset(),
+            grbl::realtime::JOG_CANCEL => self.cancel_jog(),
             _ => {}
         }
+    }
+
+    /// Jog cancel: the head stops where it is (at once: the twin's stops do not
+    /// decelerate, as its feed hold does not) and the jog moves still queued are dropped;
+    /// outside a jog nothing happens.
+    fn cancel_jog(&mut self) {
+        if !self.jogging || self.queue.is_empty() {
+            return;
+        }
+        self.queue.clear();
+        self.jogging = false;
+        self.hold = false;
+        self.interp.pos = self.work_position();
     }
 
     /// The link was opened again: a board that restarts on opening does (once).
@@ -688,6 +720,7 @@ impl Controller {
 
     /// Queues a move given in work coordinates.
     fn enqueue(&mut self, mut mv: LineMove, number: Option<u32>) {
+        self.jogging = false;
         for i in 0..4 {
             mv.from[i] += self.wco[i];
             mv.to[i] += self.wco[i];
@@ -733,6 +766,7 @@ impl Controller {
                         }
                         self.interp.pos = trial.pos;
                         self.enqueue(mv, None);
+                        self.jogging = true;
                     }
                     "ok".to_string()
                 }

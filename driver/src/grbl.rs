@@ -13,6 +13,9 @@ pub mod realtime {
     pub const FEED_HOLD: u8 = b'!';
     pub const CYCLE_START: u8 = b'~';
     pub const SOFT_RESET: u8 = 0x18;
+    /// Jog cancel (GRBL 1.1 and grblHAL): a jog in progress stops (decelerating) and
+    /// the jog moves still queued are dropped; outside a jog it is ignored.
+    pub const JOG_CANCEL: u8 = 0x85;
 }
 
 /// Which controller answered.

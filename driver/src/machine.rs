@@ -252,6 +252,11 @@ pub trait Machine {
     fn resume(&mut self) -> Result<(), MachineError>;
     /// Soft reset (Ctrl-X): stops everything and flushes the buffers.
     fn reset(&mut self) -> Result<(), MachineError>;
+    /// Jog cancel (0x85): a jog in progress stops and the queued jog moves are dropped.
+    fn jog_cancel(&mut self) -> Result<(), MachineError>;
+    /// Lets `secs` pass between status polls: the wall clock on a real link, the twin's
+    /// own clock (paced to its speed) in process.
+    fn dwell(&mut self, secs: f64);
     /// Closes the link and opens it again (after a disconnect), without resetting the
     /// controller (it may be moving).
     fn reconnect(&mut self) -> Result<Reconnected, MachineError>;
@@ -345,6 +350,69 @@ pub fn executed_lines(
     blocks_prefix[..=acked_lines.min(last)]
         .partition_point(|&b| b <= done_blocks)
         .saturating_sub(1)
+}
+
+/// A machine already connected, lent to the runner or to a jog: its `connect` resets
+/// nothing and re-opens nothing — it asks for a status to see the controller still
+/// answers and gives back what the first connection read. A held link (the console's
+/// connection between steps) stays as it was: on a board that restarts when its port
+/// opens (an Arduino's GRBL) a re-opened port would lose the homed position.
+pub struct AlreadyConnected<'a> {
+    pub machine: &'a mut dyn Machine,
+    pub info: ControllerInfo,
+}
+
+impl Machine for AlreadyConnected<'_> {
+    fn name(&self) -> String {
+        self.machine.name()
+    }
+    fn connect(&mut self) -> Result<ControllerInfo, MachineError> {
+        self.machine.status()?;
+        Ok(self.info.clone())
+    }
+    fn home(&mut self) -> Result<(), MachineError> {
+        self.machine.home()
+    }
+    fn unlock(&mut self) -> Result<(), MachineError> {
+        self.machine.unlock()
+    }
+    fn set_work_origin(&mut self, offset: [f64; 4]) -> Result<(), MachineError> {
+        self.machine.set_work_origin(offset)
+    }
+    fn status(&mut self) -> Result<MachineStatus, MachineError> {
+        self.machine.status()
+    }
+    fn command(&mut self, line: &str) -> Result<(), MachineError> {
+        self.machine.command(line)
+    }
+    fn send(&mut self, line: &str) -> Result<(), MachineError> {
+        self.machine.send(line)
+    }
+    fn stream(
+        &mut self,
+        job: &Job,
+        events: &mut dyn FnMut(StreamEvent) -> Flow,
+    ) -> Result<(), MachineError> {
+        self.machine.stream(job, events)
+    }
+    fn feed_hold(&mut self) -> Result<(), MachineError> {
+        self.machine.feed_hold()
+    }
+    fn resume(&mut self) -> Result<(), MachineError> {
+        self.machine.resume()
+    }
+    fn reset(&mut self) -> Result<(), MachineError> {
+        self.machine.reset()
+    }
+    fn jog_cancel(&mut self) -> Result<(), MachineError> {
+        self.machine.jog_cancel()
+    }
+    fn dwell(&mut self, secs: f64) {
+        self.machine.dwell(secs)
+    }
+    fn reconnect(&mut self) -> Result<Reconnected, MachineError> {
+        self.machine.reconnect()
+    }
 }
 
 #[cfg(test)]

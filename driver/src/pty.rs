@@ -222,7 +222,8 @@ fn serve(
                                 grbl::realtime::STATUS
                                 | grbl::realtime::FEED_HOLD
                                 | grbl::realtime::CYCLE_START
-                                | grbl::realtime::SOFT_RESET => {
+                                | grbl::realtime::SOFT_RESET
+                                | grbl::realtime::JOG_CANCEL => {
                                     if b == grbl::realtime::SOFT_RESET {
                                         lines.clear();
                                         partial.clear();

@@ -229,6 +229,99 @@ pub fn jog(
     distance: f64,
     feed: f64,
 ) -> Result<MachineStatus, RunError> {
+    let st = m.status()?;
+    let line = jog_line(info, machine, &st, axis, distance, feed)?;
+    m.command(&line)?;
+    Ok(m.status()?)
+}
+
+/// How far a continuous jog goes at most where the travel has no end (mm; A: degrees).
+const JOG_REACH_UNBOUNDED: [f64; 4] = [1000.0, 1000.0, 1000.0, 360.0];
+
+/// The continuous jog of a held button: one axis toward `positive` (or negative) with
+/// the knife up, until `stop()` says so; then a jog cancel (0x85) and a wait until the
+/// controller stands. The move is sent to the end of the travel on that axis (Z downward
+/// only to safe Z; where the travel has no end, [`JOG_REACH_UNBOUNDED`]), so a cancel
+/// that never arrives stops at the travel, not past it. The status is polled every
+/// 0.1 s (the controller's safe rate) and each poll goes to `on_status`. Returns where it
+/// stood at the end.
+#[allow(clippy::too_many_arguments)]
+pub fn jog_until(
+    m: &mut dyn Machine,
+    info: &ControllerInfo,
+    machine: &MachineSettings,
+    axis: usize,
+    positive: bool,
+    feed: f64,
+    stop: &dyn Fn() -> bool,
+    on_status: &mut dyn FnMut(&MachineStatus),
+) -> Result<MachineStatus, RunError> {
+    let st = m.status()?;
+    let work = st.work();
+    let t = travel_limits(info, machine, st.wco);
+    let i = axis.min(3);
+    let end = if positive { t.max[i] } else { t.min[i] };
+    let mut target = if end.is_finite() {
+        end
+    } else {
+        work[i] + JOG_REACH_UNBOUNDED[i].copysign(if positive { 1.0 } else { -1.0 })
+    };
+    if axis == 2 && !positive {
+        target = target.max(machine.safe_z_mm);
+    }
+    let distance = target - work[i];
+    if distance.abs() < 1e-3 || (distance > 0.0) != positive {
+        return Err(RunError::JogRefused {
+            why: format!(
+                "{} stands at the end of its travel that way ({:.3}; {})",
+                ['X', 'Y', 'Z', 'A'][i],
+                work[i],
+                if axis == 2 && !positive {
+                    "the knife goes no lower than safe Z on a jog".to_string()
+                } else {
+                    t.basis.clone()
+                }
+            ),
+        });
+    }
+    let line = jog_line(info, machine, &st, axis, distance, feed)?;
+    m.send(&line)?;
+    let mut cancelled: Option<Instant> = None;
+    loop {
+        m.dwell(0.1);
+        let st = m.status()?;
+        on_status(&st);
+        if !matches!(st.state, State::Jog | State::Run) {
+            return Ok(st);
+        }
+        match cancelled {
+            None if stop() => {
+                m.jog_cancel()?;
+                cancelled = Some(Instant::now());
+            }
+            Some(t) if t.elapsed() > Duration::from_secs(10) => {
+                // Knife up all along; stop it the hard way and say so.
+                m.reset()?;
+                return Err(RunError::JogRefused {
+                    why: "the controller kept jogging 10 s after the jog cancel (0x85): \
+                          soft reset sent; check the position before going on"
+                        .into(),
+                });
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The `$J=` line for a jog of `distance` on `axis` from where `st` stands, or why not.
+fn jog_line(
+    info: &ControllerInfo,
+    machine: &MachineSettings,
+    st: &MachineStatus,
+    axis: usize,
+    distance: f64,
+    feed: f64,
+) -> Result<String, RunError> {
     let refuse = |why: String| Err(RunError::JogRefused { why });
     let letter = match ['X', 'Y', 'Z', 'A'].get(axis) {
         Some(&l) => l,
@@ -239,7 +332,6 @@ pub fn jog(
             "{letter}{distance} at F{feed}: give a finite distance and a positive feed"
         ));
     }
-    let st = m.status()?;
     if st.state == State::Alarm {
         return refuse("the controller is in alarm: home it ($H) or unlock it ($X) first".into());
     }
@@ -266,8 +358,7 @@ pub fn jog(
             target[axis], t.min[axis], t.max[axis], t.basis
         ));
     }
-    m.command(&format!("$J=G91 G21 {letter}{distance:.3} F{feed:.0}"))?;
-    Ok(m.status()?)
+    Ok(format!("$J=G91 G21 {letter}{distance:.3} F{feed:.0}"))
 }
 
 /// What the controller reports to count the lines carried out (`$10`), and the job as it

@@ -433,6 +433,16 @@ impl Machine for SerialMachine {
         self.reset_and_wait()
     }
 
+    fn jog_cancel(&mut self) -> Result<(), MachineError> {
+        self.write(&[grbl::realtime::JOG_CANCEL])
+    }
+
+    fn dwell(&mut self, secs: f64) {
+        if secs > 0.0 && secs.is_finite() {
+            std::thread::sleep(Duration::from_secs_f64(secs));
+        }
+    }
+
     fn reconnect(&mut self) -> Result<Reconnected, MachineError> {
         self.reconnect_port()
     }

@@ -40,6 +40,10 @@ impl TwinMachine {
         &self.ctl
     }
 
+    pub fn controller_mut(&mut self) -> &mut Controller {
+        &mut self.ctl
+    }
+
     fn link(&self) -> Result<(), MachineError> {
         if self.connected {
             Ok(())
@@ -258,6 +262,18 @@ impl Machine for TwinMachine {
         self.link()?;
         self.ctl.realtime(grbl::realtime::SOFT_RESET, 0);
         Ok(())
+    }
+
+    fn jog_cancel(&mut self) -> Result<(), MachineError> {
+        self.link()?;
+        self.ctl.realtime(grbl::realtime::JOG_CANCEL, 0);
+        Ok(())
+    }
+
+    fn dwell(&mut self, secs: f64) {
+        if secs > 0.0 && secs.is_finite() {
+            self.pass(secs);
+        }
     }
 
     fn reconnect(&mut self) -> Result<Reconnected, MachineError> {

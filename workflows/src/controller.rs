@@ -5,11 +5,13 @@
 //! (unlock, home, soft reset, a jog with the knife up). The console's Machine buttons and
 //! `honeycut connect` both ask this.
 
-use crate::machine::{Opened, Target};
+use crate::link::Link;
+use crate::machine::Target;
+use crate::progress::{Progress, Quiet};
 use crate::settings::SettingsSource;
 use crate::Result;
 use driver::grbl::{self, Flavour, State};
-use driver::machine::StatusFields;
+use driver::machine::{Machine, StatusFields};
 use driver::runner;
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +28,10 @@ pub enum MachineAction {
     /// Move one axis by `distance` (mm; degrees for A) with the knife up
     /// ([`driver::runner::jog`]): `axis` 0..4 = X Y Z A.
     Jog { axis: usize, distance: f64 },
+    /// Move one axis that way with the knife up until the step is cancelled (a held jog
+    /// button), then stop it with a jog cancel ([`driver::runner::jog_until`]); the
+    /// position goes to the progress as it moves. The twin jogs no faster than real time.
+    JogHeld { axis: usize, positive: bool },
 }
 
 impl MachineAction {
@@ -37,6 +43,11 @@ impl MachineAction {
             MachineAction::Jog { axis, distance } => format!(
                 "jogged {} {distance:+.3}",
                 ['X', 'Y', 'Z', 'A'].get(axis).copied().unwrap_or('?')
+            ),
+            MachineAction::JogHeld { axis, positive } => format!(
+                "jogged {}{} while held, stopped by a jog cancel",
+                ['X', 'Y', 'Z', 'A'].get(axis).copied().unwrap_or('?'),
+                if positive { '+' } else { '-' }
             ),
         }
     }
@@ -107,11 +118,39 @@ pub struct ControllerReport {
 
 /// Opens the machine, carries out the action, reads what it is and its status.
 pub fn connect(r: &ConnectRequest) -> Result<ControllerReport> {
+    connect_on(&mut Link::default(), r, &Quiet::default())
+}
+
+/// [`connect`] over `link`: on the machine it holds when that is the one `r` names (not
+/// re-opened, not reset: the twin keeps where it stands), else on one it opens and keeps.
+/// A held jog reports the position to `progress` and ends when it is cancelled.
+pub fn connect_on(
+    link: &mut Link,
+    r: &ConnectRequest,
+    progress: &dyn Progress,
+) -> Result<ControllerReport> {
+    let result = connect_held(link, r, progress);
+    if result.is_err() {
+        crate::link::settle(link);
+    }
+    result
+}
+
+fn connect_held(
+    link: &mut Link,
+    r: &ConnectRequest,
+    progress: &dyn Progress,
+) -> Result<ControllerReport> {
     let settings = r.settings.load()?;
     let m = settings.machine.clone();
-    let mut opened = Opened::open(&r.target, &m, settings.knife(), None, r.watchdog_s);
-    let machine = opened.machine();
-    let info = machine.connect()?;
+    let held = link.machine_for(&r.target, &m, settings.knife(), None, r.watchdog_s);
+    if matches!(r.action, Some(MachineAction::JogHeld { .. })) {
+        // A held jog on the twin moves no faster than real time, or it would reach the end
+        // of the travel before the button is let go (the next step sets the pace back).
+        held.opened.at_least_real_time();
+    }
+    let (mut lent, info) = held.connected()?;
+    let machine: &mut dyn Machine = &mut lent;
     if let Some(a) = r.action {
         match a {
             MachineAction::Unlock => machine.unlock()?,
@@ -119,6 +158,15 @@ pub fn connect(r: &ConnectRequest) -> Result<ControllerReport> {
             MachineAction::Reset => machine.reset()?,
             MachineAction::Jog { axis, distance } => {
                 runner::jog(machine, &info, &m, axis, distance, r.jog_feed)?;
+            }
+            MachineAction::JogHeld { axis, positive } => {
+                let stop = || progress.cancelled();
+                let mut seen = |s: &driver::machine::MachineStatus| {
+                    progress.machine_position(s.time_s, s.work())
+                };
+                runner::jog_until(
+                    machine, &info, &m, axis, positive, r.jog_feed, &stop, &mut seen,
+                )?;
             }
         }
     }

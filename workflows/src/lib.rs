@@ -29,6 +29,7 @@ pub mod demo;
 mod error;
 pub mod generate;
 pub mod inspect;
+pub mod link;
 pub mod live;
 pub mod machine;
 pub mod node_distance;

@@ -3,6 +3,7 @@
 //! pseudo-terminal) and the recorded twin run `simulate` makes.
 
 use crate::error::{load_block, read_text, refuse};
+use crate::link::Link;
 use crate::progress::{Progress, Step, WarnOnce};
 use crate::settings::SettingsSource;
 use crate::Result;
@@ -119,8 +120,11 @@ impl Default for RunRequest {
 pub struct RunSummary {
     #[serde(flatten)]
     pub report: runner::RunReport,
+    /// The plunges the twin made in this run (a resume on the held twin: after the stop).
     pub plunges_on_twin: Option<usize>,
+    /// The walls severed in the twin's block so far (every run on it).
     pub severed_walls: Option<usize>,
+    /// The twin's machine time this run took.
     pub machine_time_s: Option<f64>,
     pub recording: Option<PathBuf>,
     /// With a recording: the largest distance of the reported head from where the twin
@@ -187,6 +191,21 @@ impl Opened {
         }
     }
 
+    /// The twin's pace and watchdog from `target` (a held twin given a new pace).
+    pub(crate) fn pace(&mut self, target: &Target, watchdog_s: f64) {
+        if let (Opened::Twin(t), Target::Twin { speed, .. }) = (self, target) {
+            t.speed = if *speed > 0.0 { *speed } else { f64::INFINITY };
+            t.watchdog_s = watchdog_s;
+        }
+    }
+
+    /// The twin no faster than real time.
+    pub(crate) fn at_least_real_time(&mut self) {
+        if let Opened::Twin(t) = self {
+            t.speed = t.speed.min(1.0);
+        }
+    }
+
     pub(crate) fn twin(&self) -> Option<&TwinMachine> {
         match self {
             Opened::Twin(t) => Some(t),
@@ -238,8 +257,22 @@ fn knife_for(settings: &planner::Settings, plan: Option<&planner::plan::Plan>) -
     plan.map_or(settings.knife(), |p| p.settings.cut.knife())
 }
 
-/// Runs (or resumes) a job on the twin or a controller.
+/// Runs (or resumes) a job on the twin or a controller, on a link of its own.
 pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
+    run_on(&mut Link::default(), r, progress)
+}
+
+/// Runs (or resumes) a job over `link`: on the machine it holds when that is the one `r`
+/// names (as it stands: not re-opened, not reset), else on one it opens and keeps.
+pub fn run_on(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
+    let result = run_held(link, r, progress);
+    if result.is_err() {
+        crate::link::settle(link);
+    }
+    result
+}
+
+fn run_held(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
     let settings = r.settings.load()?;
     let m = settings.machine.clone();
     let journal_in = r.resume.as_deref().map(Journal::load).transpose()?;
@@ -276,14 +309,25 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
             warn.check(rec.plan(p));
         }
     }
-    let mut opened = Opened::open(
+    let held = link.machine_for(
         &r.target,
         &m,
         knife_for(&settings, plan.as_ref()),
         block,
         r.watchdog_s,
     );
-    let machine = opened.machine();
+    // A held twin has plunged before (a stopped job): this run's plunges come after those.
+    let (plunged_before, clock_before) = held.opened.twin().map_or((0, 0.0), |t| {
+        (t.controller().plunges().len(), t.controller().time_s())
+    });
+    // A link that has connected stays as it is; a new one connects in the runner.
+    let mut lent;
+    let machine: &mut dyn Machine = if held.is_connected() {
+        lent = held.connected()?.0;
+        &mut lent
+    } else {
+        held.opened.machine()
+    };
     // The live view against the twin's run of the same program (a fresh job only: a
     // resume starts part way through it).
     let mut live = match (&r.resume, &rec) {
@@ -325,9 +369,16 @@ pub fn run(r: &RunRequest, progress: &dyn Progress) -> Result<RunSummary> {
         }
     });
     drop(step);
-    let twin_state = opened.twin().map(|t| {
+    let twin_state = held.opened.twin().map(|t| {
         let c = t.controller();
-        (c.plunges().to_vec(), c.severed_walls().len(), c.time_s())
+        (
+            c.plunges()
+                .get(plunged_before..)
+                .unwrap_or_default()
+                .to_vec(),
+            c.severed_walls().len(),
+            c.time_s() - clock_before,
+        )
     });
     if let (Some(rec), Some((plunges, _, t))) = (&rec, &twin_state) {
         let pts: Vec<_> = plunges.iter().map(|p| p.knife_in_block).collect();

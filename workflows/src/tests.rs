@@ -634,3 +634,66 @@ fn a_row_with_measures_a_run_did_not_reach_reads_back() {
     .expect("resumed");
     assert_eq!(again.resumed, 1);
 }
+
+#[test]
+fn a_held_link_keeps_the_twin_as_the_last_step_left_it_and_runs_the_job_there() {
+    use crate::controller::{connect, connect_on, ConnectRequest, MachineAction};
+    use crate::link::Link;
+    let dir = scratch("held-link");
+    let (_, _, gcode) = planned(&dir);
+    let quiet = Quiet::default();
+    let twin = Target::Twin {
+        speed: 0.0,
+        faults: Default::default(),
+    };
+    let ask = |action| ConnectRequest {
+        target: twin.clone(),
+        action,
+        ..Default::default()
+    };
+    let mut link = Link::default();
+    let homed = connect_on(&mut link, &ask(Some(MachineAction::Home)), &quiet).expect("home");
+    let jog = MachineAction::Jog {
+        axis: 1,
+        distance: 40.0,
+    };
+    connect_on(&mut link, &ask(Some(jog)), &quiet).expect("jog");
+    let now = connect_on(&mut link, &ask(None), &quiet).expect("status");
+    assert!(link.connected());
+    assert!(
+        (now.work_mm[1] - homed.work_mm[1] - 40.0).abs() < 1e-6,
+        "{:?} after {:?}",
+        now.work_mm,
+        homed.work_mm
+    );
+    // One step on a link of its own: a fresh twin, where it started.
+    let fresh = connect(&ask(None)).expect("fresh");
+    assert!(
+        (fresh.work_mm[1] - now.work_mm[1]).abs() > 39.0,
+        "{:?}",
+        fresh.work_mm
+    );
+    // The job runs on the held twin, from where the jog left it, and the twin is kept.
+    let report = crate::machine::run_on(
+        &mut link,
+        &RunRequest {
+            target: twin.clone(),
+            gcode: Some(gcode),
+            journal: Some(dir.join("held.journal.json")),
+            ..Default::default()
+        },
+        &quiet,
+    )
+    .expect("run");
+    assert_eq!(report.report.cuts_done, report.report.cuts_total);
+    assert!(!report.report.homed, "the held twin was homed already");
+    let after = connect_on(&mut link, &ask(None), &quiet).expect("status");
+    assert!(
+        report.machine_time_s.is_some_and(|t| t > 0.0),
+        "{:?}",
+        report.machine_time_s
+    );
+    assert_eq!(after.state.format(), "Idle");
+    link.close();
+    assert!(link.target().is_none());
+}

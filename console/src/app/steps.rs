@@ -542,13 +542,12 @@ impl Console {
 }
 
 impl Console {
-    /// Jog (knife up): a step along one axis at a time on the controller on the port.
-    /// The in-process twin starts afresh for every step of the console (Connect, Start:
-    /// each its own twin), so a jog there would move nothing that lasts: the buttons
-    /// want a controller that stays (a port, a `twin-serve` link).
+    /// Jog (knife up) on the connected machine: a step along one axis at a time, or
+    /// (`hold`) for as long as the button is held down, stopped by a jog cancel when it
+    /// is let go. The console holds its link between steps, so the twin keeps where a
+    /// jog left it.
     fn jog_ui(&mut self, ui: &mut egui::Ui, idle: bool) {
         use workflows::controller::MachineAction;
-        let on_port = self.target == TargetChoice::Port;
         ui.horizontal(|ui| {
             let l = ui.label("jog (knife up)");
             egui::ComboBox::from_id_salt("jog step")
@@ -560,26 +559,45 @@ impl Console {
                 })
                 .response
                 .labelled_by(l.id);
+            ui.checkbox(&mut self.jog_hold, "while held");
         });
         ui.horizontal(|ui| {
             for (axis, letter) in ['X', 'Y', 'Z', 'A'].into_iter().enumerate() {
                 for (sign, arrow) in [(-1.0, '−'), (1.0, '+')] {
                     let label = format!("{letter}{arrow}");
-                    let b = ui
-                        .add_enabled(idle && on_port, egui::Button::new(&label))
-                        .on_disabled_hover_text(
-                            "jogging wants a controller that stays: a serial port or a twin-serve link (the in-process twin starts afresh for every step)",
-                        );
-                    if b.clicked() {
-                        // A is turned in degrees: one step of the mm choice is as many.
-                        let task = self.connect_task(Some(MachineAction::Jog {
+                    let held_here = self.jog_held && self.held_jog == Some((axis, sign > 0.0));
+                    let b = ui.add_enabled(
+                        idle || held_here,
+                        egui::Button::new(&label).sense(egui::Sense::click_and_drag()),
+                    );
+                    if !self.jog_hold {
+                        if b.clicked() {
+                            // A is turned in degrees: one step of the mm choice is as many.
+                            let task = self.connect_task(Some(MachineAction::Jog {
+                                axis,
+                                distance: sign * self.jog_step_mm,
+                            }));
+                            self.submit(task);
+                        }
+                    } else if b.is_pointer_button_down_on() && idle && !self.jog_held {
+                        let task = self.connect_task(Some(MachineAction::JogHeld {
                             axis,
-                            distance: sign * self.jog_step_mm,
+                            positive: sign > 0.0,
                         }));
                         self.submit(task);
+                        self.jog_held = true;
+                        self.held_jog = Some((axis, sign > 0.0));
                     }
                 }
             }
         });
+        // Let go: the held jog stops (a jog cancel from the worker).
+        if self.jog_held && !ui.input(|i| i.pointer.any_down()) {
+            if let Some(r) = &self.running {
+                r.cancel.set();
+            }
+            self.jog_held = false;
+            self.held_jog = None;
+        }
     }
 }
