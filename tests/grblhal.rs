@@ -120,16 +120,63 @@ impl RealCore {
     /// replies come late when the host is busy (the whole test suite runs beside it):
     /// the watchdog allows 5 s (measured in `the_real_core_says_what_it_is_…`).
     pub fn machine(&self) -> SerialMachine {
-        let mut cfg = SerialConfig::new(&self.link.to_string_lossy());
-        cfg.watchdog_s = 5.0;
-        cfg.connect_timeout_s = 10.0;
-        cfg.progress_timeout_s = 60.0;
-        SerialMachine::new(cfg)
+        machine_on(&self.link)
     }
 
     /// What the core carried out, from its own step report.
     pub fn steps(&self) -> Vec<StepSample> {
         read_steps(&self.run.join("step.out"))
+    }
+}
+
+/// A serial machine on `link` with the real core's timeouts ([`RealCore::machine`]).
+fn machine_on(link: &Path) -> SerialMachine {
+    {
+        let mut cfg = SerialConfig::new(&link.to_string_lossy());
+        cfg.watchdog_s = 5.0;
+        cfg.connect_timeout_s = 10.0;
+        cfg.progress_timeout_s = 60.0;
+        SerialMachine::new(cfg)
+    }
+}
+
+/// A cable between the driver and a running core: socat from a pty of its own (`outer`,
+/// the link the driver opens) to the core's pty. Dropped, it is a cable pulled out (the
+/// driver's side hangs up); started again on the same path, the cable put back. The core
+/// runs on meanwhile, not restarted (the caller holds the core's pty open, so socat
+/// serving the core never sees it hang up).
+struct Relay {
+    child: std::process::Child,
+}
+
+impl Relay {
+    fn start(core_link: &Path, outer: &Path) -> Relay {
+        let _ = std::fs::remove_file(outer);
+        let child = std::process::Command::new("socat")
+            .arg("-d")
+            .arg(format!("PTY,raw,echo=0,link={}", outer.display()))
+            .arg(format!("OPEN:{},raw,echo=0", core_link.display()))
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("socat (make deps installs it)");
+        let t = std::time::Instant::now();
+        while !outer.exists() {
+            assert!(
+                t.elapsed() < Duration::from_secs(10),
+                "the relay did not start"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Relay { child }
+    }
+}
+
+impl Drop for Relay {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 }
 
@@ -884,4 +931,69 @@ fn a_held_jog_on_the_real_core_stops_at_the_jog_cancel_where_it_stands() {
         st.work()
     );
     assert!((later[2] - 30.0).abs() < 1e-3, "{later:?}");
+}
+
+#[test]
+fn a_link_lost_and_put_back_with_the_core_running_on_stops_knife_up_with_the_cuts_it_made() {
+    // The cable pulled out mid-job and put back a second later, the core not restarted:
+    // it ran on through the lines in its buffer meanwhile. The driver re-opens the link,
+    // finds the core where the program goes (not restarted), stops it with the knife up,
+    // and the journal names exactly the cuts the core made; the position across the lost
+    // link is not trusted for the rest (the resume homes first).
+    let dir = scratch("grblhal-cable");
+    let (core, machine, first) = configured_core(&dir, 1);
+    drop(first);
+    let _held_open = std::fs::File::open(&core.link).expect("hold the core's pty open");
+    let outer = dir.join("cable.tty");
+    let mut cable = Some(Relay::start(&core.link, &outer));
+    let mut m = machine_on(&outer);
+    let (_, job, z_bottom, cuts) = planned_job(&machine);
+    let opts = options(&dir, &machine);
+    let mut put_back: Option<std::thread::JoinHandle<Relay>> = None;
+    let (core_link, outer_path) = (core.link.clone(), outer.clone());
+    let err = run_job(&mut m, &job, &opts, &mut |p| {
+        if p.cuts_done >= 3 && cable.is_some() {
+            drop(cable.take());
+            let (a, b) = (core_link.clone(), outer_path.clone());
+            put_back = Some(std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(1000));
+                Relay::start(&a, &b)
+            }));
+        }
+    })
+    .expect_err("the link went away");
+    eprintln!("{err}");
+    let _cable = put_back.expect("pulled out").join().expect("put back");
+    let journal = Journal::load(&opts.journal).expect("journal");
+    let steps = core.steps();
+    let done = plunges(&steps, z_bottom);
+    eprintln!(
+        "journal: {} done (+{} beyond), state {:?}; the core plunged {} times",
+        journal.cuts_done,
+        journal.cuts_done_beyond.len(),
+        journal.state,
+        done.len()
+    );
+    assert_eq!(journal.state, JobState::Stopped);
+    assert!(
+        journal.cuts_done > 3 && journal.cuts_done < cuts,
+        "{}",
+        journal.cuts_done
+    );
+    assert_eq!(
+        journal.cuts_done + journal.cuts_done_beyond.len(),
+        done.len(),
+        "the journal names exactly the cuts the core made"
+    );
+    assert_eq!(journal.knife_up, Some(true), "{err}");
+    assert_knife_up_in(&steps, &machine);
+    assert!(
+        journal.needs_homing,
+        "a position across a lost link is not trusted"
+    );
+    // Not restarted: the core's clock ran on through the outage without a gap back to 0.
+    assert!(
+        steps.windows(2).all(|w| w[1].t_s >= w[0].t_s),
+        "the core's clock went back: it restarted"
+    );
 }

@@ -244,10 +244,12 @@ impl Job {
     /// Which lines a machine standing at `pos` has carried out, looking at lines
     /// `from..to`: a count `k` such that `pos` lies on line `k`'s move (or at its end:
     /// `k + 1`). None when `pos` is on none of them (within `tol_mm`). The same point can
-    /// lie on several lines: a retract ends where the approach to its cut ended (then the
-    /// latest such end not above `prefer`, the lines acknowledged, wins), and a plunge
-    /// and its retract share a slot (then the plunge is taken as unfinished: the cut is
-    /// done again rather than skipped).
+    /// lie on several lines — a cut's retract ends where its approach ended, and a plunge
+    /// and its retract share a slot — and then the earliest reading wins: the cut is done
+    /// again rather than skipped. Nothing the controller said tells them apart: it
+    /// acknowledges a line when it plans it, far ahead of its motion (the real grblHAL
+    /// core, stopped over a cut it had not yet plunged with every line acknowledged, was
+    /// once read as having made it).
     pub fn locate(
         &self,
         pos: [f64; 4],
@@ -255,21 +257,20 @@ impl Job {
         to: usize,
         start: [f64; 4],
         tol_mm: f64,
-        prefer: usize,
     ) -> Option<usize> {
         let to = to.min(self.lines.len());
         let d =
             |a: [f64; 4], b: [f64; 4]| (0..4).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
-        // (lines done, at the end of a move)
-        let mut found: Vec<(usize, bool)> = Vec::new();
+        // Lines done, in the order of the program.
+        let mut found: Vec<usize> = Vec::new();
         if from == 0 && d(pos, start) <= tol_mm {
-            found.push((0, true));
+            found.push(0);
         }
         for k in from..to {
             let b = self.end[k];
             let a = self.position_after(k, start);
             if d(pos, b) <= tol_mm {
-                found.push((k + 1, true));
+                found.push(k + 1);
                 continue;
             }
             let ab = d(a, b);
@@ -278,17 +279,12 @@ impl Job {
                 if (0.0..=1.0).contains(&t) {
                     let q: [f64; 4] = std::array::from_fn(|i| a[i] + t * (b[i] - a[i]));
                     if d(pos, q) <= tol_mm {
-                        found.push((k, false));
+                        found.push(k);
                     }
                 }
             }
         }
-        found
-            .iter()
-            .rev()
-            .find(|&&(k, end)| end && k <= prefer)
-            .or(found.first())
-            .map(|f| f.0)
+        found.first().copied()
     }
 
     /// The job that finishes this one after `cuts_done` cuts, for a machine standing at
@@ -422,30 +418,26 @@ mod tests {
         let start = [0.0; 4];
         // At the bottom of cut 1's plunge: lines 0..7 done.
         assert_eq!(
-            j.locate([120.0, 100.0, -12.0, 30.0], 0, 9, start, 1e-3, 0),
+            j.locate([120.0, 100.0, -12.0, 30.0], 0, 9, start, 1e-3),
             Some(7)
         );
-        // Half way down (or up) cut 0: the plunge is taken as under way...
+        // Half way down (or up) cut 0: the plunge is taken as under way.
         assert_eq!(
-            j.locate([100.0, 100.0, -3.5, 0.0], 0, 9, start, 1e-3, 0),
+            j.locate([100.0, 100.0, -3.5, 0.0], 0, 9, start, 1e-3),
             Some(3)
         );
-        // ...even when the retract was acknowledged.
+        // Over cut 1 at safe Z: the approach ended there, and so did the retract; the cut
+        // is taken as not made (done again rather than skipped)...
         assert_eq!(
-            j.locate([100.0, 100.0, -3.5, 0.0], 0, 9, start, 1e-3, 5),
-            Some(3)
-        );
-        // Over cut 1 at safe Z: the approach ended there, and so did the retract.
-        assert_eq!(
-            j.locate([120.0, 100.0, 5.0, 30.0], 0, 9, start, 1e-3, 6),
+            j.locate([120.0, 100.0, 5.0, 30.0], 0, 9, start, 1e-3),
             Some(6)
         );
-        // (and M2, which makes no move, with it)
+        // ...unless the lines known to have run are past its plunge: then its retract ran.
         assert_eq!(
-            j.locate([120.0, 100.0, 5.0, 30.0], 0, 9, start, 1e-3, 9),
-            Some(9)
+            j.locate([120.0, 100.0, 5.0, 30.0], 7, 9, start, 1e-3),
+            Some(8)
         );
-        assert_eq!(j.locate([7.0, 7.0, 7.0, 7.0], 0, 9, start, 1e-3, 9), None);
+        assert_eq!(j.locate([7.0, 7.0, 7.0, 7.0], 0, 9, start, 1e-3), None);
     }
 
     #[test]

@@ -588,7 +588,7 @@ pub fn resume_job(
                 .cuts
                 .get(journal.cuts_done)
                 .map_or(job.lines.len(), |c| c.approach);
-            match job.locate(st.work(), from, job.lines.len(), p, 0.01, 0) {
+            match job.locate(st.work(), from, job.lines.len(), p, 0.01) {
                 Some(lines) => journal.cuts_done = journal.cuts_done.max(job.cuts_done(lines)),
                 None => {
                     // Somewhere the job never goes: trust nothing but homing.
@@ -852,7 +852,6 @@ fn safe_stop(
                 sent.max(executed),
                 start,
                 0.05,
-                acked,
             )
         });
         if on_path.is_none() {
@@ -891,7 +890,7 @@ fn safe_stop(
     // alarm or a reset, or the link dropped): where the machine stands among the lines
     // sent.
     if held.is_none() {
-        if let Some(k) = job.locate(st.work(), executed, sent.max(executed), start, 0.01, acked) {
+        if let Some(k) = job.locate(st.work(), executed, sent.max(executed), start, 0.01) {
             stop.executed = stop.executed.max(k);
         }
     }
