@@ -637,6 +637,16 @@ impl Console {
                 self.say(Level::Info, report.to_string());
                 self.controller = Some(*report);
             }
+            Outcome::Disconnected(was) => {
+                self.say(
+                    Level::Info,
+                    match was {
+                        Some(_) => "link closed: the port is free".to_string(),
+                        None => "no link was open".to_string(),
+                    },
+                );
+                self.controller = None;
+            }
             Outcome::Ran(summary) => {
                 self.say(Level::Info, summary.to_string());
                 if let Some(j) = &mut self.session.job {

@@ -27,6 +27,8 @@ pub enum Task {
     Run(Box<RunRequest>),
     /// Connect, optionally unlock, home or reset, and read what the controller is.
     Connect(Box<workflows::controller::ConnectRequest>),
+    /// Close the link the console holds (the port is free for another program).
+    Disconnect,
 }
 
 impl Task {
@@ -42,6 +44,7 @@ impl Task {
             Task::Simulate(_) => "simulating on the twin",
             Task::Run(_) => "running the job",
             Task::Connect(_) => "talking to the controller",
+            Task::Disconnect => "closing the link",
         }
     }
 }
@@ -57,6 +60,8 @@ pub enum Outcome {
     Simulated(Box<SimulateReport>),
     Ran(Box<RunSummary>),
     Controller(Box<workflows::controller::ControllerReport>),
+    /// The link was closed; what it was to.
+    Disconnected(Option<String>),
 }
 
 /// What the worker says while it runs and when it is done.
@@ -255,6 +260,12 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
             &r,
             progress,
         )?)),
+        Task::Disconnect => {
+            let mut link = held();
+            let was = link.target().map(|t| format!("{t:?}"));
+            link.close();
+            Outcome::Disconnected(was)
+        }
     })
 }
 

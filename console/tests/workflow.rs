@@ -554,6 +554,30 @@ fn the_jog_buttons_move_a_controller_on_a_link_with_the_knife_up() {
             h.state().controller.as_ref().map(|c| c.work_mm)
         );
     }
+    // The console holds the port between steps: another sender is told so, until the
+    // console lets it go.
+    let other = workflows::controller::ConnectRequest {
+        target: workflows::machine::Target::Port {
+            port: link.display().to_string(),
+            baud: 115_200,
+        },
+        ..Default::default()
+    };
+    let e = workflows::controller::connect(&other).expect_err("held by the console");
+    assert!(
+        format!("{e:#}").contains("another program holds it open"),
+        "{e:#}"
+    );
+    click(&mut h, "Disconnect");
+    run_until(&mut h, "disconnect", |c| {
+        !c.busy() && c.controller.is_none()
+    });
+    let report = workflows::controller::connect(&other).expect("the port is free");
+    assert_eq!(
+        report.work_mm,
+        [0.0, 10.0, 100.0, -10.0],
+        "the same controller"
+    );
     stop.set();
     let _ = server.join();
 }

@@ -48,6 +48,15 @@ impl Console {
                     self.submit(task);
                 }
             }
+            if ui
+                .add_enabled(idle, egui::Button::new("Disconnect"))
+                .on_hover_text(
+                    "close the link the console holds: the port is free for another program",
+                )
+                .clicked()
+            {
+                self.submit(Task::Disconnect);
+            }
         });
         self.jog_ui(ui, idle);
         if let Some(c) = &self.controller {
