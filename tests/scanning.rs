@@ -558,6 +558,69 @@ fn a_plan_made_on_the_scanned_map_cuts_the_true_block_free() {
 }
 
 #[test]
+fn registration_takes_the_walls_scale_from_the_machines_moves() {
+    // In perspective each frame sees the walls a little larger than the camera's scale
+    // (the faces beside the top edges lean them out from its axis), and the overlaps alone
+    // turn that into corrections that grow across the scan: a map grown about its centre.
+    // Taken from the machine's moves instead, the growth goes to the features' scale and
+    // the map's own scale error falls to within its uncertainty.
+    let origin = Vec2::new(50.0, 50.0);
+    let size = Vec2::new(300.0, 200.0);
+    let block = generate(&Preset::Typical.params(), size.x, size.y, 3)
+        .expect("generate")
+        .block;
+    let model = CameraModel::on_lens(16.0, 3.75);
+    let run = |take: bool| {
+        let mut cam = TwinCamera::new(
+            &block,
+            origin,
+            model.clone(),
+            perspective(3, Light::Ring, Surface::Aluminium),
+        );
+        // A gantry's 0.02 mm scatter: over 300 × 200 mm the growth stands out of it (with
+        // 0.05 mm it takes a larger scan: ± 67 ppm here, ± 12 ppm over 640 × 520 mm).
+        cam.position_error_mm = 0.02;
+        let opts = ScanOptions {
+            registration: Some(driver::scan::registration::RegistrationOptions {
+                scale_from_moves: take,
+                ..Default::default()
+            }),
+            ..ScanOptions::default()
+        };
+        let pos = scan_positions(origin, origin + size, cam.model.view_mm(), opts.overlap);
+        let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect("scan");
+        let acc = accuracy(&map, &block, origin, 5.0);
+        (map.registration, acc)
+    };
+    let (kept, before) = run(false);
+    let (taken, after) = run(true);
+    eprintln!(
+        "camera's scale kept: map scale {:+.1} ppm, node RMS {:.4} mm; taken from the moves ({:+.1} ± {:.1} ppm): map scale {:+.1} ppm, node RMS {:.4} mm",
+        before.scale_error * 1e6,
+        before.node_rms_mm,
+        taken.scale * 1e6,
+        taken.scale_sigma * 1e6,
+        after.scale_error * 1e6,
+        after.node_rms_mm
+    );
+    assert_eq!(kept.scale, 0.0);
+    // The growth the overlaps saw is the map's scale error when it is kept.
+    assert!(before.scale_error > 5e-5, "{before:?}");
+    assert!(
+        (taken.scale - before.scale_error).abs() < 3.0 * taken.scale_sigma + 1e-5,
+        "{} against {}",
+        taken.scale,
+        before.scale_error
+    );
+    assert!(taken.scale > 3.0 * taken.scale_sigma);
+    assert!(
+        after.scale_error.abs() < 3.0 * taken.scale_sigma,
+        "{after:?}"
+    );
+    assert!(after.node_rms_mm < before.node_rms_mm, "{after:?}");
+}
+
+#[test]
 fn registration_absorbs_the_machines_positioning_error() {
     // Frames taken 0.15 mm (sd per axis) from where they were commanded: placed by the
     // commands alone the nodes are off by that; registered by phase correlation, each

@@ -152,6 +152,10 @@ pub struct ScanReport {
     pub registered_pairs: usize,
     pub largest_correction_mm: f64,
     pub registration_residual_mm: f64,
+    /// The recognised features' scale against the camera's, from the machine's moves
+    /// (dimensionless; 0 when not taken) and its uncertainty.
+    pub feature_scale: f64,
+    pub feature_scale_sigma: f64,
     pub accuracy: Option<driver::scan::Accuracy>,
     pub output: Option<PathBuf>,
     pub frame: &'static str,
@@ -457,6 +461,8 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
             .map(|c| c.norm())
             .fold(0.0, f64::max),
         registration_residual_mm: map.registration.residual_rms_mm,
+        feature_scale: map.registration.scale,
+        feature_scale_sigma: map.registration.scale_sigma,
         accuracy: acc,
         output: r.output.clone(),
         frame: if r.block_frame {
@@ -573,6 +579,20 @@ impl std::fmt::Display for ScanReport {
                 "  frames registered: {} overlapping pairs by phase correlation, corrections up to {:.4} mm, residual {:.4} mm",
                 self.registered_pairs, self.largest_correction_mm, self.registration_residual_mm
             )?;
+            if self.feature_scale != 0.0 {
+                writeln!(
+                    f,
+                    "  the walls seen {:+.1} ppm larger than the camera's scale (± {:.1}; taken from the machine's moves, out of the corrections)",
+                    self.feature_scale * 1e6,
+                    self.feature_scale_sigma * 1e6
+                )?;
+            } else if self.feature_scale_sigma.is_finite() {
+                writeln!(
+                    f,
+                    "  the walls' scale against the camera's: none that stands out of the machine's scatter (± {:.1} ppm)",
+                    self.feature_scale_sigma * 1e6
+                )?;
+            }
         }
         if !self.out_of_focus_frames.is_empty() {
             writeln!(
@@ -590,12 +610,14 @@ impl std::fmt::Display for ScanReport {
         } else if let Some(acc) = &self.accuracy {
             writeln!(
                 f,
-                "  against the block: node error RMS {:.4} mm, p99 {:.4} mm, max {:.4} mm ({} of {} junctions found)\n  walls: recall {:.2} %, precision {:.2} %; single/double right {:.2} %",
+                "  against the block: node error RMS {:.4} mm, p99 {:.4} mm, max {:.4} mm ({} of {} junctions found); the map's scale {:+.1} ppm from the block's (RMS {:.4} mm without it)\n  walls: recall {:.2} %, precision {:.2} %; single/double right {:.2} %",
                 acc.node_rms_mm,
                 acc.node_p99_mm,
                 acc.node_max_mm,
                 acc.matched_nodes,
                 acc.truth_nodes,
+                acc.scale_error * 1e6,
+                acc.node_rms_after_scale_mm,
                 100.0 * acc.wall_recall,
                 100.0 * acc.wall_precision,
                 100.0 * acc.double_accuracy

@@ -25,6 +25,10 @@ pub struct RegistrationOptions {
     pub max_offset_mm: f64,
     /// Phase correlation peaks weaker than this are not trusted.
     pub min_response: f64,
+    /// Take the corrections' growth across the scan as the features' scale
+    /// ([`Registration::scale`]) where it stands out of the machine's scatter; off, the
+    /// camera's scale stands and the growth stays in the corrections.
+    pub scale_from_moves: bool,
 }
 
 impl Default for RegistrationOptions {
@@ -35,6 +39,7 @@ impl Default for RegistrationOptions {
             max_window_px: 384,
             max_offset_mm: 2.0,
             min_response: 0.05,
+            scale_from_moves: true,
         }
     }
 }
@@ -50,6 +55,13 @@ pub struct Registration {
     pub rejected: usize,
     /// RMS of what the fit leaves of the measured pair offsets, mm.
     pub residual_rms_mm: f64,
+    /// How much larger the recognised features are than the camera's scale says
+    /// (dimensionless; 0 when not taken): the corrections' growth with the distance from
+    /// the scan's centre, taken out of them ([`dilation`]). Map the frames' pixels with
+    /// the camera's scale times (1 + this).
+    pub scale: f64,
+    /// The uncertainty of that growth (one standard deviation), whether taken or not.
+    pub scale_sigma: f64,
 }
 
 /// The offset of frame `j` against frame `i` (true minus commanded, `j` less `i`), mm,
@@ -211,12 +223,37 @@ pub fn register(
             break;
         }
     }
+    // The overlaps fix the frames against one another but not the scale: a map grown
+    // about its centre gives every pair the same offsets as a machine whose moves grow
+    // with the distance (the perspective twin's recognised walls lean out from each
+    // frame's axis by about 1.2 × 10⁻⁴ of their distance from it: the faces beside the
+    // top edges), so the fit above turns a scale of the features into corrections that
+    // grow across the scan. The machine's moves are the scale (the map is in its frame,
+    // where its positioning error has no growth): the growth is taken out of the
+    // corrections and given to the features, where it stands out of their scatter.
+    let used: Vec<usize> = (0..n).filter(|&f| !incident[f].is_empty()).collect();
+    let (growth, sigma) = dilation(&used, &e, commanded);
+    let scale = if opts.scale_from_moves && growth.abs() > 3.0 * sigma {
+        growth
+    } else {
+        0.0
+    };
+    if scale != 0.0 {
+        let centre = mean(&used, commanded);
+        for &f in &used {
+            e[f] = e[f] - (commanded[f] - centre) * scale;
+        }
+    }
     let residual = if edges.is_empty() {
         0.0
     } else {
         (edges
             .iter()
-            .map(|&(i, j, d, _)| (e[j] - e[i] - d).norm().powi(2))
+            // The pairs measured the features' growth too: it is the scale's now.
+            .map(|&(i, j, d, _)| {
+                let grown = (commanded[j] - commanded[i]) * scale;
+                (e[j] - e[i] + grown - d).norm().powi(2)
+            })
             .sum::<f64>()
             / edges.len() as f64)
             .sqrt()
@@ -226,7 +263,45 @@ pub fn register(
         pairs: edges.len(),
         rejected,
         residual_rms_mm: residual,
+        scale,
+        scale_sigma: sigma,
     })
+}
+
+fn mean(frames: &[usize], at: &[Vec2]) -> Vec2 {
+    let n = frames.len().max(1) as f64;
+    frames
+        .iter()
+        .fold(Vec2::ZERO, |c, &f| c + at[f] * (1.0 / n))
+}
+
+/// The corrections `e` of `frames` fitted as a shift plus a growth about their centre,
+/// e ≈ a + s·(commanded − centre): s and its standard deviation from what the fit leaves
+/// (the machine's scatter); (0, ∞) with too few frames to tell.
+pub fn dilation(frames: &[usize], e: &[Vec2], commanded: &[Vec2]) -> (f64, f64) {
+    if frames.len() < 4 {
+        return (0.0, f64::INFINITY);
+    }
+    let centre = mean(frames, commanded);
+    let shift = mean(frames, e);
+    let (mut num, mut den) = (0.0, 0.0);
+    for &f in frames {
+        let r = commanded[f] - centre;
+        num += r.dot(e[f] - shift);
+        den += r.dot(r);
+    }
+    if den <= 0.0 {
+        return (0.0, f64::INFINITY);
+    }
+    let s = num / den;
+    let left: f64 = frames
+        .iter()
+        .map(|&f| (e[f] - shift - (commanded[f] - centre) * s).norm().powi(2))
+        .sum();
+    // Two coordinates a frame, three parameters (a, s).
+    let dof = (2 * frames.len()).saturating_sub(3).max(1) as f64;
+    let scatter = (left / dof).sqrt();
+    (s, scatter / den.sqrt())
 }
 
 /// `job(k)` for k in 0..n on rayon's pool, in order; the first error, if any.
@@ -241,4 +316,40 @@ fn on_every_core<T: Send>(
         .collect::<Vec<_>>()
         .into_iter()
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_growth_of_the_corrections_is_found_where_it_stands_out_of_the_scatter() {
+        // A 6 × 5 grid of frames 40 mm apart; corrections grown by 120 ppm about the
+        // grid's centre, plus a shift, plus a scatter of ±0.01 mm (fixed pattern).
+        let commanded: Vec<Vec2> = (0..30)
+            .map(|k| Vec2::new(40.0 * (k % 6) as f64, 40.0 * (k / 6) as f64))
+            .collect();
+        let centre = commanded
+            .iter()
+            .fold(Vec2::ZERO, |a, p| a + *p * (1.0 / 30.0));
+        let wobble = |k: usize| {
+            let s = [1.0, -1.0, 0.5, -0.5, 0.0][k % 5];
+            Vec2::new(0.01 * s, -0.01 * [0.5, 1.0, -1.0, 0.0, -0.5][k % 5])
+        };
+        let frames: Vec<usize> = (0..30).collect();
+        let grown: Vec<Vec2> = commanded
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| (p - centre) * 1.2e-4 + Vec2::new(0.03, 0.02) + wobble(k))
+            .collect();
+        let (s, sigma) = dilation(&frames, &grown, &commanded);
+        assert!((s - 1.2e-4).abs() < 3.0 * sigma, "{s} ± {sigma}");
+        assert!(s > 3.0 * sigma, "stands out: {s} ± {sigma}");
+        // The scatter alone: no growth that stands out.
+        let scatter: Vec<Vec2> = (0..30).map(wobble).collect();
+        let (s, sigma) = dilation(&frames, &scatter, &commanded);
+        assert!(s.abs() < 3.0 * sigma, "{s} ± {sigma}");
+        // Too few frames to tell.
+        assert!(dilation(&frames[..3], &grown, &commanded).1.is_infinite());
+    }
 }
