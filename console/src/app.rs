@@ -95,9 +95,7 @@ pub struct Console {
     pub running: Option<Running>,
     /// The connection to the machine, held between steps.
     pub link: worker::SharedLink,
-    /// A held jog runs while its button is held down.
-    pub jog_held: bool,
-    /// Which button holds it: (axis, toward +).
+    /// The held jog running while its button is held down: (axis, toward +).
     pub held_jog: Option<(usize, bool)>,
     /// Jog while a button is held (continuous), not a step a click.
     pub jog_hold: bool,
@@ -157,7 +155,6 @@ impl Console {
             session: Session::new(options.dir.clone()),
             running: None,
             link: worker::SharedLink::default(),
-            jog_held: false,
             held_jog: None,
             jog_hold: false,
             log: Vec::new(),

@@ -256,10 +256,15 @@ pub fn jog_until(
     stop: &dyn Fn() -> bool,
     on_status: &mut dyn FnMut(&MachineStatus),
 ) -> Result<MachineStatus, RunError> {
+    if axis > 3 {
+        return Err(RunError::JogRefused {
+            why: format!("no axis {axis} (X Y Z A are 0 to 3)"),
+        });
+    }
     let st = m.status()?;
     let work = st.work();
     let t = travel_limits(info, machine, st.wco);
-    let i = axis.min(3);
+    let i = axis;
     let end = if positive { t.max[i] } else { t.min[i] };
     let mut target = if end.is_finite() {
         end

@@ -63,28 +63,26 @@ impl Link {
         block: Option<Block>,
         watchdog_s: f64,
     ) -> &mut Held {
-        let reuse = self
-            .held
-            .as_ref()
-            .is_some_and(|h| same_machine(&h.target, target));
-        if !reuse {
-            self.held = None;
-            let opened = Opened::open(target, machine, knife, block, watchdog_s);
-            return self.held.insert(Held {
-                target: target.clone(),
-                opened,
-                info: None,
-            });
-        }
-        let Some(held) = self.held.as_mut() else {
-            unreachable!("reuse implies a held machine")
+        let held = match self.held.take() {
+            Some(mut h) if same_machine(&h.target, target) => {
+                h.target = target.clone();
+                h.opened.pace(target, watchdog_s);
+                if let Opened::Twin(t) = &mut h.opened {
+                    t.controller_mut().cut_into(block, knife);
+                }
+                h
+            }
+            other => {
+                // Another machine: the old link is closed before the new one opens.
+                drop(other);
+                Held {
+                    target: target.clone(),
+                    opened: Opened::open(target, machine, knife, block, watchdog_s),
+                    info: None,
+                }
+            }
         };
-        held.target = target.clone();
-        held.opened.pace(target, watchdog_s);
-        if let Opened::Twin(t) = &mut held.opened {
-            t.controller_mut().cut_into(block, knife);
-        }
-        held
+        self.held.insert(held)
     }
 }
 

@@ -574,7 +574,7 @@ impl Console {
             for (axis, letter) in ['X', 'Y', 'Z', 'A'].into_iter().enumerate() {
                 for (sign, arrow) in [(-1.0, '−'), (1.0, '+')] {
                     let label = format!("{letter}{arrow}");
-                    let held_here = self.jog_held && self.held_jog == Some((axis, sign > 0.0));
+                    let held_here = self.held_jog == Some((axis, sign > 0.0));
                     let b = ui.add_enabled(
                         idle || held_here,
                         egui::Button::new(&label).sense(egui::Sense::click_and_drag()),
@@ -588,24 +588,22 @@ impl Console {
                             }));
                             self.submit(task);
                         }
-                    } else if b.is_pointer_button_down_on() && idle && !self.jog_held {
+                    } else if b.is_pointer_button_down_on() && idle && self.held_jog.is_none() {
                         let task = self.connect_task(Some(MachineAction::JogHeld {
                             axis,
                             positive: sign > 0.0,
                         }));
                         self.submit(task);
-                        self.jog_held = true;
                         self.held_jog = Some((axis, sign > 0.0));
                     }
                 }
             }
         });
         // Let go: the held jog stops (a jog cancel from the worker).
-        if self.jog_held && !ui.input(|i| i.pointer.any_down()) {
+        if self.held_jog.is_some() && !ui.input(|i| i.pointer.any_down()) {
             if let Some(r) = &self.running {
                 r.cancel.set();
             }
-            self.jog_held = false;
             self.held_jog = None;
         }
     }

@@ -464,33 +464,6 @@ pub struct Accuracy {
     pub false_walls: Vec<(Vec2, Vec2)>,
 }
 
-/// The least-squares fit found − truth ≈ a + s·(truth − centre) over matched nodes: the
-/// scale error s and the RMS of what is left (NaN with fewer than three nodes).
-fn scale_fit(matched: &[(Vec2, Vec2)]) -> (f64, f64) {
-    if matched.len() < 3 {
-        return (f64::NAN, f64::NAN);
-    }
-    let n = matched.len() as f64;
-    let centre = matched
-        .iter()
-        .fold(Vec2::ZERO, |c, (t, _)| c + *t * (1.0 / n));
-    let shift = matched
-        .iter()
-        .fold(Vec2::ZERO, |c, (t, f)| c + (*f - *t) * (1.0 / n));
-    let (mut num, mut den) = (0.0, 0.0);
-    for (t, f) in matched {
-        let r = *t - centre;
-        num += r.dot(*f - *t - shift);
-        den += r.dot(r);
-    }
-    let s = if den > 0.0 { num / den } else { 0.0 };
-    let left = matched
-        .iter()
-        .map(|(t, f)| (*f - *t - shift - (*t - centre) * s).norm().powi(2))
-        .sum::<f64>();
-    (s, (left / n).sqrt())
-}
-
 /// Compares a scan with the block (placed at `origin` in the machine frame).
 pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Accuracy {
     let mut degree = vec![0usize; truth.nodes.len()];
@@ -561,7 +534,7 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
     };
     let mut to_truth: Vec<Option<usize>> = vec![None; scan.nodes.len()];
     let mut errors = Vec::new();
-    // (truth, found) of the matched eligible nodes, for the scale fit.
+    // (truth, found − truth) of the matched eligible nodes, for the scale fit.
     let mut matched: Vec<(Vec2, Vec2)> = Vec::new();
     let mut found_inside = 0;
     for (k, p) in scan.nodes.iter().enumerate() {
@@ -576,7 +549,7 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
                 to_truth[k] = Some(i);
                 if eligible[i] {
                     errors.push(d);
-                    matched.push((truth_m[i], *p));
+                    matched.push((truth_m[i], *p - truth_m[i]));
                 }
             }
         }
@@ -659,7 +632,8 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
             .partial_cmp(&(q.0.x, q.0.y))
             .unwrap_or(std::cmp::Ordering::Equal)
     });
-    let (scale_error, node_rms_after_scale_mm) = scale_fit(&matched);
+    let (scale_error, node_rms_after_scale_mm) =
+        registration::fit_growth(&matched).map_or((f64::NAN, f64::NAN), |g| (g.scale, g.rms_left));
     Accuracy {
         truth_nodes: eligible.iter().filter(|&&e| e).count(),
         found_nodes: found_inside,
@@ -682,28 +656,6 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
 mod tests {
     use super::camera::{CameraModel, Imaging, TwinCamera};
     use super::*;
-
-    #[test]
-    fn the_scale_fit_finds_a_map_grown_about_its_centre_and_leaves_the_rest() {
-        // Found = truth grown by 125 ppm about (40, 30), shifted by (0.02, −0.01) mm.
-        let truth: Vec<Vec2> = (0..30)
-            .map(|k| Vec2::new(10.0 * (k % 6) as f64 + 15.0, 12.0 * (k / 6) as f64 + 6.0))
-            .collect();
-        let c = truth.iter().fold(Vec2::ZERO, |a, p| a + *p * (1.0 / 30.0));
-        let grown: Vec<(Vec2, Vec2)> = truth
-            .iter()
-            .map(|&t| (t, t + (t - c) * 1.25e-4 + Vec2::new(0.02, -0.01)))
-            .collect();
-        let (s, left) = scale_fit(&grown);
-        assert!((s - 1.25e-4).abs() < 1e-12, "{s}");
-        assert!(left < 1e-12, "{left}");
-        // A node-by-node error is what is left.
-        let mut noisy = grown.clone();
-        noisy[7].1.x += 0.05;
-        let (_, left) = scale_fit(&noisy);
-        assert!(left > 0.008 && left < 0.0095, "{left}");
-        assert!(scale_fit(&grown[..2]).0.is_nan());
-    }
 
     #[test]
     fn double_walls_are_wide_along_l_and_on_a_line_with_another() {

@@ -57,7 +57,7 @@ pub struct Registration {
     pub residual_rms_mm: f64,
     /// How much larger the recognised features are than the camera's scale says
     /// (dimensionless; 0 when not taken): the corrections' growth with the distance from
-    /// the scan's centre, taken out of them ([`dilation`]). Map the frames' pixels with
+    /// the scan's centre, taken out of them ([`fit_growth`]). Map the frames' pixels with
     /// the camera's scale times (1 + this).
     pub scale: f64,
     /// The uncertainty of that growth (one standard deviation), whether taken or not.
@@ -232,18 +232,18 @@ pub fn register(
     // where its positioning error has no growth): the growth is taken out of the
     // corrections and given to the features, where it stands out of their scatter.
     let used: Vec<usize> = (0..n).filter(|&f| !incident[f].is_empty()).collect();
-    let (growth, sigma) = dilation(&used, &e, commanded);
-    let scale = if opts.scale_from_moves && growth.abs() > 3.0 * sigma {
-        growth
-    } else {
-        0.0
-    };
-    if scale != 0.0 {
-        let centre = mean(&used, commanded);
-        for &f in &used {
-            e[f] = e[f] - (commanded[f] - centre) * scale;
+    let samples: Vec<(Vec2, Vec2)> = used.iter().map(|&f| (commanded[f], e[f])).collect();
+    let growth = fit_growth(&samples);
+    let sigma = growth.map_or(f64::INFINITY, |g| g.sigma);
+    let scale = match growth {
+        Some(g) if opts.scale_from_moves && g.scale.abs() > 3.0 * g.sigma => {
+            for &f in &used {
+                e[f] = e[f] - (commanded[f] - g.centre) * g.scale;
+            }
+            g.scale
         }
-    }
+        _ => 0.0,
+    };
     let residual = if edges.is_empty() {
         0.0
     } else {
@@ -268,40 +268,55 @@ pub fn register(
     })
 }
 
-fn mean(frames: &[usize], at: &[Vec2]) -> Vec2 {
-    let n = frames.len().max(1) as f64;
-    frames
-        .iter()
-        .fold(Vec2::ZERO, |c, &f| c + at[f] * (1.0 / n))
+/// Vectors `v` at points `p` fitted as a shift plus a growth about the points' centre,
+/// v ≈ shift + scale·(p − centre), by least squares.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Growth {
+    pub centre: Vec2,
+    pub shift: Vec2,
+    /// The growth (dimensionless).
+    pub scale: f64,
+    /// Its standard deviation, from what the fit leaves.
+    pub sigma: f64,
+    /// The RMS length of what the fit leaves.
+    pub rms_left: f64,
 }
 
-/// The corrections `e` of `frames` fitted as a shift plus a growth about their centre,
-/// e ≈ a + s·(commanded − centre): s and its standard deviation from what the fit leaves
-/// (the machine's scatter); (0, ∞) with too few frames to tell.
-pub fn dilation(frames: &[usize], e: &[Vec2], commanded: &[Vec2]) -> (f64, f64) {
-    if frames.len() < 4 {
-        return (0.0, f64::INFINITY);
+/// [`Growth`] of `(p, v)` samples; None with fewer than three or no spread.
+pub fn fit_growth(samples: &[(Vec2, Vec2)]) -> Option<Growth> {
+    if samples.len() < 3 {
+        return None;
     }
-    let centre = mean(frames, commanded);
-    let shift = mean(frames, e);
+    let n = samples.len() as f64;
+    let centre = samples
+        .iter()
+        .fold(Vec2::ZERO, |c, (p, _)| c + *p * (1.0 / n));
+    let shift = samples
+        .iter()
+        .fold(Vec2::ZERO, |c, (_, v)| c + *v * (1.0 / n));
     let (mut num, mut den) = (0.0, 0.0);
-    for &f in frames {
-        let r = commanded[f] - centre;
-        num += r.dot(e[f] - shift);
+    for (p, v) in samples {
+        let r = *p - centre;
+        num += r.dot(*v - shift);
         den += r.dot(r);
     }
     if den <= 0.0 {
-        return (0.0, f64::INFINITY);
+        return None;
     }
-    let s = num / den;
-    let left: f64 = frames
+    let scale = num / den;
+    let left: f64 = samples
         .iter()
-        .map(|&f| (e[f] - shift - (commanded[f] - centre) * s).norm().powi(2))
+        .map(|(p, v)| (*v - shift - (*p - centre) * scale).norm().powi(2))
         .sum();
-    // Two coordinates a frame, three parameters (a, s).
-    let dof = (2 * frames.len()).saturating_sub(3).max(1) as f64;
-    let scatter = (left / dof).sqrt();
-    (s, scatter / den.sqrt())
+    // Two coordinates a sample, three parameters (the shift and the growth).
+    let dof = (2 * samples.len() - 3) as f64;
+    Some(Growth {
+        centre,
+        shift,
+        scale,
+        sigma: (left / dof).sqrt() / den.sqrt(),
+        rms_left: (left / n).sqrt(),
+    })
 }
 
 /// `job(k)` for k in 0..n on rayon's pool, in order; the first error, if any.
@@ -336,20 +351,35 @@ mod tests {
             let s = [1.0, -1.0, 0.5, -0.5, 0.0][k % 5];
             Vec2::new(0.01 * s, -0.01 * [0.5, 1.0, -1.0, 0.0, -0.5][k % 5])
         };
-        let frames: Vec<usize> = (0..30).collect();
-        let grown: Vec<Vec2> = commanded
+        let grown: Vec<(Vec2, Vec2)> = commanded
             .iter()
             .enumerate()
-            .map(|(k, &p)| (p - centre) * 1.2e-4 + Vec2::new(0.03, 0.02) + wobble(k))
+            .map(|(k, &p)| (p, (p - centre) * 1.2e-4 + Vec2::new(0.03, 0.02) + wobble(k)))
             .collect();
-        let (s, sigma) = dilation(&frames, &grown, &commanded);
-        assert!((s - 1.2e-4).abs() < 3.0 * sigma, "{s} ± {sigma}");
-        assert!(s > 3.0 * sigma, "stands out: {s} ± {sigma}");
+        let g = fit_growth(&grown).expect("a fit");
+        assert!((g.scale - 1.2e-4).abs() < 3.0 * g.sigma, "{g:?}");
+        assert!(g.scale > 3.0 * g.sigma, "stands out: {g:?}");
+        assert!((g.shift - Vec2::new(0.03, 0.02)).norm() < 0.005, "{g:?}");
+        // Exactly a growth: found exactly, nothing left.
+        let exact: Vec<(Vec2, Vec2)> = commanded
+            .iter()
+            .map(|&p| (p, (p - centre) * 1.2e-4))
+            .collect();
+        let g = fit_growth(&exact).expect("a fit");
+        assert!(
+            (g.scale - 1.2e-4).abs() < 1e-12 && g.rms_left < 1e-12,
+            "{g:?}"
+        );
+        // A sample-by-sample error is what is left.
+        let mut one_off = exact.clone();
+        one_off[7].1.x += 0.05;
+        let g = fit_growth(&one_off).expect("a fit");
+        assert!(g.rms_left > 0.008 && g.rms_left < 0.0095, "{g:?}");
         // The scatter alone: no growth that stands out.
-        let scatter: Vec<Vec2> = (0..30).map(wobble).collect();
-        let (s, sigma) = dilation(&frames, &scatter, &commanded);
-        assert!(s.abs() < 3.0 * sigma, "{s} ± {sigma}");
-        // Too few frames to tell.
-        assert!(dilation(&frames[..3], &grown, &commanded).1.is_infinite());
+        let scatter: Vec<(Vec2, Vec2)> = (0..30).map(|k| (commanded[k], wobble(k))).collect();
+        let g = fit_growth(&scatter).expect("a fit");
+        assert!(g.scale.abs() < 3.0 * g.sigma, "{g:?}");
+        // Too few to tell.
+        assert!(fit_growth(&grown[..2]).is_none());
     }
 }
