@@ -147,7 +147,7 @@ fn connect_held(
     if matches!(r.action, Some(MachineAction::JogHeld { .. })) {
         // A held jog on the twin moves no faster than real time, or it would reach the end
         // of the travel before the button is let go (the next step sets the pace back).
-        held.opened.at_least_real_time();
+        held.opened.no_faster_than_real_time();
     }
     let (mut lent, info) = held.connected()?;
     let machine: &mut dyn Machine = &mut lent;

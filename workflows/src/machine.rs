@@ -200,7 +200,7 @@ impl Opened {
     }
 
     /// The twin no faster than real time.
-    pub(crate) fn at_least_real_time(&mut self) {
+    pub(crate) fn no_faster_than_real_time(&mut self) {
         if let Opened::Twin(t) = self {
             t.speed = t.speed.min(1.0);
         }
