@@ -634,12 +634,13 @@ impl Console {
                 self.say(Level::Info, report.to_string());
                 self.controller = Some(*report);
             }
-            Outcome::Disconnected(was) => {
+            Outcome::Disconnected { was_open } => {
                 self.say(
                     Level::Info,
-                    match was {
-                        Some(_) => "link closed: the port is free".to_string(),
-                        None => "no link was open".to_string(),
+                    if was_open {
+                        "link closed: the port is free"
+                    } else {
+                        "no link was open"
                     },
                 );
                 self.controller = None;

@@ -60,8 +60,10 @@ pub enum Outcome {
     Simulated(Box<SimulateReport>),
     Ran(Box<RunSummary>),
     Controller(Box<workflows::controller::ControllerReport>),
-    /// The link was closed; what it was to.
-    Disconnected(Option<String>),
+    /// The link was closed (`was_open`: there was one).
+    Disconnected {
+        was_open: bool,
+    },
 }
 
 /// What the worker says while it runs and when it is done.
@@ -262,9 +264,9 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
         )?)),
         Task::Disconnect => {
             let mut link = held();
-            let was = link.target().map(|t| format!("{t:?}"));
+            let was_open = link.target().is_some();
             link.close();
-            Outcome::Disconnected(was)
+            Outcome::Disconnected { was_open }
         }
     })
 }

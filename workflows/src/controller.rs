@@ -149,7 +149,8 @@ fn connect_held(
         // of the travel before the button is let go (the next step sets the pace back).
         held.opened.no_faster_than_real_time();
     }
-    let (mut lent, info) = held.connected()?;
+    let mut lent = held.connected()?;
+    let info = lent.info.clone();
     let machine: &mut dyn Machine = &mut lent;
     if let Some(a) = r.action {
         match a {

@@ -91,7 +91,7 @@ impl Held {
     /// the link stays as it is and the runner's own connect only checks it answers.
     pub(crate) fn connected(
         &mut self,
-    ) -> Result<(AlreadyConnected<'_>, ControllerInfo), driver::machine::MachineError> {
+    ) -> Result<AlreadyConnected<'_>, driver::machine::MachineError> {
         let info = match &self.info {
             Some(i) => i.clone(),
             None => {
@@ -100,13 +100,10 @@ impl Held {
                 i
             }
         };
-        Ok((
-            AlreadyConnected {
-                machine: self.opened.machine(),
-                info: info.clone(),
-            },
+        Ok(AlreadyConnected {
+            machine: self.opened.machine(),
             info,
-        ))
+        })
     }
 
     /// After a failed step: a controller that still answers keeps its link; one that does

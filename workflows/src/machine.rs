@@ -323,7 +323,7 @@ fn run_held(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<
     // A link that has connected stays as it is; a new one connects in the runner.
     let mut lent;
     let machine: &mut dyn Machine = if held.is_connected() {
-        lent = held.connected()?.0;
+        lent = held.connected()?;
         &mut lent
     } else {
         held.opened.machine()
