@@ -1668,3 +1668,39 @@ fn the_planner_ranks_candidate_places_on_rapier_on_the_hold_down() {
         assert!(s.result.converged && s.damage.is_finite(), "{s:?}");
     }
 }
+
+#[test]
+fn one_ring_of_rapier_with_the_far_field_agrees_with_the_fast_model_along_and_across_bond_lines() {
+    // The far field is stiff along a straight run of walls and soft across it (5.6e4
+    // against 32 N/mm at a node of this block). With one isotropic implicit mass per
+    // edge node the soft direction crept and the plunge stopped early: over 18 cuts of
+    // this block one node force came out 12 % from the fast model's, and at two rings
+    // the walls slid 26 mm. With the stiff axis's share on its own link, measured over
+    // these 38: deflection within 2.0 %, node force within 10.2 % (one cut, wall 710
+    // square 0.75 mm from its node; the next worst within 4 %).
+    let block = generate(&Preset::Typical.params(), 400.0, 300.0, 7)
+        .expect("generate")
+        .block;
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
+    let step = block.walls.len() / 20;
+    let cuts: Vec<(usize, Vec2, f64)> = (0..block.walls.len())
+        .step_by(step)
+        .filter(|&w| block.walls[w].length_mm() > 4.0)
+        .flat_map(|w| {
+            let points = &block.walls[w].points;
+            [0.75, 2.0].map(|d| {
+                let (p, t) = sim::physics::network::point_at(points, d);
+                (w, p, t.perp().angle())
+            })
+        })
+        .collect();
+    assert!(cuts.len() >= 36, "{} cuts", cuts.len());
+    let a = scorer::compare_held(&sc, &cuts);
+    println!("{}: {} of {} compared, deflection within {:.1} %, node force within {:.1} %, {:.3} s a cut", a.models, a.compared, a.cuts, 100.0 * a.deflection_worst, 100.0 * a.node_load_worst, a.reference_seconds_per_cut);
+    assert!(a.models.contains("1 rings"), "{}", a.models);
+    assert_eq!(a.compared, a.cuts, "every cut settles on both");
+    assert!(a.deflection_worst <= 0.05, "{a:?}");
+    assert!(a.node_load_worst <= 0.12, "{a:?}");
+    assert!(a.node_load_median <= 0.03, "{a:?}");
+    assert!(a.within_10_percent >= 0.95, "{a:?}");
+}

@@ -1,7 +1,8 @@
 //! The rapier models' cost, built without the rest of the workspace (`cargo bench -p sim
-//! --bench rapier`, part of `make bench`): one cut on the local model (no hold-down) and on
-//! the held model (`PlungeModel::Held`: the hold-down, the far field condensed onto its
-//! edge), and candidate cuts as the planner asks for them on the held model on both
+//! --bench rapier`, part of `make bench`): one cut on the local model (no hold-down), on
+//! the held model (`PlungeModel::Held`: the hold-down, one ring of rapier walls, the far
+//! field condensed onto its edge) and on it at three rings (what a plunge that slides
+//! takes), and candidate cuts as the planner asks for them on the held model on both
 //! cores (against the ≥ 50 candidates / s a rapier scorer would need).
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -10,7 +11,7 @@ use scenes::generate::{generate, params::Preset};
 use scenes::geom::Vec2;
 use sim::physics::plunge::Knife;
 use sim::physics::region::RegionOptions;
-use sim::physics::scorer::{PhysicsScorer, PlungeModel};
+use sim::physics::scorer::PhysicsScorer;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -39,9 +40,8 @@ fn bench(c: &mut Criterion) {
         .expect("generate")
         .block;
     let sc = PhysicsScorer::new(&block, Knife::default());
-    let held = PlungeModel::Held
-        .region_options(sc.fast.hold_down.as_ref())
-        .expect("a rapier model");
+    let none = Default::default();
+    let wide = RegionOptions::held_wide(sc.fast.hold_down.clone());
     let cands = candidates(&block, 2, 8);
     assert_eq!(cands.len(), 16, "two walls of eight places");
     let one = cands[0];
@@ -52,14 +52,17 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(sc.simulate(one.0, one.1, one.2, &RegionOptions::local())))
     });
     g.bench_function("one_cut_held", |b| {
-        b.iter(|| black_box(sc.simulate(one.0, one.1, one.2, &held)))
+        b.iter(|| black_box(sc.simulate_held(one.0, one.1, one.2, &none)))
+    });
+    g.bench_function("one_cut_held_three_rings", |b| {
+        b.iter(|| black_box(sc.simulate(one.0, one.1, one.2, &wide)))
     });
     g.bench_function(format!("{}_candidates_held_all_cores", cands.len()), |b| {
         b.iter(|| {
             let settled = cands
                 .par_iter()
                 .filter(|&&(w, p, a)| {
-                    sc.simulate(w, p, a, &held)
+                    sc.simulate_held(w, p, a, &none)
                         .is_ok_and(|s| s.result.converged)
                 })
                 .count();

@@ -193,17 +193,35 @@ pub struct Network {
     far: Option<FarState>,
 }
 
-/// The far field in the world: its nodes' bodies, the stiffness, the factor its diagonal
-/// is made implicit with (stability: the added mass must outweigh the coupling between
-/// the edge's nodes) and the forces applied for the coming step.
+/// The far field in the world: its nodes' bodies, the stiffness, what of each node's own
+/// block of it is made implicit (stability: the added mass must outweigh the coupling
+/// between the edge's nodes) and the forces applied for the coming step.
 #[derive(Clone, Debug)]
 struct FarState {
     bodies: Vec<RigidBodyHandle>,
     rest: Vec<Vec2>,
     stiffness: nalgebra::DMatrix<f64>,
-    /// Per node: the translational and rotational stiffness made implicit.
-    implicit: Vec<(f64, f64)>,
+    /// Per node: the stiffness made implicit along the two principal axes of its own
+    /// translational block, and in rotation.
+    implicit: Vec<NodeImplicit>,
+    /// Per node: the link that carries the stiff axis's extra share ([`far_axis`]).
+    axis_bodies: Vec<RigidBodyHandle>,
     applied: Vec<(Vec2, f64)>,
+}
+
+/// A far-field node's implicit stiffness: N/mm along each of two perpendicular axes (unit
+/// vectors, block frame; the soft one first), N·mm/rad in rotation.
+///
+/// Anisotropic on purpose. An edge node at the end of a straight run of walls is
+/// thousands of times stiffer along it than across (measured: 5.6e4 against 32 N/mm at
+/// two rings around a double wall of a typical block). One isotropic mass big enough for
+/// the stiff direction's stability left the soft direction moving a 1/1,750th of the way
+/// a step: the plunge looked settled long before it was, and slid 26 mm under a
+/// hold-down the fast model had at half its friction.
+#[derive(Clone, Copy, Debug)]
+struct NodeImplicit {
+    axes: [(Vec2, f64); 2],
+    k_rot_n_mm_per_rad: f64,
 }
 
 /// A body's share of the foundation: the rigid piece(s) of wall it carries, on the
@@ -769,7 +787,7 @@ impl Network {
             _ => Vec::new(),
         };
         let far = match &spec.far_field {
-            Some(f) => Some(far_state(&spec, &node_bodies, f)?),
+            Some(f) => Some(far_state(&mut world, &spec, &node_bodies, f)?),
             None => None,
         };
         mass_holds(&mut world, &held, far.as_ref());
@@ -1054,11 +1072,14 @@ fn hold_down(pieces: &[Piece], f: Foundation) -> Vec<HeldBody> {
     held
 }
 
-/// The far field at the network's nodes, with the share of its diagonal each node takes
-/// implicitly: β times its own stiffness, β = max(1, 0.6·λmax) where λmax is the largest
-/// eigenvalue of the stiffness scaled by its diagonal (a step from rest is then stable:
-/// 2·β·D exceeds the coupled stiffness).
+/// The far field at the network's nodes, with the part of it each node takes implicitly:
+/// β times its own block (the 2 × 2 translational block by its principal axes, and the
+/// rotation), β = max(1, 0.6·λmax) where λmax is the largest eigenvalue of the stiffness
+/// scaled by those blocks (a step from rest is then stable: 2·β·D exceeds the coupled
+/// stiffness). The stiff axis's extra share rides on a link the node carries
+/// ([`far_axis`]).
 fn far_state(
+    world: &mut PhysicsWorld,
     spec: &NetworkSpec,
     node_bodies: &[RigidBodyHandle],
     f: &FarField,
@@ -1088,31 +1109,96 @@ fn far_state(
             message: "the far field's stiffness is not finite".into(),
         });
     }
-    let diag: Vec<f64> = (0..n)
-        .flat_map(|k| {
-            let t = f.stiffness[(3 * k, 3 * k)].max(f.stiffness[(3 * k + 1, 3 * k + 1)]);
-            [t, t, f.stiffness[(3 * k + 2, 3 * k + 2)]]
+    // Each node's own block, and its inverse square root for the scaling.
+    let own: Vec<NodeImplicit> = (0..n)
+        .map(|k| {
+            let (i, j) = (3 * k, 3 * k + 1);
+            let block = nalgebra::Matrix2::new(
+                f.stiffness[(i, i)],
+                f.stiffness[(i, j)],
+                f.stiffness[(j, i)],
+                f.stiffness[(j, j)],
+            );
+            let e = block.symmetric_eigen();
+            let axis = |c: usize| {
+                let a = Vec2::new(e.eigenvectors[(0, c)], e.eigenvectors[(1, c)]);
+                (a * (1.0 / a.norm().max(1e-12)), e.eigenvalues[c].max(1e-9))
+            };
+            let (soft, stiff) = if e.eigenvalues[0] <= e.eigenvalues[1] {
+                (0, 1)
+            } else {
+                (1, 0)
+            };
+            NodeImplicit {
+                axes: [axis(soft), axis(stiff)],
+                k_rot_n_mm_per_rad: f.stiffness[(3 * k + 2, 3 * k + 2)].max(1e-9),
+            }
         })
-        .map(|d| d.max(1e-9))
         .collect();
-    let scaled = nalgebra::DMatrix::from_fn(3 * n, 3 * n, |i, j| {
-        f.stiffness[(i, j)] / (diag[i] * diag[j]).sqrt()
-    });
+    let mut scale = nalgebra::DMatrix::<f64>::zeros(3 * n, 3 * n);
+    for (k, o) in own.iter().enumerate() {
+        for (c, (a, kc)) in o.axes.iter().enumerate() {
+            let r = 1.0 / kc.sqrt();
+            for (d, ad) in [a.x, a.y].into_iter().enumerate() {
+                scale[(3 * k + d, 3 * k + c)] = ad * r;
+            }
+        }
+        scale[(3 * k + 2, 3 * k + 2)] = 1.0 / o.k_rot_n_mm_per_rad.sqrt();
+    }
+    let scaled = scale.transpose() * &f.stiffness * &scale;
     let lambda = scaled
         .symmetric_eigenvalues()
         .iter()
         .copied()
         .fold(0.0, f64::max);
     let beta = (0.6 * lambda).max(1.0);
+    let implicit = own
+        .into_iter()
+        .map(|o| NodeImplicit {
+            axes: o.axes.map(|(a, k)| (a, beta * k)),
+            k_rot_n_mm_per_rad: beta * o.k_rot_n_mm_per_rad,
+        })
+        .collect::<Vec<_>>();
+    let bodies: Vec<RigidBodyHandle> = f.nodes.iter().map(|&m| node_bodies[m]).collect();
+    let axis_bodies = bodies
+        .iter()
+        .zip(&implicit)
+        .map(|(&b, o)| far_axis(world, b, o))
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(FarState {
-        bodies: f.nodes.iter().map(|&m| node_bodies[m]).collect(),
+        bodies,
         rest: f.nodes.iter().map(|&m| spec.nodes[m].position).collect(),
         stiffness: f.stiffness.clone(),
-        implicit: (0..n)
-            .map(|k| (beta * diag[3 * k], beta * diag[3 * k + 2]))
-            .collect(),
+        implicit,
+        axis_bodies,
         applied: vec![(Vec2::ZERO, 0.0); n],
     })
+}
+
+/// A massive link hung on a far-field node's body on a prismatic joint that slides across
+/// the stiffer principal axis: the link follows the node along that axis and not across
+/// it, so its mass adds to the node's along that axis only (the kinetic energy of a link
+/// free to slide across is m·(v·a)²/2). The node itself takes the softer axis's share as
+/// an isotropic mass, the link the difference: together exactly the node's block. Rapier's
+/// bodies have one translational mass; this is how a multibody carries an anisotropic
+/// one, at one more degree of freedom. The link has no collider and no load; where it
+/// drifts across its axis does not matter, since every step starts from rest.
+fn far_axis(
+    world: &mut PhysicsWorld,
+    node: RigidBodyHandle,
+    o: &NodeImplicit,
+) -> Result<RigidBodyHandle, NetworkError> {
+    let at = world.bodies[node].translation();
+    let link = world.insert_body(RigidBodyBuilder::dynamic().translation(at).can_sleep(false));
+    // Free across the stiff axis: the slide is along the soft one.
+    let joint: GenericJoint = PrismaticJointBuilder::new(v(o.axes[0].0)).build().into();
+    world
+        .insert_multibody_joint(node, link, joint)
+        .ok_or_else(|| NetworkError::BadNode {
+            node: 0,
+            message: "rapier refused a far-field node's axis link".into(),
+        })?;
+    Ok(link)
 }
 
 /// Gives every held body the implicit part of its foundation and far field for the
@@ -1135,7 +1221,16 @@ fn mass_holds(world: &mut PhysicsWorld, held: &[HeldBody], far: Option<&FarState
     }
     if let Some(f) = far {
         for (k, &b) in f.bodies.iter().enumerate() {
-            add(b, Vec2::ZERO, f.implicit[k].0, f.implicit[k].1);
+            let o = &f.implicit[k];
+            let [(_, soft), (_, stiff)] = o.axes;
+            add(b, Vec2::ZERO, soft, o.k_rot_n_mm_per_rad);
+            // Never massless: the link's slide would leave the mass matrix singular.
+            add(
+                f.axis_bodies[k],
+                Vec2::ZERO,
+                (stiff - soft).max(0.01 * stiff),
+                0.0,
+            );
         }
     }
     for (body, m) in by_body {

@@ -70,14 +70,20 @@ impl RegionOptions {
         }
     }
     /// The rapier model in the scorer's conditions ([`super::scorer::PlungeModel::Held`]):
-    /// [`HELD_RINGS`] rings, [`HELD_WALL_SEGMENTS`] segments a wall with
+    /// [`HELD_RINGS`] ring of walls, [`HELD_WALL_SEGMENTS`] segments a wall with
     /// [`HELD_HINGES`] hinges and 0.2 mm at the cut, on `hold_down` (the fast model's:
     /// the same foundation under every wall), the block beyond out to the fast model's
     /// rings as a linear frame condensed onto the region's edge. Without a hold-down, the
-    /// edge is free and held against rigid motion.
+    /// edge is free and held against rigid motion, and the region is
+    /// [`HELD_RINGS_WIDE`] rings (a free edge one ring out would leave the cut wall's
+    /// nodes almost unheld).
     pub fn held(hold_down: Option<HoldDown>) -> RegionOptions {
         RegionOptions {
-            rings: HELD_RINGS,
+            rings: if hold_down.is_some() {
+                HELD_RINGS
+            } else {
+                HELD_RINGS_WIDE
+            },
             wall_segments: HELD_WALL_SEGMENTS,
             hinges: HELD_HINGES,
             hold_down,
@@ -85,10 +91,27 @@ impl RegionOptions {
             ..RegionOptions::local()
         }
     }
+    /// [`Self::held`] with [`HELD_RINGS_WIDE`] rings: for a plunge whose walls slide
+    /// under the hold-down or yield, which the linear far field cannot do.
+    pub fn held_wide(hold_down: Option<HoldDown>) -> RegionOptions {
+        RegionOptions {
+            rings: HELD_RINGS_WIDE,
+            ..RegionOptions::held(hold_down)
+        }
+    }
 }
 
-/// Rings of the rapier model on the hold-down ([`RegionOptions::held`]).
-pub const HELD_RINGS: usize = 3;
+/// Rings of the rapier model on the hold-down ([`RegionOptions::held`]): the walls that
+/// meet the cut wall's nodes. The block beyond is the linear far field, which agrees with
+/// rapier wherever rapier stays linear: measured over 118 cuts of a typical block (seed
+/// 7, 0.75 and 2 mm from a node), one ring with the far field against the fast model,
+/// deflection within 2.1 % and node force within 2.5 %, at 0.06 s a cut against 1.0 s at
+/// three rings (`cargo bench -p sim --bench rapier`). Where the walls slide or yield
+/// ([`super::scorer::beyond_linear`]) the scorer runs [`HELD_RINGS_WIDE`] instead.
+pub const HELD_RINGS: usize = 1;
+/// Rings of the rapier model on the hold-down where one ring is not enough: a plunge
+/// that slides or yields (the far field cannot), or no hold-down (a free edge).
+pub const HELD_RINGS_WIDE: usize = 3;
 /// Bending segments a wall of the rapier model on the hold-down, with two Gauss hinges
 /// each ([`HELD_HINGES`]: exact for a wall loaded at its ends). Measured against the
 /// fast model over a plan's 48 plunges in cutting order: midpoint hinges at four segments
@@ -227,6 +250,46 @@ pub fn around_cut(
     opt: &RegionOptions,
     severed: &BTreeSet<usize>,
 ) -> Result<Region, RegionError> {
+    around_cut_cached(
+        index, material, wall, cut_s_mm, reach_mm, opt, severed, None,
+    )
+}
+
+/// Far fields already condensed, by what they are condensed from: the planner asks for
+/// many places on one wall, and they share a region's walls and edge. For one block (the
+/// scorer that owns it holds the block).
+#[derive(Debug, Default)]
+pub struct FarFieldCache {
+    condensed: std::sync::Mutex<BTreeMap<FarKey, std::sync::Arc<nalgebra::DMatrix<f64>>>>,
+}
+
+/// The material and hold-down (as written), the block's walls a far field is made of and
+/// the nodes it is condensed onto.
+type FarKey = (String, Vec<usize>, Vec<usize>);
+
+impl FarFieldCache {
+    /// Far fields held.
+    pub fn len(&self) -> usize {
+        self.condensed.lock().map(|c| c.len()).unwrap_or(0)
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// [`around_cut`], taking the far field from `cache` when it holds it (and keeping it
+/// there when not).
+#[allow(clippy::too_many_arguments)]
+pub fn around_cut_cached(
+    index: &BlockIndex,
+    material: &Material,
+    wall: usize,
+    cut_s_mm: f64,
+    reach_mm: f64,
+    opt: &RegionOptions,
+    severed: &BTreeSet<usize>,
+    cache: Option<&FarFieldCache>,
+) -> Result<Region, RegionError> {
     let block = index.block();
     let w = wall_of(block, wall)?;
     let len = polyline_length(&w.points);
@@ -321,9 +384,30 @@ pub fn around_cut(
                 None
             } else {
                 let at: Vec<usize> = edge.iter().map(|&k| block_nodes[k]).collect();
-                let stiffness =
-                    super::fast::condensed_stiffness(index, material, &outer, &at, Some(h), 2.0)
+                let key: FarKey = (
+                    format!("{material:?} {h:?}"),
+                    outer.iter().copied().collect(),
+                    at.clone(),
+                );
+                let held = cache.and_then(|c| c.condensed.lock().ok()?.get(&key).cloned());
+                let stiffness = match held {
+                    Some(k) => k.as_ref().clone(),
+                    None => {
+                        let k = super::fast::condensed_stiffness(
+                            index,
+                            material,
+                            &outer,
+                            &at,
+                            Some(h),
+                            2.0,
+                        )
                         .map_err(|source| RegionError::FarField { wall, source })?;
+                        if let Some(mut c) = cache.and_then(|c| c.condensed.lock().ok()) {
+                            c.insert(key, std::sync::Arc::new(k.clone()));
+                        }
+                        k
+                    }
+                };
                 Some(super::network::FarField {
                     nodes: edge,
                     stiffness,

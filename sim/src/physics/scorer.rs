@@ -12,7 +12,7 @@ use super::fast::{blade_touches, plunge_fast, FastError, FastOptions, Surroundin
 use super::material::Material;
 use super::network::Network;
 use super::plunge::{plunge, Knife, PlungeResult, PlungeSteps};
-use super::region::{arc_length_of, around_cut, RegionOptions};
+use super::region::{arc_length_of, around_cut_cached, FarFieldCache, RegionOptions};
 use planner::scorer::{Candidate, CutScorer};
 use rayon::prelude::*;
 use scenes::block::Block;
@@ -90,6 +90,8 @@ pub struct PhysicsScorer<'b> {
     /// Surroundings of walls of the intact block, condensed once (the planner asks for
     /// many places on the same wall).
     cache: std::sync::Mutex<std::collections::HashMap<usize, std::sync::Arc<Surroundings>>>,
+    /// The rapier models' far fields, condensed once for every region that shares one.
+    far_fields: FarFieldCache,
 }
 
 /// Why a cut could not be simulated.
@@ -120,6 +122,7 @@ impl<'b> PhysicsScorer<'b> {
             escalate: true,
             ranking: PlungeModel::Fast,
             cache: Default::default(),
+            far_fields: Default::default(),
         }
     }
 
@@ -232,16 +235,33 @@ impl<'b> PhysicsScorer<'b> {
         let Some(why) = beyond_linear(&fast.result).filter(|_| self.escalate) else {
             return Ok(fast);
         };
-        let Some(held) = PlungeModel::Held.region_options(self.fast.hold_down.as_ref()) else {
-            return Ok(fast);
-        };
-        match self.simulate_after(wall, point, knife_rad, &held, severed) {
+        match self.simulate_held(wall, point, knife_rad, severed) {
             Ok(mut r) if r.result.converged => {
                 r.escalated = Some(why.to_string());
                 Ok(r)
             }
             _ => Ok(fast),
         }
+    }
+
+    /// Rapier on the hold-down ([`PlungeModel::Held`]): one ring of rapier walls
+    /// ([`RegionOptions::held`]), the block beyond as the linear far field; where that
+    /// plunge slides or yields ([`beyond_linear`], which the far field cannot), again on
+    /// [`RegionOptions::held_wide`], so that the walls that do are rapier's.
+    pub fn simulate_held(
+        &self,
+        wall: usize,
+        point: Vec2,
+        knife_rad: f64,
+        severed: &BTreeSet<usize>,
+    ) -> Result<CutScore, ScoreError> {
+        let near = RegionOptions::held(self.fast.hold_down.clone());
+        let r = self.simulate_after(wall, point, knife_rad, &near, severed)?;
+        let wide = RegionOptions::held_wide(self.fast.hold_down.clone());
+        if wide.rings <= near.rings || beyond_linear(&r.result).is_none() {
+            return Ok(r);
+        }
+        self.simulate_after(wall, point, knife_rad, &wide, severed)
     }
 
     /// Simulates the plunge at `point` (block frame) on `wall`, blade at `knife_rad`, on
@@ -268,7 +288,7 @@ impl<'b> PhysicsScorer<'b> {
     ) -> Result<CutScore, ScoreError> {
         let (_, s) = self.wall_at(wall, point)?;
         let reach = 0.5 * self.knife.width_mm + 0.5;
-        let region = around_cut(
+        let region = around_cut_cached(
             &self.index,
             &self.material,
             wall,
@@ -276,6 +296,7 @@ impl<'b> PhysicsScorer<'b> {
             reach,
             options,
             severed,
+            Some(&self.far_fields),
         )?;
         let mut net = Network::build(region.spec.clone())?;
         net.set_solver_iterations(options.solver_iterations);
@@ -371,10 +392,11 @@ pub enum PlungeModel {
     Local,
     /// Rapier, three rings, six segments a wall, fine at the cut ([`RegionOptions::patch`]).
     Patch,
-    /// Rapier in the scorer's conditions: three rings, two segments a wall with Gauss
-    /// hinges, on the scorer's hold-down, the block beyond out to the fast model's twelve
-    /// rings as a linear frame condensed onto the region's edge ([`RegionOptions::held`];
-    /// without a hold-down, a free edge held against rigid motion).
+    /// Rapier in the scorer's conditions: one ring of walls (three where the walls slide
+    /// or yield), two segments a wall with Gauss hinges, on the scorer's hold-down, the
+    /// block beyond out to the fast model's twelve rings as a linear frame condensed onto
+    /// the region's edge ([`PhysicsScorer::simulate_held`]; without a hold-down, three
+    /// rings and a free edge held against rigid motion).
     Held,
 }
 
@@ -484,6 +506,9 @@ impl PhysicsScorer<'_> {
                 let knife = plunges[k].knife_rad;
                 let r = match &options {
                     None => self.simulate_escalating(wall, at, knife, before),
+                    Some(_) if model == PlungeModel::Held => {
+                        self.simulate_held(wall, at, knife, before)
+                    }
                     Some(o) => self.simulate_after(wall, at, knife, o, before),
                 };
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
@@ -526,13 +551,9 @@ impl CutScorer for PhysicsScorer<'_> {
         // behind every one that did (but ahead of nothing that breaks a hard rule: the
         // planner adds those penalties itself).
         let none = BTreeSet::new();
-        let simulated = match self
-            .ranking
-            .region_options(self.fast.hold_down.as_ref())
-            .filter(|_| self.ranking == PlungeModel::Held)
-        {
-            Some(held) => self.simulate_after(c.wall, c.point, c.knife_rad, &held, &none),
-            None => self.simulate_escalating(c.wall, c.point, c.knife_rad, &none),
+        let simulated = match self.ranking {
+            PlungeModel::Held => self.simulate_held(c.wall, c.point, c.knife_rad, &none),
+            _ => self.simulate_escalating(c.wall, c.point, c.knife_rad, &none),
         };
         match simulated {
             Ok(s) if s.damage.is_finite() => s.damage,
@@ -663,12 +684,16 @@ pub fn compare_held(scorer: &PhysicsScorer, cuts: &[(usize, Vec2, f64)]) -> Agre
     let none = BTreeSet::new();
     paired(
         format!(
-            "fast ({} rings) vs rapier on the hold-down ({} rings, {} segments a wall, the far field to {} rings condensed onto its edge, the scorer's hold-down)",
-            fast.rings, held.rings, held.wall_segments, held.far_rings.max(held.rings)
+            "fast ({} rings) vs rapier on the hold-down ({} rings, {} where the walls slide or yield, {} segments a wall, the far field to {} rings condensed onto its edge, the scorer's hold-down)",
+            fast.rings,
+            held.rings,
+            super::region::HELD_RINGS_WIDE.max(held.rings),
+            held.wall_segments,
+            held.far_rings.max(held.rings)
         ),
         cuts,
         |w, p, a| Ok(scorer.simulate_fast_with(w, p, a, &none, &fast)?.0),
-        |w, p, a| scorer.simulate(w, p, a, &held),
+        |w, p, a| scorer.simulate_held(w, p, a, &none),
     )
 }
 
