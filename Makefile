@@ -55,12 +55,10 @@ bench: deps
 	HONEYCUT_BENCH_COMPRESS=1 $(CARGO) bench --bench physics
 
 # Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes
-# × 3 presets, 1,000 random plunges (250 blocks × 4) on the physics model, and a plan
-# ranked on rapier on the hold-down (minutes).
+# × 3 presets and 1,000 random plunges (250 blocks × 4) on the physics model (minutes).
 stress: deps
 	HONEYCUT_PLAN_SEEDS=500 $(CARGO) test --release --test integration -- planning::plans_keep
 	HONEYCUT_PHYSICS_SEEDS=250 $(CARGO) test --release --test integration -- physics::fast_plunges_on_random_blocks physics::rapier_plunges_on_random_blocks
-	HONEYCUT_PLAN_RAPIER=1 $(CARGO) test --release --test integration -- physics::the_planner_ranks_candidate_places_on_rapier
 
 check-deps:
 	@sh scripts/check-deps.sh

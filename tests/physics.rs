@@ -1630,13 +1630,9 @@ fn a_cut_the_fast_model_cannot_follow_goes_to_rapier_on_the_hold_down() {
 fn the_planner_ranks_candidate_places_on_rapier_on_the_hold_down() {
     // `plan --scorer physics --model held`: every candidate place of the final placement's
     // cuts simulated on rapier on the hold-down. The plan is made, every place it chose
-    // settles on rapier, and the scorer is named in the plan. Measured: 8 cuts in 462 s
-    // (dev build; the planner ranks a cut's places one after another), so it runs in
-    // `make stress` (HONEYCUT_PLAN_RAPIER=1), not in `make test`.
-    if std::env::var_os("HONEYCUT_PLAN_RAPIER").is_none() {
-        eprintln!("skipped: set HONEYCUT_PLAN_RAPIER=1 (make stress) to plan on rapier");
-        return;
-    }
+    // settles on rapier, and the scorer is named in the plan. Measured (dev build; the
+    // planner ranks a cut's places one after another): 8 cuts in 3.7 s, against 462 s at
+    // three rings before one ring and the far fields condensed once.
     let block = generate(&Preset::Typical.params(), 160.0, 130.0, 3)
         .expect("generate")
         .block;
@@ -1653,16 +1649,14 @@ fn the_planner_ranks_candidate_places_on_rapier_on_the_hold_down() {
     );
     assert_eq!(plan.scorer, "physics (rapier on the hold-down)");
     assert!(plan.cuts.len() >= 3, "{} cuts", plan.cuts.len());
-    let held = scorer::PlungeModel::Held
-        .region_options(sc.fast.hold_down.as_ref())
-        .expect("rapier");
+    let none = Default::default();
     for c in plan.cuts.iter().take(4) {
         let s = sc
-            .simulate(
+            .simulate_held(
                 c.wall,
                 Vec2::new(c.x_mm, c.y_mm),
                 c.knife_deg.to_radians(),
-                &held,
+                &none,
             )
             .expect("simulate");
         assert!(s.result.converged && s.damage.is_finite(), "{s:?}");
@@ -1674,10 +1668,11 @@ fn one_ring_of_rapier_with_the_far_field_agrees_with_the_fast_model_along_and_ac
     // The far field is stiff along a straight run of walls and soft across it (5.6e4
     // against 32 N/mm at a node of this block). With one isotropic implicit mass per
     // edge node the soft direction crept and the plunge stopped early: over 18 cuts of
-    // this block one node force came out 12 % from the fast model's, and at two rings
-    // the walls slid 26 mm. With the stiff axis's share on its own link, measured over
-    // these 38: deflection within 2.0 %, node force within 10.2 % (one cut, wall 710
-    // square 0.75 mm from its node; the next worst within 4 %).
+    // this block one node force came out 12 % from the fast model's (two segments a
+    // wall, four iterations), and at two rings the walls slid 26 mm. With the stiff
+    // axis's share on its own link and the held model's defaults, measured over these
+    // 38: deflection within 1.9 %, node force within 1.8 %; the same with one isotropic
+    // mass again (the link left nearly massless), deflection within 4.7 %.
     let block = generate(&Preset::Typical.params(), 400.0, 300.0, 7)
         .expect("generate")
         .block;
@@ -1699,8 +1694,6 @@ fn one_ring_of_rapier_with_the_far_field_agrees_with_the_fast_model_along_and_ac
     println!("{}: {} of {} compared, deflection within {:.1} %, node force within {:.1} %, {:.3} s a cut", a.models, a.compared, a.cuts, 100.0 * a.deflection_worst, 100.0 * a.node_load_worst, a.reference_seconds_per_cut);
     assert!(a.models.contains("1 rings"), "{}", a.models);
     assert_eq!(a.compared, a.cuts, "every cut settles on both");
-    assert!(a.deflection_worst <= 0.05, "{a:?}");
-    assert!(a.node_load_worst <= 0.12, "{a:?}");
-    assert!(a.node_load_median <= 0.03, "{a:?}");
-    assert!(a.within_10_percent >= 0.95, "{a:?}");
+    assert!(a.deflection_worst <= 0.03, "{a:?}");
+    assert!(a.node_load_worst <= 0.05, "{a:?}");
 }

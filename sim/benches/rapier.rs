@@ -3,7 +3,8 @@
 //! the held model (`PlungeModel::Held`: the hold-down, one ring of rapier walls, the far
 //! field condensed onto its edge) and on it at three rings (what a plunge that slides
 //! takes), and candidate cuts as the planner asks for them on the held model on both
-//! cores (against the ≥ 50 candidates / s a rapier scorer would need).
+//! cores (against the ≥ 50 candidates / s a rapier scorer would need), with the far
+//! fields condensed once (the scorer keeps them) and afresh.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rayon::prelude::*;
@@ -70,6 +71,25 @@ fn bench(c: &mut Criterion) {
             black_box(settled)
         })
     });
+    // The same with the far fields condensed afresh (a new scorer each time: what the
+    // planner pays for a wall's first place).
+    g.bench_function(
+        format!("{}_candidates_held_all_cores_cold", cands.len()),
+        |b| {
+            b.iter(|| {
+                let sc = PhysicsScorer::new(&block, Knife::default());
+                let settled = cands
+                    .par_iter()
+                    .filter(|&&(w, p, a)| {
+                        sc.simulate_held(w, p, a, &none)
+                            .is_ok_and(|s| s.result.converged)
+                    })
+                    .count();
+                assert_eq!(settled, cands.len(), "every candidate settles");
+                black_box(settled)
+            })
+        },
+    );
     g.finish();
 }
 

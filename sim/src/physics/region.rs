@@ -70,33 +70,36 @@ impl RegionOptions {
         }
     }
     /// The rapier model in the scorer's conditions ([`super::scorer::PlungeModel::Held`]):
-    /// [`HELD_RINGS`] ring of walls, [`HELD_WALL_SEGMENTS`] segments a wall with
-    /// [`HELD_HINGES`] hinges and 0.2 mm at the cut, on `hold_down` (the fast model's:
-    /// the same foundation under every wall), the block beyond out to the fast model's
-    /// rings as a linear frame condensed onto the region's edge. Without a hold-down, the
-    /// edge is free and held against rigid motion, and the region is
-    /// [`HELD_RINGS_WIDE`] rings (a free edge one ring out would leave the cut wall's
-    /// nodes almost unheld).
+    /// [`HELD_RINGS`] ring of walls, [`HELD_WALL_SEGMENTS`] segment a wall with
+    /// [`HELD_HINGES`] hinges, 0.2 mm at the cut and [`HELD_SOLVER_ITERATIONS`] solver
+    /// iterations, on `hold_down` (the fast model's: the same foundation under every
+    /// wall), the block beyond out to the fast model's rings as a linear frame condensed
+    /// onto the region's edge. Without a hold-down, [`Self::held_wide`]: a free edge one
+    /// ring out would leave the cut wall's nodes almost unheld.
     pub fn held(hold_down: Option<HoldDown>) -> RegionOptions {
-        RegionOptions {
-            rings: if hold_down.is_some() {
-                HELD_RINGS
-            } else {
-                HELD_RINGS_WIDE
+        match hold_down {
+            Some(_) => RegionOptions {
+                rings: HELD_RINGS,
+                wall_segments: HELD_WALL_SEGMENTS,
+                solver_iterations: HELD_SOLVER_ITERATIONS,
+                ..RegionOptions::held_wide(hold_down)
             },
-            wall_segments: HELD_WALL_SEGMENTS,
+            None => RegionOptions::held_wide(None),
+        }
+    }
+    /// The rapier model on the hold-down where one ring is not enough: a plunge whose
+    /// walls slide under the hold-down or yield, which the linear far field cannot do, or
+    /// no hold-down (the edge free and held against rigid motion). [`HELD_RINGS_WIDE`]
+    /// rings, [`HELD_WIDE_WALL_SEGMENTS`] segments a wall with [`HELD_HINGES`] hinges,
+    /// four solver iterations (the welds that close the cells converge with them).
+    pub fn held_wide(hold_down: Option<HoldDown>) -> RegionOptions {
+        RegionOptions {
+            rings: HELD_RINGS_WIDE,
+            wall_segments: HELD_WIDE_WALL_SEGMENTS,
             hinges: HELD_HINGES,
             hold_down,
             far_rings: super::fast::FastOptions::default().rings,
             ..RegionOptions::local()
-        }
-    }
-    /// [`Self::held`] with [`HELD_RINGS_WIDE`] rings: for a plunge whose walls slide
-    /// under the hold-down or yield, which the linear far field cannot do.
-    pub fn held_wide(hold_down: Option<HoldDown>) -> RegionOptions {
-        RegionOptions {
-            rings: HELD_RINGS_WIDE,
-            ..RegionOptions::held(hold_down)
         }
     }
 }
@@ -106,19 +109,31 @@ impl RegionOptions {
 /// rapier wherever rapier stays linear: measured over 118 cuts of a typical block (seed
 /// 7, 0.75 and 2 mm from a node), one ring with the far field against the fast model,
 /// deflection within 2.1 % and node force within 2.5 %, at 0.06 s a cut against 1.0 s at
-/// three rings (`cargo bench -p sim --bench rapier`). Where the walls slide or yield
-/// ([`super::scorer::beyond_linear`]) the scorer runs [`HELD_RINGS_WIDE`] instead.
+/// three rings (both at two segments a wall and four iterations). Where the walls slide
+/// or yield ([`super::scorer::beyond_linear`]) the scorer runs
+/// [`RegionOptions::held_wide`] instead.
 pub const HELD_RINGS: usize = 1;
-/// Rings of the rapier model on the hold-down where one ring is not enough: a plunge
-/// that slides or yields (the far field cannot), or no hold-down (a free edge).
+/// Bending segments a wall of the one-ring rapier model on the hold-down, with two Gauss
+/// hinges ([`HELD_HINGES`]: exact for a wall loaded at its ends; the cut wall is graded
+/// finer). Measured over 38 cuts of a typical block (seed 7, 0.75 and 2 mm from a node,
+/// `physics::one_ring…`), against the fast model: one segment, node force within 1.9 %
+/// and deflection within 2.0 % at 64 cuts / s on both cores; two segments, 10.2 % and
+/// 2.0 % at 47 / s.
+pub const HELD_WALL_SEGMENTS: usize = 1;
+/// Solver iterations of the one-ring rapier model on the hold-down. Its walls form a tree
+/// (no welds close a cell one ring out); the blade's contact needs two. Measured on the
+/// same 38 cuts at one segment a wall: one iteration, deflection within 6.8 %; two,
+/// within 1.9 % and node force within 1.8 % at 114 cuts / s; four, 2.0 % and 1.9 % at 64 / s.
+pub const HELD_SOLVER_ITERATIONS: usize = 2;
+/// Rings of the rapier model on the hold-down where one ring is not enough
+/// ([`RegionOptions::held_wide`]).
 pub const HELD_RINGS_WIDE: usize = 3;
-/// Bending segments a wall of the rapier model on the hold-down, with two Gauss hinges
-/// each ([`HELD_HINGES`]: exact for a wall loaded at its ends). Measured against the
-/// fast model over a plan's 48 plunges in cutting order: midpoint hinges at four segments
-/// a wall left one node force 10.2 % apart (the S-bend 1/(N² − 1) too stiff); Gauss
-/// hinges at two, with as many hinges, 3.2 % at worst.
-pub const HELD_WALL_SEGMENTS: usize = 2;
-/// Where the hinges of the rapier model on the hold-down sit.
+/// Bending segments a wall of [`RegionOptions::held_wide`]. Measured against the fast
+/// model over a plan's 48 plunges in cutting order at three rings: midpoint hinges at
+/// four segments a wall left one node force 10.2 % apart (the S-bend 1/(N² − 1) too
+/// stiff); Gauss hinges at two, with as many hinges, 3.2 % at worst.
+pub const HELD_WIDE_WALL_SEGMENTS: usize = 2;
+/// Where the hinges of the rapier models on the hold-down sit.
 pub const HELD_HINGES: super::network::HingeRule = super::network::HingeRule::Gauss;
 
 /// A region of the block as a network, in a frame centred on `origin` (block frame).
