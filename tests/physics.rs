@@ -1697,3 +1697,47 @@ fn one_ring_of_rapier_with_the_far_field_agrees_with_the_fast_model_along_and_ac
     assert!(a.deflection_worst <= 0.03, "{a:?}");
     assert!(a.node_load_worst <= 0.05, "{a:?}");
 }
+
+#[test]
+fn rapier_on_the_hold_down_agrees_with_the_fast_model_on_every_preset_edges_included() {
+    // Walls spread over whole 120 × 100 mm blocks of each preset (their edges and
+    // corners among them), 0.75 mm from a node square and 1.5 mm turned 0.35 rad, in the
+    // scorer's conditions (one ring of rapier, three where a plunge slides or yields).
+    // Measured (release): Regular 50 cuts, deflection within 4.4 %, node force within
+    // 9.9 %; Typical 46, 4.9 % and 7.0 %; Harsh 56, 4.2 % and 6.8 %; all settled, all
+    // within 10 % on both.
+    for preset in Preset::ALL {
+        let block = sample_block(preset, 1);
+        let sc = scorer::PhysicsScorer::new(&block, Knife::default());
+        let step = (block.walls.len() / 25).max(1);
+        let cuts: Vec<(usize, Vec2, f64)> = (0..block.walls.len())
+            .step_by(step)
+            .filter(|&w| block.walls[w].length_mm() > 3.0)
+            .flat_map(|w| {
+                let points = &block.walls[w].points;
+                [(0.75, 0.0), (1.5, 0.35)].map(|(d, turn)| {
+                    let (p, t) = sim::physics::network::point_at(points, d);
+                    (w, p, t.perp().angle() + turn)
+                })
+            })
+            .collect();
+        let a = scorer::compare_held(&sc, &cuts);
+        println!(
+            "{preset:?}: {} cuts, {} compared, deflection within {:.1} % (median {:.1} %), node force within {:.1} % (median {:.1} %), {:.0} % within 10 % on both",
+            a.cuts,
+            a.compared,
+            100.0 * a.deflection_worst,
+            100.0 * a.deflection_median,
+            100.0 * a.node_load_worst,
+            100.0 * a.node_load_median,
+            100.0 * a.within_10_percent
+        );
+        assert!(a.cuts >= 40, "{preset:?}: {} cuts", a.cuts);
+        assert_eq!(a.compared, a.cuts, "{preset:?}: every cut settles on both");
+        assert!(a.within_10_percent >= 0.97, "{preset:?}: {a:?}");
+        assert!(
+            a.deflection_worst <= 0.15 && a.node_load_worst <= 0.15,
+            "{preset:?}: {a:?}"
+        );
+    }
+}
