@@ -697,9 +697,14 @@ pub struct ScanArgs {
     /// Place the frames by the commanded positions alone (no registration).
     #[arg(long)]
     no_registration: bool,
-    /// The camera (JSON from `honeycut calibrate`): the twin camera is one like it.
+    /// The camera (JSON from `honeycut calibrate`): the twin camera is one like it. Its
+    /// `walls_scale` (from --save-camera) stands where this scan cannot measure its own.
     #[arg(long)]
     camera: Option<PathBuf>,
+    /// Write the camera with the walls' scale this scan measured from the machine's
+    /// moves (JSON), for later scans too small to measure it (--camera).
+    #[arg(long, value_name = "FILE")]
+    save_camera: Option<PathBuf>,
     /// How the twin camera sees the block: the walls of the block's height in
     /// perspective, lit, or the first twin's flat bands (top edges only), for comparison.
     #[arg(long, value_enum, default_value_t = OpticsArg::Perspective)]
@@ -786,6 +791,7 @@ impl From<&ScanArgs> for workflows::scan::ScanRequest {
             position_error_mm: a.position_error,
             registration: !a.no_registration,
             camera_model: a.camera.clone(),
+            save_camera: a.save_camera.clone(),
             twin: {
                 use driver::scan::scene::{Light, Optics, Surface};
                 workflows::scan::TwinScene {

@@ -618,6 +618,56 @@ fn registration_takes_the_walls_scale_from_the_machines_moves() {
         "{after:?}"
     );
     assert!(after.node_rms_mm < before.node_rms_mm, "{after:?}");
+    // A scan too small to measure its own growth (150 × 120 mm, 0.05 mm of scatter: its
+    // σ is larger than the growth) takes the camera's, as the large scan measured it
+    // (`scan --save-camera`, then `--camera`): its map's scale error falls.
+    let small = |walls_scale: f64| {
+        let mut cam = TwinCamera::new(
+            &block,
+            origin,
+            CameraModel {
+                walls_scale,
+                ..model.clone()
+            },
+            perspective(3, Light::Ring, Surface::Aluminium),
+        );
+        cam.position_error_mm = 0.05;
+        let opts = ScanOptions::default();
+        let lo = origin + Vec2::new(60.0, 40.0);
+        let pos = scan_positions(
+            lo,
+            lo + Vec2::new(150.0, 120.0),
+            cam.model.view_mm(),
+            opts.overlap,
+        );
+        let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect("scan");
+        let acc = accuracy(&map, &block, origin, 5.0);
+        (map.registration, acc)
+    };
+    let (own, alone) = small(0.0);
+    let (lent, helped) = small(taken.scale);
+    eprintln!(
+        "150 × 120 mm scan: its own growth ± {:.1} ppm (not taken), map scale {:+.1} ppm, node RMS {:.4} mm; with the camera's walls' scale ({:+.1} ppm): map scale {:+.1} ppm, node RMS {:.4} mm",
+        own.scale_sigma * 1e6,
+        alone.scale_error * 1e6,
+        alone.node_rms_mm,
+        lent.scale * 1e6,
+        helped.scale_error * 1e6,
+        helped.node_rms_mm
+    );
+    assert_eq!(
+        own.scale, 0.0,
+        "the small scan measures no growth of its own: {own:?}"
+    );
+    assert!(!own.scale_from_camera);
+    assert!(
+        lent.scale_from_camera && lent.scale == taken.scale,
+        "{lent:?}"
+    );
+    assert!(
+        helped.scale_error.abs() < alone.scale_error.abs(),
+        "{helped:?} against {alone:?}"
+    );
 }
 
 #[test]
@@ -815,9 +865,20 @@ fn saved_frames_are_recognised_again_without_a_machine_and_bad_ones_are_named() 
         &frames.to_string_lossy(),
         "-o",
         &live_map.to_string_lossy(),
+        "--save-camera",
+        &dir.join("measured.json").to_string_lossy(),
     ]);
     assert_eq!(c, 0, "{e}");
     let live: serde_json::Value = serde_json::from_str(&live).expect("json");
+    // Too small a scan, with too much scatter, to measure the walls' scale: the camera is
+    // not written, and the scan says why (the map is written all the same).
+    assert!(
+        e.contains("--save-camera") && e.contains("not written") && e.contains("scatter"),
+        "{e}"
+    );
+    assert!(!dir.join("measured.json").exists());
+    assert_eq!(live["saved_camera"], serde_json::Value::Null, "{live}");
+    assert_eq!(live["feature_scale"], 0.0, "{live}");
     let manifest: driver::scan::recorded::FrameManifest = serde_json::from_str(
         &std::fs::read_to_string(frames.join("manifest.json")).expect("manifest"),
     )
@@ -860,6 +921,32 @@ fn saved_frames_are_recognised_again_without_a_machine_and_bad_ones_are_named() 
         assert_eq!(live[k], again[k], "{k}");
     }
     assert_eq!(live["accuracy"], again["accuracy"]);
+    // A camera that carries a larger scan's walls' scale (`--save-camera` there) lends it
+    // to this scan, which cannot measure its own; a camera named other than .json is
+    // refused before anything is scanned.
+    let lent = dir.join("lent.json");
+    std::fs::write(
+        &lent,
+        serde_json::to_string(&CameraModel {
+            walls_scale: 1.0e-4,
+            ..manifest.camera.clone()
+        })
+        .expect("camera json"),
+    )
+    .expect("write");
+    let f = frames.to_string_lossy().to_string();
+    let l = lent.to_string_lossy().to_string();
+    let (c, o, e) = honeycut(&["--json", "scan", "--frames", &f, "--camera", &l]);
+    assert_eq!(c, 0, "{e}");
+    let o: serde_json::Value = serde_json::from_str(&o).expect("json");
+    assert_eq!(o["feature_scale"], 1.0e-4, "{o}");
+    assert_eq!(o["feature_scale_from_camera"], true, "{o}");
+    let (c, _, e) = honeycut(&["scan", "--frames", &f, "--save-camera", "camera.txt"]);
+    assert_eq!(c, 1);
+    assert!(
+        e.contains("--save-camera camera.txt") && e.contains(".json"),
+        "{e}"
+    );
     // A frame as JPEG is read too (lossy: close, not equal).
     let copy = |name: &str| {
         let d = dir.join(name);

@@ -74,6 +74,9 @@ pub struct ScanRequest {
     /// The camera (JSON from `calibrate`); without one the default camera (for the
     /// perspective twin a 16 mm lens on 3.75 µm pixels, 20 px/mm at the top face).
     pub camera_model: Option<PathBuf>,
+    /// Write the camera with the walls' scale this scan measured from the machine's
+    /// moves (`walls_scale`), for scans too small to measure their own.
+    pub save_camera: Option<PathBuf>,
     /// What the twin camera sees: flat bands, or the walls in perspective (the default),
     /// their light, foil and the camera's true pose.
     pub twin: TwinScene,
@@ -100,6 +103,7 @@ impl Default for ScanRequest {
             position_error_mm: 0.0,
             registration: true,
             camera_model: None,
+            save_camera: None,
             twin: TwinScene::default(),
             save_frames: None,
             settings: SettingsSource::default(),
@@ -156,6 +160,12 @@ pub struct ScanReport {
     /// (dimensionless; 0 when not taken) and its uncertainty.
     pub feature_scale: f64,
     pub feature_scale_sigma: f64,
+    /// Whether `feature_scale` is the camera file's (`walls_scale`, from a larger scan)
+    /// rather than this scan's own.
+    pub feature_scale_from_camera: bool,
+    /// Where the camera with this scan's walls' scale was written (`save_camera`; `None`
+    /// when not asked, or when this scan could not measure it).
+    pub saved_camera: Option<PathBuf>,
     pub accuracy: Option<driver::scan::Accuracy>,
     pub output: Option<PathBuf>,
     pub frame: &'static str,
@@ -232,6 +242,14 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
             },
         },
     };
+    if let Some(p) = &r.save_camera {
+        if p.extension().and_then(|e| e.to_str()) != Some("json") {
+            refuse!(
+                "--save-camera {}: the camera is written as JSON; name it .json",
+                p.display()
+            );
+        }
+    }
     if let Some(p) = &r.picture {
         if p.extension().and_then(|e| e.to_str()) != Some("png") {
             refuse!(
@@ -435,6 +453,40 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
         .as_ref()
         .filter(|_| r.report)
         .map(|b| accuracy(&map, b, origin, 5.0));
+    let saved_camera = match &r.save_camera {
+        Some(p) if map.registration.scale != 0.0 && !map.registration.scale_from_camera => {
+            let camera = CameraModel {
+                walls_scale: map.registration.scale,
+                ..model.clone()
+            };
+            let text =
+                serde_json::to_string_pretty(&camera).map_err(|e| Error::Request(e.to_string()))?;
+            write_file(p, text + "\n")?;
+            Some(p.clone())
+        }
+        Some(p) => {
+            progress.warn(&format!(
+                "--save-camera {}: not written: {} (scan a larger area, or with less scatter in the moves)",
+                p.display(),
+                if !r.registration {
+                    "the frames were not registered, so the walls' scale was not measured".to_string()
+                } else if map.registration.scale_from_camera {
+                    format!(
+                        "this scan took the camera's walls' scale ({:+.1} ppm); its own growth (± {:.1} ppm) did not stand out of the machine's scatter",
+                        map.registration.scale * 1e6,
+                        map.registration.scale_sigma * 1e6
+                    )
+                } else {
+                    format!(
+                        "the walls' growth across this scan did not stand out of the machine's scatter (± {:.1} ppm)",
+                        map.registration.scale_sigma * 1e6
+                    )
+                }
+            ));
+            None
+        }
+        None => None,
+    };
     if let (Some(p), Some(path)) = (&panorama, &r.picture) {
         let (missed, false_walls) = match &acc {
             Some(acc) => (acc.missed_walls.clone(), acc.false_walls.clone()),
@@ -463,6 +515,8 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
         registration_residual_mm: map.registration.residual_rms_mm,
         feature_scale: map.registration.scale,
         feature_scale_sigma: map.registration.scale_sigma,
+        feature_scale_from_camera: map.registration.scale_from_camera,
+        saved_camera,
         accuracy: acc,
         output: r.output.clone(),
         frame: if r.block_frame {
@@ -579,7 +633,14 @@ impl std::fmt::Display for ScanReport {
                 "  frames registered: {} overlapping pairs by phase correlation, corrections up to {:.4} mm, residual {:.4} mm",
                 self.registered_pairs, self.largest_correction_mm, self.registration_residual_mm
             )?;
-            if self.feature_scale != 0.0 {
+            if self.feature_scale_from_camera {
+                writeln!(
+                    f,
+                    "  the walls seen {:+.1} ppm larger than the camera's scale: the camera file's (a larger scan's), this scan's own growth (± {:.1} ppm) not standing out of the machine's scatter",
+                    self.feature_scale * 1e6,
+                    self.feature_scale_sigma * 1e6
+                )?;
+            } else if self.feature_scale != 0.0 {
                 writeln!(
                     f,
                     "  the walls seen {:+.1} ppm larger than the camera's scale (± {:.1}; taken from the machine's moves, out of the corrections)",
@@ -628,6 +689,14 @@ impl std::fmt::Display for ScanReport {
         }
         if let Some(p) = &self.picture {
             writeln!(f, "wrote {} (panorama and detections)", p.display())?;
+        }
+        if let Some(p) = &self.saved_camera {
+            writeln!(
+                f,
+                "wrote {} (the camera, the walls {:+.1} ppm larger than its scale)",
+                p.display(),
+                self.feature_scale * 1e6
+            )?;
         }
         Ok(())
     }

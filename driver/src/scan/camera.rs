@@ -78,6 +78,12 @@ pub struct CameraModel {
     /// How the camera sits on the head (extrinsics, from `calibrate`): zero looks
     /// straight down with the image's x along X.
     pub pose: Pose,
+    /// How much larger the recognised walls appear than `px_per_mm` says (dimensionless;
+    /// 0: not measured), as a scan large enough to measure it found it from the
+    /// machine's moves ([`super::registration::Registration::scale`]; `honeycut scan
+    /// --save-camera`). In perspective the faces beside the walls' top edges lean them out
+    /// from the camera's axis. A scan too small to measure its own takes this one.
+    pub walls_scale: f64,
 }
 
 impl Default for CameraModel {
@@ -90,6 +96,7 @@ impl Default for CameraModel {
             k2: 0.01,
             focal_px: 1600.0,
             pose: Pose::default(),
+            walls_scale: 0.0,
         }
     }
 }

@@ -236,8 +236,15 @@ pub fn scan_watched(
             registration::register(&evened, positions, &model, ro)
                 .map_err(ScanError::Registration)?
         }
+        // Placed where commanded; the features at the camera's walls' scale.
         None => registration::Registration {
             corrections: vec![Vec2::ZERO; positions.len()],
+            scale: if model.walls_scale.is_finite() {
+                model.walls_scale
+            } else {
+                0.0
+            },
+            scale_from_camera: model.walls_scale.is_finite() && model.walls_scale != 0.0,
             ..Default::default()
         },
     };

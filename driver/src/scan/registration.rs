@@ -62,6 +62,9 @@ pub struct Registration {
     pub scale: f64,
     /// The uncertainty of that growth (one standard deviation), whether taken or not.
     pub scale_sigma: f64,
+    /// Whether `scale` is the camera's ([`CameraModel::walls_scale`], from a larger scan)
+    /// because this scan's own growth did not stand out of the machine's scatter.
+    pub scale_from_camera: bool,
 }
 
 /// The offset of frame `j` against frame `i` (true minus commanded, `j` less `i`), mm,
@@ -235,15 +238,27 @@ pub fn register(
     let samples: Vec<(Vec2, Vec2)> = used.iter().map(|&f| (commanded[f], e[f])).collect();
     let growth = fit_growth(&samples);
     let sigma = growth.map_or(f64::INFINITY, |g| g.sigma);
-    let scale = match growth {
+    // Where this scan cannot measure it, a larger scan's (the camera's) stands: the
+    // growth it puts into the corrections is taken out the same way.
+    let (scale, centre, scale_from_camera) = match growth {
         Some(g) if opts.scale_from_moves && g.scale.abs() > 3.0 * g.sigma => {
-            for &f in &used {
-                e[f] = e[f] - (commanded[f] - g.centre) * g.scale;
-            }
-            g.scale
+            (g.scale, g.centre, false)
         }
-        _ => 0.0,
+        _ if opts.scale_from_moves && model.walls_scale.is_finite() && !used.is_empty() => {
+            let centre = growth.map_or_else(
+                || {
+                    used.iter().fold(Vec2::ZERO, |c, &f| c + commanded[f])
+                        * (1.0 / used.len() as f64)
+                },
+                |g| g.centre,
+            );
+            (model.walls_scale, centre, model.walls_scale != 0.0)
+        }
+        _ => (0.0, Vec2::ZERO, false),
     };
+    for &f in &used {
+        e[f] = e[f] - (commanded[f] - centre) * scale;
+    }
     let residual = if edges.is_empty() {
         0.0
     } else {
@@ -265,6 +280,7 @@ pub fn register(
         residual_rms_mm: residual,
         scale,
         scale_sigma: sigma,
+        scale_from_camera,
     })
 }
 
