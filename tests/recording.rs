@@ -92,11 +92,14 @@ fn a_simulated_run_is_recorded_and_the_official_cli_reads_it() {
         );
     }
     assert!(text.contains("machine_time"), "no machine_time timeline");
-    // The head is logged as the job runs, not once: a row per carried-out step.
-    let head_rows = text
+    // The head is logged as the job runs, not once: a row per carried-out step. The SDK
+    // batches rows into chunks by time as well as size, so a loaded machine splits them
+    // into more chunks (seen in CI: 143 + 914 + 6 rows, against 690 + 373 here): count
+    // the rows of every chunk of the head.
+    let head_rows: usize = text
         .lines()
-        .find(|l| l.contains("- /machine/head -"))
-        .and_then(|l| {
+        .filter(|l| l.contains("- /machine/head -"))
+        .filter_map(|l| {
             l.split(" with ")
                 .nth(1)?
                 .split(' ')
@@ -104,7 +107,7 @@ fn a_simulated_run_is_recorded_and_the_official_cli_reads_it() {
                 .parse::<usize>()
                 .ok()
         })
-        .unwrap_or(0);
+        .sum();
     assert!(
         head_rows as u64 >= v["plunges"].as_u64().unwrap_or(u64::MAX),
         "{head_rows} head rows"
