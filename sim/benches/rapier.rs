@@ -36,6 +36,20 @@ fn candidates(block: &scenes::Block, n_walls: usize, per_wall: usize) -> Vec<(us
         .collect()
 }
 
+/// Every candidate on the held model on both cores (rayon); each must settle.
+fn settle_all(sc: &PhysicsScorer, cands: &[(usize, Vec2, f64)]) -> usize {
+    let none = Default::default();
+    let settled = cands
+        .par_iter()
+        .filter(|&&(w, p, a)| {
+            sc.simulate_held(w, p, a, &none)
+                .is_ok_and(|s| s.result.converged)
+        })
+        .count();
+    assert_eq!(settled, cands.len(), "every candidate settles");
+    settled
+}
+
 fn bench(c: &mut Criterion) {
     let block = generate(&Preset::Typical.params(), 400.0, 300.0, 7)
         .expect("generate")
@@ -59,17 +73,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(sc.simulate(one.0, one.1, one.2, &wide)))
     });
     g.bench_function(format!("{}_candidates_held_all_cores", cands.len()), |b| {
-        b.iter(|| {
-            let settled = cands
-                .par_iter()
-                .filter(|&&(w, p, a)| {
-                    sc.simulate_held(w, p, a, &none)
-                        .is_ok_and(|s| s.result.converged)
-                })
-                .count();
-            assert_eq!(settled, cands.len(), "every candidate settles");
-            black_box(settled)
-        })
+        b.iter(|| black_box(settle_all(&sc, &cands)))
     });
     // The same with the far fields condensed afresh (a new scorer each time: what the
     // planner pays for a wall's first place).
@@ -78,15 +82,7 @@ fn bench(c: &mut Criterion) {
         |b| {
             b.iter(|| {
                 let sc = PhysicsScorer::new(&block, Knife::default());
-                let settled = cands
-                    .par_iter()
-                    .filter(|&&(w, p, a)| {
-                        sc.simulate_held(w, p, a, &none)
-                            .is_ok_and(|s| s.result.converged)
-                    })
-                    .count();
-                assert_eq!(settled, cands.len(), "every candidate settles");
-                black_box(settled)
+                black_box(settle_all(&sc, &cands))
             })
         },
     );

@@ -282,16 +282,6 @@ pub struct FarFieldCache {
 /// the nodes it is condensed onto.
 type FarKey = (String, Vec<usize>, Vec<usize>);
 
-impl FarFieldCache {
-    /// Far fields held.
-    pub fn len(&self) -> usize {
-        self.condensed.lock().map(|c| c.len()).unwrap_or(0)
-    }
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-}
-
 /// [`around_cut`], taking the far field from `cache` when it holds it (and keeping it
 /// there when not).
 #[allow(clippy::too_many_arguments)]
