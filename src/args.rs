@@ -210,6 +210,14 @@ pub struct HoldDownArgs {
     /// Displacement at which a wall's edges start to slide on the table, mm.
     #[arg(long, default_value_t = 0.3)]
     presliding_mm: f64,
+    /// Friction of the blade's faces on the foil (fast model; 0: frictionless). It holds a
+    /// cut end back as it slides along a turned blade, and adds to the knife's force.
+    #[arg(long, default_value_t = 0.0)]
+    blade_friction: f64,
+    /// Each blade face's bevel to the blade's mid-plane, degrees: the face opens the cut
+    /// over (thickness / 2) / tan(bevel) of its plunge.
+    #[arg(long, default_value_t = 15.0)]
+    blade_bevel_deg: f64,
 }
 
 impl From<&HoldDownArgs> for HoldDownRequest {
@@ -218,6 +226,8 @@ impl From<&HoldDownArgs> for HoldDownRequest {
             pressure_kpa: a.hold_down_kpa,
             friction: a.friction,
             presliding_mm: a.presliding_mm,
+            blade_friction: a.blade_friction,
+            blade_bevel_deg: a.blade_bevel_deg,
         }
     }
 }

@@ -716,10 +716,13 @@ fn rapier_plunges_on_random_blocks_stay_finite_and_say_when_they_do_not_settle()
 
 /// A fixed set of plunges on both models (the fast linear frame and the rapier patch):
 /// eight walls of a typical block, the knife 0.75 mm and 2.5 mm from node a, square and
-/// turned 0.3 rad, each plunge's whole result as JSON.
+/// turned 0.3 rad, each plunge's whole result as JSON; the turned ones also on the fast
+/// model with the blade's faces' friction (μ 0.5).
 fn fixed_plunges() -> serde_json::Value {
     let block = sample_block(Preset::Typical, 5);
     let sc = scorer::PhysicsScorer::new(&block, Knife::default());
+    let mut with_friction = scorer::PhysicsScorer::new(&block, Knife::default());
+    with_friction.faces.friction = 0.5;
     let mut out = Vec::new();
     for w in (0..block.walls.len())
         .step_by(block.walls.len() / 8 + 1)
@@ -736,8 +739,12 @@ fn fixed_plunges() -> serde_json::Value {
             let fast = json(sc.simulate_fast(w, p, knife, &Default::default()));
             // Rapier on the first place of each wall (seconds a plunge).
             let rapier = (k == 0).then(|| json(sc.simulate(w, p, knife, &RegionOptions::local())));
+            // The fast model with the blade's faces' friction on the turned place.
+            let fast_friction = (k == 1)
+                .then(|| json(with_friction.simulate_fast(w, p, knife, &Default::default())));
             out.push(serde_json::json!({
                 "wall": w, "s_mm": s_mm, "knife_rad": knife, "fast": fast, "rapier": rapier,
+                "fast_friction": fast_friction,
             }));
         }
     }
@@ -783,7 +790,7 @@ fn a_fixed_set_of_plunges_gives_the_results_stored_in_its_golden_file() {
         "plunges in the golden file"
     );
     for (i, (a, b)) in now_list.iter().zip(stored_list).enumerate() {
-        for model in ["fast", "rapier"] {
+        for model in ["fast", "rapier", "fast_friction"] {
             assert!(
                 a[model] == b[model],
                 "plunge {i} (wall {}, {} mm, knife {} rad), {model} model: now {}\n  stored {}",
@@ -1739,5 +1746,137 @@ fn rapier_on_the_hold_down_agrees_with_the_fast_model_on_every_preset_edges_incl
             a.deflection_worst <= 0.15 && a.node_load_worst <= 0.15,
             "{preset:?}: {a:?}"
         );
+    }
+}
+
+/// The blade's faces on the foil (`plunge::BladeFaces`): the cutting edge's force against
+/// its closed form, the response to the blade's angle with and without friction, and the
+/// friction's limit (a face that holds the cut end: it slides no more along the blade).
+#[test]
+fn the_blade_faces_load_a_turned_cut_more_than_a_square_one_and_friction_holds_the_ends() {
+    use crate::util::honeycut;
+    use sim::physics::plunge::{cutting_force_n, BladeFaces};
+    let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
+        .expect("generate")
+        .block;
+    let c = scenes::geom::centroid(&block.outline);
+    let wall = (0..block.walls.len())
+        .filter(|&w| !block.walls[w].double && block.walls[w].length_mm() > 6.0)
+        .min_by(|&x, &y| {
+            let d = |w: usize| block.walls[w].points[0].dist(c);
+            d(x).total_cmp(&d(y))
+        })
+        .expect("an inner single wall");
+    let w = &block.walls[wall];
+    let mut sc = scorer::PhysicsScorer::new(&block, Knife::default());
+    let plunge_at = |sc: &scorer::PhysicsScorer, d: f64, turn_deg: f64| {
+        let (p, t) = sim::physics::network::point_at(&w.points, d);
+        let knife = t.perp().angle() + turn_deg.to_radians();
+        let (s, _, fp) = sc
+            .simulate_fast_with(wall, p, knife, &Default::default(), &sc.fast)
+            .expect("plunge");
+        assert!(s.result.converged, "{d} mm, {turn_deg}°: {:?}", s.result);
+        // How far each cut end slid along the blade.
+        let along = Vec2::from_angle(knife);
+        let slide = fp
+            .pieces
+            .iter()
+            .map(|p| p.last().map_or(0.0, |(_, u)| u.dot(along).abs()))
+            .fold(0.0, f64::max);
+        (s, slide)
+    };
+    let mat = material::Material::aluminium();
+    for mu in [0.0, 0.5] {
+        sc.faces = BladeFaces {
+            friction: mu,
+            ..Default::default()
+        };
+        for d in [0.75, 2.5, 5.0] {
+            let (square, _) = plunge_at(&sc, d, 0.0);
+            for turn in [10.0, 20.0, 30.0] {
+                let (turned, _) = plunge_at(&sc, d, turn);
+                assert!(
+                    turned.damage > 1.5 * square.damage,
+                    "μ {mu}, {d} mm: {turn}° {} against square {}",
+                    turned.damage,
+                    square.damage
+                );
+                let cutting = cutting_force_n(&mat, block.foil_mm, turn.to_radians().cos());
+                // The cutting edge parts t / cos θ of foil per mm of plunge.
+                assert!(
+                    (cutting - 20.0 * 0.1 / turn.to_radians().cos()).abs() < 1e-12,
+                    "{cutting}"
+                );
+                if mu == 0.0 {
+                    assert!((turned.result.knife_force_n - cutting).abs() < 1e-9);
+                    assert_eq!(turned.result.face_friction_n, 0.0);
+                } else {
+                    // The faces' friction adds to the plunge, and it is ≤ μ · the faces'
+                    // push on the two ends (each ≤ the push the bonds and foundation take).
+                    let push: f64 = turned.result.node_loads.iter().map(|n| n.force_n).sum();
+                    let extra = turned.result.knife_force_n - cutting;
+                    assert!(extra > 0.0, "{:?}", turned.result);
+                    assert!(
+                        extra.hypot(turned.result.face_friction_n) <= mu * 1.5 * push,
+                        "{extra} and {} against μ·{push}",
+                        turned.result.face_friction_n
+                    );
+                }
+            }
+            if mu > 0.0 {
+                // A square blade pushes the ends straight out: its faces' plan-view
+                // friction is under half of a 20° turned one's.
+                let (turned, _) = plunge_at(&sc, d, 20.0);
+                assert!(
+                    square.result.face_friction_n < 0.5 * turned.result.face_friction_n,
+                    "{d} mm: square {} against 20° {}",
+                    square.result.face_friction_n,
+                    turned.result.face_friction_n
+                );
+            }
+        }
+    }
+    // Friction holds a turned blade's cut ends: with μ = 50 (the law's limit, a face
+    // that sticks) they slide under a tenth of what they slide frictionless, and the
+    // mid-wall cut's damage falls (the end can no longer swing along the blade).
+    let mut slides = Vec::new();
+    let mut damage = Vec::new();
+    for mu in [0.0, 0.5, 50.0] {
+        sc.faces.friction = mu;
+        let (s, slide) = plunge_at(&sc, 5.0, 20.0);
+        slides.push(slide);
+        damage.push(s.damage);
+    }
+    assert!(slides[1] < slides[0], "{slides:?}");
+    assert!(slides[2] < 0.1 * slides[0], "{slides:?}");
+    assert!(damage[1] < damage[0] && damage[2] < damage[1], "{damage:?}");
+    eprintln!("mid-wall, 20°: slide {slides:?} mm, damage {damage:?}");
+    // The commands take the faces, and refuse a friction or bevel out of range.
+    let (code, out, err) = honeycut(&[
+        "--json",
+        "node-distance",
+        "--step-mm",
+        "2.25",
+        "--turn-deg",
+        "20",
+        "--blade-friction",
+        "0.5",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    for r in v["rows"].as_array().expect("rows") {
+        let (knife, friction) = (
+            r["knife_force_n"].as_f64().expect("knife_force_n"),
+            r["face_friction_n"].as_f64().expect("face_friction_n"),
+        );
+        assert!(
+            knife > 2.0 / 20f64.to_radians().cos() && friction > 0.0,
+            "{r}"
+        );
+    }
+    for (flag, value) in [("--blade-friction", "-1"), ("--blade-bevel-deg", "0")] {
+        let (code, _, err) = honeycut(&["node-distance", &format!("{flag}={value}")]);
+        assert_eq!(code, 1, "{flag} {value}");
+        assert!(err.contains(value) && err.contains("must be"), "{err}");
     }
 }

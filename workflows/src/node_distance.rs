@@ -10,7 +10,7 @@ use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
 use sim::physics::plunge::Knife;
 use sim::physics::region::RegionOptions;
-use sim::physics::scorer::{CutScore, PhysicsScorer};
+use sim::physics::scorer::CutScore;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -80,6 +80,10 @@ pub struct DistanceRow {
     pub clamped_compliance_um_per_n: f64,
     /// The rapier patch's damage, when asked for.
     pub rapier_damage: Option<f64>,
+    /// The knife's force on its plunge from this wall (cutting edge and faces' friction),
+    /// N, and the faces' plan-view friction on the cut ends, N.
+    pub knife_force_n: f64,
+    pub face_friction_n: f64,
 }
 
 /// The sweep's rows and what they say.
@@ -90,7 +94,8 @@ pub struct NodeDistanceReport {
     pub rows: Vec<DistanceRow>,
     /// Where the damage is least, mm from the node.
     pub least_damage_at_mm: f64,
-    /// The term that grows fastest toward the node (what pushes a cut away from it).
+    /// The term that grows fastest toward the node (what pushes a cut away from it;
+    /// "none" where every term falls toward it).
     pub dominant_term_near_node: &'static str,
     /// The hold-down's foundation under every wall, N/mm² (friction that holds a piece).
     pub foundation_n_per_mm2: f64,
@@ -141,7 +146,7 @@ pub fn node_distance(
             r.to_mm
         );
     }
-    let sc = PhysicsScorer::with_fast(&block, Knife::default(), r.hold_down.fast_options()?);
+    let sc = r.hold_down.scorer(&block, Knife::default())?;
     let ei =
         sim::physics::Section::of(&sc.material, block.foil_mm, block.height_mm, false).ei_n_mm2;
     let n = ((r.to_mm - r.from_mm) / r.step_mm + 1e-9).floor() as usize + 1;
@@ -201,6 +206,8 @@ pub fn node_distance(
             intact_compliance_um_per_n: 1e3 * intact,
             clamped_compliance_um_per_n: 1e3 * clamped,
             rapier_damage,
+            knife_force_n: res.knife_force_n,
+            face_friction_n: res.face_friction_n,
         });
         step.set(i as u64 + 1);
     }
@@ -218,6 +225,7 @@ pub fn node_distance(
                 ("collateral", a.collateral_term - b.collateral_term),
             ];
             grow.iter()
+                .filter(|g| g.1 > 0.0)
                 .max_by(|x, y| x.1.total_cmp(&y.1))
                 .map_or("none", |g| g.0)
         }
@@ -234,11 +242,11 @@ pub fn node_distance(
         plots: Vec::new(),
     };
     if let Some(p) = &r.csv {
-        let mut csv = String::from("distance_mm,damage,bond_term,set_term,collateral_term,worst_bond,near_push_n,far_push_n,near_bond_force_n,far_bond_force_n,near_bond_moment_n_mm,far_bond_moment_n_mm,peak_deflection_mm,intact_compliance_um_per_n,clamped_compliance_um_per_n,rapier_damage\n");
+        let mut csv = String::from("distance_mm,damage,bond_term,set_term,collateral_term,worst_bond,near_push_n,far_push_n,near_bond_force_n,far_bond_force_n,near_bond_moment_n_mm,far_bond_moment_n_mm,peak_deflection_mm,intact_compliance_um_per_n,clamped_compliance_um_per_n,rapier_damage,knife_force_n,face_friction_n\n");
         for row in &report.rows {
             let _ = writeln!(
                 csv,
-                "{},{:.6},{:.6},{:.6},{:.6},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{}",
+                "{},{:.6},{:.6},{:.6},{:.6},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{},{:.6},{:.6}",
                 row.distance_mm,
                 row.damage,
                 row.bond_term,
@@ -255,7 +263,9 @@ pub fn node_distance(
                 row.intact_compliance_um_per_n,
                 row.clamped_compliance_um_per_n,
                 row.rapier_damage
-                    .map_or(String::new(), |d| format!("{d:.6}"))
+                    .map_or(String::new(), |d| format!("{d:.6}")),
+                row.knife_force_n,
+                row.face_friction_n
             );
         }
         write_file(p, csv)?;
@@ -357,10 +367,18 @@ impl std::fmt::Display for NodeDistanceReport {
                 r.rapier_damage.map_or(String::new(), |d| format!("   {d:6.3}"))
             );
         }
+        let toward = if self.dominant_term_near_node == "none" {
+            "no term grows toward the node".to_string()
+        } else {
+            format!(
+                "toward the node the {} term grows most",
+                self.dominant_term_near_node
+            )
+        };
         let _ = writeln!(
             t,
-            "  least damage at {:.2} mm from the node; toward the node the {} term grows most",
-            self.least_damage_at_mm, self.dominant_term_near_node
+            "  least damage at {:.2} mm from the node; {toward}",
+            self.least_damage_at_mm
         );
         if let (Some(r), Some(last)) = (self.rows.first(), self.rows.last()) {
             let _ = writeln!(
@@ -381,6 +399,18 @@ impl std::fmt::Display for NodeDistanceReport {
                 last.near_bond_moment_n_mm,
                 last.far_bond_moment_n_mm,
                 last.distance_mm
+            );
+        }
+        if let (Some(r), Some(last)) = (self.rows.first(), self.rows.last()) {
+            let _ = writeln!(
+                t,
+                "  the knife's force from the wall: {:.3} N at {:.2} mm, {:.3} N at {:.2} mm (cutting edge and faces); the faces' friction across: {:.3} / {:.3} N",
+                r.knife_force_n,
+                r.distance_mm,
+                last.knife_force_n,
+                last.distance_mm,
+                r.face_friction_n,
+                last.face_friction_n
             );
         }
         for p in &self.plots {

@@ -138,11 +138,7 @@ pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
                     r.model
                 );
             }
-            let mut p = sim::physics::scorer::PhysicsScorer::with_fast(
-                &block,
-                settings.knife(),
-                r.hold_down.fast_options()?,
-            );
+            let mut p = r.hold_down.scorer(&block, settings.knife())?;
             p.ranking = r.model;
             physics = p;
             &physics

@@ -148,7 +148,7 @@ pub fn score(r: &ScoreRequest, progress: &dyn Progress) -> Result<ScoreReport> {
     if r.picture.is_some() && plan.cuts.is_empty() {
         refuse!("{}: the plan has no cuts to draw", r.plan.display());
     }
-    let scorer = PhysicsScorer::with_fast(&block, settings.knife(), r.hold_down.fast_options()?);
+    let scorer = r.hold_down.scorer(&block, settings.knife())?;
     let plunges: Vec<PlungeAt> = plan.cuts.iter().map(PlungeAt::from).collect();
     let step = Step::new(progress, "simulating plunges", Some(plan.cuts.len() as u64));
     let t = std::time::Instant::now();

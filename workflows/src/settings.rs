@@ -38,7 +38,8 @@ impl SettingsSource {
 }
 
 /// The spring-loaded hold-down, as the physics sees it: a friction foundation under every
-/// wall (see `sim::physics::fast::HoldDown`).
+/// wall (see `sim::physics::fast::HoldDown`); and the blade's faces on the foil
+/// (`sim::physics::plunge::BladeFaces`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HoldDownRequest {
@@ -49,20 +50,62 @@ pub struct HoldDownRequest {
     pub friction: f64,
     /// Displacement at which a wall's edges start to slide on the table, mm.
     pub presliding_mm: f64,
+    /// Friction of the blade's faces on the foil (0: frictionless; the fast model's).
+    pub blade_friction: f64,
+    /// Each blade face's bevel to the blade's mid-plane, degrees.
+    pub blade_bevel_deg: f64,
 }
 
 impl Default for HoldDownRequest {
     fn default() -> Self {
         let h = sim::physics::fast::HoldDown::default();
+        let f = sim::physics::plunge::BladeFaces::default();
         HoldDownRequest {
             pressure_kpa: h.pressure_kpa,
             friction: h.friction,
             presliding_mm: h.presliding_mm,
+            blade_friction: f.friction,
+            blade_bevel_deg: f.bevel_deg,
         }
     }
 }
 
 impl HoldDownRequest {
+    /// The physics scorer on `block` with this hold-down and blade faces, checked.
+    pub fn scorer<'b>(
+        &self,
+        block: &'b scenes::Block,
+        knife: scenes::machine::Knife,
+    ) -> Result<sim::physics::scorer::PhysicsScorer<'b>> {
+        let mut sc =
+            sim::physics::scorer::PhysicsScorer::with_fast(block, knife, self.fast_options()?);
+        sc.faces = self.faces()?;
+        Ok(sc)
+    }
+
+    /// The blade's faces, checked.
+    pub fn faces(&self) -> Result<sim::physics::plunge::BladeFaces> {
+        if !(self.blade_friction.is_finite() && (0.0..=2.0).contains(&self.blade_friction)) {
+            crate::error::refuse!(
+                "blade friction {}: must be a number from 0 to 2",
+                self.blade_friction
+            );
+        }
+        if !(self.blade_bevel_deg.is_finite()
+            && self.blade_bevel_deg >= 1.0
+            && self.blade_bevel_deg <= 60.0)
+        {
+            crate::error::refuse!(
+                "blade bevel {}°: must be from 1° to 60° (each face to the blade's mid-plane)",
+                self.blade_bevel_deg
+            );
+        }
+        Ok(sim::physics::plunge::BladeFaces {
+            friction: self.blade_friction,
+            bevel_deg: self.blade_bevel_deg,
+        })
+    }
+
     /// The fast model's options for this hold-down, checked.
     pub fn fast_options(&self) -> Result<sim::physics::fast::FastOptions> {
         use sim::physics::fast::{FastOptions, HoldDown};

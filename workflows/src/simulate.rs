@@ -10,7 +10,7 @@ use crate::{Error, Result};
 use scenes::geom::Vec2;
 use scenes::Block;
 use serde::{Deserialize, Serialize};
-use sim::physics::scorer::{PhysicsScorer, PlungeAt, PlungeModel};
+use sim::physics::scorer::{PlungeAt, PlungeModel};
 use std::path::{Path, PathBuf};
 
 /// What to simulate.
@@ -82,7 +82,7 @@ fn plunge_physics(
     run: &sim::machine::Run,
     progress: &dyn Progress,
 ) -> Result<PlungePhysics> {
-    let scorer = PhysicsScorer::with_fast(block, knife, hold_down.fast_options()?);
+    let scorer = hold_down.scorer(block, knife)?;
     let plunges: Vec<PlungeAt> = run
         .plunges
         .iter()

@@ -1,8 +1,9 @@
 //! The fast model of a plunge: the block around the cut wall as a linear frame (every
 //! wall an Euler–Bernoulli beam, exact for loads at its ends), condensed to the six
 //! degrees of freedom of the cut wall's two nodes; on top of that the two severed pieces
-//! of the wall and the blade's frictionless contact with their cut ends, solved exactly
-//! (an active set over the ends' corners).
+//! of the wall and the blade's contact with their cut ends, solved exactly (an active set
+//! over the ends' corners), frictionless or with the faces' friction ([`BladeFaces`]: a
+//! fixed point of tangential springs over the active set).
 //!
 //! What it leaves to the rapier model (the scorer escalates): a blade that touches a
 //! neighbouring wall (contact beyond the cut ends), and a plunge that bends a wall past
@@ -13,7 +14,7 @@
 use super::frame::{element_stiffness, end_forces, Element, Factored, Frame, FrameError};
 use super::material::{Material, Section};
 use super::network::{point_at, sub_polyline, Support};
-use super::plunge::{Knife, NodeLoad, PlungeResult};
+use super::plunge::{cutting_force_n, BladeFaces, Knife, NodeLoad, PlungeResult};
 use super::region::RegionError;
 use scenes::block::Block;
 use scenes::geom::{polyline_length, Vec2};
@@ -624,7 +625,8 @@ pub fn blade_touches(
 
 /// The plunge at arc length `s_mm` along the surroundings' wall, the blade's long axis at
 /// `knife_rad` (block frame). The surroundings must carry the touches of this plunge
-/// ([`blade_touches`]): they are pressed as the blade's face reaches them.
+/// ([`blade_touches`]): they are pressed as the blade's face reaches them. The faces'
+/// friction is `faces`' ([`BladeFaces`]).
 pub fn plunge_fast(
     sur: &Surroundings,
     block: &Block,
@@ -632,6 +634,7 @@ pub fn plunge_fast(
     s_mm: f64,
     knife_rad: f64,
     knife: &Knife,
+    faces: &BladeFaces,
 ) -> Result<FastPlunge, FastError> {
     let wall = sur.wall;
     let w = &block.walls[wall];
@@ -659,7 +662,8 @@ pub fn plunge_fast(
         lambda,
         converged,
         iterations,
-    } = solve_contacts(&k, &contacts);
+        face_stiffness,
+    } = solve_with_friction(&k, &contacts, blade, faces, knife);
     let Pieces {
         points,
         elements,
@@ -670,9 +674,18 @@ pub fn plunge_fast(
     let mut loads = [(Vec2::ZERO, 0.0f64); 2];
     let mut energy = 0.0;
     let mut collateral = Vec::new();
+    let mut knife_force = cutting_force_n(material, sec.thickness_mm, side);
+    let mut face_friction = 0.0;
     for (i, c) in contacts.iter().enumerate() {
-        let f = c.n * lambda[i];
-        energy += 0.5 * lambda[i] * c.gap;
+        let slide = blade.dot(Vec2::new(u[3 * c.point], u[3 * c.point + 1]));
+        let f = c.n * lambda[i] - blade * (face_stiffness[i] * slide);
+        if faces.friction > 0.0 {
+            let (plan, plunge) = faces.friction_split_n(lambda[i], slide, knife);
+            face_friction += plan;
+            knife_force += plunge;
+        } else {
+            energy += 0.5 * lambda[i] * c.gap;
+        }
         if c.what < 2 {
             let node = points[c.what];
             loads[c.what].0 = loads[c.what].0 + f;
@@ -683,6 +696,12 @@ pub fn plunge_fast(
                 force_n: lambda[i].max(0.0),
             });
         }
+    }
+    if faces.friction > 0.0 {
+        // With friction the faces do work the walls do not store: the walls' energy is
+        // ½·uᵀ·K·u.
+        let uv = nalgebra::DVector::from_column_slice(&u);
+        energy = 0.5 * uv.dot(&(&k * &uv));
     }
     // The cut wall's largest displacement (its nodes and pieces).
     let peak = [0usize, 1]
@@ -736,6 +755,8 @@ pub fn plunge_fast(
             yielded_hinges: yielded,
             max_moment_ratio: ratio,
             slip_utilisation,
+            knife_force_n: knife_force,
+            face_friction_n: face_friction,
             converged,
             steps: iterations,
         },
@@ -912,7 +933,8 @@ fn assemble(sur: &Surroundings, pieces: &Pieces, elem: &Element) -> nalgebra::DM
     k
 }
 
-/// A frictionless contact: point `point` must move at least `gap` along `n`.
+/// A contact: point `point` must move at least `gap` along `n` (the faces' friction is
+/// added by [`solve_with_friction`]).
 struct Contact {
     point: usize,
     n: Vec2,
@@ -958,12 +980,81 @@ fn blade_contacts(
     contacts
 }
 
-/// The contact problem's solution: displacements, contact forces (≥ 0 where active).
+/// The contact problem's solution: displacements, contact forces (≥ 0 where active), and
+/// the faces' friction as a tangential stiffness at each contact.
 struct Solved {
     u: Vec<f64>,
     lambda: Vec<f64>,
     converged: bool,
     iterations: usize,
+    face_stiffness: Vec<f64>,
+}
+
+/// Fixed-point rounds of the faces' friction, and the change of its stiffness between
+/// rounds (relative to the largest) that ends them.
+const FRICTION_ROUNDS: usize = 60;
+const FRICTION_TOLERANCE: f64 = 1e-6;
+
+/// [`solve_contacts`] with the blade's faces' friction ([`BladeFaces`]): at each contact
+/// a spring along the face (`along`) of stiffness μ·N/√(s² + H²), which is the friction's
+/// plan-view part μ·N·s/√(s² + H²) against the slide `s`; solved by fixed point (N and s
+/// from the last round, half a step at a time), frictionless when μ = 0.
+fn solve_with_friction(
+    k: &nalgebra::DMatrix<f64>,
+    contacts: &[Contact],
+    along: Vec2,
+    faces: &BladeFaces,
+    knife: &Knife,
+) -> Solved {
+    let first = solve_contacts(k, contacts);
+    if faces.friction <= 0.0 || !first.converged {
+        return first;
+    }
+    let h = faces.bevel_height_mm(knife);
+    let slide = |u: &[f64], c: &Contact| along.x * u[3 * c.point] + along.y * u[3 * c.point + 1];
+    let mut kt = vec![0.0; contacts.len()];
+    let mut solved = first;
+    let mut iterations = solved.iterations;
+    let mut settled = false;
+    for _ in 0..FRICTION_ROUNDS {
+        let target: Vec<f64> = contacts
+            .iter()
+            .zip(&solved.lambda)
+            .map(|(c, &l)| faces.friction * l.max(0.0) / slide(&solved.u, c).hypot(h))
+            .collect();
+        let scale = target.iter().chain(&kt).fold(1e-12f64, |a, &b| a.max(b));
+        let change = target
+            .iter()
+            .zip(&kt)
+            .map(|(t, k)| (t - k).abs())
+            .fold(0.0, f64::max);
+        if change <= FRICTION_TOLERANCE * scale {
+            settled = true;
+            break;
+        }
+        for (k_old, t) in kt.iter_mut().zip(&target) {
+            *k_old = 0.5 * (*k_old + t);
+        }
+        let mut kf = k.clone();
+        for (c, &kc) in contacts.iter().zip(&kt) {
+            let d = [3 * c.point, 3 * c.point + 1];
+            let b = [along.x, along.y];
+            for i in 0..2 {
+                for j in 0..2 {
+                    kf[(d[i], d[j])] += kc * b[i] * b[j];
+                }
+            }
+        }
+        solved = solve_contacts(&kf, contacts);
+        iterations += solved.iterations;
+        if !solved.converged {
+            break;
+        }
+    }
+    solved.converged &= settled;
+    solved.iterations = iterations;
+    solved.face_stiffness = kt;
+    solved
 }
 
 /// Solves `k·u = f` with the contacts by an active set: every contact touches to begin
@@ -1025,6 +1116,7 @@ fn solve_contacts(k: &nalgebra::DMatrix<f64>, contacts: &[Contact]) -> Solved {
         lambda,
         converged,
         iterations,
+        face_stiffness: vec![0.0; contacts.len()],
     }
 }
 

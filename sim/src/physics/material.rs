@@ -22,6 +22,16 @@ pub struct Material {
     pub bond_strength_n_per_mm: f64,
     /// Node bond peel strength as a moment per mm of block height, N·mm/mm.
     pub bond_peel_n_mm_per_mm: f64,
+    /// Work to part the foil per area of cut, N/mm (= kJ/m²): the knife's cutting edge
+    /// needs this times the foil's thickness along the blade to go down through a wall
+    /// ([`super::plunge::cutting_force_n`]). A nominal value (the project's references
+    /// give none); measure yours as the knife's force over the foil it crosses.
+    #[serde(default = "nominal_cutting_resistance")]
+    pub cutting_resistance_n_per_mm: f64,
+}
+
+fn nominal_cutting_resistance() -> f64 {
+    Material::aluminium().cutting_resistance_n_per_mm
 }
 
 impl Material {
@@ -34,6 +44,7 @@ impl Material {
             density_g_per_mm3: 2.68e-3,
             bond_strength_n_per_mm: 2.0,
             bond_peel_n_mm_per_mm: 0.25,
+            cutting_resistance_n_per_mm: 20.0,
         }
     }
 
@@ -46,6 +57,7 @@ impl Material {
             density_g_per_mm3: 0.9e-3,
             bond_strength_n_per_mm: 1.0,
             bond_peel_n_mm_per_mm: 0.12,
+            cutting_resistance_n_per_mm: 8.0,
         }
     }
 

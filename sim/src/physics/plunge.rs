@@ -35,6 +35,69 @@ impl Default for PlungeSteps {
     }
 }
 
+/// The blade's faces against the foil: their friction, and the bevel over which each face
+/// opens the cut while the blade moves down.
+///
+/// A face slides down the foil as fast as the blade plunges, and sideways (in plan view)
+/// only as far as the cut end slides along it while the bevel opens the cut: over the
+/// bevel's height H = (blade thickness / 2) / tan(bevel) the end is pushed out by the
+/// blade's half thickness and slides `s` along the face. Coulomb friction acts against
+/// the whole sliding, so its plan-view part is μ·N·s/√(s² + H²) against the slide
+/// (a tangential spring μ·N/H for small slides, μ·N for large ones) and the rest,
+/// μ·N·H/√(s² + H²), acts on the blade's plunge. A square blade pushes a cut end straight
+/// out (s ≈ 0, no plan-view friction); a turned one makes it slide, and friction holds
+/// it back.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BladeFaces {
+    /// Coulomb friction of the blade's faces on the foil (0: frictionless). Nominal: the
+    /// project's references give none (dry tool steel on aluminium is ≈ 0.5 in handbook
+    /// tables); measure yours.
+    pub friction: f64,
+    /// Each face's bevel to the blade's mid-plane, degrees (a 30° edge: 15°).
+    pub bevel_deg: f64,
+}
+
+impl Default for BladeFaces {
+    /// Frictionless faces on a 15° bevel: the scorer's default until a friction is
+    /// measured.
+    fn default() -> Self {
+        BladeFaces {
+            friction: 0.0,
+            bevel_deg: 15.0,
+        }
+    }
+}
+
+impl BladeFaces {
+    /// The height over which a face opens the cut by the blade's half thickness, mm.
+    pub fn bevel_height_mm(&self, knife: &Knife) -> f64 {
+        let tan = self.bevel_deg.clamp(1.0, 89.0).to_radians().tan();
+        0.5 * knife.thickness_mm / tan
+    }
+
+    /// A face pressing a cut end with `normal_n` that slides `slide_mm` along it: the
+    /// friction's plan-view part (against the slide, N) and its part on the plunge (N).
+    pub fn friction_split_n(&self, normal_n: f64, slide_mm: f64, knife: &Knife) -> (f64, f64) {
+        let f = self.friction * normal_n.max(0.0);
+        let h = self.bevel_height_mm(knife);
+        let r = slide_mm.hypot(h);
+        (f * slide_mm.abs() / r, f * h / r)
+    }
+}
+
+/// The cutting edge's force to part a foil of thickness `wall_thickness_mm`, crossed by
+/// a blade turned `cos_turn` (the cosine of its angle from square) from it, N: the work
+/// per area of cut times the area parted per mm of plunge (the foil's thickness along
+/// the blade, t / cos θ).
+pub fn cutting_force_n(
+    material: &super::material::Material,
+    wall_thickness_mm: f64,
+    cos_turn: f64,
+) -> f64 {
+    material.cutting_resistance_n_per_mm * wall_thickness_mm / cos_turn.abs().max(1e-3)
+}
+
 /// Calm steps in a row (each changing the cut wall's deflection by less than a tenth of
 /// the settle tolerance) that end a plunge's hold on the hold-down.
 const CALM_STEPS: usize = 3;
@@ -79,6 +142,15 @@ pub struct PlungeResult {
     /// the hold-down; 0 without one).
     #[serde(default)]
     pub slip_utilisation: f64,
+    /// The knife's force on the plunge from this wall, N: the cutting edge parting the
+    /// foil ([`cutting_force_n`]) and the friction of its faces along the plunge
+    /// ([`BladeFaces`]; frictionless on the rapier models).
+    #[serde(default)]
+    pub knife_force_n: f64,
+    /// The blade faces' plan-view friction on the cut ends and the walls they press, N
+    /// (summed over the contacts; 0 on the rapier models, whose blade is frictionless).
+    #[serde(default)]
+    pub face_friction_n: f64,
     /// Whether the solve reached equilibrium (and stayed finite). When false the numbers
     /// are the last state reached, not an answer.
     pub converged: bool,
@@ -102,6 +174,8 @@ impl PlungeResult {
 
 /// Plunges the blade at `at` (network frame) with its long axis at `angle_rad` into wall
 /// `cut_wall` (an index into the network's walls), which the network must model as cut.
+/// The blade's faces are frictionless (the fast model's [`BladeFaces`] are not modelled
+/// here).
 pub fn plunge(
     net: &mut Network,
     cut_wall: usize,
@@ -132,6 +206,8 @@ pub fn plunge(
     );
     let height = net.spec.height_mm;
     let mat = net.spec.material.clone();
+    let cut_thickness_mm = net.spec.foil_mm * if spec.double { 2.0 } else { 1.0 };
+    let cut_tangent = super::network::point_at(&spec.points, cut_s).1;
     let mut finite = true;
     let mut peak = 0.0f64;
     let mut loads = [(Vec2::ZERO, 0.0), (Vec2::ZERO, 0.0)];
@@ -286,6 +362,12 @@ pub fn plunge(
         yielded_hinges: net.springs.iter().filter(|s| s.rest_rad != 0.0).count(),
         max_moment_ratio: moment_ratio,
         slip_utilisation: slip,
+        knife_force_n: cutting_force_n(
+            &mat,
+            cut_thickness_mm,
+            Vec2::from_angle(angle_rad).perp().dot(cut_tangent),
+        ),
+        face_friction_n: 0.0,
         converged: finite && last_change <= stepping.settle_tolerance,
         steps,
     }

@@ -11,7 +11,7 @@
 use super::fast::{blade_touches, plunge_fast, FastError, FastOptions, Surroundings};
 use super::material::Material;
 use super::network::Network;
-use super::plunge::{plunge, Knife, PlungeResult, PlungeSteps};
+use super::plunge::{plunge, BladeFaces, Knife, PlungeResult, PlungeSteps};
 use super::region::{arc_length_of, around_cut_cached, FarFieldCache, RegionOptions};
 use planner::scorer::{Candidate, CutScorer};
 use rayon::prelude::*;
@@ -74,6 +74,9 @@ pub struct PhysicsScorer<'b> {
     pub index: BlockIndex<'b>,
     pub material: Material,
     pub knife: Knife,
+    /// The blade's faces on the foil: their friction and bevel (the fast model's; the
+    /// rapier models' blade is frictionless).
+    pub faces: BladeFaces,
     /// How the rapier models step a plunge.
     pub steps: PlungeSteps,
     /// The fast model every candidate runs.
@@ -116,6 +119,7 @@ impl<'b> PhysicsScorer<'b> {
             index: BlockIndex::new(block),
             material: Material::of(block.material),
             knife,
+            faces: BladeFaces::default(),
             steps: PlungeSteps::default(),
             fast,
             weights: DamageWeights::default(),
@@ -205,7 +209,15 @@ impl<'b> PhysicsScorer<'b> {
                 sur
             }
         };
-        let fp = plunge_fast(&sur, block, &self.material, s, knife_rad, &self.knife)?;
+        let fp = plunge_fast(
+            &sur,
+            block,
+            &self.material,
+            s,
+            knife_rad,
+            &self.knife,
+            &self.faces,
+        )?;
         let damage = self.damage(&fp.result, Model::Fast);
         let score = CutScore {
             wall,
