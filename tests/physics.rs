@@ -1880,3 +1880,90 @@ fn the_blade_faces_load_a_turned_cut_more_than_a_square_one_and_friction_holds_t
         assert!(err.contains(value) && err.contains("must be"), "{err}");
     }
 }
+
+/// What a plunge leaves for the next one: a permanent set (walls bent past yield) and
+/// opened bonds. On the plans the planner makes neither happens, on rapier on the
+/// hold-down or on the fast model, so there is nothing to carry from plunge to plunge
+/// there; random plunges (any place along any wall, turned up to 45°) show the models do
+/// produce both where a cut is bad.
+#[test]
+fn planned_cuts_leave_no_permanent_set_and_open_no_bond_for_the_next_plunge() {
+    let mut random = (0usize, 0usize, 0usize, 0usize);
+    let mut planned = (0usize, 0.0f64);
+    for (preset, seed, scale) in [
+        (Preset::Typical, 3u64, 0.3),
+        (Preset::Harsh, 4, 0.4),
+        (Preset::Regular, 5, 0.4),
+    ] {
+        let block = generate(&preset.params(), 260.0, 200.0, seed)
+            .expect("generate")
+            .block;
+        let small = scenes::shapes::builtin("panel_rounded")
+            .expect("shape")
+            .transformed(|p| p * scale);
+        let geometric = planner::scorer::GeometricScorer {
+            optimal_node_distance_mm: 0.75,
+        };
+        let plan =
+            planner::plan(&block, &small, &planner::Settings::default(), &geometric).expect("plan");
+        let plunges: Vec<scorer::PlungeAt> =
+            plan.cuts.iter().map(scorer::PlungeAt::from).collect();
+        let sc = scorer::PhysicsScorer::new(&block, Knife::default());
+        for model in [scorer::PlungeModel::Held, scorer::PlungeModel::Fast] {
+            let run = sc
+                .simulate_in_order(&plunges, model, false, &|_, _| {}, &|| false)
+                .expect("not cancelled");
+            for p in &run {
+                for w in &p.walls {
+                    let r = &w.result;
+                    assert!(r.converged, "{preset:?} plunge {} ({model:?}): {r:?}", p.plunge);
+                    assert!(
+                        r.set_walls.is_empty() && r.yielded_hinges == 0 && r.max_moment_ratio <= 1.0,
+                        "{preset:?} plunge {} ({model:?}) left a set: {r:?}",
+                        p.plunge
+                    );
+                    assert!(
+                        r.max_bond_utilisation() < 1.0,
+                        "{preset:?} plunge {} ({model:?}) opened a bond: {r:?}",
+                        p.plunge
+                    );
+                    planned.0 += 1;
+                    planned.1 = planned.1.max(r.max_bond_utilisation());
+                }
+            }
+        }
+        // Bad plunges, on the fast model: the ones past yield, opening a bond, touching
+        // a neighbour.
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        let mut uniform = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..300 {
+            let w = ((uniform() * block.walls.len() as f64) as usize).min(block.walls.len() - 1);
+            let wall = &block.walls[w];
+            let len = wall.length_mm();
+            let (s, turn) = (0.3 + uniform() * (len - 0.6), uniform() * 90.0 - 45.0);
+            if len < 2.0 {
+                continue;
+            }
+            let (p, t) = sim::physics::network::point_at(&wall.points, s);
+            let knife = t.perp().angle() + turn.to_radians();
+            let Ok(f) = sc.simulate_fast(w, p, knife, &Default::default()) else {
+                continue;
+            };
+            random.0 += 1;
+            random.1 += usize::from(f.result.max_moment_ratio > 1.0);
+            random.2 += usize::from(f.result.max_bond_utilisation() > 1.0);
+            random.3 += usize::from(!f.result.collateral.is_empty());
+        }
+    }
+    eprintln!(
+        "planned: {} walls on both models, none set, worst bond utilisation {:.3}; random: {} plunges, {} past the plastic moment, {} opening a bond, {} touching a neighbour",
+        planned.0, planned.1, random.0, random.1, random.2, random.3
+    );
+    assert!(planned.0 >= 300, "{planned:?}");
+    assert!(random.1 + random.2 > 0, "the models never yield or open: {random:?}");
+}

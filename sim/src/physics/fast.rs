@@ -757,6 +757,7 @@ pub fn plunge_fast(
             slip_utilisation,
             knife_force_n: knife_force,
             face_friction_n: face_friction,
+            set_walls: Vec::new(),
             converged,
             steps: iterations,
         },

@@ -151,6 +151,10 @@ pub struct PlungeResult {
     /// (summed over the contacts; 0 on the rapier models, whose blade is frictionless).
     #[serde(default)]
     pub face_friction_n: f64,
+    /// Walls other than the cut one that the plunge left bent past yield (rapier): each
+    /// wall's block index and its largest permanent hinge angle, radians.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub set_walls: Vec<(usize, f64)>,
     /// Whether the solve reached equilibrium (and stayed finite). When false the numbers
     /// are the last state reached, not an answer.
     pub converged: bool,
@@ -368,6 +372,14 @@ pub fn plunge(
             Vec2::from_angle(angle_rad).perp().dot(cut_tangent),
         ),
         face_friction_n: 0.0,
+        set_walls: {
+            let mut set: std::collections::BTreeMap<usize, f64> = Default::default();
+            for sp in net.springs.iter().filter(|sp| sp.rest_rad != 0.0 && sp.wall != cut_wall) {
+                let e = set.entry(net.spec.walls[sp.wall].tag).or_default();
+                *e = e.max(sp.rest_rad.abs());
+            }
+            set.into_iter().collect()
+        },
         converged: finite && last_change <= stepping.settle_tolerance,
         steps,
     }
