@@ -1906,8 +1906,7 @@ fn planned_cuts_leave_no_permanent_set_and_open_no_bond_for_the_next_plunge() {
         };
         let plan =
             planner::plan(&block, &small, &planner::Settings::default(), &geometric).expect("plan");
-        let plunges: Vec<scorer::PlungeAt> =
-            plan.cuts.iter().map(scorer::PlungeAt::from).collect();
+        let plunges: Vec<scorer::PlungeAt> = plan.cuts.iter().map(scorer::PlungeAt::from).collect();
         let sc = scorer::PhysicsScorer::new(&block, Knife::default());
         for model in [scorer::PlungeModel::Held, scorer::PlungeModel::Fast] {
             let run = sc
@@ -1916,9 +1915,15 @@ fn planned_cuts_leave_no_permanent_set_and_open_no_bond_for_the_next_plunge() {
             for p in &run {
                 for w in &p.walls {
                     let r = &w.result;
-                    assert!(r.converged, "{preset:?} plunge {} ({model:?}): {r:?}", p.plunge);
                     assert!(
-                        r.set_walls.is_empty() && r.yielded_hinges == 0 && r.max_moment_ratio <= 1.0,
+                        r.converged,
+                        "{preset:?} plunge {} ({model:?}): {r:?}",
+                        p.plunge
+                    );
+                    assert!(
+                        r.set_walls.is_empty()
+                            && r.yielded_hinges == 0
+                            && r.max_moment_ratio <= 1.0,
                         "{preset:?} plunge {} ({model:?}) left a set: {r:?}",
                         p.plunge
                     );
@@ -1965,5 +1970,8 @@ fn planned_cuts_leave_no_permanent_set_and_open_no_bond_for_the_next_plunge() {
         planned.0, planned.1, random.0, random.1, random.2, random.3
     );
     assert!(planned.0 >= 300, "{planned:?}");
-    assert!(random.1 + random.2 > 0, "the models never yield or open: {random:?}");
+    assert!(
+        random.1 + random.2 > 0,
+        "the models never yield or open: {random:?}"
+    );
 }

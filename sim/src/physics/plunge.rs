@@ -374,7 +374,11 @@ pub fn plunge(
         face_friction_n: 0.0,
         set_walls: {
             let mut set: std::collections::BTreeMap<usize, f64> = Default::default();
-            for sp in net.springs.iter().filter(|sp| sp.rest_rad != 0.0 && sp.wall != cut_wall) {
+            for sp in net
+                .springs
+                .iter()
+                .filter(|sp| sp.rest_rad != 0.0 && sp.wall != cut_wall)
+            {
                 let e = set.entry(net.spec.walls[sp.wall].tag).or_default();
                 *e = e.max(sp.rest_rad.abs());
             }
