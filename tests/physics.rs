@@ -1975,3 +1975,59 @@ fn planned_cuts_leave_no_permanent_set_and_open_no_bond_for_the_next_plunge() {
         "the models never yield or open: {random:?}"
     );
 }
+
+/// Where the blade overlaps a neighbouring wall at rest, rapier on the hold-down does not
+/// follow the fast model (its contact pushes the neighbour along the least overlap, not
+/// along the blade's face): measured on four such cuts of a typical block. The scorer's
+/// escalation keeps the fast model's answer for them, even past the plastic moment.
+#[test]
+fn rapier_is_not_handed_a_blade_that_presses_a_neighbour() {
+    let block = generate(&Preset::Typical.params(), 260.0, 200.0, 3)
+        .expect("generate")
+        .block;
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
+    let mut far_off = 0;
+    let mut beyond = 0;
+    for (w, s, turn_deg) in [
+        (460usize, 0.34, 42.3f64),
+        (37, 0.50, 44.2),
+        (288, 9.67, 37.3),
+        (556, 9.66, 44.9),
+    ] {
+        let wall = &block.walls[w];
+        let (p, t) = sim::physics::network::point_at(&wall.points, s);
+        let knife = t.perp().angle() + turn_deg.to_radians();
+        let fast = sc
+            .simulate_fast(w, p, knife, &Default::default())
+            .expect("fast");
+        assert!(
+            !fast.result.collateral.is_empty() && fast.result.converged,
+            "wall {w}: the blade should press a neighbour: {:?}",
+            fast.result
+        );
+        let held = sc
+            .simulate_held(w, p, knife, &Default::default())
+            .expect("held");
+        let ratio = held.result.peak_deflection_mm / fast.result.peak_deflection_mm;
+        eprintln!(
+            "wall {w}: fast {:.3} mm, rapier {:.3} mm (settled {}), fast moment ratio {:.2}",
+            fast.result.peak_deflection_mm,
+            held.result.peak_deflection_mm,
+            held.result.converged,
+            fast.result.max_moment_ratio
+        );
+        far_off += usize::from(!held.result.converged || !(0.5..2.0).contains(&ratio));
+        let escalating = sc
+            .simulate_escalating(w, p, knife, &Default::default())
+            .expect("escalating");
+        beyond += usize::from(scorer::beyond_linear(&fast.result).is_some());
+        assert_eq!(escalating.model, scorer::Model::Fast, "wall {w}");
+        // (Debug: a linear model past yield gives NaN for the set, and NaN ≠ NaN.)
+        assert_eq!(format!("{escalating:?}"), format!("{fast:?}"), "wall {w}");
+    }
+    assert_eq!(
+        far_off, 4,
+        "rapier followed some of them: mend it and escalate again"
+    );
+    assert!(beyond >= 2, "{beyond} of the four go past the linear model");
+}

@@ -596,7 +596,7 @@ impl Console {
                 self.session.map = Some(LoadedBlock {
                     block,
                     path,
-                    source: "scanned (twin camera)".into(),
+                    source: format!("scanned (twin camera, carried by {})", report.moved_by),
                 });
                 self.session.forget_plan();
             }

@@ -233,7 +233,9 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
             Outcome::Pattern(spec, pattern)
         }
         Task::Scan(r) => {
-            let report = workflows::scan::scan(&r, progress)?;
+            // Over the link the console holds, when it has connected (the camera rides on
+            // that machine); else on a twin of its own.
+            let report = workflows::scan::scan_on(&mut held(), &r, progress)?;
             let path = r
                 .output
                 .clone()

@@ -645,4 +645,26 @@ fn the_in_process_twin_stays_between_steps_and_a_held_jog_moves_until_let_go() {
         "{:?}",
         again.work_mm
     );
+    // A scan goes over the same link: the held twin carries the camera (not a twin of
+    // the scan's own), and stands where the scan left it.
+    click(&mut h, "Generate block");
+    run_until(&mut h, "the block", |c| {
+        c.session.block.is_some() && !c.busy()
+    });
+    click(&mut h, "Load pattern");
+    run_until(&mut h, "the pattern", |c| {
+        c.session.pattern.is_some() && !c.busy()
+    });
+    click(&mut h, "Scan (twin camera)");
+    run_until(&mut h, "the scan", |c| c.session.map.is_some() && !c.busy());
+    let source = h.state().session.map.as_ref().expect("map").source.clone();
+    assert!(source.contains("held link"), "{source}");
+    click(&mut h, "Connect");
+    run_until(&mut h, "connect", |c| !c.busy());
+    let after = h.state().controller.clone().expect("report");
+    assert!(
+        (after.work_mm[0] - again.work_mm[0]).abs() > 1.0,
+        "the held twin did not carry the camera: {:?}",
+        after.work_mm
+    );
 }

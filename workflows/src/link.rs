@@ -47,6 +47,11 @@ impl Link {
         self.held.as_ref().is_some_and(|h| h.info.is_some())
     }
 
+    /// The held machine, if any.
+    pub(crate) fn held_mut(&mut self) -> Option<&mut Held> {
+        self.held.as_mut()
+    }
+
     /// Closes the link (the port is released; the twin is dropped).
     pub fn close(&mut self) {
         self.held = None;

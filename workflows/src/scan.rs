@@ -3,6 +3,7 @@
 //! of a checkerboard.
 
 use crate::error::{load_block, read_json, refuse, write_file};
+use crate::link::Link;
 use crate::machine::{twin_controller, RecordRequest};
 use crate::progress::{Progress, Step, WarnOnce};
 use crate::settings::SettingsSource;
@@ -170,6 +171,9 @@ pub struct ScanReport {
     pub output: Option<PathBuf>,
     pub frame: &'static str,
     pub picture: Option<PathBuf>,
+    /// What carried the camera: the machine twin, the controller on a port, the link a
+    /// session holds, or none (saved frames).
+    pub moved_by: String,
     /// The recognised map.
     #[serde(skip)]
     pub map: Block,
@@ -177,8 +181,41 @@ pub struct ScanReport {
     what: String,
 }
 
-/// Scans the block.
+/// Scans the block (the CLI's `scan`: a machine of its own, homed first).
 pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
+    scan_with(None, r, progress)
+}
+
+/// [`scan`] on the machine a session holds ([`Link`], the console's connection). Where
+/// the link has connected, the camera is carried by that machine: the held twin, or the
+/// controller on its port, which is not opened again (an Arduino's GRBL would restart and
+/// forget it was homed). It is homed only if it is locked (in alarm), as a job's runner
+/// does; the request then gives no `port` of its own. Without a connected link it is
+/// [`scan`]. A step that fails on a machine that no longer answers closes a port's link.
+pub fn scan_on(link: &mut Link, r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
+    let result = scan_with(Some(link), r, progress);
+    if result.is_err() {
+        crate::link::settle(link);
+    }
+    result
+}
+
+fn scan_with(
+    link: Option<&mut Link>,
+    r: &ScanRequest,
+    progress: &dyn Progress,
+) -> Result<ScanReport> {
+    let link = link.filter(|l| l.connected());
+    if let (Some(l), Some(port)) = (&link, &r.port) {
+        refuse!(
+            "--port {port}: the scan goes over the link the session holds ({}); leave out --port, or disconnect first",
+            l.target().map_or_else(String::new, describe_target)
+        );
+    }
+    let held_port = link
+        .as_ref()
+        .and_then(|l| l.target())
+        .is_some_and(|t| matches!(t, crate::machine::Target::Port { .. }));
     let m = r.settings.load()?.machine;
     let block = r.block.as_deref().map(load_block).transpose()?;
     if r.camera == ScanCamera::Twin && block.is_none() {
@@ -187,7 +224,7 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
     if r.report && block.is_none() {
         refuse!("--report compares with the block: give it (--block block.json)");
     }
-    if matches!(r.camera, ScanCamera::Device(_)) && r.port.is_none() {
+    if matches!(r.camera, ScanCamera::Device(_)) && r.port.is_none() && !held_port {
         refuse!(
             "--device: a real camera is carried by the real machine; give its controller's --port"
         );
@@ -349,29 +386,52 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
     // machine twin in process, or the controller on the port; saved frames need no machine.
     let mut twin;
     let mut serial;
-    let machine: Option<&mut dyn Machine> = match (&r.port, &r.camera) {
-        (_, ScanCamera::Frames(_)) => None,
-        (Some(port), _) => {
-            let mut cfg = SerialConfig::new(port);
-            cfg.baud = r.baud;
-            serial = SerialMachine::new(cfg);
-            Some(&mut serial)
+    let mut lent;
+    let moved_by = match (&link, &r.port, &r.camera) {
+        (_, _, ScanCamera::Frames(_)) => "none (saved frames)".to_string(),
+        (Some(l), _, _) => format!(
+            "the held link ({})",
+            l.target().map_or_else(String::new, describe_target)
+        ),
+        (None, Some(port), _) => format!("the controller on {port}"),
+        (None, None, _) => "the machine twin".to_string(),
+    };
+    let from_link = link.is_some() && !matches!(r.camera, ScanCamera::Frames(_));
+    let machine: Option<&mut dyn Machine> = match (link, &r.port, &r.camera) {
+        (_, _, ScanCamera::Frames(_)) => None,
+        (Some(l), _, _) => {
+            let held = l
+                .held_mut()
+                .ok_or_else(|| Error::Request("the link holds no machine".into()))?;
+            lent = held.connected()?;
+            Some(&mut lent)
         }
-        (None, _) => {
-            twin = TwinMachine::new(twin_controller(
-                &m,
-                Default::default(),
-                None,
-                Faults::default(),
-            ));
-            Some(&mut twin)
-        }
+        (None, port, camera) => match (port, camera) {
+            (Some(port), _) => {
+                let mut cfg = SerialConfig::new(port);
+                cfg.baud = r.baud;
+                serial = SerialMachine::new(cfg);
+                Some(&mut serial)
+            }
+            (None, _) => {
+                twin = TwinMachine::new(twin_controller(
+                    &m,
+                    Default::default(),
+                    None,
+                    Faults::default(),
+                ));
+                Some(&mut twin)
+            }
+        },
     };
     let ms = &m;
     let mut mover = match machine {
         Some(machine) => {
             machine.connect()?;
-            machine.home()?;
+            // A held machine stays where the operator left it unless it is locked.
+            if !from_link || machine.status()?.state == driver::grbl::State::Alarm {
+                machine.home()?;
+            }
             Some(move |centre: Vec2| -> Result<(), driver::MachineError> {
                 let head = ms.head_for_camera(centre, 0.0);
                 machine.command(&planner::gcode::rapid_to(head, ms.safe_z_mm, 0.0))
@@ -525,6 +585,7 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
             "machine coordinates"
         },
         picture: r.picture.clone(),
+        moved_by,
         map: scanned,
         what: match (&r.camera, &r.block) {
             (ScanCamera::Frames(d), _) => format!("the frames saved in {}", d.display()),
@@ -533,6 +594,14 @@ pub fn scan(r: &ScanRequest, progress: &dyn Progress) -> Result<ScanReport> {
             (ScanCamera::Twin, None) => "the block".into(),
         },
     })
+}
+
+/// The machine a link holds, in words.
+fn describe_target(t: &crate::machine::Target) -> String {
+    match t {
+        crate::machine::Target::Twin { .. } => "the machine twin".into(),
+        crate::machine::Target::Port { port, baud } => format!("{port} at {baud} baud"),
+    }
 }
 
 /// A camera whose every frame is also handed to [`Progress::camera_frame`] as it is
@@ -608,6 +677,7 @@ impl std::fmt::Display for ScanReport {
             self.double_walls,
             self.unknown_regions
         )?;
+        writeln!(f, "  the camera carried by {}", self.moved_by)?;
         match (&self.optics, &self.height) {
             (_, Some(h)) => writeln!(
                 f,

@@ -697,3 +697,90 @@ fn a_held_link_keeps_the_twin_as_the_last_step_left_it_and_runs_the_job_there() 
     link.close();
     assert!(link.target().is_none());
 }
+
+#[test]
+fn a_scan_on_a_held_link_carries_the_camera_on_that_machine() {
+    use crate::controller::{connect_on, ConnectRequest, MachineAction};
+    use crate::link::Link;
+    use crate::scan::{scan, scan_on, ScanRequest, TwinScene};
+    let dir = scratch("scan-on-link");
+    let quiet = Quiet::default();
+    let block = dir.join("block.json");
+    generate(
+        &GenerateRequest {
+            seed: 2,
+            size_mm: [120.0, 100.0],
+            output: block.clone(),
+            ..Default::default()
+        },
+        &quiet,
+    )
+    .expect("generate");
+    let twin = Target::Twin {
+        speed: 0.0,
+        faults: Default::default(),
+    };
+    let ask = |action| ConnectRequest {
+        target: twin.clone(),
+        action,
+        ..Default::default()
+    };
+    let request = ScanRequest {
+        block: Some(block.clone()),
+        region_mm: Some([10.0, 10.0, 50.0, 40.0]),
+        output: Some(dir.join("map.json")),
+        report: true,
+        twin: TwinScene {
+            optics: driver::scan::scene::Optics::Flat,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    // Without a connected link: a twin of its own, as the CLI's scan.
+    let mut link = Link::default();
+    let own = scan_on(&mut link, &request, &quiet).expect("scan");
+    assert_eq!(own.moved_by, "the machine twin");
+    assert!(link.target().is_none(), "the scan opened no link");
+    // On the held twin: it carries the camera from where the operator left it (homed,
+    // jogged 20 mm along X) and stays connected where the scan ended.
+    connect_on(&mut link, &ask(Some(MachineAction::Home)), &quiet).expect("home");
+    let jog = MachineAction::Jog {
+        axis: 0,
+        distance: 20.0,
+    };
+    let before = connect_on(&mut link, &ask(Some(jog)), &quiet).expect("jog");
+    let held = scan_on(&mut link, &request, &quiet).expect("scan on the link");
+    assert!(held.moved_by.contains("held link"), "{}", held.moved_by);
+    assert_eq!(held.frames, own.frames);
+    let after = connect_on(&mut link, &ask(None), &quiet).expect("status");
+    assert!(link.connected());
+    assert_eq!(after.state.format(), "Idle");
+    let moved = ((after.work_mm[0] - before.work_mm[0]).powi(2)
+        + (after.work_mm[1] - before.work_mm[1]).powi(2))
+    .sqrt();
+    assert!(
+        moved > 5.0,
+        "the held head did not move: {:?} then {:?}",
+        before.work_mm,
+        after.work_mm
+    );
+    // The same map either way (the same twin camera and seed).
+    assert_eq!(held.nodes, own.nodes);
+    // A port of its own while the link is held is refused, and says what to do.
+    let e = scan_on(
+        &mut link,
+        &ScanRequest {
+            port: Some("/dev/ttyUSB0".into()),
+            ..request.clone()
+        },
+        &quiet,
+    )
+    .expect_err("two machines");
+    assert!(e.to_string().contains("leave out --port"), "{e}");
+    assert!(
+        link.connected(),
+        "a refused request leaves the link as it was"
+    );
+    let cli = scan(&request, &quiet).expect("scan");
+    assert_eq!(cli.moved_by, "the machine twin");
+}

@@ -235,7 +235,11 @@ impl<'b> PhysicsScorer<'b> {
 
     /// The fast model's plunge, handed to rapier on the hold-down when the linear model
     /// cannot follow it ([`beyond_linear`]) and [`Self::escalate`] says so; the score
-    /// says why in `escalated`. If rapier cannot take it, the fast model's answer stands.
+    /// says why in `escalated`. If rapier cannot take it, the fast model's answer stands;
+    /// so it does where the blade presses a neighbouring wall (collateral contact): rapier
+    /// pushes an overlapped neighbour along the least overlap, not along the blade's face,
+    /// and on such cuts it slides by millimetres where the fast model moves 0.3 mm
+    /// (`physics::rapier_is_not_handed_a_blade_that_presses_a_neighbour`).
     pub fn simulate_escalating(
         &self,
         wall: usize,
@@ -244,7 +248,9 @@ impl<'b> PhysicsScorer<'b> {
         severed: &BTreeSet<usize>,
     ) -> Result<CutScore, ScoreError> {
         let fast = self.simulate_fast(wall, point, knife_rad, severed)?;
-        let Some(why) = beyond_linear(&fast.result).filter(|_| self.escalate) else {
+        let Some(why) = beyond_linear(&fast.result)
+            .filter(|_| self.escalate && fast.result.collateral.is_empty())
+        else {
             return Ok(fast);
         };
         match self.simulate_held(wall, point, knife_rad, severed) {
