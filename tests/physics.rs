@@ -1966,7 +1966,7 @@ fn planned_cuts_leave_no_permanent_set_and_open_no_bond_for_the_next_plunge() {
         }
     }
     eprintln!(
-        "planned: {} walls on both models, none set, worst bond utilisation {:.3}; random: {} plunges, {} past the plastic moment, {} opening a bond, {} touching a neighbour",
+        "planned: {} wall plunges (each wall on both models), none set, worst bond utilisation {:.3}; random: {} plunges, {} past the plastic moment, {} opening a bond, {} touching a neighbour",
         planned.0, planned.1, random.0, random.1, random.2, random.3
     );
     assert!(planned.0 >= 300, "{planned:?}");
