@@ -5,9 +5,11 @@
 //! over the ends' corners), frictionless or with the faces' friction ([`BladeFaces`]: a
 //! fixed point of tangential springs over the active set).
 //!
-//! What it leaves to the rapier model (the scorer escalates): a blade that touches a
-//! neighbouring wall (contact beyond the cut ends), and a plunge that bends a wall past
-//! its plastic moment (permanent set). What it adds: the lattice far beyond a rapier
+//! What it leaves to the rapier model (the scorer escalates,
+//! [`super::scorer::beyond_linear`]): a plunge that bends a wall past its plastic moment
+//! (permanent set) or slides the hold-down; not one whose blade presses a neighbouring
+//! wall (the pressed points are this model's contacts too, and rapier does not follow an
+//! overlap at rest). What it adds: the lattice far beyond a rapier
 //! region (the surroundings are condensed once per wall, so many rings cost little) and
 //! the hold-down as an elastic foundation under every wall.
 
