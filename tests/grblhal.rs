@@ -123,9 +123,41 @@ impl RealCore {
         machine_on(&self.link)
     }
 
-    /// What the core carried out, from its own step report.
+    /// What the core carried out, from its own step report, as far as it has written it.
+    /// The simulator flushes the report at each 10 ms sample; the line it writes at a
+    /// block's end waits in its buffer for the next sample, so a core standing still has
+    /// not yet said where its last move ended (its last sample may be mid-move).
     pub fn steps(&self) -> Vec<StepSample> {
         read_steps(&self.run.join("step.out"))
+    }
+
+    /// Ends the core as its own program ends, then reads its whole step report: byte
+    /// 0x06 asks the simulator to exit once idle, and on the way out it writes its final
+    /// position and closes the report. For the last word on where the core stopped.
+    pub fn finish(self) -> Vec<StepSample> {
+        use std::io::Write as _;
+        let mut pty = std::fs::OpenOptions::new()
+            .write(true)
+            .open(&self.link)
+            .expect("open the core's pty");
+        pty.write_all(&[0x06]).expect("ask the core to exit");
+        drop(pty);
+        // It waits a second of real time to be sure it is idle, then exits.
+        let t0 = std::time::Instant::now();
+        let proc_stat = PathBuf::from(format!("/proc/{}/stat", self.sim_pid));
+        let gone = || {
+            std::fs::read_to_string(&proc_stat)
+                .map(|s| s.contains(") Z "))
+                .unwrap_or(true)
+        };
+        while !gone() {
+            assert!(
+                t0.elapsed() < Duration::from_secs(20),
+                "the core did not exit within 20 s of 0x06 (not idle?)"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        self.steps()
     }
 }
 
@@ -252,12 +284,7 @@ fn in_work(steps: Vec<StepSample>, offset: [f64; 4]) -> Vec<StepSample> {
         .collect()
 }
 
-/// The core's own last position has the knife at safe Z or above.
-fn assert_knife_up(core: &RealCore, machine: &MachineSettings) {
-    assert_knife_up_in(&core.steps(), machine)
-}
-
-/// ... from its step report.
+/// The core's own last position, from its step report, has the knife at safe Z or above.
 fn assert_knife_up_in(steps: &[StepSample], machine: &MachineSettings) {
     let last = steps.last().copied().expect("steps");
     assert!(
@@ -786,7 +813,7 @@ fn an_error_mid_job_on_the_real_core_stops_knife_up_with_the_cuts_it_made() {
     let done = plunges(&core.steps(), z_bottom);
     assert_eq!(*cuts_done, done.len(), "{err}; the core plunged {done:?}");
     assert!(*cuts_done > 0 && *cuts_done < cuts, "{err}");
-    assert_knife_up(&core, &machine);
+    assert_knife_up_in(&core.finish(), &machine);
 }
 
 #[test]
@@ -965,7 +992,9 @@ fn a_link_lost_and_put_back_with_the_core_running_on_stops_knife_up_with_the_cut
     eprintln!("{err}");
     let _cable = put_back.expect("pulled out").join().expect("put back");
     let journal = Journal::load(&opts.journal).expect("journal");
-    let steps = core.steps();
+    // Ended first: the core stood still since the stop, and its report's last line (where
+    // that last move ended) is written only on the way out.
+    let steps = core.finish();
     let done = plunges(&steps, z_bottom);
     eprintln!(
         "journal: {} done (+{} beyond), state {:?}; the core plunged {} times",

@@ -817,6 +817,33 @@ struct Stop {
     needs_homing: bool,
 }
 
+/// What a standing controller's report says of the lines it carried out, without
+/// reading its position against the path (where a plunge and its retract share a slot,
+/// the position alone cannot tell them apart).
+#[derive(Clone, Copy, Debug, Default)]
+struct LinesKnown {
+    /// Held in a numbered line: the lines before it, exactly.
+    exact: Option<usize>,
+    /// After a lost link (every `ok` counted came before it), an idle controller has run
+    /// every line it acknowledged (a line is acknowledged when planned, and idle the
+    /// planner is empty), and maybe more: those it took after the link went.
+    at_least: usize,
+}
+
+fn lines_known_standing(job: &Job, s: &MachineStatus, acked: usize, lost_link: bool) -> LinesKnown {
+    match s.state {
+        State::Hold { .. } => LinesKnown {
+            exact: s.line.and_then(|n| job.executed_at_line_number(n)),
+            at_least: 0,
+        },
+        State::Idle if lost_link => LinesKnown {
+            exact: None,
+            at_least: acked.min(job.lines.len()),
+        },
+        _ => LinesKnown::default(),
+    }
+}
+
 /// Feed hold, reset, knife up. Every step is tried even when the one before failed.
 /// `lines` = (carried out as last reported, carried out when held (exact), acknowledged,
 /// sent).
@@ -840,8 +867,12 @@ fn safe_stop(
     // After one the position is treated as lost: the resume homes first. A controller
     // that restarted meanwhile (it greeted us) believes a position it never measured: it
     // is not moved at all, not even to raise the knife.
+    // What the controller's report says of the lines carried out, read once it stands.
+    let mut known = LinesKnown::default();
+    let mut lost_link = false;
     if m.status().is_err_and(|e| !e.link_alive()) {
         stop.needs_homing = true;
+        lost_link = true;
         match m.reconnect() {
             Ok(r) if !r.restarted => {}
             _ => return stop,
@@ -874,6 +905,9 @@ fn safe_stop(
                     s.state,
                     State::Hold { complete: true } | State::Idle | State::Alarm
                 );
+                if settled {
+                    known = lines_known_standing(job, &s, acked, lost_link);
+                }
                 st = Some(s);
                 if settled {
                     break;
@@ -895,8 +929,13 @@ fn safe_stop(
     // alarm or a reset, or the link dropped): where the machine stands among the lines
     // sent.
     if held.is_none() {
-        if let Some(k) = job.locate(st.work(), executed, sent.max(executed), start, 0.01) {
+        let from = executed.max(known.at_least);
+        if let Some(k) = known.exact {
             stop.executed = stop.executed.max(k);
+        } else if let Some(k) = job.locate(st.work(), from, sent.max(from), start, 0.01) {
+            stop.executed = stop.executed.max(k);
+        } else {
+            stop.executed = stop.executed.max(known.at_least);
         }
     }
     if st.state == State::Alarm {
@@ -918,4 +957,91 @@ fn safe_stop(
         }
     }
     stop
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use sim::machine::MotionSettings;
+
+    const PROGRAM: &str = "G21 G90 G17 G94\nG0 Z5 A0\nG0 X100 Y100 A0\nG1 Z-12 A0 F9000\nG0 Z5 A0\nG0 X120 Y100 A0\nG1 Z-12 A0 F9000\nG0 Z5 A0\nM2\n";
+
+    fn standing(state: State, at: [f64; 4], line: Option<u32>) -> MachineStatus {
+        MachineStatus {
+            state,
+            mpos: at,
+            wco: [0.0; 4],
+            wco_known: true,
+            planner_free: None,
+            line,
+            feed: 0.0,
+            time_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_controller_held_in_a_retract_has_made_the_cut_its_position_alone_cannot_say() {
+        let m = MachineSettings::default();
+        let mut job =
+            Job::parse("t.nc", PROGRAM, &MotionSettings::for_machine(&m), [0.0; 4]).unwrap();
+        job.numbered = true;
+        let cut = job.cuts[0];
+        // Held 7 mm down, on the way up: the plunge passed the same point on the way down.
+        let at = [100.0, 100.0, -7.0, 0.0];
+        let by_position = job.locate(at, 0, job.lines.len(), [0.0; 4], 0.01).unwrap();
+        assert_eq!(
+            job.cuts_done(by_position),
+            0,
+            "the position reads the plunge"
+        );
+        let held = standing(
+            State::Hold { complete: true },
+            at,
+            Some(cut.retract as u32 + 1),
+        );
+        let known = lines_known_standing(&job, &held, 3, true);
+        assert_eq!(known.exact, Some(cut.retract));
+        assert_eq!(
+            job.cuts_done(known.exact.unwrap()),
+            1,
+            "held in its retract"
+        );
+        // Held in the plunge itself: not made.
+        let held = standing(
+            State::Hold { complete: true },
+            at,
+            Some(cut.plunge as u32 + 1),
+        );
+        let known = lines_known_standing(&job, &held, 3, true);
+        assert_eq!(job.cuts_done(known.exact.unwrap()), 0);
+        // Unnumbered, the report names no line.
+        job.numbered = false;
+        assert_eq!(lines_known_standing(&job, &held, 3, true).exact, None);
+    }
+
+    #[test]
+    fn an_idle_controller_after_a_lost_link_ran_at_least_what_it_acknowledged() {
+        let m = MachineSettings::default();
+        let job = Job::parse("t.nc", PROGRAM, &MotionSettings::for_machine(&m), [0.0; 4]).unwrap();
+        let idle = standing(State::Idle, [100.0, 100.0, 5.0, 0.0], None);
+        let known = lines_known_standing(&job, &idle, 5, true);
+        assert_eq!((known.exact, known.at_least), (None, 5));
+        // Standing where cut 0's retract ends, which is where its plunge began: from the
+        // acknowledged lines on, the position reads the cut made.
+        let k = job
+            .locate(idle.work(), known.at_least, job.lines.len(), [0.0; 4], 0.01)
+            .unwrap();
+        assert_eq!(job.cuts_done(k), 1);
+        let k = job
+            .locate(idle.work(), 0, job.lines.len(), [0.0; 4], 0.01)
+            .unwrap();
+        assert_eq!(
+            job.cuts_done(k),
+            0,
+            "from the start it reads the plunge not made"
+        );
+        // Without a lost link the acknowledgements may include refused lines: no bound.
+        assert_eq!(lines_known_standing(&job, &idle, 5, false).at_least, 0);
+    }
 }
