@@ -730,6 +730,20 @@ pub struct ScanArgs {
     /// Planner settings (TOML) for the machine section (camera offset, block origin).
     #[arg(long)]
     settings: Option<PathBuf>,
+    /// Recognition's white top-hat, mm: what is narrower than it stays (walls, double
+    /// walls, glue fillets), what is wider (uneven light, the walls' faces) goes. A
+    /// narrower one finds matte walls whose faces glow nearly as bright as their edges.
+    #[arg(
+        long,
+        default_value_t = 0.8,
+        value_name = "MM",
+        allow_negative_numbers = true
+    )]
+    tophat_mm: f64,
+    /// The top-hat whose walls' widths tell double walls from single ones, mm (default:
+    /// --tophat-mm).
+    #[arg(long, value_name = "MM", allow_negative_numbers = true)]
+    width_tophat_mm: Option<f64>,
     #[command(flatten)]
     record: RecordArgs,
 }
@@ -823,6 +837,11 @@ impl From<&ScanArgs> for workflows::scan::ScanRequest {
             save_frames: a.save_frames.clone(),
             settings: SettingsSource::file(a.settings.clone()),
             record: (&a.record).into(),
+            vision: driver::scan::vision::VisionOptions {
+                tophat_mm: a.tophat_mm,
+                width_tophat_mm: a.width_tophat_mm,
+                ..Default::default()
+            },
         }
     }
 }

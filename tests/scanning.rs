@@ -3,6 +3,7 @@
 use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
 use driver::scan::optics::{Pose, ScanHeight};
 use driver::scan::scene::{Light, Optics, Surface};
+use driver::scan::vision::VisionOptions;
 use driver::scan::{accuracy, scan, scan_positions, ScanOptions};
 use scenes::generate::{generate, Preset};
 use scenes::geom::Vec2;
@@ -29,10 +30,19 @@ struct Study {
 /// Scans `seeds` blocks of each preset with the twin camera (`imaging` for a seed, the
 /// camera `model`) and pools the accuracy.
 fn study(seeds: u64, model: &CameraModel, imaging: &(dyn Fn(u64) -> Imaging + Sync)) -> Study {
+    study_with(seeds, model, &ScanOptions::default(), imaging)
+}
+
+/// [`study`] with the scan's options `opts`.
+fn study_with(
+    seeds: u64,
+    model: &CameraModel,
+    opts: &ScanOptions,
+    imaging: &(dyn Fn(u64) -> Imaging + Sync),
+) -> Study {
     let _every_core = crate::grblhal::loads_every_core();
     let origin = Vec2::new(50.0, 50.0);
     let size = Vec2::new(100.0, 75.0);
-    let opts = ScanOptions::default();
     let cases: Vec<(Preset, u64)> = Preset::ALL
         .iter()
         .flat_map(|&p| (0..seeds).map(move |s| (p, s)))
@@ -51,7 +61,7 @@ fn study(seeds: u64, model: &CameraModel, imaging: &(dyn Fn(u64) -> Imaging + Sy
                     .block;
                 let mut cam = TwinCamera::new(&block, origin, model.clone(), imaging(seed));
                 let pos = scan_positions(origin, origin + size, cam.model.view_mm(), opts.overlap);
-                let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect("scan");
+                let map = scan(&mut cam, &pos, opts, None, &mut |_, _| {}).expect("scan");
                 let acc = accuracy(&map, &block, origin, 5.0);
                 results.lock().expect("lock").push((preset, seed, acc));
             });
@@ -142,24 +152,44 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
     });
     assert_targets("perspective, aluminium, diffuse light", &dome);
     // Matte aramid under the dome shows the faces' upper parts nearly as bright as the
-    // edges: with this lens the parallax is beyond what recognition handles, and the
-    // scan plan says so.
-    let scene = perspective(0, Light::Diffuse, Surface::Aramid).scene;
-    let plan = ScanHeight::plan(
-        &model,
-        40.0,
-        ScanOptions::default().border_mm,
-        scene.parallax_handled_mm(),
+    // edges: the matte-foil recognition (a narrower top-hat) through a longer lens (the
+    // camera higher, less parallax) meets the targets; and the scan plan says which
+    // lens and recognition are within what was measured.
+    let matte = ScanOptions {
+        vision: VisionOptions::matte(),
+        ..ScanOptions::default()
+    };
+    let long_lens = CameraModel::on_lens(32.0, 3.75);
+    let aramid_dome = study_with(seeds().div_ceil(5), &long_lens, &matte, &|seed| {
+        perspective(seed, Light::Diffuse, Surface::Aramid)
+    });
+    assert_targets(
+        "perspective, aramid, diffuse light, 32 mm lens, matte-foil recognition",
+        &aramid_dome,
     );
-    assert!(!plan.within(), "{plan:?}");
+    let within = |model: &CameraModel, light: Light, vision: &VisionOptions| {
+        let scene = perspective(0, light, Surface::Aramid).scene;
+        let plan = ScanHeight::plan(
+            model,
+            40.0,
+            ScanOptions::default().border_mm,
+            scene.parallax_handled_mm(vision),
+        );
+        plan.within()
+    };
+    let default = VisionOptions::default();
+    assert!(!within(&model, Light::Diffuse, &default));
+    assert!(!within(&long_lens, Light::Diffuse, &default));
+    assert!(!within(&model, Light::Diffuse, &matte.vision));
+    assert!(within(&long_lens, Light::Diffuse, &matte.vision));
+    assert!(within(&model, Light::Ring, &default));
     let ring = perspective(0, Light::Ring, Surface::Aramid).scene;
     let plan = ScanHeight::plan(
         &model,
         40.0,
         ScanOptions::default().border_mm,
-        ring.parallax_handled_mm(),
+        ring.parallax_handled_mm(&default),
     );
-    assert!(plan.within(), "{plan:?}");
     // Where the camera stands: focused on the top face at 20 px/mm.
     assert!(
         (plan.over_top_mm - 16.0 / 0.00375 / 20.0).abs() < 1e-9,
@@ -1093,6 +1123,7 @@ fn the_calibrate_command_finds_a_tilted_twins_pose_and_the_scan_maps_through_it(
         e.contains("more than recognition was measured to handle"),
         "{e}"
     );
+    assert!(e.contains("--tophat-mm 0.5 --width-tophat-mm 0.8"), "{e}");
     let (_, e) = run(&[
         "scan",
         "--twin",
@@ -1103,4 +1134,13 @@ fn the_calibrate_command_finds_a_tilted_twins_pose_and_the_scan_maps_through_it(
         "aramid",
     ]);
     assert!(!e.contains("more than recognition"), "{e}");
+    // A top-hat that is no width is refused before anything moves.
+    for bad in ["0", "-1", "NaN", "40"] {
+        let (c, _, e) = honeycut(&["scan", "--twin", "--block", &b, "--tophat-mm", bad]);
+        assert_ne!(c, 0, "--tophat-mm {bad}");
+        assert!(
+            e.contains("--tophat-mm") && e.contains("at most 5"),
+            "{bad}: {e}"
+        );
+    }
 }

@@ -85,6 +85,9 @@ pub struct ScanRequest {
     pub save_frames: Option<PathBuf>,
     pub settings: SettingsSource,
     pub record: RecordRequest,
+    /// How frames are recognised (the top-hats' kernels and the rest).
+    #[serde(default)]
+    pub vision: driver::scan::vision::VisionOptions,
 }
 
 impl Default for ScanRequest {
@@ -109,6 +112,7 @@ impl Default for ScanRequest {
             save_frames: None,
             settings: SettingsSource::default(),
             record: RecordRequest::default(),
+            vision: Default::default(),
         }
     }
 }
@@ -205,6 +209,14 @@ fn scan_with(
     r: &ScanRequest,
     progress: &dyn Progress,
 ) -> Result<ScanReport> {
+    for (what, mm) in [
+        ("--tophat-mm", Some(r.vision.tophat_mm)),
+        ("--width-tophat-mm", r.vision.width_tophat_mm),
+    ] {
+        if let Some(mm) = mm.filter(|mm| !(mm.is_finite() && *mm > 0.0 && *mm <= 5.0)) {
+            refuse!("{what} {mm}: a top-hat's kernel is a width in mm, above 0 and at most 5 (walls are 0.1-0.3 mm wide; the default is 0.8)");
+        }
+    }
     let link = link.filter(|l| l.connected());
     if let (Some(l), Some(port)) = (&link, &r.port) {
         refuse!(
@@ -329,7 +341,7 @@ fn scan_with(
             &model,
             wall_height_mm,
             ScanOptions::default().border_mm,
-            scene.parallax_handled_mm(),
+            scene.parallax_handled_mm(&r.vision),
         )
     });
     if let Some(h) = height.as_ref().filter(|h| !h.within()) {
@@ -338,6 +350,8 @@ fn scan_with(
                 "{:.1} mm): a longer lens (the camera higher), or the ring light",
                 h.parallax_handled_mm
             )
+        } else if r.twin.surface == driver::scan::scene::Surface::Aramid {
+            "none with this top-hat: it missed its targets at every lens tried): use the ring light, or the matte-foil recognition (--tophat-mm 0.5 --width-tophat-mm 0.8) with a lens that keeps the feet within 3.3 mm (32 mm)".into()
         } else {
             "none: it missed its targets at every lens tried): use the ring light".into()
         };
@@ -376,6 +390,7 @@ fn scan_with(
     let opts = ScanOptions {
         ribbon_deg,
         registration: r.registration.then(Default::default),
+        vision: r.vision.clone(),
         ..ScanOptions::default()
     };
     let positions = match frame_positions {

@@ -375,12 +375,15 @@ pub fn scan_watched(
     })
 }
 
-/// Which walls (node, node, width mm) are double. A double wall is two foils bonded on a
-/// bond line: about twice as wide as a single wall (1.25× the typical width or more), along
-/// L (within 20°), and collinear with another such wall of its bond line (the line
-/// between their midpoints within 4° of both). A wide wall along L with no partner on its
-/// line (the end of a bond line in view, or a glue-thickened single wall) is double only
-/// when it is plainly as wide as two foils (1.6×).
+/// Which walls (node, node, width mm) are double. Of a cell's six walls the two along L
+/// are double (two foils bonded), and all the bond lines between the same two strips are
+/// collinear: double walls lie on straight lines along L, alternating with cells. So a
+/// wall along L (within 20°) that is collinear with another wall along L (the line
+/// between their midpoints within 4° of both, within 50 mm) is on a bond line and double,
+/// however wide it was seen: matte foil under a dome glows on a double wall's faces as on
+/// a single one's, and the widths of the two kinds overlap. A wall along L with no such
+/// partner in view (the end of a bond line at the edge of the scan) is double only when it
+/// is plainly as wide as two foils (1.6× the typical width).
 pub fn classify_double(
     nodes: &[Vec2],
     walls: &[(usize, usize, f64)],
@@ -391,53 +394,43 @@ pub fn classify_double(
     // Most walls are single: a third of the way up the widths is a single wall's.
     let single = widths.get(widths.len() / 3).copied().unwrap_or(0.0);
     let ribbon = Vec2::from_angle(ribbon_deg.to_radians());
-    let candidate: Vec<bool> = walls
-        .iter()
-        .map(|&(a, b, wd)| {
-            let d = (nodes[b] - nodes[a]).normalized();
-            wd > 1.25 * single && d.dot(ribbon).abs() > 20f64.to_radians().cos()
-        })
-        .collect();
-    // Candidates by a coarse grid of their midpoints, to find partners nearby.
+    let dir = |k: usize| (nodes[walls[k].1] - nodes[walls[k].0]).normalized();
     let mid = |k: usize| nodes[walls[k].0].lerp(nodes[walls[k].1], 0.5);
+    let along: Vec<bool> = (0..walls.len())
+        .map(|k| dir(k).dot(ribbon).abs() > 20f64.to_radians().cos())
+        .collect();
+    // The walls along L by a coarse grid of their midpoints, to find partners nearby.
     let cell = 50.0;
     let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-    for k in (0..walls.len()).filter(|&k| candidate[k]) {
+    for k in (0..walls.len()).filter(|&k| along[k]) {
         let m = mid(k);
         grid.entry(((m.x / cell).floor() as i64, (m.y / cell).floor() as i64))
             .or_default()
             .push(k);
     }
     let limit = 4f64.to_radians().sin();
-    (0..walls.len())
-        .map(|k| {
-            if !candidate[k] {
-                return false;
-            }
-            let (m, d) = (mid(k), (nodes[walls[k].1] - nodes[walls[k].0]).normalized());
-            let (gx, gy) = ((m.x / cell).floor() as i64, (m.y / cell).floor() as i64);
-            let partner = (-1..=1).any(|dx| {
-                (-1..=1).any(|dy| {
-                    grid.get(&(gx + dx, gy + dy))
-                        .into_iter()
-                        .flatten()
-                        .any(|&o| {
-                            if o == k {
-                                return false;
-                            }
-                            let (mo, dir_o) =
-                                (mid(o), (nodes[walls[o].1] - nodes[walls[o].0]).normalized());
-                            let between = mo - m;
-                            let far = between.norm();
-                            far > 1.0
-                                && far < cell
-                                && d.cross(dir_o).abs() < limit
-                                && d.cross(between * (1.0 / far)).abs() < limit
-                        })
-                })
-            });
-            partner || walls[k].2 > 1.6 * single
+    let on_a_bond_line = |k: usize| {
+        let (m, d) = (mid(k), dir(k));
+        let (gx, gy) = ((m.x / cell).floor() as i64, (m.y / cell).floor() as i64);
+        (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                grid.get(&(gx + dx, gy + dy))
+                    .into_iter()
+                    .flatten()
+                    .any(|&o| {
+                        let between = mid(o) - m;
+                        let far = between.norm();
+                        o != k
+                            && far > 1.0
+                            && far < cell
+                            && d.cross(dir(o)).abs() < limit
+                            && d.cross(between * (1.0 / far)).abs() < limit
+                    })
+            })
         })
+    };
+    (0..walls.len())
+        .map(|k| along[k] && (on_a_bond_line(k) || walls[k].2 > 1.6 * single))
         .collect()
 }
 
@@ -665,10 +658,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn double_walls_are_wide_along_l_and_on_a_line_with_another() {
+    fn double_walls_lie_along_l_on_a_line_with_another_or_alone_twice_as_wide() {
         // A bond line at y = 0 (walls 0–1, 2–3, wide), a single wall across (4–5), a wide
         // wall along L alone at y = 7 (6–7, 1.4× wide: no partner, not wide enough alone),
-        // and one alone but twice as wide (8–9).
+        // one alone but twice as wide (8–9), and a wall seen no wider than a single one on
+        // the bond line at y = 0 (10–11: matte foil under a dome).
         let nodes = vec![
             Vec2::new(0.0, 0.0),
             Vec2::new(10.0, 0.2),
@@ -680,6 +674,8 @@ mod tests {
             Vec2::new(70.0, 7.0),
             Vec2::new(60.0, 30.0),
             Vec2::new(70.0, 30.0),
+            Vec2::new(55.0, 1.2),
+            Vec2::new(65.0, 1.4),
         ];
         let mut walls = vec![
             (0, 1, 0.2),
@@ -687,13 +683,17 @@ mod tests {
             (4, 5, 0.1),
             (6, 7, 0.14),
             (8, 9, 0.2),
+            (10, 11, 0.1),
         ];
         // Enough single walls to set the typical width.
         for _ in 0..10 {
             walls.push((4, 5, 0.1));
         }
         let d = classify_double(&nodes, &walls, 0.0);
-        assert_eq!(&d[..5], &[true, true, false, false, true]);
+        assert_eq!(&d[..6], &[true, true, false, false, true, true]);
+        // Alone, the same narrow wall along L is single.
+        let alone = [(0, 1, 0.1), (4, 5, 0.1), (4, 5, 0.1)];
+        assert_eq!(classify_double(&nodes, &alone, 0.0), vec![false; 3]);
         // Turned 30°: nothing lies along L any more.
         assert!(classify_double(&nodes, &walls, 30.0).iter().all(|x| !x));
     }

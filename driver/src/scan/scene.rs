@@ -28,6 +28,7 @@
 
 use super::camera::CameraModel;
 use super::optics::{Pinhole, Pose};
+use super::vision::VisionOptions;
 use rayon::prelude::*;
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
@@ -112,17 +113,22 @@ impl Default for Scene {
 
 impl Scene {
     /// How far a wall's foot may appear from its top edge (mm on the top face, at the
-    /// farthest place nodes are taken) with recognition still within its targets (node
-    /// RMS ≤ 0.03 mm, every wall found), as measured on this twin with `honeycut scan
-    /// --report --camera` on the README's typical 150 × 120 mm block (seed 3) and lenses
-    /// of 4, 8, 16 and 32 mm: under the ring light 26.3 mm (the 4 mm lens: RMS 0.018 mm);
-    /// under the dome, aluminium 13.2 mm (the 8 mm lens: 0.020 mm); aramid under the dome
-    /// missed at every lens tried (3.3 mm, the 32 mm lens: 0.045 mm and 99 % of the
-    /// walls; 6.6 mm: 0.061 mm, 94 %), so none.
-    pub fn parallax_handled_mm(&self) -> f64 {
+    /// farthest place nodes are taken) with recognition (`vision`) still within its
+    /// targets (node RMS ≤ 0.03 mm, every wall found), as measured on this twin with
+    /// `honeycut scan --report --camera` on the README's typical 150 × 120 mm block (seed
+    /// 3) and lenses of 4, 8, 16 and 32 mm, with the default recognition: under the ring
+    /// light 26.3 mm (the 4 mm lens: RMS 0.018 mm); under the dome, aluminium 13.2 mm (the
+    /// 8 mm lens: 0.020 mm). Matte aramid under the dome shows its faces' upper parts
+    /// nearly as bright as the edges: the default 0.8 mm top-hat misses walls at every
+    /// lens (3.3 mm, the 32 mm lens: 98.9 % of the walls), so none; the matte-foil
+    /// recognition ([`VisionOptions::matte`]: a 0.5 mm top-hat to find the walls, widths
+    /// from 0.8 mm) finds them all at 3.3 mm and 6.6 mm there, but over a study of 18
+    /// blocks only 98.8 % at 6.6 mm (16 mm lens) against 99.7 % at 3.3 mm: 3.3 mm.
+    pub fn parallax_handled_mm(&self, vision: &VisionOptions) -> f64 {
         match (self.light, self.surface) {
             (Light::Ring, _) => 26.3,
             (Light::Diffuse, Surface::Aluminium) => 13.2,
+            (Light::Diffuse, Surface::Aramid) if vision.finds_matte_walls() => 3.3,
             (Light::Diffuse, Surface::Aramid) => 0.0,
         }
     }

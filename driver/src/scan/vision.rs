@@ -58,7 +58,8 @@ pub struct FrameDetection {
 }
 
 /// Options of the recognition.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct VisionOptions {
     /// Part of each wall near a node left out of the line fit (the glue fillet), mm.
     pub skip_near_node_mm: f64,
@@ -76,6 +77,10 @@ pub struct VisionOptions {
     /// fillets), what is wider (uneven light, and a camera in perspective's view of the
     /// walls' faces) goes.
     pub tophat_mm: f64,
+    /// The top-hat whose walls' widths tell double walls from single ones, mm, when not
+    /// [`tophat_mm`](Self::tophat_mm): a narrow kernel finds matte walls whose faces
+    /// glow nearly as bright as their edges, but it trims a double wall to its own width.
+    pub width_tophat_mm: Option<f64>,
 }
 
 impl Default for VisionOptions {
@@ -86,7 +91,27 @@ impl Default for VisionOptions {
             min_contrast: 30.0,
             min_sharpness: 0.8,
             tophat_mm: 0.8,
+            width_tophat_mm: None,
         }
+    }
+}
+
+impl VisionOptions {
+    /// For matte foil (aramid) under a diffuse dome, whose faces' upper parts glow
+    /// nearly as bright as the edges: a 0.5 mm top-hat finds the walls, the 0.8 mm one
+    /// gives their widths.
+    pub fn matte() -> VisionOptions {
+        VisionOptions {
+            tophat_mm: 0.5,
+            width_tophat_mm: Some(0.8),
+            ..VisionOptions::default()
+        }
+    }
+
+    /// Whether these find walls as [`matte`](Self::matte) does: a top-hat of 0.5 mm or
+    /// less, the widths from 0.8 mm or more.
+    pub fn finds_matte_walls(&self) -> bool {
+        self.tophat_mm <= 0.5 && self.width_tophat_mm.is_some_and(|w| w >= 0.8)
     }
 }
 
@@ -176,7 +201,23 @@ pub fn recognise_evened(
     let (w, h) = (img.width, img.height);
     let skel = thin(binary.data_bytes()?, w, h);
     let mut dist = Mat::default();
-    imgproc::distance_transform(&binary, &mut dist, imgproc::DIST_L2, 3, CV_32F)?;
+    match opts.width_tophat_mm.filter(|&k| k != opts.tophat_mm) {
+        None => imgproc::distance_transform(&binary, &mut dist, imgproc::DIST_L2, 3, CV_32F)?,
+        Some(k) => {
+            // The walls' widths from a wider top-hat: the narrow one trims a double
+            // wall's glow to a single wall's width.
+            let wide = evened(img, model, k)?;
+            let mut wide_binary = Mat::default();
+            imgproc::threshold(
+                &wide,
+                &mut wide_binary,
+                0.0,
+                255.0,
+                imgproc::THRESH_BINARY | imgproc::THRESH_OTSU,
+            )?;
+            imgproc::distance_transform(&wide_binary, &mut dist, imgproc::DIST_L2, 3, CV_32F)?
+        }
+    }
     let mut grey = Mat::default();
     tophat.convert_to(&mut grey, CV_64F, 1.0, 0.0)?;
 
