@@ -857,6 +857,9 @@ fn safe_stop(
 ) -> Stop {
     let (executed, held, acked, sent) = lines;
     let executed = held.unwrap_or(executed);
+    // What the controller's report says of the lines carried out, read once it stands.
+    let mut known = LinesKnown::default();
+    let mut lost_link = false;
     let mut stop = Stop {
         knife_up: false,
         position: None,
@@ -867,9 +870,6 @@ fn safe_stop(
     // After one the position is treated as lost: the resume homes first. A controller
     // that restarted meanwhile (it greeted us) believes a position it never measured: it
     // is not moved at all, not even to raise the knife.
-    // What the controller's report says of the lines carried out, read once it stands.
-    let mut known = LinesKnown::default();
-    let mut lost_link = false;
     if m.status().is_err_and(|e| !e.link_alive()) {
         stop.needs_homing = true;
         lost_link = true;
@@ -967,6 +967,11 @@ mod tests {
 
     const PROGRAM: &str = "G21 G90 G17 G94\nG0 Z5 A0\nG0 X100 Y100 A0\nG1 Z-12 A0 F9000\nG0 Z5 A0\nG0 X120 Y100 A0\nG1 Z-12 A0 F9000\nG0 Z5 A0\nM2\n";
 
+    fn job() -> Job {
+        let m = MachineSettings::default();
+        Job::parse("t.nc", PROGRAM, &MotionSettings::for_machine(&m), [0.0; 4]).unwrap()
+    }
+
     fn standing(state: State, at: [f64; 4], line: Option<u32>) -> MachineStatus {
         MachineStatus {
             state,
@@ -982,9 +987,7 @@ mod tests {
 
     #[test]
     fn a_controller_held_in_a_retract_has_made_the_cut_its_position_alone_cannot_say() {
-        let m = MachineSettings::default();
-        let mut job =
-            Job::parse("t.nc", PROGRAM, &MotionSettings::for_machine(&m), [0.0; 4]).unwrap();
+        let mut job = job();
         job.numbered = true;
         let cut = job.cuts[0];
         // Held 7 mm down, on the way up: the plunge passed the same point on the way down.
@@ -1022,8 +1025,7 @@ mod tests {
 
     #[test]
     fn an_idle_controller_after_a_lost_link_ran_at_least_what_it_acknowledged() {
-        let m = MachineSettings::default();
-        let job = Job::parse("t.nc", PROGRAM, &MotionSettings::for_machine(&m), [0.0; 4]).unwrap();
+        let job = job();
         let idle = standing(State::Idle, [100.0, 100.0, 5.0, 0.0], None);
         let known = lines_known_standing(&job, &idle, 5, true);
         assert_eq!((known.exact, known.at_least), (None, 5));

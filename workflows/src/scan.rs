@@ -350,10 +350,15 @@ fn scan_with(
                 "{:.1} mm): a longer lens (the camera higher), or the ring light",
                 h.parallax_handled_mm
             )
-        } else if r.twin.surface == driver::scan::scene::Surface::Aramid {
-            "none with this top-hat: it missed its targets at every lens tried): use the ring light, or the matte-foil recognition (--tophat-mm 0.5 --width-tophat-mm 0.8) with a lens that keeps the feet within 3.3 mm (32 mm)".into()
         } else {
-            "none: it missed its targets at every lens tried): use the ring light".into()
+            // Only matte foil under the dome has no limit, and only with the default top-hat.
+            let matte = driver::scan::vision::VisionOptions::matte();
+            format!(
+                "none with this top-hat: it missed its targets at every lens tried): use the ring light, or the matte-foil recognition (--tophat-mm {} --width-tophat-mm {}) with a lens that keeps the feet within {:.1} mm (32 mm)",
+                matte.tophat_mm,
+                matte.width_tophat_mm.unwrap_or(matte.tophat_mm),
+                scene.parallax_handled_mm(&matte)
+            )
         };
         progress.warn(&format!(
             "the walls' feet appear up to {:.1} mm from their top edges where nodes are taken, more than recognition was measured to handle with this light and foil ({handled}",

@@ -117,13 +117,14 @@ impl Scene {
     /// targets (node RMS ≤ 0.03 mm, every wall found), as measured on this twin with
     /// `honeycut scan --report --camera` on the README's typical 150 × 120 mm block (seed
     /// 3) and lenses of 4, 8, 16 and 32 mm, with the default recognition: under the ring
-    /// light 26.3 mm (the 4 mm lens: RMS 0.018 mm); under the dome, aluminium 13.2 mm (the
-    /// 8 mm lens: 0.020 mm). Matte aramid under the dome shows its faces' upper parts
-    /// nearly as bright as the edges: the default 0.8 mm top-hat misses walls at every
-    /// lens (3.3 mm, the 32 mm lens: 98.9 % of the walls), so none; the matte-foil
+    /// light 26.3 mm (the 4 mm lens: RMS 0.0088 mm); under the dome, aluminium 13.2 mm
+    /// (the 8 mm lens: 0.0088 mm). Matte aramid under the dome shows its faces' upper
+    /// parts nearly as bright as the edges: the default 0.8 mm top-hat misses walls at
+    /// every lens (3.3 mm, the 32 mm lens: 98.95 % of the walls), so none. The matte-foil
     /// recognition ([`VisionOptions::matte`]: a 0.5 mm top-hat to find the walls, widths
-    /// from 0.8 mm) finds them all at 3.3 mm and 6.6 mm there, but over a study of 18
-    /// blocks only 98.8 % at 6.6 mm (16 mm lens) against 99.7 % at 3.3 mm: 3.3 mm.
+    /// from 0.8 mm) finds them all there at 3.3 mm and 6.6 mm; over 6 seeds × 3 presets
+    /// it finds 99.73 % at 3.3 mm (the 32 mm lens, `scanning::recognition_in_perspective_…`)
+    /// and, in a one-off study, 98.75 % at 6.6 mm: 3.3 mm.
     pub fn parallax_handled_mm(&self, vision: &VisionOptions) -> f64 {
         match (self.light, self.surface) {
             (Light::Ring, _) => 26.3,

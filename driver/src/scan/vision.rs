@@ -167,6 +167,19 @@ pub fn evened(img: &GrayImage, model: &CameraModel, tophat_mm: f64) -> Result<Ma
     Ok(tophat)
 }
 
+/// Walls from the cell bottoms: Otsu's level and the binary image it splits.
+fn otsu(evened: &Mat) -> Result<(f64, Mat), VisionError> {
+    let mut binary = Mat::default();
+    let level = imgproc::threshold(
+        evened,
+        &mut binary,
+        0.0,
+        255.0,
+        imgproc::THRESH_BINARY | imgproc::THRESH_OTSU,
+    )?;
+    Ok((level, binary))
+}
+
 /// Recognises nodes and walls in one frame.
 pub fn recognise(
     img: &GrayImage,
@@ -185,14 +198,7 @@ pub fn recognise_evened(
 ) -> Result<(FrameDetection, Mat), VisionError> {
     let ppm = model.px_per_mm;
     let tophat = evened(img, model, opts.tophat_mm)?;
-    let mut binary = Mat::default();
-    let level = imgproc::threshold(
-        &tophat,
-        &mut binary,
-        0.0,
-        255.0,
-        imgproc::THRESH_BINARY | imgproc::THRESH_OTSU,
-    )?;
+    let (level, binary) = otsu(&tophat)?;
     // Otsu splits any image in two, noise included: without walls brighter than the
     // cell bottoms by a clear margin there is nothing to recognise (never invent walls).
     if level < opts.min_contrast {
@@ -206,15 +212,7 @@ pub fn recognise_evened(
         Some(k) => {
             // The walls' widths from a wider top-hat: the narrow one trims a double
             // wall's glow to a single wall's width.
-            let wide = evened(img, model, k)?;
-            let mut wide_binary = Mat::default();
-            imgproc::threshold(
-                &wide,
-                &mut wide_binary,
-                0.0,
-                255.0,
-                imgproc::THRESH_BINARY | imgproc::THRESH_OTSU,
-            )?;
+            let (_, wide_binary) = otsu(&evened(img, model, k)?)?;
             imgproc::distance_transform(&wide_binary, &mut dist, imgproc::DIST_L2, 3, CV_32F)?
         }
     }
