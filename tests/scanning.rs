@@ -4,7 +4,7 @@ use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
 use driver::scan::optics::{Pose, ScanHeight};
 use driver::scan::scene::{Light, Optics, Surface};
 use driver::scan::vision::VisionOptions;
-use driver::scan::{accuracy, scan, scan_positions, ScanOptions};
+use driver::scan::{accuracy, positions_covering, scan, scan_positions, ScanOptions};
 use scenes::generate::{generate, Preset};
 use scenes::geom::Vec2;
 
@@ -60,7 +60,13 @@ fn study_with(
                     .expect("generate")
                     .block;
                 let mut cam = TwinCamera::new(&block, origin, model.clone(), imaging(seed));
-                let pos = scan_positions(origin, origin + size, cam.model.view_mm(), opts.overlap);
+                // Frames that take nodes only near their centres stand closer.
+                let pos = match opts.take_within_mm {
+                    None => {
+                        scan_positions(origin, origin + size, cam.model.view_mm(), opts.overlap)
+                    }
+                    Some(_) => positions_covering(origin, origin + size, &cam.model, opts),
+                };
                 let map = scan(&mut cam, &pos, opts, None, &mut |_, _| {}).expect("scan");
                 let acc = accuracy(&map, &block, origin, 5.0);
                 results.lock().expect("lock").push((preset, seed, acc));
@@ -183,6 +189,34 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
     assert!(!within(&model, Light::Diffuse, &matte.vision));
     assert!(within(&long_lens, Light::Diffuse, &matte.vision));
     assert!(within(&model, Light::Ring, &default));
+    // At the default 16 mm lens the feet at a frame's corners are past what the
+    // matte-foil recognition handles: the plan takes nodes only within the radius where
+    // they are not (the frames closer, more of them), and that meets the targets too.
+    let dome = perspective(0, Light::Diffuse, Surface::Aramid).scene;
+    let plan = ScanHeight::plan(
+        &model,
+        40.0,
+        ScanOptions::default().border_mm,
+        dome.parallax_handled_mm(&matte.vision),
+    );
+    let near = plan.taking_within(plan.radius_handled_mm());
+    assert!(
+        !plan.within()
+            && near.within()
+            && (near.parallax_mm - plan.parallax_handled_mm).abs() < 1e-9,
+        "{plan:?} {near:?}"
+    );
+    let centred = ScanOptions {
+        take_within_mm: near.take_within_mm,
+        ..matte.clone()
+    };
+    let aramid_dome_near = study_with(seeds().div_ceil(10), &model, &centred, &|seed| {
+        perspective(seed, Light::Diffuse, Surface::Aramid)
+    });
+    assert_targets(
+        "perspective, aramid, diffuse light, 16 mm lens, matte-foil recognition, nodes near the frames' centres",
+        &aramid_dome_near,
+    );
     let ring = perspective(0, Light::Ring, Surface::Aramid).scene;
     let plan = ScanHeight::plan(
         &model,
@@ -1108,22 +1142,57 @@ fn the_calibrate_command_finds_a_tilted_twins_pose_and_the_scan_maps_through_it(
     assert!(bad > 0.1, "uncalibrated: {bad} mm");
     // Matte aramid under the dome with this lens: the scan warns that the parallax is
     // beyond what recognition handles; under the ring light it does not.
-    let (_, e) = run(&[
-        "scan",
-        "--twin",
-        "--block",
-        &b,
-        "--report",
-        "--light",
-        "diffuse",
-        "--surface",
-        "aramid",
-    ]);
+    let dome_aramid = |extra: &[&str]| {
+        let mut args = vec![
+            "scan",
+            "--twin",
+            "--block",
+            &b,
+            "--report",
+            "--light",
+            "diffuse",
+            "--surface",
+            "aramid",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let (o, e) = dome_aramid(&[]);
     assert!(
         e.contains("more than recognition was measured to handle"),
         "{e}"
     );
     assert!(e.contains("--tophat-mm 0.5 --width-tophat-mm 0.8"), "{e}");
+    // With it the scan takes nodes only near each frame's centre, where the feet are
+    // within what it handles: no warning, more frames.
+    let frames = |v: &serde_json::Value| v["frames"].as_u64().expect("frames");
+    let wide: serde_json::Value = serde_json::from_str(&o).expect("json");
+    assert!(wide["height"].get("take_within_mm").is_none(), "{wide}");
+    let (o, e) = dome_aramid(&["--tophat-mm", "0.5", "--width-tophat-mm", "0.8"]);
+    assert!(!e.contains("more than recognition"), "{e}");
+    let near: serde_json::Value = serde_json::from_str(&o).expect("json");
+    let h = &near["height"];
+    let r = h["take_within_mm"].as_f64().expect("take_within_mm");
+    close(
+        &h["parallax_mm"],
+        h["parallax_handled_mm"].as_f64().expect("handled"),
+        1e-6,
+    );
+    close(
+        &h["take_within_mm"],
+        h["parallax_handled_mm"].as_f64().expect("handled")
+            * h["over_top_mm"].as_f64().expect("over top")
+            / 40.0,
+        1e-6,
+    );
+    assert!(r > 10.0, "{h}");
+    assert!(
+        frames(&near) > frames(&wide),
+        "{} against {}",
+        frames(&near),
+        frames(&wide)
+    );
     let (_, e) = run(&[
         "scan",
         "--twin",

@@ -18,7 +18,7 @@ use workflows::generate::GenerateRequest;
 use workflows::machine::{RecordRequest, RunRequest, Target};
 use workflows::plan::PlanRequest;
 use workflows::risk::PlanRiskRequest;
-use workflows::scan::ScanRequest;
+use workflows::scan::{ScanCamera, ScanRequest};
 use workflows::simulate::SimulateRequest;
 
 /// How the console starts.
@@ -73,6 +73,22 @@ pub enum TargetChoice {
     Port,
 }
 
+/// The session's folder of the twin camera's last scan, frame by frame.
+pub const SCAN_FRAMES: &str = "scan-frames";
+
+/// Which camera Scan takes its frames from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CameraChoice {
+    /// The twin camera over the loaded block (its frames kept in the session's
+    /// `scan-frames` folder).
+    Twin,
+    /// A real camera (V4L2 device), carried by the controller on the held port link.
+    Device,
+    /// Frames saved earlier (a folder with its manifest), recognised again without a
+    /// machine.
+    Frames,
+}
+
 /// The simulation being played back.
 #[derive(Clone, Copy, Debug)]
 pub struct Playback {
@@ -123,6 +139,14 @@ pub struct Console {
     pub node_clearance_mm: f64,
     pub max_deviation_mm: f64,
     pub physics_scorer: bool,
+    // Scan: which camera, what the twin camera looks at, and how frames are recognised.
+    pub camera: CameraChoice,
+    pub camera_device: String,
+    pub frames_dir: String,
+    pub scan_light: workflows::scan::Light,
+    pub scan_surface: workflows::scan::Surface,
+    /// The matte-foil recognition (narrower top-hats) for aramid under the dome.
+    pub matte_recognition: bool,
     // Start
     pub override_text: String,
     pub playback: Option<Playback>,
@@ -179,6 +203,12 @@ impl Console {
             node_clearance_mm: defaults.cut.node_clearance_mm,
             max_deviation_mm: defaults.cut.max_deviation_mm,
             physics_scorer: false,
+            camera: CameraChoice::Twin,
+            camera_device: String::from("/dev/video0"),
+            frames_dir: options.dir.join(SCAN_FRAMES).display().to_string(),
+            scan_light: Default::default(),
+            scan_surface: Default::default(),
+            matte_recognition: false,
             override_text: String::new(),
             playback: None,
             show_map: false,
@@ -275,27 +305,63 @@ impl Console {
     }
 
     pub fn scan_task(&self) -> Option<Task> {
-        let block = self.session.block.as_ref()?;
+        let block = self.session.block.as_ref();
         // The region the part needs, whichever way it turns: its diagonal plus 60 mm from
         // the block's lower-left corner (where the planner places it), within the block.
-        let (lo, hi) = scenes::geom::bounding_box(block.block.outline.iter().copied())?;
-        let need = self
-            .session
-            .pattern
-            .as_ref()
-            .and_then(|(_, p)| {
-                scenes::geom::bounding_box(p.contours.iter().flat_map(|c| c.points.iter().copied()))
-            })
-            .map_or(f64::INFINITY, |(a, b)| a.dist(b) + 60.0);
+        let region = || -> Option<[f64; 4]> {
+            let (lo, hi) = scenes::geom::bounding_box(block?.block.outline.iter().copied())?;
+            let need = self
+                .session
+                .pattern
+                .as_ref()
+                .and_then(|(_, p)| {
+                    scenes::geom::bounding_box(
+                        p.contours.iter().flat_map(|c| c.points.iter().copied()),
+                    )
+                })
+                .map_or(f64::INFINITY, |(a, b)| a.dist(b) + 60.0);
+            Some([lo.x, lo.y, (lo.x + need).min(hi.x), (lo.y + need).min(hi.y)])
+        };
+        let (camera, region_mm, save_frames) = match self.camera {
+            CameraChoice::Twin => (
+                ScanCamera::Twin,
+                Some(region()?),
+                Some(self.path(SCAN_FRAMES)),
+            ),
+            CameraChoice::Device => (
+                ScanCamera::Device(self.camera_device.trim().to_string()),
+                Some(region()?),
+                None,
+            ),
+            // The saved frames say where the scan is; the block, when one is loaded, is
+            // the truth they are compared with.
+            CameraChoice::Frames => (
+                ScanCamera::Frames(PathBuf::from(self.frames_dir.trim())),
+                None,
+                None,
+            ),
+        };
         Some(Task::Scan(Box::new(ScanRequest {
-            block: Some(block.path.clone()),
-            region_mm: Some([lo.x, lo.y, (lo.x + need).min(hi.x), (lo.y + need).min(hi.y)]),
+            camera,
+            save_frames,
+            block: block.map(|b| b.path.clone()),
+            region_mm,
             output: Some(self.path("scanned.json")),
             block_frame: true,
-            report: true,
+            report: block.is_some(),
             picture: Some(self.path("scan.png")),
             seed: self.seed,
             position_error_mm: 0.05,
+            twin: workflows::scan::TwinScene {
+                light: self.scan_light,
+                surface: self.scan_surface,
+                ..Default::default()
+            },
+            vision: if self.matte_recognition {
+                workflows::scan::VisionOptions::matte()
+            } else {
+                Default::default()
+            },
             ..ScanRequest::default()
         })))
     }

@@ -19,7 +19,9 @@ pub mod session;
 pub mod view;
 pub mod worker;
 
-pub use app::{Console, ConsoleApp, ConsoleOptions, Level, Playback, TargetChoice};
+pub use app::{
+    CameraChoice, Console, ConsoleApp, ConsoleOptions, Level, Playback, TargetChoice, SCAN_FRAMES,
+};
 
 /// Opens the console's window and runs it until it is closed.
 pub fn run(options: ConsoleOptions) -> Result<(), String> {

@@ -513,6 +513,17 @@ fn a_scan_shows_its_frames_as_they_are_taken_and_the_plan_is_made_on_its_map() {
         h.query_by_label_contains(&label).is_some(),
         "no label {label:?}"
     );
+    // The same frames, saved in the session, recognised again without the twin: the
+    // same map.
+    let walls = map.block.walls.len();
+    h.get_by_role_and_label(eframe::egui::accesskit::Role::RadioButton, "saved frames")
+        .click_accesskit();
+    h.step();
+    h.step();
+    click(&mut h, "Scan (saved frames)");
+    run_until(&mut h, "the saved frames' scan", |c| !c.busy());
+    let again = h.state().session.map.as_ref().expect("the map again");
+    assert_eq!(again.block.walls.len(), walls, "the saved frames' map");
     // The plan is made on the recognised map.
     click(&mut h, "Plan");
     run_until(&mut h, "the plan", |c| {
@@ -524,6 +535,69 @@ fn a_scan_shows_its_frames_as_they_are_taken_and_the_plan_is_made_on_its_map() {
         .plan
         .as_ref()
         .is_some_and(|p| !p.report.plan.cuts.is_empty()));
+}
+
+#[test]
+fn the_scan_step_picks_the_twin_cameras_light_and_foil_and_the_matte_foil_recognition() {
+    use eframe::egui::accesskit::Role;
+    use workflows::scan::{Light, Surface, VisionOptions};
+    let (_dir, options) = session("scan-scene");
+    let mut h = harness(options);
+    click(&mut h, "Generate block");
+    run_until(&mut h, "the block", |c| {
+        c.session.block.is_some() && !c.busy()
+    });
+    let pick = |h: &mut Harness<'_, Console>, role: Role, label: &str| {
+        h.get_by_role_and_label(role, label).click_accesskit();
+        h.step();
+        h.step();
+    };
+    let scan = |h: &Harness<'_, Console>| match h.state().scan_task() {
+        Some(console::worker::Task::Scan(r)) => r,
+        _ => panic!("no scan to start with a block loaded"),
+    };
+    let r = scan(&h);
+    assert_eq!(
+        (r.twin.light, r.twin.surface),
+        (Light::Ring, Surface::Aluminium)
+    );
+    assert_eq!(r.vision, VisionOptions::default());
+    // The twin camera's frames are kept in the session, for a scan of saved frames.
+    let kept = h.state().options.dir.join(console::SCAN_FRAMES);
+    assert_eq!(r.camera, workflows::scan::ScanCamera::Twin);
+    assert_eq!(r.save_frames.as_ref(), Some(&kept));
+    assert!(r.region_mm.is_some());
+    pick(&mut h, Role::RadioButton, "dome light");
+    pick(&mut h, Role::RadioButton, "aramid foil");
+    pick(&mut h, Role::CheckBox, "matte-foil recognition");
+    let r = scan(&h);
+    assert_eq!(
+        (r.twin.light, r.twin.surface),
+        (Light::Diffuse, Surface::Aramid)
+    );
+    assert_eq!(r.vision, VisionOptions::matte());
+    // And back: the ring light, the default recognition.
+    pick(&mut h, Role::RadioButton, "ring light");
+    pick(&mut h, Role::CheckBox, "matte-foil recognition");
+    let r = scan(&h);
+    assert_eq!(
+        (r.twin.light, r.twin.surface),
+        (Light::Ring, Surface::Aramid)
+    );
+    assert_eq!(r.vision, VisionOptions::default());
+    // A real camera names its device; saved frames say where the scan is.
+    pick(&mut h, Role::RadioButton, "real camera");
+    assert!(h.query_by_label("Scan (camera /dev/video0)").is_some());
+    let r = scan(&h);
+    assert_eq!(
+        r.camera,
+        workflows::scan::ScanCamera::Device("/dev/video0".into())
+    );
+    assert!(r.save_frames.is_none());
+    pick(&mut h, Role::RadioButton, "saved frames");
+    let r = scan(&h);
+    assert_eq!(r.camera, workflows::scan::ScanCamera::Frames(kept));
+    assert!(r.region_mm.is_none() && r.save_frames.is_none() && r.report);
 }
 
 #[test]

@@ -949,11 +949,18 @@ fn safe_stop(
             return stop;
         }
     }
+    // The knife is up where the controller then says it stands, whatever the raise's own
+    // answer: one that did not come in time (a loaded controller) is tried once more, and
+    // a knife already up is up either way.
     let up = format!("G0 Z{:.3}", job.safe_z_mm.max(opts.machine.safe_z_mm));
-    if m.command(&up).is_ok() {
+    for _ in 0..2 {
+        let raised = m.command(&up);
         if let Ok(s) = m.status() {
             stop.knife_up = s.work()[2] >= job.safe_z_mm - 0.01;
             stop.position = Some(s.work());
+        }
+        if stop.knife_up || raised.is_ok() {
+            break;
         }
     }
     stop

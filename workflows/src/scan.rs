@@ -117,6 +117,10 @@ impl Default for ScanRequest {
     }
 }
 
+/// The twin scene's light and foil, and how frames are recognised: the console picks them.
+pub use driver::scan::scene::{Light, Surface};
+pub use driver::scan::vision::VisionOptions;
+
 /// How the twin camera sees the block (the real camera sees what it sees).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -336,13 +340,24 @@ fn scan_with(
         pose: r.twin.pose,
         ..Default::default()
     };
+    let border_mm = ScanOptions::default().border_mm;
     let height = (r.camera == ScanCamera::Twin && perspective).then(|| {
-        driver::scan::optics::ScanHeight::plan(
+        let h = driver::scan::optics::ScanHeight::plan(
             &model,
             wall_height_mm,
-            ScanOptions::default().border_mm,
+            border_mm,
             scene.parallax_handled_mm(&r.vision),
-        )
+        );
+        // Feet farther out than recognition handles: take nodes only near each frame's
+        // centre, where they are within it, and stand the frames closer (more of them),
+        // when that still leaves room for a wall.
+        let half = model.view_mm() * 0.5;
+        let radius_mm = h.radius_handled_mm().min(half.x.min(half.y) - border_mm);
+        if !h.within() && radius_mm >= ScanOptions::LEAST_TAKE_WITHIN_MM {
+            h.taking_within(radius_mm)
+        } else {
+            h
+        }
     });
     if let Some(h) = height.as_ref().filter(|h| !h.within()) {
         let handled = if h.parallax_handled_mm > 0.0 {
@@ -354,7 +369,7 @@ fn scan_with(
             // Only matte foil under the dome has no limit, and only with the default top-hat.
             let matte = driver::scan::vision::VisionOptions::matte();
             format!(
-                "none with this top-hat: it missed its targets at every lens tried): use the ring light, or the matte-foil recognition (--tophat-mm {} --width-tophat-mm {}) with a lens that keeps the feet within {:.1} mm (32 mm)",
+                "none with this top-hat: it missed its targets at every lens tried): use the ring light, or the matte-foil recognition (--tophat-mm {} --width-tophat-mm {}), which handles {:.1} mm: the scan then takes nodes only where the feet stay within that, near each frame's centre (more frames)",
                 matte.tophat_mm,
                 matte.width_tophat_mm.unwrap_or(matte.tophat_mm),
                 scene.parallax_handled_mm(&matte)
@@ -396,6 +411,7 @@ fn scan_with(
         ribbon_deg,
         registration: r.registration.then(Default::default),
         vision: r.vision.clone(),
+        take_within_mm: height.as_ref().and_then(|h| h.take_within_mm),
         ..ScanOptions::default()
     };
     let positions = match frame_positions {
@@ -706,7 +722,9 @@ impl std::fmt::Display for ScanReport {
                 h.over_table_mm,
                 h.block_height_mm,
                 h.parallax_mm,
-                if h.within() {
+                if let (true, Some(r)) = (h.within(), h.take_within_mm) {
+                    format!("recognition handles {:.1} mm with this light and foil: nodes taken within {r:.1} mm of each frame's centre, the frames closer", h.parallax_handled_mm)
+                } else if h.within() {
                     format!("recognition handles {:.0} mm with this light", h.parallax_handled_mm)
                 } else {
                     format!("more than the {:.1} mm recognition was measured to handle with this light and foil", h.parallax_handled_mm)

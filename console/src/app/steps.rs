@@ -169,10 +169,59 @@ impl Console {
         // ---- Scan
         ui.separator();
         ui.strong("Scan");
-        let can_scan = idle && self.session.block.is_some();
+        {
+            use crate::app::CameraChoice;
+            ui.horizontal(|ui| {
+                ui.radio_value(&mut self.camera, CameraChoice::Twin, "twin camera");
+                ui.radio_value(&mut self.camera, CameraChoice::Device, "real camera");
+                ui.radio_value(&mut self.camera, CameraChoice::Frames, "saved frames");
+            });
+            match self.camera {
+                CameraChoice::Twin => {
+                    use workflows::scan::{Light, Surface};
+                    ui.horizontal(|ui| {
+                        ui.radio_value(&mut self.scan_light, Light::Ring, "ring light");
+                        ui.radio_value(&mut self.scan_light, Light::Diffuse, "dome light");
+                    });
+                    ui.horizontal(|ui| {
+                        ui.radio_value(
+                            &mut self.scan_surface,
+                            Surface::Aluminium,
+                            "aluminium foil",
+                        );
+                        ui.radio_value(&mut self.scan_surface, Surface::Aramid, "aramid foil");
+                    });
+                }
+                CameraChoice::Device => {
+                    ui.horizontal(|ui| {
+                        ui.label("device");
+                        ui.text_edit_singleline(&mut self.camera_device)
+                            .on_hover_text("a V4L2 camera (/dev/video0, or its number), carried by the controller on the port link: connect it in Machine first");
+                    });
+                }
+                CameraChoice::Frames => {
+                    ui.horizontal(|ui| {
+                        ui.label("folder");
+                        ui.text_edit_singleline(&mut self.frames_dir)
+                            .on_hover_text("frames saved by a scan (PNG files and manifest.json), here or on a real machine; the twin camera's last scan is kept in the session's scan-frames");
+                    });
+                }
+            }
+            ui.checkbox(&mut self.matte_recognition, "matte-foil recognition")
+                .on_hover_text("narrower top-hats, for matte aramid under the dome: the scan then takes nodes only near each frame's centre, where the walls' feet stay within what it handles (more frames)");
+        }
+        let can_scan = idle
+            && (self.session.block.is_some() || self.camera == crate::app::CameraChoice::Frames);
+        let label = match self.camera {
+            crate::app::CameraChoice::Twin => "Scan (twin camera)".to_string(),
+            crate::app::CameraChoice::Device => {
+                format!("Scan (camera {})", self.camera_device.trim())
+            }
+            crate::app::CameraChoice::Frames => "Scan (saved frames)".to_string(),
+        };
         if ui
-            .add_enabled(can_scan, egui::Button::new("Scan (twin camera)"))
-            .on_hover_text("the twin camera over the region the part needs; the plan is then made on the recognised map, the twin cuts the true block")
+            .add_enabled(can_scan, egui::Button::new(label))
+            .on_hover_text("the camera over the region the part needs; the plan is then made on the recognised map, the twin cuts the true block")
             .clicked()
         {
             if let Some(t) = self.scan_task() {

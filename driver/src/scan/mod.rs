@@ -69,7 +69,17 @@ pub struct ScanOptions {
     /// Frames registered against each other (phase correlation) to absorb the machine's
     /// positioning error; `None`: placed by the commanded positions alone.
     pub registration: Option<registration::RegistrationOptions>,
+    /// Nodes farther than this from a frame's centre (top face, mm) are left to other
+    /// frames: where the walls' feet would appear farther from their top edges than
+    /// recognition handles ([`optics::ScanHeight::radius_handled_mm`]).
+    /// [`positions_covering`] then stands the frames closer, so that every wall lies
+    /// whole within this of some frame's centre. `None`: all of a frame but its border.
+    pub take_within_mm: Option<f64>,
 }
+
+/// The longest wall a scan must see whole in one frame, mm: the paper's cell edge is
+/// 10 mm, and the generator's deformed cells stretch it by up to a fifth.
+pub const LONGEST_WALL_MM: f64 = 12.0;
 
 impl Default for ScanOptions {
     fn default() -> Self {
@@ -80,13 +90,43 @@ impl Default for ScanOptions {
             ribbon_deg: 0.0,
             vision: VisionOptions::default(),
             registration: Some(registration::RegistrationOptions::default()),
+            take_within_mm: None,
+        }
+    }
+}
+
+impl ScanOptions {
+    /// The least radius [`ScanOptions::take_within_mm`] may be: a wall, and a margin
+    /// for the frames' placement, within it.
+    pub const LEAST_TAKE_WITHIN_MM: f64 = LONGEST_WALL_MM / 2.0 + 2.0;
+
+    /// How far apart neighbouring frames stand, mm: the overlap's step, or closer where
+    /// nodes are taken only near each frame's centre: on a square grid of step s every
+    /// point lies within s/√2 of a centre, so a wall centred anywhere lies whole within
+    /// s/√2 + half a wall.
+    pub fn frame_step_mm(&self, view_mm: Vec2) -> Vec2 {
+        let step = view_mm * (1.0 - self.overlap.clamp(0.0, 0.9));
+        match self.take_within_mm {
+            Some(r) => {
+                let s = (std::f64::consts::SQRT_2 * (r - LONGEST_WALL_MM / 2.0)).max(1.0);
+                Vec2::new(step.x.min(s), step.y.min(s))
+            }
+            None => step,
         }
     }
 }
 
 /// Frame centres covering `lo..hi` (machine frame) in boustrophedon passes along X.
 pub fn scan_positions(lo: Vec2, hi: Vec2, view_mm: Vec2, overlap: f64) -> Vec<Vec2> {
-    let step = view_mm * (1.0 - overlap.clamp(0.0, 0.9));
+    scan_positions_stepped(lo, hi, view_mm, view_mm * (1.0 - overlap.clamp(0.0, 0.9)))
+}
+
+/// [`scan_positions`] with the frames `step` apart (mm, at most a view).
+pub fn scan_positions_stepped(lo: Vec2, hi: Vec2, view_mm: Vec2, step: Vec2) -> Vec<Vec2> {
+    let step = Vec2::new(
+        step.x.clamp(0.1 * view_mm.x, view_mm.x),
+        step.y.clamp(0.1 * view_mm.y, view_mm.y),
+    );
     let half = view_mm * 0.5;
     let count = |span: f64, view: f64, step: f64| {
         if span <= view {
@@ -124,8 +164,15 @@ pub fn positions_covering(
     model: &camera::CameraModel,
     opts: &ScanOptions,
 ) -> Vec<Vec2> {
-    let m = Vec2::new(opts.border_mm + 0.5, opts.border_mm + 0.5);
-    scan_positions(lo - m, hi + m, model.view_mm(), opts.overlap)
+    let view = model.view_mm();
+    let step = opts.frame_step_mm(view);
+    let m = match opts.take_within_mm {
+        // The first and last centres half a step inside the region: its edge within
+        // s/√2 of them, as every point between.
+        Some(_) => (view - step) * 0.5,
+        None => Vec2::new(opts.border_mm + 0.5, opts.border_mm + 0.5),
+    };
+    scan_positions_stepped(lo - m, hi + m, view, step)
 }
 
 /// What a scan found, machine frame.
@@ -141,7 +188,8 @@ pub struct ScanMap {
     /// How the frames were registered (corrections all zero when registration is off).
     #[serde(skip)]
     pub registration: registration::Registration,
-    /// The area covered by frames (where nodes are trusted), machine frame.
+    /// The area covered by frames (where nodes are trusted: with
+    /// [`ScanOptions::take_within_mm`], the squares inside the frames' discs), machine frame.
     pub covered_lo: Vec2,
     pub covered_hi: Vec2,
 }
@@ -280,7 +328,16 @@ pub fn scan_watched(
             out_of_focus.push((f, det.sharpness));
             continue;
         }
-        let half = model.view_mm() * 0.5;
+        // Where this frame's nodes are trusted: all of it, or, taking nodes only near its
+        // centre, the square inside that disc (every point of it within the radius).
+        let half = match opts.take_within_mm {
+            Some(r) => {
+                let h = model.view_mm() * 0.5;
+                let s = r / std::f64::consts::SQRT_2;
+                Vec2::new(h.x.min(s), h.y.min(s))
+            }
+            None => model.view_mm() * 0.5,
+        };
         lo = Vec2::new(
             lo.x.min(commanded.x - half.x),
             lo.y.min(commanded.y - half.y),
@@ -296,6 +353,10 @@ pub fn scan_watched(
                 continue;
             }
             let p = model.machine_from_ideal_px(centre, n.px);
+            if opts.take_within_mm.is_some_and(|r| p.dist(centre) > r) {
+                local.push(None);
+                continue;
+            }
             let (kx, ky) = key(p);
             let mut found = None;
             'search: for dx in -1..=1 {
@@ -696,6 +757,41 @@ mod tests {
         assert_eq!(classify_double(&nodes, &alone, 0.0), vec![false; 3]);
         // Turned 30°: nothing lies along L any more.
         assert!(classify_double(&nodes, &walls, 30.0).iter().all(|x| !x));
+    }
+
+    #[test]
+    fn frames_taking_nodes_near_their_centres_stand_closer_and_hold_every_wall_whole() {
+        let model = CameraModel::on_lens(16.0, 3.75);
+        let (lo, hi) = (Vec2::new(10.0, 20.0), Vec2::new(130.0, 95.0));
+        let wide = positions_covering(lo, hi, &model, &ScanOptions::default());
+        let r = 17.6;
+        let near = ScanOptions {
+            take_within_mm: Some(r),
+            ..ScanOptions::default()
+        };
+        let close = positions_covering(lo, hi, &model, &near);
+        assert!(
+            close.len() > 2 * wide.len(),
+            "{} against {}",
+            close.len(),
+            wide.len()
+        );
+        // A wall centred anywhere in the region lies whole within r of some centre:
+        // its midpoint within r − half the longest wall.
+        let reach = r - LONGEST_WALL_MM / 2.0;
+        for i in 0..=120 {
+            for j in 0..=75 {
+                let p = lo + Vec2::new(f64::from(i), f64::from(j));
+                let nearest = close
+                    .iter()
+                    .map(|c| c.dist(p))
+                    .fold(f64::INFINITY, f64::min);
+                assert!(nearest <= reach + 1e-9, "{p:?}: {nearest} mm from a centre");
+            }
+        }
+        // Without the rule the frames' step is the overlap's.
+        let step = ScanOptions::default().frame_step_mm(model.view_mm());
+        assert!((step.x - 0.6 * model.view_mm().x).abs() < 1e-9, "{step:?}");
     }
 
     #[test]

@@ -259,6 +259,11 @@ pub struct ScanHeight {
     pub parallax_mm: f64,
     /// What recognition was measured to handle with this light and foil, mm.
     pub parallax_handled_mm: f64,
+    /// Nodes are taken only this close to each frame's centre (top face, mm), where the
+    /// feet appear within what recognition handles: the frames then stand closer
+    /// ([`ScanHeight::taking_within`]). `None`: all of the frame but its border band.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub take_within_mm: Option<f64>,
 }
 
 impl ScanHeight {
@@ -277,10 +282,36 @@ impl ScanHeight {
             over_table_mm: over_top + block_height_mm,
             parallax_mm: block_height_mm * corner.norm() / over_top,
             parallax_handled_mm,
+            take_within_mm: None,
         }
     }
 
     pub fn within(&self) -> bool {
-        self.parallax_mm <= self.parallax_handled_mm
+        // A plan taking nodes at exactly the radius handled is within (rounding aside).
+        self.parallax_mm <= self.parallax_handled_mm + 1e-9
+    }
+
+    /// How far from a frame's centre (top face, mm) the feet appear within what
+    /// recognition handles: parallax = block height × distance / height over the top.
+    pub fn radius_handled_mm(&self) -> f64 {
+        if self.block_height_mm > 0.0 {
+            self.parallax_handled_mm * self.over_top_mm / self.block_height_mm
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// This plan with nodes taken only within `radius_mm` of each frame's centre (never
+    /// farther than the border band allows): the parallax where nodes are taken is then
+    /// the feet's offset at that radius.
+    pub fn taking_within(&self, radius_mm: f64) -> ScanHeight {
+        let radius_mm = radius_mm.max(0.0);
+        let r =
+            (self.parallax_mm * self.over_top_mm / self.block_height_mm.max(1e-9)).min(radius_mm);
+        ScanHeight {
+            parallax_mm: self.block_height_mm * r / self.over_top_mm,
+            take_within_mm: Some(radius_mm),
+            ..self.clone()
+        }
     }
 }
