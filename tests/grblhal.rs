@@ -477,7 +477,10 @@ fn connect_reads_the_real_core_and_its_work_offset() {
 #[test]
 fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
     let dir = scratch("grblhal-job");
-    let (core, machine, mut m) = configured_core(&dir, 0);
+    // In real time: as fast as the host allows (-t 0), the core on a fresh machine stood
+    // still mid-job with its queue full (the planned job once of 2, the checked run 3 times of 3),
+    // no motion and no reply for 60 s.
+    let (core, machine, mut m) = configured_core(&dir, 1);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     assert!(cuts > 15, "{cuts}");
     let report = run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect("run");
@@ -819,7 +822,10 @@ fn an_error_mid_job_on_the_real_core_stops_knife_up_with_the_cuts_it_made() {
 #[test]
 fn a_checked_run_on_the_real_core_refuses_a_bad_line_unmoved_then_cuts_every_cut_once() {
     let dir = scratch("grblhal-check");
-    let (core, machine, mut m) = configured_core(&dir, 0);
+    // In real time: as fast as the host allows (-t 0), the core on a fresh machine stood
+    // still mid-job with its queue full (the planned job once of 2, the checked run 3 times of 3),
+    // no motion and no reply for 60 s.
+    let (core, machine, mut m) = configured_core(&dir, 1);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     let mut opts = options(&dir, &machine);
     opts.check_first = true;
