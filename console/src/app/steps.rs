@@ -169,8 +169,8 @@ impl Console {
         // ---- Scan
         ui.separator();
         ui.strong("Scan");
+        use crate::app::CameraChoice;
         {
-            use crate::app::CameraChoice;
             ui.horizontal(|ui| {
                 ui.radio_value(&mut self.camera, CameraChoice::Twin, "twin camera");
                 ui.radio_value(&mut self.camera, CameraChoice::Device, "real camera");
@@ -210,14 +210,12 @@ impl Console {
             ui.checkbox(&mut self.matte_recognition, "matte-foil recognition")
                 .on_hover_text("narrower top-hats, for matte aramid under the dome: the scan then takes nodes only near each frame's centre, where the walls' feet stay within what it handles (more frames)");
         }
-        let can_scan = idle
-            && (self.session.block.is_some() || self.camera == crate::app::CameraChoice::Frames);
+        let can_scan =
+            idle && (self.session.block.is_some() || self.camera == CameraChoice::Frames);
         let label = match self.camera {
-            crate::app::CameraChoice::Twin => "Scan (twin camera)".to_string(),
-            crate::app::CameraChoice::Device => {
-                format!("Scan (camera {})", self.camera_device.trim())
-            }
-            crate::app::CameraChoice::Frames => "Scan (saved frames)".to_string(),
+            CameraChoice::Twin => "Scan (twin camera)".to_string(),
+            CameraChoice::Device => format!("Scan (camera {})", self.camera_device.trim()),
+            CameraChoice::Frames => "Scan (saved frames)".to_string(),
         };
         if ui
             .add_enabled(can_scan, egui::Button::new(label))
