@@ -446,6 +446,11 @@ pub struct FaultArgs {
     /// (and the grblHAL Simulator, now and then, one that arrives as a jog ends).
     #[arg(long, value_name = "N")]
     lose_status: Option<usize>,
+    /// Once N lines are in, the stepper runs dry at the next block's end with more
+    /// queued: idle, the queue kept, until a cycle start or another line (the program's
+    /// end waits for good), as the grblHAL Simulator at `-t 0` does.
+    #[arg(long, value_name = "N")]
+    starve_after: Option<usize>,
 }
 
 impl From<&FaultArgs> for driver::emulator::Faults {
@@ -458,6 +463,7 @@ impl From<&FaultArgs> for driver::emulator::Faults {
             stall_after_lines: a.stall_after,
             restart_on_reopen: a.restart_on_reopen,
             lose_status_request: a.lose_status,
+            starve_after_lines: a.starve_after,
         }
     }
 }

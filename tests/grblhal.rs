@@ -477,13 +477,18 @@ fn connect_reads_the_real_core_and_its_work_offset() {
 #[test]
 fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
     let dir = scratch("grblhal-job");
-    // In real time: as fast as the host allows (-t 0), the core on a fresh machine stood
-    // still mid-job with its queue full (the planned job once of 2, the checked run 3 times of 3),
-    // no motion and no reply for 60 s.
-    let (core, machine, mut m) = configured_core(&dir, 1);
+    // As fast as the host allows (-t 0): there the core's stepper now and then runs dry
+    // mid-job and stands idle with blocks queued behind the program's `M2` until the
+    // driver's cycle start (4 runs in 4 of the checked run below, before the driver sent
+    // one).
+    let (core, machine, mut m) = configured_core(&dir, 0);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     assert!(cuts > 15, "{cuts}");
     let report = run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect("run");
+    eprintln!(
+        "planned job: {} cycle start(s) sent to a core idle with motion queued",
+        report.cycle_restarts
+    );
     assert_eq!(report.cuts_done, cuts);
     let journal = Journal::load(&dir.join("plate.journal.json")).expect("journal");
     assert_eq!(journal.state, JobState::Completed);
@@ -822,10 +827,8 @@ fn an_error_mid_job_on_the_real_core_stops_knife_up_with_the_cuts_it_made() {
 #[test]
 fn a_checked_run_on_the_real_core_refuses_a_bad_line_unmoved_then_cuts_every_cut_once() {
     let dir = scratch("grblhal-check");
-    // In real time: as fast as the host allows (-t 0), the core on a fresh machine stood
-    // still mid-job with its queue full (the planned job once of 2, the checked run 3 times of 3),
-    // no motion and no reply for 60 s.
-    let (core, machine, mut m) = configured_core(&dir, 1);
+    // As fast as the host allows (-t 0), as the planned job.
+    let (core, machine, mut m) = configured_core(&dir, 0);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     let mut opts = options(&dir, &machine);
     opts.check_first = true;
@@ -852,6 +855,10 @@ fn a_checked_run_on_the_real_core_refuses_a_bad_line_unmoved_then_cuts_every_cut
     // Out of check mode (the core resets itself on leaving it): the good program, checked
     // first, runs to the end, one plunge per cut at its place.
     let report = run_job(&mut m, &job, &opts, &mut |_| {}).expect("checked run");
+    eprintln!(
+        "checked run: {} cycle start(s) sent to a core idle with motion queued",
+        report.cycle_restarts
+    );
     assert_eq!(report.cuts_done, cuts);
     let done = plunges(&core.steps(), z_bottom);
     assert!(

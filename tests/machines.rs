@@ -712,6 +712,62 @@ fn a_feed_hold_mid_job_stops_the_motion_until_resumed_and_every_cut_runs_once() 
 }
 
 #[test]
+fn a_controller_left_idle_with_motion_queued_behind_the_programs_end_is_started_again() {
+    // The real grblHAL core at `-t 0` ran its stepper dry mid-job: `Idle` with blocks
+    // queued (`Bf:`, `Ln:`), and the program's `M2` waiting for the motion to end, which
+    // never started again. Here the stepper runs dry once the last motion line is in.
+    let dir = scratch("driver-starved");
+    let j = job(20);
+    let starved = Faults {
+        starve_after_lines: Some(j.lines.len() - 1),
+        ..Faults::default()
+    };
+    let mut twin = TwinMachine::new(controller(starved.clone(), 1024));
+    twin.speed = 20.0;
+    // A link of its own for each served controller.
+    let sub = |name: &str| {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).expect("dir");
+        d
+    };
+    for (mut rig, what) in [
+        (Rig::Twin(twin), "twin"),
+        (
+            Rig::serial_paced(controller(starved.clone(), 1024), &sub("bf"), 20.0),
+            "serial, Bf",
+        ),
+        (
+            // `$10=5`: no `Bf:`; `Ln:` alone says that blocks wait.
+            Rig::serial_paced(controller_reporting(starved.clone(), 5), &sub("ln"), 20.0),
+            "serial, Ln only",
+        ),
+    ] {
+        let mut idle_with_queue = 0;
+        let report = run_job(rig.machine(), &j, &options(&dir), &mut |p| {
+            if let Some(s) = &p.status {
+                if s.state == driver::grbl::State::Idle && p.lines_acked < j.lines.len() {
+                    idle_with_queue += 1;
+                }
+            }
+        })
+        .unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert_eq!(report.cuts_done, 20, "{what}");
+        assert_eq!(report.cycle_restarts, 1, "{what}");
+        assert_eq!(
+            cut_indices(&j, &rig.plunges()),
+            (0..20).collect::<Vec<_>>(),
+            "{what}"
+        );
+        if what != "twin" {
+            assert!(
+                idle_with_queue >= 2,
+                "{what}: {idle_with_queue} idle reports"
+            );
+        }
+    }
+}
+
+#[test]
 fn a_journal_for_another_program_is_refused() {
     let dir = scratch("driver-wrong-journal");
     let mut rig = Rig::twin(Faults::default());

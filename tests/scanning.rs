@@ -1169,9 +1169,32 @@ fn the_calibrate_command_finds_a_tilted_twins_pose_and_the_scan_maps_through_it(
     let frames = |v: &serde_json::Value| v["frames"].as_u64().expect("frames");
     let wide: serde_json::Value = serde_json::from_str(&o).expect("json");
     assert!(wide["height"].get("take_within_mm").is_none(), "{wide}");
-    let (o, e) = dome_aramid(&["--tophat-mm", "0.5", "--width-tophat-mm", "0.8"]);
+    let (saved, live_map) = (path("near-frames"), path("near-live.json"));
+    let matte = ["--tophat-mm", "0.5", "--width-tophat-mm", "0.8"];
+    let (o, e) = dome_aramid(&[&matte[..], &["--save-frames", &saved, "-o", &live_map]].concat());
     assert!(!e.contains("more than recognition"), "{e}");
     let near: serde_json::Value = serde_json::from_str(&o).expect("json");
+    // Its frames, saved and recognised again, are read as it read them: nodes near each
+    // frame's centre (the manifest keeps the radius), the same map bit for bit.
+    let replay_map = path("near-replay.json");
+    let (o, e) = run(&[
+        &[
+            "scan", "--frames", &saved, "--block", &b, "--report", "--json",
+        ][..],
+        &matte[..],
+        &["-o", &replay_map],
+    ]
+    .concat());
+    let again: serde_json::Value = serde_json::from_str(&o).expect("json");
+    assert_eq!(
+        again["take_within_mm"], near["height"]["take_within_mm"],
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read(&live_map).expect("live map"),
+        std::fs::read(&replay_map).expect("replayed map"),
+        "the saved frames recognised again gave another map"
+    );
     let h = &near["height"];
     let r = h["take_within_mm"].as_f64().expect("take_within_mm");
     close(

@@ -116,6 +116,14 @@ pub struct Faults {
     /// jog ends).
     #[serde(default)]
     pub lose_status_request: Option<usize>,
+    /// Once this many lines are in, the stepper runs dry at the next block's end while
+    /// more blocks wait (its segment buffer starved, as the grblHAL Simulator's does when
+    /// it runs as fast as the host allows): the cycle stops, the state reads `Idle` with
+    /// the queue kept, until a cycle start (`~`) or a line that lets the controller start
+    /// it itself. A synchronising line (`M2`, `M30`) waits for the queue to empty without
+    /// starting it, so behind one the controller stands still for good (the real core did).
+    #[serde(default)]
+    pub starve_after_lines: Option<usize>,
 }
 
 impl Faults {
@@ -194,10 +202,26 @@ pub struct Controller {
     output: VecDeque<String>,
     link_fault: Option<LinkFault>,
     stalled: bool,
+    /// The stepper is to run dry at the next block's end ([`Faults::starve_after_lines`]).
+    starve_pending: bool,
+    /// It has: idle, the queue kept, until a cycle start.
+    starved: bool,
     plunges: Vec<ExecutedPlunge>,
     severed: BTreeSet<usize>,
     /// The block's walls, indexed (empty without a block).
     walls: WallIndex,
+}
+
+/// `M2` or `M30` (after an optional line number): the program's end, which GRBL answers
+/// only once the motion before it is done.
+fn ends_program(line: &str) -> bool {
+    let words = line
+        .trim_start_matches(['N', 'n'])
+        .trim_start_matches(|c: char| c.is_ascii_digit())
+        .trim();
+    let u = words.to_ascii_uppercase();
+    let w = u.split_whitespace().next().unwrap_or("");
+    matches!(w, "M2" | "M02" | "M30")
 }
 
 fn twin_error_code(e: &TwinError) -> u16 {
@@ -246,6 +270,8 @@ impl Controller {
             output: VecDeque::new(),
             link_fault: None,
             stalled: false,
+            starve_pending: false,
+            starved: false,
             plunges: Vec::new(),
             severed: BTreeSet::new(),
             walls,
@@ -393,7 +419,7 @@ impl Controller {
             State::Check
         } else if self.hold {
             State::Hold { complete: true }
-        } else if self.queue.is_empty() {
+        } else if self.queue.is_empty() || self.starved {
             State::Idle
         } else if self.jogging {
             State::Jog
@@ -405,7 +431,7 @@ impl Controller {
     /// The status report, with `rx_free` bytes free in the receive buffer.
     pub fn status_report(&mut self, rx_free: usize) -> StatusReport {
         let feed = match self.queue.front() {
-            Some(q) if !self.hold => q.nominal * 60.0,
+            Some(q) if !self.hold && !self.starved => q.nominal * 60.0,
             _ => 0.0,
         };
         self.reports += 1;
@@ -450,8 +476,14 @@ impl Controller {
                 let r = self.status_report(rx_free).format();
                 self.say(&r);
             }
-            grbl::realtime::FEED_HOLD if !self.queue.is_empty() => self.hold = true,
-            grbl::realtime::CYCLE_START => self.hold = false,
+            // A hold in an idle controller does nothing (a starved one is idle).
+            grbl::realtime::FEED_HOLD if !self.queue.is_empty() && !self.starved => {
+                self.hold = true
+            }
+            grbl::realtime::CYCLE_START => {
+                self.hold = false;
+                self.starved = false;
+            }
             grbl::realtime::SOFT_RESET => self.soft_reset(),
             grbl::realtime::JOG_CANCEL => self.cancel_jog(),
             _ => {}
@@ -489,7 +521,8 @@ impl Controller {
     }
 
     fn soft_reset(&mut self) {
-        let moving = !self.queue.is_empty() && !self.hold;
+        // A starved stepper stands idle: no motion to lose.
+        let moving = !self.queue.is_empty() && !self.hold && !self.starved;
         if moving {
             // Reset while in motion: the position is lost.
             self.alarm = Some(3);
@@ -497,6 +530,8 @@ impl Controller {
         }
         self.queue.clear();
         self.hold = false;
+        self.starve_pending = false;
+        self.starved = false;
         self.latched_error = None;
         self.check_mode = false;
         self.interp = Interpreter::new(self.pos);
@@ -508,6 +543,7 @@ impl Controller {
         self.alarm = Some(code);
         self.queue.clear();
         self.hold = false;
+        self.starved = false;
         self.interp = Interpreter::new(self.pos);
         self.set_wco(self.wco);
         self.say(&format!("ALARM:{code}"));
@@ -647,16 +683,24 @@ impl Controller {
             trial.line(t, self.lines + 1, &self.work_motion)
         };
         let makes_block = matches!(&parsed, Ok(Some(m)) if !m.is_empty());
-        if makes_block
-            && !self.check_mode
-            && self.alarm.is_none()
-            && self.latched_error.is_none()
-            && self.queue.len() >= self.usable_blocks()
-        {
+        let running = !self.check_mode && self.alarm.is_none() && self.latched_error.is_none();
+        if running && ends_program(t) && !self.queue.is_empty() {
+            // `M2`/`M30` synchronise: answered once the motion before them is done. They
+            // do not start a cycle that has stopped.
+            return Accept::Busy;
+        }
+        // Any other line lets the controller start a stopped cycle itself (as GRBL's main
+        // loop does when its input runs dry, or while it waits for room in the planner).
+        self.starved = false;
+        if makes_block && running && self.queue.len() >= self.usable_blocks() {
             return Accept::Busy;
         }
         self.lines += 1;
         let n = self.lines;
+        if self.faults.starve_after_lines == Some(n) {
+            self.faults.starve_after_lines = None;
+            self.starve_pending = true;
+        }
         let reply = if g10 && self.alarm.is_none() && self.latched_error.is_none() {
             self.work_offset_line(t)
         } else {
@@ -802,7 +846,7 @@ impl Controller {
     /// Machine time until the executing block is done (s); 0 when none runs.
     pub fn time_to_next_block_s(&self) -> f64 {
         match self.queue.front() {
-            Some(q) if !self.hold && self.alarm.is_none() && !self.stalled => {
+            Some(q) if !self.hold && self.alarm.is_none() && !self.stalled && !self.starved => {
                 (q.duration_s - q.elapsed_s).max(0.0)
             }
             _ => 0.0,
@@ -819,7 +863,7 @@ impl Controller {
         if dt_s.is_nan() || dt_s <= 0.0 {
             return;
         }
-        if self.hold || self.alarm.is_some() || self.stalled {
+        if self.hold || self.alarm.is_some() || self.stalled || self.starved {
             self.time_s += dt_s;
             return;
         }
@@ -837,6 +881,12 @@ impl Controller {
                 self.queue.pop_front();
                 if mv.is_plunge() {
                     self.record_plunge(&mv);
+                }
+                if self.starve_pending && !self.queue.is_empty() {
+                    self.starve_pending = false;
+                    self.starved = true;
+                    self.time_s += dt_s;
+                    return;
                 }
             } else {
                 q.elapsed_s += dt_s;
@@ -960,6 +1010,65 @@ mod tests {
         c.realtime(b'~', 0);
         c.advance(10.0);
         assert_eq!(c.line("G0 X40"), Accept::Done);
+    }
+
+    #[test]
+    fn a_starved_stepper_leaves_the_queue_idle_behind_the_programs_end_until_a_cycle_start() {
+        // The controller's planner is 3 blocks here.
+        let mut c = controller(Faults {
+            starve_after_lines: Some(3),
+            ..Faults::default()
+        });
+        c.line("$H");
+        for i in 0..3 {
+            assert_eq!(c.line(&format!("G0 X{}", 10 * (i + 1))), Accept::Done);
+        }
+        c.take_output();
+        // The first block ends and the stepper runs dry: idle, two blocks kept, no motion.
+        c.advance(100.0);
+        assert_eq!(c.state(), State::Idle);
+        assert_eq!(c.queued_blocks(), 2);
+        assert_eq!(c.work_position()[0], 10.0);
+        let st = c.status_report(0);
+        assert_eq!(
+            st.buffer.map(|b| b.0),
+            Some(1),
+            "Bf tells the queued blocks"
+        );
+        // The program's end waits for the queue to empty, and does not start it: for good.
+        for _ in 0..3 {
+            assert_eq!(c.line("M2"), Accept::Busy);
+            c.advance(100.0);
+        }
+        assert_eq!(c.work_position()[0], 10.0);
+        assert!(c.take_output().is_empty(), "M2 answered while motion waits");
+        // A hold in an idle controller does nothing; a cycle start sets it going.
+        c.realtime(b'!', 0);
+        assert_eq!(c.state(), State::Idle);
+        c.realtime(b'~', 0);
+        assert_eq!(c.state(), State::Run);
+        c.advance(100.0);
+        assert_eq!(c.work_position()[0], 30.0);
+        assert_eq!(c.line("M2"), Accept::Done);
+        assert_eq!(replies(&mut c), vec![Reply::Ok]);
+    }
+
+    #[test]
+    fn a_starved_stepper_starts_again_by_itself_on_the_next_line() {
+        let mut c = controller(Faults {
+            starve_after_lines: Some(2),
+            ..Faults::default()
+        });
+        c.line("$H");
+        c.line("G0 X10");
+        c.line("G0 X20");
+        c.advance(100.0);
+        assert_eq!(c.state(), State::Idle);
+        assert_eq!(c.queued_blocks(), 1);
+        assert_eq!(c.line("G0 X30"), Accept::Done);
+        assert_eq!(c.state(), State::Run);
+        c.advance(100.0);
+        assert_eq!(c.work_position()[0], 30.0);
     }
 
     #[test]

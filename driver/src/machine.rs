@@ -141,6 +141,11 @@ pub enum StreamEvent {
     Held { lines: usize },
     /// A status report arrived.
     Status(MachineStatus),
+    /// The controller stood idle with motion still queued (`queued_blocks` when its
+    /// reports say: `Bf:`), not held, and a cycle start (`~`) set it going. A stepper that
+    /// runs dry stops the cycle, and a line that waits for the motion to end (the
+    /// program's `M2`) does not start it again: without this the job stands still for good.
+    CycleRestarted { queued_blocks: Option<usize> },
 }
 
 /// Every way talking to a machine goes wrong, with what it means.

@@ -43,6 +43,14 @@ pub struct RunReport {
     pub checked_lines: Option<usize>,
     /// How the lines carried out were counted (from `$10`; None when it was not listed).
     pub executed_from: Option<ExecutedFrom>,
+    /// Times the controller stood idle with motion queued and a cycle start set it
+    /// going ([`StreamEvent::CycleRestarted`]).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub cycle_restarts: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The controller's `$11`, `$110…$113`, `$120…$123`, `$130…$132` against the machine's.
@@ -620,6 +628,7 @@ pub fn resume_job(
             settings_check: None,
             checked_lines: None,
             executed_from: journal.executed_from,
+            cycle_restarts: 0,
         });
     }
     let done = journal.cuts_done;
@@ -667,6 +676,7 @@ fn drive(
     let mut held: Option<usize> = None;
     let mut journal_error: Option<JournalError> = None;
     let mut last: Option<MachineStatus> = None;
+    let mut cycle_restarts = 0usize;
     let total = original.cuts.len();
     let stop_asked = || {
         opts.stop
@@ -704,6 +714,7 @@ fn drive(
                 last = Some(s);
             }
             StreamEvent::Held { .. } => {}
+            StreamEvent::CycleRestarted { .. } => cycle_restarts += 1,
             StreamEvent::Executed { lines } => {
                 executed = lines;
                 let done = job.program_cut(job.cuts_done(lines));
@@ -769,6 +780,7 @@ fn drive(
                 settings_check: None,
                 checked_lines: None,
                 executed_from: journal.executed_from,
+                cycle_restarts,
             })
         }
         Err(fault) => {

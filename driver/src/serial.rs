@@ -76,6 +76,11 @@ impl Drop for Link {
 /// descriptors until it runs its program).
 const PORT_LOCK_WAIT: Duration = Duration::from_secs(2);
 
+/// How long a controller may stand idle with motion queued before the driver starts the
+/// cycle itself: past the moment GRBL starts one on its own (its input run dry, or the
+/// planner full), and at least two status reports at the default 5 Hz.
+const CYCLE_START_AFTER: Duration = Duration::from_millis(500);
+
 /// Opens `port` for this sender alone (serialport's exclusive lock), waiting up to
 /// [`PORT_LOCK_WAIT`] while another opener still holds it.
 fn open_port(port: &str, baud: u32) -> Result<serialport::TTYPort, MachineError> {
@@ -549,6 +554,9 @@ impl SerialMachine {
         // and executes no new line for as long as it moves.
         let mut last_mpos: Option<[f64; 4]> = None;
         let mut idle_seen = false;
+        // Since when the controller has stood idle with motion queued (none: it has not).
+        let mut idle_queued_since: Option<Instant> = None;
+        let mut last_restart = Instant::now() - Duration::from_secs(60);
         // The caller's feed hold: `!` once, `~` when it lets go.
         let mut held = false;
         loop {
@@ -624,6 +632,35 @@ impl SerialMachine {
                         executed = acked;
                     }
                     idle_seen = st.state == grbl::State::Idle;
+                    // Idle with blocks queued: by `Bf:`, or by `Ln:`, which names the
+                    // queue's first block and so is reported only while there is one.
+                    let queued = st
+                        .planner_free
+                        .map(|free| info.planner_blocks.saturating_sub(free) as usize);
+                    let idle_queued =
+                        idle_seen && !held && queued.map_or(st.line.is_some(), |q| q > 0);
+                    if !idle_queued {
+                        idle_queued_since = None;
+                    } else if let Some(since) = idle_queued_since {
+                        // For longer than a cycle takes to start by itself (two reports
+                        // at least): set it going, at most once a second.
+                        if since.elapsed() >= CYCLE_START_AFTER
+                            && last_restart.elapsed() >= Duration::from_secs(1)
+                        {
+                            self.write(&[grbl::realtime::CYCLE_START])?;
+                            last_restart = Instant::now();
+                            idle_queued_since = None;
+                            last_progress = Instant::now();
+                            self.follow(
+                                events(StreamEvent::CycleRestarted {
+                                    queued_blocks: queued,
+                                }),
+                                &mut held,
+                            )?;
+                        }
+                    } else {
+                        idle_queued_since = Some(Instant::now());
+                    }
                     if matches!(st.state, grbl::State::Hold { .. }) {
                         // Held (by the caller, or at the controller): waiting is not a
                         // stall.

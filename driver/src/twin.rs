@@ -442,6 +442,20 @@ impl TwinMachine {
                     })
                 }
                 State::Hold { .. } => self.pass(0.01),
+                State::Idle if self.ctl.queued_blocks() > 0 => {
+                    // Idle with motion queued: its stepper ran dry, and the program's end
+                    // waits without starting it. A cycle start sets it going (as the
+                    // serial driver does).
+                    let queued = self.ctl.queued_blocks();
+                    self.ctl.realtime(grbl::realtime::CYCLE_START, 0);
+                    last_progress = self.ctl.time_s();
+                    self.follow(
+                        events(StreamEvent::CycleRestarted {
+                            queued_blocks: Some(queued),
+                        }),
+                        &mut held,
+                    )?;
+                }
                 _ => {
                     let mut dt = self.ctl.time_to_next_block_s().max(1e-4);
                     if self.speed.is_finite() {

@@ -432,6 +432,13 @@ impl std::fmt::Display for RunSummary {
                 "  checked first: the controller's check mode ($C) took all {n} lines"
             )?;
         }
+        if r.cycle_restarts > 0 {
+            writeln!(
+                f,
+                "  note: the controller stood idle with motion queued {} time(s); a cycle start (~) set it going",
+                r.cycle_restarts
+            )?;
+        }
         if let (Some(p), Some(tm)) = (self.plunges_on_twin, self.machine_time_s) {
             write!(f, "  twin: {p} plunges in {tm:.1} s of machine time")?;
             if let Some(s) = self.severed_walls {

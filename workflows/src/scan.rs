@@ -182,6 +182,9 @@ pub struct ScanReport {
     /// What carried the camera: the machine twin, the controller on a port, the link a
     /// session holds, or none (saved frames).
     pub moved_by: String,
+    /// The radius around each frame's centre nodes were taken within, mm (None: whole
+    /// frames, less their border).
+    pub take_within_mm: Option<f64>,
     /// The recognised map.
     #[serde(skip)]
     pub map: Block,
@@ -393,6 +396,9 @@ fn scan_with(
         (None, None) => 0.0,
     };
     let frame_positions = recorded.as_ref().map(|rec| rec.positions());
+    let frames_take_within_mm = recorded
+        .as_ref()
+        .and_then(|rec| rec.manifest().take_within_mm);
     let mut camera: Box<dyn driver::scan::camera::Camera> = match (&r.camera, &block) {
         (ScanCamera::Frames(_), _) => Box::new(recorded.expect("opened above")),
         (ScanCamera::Device(device), _) => {
@@ -411,7 +417,11 @@ fn scan_with(
         ribbon_deg,
         registration: r.registration.then(Default::default),
         vision: r.vision.clone(),
-        take_within_mm: height.as_ref().and_then(|h| h.take_within_mm),
+        // As planned for the twin's height; saved frames are read as their scan took them.
+        take_within_mm: height
+            .as_ref()
+            .and_then(|h| h.take_within_mm)
+            .or(frames_take_within_mm),
         ..ScanOptions::default()
     };
     let positions = match frame_positions {
@@ -478,7 +488,12 @@ fn scan_with(
     let mut saving;
     let camera: &mut dyn driver::scan::camera::Camera = match &r.save_frames {
         Some(dir) => {
-            saving = driver::scan::recorded::FrameRecorder::new(camera.as_mut(), dir, ribbon_deg)?;
+            saving = driver::scan::recorded::FrameRecorder::new(
+                camera.as_mut(),
+                dir,
+                ribbon_deg,
+                opts.take_within_mm,
+            )?;
             &mut saving
         }
         None => camera.as_mut(),
@@ -622,6 +637,7 @@ fn scan_with(
         },
         picture: r.picture.clone(),
         moved_by,
+        take_within_mm: opts.take_within_mm,
         map: scanned,
         what: match (&r.camera, &r.block) {
             (ScanCamera::Frames(d), _) => format!("the frames saved in {}", d.display()),
@@ -734,6 +750,12 @@ impl std::fmt::Display for ScanReport {
                 writeln!(f, "  twin camera: flat (the walls' top edges only, orthographic)")?
             }
             _ => {}
+        }
+        if let (None, Some(r)) = (&self.height, self.take_within_mm) {
+            writeln!(
+                f,
+                "  nodes taken within {r:.1} mm of each frame's centre (as the scan that saved the frames took them)"
+            )?;
         }
         if self.registered_pairs > 0 {
             writeln!(

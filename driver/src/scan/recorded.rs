@@ -30,6 +30,11 @@ pub struct FrameManifest {
     /// The ribbon direction (L) in the machine frame, degrees, when known.
     #[serde(default)]
     pub ribbon_deg: f64,
+    /// The radius around each frame's centre the scan took nodes within, mm
+    /// (`ScanOptions::take_within_mm`), when it took them only there: its frames stand
+    /// that close, and recognised again they are read the same way.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub take_within_mm: Option<f64>,
     pub frames: Vec<FrameEntry>,
 }
 
@@ -98,6 +103,13 @@ impl FrameManifest {
         if m.frames.is_empty() {
             return Err(bad("it lists no frames".into()));
         }
+        if let Some(r) = m.take_within_mm {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(bad(format!(
+                    "take_within_mm {r}: give the radius nodes were taken within (mm, > 0), or leave it out"
+                )));
+            }
+        }
         let frame_err = |k: usize, why: String| FramesError::Frame {
             manifest: path.clone(),
             frame: k + 1,
@@ -156,11 +168,14 @@ pub struct FrameRecorder<'c> {
 }
 
 impl<'c> FrameRecorder<'c> {
-    /// Records into `dir` (made if missing; a manifest already there is replaced).
+    /// Records into `dir` (made if missing; a manifest already there is replaced), for a
+    /// scan that takes nodes within `take_within_mm` of each frame's centre (None: whole
+    /// frames).
     pub fn new(
         inner: &'c mut dyn Camera,
         dir: &Path,
         ribbon_deg: f64,
+        take_within_mm: Option<f64>,
     ) -> Result<FrameRecorder<'c>, CameraError> {
         std::fs::create_dir_all(dir).map_err(|e| CameraError::Read {
             device: dir.display().to_string(),
@@ -171,6 +186,7 @@ impl<'c> FrameRecorder<'c> {
             version: FRAMES_VERSION,
             camera: inner.model().clone(),
             ribbon_deg,
+            take_within_mm,
             frames: Vec::new(),
         };
         manifest.save(dir)?;
