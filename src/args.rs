@@ -451,6 +451,10 @@ pub struct FaultArgs {
     /// end waits for good), as the grblHAL Simulator at `-t 0` does.
     #[arg(long, value_name = "N")]
     starve_after: Option<usize>,
+    /// Leave unanswered the first line that reads exactly LINE (it runs all the same), as
+    /// a reply lost on the wire.
+    #[arg(long, value_name = "LINE")]
+    lose_reply_to: Option<String>,
 }
 
 impl From<&FaultArgs> for driver::emulator::Faults {
@@ -464,6 +468,7 @@ impl From<&FaultArgs> for driver::emulator::Faults {
             restart_on_reopen: a.restart_on_reopen,
             lose_status_request: a.lose_status,
             starve_after_lines: a.starve_after,
+            lose_reply_to: a.lose_reply_to.clone(),
         }
     }
 }

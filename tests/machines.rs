@@ -410,6 +410,34 @@ fn an_alarm_that_loses_the_position_leaves_the_knife_and_resume_homes() {
 }
 
 #[test]
+fn a_raise_whose_answer_is_lost_still_counts_the_knife_up_where_the_controller_says_it_is() {
+    // The safe stop's `G0 Z…` runs but its `ok` never comes (lost on the wire, or later
+    // than the watchdog on a loaded controller): the knife is up where the controller's
+    // report says it stands, whatever the raise's own answer (it used to read "knife NOT
+    // confirmed up" with the head at safe Z).
+    let j = job(300);
+    let raise = format!(
+        "G0 Z{:.3}",
+        j.safe_z_mm.max(MachineSettings::default().safe_z_mm)
+    );
+    let faults = Faults {
+        lose_reply_to: Some(raise),
+        ..refuse_line(400)
+    };
+    each_rig(faults.clone(), true);
+    // The raise's answer was indeed lost (the fault is used up).
+    let mut rig = Rig::twin(faults);
+    let _ = run_job(
+        rig.machine(),
+        &j,
+        &options(&scratch("driver-lost-raise")),
+        &mut |_| {},
+    );
+    let Rig::Twin(t) = &rig else { unreachable!() };
+    assert_eq!(t.controller().faults().lose_reply_to, None);
+}
+
+#[test]
 fn a_garbled_reply_stops_the_job() {
     each_rig(
         Faults {

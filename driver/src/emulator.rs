@@ -124,6 +124,10 @@ pub struct Faults {
     /// starting it, so behind one the controller stands still for good (the real core did).
     #[serde(default)]
     pub starve_after_lines: Option<usize>,
+    /// Leave unanswered the first line received that reads exactly this (it is carried
+    /// out all the same), as a reply lost on the wire or one that comes too late.
+    #[serde(default)]
+    pub lose_reply_to: Option<String>,
 }
 
 impl Faults {
@@ -713,7 +717,11 @@ impl Controller {
         } else {
             reply
         };
-        self.say(&reply);
+        if self.faults.lose_reply_to.as_deref() == Some(t) {
+            self.faults.lose_reply_to = None;
+        } else {
+            self.say(&reply);
+        }
         if self.faults.drop_after_lines == Some(n) {
             self.faults.drop_after_lines = None;
             self.link_fault = Some(LinkFault::Drop);
@@ -836,6 +844,11 @@ impl Controller {
         if self.cfg.flavour == Flavour::GrblHal {
             self.latched_error = Some(code);
         }
+    }
+
+    /// The faults still to come (each is used up when it happens).
+    pub fn faults(&self) -> &Faults {
+        &self.faults
     }
 
     /// Hung by an injected stall.
