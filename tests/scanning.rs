@@ -985,6 +985,16 @@ fn saved_frames_are_recognised_again_without_a_machine_and_bad_ones_are_named() 
         assert_eq!(live[k], again[k], "{k}");
     }
     assert_eq!(live["accuracy"], again["accuracy"]);
+    // The walls missed are listed, by their ends, as many as the recall says.
+    let missed = live["accuracy"]["missed_walls"]
+        .as_array()
+        .expect("missed walls");
+    assert_eq!(
+        missed.is_empty(),
+        live["accuracy"]["wall_recall"].as_f64() == Some(1.0),
+        "{}",
+        live["accuracy"]
+    );
     // A camera that carries a larger scan's walls' scale (`--save-camera` there) lends it
     // to this scan, which cannot measure its own; a camera named other than .json is
     // refused before anything is scanned.

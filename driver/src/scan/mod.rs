@@ -517,11 +517,9 @@ pub struct Accuracy {
     /// Matched walls whose single/double class is right (of those whose truth is one
     /// class: a chain through a bend may join a double and a single wall).
     pub double_accuracy: f64,
-    /// Truth walls the scan missed, and walls it saw that are not there (machine frame),
-    /// for pictures and diagnosis.
-    #[serde(skip)]
+    /// Truth walls the scan missed, and walls it saw that are not there (machine frame,
+    /// each by its two ends), for pictures and diagnosis.
     pub missed_walls: Vec<(Vec2, Vec2)>,
-    #[serde(skip)]
     pub false_walls: Vec<(Vec2, Vec2)>,
 }
 
