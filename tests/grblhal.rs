@@ -479,8 +479,8 @@ fn a_planned_job_runs_on_the_real_core_every_cut_once_at_its_place() {
     let dir = scratch("grblhal-job");
     // As fast as the host allows (-t 0): there the core's stepper now and then runs dry
     // mid-job and stands idle with blocks queued behind the program's `M2` until the
-    // driver's cycle start (4 runs in 4 of the checked run below, before the driver sent
-    // one).
+    // driver's cycle start (before the driver sent one, the checked run below stopped 5
+    // runs in 5 after this one).
     let (core, machine, mut m) = configured_core(&dir, 0);
     let (_, job, z_bottom, cuts) = planned_job(&machine);
     assert!(cuts > 15, "{cuts}");
