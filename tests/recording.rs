@@ -159,12 +159,16 @@ fn a_run_streams_live_to_a_rerun_viewer() {
 fn a_run_on_a_port_records_the_reported_head_against_the_twin_and_the_plunges_it_reported() {
     let cli = rerun_cli();
     let dir = scratch("recording-port");
-    // Five cuts with slow plunges (600 mm/min), so that status polling sees each bottom.
+    // Five cuts with slow plunges (300 mm/min at 2× real time: the lower half of each
+    // takes 0.85 s, four reports at the driver's 5 Hz), so that status polling sees each
+    // bottom. The program's `M2` is answered only once the motion is done (as on the real
+    // core), so the polling stays at 5 Hz to the end; at 600 mm/min and 4× a loaded CI
+    // machine once saw 4 of the 5.
     let mut program = String::from("G21 G90 G17 G94\nG0 Z5.000 A0.000\n");
     for i in 0..5 {
         let x = 100.0 + 40.0 * i as f64;
         program += &format!(
-            "G0 X{x:.3} Y120.000 A{:.3}\nG1 Z-12.000 F600\nG0 Z5.000\n",
+            "G0 X{x:.3} Y120.000 A{:.3}\nG1 Z-12.000 F300\nG0 Z5.000\n",
             30.0 * i as f64
         );
     }
@@ -172,8 +176,8 @@ fn a_run_on_a_port_records_the_reported_head_against_the_twin_and_the_plunges_it
     let g = dir.join("part.nc");
     std::fs::write(&g, program).expect("write");
     let link = dir.join("tty");
-    // The twin behind a pty at 4× real time: the reports come from a running machine.
-    let server = crate::util::twin_serve_at(&link, 60, 4.0);
+    // The twin behind a pty at 2× real time: the reports come from a running machine.
+    let server = crate::util::twin_serve_at(&link, 60, 2.0);
     let rrd = dir.join("run.rrd");
     let (c, out, e) = honeycut(&[
         "--json",
