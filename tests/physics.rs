@@ -2031,3 +2031,163 @@ fn rapier_is_not_handed_a_blade_that_presses_a_neighbour() {
     );
     assert!(beyond >= 2, "{beyond} of the four go past the linear model");
 }
+
+/// A plunge that leaves walls bent past yield leaves them so for the next plunges: the
+/// ordered simulation carries each set wall into the later plunges' models in the shape
+/// the plunge left it, at rest there. A 1 mm blade on a stiff hold-down (400 kPa, μ 0.5,
+/// sliding after 0.05 mm) bends two neighbours of a typical block's wall past yield; the
+/// next plunge, on a wall that meets one of them, sees them bent.
+#[test]
+fn a_permanent_set_is_carried_into_the_next_plunges_model() {
+    let block = generate(&Preset::Typical.params(), 260.0, 200.0, 3)
+        .expect("generate")
+        .block;
+    let mut sc = scorer::PhysicsScorer::new(&block, Knife::default());
+    sc.knife.thickness_mm = 1.0;
+    sc.fast.hold_down = Some(sim::physics::fast::HoldDown {
+        pressure_kpa: 400.0,
+        friction: 0.5,
+        presliding_mm: 0.05,
+    });
+    let square_at_mid = |w: usize| {
+        let wall = &block.walls[w];
+        let (p, t) = sim::physics::network::point_at(&wall.points, 0.5 * wall.length_mm());
+        scorer::PlungeAt {
+            at: p,
+            knife_rad: t.perp().angle(),
+        }
+    };
+    let a = square_at_mid(100);
+    let first = sc
+        .simulate_held(100, a.at, a.knife_rad, &Default::default())
+        .expect("plunge A");
+    assert!(first.result.converged, "{:?}", first.result);
+    let set: std::collections::BTreeSet<usize> =
+        first.result.set_walls.iter().map(|s| s.0).collect();
+    assert!(
+        !set.is_empty(),
+        "plunge A should bend a neighbour past yield: {:?}",
+        first.result
+    );
+    let shapes_set: std::collections::BTreeSet<usize> =
+        first.result.set_shapes.iter().map(|s| s.wall).collect();
+    assert_eq!(set, shapes_set, "a shape for each set wall");
+
+    // The carried block: only the set walls move, their ends stay on their nodes, and
+    // they move by what rapier left them bent.
+    let carried = scorer::carry_set(&block, &first.result.set_shapes);
+    let index = BlockIndex::new(&block);
+    for (w, (before, after)) in block.walls.iter().zip(&carried.walls).enumerate() {
+        if !set.contains(&w) {
+            assert_eq!(before, after, "wall {w} is not set and must not move");
+            continue;
+        }
+        assert_eq!(after.points[0], block.nodes[after.a]);
+        assert_eq!(*after.points.last().unwrap(), block.nodes[after.b]);
+        let moved = after
+            .points
+            .iter()
+            .map(|p| {
+                let s = sim::physics::region::arc_length_of(&before.points, *p);
+                sim::physics::network::point_at(&before.points, s)
+                    .0
+                    .dist(*p)
+            })
+            .fold(0.0f64, f64::max);
+        eprintln!("set wall {w}: moved {moved:.4} mm off its drawn line");
+        assert!(moved > 1e-3 && moved < 2.0, "wall {w} moved {moved} mm");
+    }
+
+    // The next plunge: square at mid-wall on a wall that meets a set wall (not A's).
+    let w_set = *set.iter().next().unwrap();
+    let wb = [block.walls[w_set].a, block.walls[w_set].b]
+        .iter()
+        .flat_map(|&n| index.walls_at(n).iter().copied())
+        .find(|&w| w != 100 && !set.contains(&w) && block.walls[w].length_mm() > 2.0)
+        .expect("a wall meeting the set one");
+    let b = square_at_mid(wb);
+    let run = sc
+        .simulate_in_order(
+            &[a, b],
+            scorer::PlungeModel::Held,
+            false,
+            &|_, _| {},
+            &|| false,
+        )
+        .expect("not cancelled");
+    assert_eq!(run[0].carried_set, Vec::<usize>::new());
+    let carried_into_b: std::collections::BTreeSet<usize> =
+        run[1].carried_set.iter().copied().collect();
+    assert_eq!(carried_into_b, set, "plunge B carries what A left set");
+    let b_carried = run[1]
+        .walls
+        .iter()
+        .find(|s| s.wall == wb)
+        .expect("B scored");
+    let severed_by_a: std::collections::BTreeSet<usize> =
+        run[0].walls.iter().map(|s| s.wall).collect();
+    let b_fresh = sc
+        .simulate_held(wb, b.at, b.knife_rad, &severed_by_a)
+        .expect("B on the block without the set");
+    let on_carried = sc
+        .on_block(&carried)
+        .simulate_held(wb, b.at, b.knife_rad, &severed_by_a)
+        .expect("B on the carried block");
+    eprintln!(
+        "plunge B on wall {wb}: peak {:.4} mm, nodes {:.3} / {:.3} N with the set; {:.4} mm, {:.3} / {:.3} N without",
+        b_carried.result.peak_deflection_mm,
+        b_carried.result.node_loads[0].force_n,
+        b_carried.result.node_loads[1].force_n,
+        b_fresh.result.peak_deflection_mm,
+        b_fresh.result.node_loads[0].force_n,
+        b_fresh.result.node_loads[1].force_n,
+    );
+    assert_eq!(
+        b_carried.result, on_carried.result,
+        "the ordered run is B on the carried block"
+    );
+    assert_ne!(
+        b_carried.result, b_fresh.result,
+        "the set changes nothing for B"
+    );
+    let independent = sc
+        .simulate_in_order(
+            &[a, b],
+            scorer::PlungeModel::Held,
+            true,
+            &|_, _| {},
+            &|| false,
+        )
+        .expect("not cancelled");
+    assert!(independent[1].carried_set.is_empty());
+
+    // At rest in its new shape: B's region on the carried block, no blade, stays where
+    // it is drawn (a set carried as moved rest angles on the drawn shape would spring).
+    let carried_index = BlockIndex::new(&carried);
+    let wall_b = &carried.walls[wb];
+    let region = around_cut(
+        &carried_index,
+        &sc.material,
+        wb,
+        0.5 * wall_b.length_mm(),
+        3.0,
+        &RegionOptions::held(sc.fast.hold_down.clone()),
+        &severed_by_a,
+    )
+    .expect("region");
+    let mut net = Network::build(region.spec.clone()).expect("network");
+    for _ in 0..50 {
+        net.step();
+    }
+    for (k, spec) in region.spec.walls.iter().enumerate() {
+        if set.contains(&spec.tag) {
+            let d = net.wall_deflection_mm(k);
+            assert!(d < 1e-4, "set wall {} moved {d} mm at rest", spec.tag);
+        }
+    }
+    assert!(
+        net.elastic_energy() < 1e-9,
+        "energy at rest {}",
+        net.elastic_energy()
+    );
+}

@@ -85,11 +85,43 @@ pub struct ScoreReport {
     pub worst: Vec<WorstCut>,
     pub hold_down: Option<sim::physics::fast::HoldDown>,
     pub agreement: Option<Vec<Agreement>>,
+    /// Walls that cuts left bent past yield (rapier's hinges): in cutting order, each
+    /// carried into the later plunges' models unless they were simulated independently.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub set_walls: Vec<SetWall>,
+    /// Bonds that cuts opened (a piece of the cut wall torn from its node: utilisation
+    /// ≥ 1). The piece belongs to a severed wall, which the later plunges' models leave
+    /// out already; it is listed for the operator, who sees it on the part's edge.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub opened_bonds: Vec<OpenedBond>,
+    /// Whether each cut was simulated on the intact block (no severed walls, no set).
+    pub independent: bool,
     /// Every simulated cut: (cut number, score), in cutting order.
     #[serde(skip)]
     pub scored: Vec<(usize, CutScore)>,
     #[serde(skip)]
     plan_file: PathBuf,
+}
+
+/// A wall a cut left bent past yield.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SetWall {
+    /// The cut's number (from 1).
+    pub cut: usize,
+    pub wall: usize,
+    /// Its largest permanent hinge angle, radians.
+    pub hinge_rad: f64,
+}
+
+/// A bond a cut opened.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OpenedBond {
+    /// The cut's number (from 1).
+    pub cut: usize,
+    pub wall: usize,
+    /// The block node the piece was bonded to.
+    pub node: usize,
+    pub utilisation: f64,
 }
 
 /// Refuses a plan that was not made on this block: a cut naming a wall the block lacks,
@@ -249,6 +281,32 @@ pub fn score(r: &ScoreRequest, progress: &dyn Progress) -> Result<ScoreReport> {
             None
         },
         agreement,
+        set_walls: scored
+            .iter()
+            .flat_map(|(cut, s)| {
+                s.result.set_walls.iter().map(|&(wall, hinge_rad)| SetWall {
+                    cut: *cut,
+                    wall,
+                    hinge_rad,
+                })
+            })
+            .collect(),
+        opened_bonds: scored
+            .iter()
+            .flat_map(|(cut, s)| {
+                s.result
+                    .node_loads
+                    .iter()
+                    .filter(|n| n.utilisation >= 1.0)
+                    .map(|n| OpenedBond {
+                        cut: *cut,
+                        wall: s.wall,
+                        node: n.node,
+                        utilisation: n.utilisation,
+                    })
+            })
+            .collect(),
+        independent: r.independent,
         scored,
         plan_file: r.plan.clone(),
     })
@@ -354,6 +412,17 @@ pub fn read_damage(path: &Path) -> Result<Vec<(usize, f64)>> {
     Ok(out)
 }
 
+/// The first few of a list, and how many more `--json` gives.
+fn first_of(items: impl Iterator<Item = String>) -> String {
+    const SHOWN: usize = 6;
+    let all: Vec<String> = items.collect();
+    let mut t = all[..all.len().min(SHOWN)].join(", ");
+    if all.len() > SHOWN {
+        let _ = write!(t, " and {} more (--json lists them all)", all.len() - SHOWN);
+    }
+    t
+}
+
 impl std::fmt::Display for ScoreReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let model = match self.model {
@@ -374,6 +443,37 @@ impl std::fmt::Display for ScoreReport {
                 t,
                 "  {} handed by the fast model to rapier on the hold-down (past the plastic moment, or sliding under the hold-down)",
                 self.escalated
+            );
+        }
+        if !self.set_walls.is_empty() {
+            let cuts: std::collections::BTreeSet<usize> =
+                self.set_walls.iter().map(|s| s.cut).collect();
+            let _ = writeln!(
+                t,
+                "  {} walls left bent past yield by {} cuts ({}): {}",
+                self.set_walls.len(),
+                cuts.len(),
+                if self.independent {
+                    "each cut simulated on the intact block: not carried"
+                } else {
+                    "each carried, in its new shape, into the later plunges' models"
+                },
+                first_of(
+                    self.set_walls
+                        .iter()
+                        .map(|s| format!("cut {} wall {} ({:.4} rad)", s.cut, s.wall, s.hinge_rad))
+                )
+            );
+        }
+        if !self.opened_bonds.is_empty() {
+            let _ = writeln!(
+                t,
+                "  {} bonds opened (the cut wall's piece torn from its node): {}",
+                self.opened_bonds.len(),
+                first_of(self.opened_bonds.iter().map(|b| format!(
+                    "cut {} wall {} at node {} ({:.2})",
+                    b.cut, b.wall, b.node, b.utilisation
+                )))
             );
         }
         if !self.worst.is_empty() {

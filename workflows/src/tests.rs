@@ -71,6 +71,11 @@ fn plan_score_and_simulate_compose_without_the_cli() {
     .expect("score");
     assert_eq!(s.simulated, s.cuts, "{s}");
     assert!(s.mean_damage > 0.0 && s.mean_damage.is_finite(), "{s}");
+    // A planned part's cuts bend no wall past yield and open no bond.
+    assert!(
+        s.set_walls.is_empty() && s.opened_bonds.is_empty() && !s.independent,
+        "{s}"
+    );
     let damage = crate::score::read_damage(&dir.join("scores.csv")).expect("csv");
     assert_eq!(damage.len(), s.cuts);
     let sim = simulate(

@@ -760,6 +760,7 @@ pub fn plunge_fast(
             knife_force_n: knife_force,
             face_friction_n: face_friction,
             set_walls: Vec::new(),
+            set_shapes: Vec::new(),
             converged,
             steps: iterations,
         },

@@ -836,6 +836,24 @@ impl Network {
         worst
     }
 
+    /// The centre line of `wall` (an index into the spec's walls) as it is now, from its
+    /// first point to its last: each piece's points where its body has moved them, the
+    /// point a piece shares with the one before it taken once.
+    pub fn wall_shape(&self, wall: usize) -> Vec<Vec2> {
+        let mut pieces: Vec<usize> = (0..self.pieces.len())
+            .filter(|&i| self.pieces[i].wall == wall)
+            .collect();
+        pieces.sort_by(|&a, &b| self.pieces[a].s0.total_cmp(&self.pieces[b].s0));
+        let mut points = Vec::new();
+        for (k, &i) in pieces.iter().enumerate() {
+            let skip = usize::from(k > 0);
+            for &l in self.pieces[i].local.iter().skip(skip) {
+                points.push(self.piece_point(i, l));
+            }
+        }
+        points
+    }
+
     /// Displacement of a node from its drawn position, mm.
     pub fn node_displacement(&self, node: usize) -> Vec2 {
         let b = &self.world.bodies[self.node_bodies[node]];

@@ -122,6 +122,13 @@ pub struct Collateral {
     pub force_n: f64,
 }
 
+/// A wall left bent past yield: its block index and its centre line after the plunge.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SetShape {
+    pub wall: usize,
+    pub points_mm: Vec<Vec2>,
+}
+
 /// What one plunge did.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PlungeResult {
@@ -155,6 +162,12 @@ pub struct PlungeResult {
     /// wall's block index and its largest permanent hinge angle, radians.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub set_walls: Vec<(usize, f64)>,
+    /// The centre line each wall of `set_walls` is left with, blade withdrawn: its
+    /// permanent set as a shape, in the frame of the model (the caller moves it to the
+    /// block's), end nodes included. [`crate::physics::scorer::PhysicsScorer::simulate_in_order`]
+    /// carries it into the next plunges.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub set_shapes: Vec<SetShape>,
     /// Whether the solve reached equilibrium (and stayed finite). When false the numbers
     /// are the last state reached, not an answer.
     pub converged: bool,
@@ -383,6 +396,23 @@ pub fn plunge(
                 *e = e.max(sp.rest_rad.abs());
             }
             set.into_iter().collect()
+        },
+        set_shapes: {
+            let mut walls: Vec<usize> = net
+                .springs
+                .iter()
+                .filter(|sp| sp.rest_rad != 0.0 && sp.wall != cut_wall)
+                .map(|sp| sp.wall)
+                .collect();
+            walls.sort_unstable();
+            walls.dedup();
+            walls
+                .into_iter()
+                .map(|w| SetShape {
+                    wall: net.spec.walls[w].tag,
+                    points_mm: net.wall_shape(w),
+                })
+                .collect()
         },
         converged: finite && last_change <= stepping.settle_tolerance,
         steps,

@@ -11,7 +11,7 @@
 use super::fast::{blade_touches, plunge_fast, FastError, FastOptions, Surroundings};
 use super::material::Material;
 use super::network::Network;
-use super::plunge::{plunge, BladeFaces, Knife, PlungeResult, PlungeSteps};
+use super::plunge::{plunge, BladeFaces, Knife, PlungeResult, PlungeSteps, SetShape};
 use super::region::{arc_length_of, around_cut_cached, FarFieldCache, RegionOptions};
 use planner::scorer::{Candidate, CutScorer};
 use rayon::prelude::*;
@@ -125,6 +125,24 @@ impl<'b> PhysicsScorer<'b> {
             weights: DamageWeights::default(),
             escalate: true,
             ranking: PlungeModel::Fast,
+            cache: Default::default(),
+            far_fields: Default::default(),
+        }
+    }
+
+    /// A scorer with this one's settings on another block (the same block as plunges
+    /// left it: [`carry_set`]). Its caches start empty.
+    pub fn on_block<'c>(&self, block: &'c Block) -> PhysicsScorer<'c> {
+        PhysicsScorer {
+            index: BlockIndex::new(block),
+            material: self.material.clone(),
+            knife: self.knife,
+            faces: self.faces,
+            steps: self.steps.clone(),
+            fast: self.fast.clone(),
+            weights: self.weights.clone(),
+            escalate: self.escalate,
+            ranking: self.ranking,
             cache: Default::default(),
             far_fields: Default::default(),
         }
@@ -345,6 +363,11 @@ impl<'b> PhysicsScorer<'b> {
         for (k, n) in nodes.iter().enumerate() {
             result.node_loads[k].node = *n;
         }
+        for shape in &mut result.set_shapes {
+            for p in &mut shape.points_mm {
+                *p = *p + region.origin;
+            }
+        }
         Ok(CutScore {
             wall,
             x_mm: point.x,
@@ -382,6 +405,10 @@ pub struct PlungeDamage {
     pub walls: Vec<CutScore>,
     /// Walls the blade crossed that the model could not take (a cut at a node, …).
     pub unmodelled: Vec<(usize, String)>,
+    /// Walls that earlier plunges left bent past yield, carried into this plunge's
+    /// model in their new shape ([`carry_set`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub carried_set: Vec<usize>,
 }
 
 impl PlungeDamage {
@@ -505,13 +532,108 @@ impl PhysicsScorer<'_> {
             .enumerate()
             .flat_map(|(k, sv)| sv.crossed.iter().map(move |&(w, at)| (k, w, at)))
             .collect();
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let counted = |n: usize| {
+            let n = done.fetch_add(n, std::sync::atomic::Ordering::Relaxed) + n;
+            progress(n.min(jobs.len()), jobs.len());
+        };
+        let all: Vec<usize> = (0..jobs.len()).collect();
+        let mut results = self.simulate_jobs(
+            &jobs,
+            &all,
+            &severing,
+            plunges,
+            model,
+            independent,
+            &counted,
+            cancelled,
+        )?;
+        // A plunge that left walls bent past yield: the plunges after it are simulated
+        // again on the block as it left them (the set walls in their new shape, at rest
+        // there), in order, one set at a time. Plans rarely leave any, so this costs
+        // nothing on most.
+        let mut carried: Option<Block> = None;
+        let mut set_by: Vec<(usize, usize)> = Vec::new();
+        let mut from_job = 0;
+        loop {
+            let next_set = (from_job..jobs.len())
+                .filter(|_| !independent)
+                .find(|&j| matches!(&results[j], Ok(s) if !s.result.set_shapes.is_empty()));
+            let Some(j) = next_set else {
+                break;
+            };
+            let k = jobs[j].0;
+            let base = carried.as_ref().unwrap_or(self.index.block());
+            let mut shapes = Vec::new();
+            for jj in j..jobs.len() {
+                if jobs[jj].0 != k {
+                    break;
+                }
+                if let Ok(s) = &results[jj] {
+                    shapes.extend(s.result.set_shapes.iter().cloned());
+                }
+            }
+            set_by.extend(shapes.iter().map(|s| (k, s.wall)));
+            let next = carry_set(base, &shapes);
+            let later: Vec<usize> = (j..jobs.len()).filter(|&jj| jobs[jj].0 > k).collect();
+            let again = self.on_block(&next).simulate_jobs(
+                &jobs,
+                &later,
+                &severing,
+                plunges,
+                model,
+                independent,
+                &|_| {},
+                cancelled,
+            )?;
+            for (jj, r) in later.iter().zip(again) {
+                results[*jj] = r;
+            }
+            carried = Some(next);
+            from_job = later.first().copied().unwrap_or(jobs.len());
+        }
+        let mut out: Vec<PlungeDamage> = (0..plunges.len())
+            .map(|plunge| PlungeDamage {
+                plunge,
+                walls: Vec::new(),
+                unmodelled: Vec::new(),
+                carried_set: set_by
+                    .iter()
+                    .filter(|(k, _)| *k < plunge)
+                    .map(|(_, w)| *w)
+                    .collect(),
+            })
+            .collect();
+        for (&(k, wall, _), r) in jobs.iter().zip(results) {
+            match r {
+                Ok(s) => out[k].walls.push(s),
+                Err(e) => out[k].unmodelled.push((wall, e.to_string())),
+            }
+        }
+        Some(out)
+    }
+
+    /// The jobs `which` of [`Self::simulate_in_order`] (plunge, wall, where), in
+    /// parallel, on this scorer's block; `None` when cancelled.
+    #[allow(clippy::too_many_arguments)]
+    fn simulate_jobs(
+        &self,
+        jobs: &[(usize, usize, Vec2)],
+        which: &[usize],
+        severing: &[Severing],
+        plunges: &[PlungeAt],
+        model: PlungeModel,
+        independent: bool,
+        counted: &(dyn Fn(usize) + Sync),
+        cancelled: &(dyn Fn() -> bool + Sync),
+    ) -> Option<Vec<Result<CutScore, ScoreError>>> {
         let none = BTreeSet::new();
         let options = model.region_options(self.fast.hold_down.as_ref());
-        let done = std::sync::atomic::AtomicUsize::new(0);
         let stop = std::sync::atomic::AtomicBool::new(false);
-        let results: Vec<Option<Result<CutScore, ScoreError>>> = jobs
+        let results: Vec<Option<Result<CutScore, ScoreError>>> = which
             .par_iter()
-            .map(|&(k, wall, at)| {
+            .map(|&j| {
+                let (k, wall, at) = jobs[j];
                 if stop.load(std::sync::atomic::Ordering::Relaxed) || cancelled() {
                     stop.store(true, std::sync::atomic::Ordering::Relaxed);
                     return None;
@@ -529,29 +651,42 @@ impl PhysicsScorer<'_> {
                     }
                     Some(o) => self.simulate_after(wall, at, knife, o, before),
                 };
-                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                progress(n, jobs.len());
+                counted(1);
                 Some(r)
             })
             .collect();
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
             return None;
         }
-        let mut out: Vec<PlungeDamage> = (0..plunges.len())
-            .map(|plunge| PlungeDamage {
-                plunge,
-                walls: Vec::new(),
-                unmodelled: Vec::new(),
-            })
-            .collect();
-        for (&(k, wall, _), r) in jobs.iter().zip(results) {
-            match r? {
-                Ok(s) => out[k].walls.push(s),
-                Err(e) => out[k].unmodelled.push((wall, e.to_string())),
-            }
-        }
-        Some(out)
+        results.into_iter().collect()
     }
+}
+
+/// `block` as plunges left it: each wall of `shapes` takes its new centre line, at rest
+/// in it (a hinge past yield keeps its set and unloads to nothing: elastic–perfectly
+/// plastic, so the bent wall is a wall drawn bent). Its ends stay on the block's nodes:
+/// the set moves a wall between its nodes; what the nodes kept of their displacement is
+/// left behind.
+pub fn carry_set(block: &Block, shapes: &[SetShape]) -> Block {
+    let mut out = block.clone();
+    for s in shapes {
+        let Some(w) = out.walls.get_mut(s.wall) else {
+            continue;
+        };
+        if s.points_mm.len() < 2
+            || s.points_mm
+                .iter()
+                .any(|p| !p.x.is_finite() || !p.y.is_finite())
+        {
+            continue;
+        }
+        let mut points = s.points_mm.clone();
+        let last = points.len() - 1;
+        points[0] = block.nodes[w.a];
+        points[last] = block.nodes[w.b];
+        w.points = points;
+    }
+    out
 }
 
 impl CutScorer for PhysicsScorer<'_> {
