@@ -2073,29 +2073,76 @@ fn a_permanent_set_is_carried_into_the_next_plunges_model() {
         first.result.set_shapes.iter().map(|s| s.wall).collect();
     assert_eq!(set, shapes_set, "a shape for each set wall");
 
-    // The carried block: only the set walls move, their ends stay on their nodes, and
-    // they move by what rapier left them bent.
-    let carried = scorer::carry_set(&block, &first.result.set_shapes);
+    // The carried block: the set walls take their new shape and the nodes the plunge left
+    // displaced stay so; walls that are neither set nor meet such a node do not move.
+    let carried = scorer::carry_set(&block, &first.result.set_shapes, &first.result.set_nodes);
     let index = BlockIndex::new(&block);
+    let moved_nodes: std::collections::BTreeSet<usize> =
+        first.result.set_nodes.iter().map(|n| n.0).collect();
+    let slid = first
+        .result
+        .set_nodes
+        .iter()
+        .map(|n| n.1.norm())
+        .fold(0.0f64, f64::max);
+    eprintln!(
+        "{} nodes left displaced, up to {slid:.4} mm",
+        moved_nodes.len()
+    );
+    assert!(
+        !moved_nodes.is_empty() && slid < 2.0,
+        "{:?}",
+        first.result.set_nodes
+    );
+    for (n, d) in &first.result.set_nodes {
+        assert!((carried.nodes[*n] - block.nodes[*n] - *d).norm() < 1e-12);
+    }
     for (w, (before, after)) in block.walls.iter().zip(&carried.walls).enumerate() {
+        let at_moved = moved_nodes.contains(&before.a) || moved_nodes.contains(&before.b);
         if !set.contains(&w) {
-            assert_eq!(before, after, "wall {w} is not set and must not move");
+            if !at_moved {
+                assert_eq!(before, after, "wall {w} is not set and must not move");
+            }
+            assert_eq!(after.points[0], carried.nodes[after.a]);
+            assert_eq!(*after.points.last().unwrap(), carried.nodes[after.b]);
             continue;
         }
-        assert_eq!(after.points[0], block.nodes[after.a]);
-        assert_eq!(*after.points.last().unwrap(), block.nodes[after.b]);
-        let moved = after
+        assert_eq!(after.points[0], carried.nodes[after.a]);
+        assert_eq!(*after.points.last().unwrap(), carried.nodes[after.b]);
+        // Its set: how far its points stand off the drawn wall carried along by its ends
+        // (the shape a wall that only followed its nodes would have).
+        let followed: Vec<Vec2> = {
+            let len = before.length_mm();
+            let (da, db) = (
+                carried.nodes[before.a] - block.nodes[before.a],
+                carried.nodes[before.b] - block.nodes[before.b],
+            );
+            let mut s = 0.0;
+            let mut last = before.points[0];
+            before
+                .points
+                .iter()
+                .map(|p| {
+                    s += p.dist(last);
+                    last = *p;
+                    let t = s / len;
+                    *p + da * (1.0 - t) + db * t
+                })
+                .collect()
+        };
+        let bend = after
             .points
             .iter()
             .map(|p| {
-                let s = sim::physics::region::arc_length_of(&before.points, *p);
-                sim::physics::network::point_at(&before.points, s)
-                    .0
-                    .dist(*p)
+                let s = sim::physics::region::arc_length_of(&followed, *p);
+                sim::physics::network::point_at(&followed, s).0.dist(*p)
             })
             .fold(0.0f64, f64::max);
-        eprintln!("set wall {w}: moved {moved:.4} mm off its drawn line");
-        assert!(moved > 1e-3 && moved < 2.0, "wall {w} moved {moved} mm");
+        eprintln!("set wall {w}: {bend:.4} mm off the drawn wall carried by its ends");
+        assert!(
+            bend.abs() > 1e-3 && bend.abs() < 2.0,
+            "wall {w} bent {bend} mm"
+        );
     }
 
     // The next plunge: square at mid-wall on a wall that meets a set wall (not A's).

@@ -761,6 +761,7 @@ pub fn plunge_fast(
             face_friction_n: face_friction,
             set_walls: Vec::new(),
             set_shapes: Vec::new(),
+            set_nodes: Vec::new(),
             converged,
             steps: iterations,
         },

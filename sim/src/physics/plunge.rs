@@ -168,6 +168,11 @@ pub struct PlungeResult {
     /// carries it into the next plunges.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub set_shapes: Vec<SetShape>,
+    /// Where a plunge left walls set: each node of the model that stayed displaced
+    /// (by more than a micrometre) and by how much, mm (network node index; the scorer
+    /// maps it to the block's). The set walls' shapes end on these nodes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub set_nodes: Vec<(usize, Vec2)>,
     /// Whether the solve reached equilibrium (and stayed finite). When false the numbers
     /// are the last state reached, not an answer.
     pub converged: bool,
@@ -413,6 +418,18 @@ pub fn plunge(
                     points_mm: net.wall_shape(w),
                 })
                 .collect()
+        },
+        set_nodes: if net
+            .springs
+            .iter()
+            .any(|sp| sp.rest_rad != 0.0 && sp.wall != cut_wall)
+        {
+            (0..net.spec.nodes.len())
+                .map(|n| (n, net.node_displacement(n)))
+                .filter(|(_, d)| d.norm() > 1e-3 && d.x.is_finite() && d.y.is_finite())
+                .collect()
+        } else {
+            Vec::new()
         },
         converged: finite && last_change <= stepping.settle_tolerance,
         steps,

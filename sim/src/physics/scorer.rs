@@ -368,6 +368,9 @@ impl<'b> PhysicsScorer<'b> {
                 *p = *p + region.origin;
             }
         }
+        for (n, _) in &mut result.set_nodes {
+            *n = region.block_nodes[*n];
+        }
         Ok(CutScore {
             wall,
             x_mm: point.x,
@@ -565,16 +568,18 @@ impl PhysicsScorer<'_> {
             let k = jobs[j].0;
             let base = carried.as_ref().unwrap_or(self.index.block());
             let mut shapes = Vec::new();
+            let mut nodes = Vec::new();
             for jj in j..jobs.len() {
                 if jobs[jj].0 != k {
                     break;
                 }
                 if let Ok(s) = &results[jj] {
                     shapes.extend(s.result.set_shapes.iter().cloned());
+                    nodes.extend(s.result.set_nodes.iter().copied());
                 }
             }
             set_by.extend(shapes.iter().map(|s| (k, s.wall)));
-            let next = carry_set(base, &shapes);
+            let next = carry_set(base, &shapes, &nodes);
             let later: Vec<usize> = (j..jobs.len()).filter(|&jj| jobs[jj].0 > k).collect();
             let again = self.on_block(&next).simulate_jobs(
                 &jobs,
@@ -662,28 +667,48 @@ impl PhysicsScorer<'_> {
     }
 }
 
-/// `block` as plunges left it: each wall of `shapes` takes its new centre line, at rest
+/// `block` as a plunge left it: each wall of `shapes` takes its new centre line, at rest
 /// in it (a hinge past yield keeps its set and unloads to nothing: elastic–perfectly
-/// plastic, so the bent wall is a wall drawn bent). Its ends stay on the block's nodes:
-/// the set moves a wall between its nodes; what the nodes kept of their displacement is
-/// left behind.
-pub fn carry_set(block: &Block, shapes: &[SetShape]) -> Block {
+/// plastic, so the bent wall is a wall drawn bent), and each node of `nodes` (block node,
+/// displacement in mm) stays where the plunge left it, the walls meeting it redrawn to it
+/// (a wall's points moved by its two ends' displacements, in proportion along it). A set
+/// wall's shape ends on its nodes as they were left.
+pub fn carry_set(block: &Block, shapes: &[SetShape], nodes: &[(usize, Vec2)]) -> Block {
     let mut out = block.clone();
-    for s in shapes {
-        let Some(w) = out.walls.get_mut(s.wall) else {
-            continue;
-        };
-        if s.points_mm.len() < 2
-            || s.points_mm
-                .iter()
-                .any(|p| !p.x.is_finite() || !p.y.is_finite())
-        {
+    let finite = |p: &Vec2| p.x.is_finite() && p.y.is_finite();
+    let mut moved = vec![Vec2::ZERO; block.nodes.len()];
+    for &(n, d) in nodes {
+        if n < moved.len() && finite(&d) {
+            moved[n] = d;
+            out.nodes[n] = block.nodes[n] + d;
+        }
+    }
+    for w in &mut out.walls {
+        let (da, db) = (moved[w.a], moved[w.b]);
+        if da == Vec2::ZERO && db == Vec2::ZERO {
             continue;
         }
-        let mut points = s.points_mm.clone();
+        let length = scenes::geom::polyline_length(&w.points).max(1e-12);
+        let mut s = 0.0;
+        let mut last = w.points[0];
+        for p in &mut w.points {
+            s += p.dist(last);
+            last = *p;
+            let t = (s / length).clamp(0.0, 1.0);
+            *p = *p + da * (1.0 - t) + db * t;
+        }
+    }
+    for sh in shapes {
+        let Some(w) = out.walls.get_mut(sh.wall) else {
+            continue;
+        };
+        if sh.points_mm.len() < 2 || !sh.points_mm.iter().all(finite) {
+            continue;
+        }
+        let mut points = sh.points_mm.clone();
         let last = points.len() - 1;
-        points[0] = block.nodes[w.a];
-        points[last] = block.nodes[w.b];
+        points[0] = out.nodes[w.a];
+        points[last] = out.nodes[w.b];
         w.points = points;
     }
     out
