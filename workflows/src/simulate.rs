@@ -36,6 +36,9 @@ pub struct SimulateRequest {
 pub struct PlungePhysics {
     pub walls_simulated: usize,
     pub walls_unmodelled: usize,
+    /// Walls the plunges left bent past yield (rapier, where the fast model handed a cut
+    /// over), each carried into the later plunges' models in its new shape.
+    pub walls_set: usize,
     pub unconverged: usize,
     pub mean_damage: f64,
     pub max_damage: f64,
@@ -127,6 +130,11 @@ fn plunge_physics(
     Ok(PlungePhysics {
         walls_simulated: all.len(),
         walls_unmodelled: done.iter().map(|d| d.unmodelled.len()).sum(),
+        walls_set: done
+            .iter()
+            .flat_map(|d| &d.walls)
+            .map(|w| w.result.set_walls.len())
+            .sum(),
         unconverged,
         mean_damage: finite.iter().sum::<f64>() / finite.len().max(1) as f64,
         max_damage: finite.iter().copied().fold(0.0, f64::max),
@@ -278,6 +286,13 @@ impl std::fmt::Display for SimulateReport {
                 ph.unconverged,
                 ph.walls_unmodelled
             )?;
+            if ph.walls_set > 0 {
+                writeln!(
+                    f,
+                    "  {} walls left bent past yield, each carried in its new shape into the later plunges",
+                    ph.walls_set
+                )?;
+            }
         }
         Ok(())
     }

@@ -93,6 +93,7 @@ fn plan_score_and_simulate_compose_without_the_cli() {
     // Each executed plunge on the block as the ones before left it: the same cuts in the
     // same order as `score`, so the same mean damage.
     let ph = sim.physics.expect("physics");
+    assert_eq!(ph.walls_set, 0, "walls left set on a planned part");
     assert!(
         (ph.mean_damage - s.mean_damage).abs() < 1e-3,
         "{} vs {}",
