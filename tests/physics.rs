@@ -2153,15 +2153,17 @@ fn a_permanent_set_is_carried_into_the_next_plunges_model() {
         .find(|&w| w != 100 && !set.contains(&w) && block.walls[w].length_mm() > 2.0)
         .expect("a wall meeting the set one");
     let b = square_at_mid(wb);
-    let run = sc
-        .simulate_in_order(
+    let in_order = |independent: bool| {
+        sc.simulate_in_order(
             &[a, b],
             scorer::PlungeModel::Held,
-            false,
+            independent,
             &|_, _| {},
             &|| false,
         )
-        .expect("not cancelled");
+        .expect("not cancelled")
+    };
+    let run = in_order(false);
     assert_eq!(run[0].carried_set, Vec::<usize>::new());
     let carried_into_b: std::collections::BTreeSet<usize> =
         run[1].carried_set.iter().copied().collect();
@@ -2197,15 +2199,7 @@ fn a_permanent_set_is_carried_into_the_next_plunges_model() {
         b_carried.result, b_fresh.result,
         "the set changes nothing for B"
     );
-    let independent = sc
-        .simulate_in_order(
-            &[a, b],
-            scorer::PlungeModel::Held,
-            true,
-            &|_, _| {},
-            &|| false,
-        )
-        .expect("not cancelled");
+    let independent = in_order(true);
     assert!(independent[1].carried_set.is_empty());
 
     // At rest in its new shape: B's region on the carried block, no blade, stays where
