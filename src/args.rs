@@ -210,7 +210,7 @@ pub struct HoldDownArgs {
     /// Displacement at which a wall's edges start to slide on the table, mm.
     #[arg(long, default_value_t = 0.3)]
     presliding_mm: f64,
-    /// Friction of the blade's faces on the foil (fast model; 0: frictionless). It holds a
+    /// Friction of the blade's faces on the foil (0: frictionless; both models). It holds a
     /// cut end back as it slides along a turned blade, and adds to the knife's force.
     #[arg(long, default_value_t = 0.0)]
     blade_friction: f64,
@@ -1005,7 +1005,8 @@ pub struct NodeDistanceArgs {
     /// The blade turned from square to the wall, degrees.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     turn_deg: f64,
-    /// Also run each plunge on the rapier patch (seconds a plunge).
+    /// Also run each plunge on rapier on the hold-down (the scorer's conditions, the same
+    /// blade faces).
     #[arg(long)]
     rapier: bool,
     #[command(flatten)]

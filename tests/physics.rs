@@ -4,7 +4,7 @@ use scenes::generate::{generate, params::Preset};
 use scenes::geom::Vec2;
 use scenes::index::BlockIndex;
 use sim::physics::network::{graded_segments, uniform_segments, HingeRule};
-use sim::physics::plunge::{plunge, Knife, PlungeSteps};
+use sim::physics::plunge::{plunge, BladeFaces, Knife, PlungeSteps};
 use sim::physics::region::{around_cut, RegionOptions};
 use sim::physics::*;
 
@@ -377,6 +377,7 @@ fn a_square_blade_pushes_the_cut_ends_apart_by_its_thickness() {
         Vec2::ZERO,
         t.perp().angle(),
         &Knife::default(),
+        &BladeFaces::default(),
         &stepping,
     );
     assert!(r.converged, "{r:?}");
@@ -427,6 +428,7 @@ fn obliquity_bends_the_stub_and_loads_the_node_in_moment() {
             Vec2::ZERO,
             t.perp().angle() + off_deg.to_radians(),
             &Knife::default(),
+            &BladeFaces::default(),
             &PlungeSteps::default(),
         )
     };
@@ -473,6 +475,7 @@ fn a_blade_that_touches_a_neighbour_reports_collateral_force() {
             Vec2::ZERO,
             angle,
             &Knife::default(),
+            &BladeFaces::default(),
             &PlungeSteps::default(),
         )
     };
@@ -716,8 +719,8 @@ fn rapier_plunges_on_random_blocks_stay_finite_and_say_when_they_do_not_settle()
 
 /// A fixed set of plunges on both models (the fast linear frame and the rapier patch):
 /// eight walls of a typical block, the knife 0.75 mm and 2.5 mm from node a, square and
-/// turned 0.3 rad, each plunge's whole result as JSON; the turned ones also on the fast
-/// model with the blade's faces' friction (μ 0.5).
+/// turned 0.3 rad, each plunge's whole result as JSON; the turned ones also with the
+/// blade's faces' friction (μ 0.5) on the fast model and on rapier on the hold-down.
 fn fixed_plunges() -> serde_json::Value {
     let block = sample_block(Preset::Typical, 5);
     let sc = scorer::PhysicsScorer::new(&block, Knife::default());
@@ -739,12 +742,15 @@ fn fixed_plunges() -> serde_json::Value {
             let fast = json(sc.simulate_fast(w, p, knife, &Default::default()));
             // Rapier on the first place of each wall (seconds a plunge).
             let rapier = (k == 0).then(|| json(sc.simulate(w, p, knife, &RegionOptions::local())));
-            // The fast model with the blade's faces' friction on the turned place.
+            // Both models with the blade's faces' friction on the turned place (rapier on
+            // the hold-down, where its friction is checked against the fast model's).
             let fast_friction = (k == 1)
                 .then(|| json(with_friction.simulate_fast(w, p, knife, &Default::default())));
+            let rapier_friction = (k == 1)
+                .then(|| json(with_friction.simulate_held(w, p, knife, &Default::default())));
             out.push(serde_json::json!({
                 "wall": w, "s_mm": s_mm, "knife_rad": knife, "fast": fast, "rapier": rapier,
-                "fast_friction": fast_friction,
+                "fast_friction": fast_friction, "rapier_friction": rapier_friction,
             }));
         }
     }
@@ -790,7 +796,7 @@ fn a_fixed_set_of_plunges_gives_the_results_stored_in_its_golden_file() {
         "plunges in the golden file"
     );
     for (i, (a, b)) in now_list.iter().zip(stored_list).enumerate() {
-        for model in ["fast", "rapier", "fast_friction"] {
+        for model in ["fast", "rapier", "fast_friction", "rapier_friction"] {
             assert!(
                 a[model] == b[model],
                 "plunge {i} (wall {}, {} mm, knife {} rad), {model} model: now {}\n  stored {}",
@@ -1755,7 +1761,7 @@ fn rapier_on_the_hold_down_agrees_with_the_fast_model_on_every_preset_edges_incl
 #[test]
 fn the_blade_faces_load_a_turned_cut_more_than_a_square_one_and_friction_holds_the_ends() {
     use crate::util::honeycut;
-    use sim::physics::plunge::{cutting_force_n, BladeFaces};
+    use sim::physics::plunge::cutting_force_n;
     let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
         .expect("generate")
         .block;
@@ -2231,4 +2237,106 @@ fn a_permanent_set_is_carried_into_the_next_plunges_model() {
         "energy at rest {}",
         net.elastic_energy()
     );
+}
+
+/// The blade's faces' friction on rapier on the hold-down (the fast model's law, applied
+/// as an implicit force on each touched body): against the fast model with the same
+/// friction, square and turned, near the node and at mid-wall, up to the largest friction
+/// the commands take (2) and a face that sticks (50); and, as on the fast model, friction
+/// that holds a turned blade's cut ends back lowers that cut's damage on rapier too.
+#[test]
+fn rapier_on_the_hold_down_rubs_the_blade_faces_as_the_fast_model_does() {
+    let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
+        .expect("generate")
+        .block;
+    let c = scenes::geom::centroid(&block.outline);
+    let wall = (0..block.walls.len())
+        .filter(|&w| !block.walls[w].double && block.walls[w].length_mm() > 6.0)
+        .min_by(|&x, &y| {
+            let d = |w: usize| block.walls[w].points[0].dist(c);
+            d(x).total_cmp(&d(y))
+        })
+        .expect("an inner single wall");
+    let w = &block.walls[wall];
+    let mut sc = scorer::PhysicsScorer::new(&block, Knife::default());
+    let none = Default::default();
+    let force = |s: &scorer::CutScore| {
+        s.result
+            .node_loads
+            .iter()
+            .map(|n| n.force_n)
+            .fold(0.0, f64::max)
+    };
+    let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-9);
+    let mut mid_wall_20 = Vec::new();
+    for mu in [0.0, 0.5, 2.0, 50.0] {
+        sc.faces.friction = mu;
+        // Worst relative difference: deflection, node force, damage, plan-view
+        // friction (turned cuts), knife force.
+        let mut worst = [0.0f64; 5];
+        for d in [0.75, 2.5, 5.0] {
+            for turn in [0.0, 10.0, 20.0, 30.0] {
+                let (p, t) = sim::physics::network::point_at(&w.points, d);
+                let knife = t.perp().angle() + f64::to_radians(turn);
+                let fast = sc.simulate_fast(wall, p, knife, &none).expect("fast");
+                let rapier = sc.simulate_held(wall, p, knife, &none).expect("rapier");
+                let (f, r) = (&fast.result, &rapier.result);
+                assert!(f.converged && r.converged, "μ {mu}, {d} mm, {turn}°: {r:?}");
+                let here = [
+                    rel(r.peak_deflection_mm, f.peak_deflection_mm),
+                    rel(force(&rapier), force(&fast)),
+                    rel(rapier.damage, fast.damage),
+                    if turn > 0.0 && mu > 0.0 {
+                        rel(r.face_friction_n, f.face_friction_n)
+                    } else {
+                        0.0
+                    },
+                    rel(r.knife_force_n, f.knife_force_n),
+                ];
+                for (a, b) in worst.iter_mut().zip(here) {
+                    *a = a.max(b);
+                }
+                if mu == 0.0 {
+                    // Frictionless faces: nothing rubs.
+                    assert_eq!(r.face_friction_n, 0.0);
+                } else {
+                    assert!(r.face_friction_n > 0.0, "μ {mu}, {d} mm, {turn}°: {r:?}");
+                }
+                if d == 5.0 && turn == 20.0 {
+                    mid_wall_20.push((mu, rapier.damage, fast.damage));
+                }
+            }
+        }
+        eprintln!(
+            "μ {mu}: rapier against fast, worst: deflection {:.1} %, node force {:.1} %, damage {:.1} %, plan-view friction {:.1} %, knife force {:.1} %",
+            100.0 * worst[0],
+            100.0 * worst[1],
+            100.0 * worst[2],
+            100.0 * worst[3],
+            100.0 * worst[4]
+        );
+        // Measured: frictionless, deflection within 9.1 %, node force 3.9 %, damage
+        // 31.7 % (the turned cuts 0.75 mm from the node: 0.215 fast, 0.284 rapier at
+        // 20°); at μ 0.5: 3.3, 3.0, 10.8 %, the faces' plan-view friction 7.7 %, the
+        // knife's force 2.2 %; μ 2: 1.3, 2.0, 8.6, 7.6, 1.7 %; μ 50: 0.6, 1.4, 9.3, 10.6,
+        // 1.5 %.
+        assert!(worst[0] <= 0.1 && worst[1] <= 0.1, "μ {mu}: {worst:?}");
+        if mu > 0.0 {
+            assert!(
+                worst[2] <= 0.15 && worst[3] <= 0.15 && worst[4] <= 0.05,
+                "μ {mu}: {worst:?}"
+            );
+        } else {
+            assert!(worst[2] <= 0.35, "μ {mu}: damage {worst:?}");
+        }
+    }
+    eprintln!("mid-wall, 20° (μ, rapier, fast damage): {mid_wall_20:?}");
+    // Friction holds the turned blade's cut ends on rapier as on the fast model: the
+    // damage falls as μ grows, on both.
+    for pair in mid_wall_20.windows(2) {
+        assert!(
+            pair[1].1 < pair[0].1 && pair[1].2 < pair[0].2,
+            "{mid_wall_20:?}"
+        );
+    }
 }

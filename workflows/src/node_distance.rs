@@ -9,7 +9,6 @@ use scenes::generate::Preset;
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
 use sim::physics::plunge::Knife;
-use sim::physics::region::RegionOptions;
 use sim::physics::scorer::CutScore;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -26,7 +25,8 @@ pub struct NodeDistanceRequest {
     pub step_mm: f64,
     /// The blade turned from square to the wall, degrees.
     pub turn_deg: f64,
-    /// Also run each plunge on the rapier patch (seconds a plunge).
+    /// Also run each plunge on rapier on the hold-down (the scorer's conditions, with the
+    /// same blade faces).
     pub rapier: bool,
     /// The hold-down the fast model stands on.
     pub hold_down: crate::settings::HoldDownRequest,
@@ -78,7 +78,7 @@ pub struct DistanceRow {
     /// (the clamped-clamped closed form a³b³/3EIL³). Not part of the damage yet.
     pub intact_compliance_um_per_n: f64,
     pub clamped_compliance_um_per_n: f64,
-    /// The rapier patch's damage, when asked for.
+    /// Rapier's damage on the hold-down, when asked for.
     pub rapier_damage: Option<f64>,
     /// The knife's force on its plunge from this wall (cutting edge and faces' friction),
     /// N, and the faces' plan-view friction on the cut ends, N.
@@ -176,7 +176,7 @@ pub fn node_distance(
         let collateral_term = res.max_collateral_n() / sc.weights.collateral_n;
         let rapier_damage = if r.rapier {
             Some(
-                sc.simulate(wall, p, knife, &RegionOptions::local())
+                sc.simulate_held(wall, p, knife, &Default::default())
                     .map_err(|e| {
                         Error::Request(format!("the rapier plunge {d} mm from the node: {e}"))
                     })?
@@ -287,7 +287,7 @@ pub fn node_distance(
         ];
         if r.rapier {
             series.push((
-                "damage (rapier patch)",
+                "damage (rapier on the hold-down)",
                 "#7b3294",
                 line(&|r| r.rapier_damage.unwrap_or(f64::NAN)),
             ));

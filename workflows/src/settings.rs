@@ -50,7 +50,8 @@ pub struct HoldDownRequest {
     pub friction: f64,
     /// Displacement at which a wall's edges start to slide on the table, mm.
     pub presliding_mm: f64,
-    /// Friction of the blade's faces on the foil (0: frictionless; the fast model's).
+    /// Friction of the blade's faces on the foil (0: frictionless; the fast and the rapier
+    /// models').
     pub blade_friction: f64,
     /// Each blade face's bevel to the blade's mid-plane, degrees.
     pub blade_bevel_deg: f64,

@@ -191,6 +191,9 @@ pub struct Network {
     multibodies: Vec<MultibodyIndex>,
     /// The far field's state (`None` without one).
     far: Option<FarState>,
+    /// Each held body's implicit mass for its foundation and far field ([`mass_holds`]),
+    /// which [`Network::set_implicit_stiffness`] adds to.
+    held_mass: Vec<(RigidBodyHandle, MassProperties)>,
 }
 
 /// The far field in the world: its nodes' bodies, the stiffness, what of each node's own
@@ -790,7 +793,7 @@ impl Network {
             Some(f) => Some(far_state(&mut world, &spec, &node_bodies, f)?),
             None => None,
         };
-        mass_holds(&mut world, &held, far.as_ref());
+        let held_mass = mass_holds(&mut world, &held, far.as_ref());
         let mut multibodies: Vec<MultibodyIndex> = Vec::new();
         for &h in &handles[1..] {
             if let Some(link) = world.multibody_joints.rigid_body_link(h) {
@@ -811,6 +814,7 @@ impl Network {
             held,
             multibodies,
             far,
+            held_mass,
         })
     }
 
@@ -886,7 +890,28 @@ impl Network {
     pub fn set_solver_iterations(&mut self, n: usize) {
         self.world.integration_parameters.num_solver_iterations = n.max(1);
         // The foundation's implicit mass depends on the substeps.
-        mass_holds(&mut self.world, &self.held, self.far.as_ref());
+        self.held_mass = mass_holds(&mut self.world, &self.held, self.far.as_ref());
+    }
+
+    /// Makes a spring of stiffness `k_n_per_mm` at `at` (world frame) on `body`, whose
+    /// force the caller applies before each step, implicit as the foundation's is: its
+    /// mass α·dt²·k there, added to the body's foundation share (0 takes it off). From
+    /// rest the statics do not depend on the mass; it keeps a stiff spring stable.
+    pub fn set_implicit_stiffness(&mut self, body: RigidBodyHandle, at: Vec2, k_n_per_mm: f64) {
+        let mut m = self
+            .held_mass
+            .iter()
+            .find(|b| b.0 == body)
+            .map(|b| b.1)
+            .unwrap_or_default();
+        let scale = implicit_scale(&self.world);
+        if let Some(b) = self.world.bodies.get_mut(body) {
+            if k_n_per_mm > 0.0 {
+                let local = p2(b.position().inverse_transform_point(v(at)));
+                m += MassProperties::new(v(local), (scale * k_n_per_mm) as f32, 0.0);
+            }
+            b.set_additional_mass_properties(m, false);
+        }
     }
 
     /// Elastic energy stored in the hinges, N·mm (= mJ).
@@ -1222,10 +1247,12 @@ fn far_axis(
 /// Gives every held body the implicit part of its foundation and far field for the
 /// world's substeps: the mass α·dt²·K at its centroid and the inertia α·dt²·K_rot,
 /// α = (n + 1)/2n.
-fn mass_holds(world: &mut PhysicsWorld, held: &[HeldBody], far: Option<&FarState>) {
-    let dt = world.integration_parameters.dt as f64;
-    let n = world.integration_parameters.num_solver_iterations.max(1) as f64;
-    let scale = (n + 1.0) / (2.0 * n) * dt * dt;
+fn mass_holds(
+    world: &mut PhysicsWorld,
+    held: &[HeldBody],
+    far: Option<&FarState>,
+) -> Vec<(RigidBodyHandle, MassProperties)> {
+    let scale = implicit_scale(world);
     let mut by_body: Vec<(RigidBodyHandle, MassProperties)> = Vec::new();
     let mut add = |body: RigidBodyHandle, at: Vec2, k: f64, k_rot: f64| {
         let m = MassProperties::new(v(at), (scale * k) as f32, (scale * k_rot) as f32);
@@ -1251,11 +1278,20 @@ fn mass_holds(world: &mut PhysicsWorld, held: &[HeldBody], far: Option<&FarState
             );
         }
     }
-    for (body, m) in by_body {
-        if let Some(b) = world.bodies.get_mut(body) {
-            b.set_additional_mass_properties(m, false);
+    for (body, m) in &by_body {
+        if let Some(b) = world.bodies.get_mut(*body) {
+            b.set_additional_mass_properties(*m, false);
         }
     }
+    by_body
+}
+
+/// The mass per stiffness, α·dt², that makes a spring whose force is applied before a
+/// step implicit over the world's substeps, α = (n + 1)/2n.
+fn implicit_scale(world: &PhysicsWorld) -> f64 {
+    let dt = world.integration_parameters.dt as f64;
+    let n = world.integration_parameters.num_solver_iterations.max(1) as f64;
+    (n + 1.0) / (2.0 * n) * dt * dt
 }
 
 fn pending_wall(e: &Edge, pending: &[PendingSpring]) -> usize {

@@ -151,11 +151,11 @@ pub struct PlungeResult {
     pub slip_utilisation: f64,
     /// The knife's force on the plunge from this wall, N: the cutting edge parting the
     /// foil ([`cutting_force_n`]) and the friction of its faces along the plunge
-    /// ([`BladeFaces`]; frictionless on the rapier models).
+    /// ([`BladeFaces`]).
     #[serde(default)]
     pub knife_force_n: f64,
     /// The blade faces' plan-view friction on the cut ends and the walls they press, N
-    /// (summed over the contacts; 0 on the rapier models, whose blade is frictionless).
+    /// (summed over the contacts; 0 with frictionless faces).
     #[serde(default)]
     pub face_friction_n: f64,
     /// Walls other than the cut one that the plunge left bent past yield (rapier): each
@@ -194,16 +194,192 @@ impl PlungeResult {
     }
 }
 
+/// One point where the blade touched a wall in the last step.
+struct Touch {
+    /// Index into the network's pieces.
+    piece: usize,
+    /// Where, on the wall (world frame), mm.
+    at: Vec2,
+    /// The blade's push on the wall there, N.
+    on_wall: Vec2,
+}
+
+/// Every point where the blade `collider` touched a wall in the last step, with the
+/// force of the step's contact impulse.
+fn touches(net: &Network, collider: ColliderHandle) -> Vec<Touch> {
+    let dt = net.world.integration_parameters.dt as f64;
+    let mut out = Vec::new();
+    for pair in net.world.narrow_phase.contact_pairs_with(collider) {
+        let knife_first = pair.collider1 == collider;
+        let other = if knife_first {
+            pair.collider2
+        } else {
+            pair.collider1
+        };
+        let Some(&piece) = net.collider_piece.get(&other) else {
+            continue;
+        };
+        let Some(rigid) = pair.rigid() else { continue };
+        let c1 = match net.world.colliders.get(pair.collider1) {
+            Some(c) => *c.position(),
+            None => continue,
+        };
+        for m in rigid.solver_manifolds() {
+            let n = p2(m.data.normal);
+            for pt in &m.points {
+                let imp = pt.data.impulse as f64;
+                if imp <= 0.0 {
+                    continue;
+                }
+                // The impulse pushes collider2 along the normal.
+                let on_wall = if knife_first {
+                    n * (imp / dt)
+                } else {
+                    n * (-imp / dt)
+                };
+                out.push(Touch {
+                    piece,
+                    at: p2(c1.transform_point(pt.local_p1)),
+                    on_wall,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// The blade's faces' friction on the rapier walls ([`BladeFaces`]): the same law as the
+/// fast model's, μ·N·s/√(s² + H²) against each touched point's slide `s` along the blade
+/// from where it stood before the plunge, N the step's contact force there. Applied as a
+/// force on each touched body for the next step, implicit as the hold-down's foundation
+/// is (the hold's calm steps then mean the friction settled too).
+struct FaceFriction {
+    friction: f64,
+    bevel_height_mm: f64,
+    along: Vec2,
+    /// Each body's pose before the plunge.
+    rest: std::collections::HashMap<RigidBodyHandle, Pose>,
+    /// The friction force applied on each body for the coming step, N, and its torque
+    /// about the body's centre of mass, N·mm.
+    applied: std::collections::HashMap<RigidBodyHandle, (Vec2, f64)>,
+}
+
+/// What the faces' friction came to at the last step.
+#[derive(Default)]
+struct FrictionSums {
+    /// Its plan-view part, summed over the touches, N.
+    plan_n: f64,
+    /// Its part along the plunge, N.
+    plunge_n: f64,
+}
+
+impl FaceFriction {
+    fn new(net: &Network, faces: &BladeFaces, knife: &Knife, angle_rad: f64) -> Self {
+        FaceFriction {
+            friction: faces.friction.max(0.0),
+            bevel_height_mm: faces.bevel_height_mm(knife),
+            along: Vec2::from_angle(angle_rad),
+            rest: net
+                .world
+                .bodies
+                .iter()
+                .map(|(h, b)| (h, *b.position()))
+                .collect(),
+            applied: Default::default(),
+        }
+    }
+
+    /// The law at one touch: the plan-view force on the wall, its size, the part on the
+    /// plunge and the secant stiffness along the blade (N/mm).
+    fn at(&self, net: &Network, t: &Touch) -> (Vec2, f64, f64, f64) {
+        let body = net.pieces[t.piece].body;
+        let (Some(b), Some(rest)) = (net.world.bodies.get(body), self.rest.get(&body)) else {
+            return (Vec2::ZERO, 0.0, 0.0, 0.0);
+        };
+        // The material point now at `at`, where it stood before the plunge.
+        let local = b.position().inverse_transform_point(v(t.at));
+        let before = p2(rest.transform_point(local));
+        let slide = self.along.dot(t.at - before);
+        let normal = t.on_wall.norm();
+        let r = slide.hypot(self.bevel_height_mm);
+        let f = self.friction * normal / r;
+        (
+            self.along * (-f * slide),
+            f * slide.abs(),
+            f * self.bevel_height_mm,
+            f,
+        )
+    }
+
+    /// Loads the friction for the coming step from the last step's touches, each touched
+    /// body's share implicit ([`Network::set_implicit_stiffness`]: the law's secant
+    /// stiffness μ·N/√(s² + H²) at its touches' centroid), so that a face that holds
+    /// (large μ) stays stable.
+    fn load(&mut self, net: &mut Network, touches: &[Touch]) -> FrictionSums {
+        let mut sums = FrictionSums::default();
+        // Each body: force, torque about its centre of mass, stiffness, Σ stiffness·point.
+        let mut target: std::collections::HashMap<RigidBodyHandle, (Vec2, f64, f64, Vec2)> =
+            Default::default();
+        for t in touches {
+            let (force, plan, plunge, k) = self.at(net, t);
+            sums.plan_n += plan;
+            sums.plunge_n += plunge;
+            let body = net.pieces[t.piece].body;
+            let Some(b) = net.world.bodies.get(body) else {
+                continue;
+            };
+            let com = p2(b.center_of_mass());
+            let e = target.entry(body).or_default();
+            e.0 = e.0 + force;
+            e.1 += (t.at - com).cross(force);
+            e.2 += k;
+            e.3 = e.3 + t.at * k;
+        }
+        let mut bodies: Vec<RigidBodyHandle> =
+            self.applied.keys().chain(target.keys()).copied().collect();
+        bodies.sort_by_key(|h| h.into_raw_parts());
+        bodies.dedup();
+        for h in bodies {
+            let old = self.applied.get(&h).copied().unwrap_or_default();
+            let (force, torque, k, moment) = target.get(&h).copied().unwrap_or_default();
+            if let Some(b) = net.world.bodies.get_mut(h) {
+                b.add_force(v(force - old.0), true);
+                b.add_torque((torque - old.1) as Real, true);
+            }
+            let at = if k > 0.0 {
+                moment * (1.0 / k)
+            } else {
+                Vec2::ZERO
+            };
+            net.set_implicit_stiffness(h, at, k);
+            self.applied.insert(h, (force, torque));
+        }
+        sums
+    }
+
+    /// Takes the friction off (the blade withdrew).
+    fn release(&mut self, net: &mut Network) {
+        for (h, (force, torque)) in self.applied.drain() {
+            if let Some(b) = net.world.bodies.get_mut(h) {
+                b.add_force(v(-force), true);
+                b.add_torque(-torque as Real, true);
+            }
+            net.set_implicit_stiffness(h, Vec2::ZERO, 0.0);
+        }
+    }
+}
+
 /// Plunges the blade at `at` (network frame) with its long axis at `angle_rad` into wall
 /// `cut_wall` (an index into the network's walls), which the network must model as cut.
-/// The blade's faces are frictionless (the fast model's [`BladeFaces`] are not modelled
-/// here).
+/// The blade's faces rub the walls they press with `faces`' friction ([`FaceFriction`]:
+/// the fast model's law; none at μ 0, where the plunge is exactly the frictionless one).
 pub fn plunge(
     net: &mut Network,
     cut_wall: usize,
     at: Vec2,
     angle_rad: f64,
     knife: &Knife,
+    faces: &BladeFaces,
     stepping: &PlungeSteps,
 ) -> PlungeResult {
     let half_w = (0.5 * knife.width_mm) as f32;
@@ -245,11 +421,18 @@ pub fn plunge(
     // (the foundation is implicit): the hold ends after `CALM_STEPS` calm steps in a row.
     let held = net.is_held_down();
     let mut calm = 0;
+    let mut friction =
+        (faces.friction > 0.0).then(|| FaceFriction::new(net, faces, knife, angle_rad));
+    let mut friction_sums = FrictionSums::default();
     for i in 1..=total {
         let frac = (i as f64 / stepping.grow_steps.max(1) as f64).min(1.0);
         let h = (half_t * frac).max(1e-4) as f32;
         if let Some(c) = net.world.colliders.get_mut(collider) {
             c.set_shape(SharedShape::cuboid(half_w, h));
+        }
+        if let Some(f) = &mut friction {
+            let last = touches(net, collider);
+            friction_sums = f.load(net, &last);
         }
         net.step();
         net.yield_hinges();
@@ -268,59 +451,55 @@ pub fn plunge(
             0
         };
         let last = i == total || (held && calm >= CALM_STEPS);
+        if last && held && friction.is_some() {
+            // On the hold-down each step is a static solve, and the faces' law lags the
+            // contact by a step while the blade grows (it overshoots, by up to 13 % at 10°
+            // and μ 0.5): the deflection with the blade in is the one it settles at.
+            peak = deflection;
+        }
         slip = slip.max(net.slip_utilisation());
         if last {
             energy = net.elastic_energy();
             moment_ratio = net.max_moment_ratio();
-            // Contact forces at full thickness.
-            let dt = net.world.integration_parameters.dt as f64;
+            // Contact forces at full thickness, and the faces' friction on the cut wall's
+            // pieces as this step had it.
             loads = [(Vec2::ZERO, 0.0), (Vec2::ZERO, 0.0)];
-            for pair in net.world.narrow_phase.contact_pairs_with(collider) {
-                let knife_first = pair.collider1 == collider;
-                let other = if knife_first {
-                    pair.collider2
+            let side = |piece: &super::network::Piece| {
+                if piece.s1 <= cut_s + 1e-9 {
+                    (0, node_a)
                 } else {
-                    pair.collider1
-                };
-                let Some(&pi) = net.collider_piece.get(&other) else {
-                    continue;
-                };
-                let piece = &net.pieces[pi];
-                let Some(rigid) = pair.rigid() else { continue };
-                let c1 = match net.world.colliders.get(pair.collider1) {
-                    Some(c) => *c.position(),
-                    None => continue,
-                };
-                for m in rigid.solver_manifolds() {
-                    let n = p2(m.data.normal);
-                    for pt in &m.points {
-                        let imp = pt.data.impulse as f64;
-                        if imp <= 0.0 {
-                            continue;
-                        }
-                        // The impulse pushes collider2 along the normal.
-                        let on_wall = if knife_first {
-                            n * (imp / dt)
-                        } else {
-                            n * (-imp / dt)
-                        };
-                        let at_w = p2(c1.transform_point(pt.local_p1));
-                        if piece.wall == cut_wall {
-                            let (k, node) = if piece.s1 <= cut_s + 1e-9 {
-                                (0, node_a)
-                            } else {
-                                (1, node_b)
-                            };
-                            let arm = at_w
-                                - (net.spec.nodes[node].position + net.node_displacement(node));
-                            loads[k].0 = loads[k].0 + on_wall;
-                            loads[k].1 += arm.cross(on_wall);
-                        } else {
-                            *collateral
-                                .entry(net.spec.walls[piece.wall].tag)
-                                .or_default() += on_wall.norm();
-                        }
+                    (1, node_b)
+                }
+            };
+            for t in touches(net, collider) {
+                let piece = &net.pieces[t.piece];
+                if piece.wall == cut_wall {
+                    let (k, node) = side(piece);
+                    let arm = t.at - (net.spec.nodes[node].position + net.node_displacement(node));
+                    loads[k].0 = loads[k].0 + t.on_wall;
+                    loads[k].1 += arm.cross(t.on_wall);
+                } else {
+                    *collateral
+                        .entry(net.spec.walls[piece.wall].tag)
+                        .or_default() += t.on_wall.norm();
+                }
+            }
+            if let Some(f) = &friction {
+                let mut seen = std::collections::HashSet::new();
+                for piece in &net.pieces {
+                    if piece.wall != cut_wall || !seen.insert(piece.body) {
+                        continue;
                     }
+                    let (Some(&(force, torque)), Some(b)) =
+                        (f.applied.get(&piece.body), net.world.bodies.get(piece.body))
+                    else {
+                        continue;
+                    };
+                    let (k, node) = side(piece);
+                    let com = p2(b.center_of_mass());
+                    let arm = com - (net.spec.nodes[node].position + net.node_displacement(node));
+                    loads[k].0 = loads[k].0 + force;
+                    loads[k].1 += torque + arm.cross(force);
                 }
             }
             // On the hold-down the bond carries the blade's push less what the table's
@@ -352,6 +531,9 @@ pub fn plunge(
     }
     // Withdraw and let the walls settle.
     net.world.remove_collider(collider);
+    if let Some(f) = &mut friction {
+        f.release(net);
+    }
     if finite {
         for _ in 0..stepping.relax_steps {
             net.step();
@@ -388,8 +570,8 @@ pub fn plunge(
             &mat,
             cut_thickness_mm,
             Vec2::from_angle(angle_rad).perp().dot(cut_tangent),
-        ),
-        face_friction_n: 0.0,
+        ) + friction_sums.plunge_n,
+        face_friction_n: friction_sums.plan_n,
         set_walls: {
             let mut set: std::collections::BTreeMap<usize, f64> = Default::default();
             for sp in net

@@ -74,8 +74,8 @@ pub struct PhysicsScorer<'b> {
     pub index: BlockIndex<'b>,
     pub material: Material,
     pub knife: Knife,
-    /// The blade's faces on the foil: their friction and bevel (the fast model's; the
-    /// rapier models' blade is frictionless).
+    /// The blade's faces on the foil: their friction and bevel (on the fast model and on
+    /// rapier's, the same law).
     pub faces: BladeFaces,
     /// How the rapier models step a plunge.
     pub steps: PlungeSteps,
@@ -352,6 +352,7 @@ impl<'b> PhysicsScorer<'b> {
             Vec2::ZERO,
             knife_rad,
             &self.knife,
+            &self.faces,
             &steps,
         );
         let damage = self.damage(&result, Model::Rapier);
