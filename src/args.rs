@@ -299,6 +299,11 @@ pub struct PlanArgs {
     /// `held`: rapier on the hold-down, seconds a cut).
     #[arg(long, value_enum, default_value = "fast")]
     model: ModelArg,
+    /// With `--scorer physics`: the relative difference of damage it does not act on;
+    /// places within it of the least damage go to the one nearest the optimal node
+    /// distance (0: every difference counts).
+    #[arg(long, default_value_t = sim::physics::scorer::RESOLUTION)]
+    damage_resolution: f64,
     #[command(flatten)]
     hold_down: HoldDownArgs,
 }
@@ -327,6 +332,7 @@ impl From<&PlanArgs> for workflows::plan::PlanRequest {
                 ScorerArg::Physics => Scorer::Physics,
             },
             model: a.model.into(),
+            damage_resolution: a.damage_resolution,
             hold_down: (&a.hold_down).into(),
             output: a.output.clone(),
             gcode: a.gcode.clone(),

@@ -825,6 +825,77 @@ fn physics_scorer_plans_a_part() {
     assert!(!plan.cuts.is_empty());
 }
 
+/// The physics scorer ranks a cut's places by damage only where the damage tells them
+/// apart (`scorer::RESOLUTION`, 10 %: its models' agreement); within that the paper's
+/// rule decides (as close to the node as the clearance allows). Ranked on every
+/// difference, a square cut's 12 % along a wall moved the cuts off the nodes, and the
+/// cuts moved off kept the planner from relocating double-wall cuts (the relocation
+/// radius is measured from the place chosen).
+#[test]
+fn the_physics_scorer_keeps_the_papers_rule_where_its_damage_cannot_tell_places_apart() {
+    // Measured: geometric scorer median node distance 0.75 mm, 20 double walls, mean
+    // damage 0.066; physics on every difference 1.75 mm, 31, 0.057; physics at its
+    // resolution 0.81 mm, 20, 0.058 (the same placement: the search is geometric).
+    let block = generate(&Preset::Typical.params(), 600.0, 600.0, 4)
+        .expect("generate")
+        .block;
+    let pattern = scenes::shapes::builtin("flange").expect("shape");
+    let settings = planner::Settings::default();
+    let geometric = planner::scorer::GeometricScorer {
+        optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
+    };
+    let sc = scorer::PhysicsScorer::new(&block, Knife::default());
+    let mut exact = scorer::PhysicsScorer::new(&block, Knife::default());
+    exact.resolution = 0.0;
+    let figures = |plan: &planner::plan::Plan| {
+        let mut nd: Vec<f64> = plan.cuts.iter().map(|c| c.node_distance_mm).collect();
+        nd.sort_by(f64::total_cmp);
+        let doubles = plan.cuts.iter().filter(|c| c.double).count();
+        let plunges: Vec<scorer::PlungeAt> = plan.cuts.iter().map(scorer::PlungeAt::from).collect();
+        let damage: Vec<f64> = sc
+            .simulate_in_order(
+                &plunges,
+                scorer::PlungeModel::Fast,
+                false,
+                &|_, _| {},
+                &|| false,
+            )
+            .expect("not cancelled")
+            .iter()
+            .map(|p| p.damage())
+            .filter(|d| d.is_finite())
+            .collect();
+        let mean = damage.iter().sum::<f64>() / damage.len().max(1) as f64;
+        (nd[nd.len() / 2], doubles, mean, plan.placement.clone())
+    };
+    let g = figures(&planner::plan(&block, &pattern, &settings, &geometric).expect("plan"));
+    let p = figures(&planner::plan(&block, &pattern, &settings, &sc).expect("plan"));
+    let e = figures(&planner::plan(&block, &pattern, &settings, &exact).expect("plan"));
+    eprintln!(
+        "(median node distance mm, double walls, mean damage): geometric {:?}, physics {:?}, physics on every difference {:?}",
+        (g.0, g.1, g.2),
+        (p.0, p.1, p.2),
+        (e.0, e.1, e.2)
+    );
+    assert_eq!(g.3, p.3, "the same placement");
+    assert!(
+        p.0 <= g.0 + 0.25,
+        "median node distance {} against {}",
+        p.0,
+        g.0
+    );
+    assert!(p.1 <= g.1, "double walls {} against {}", p.1, g.1);
+    // It still lowers the damage, and gives up little of what ranking on every
+    // difference would.
+    assert!(
+        p.2 < g.2,
+        "mean damage {} against the geometric {}",
+        p.2,
+        g.2
+    );
+    assert!(p.2 <= 1.05 * e.2, "mean damage {} against {}", p.2, e.2);
+}
+
 #[test]
 fn score_and_compress_commands_report_and_refuse_bad_input() {
     use crate::util::{honeycut, scratch};
@@ -913,6 +984,23 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
     assert_eq!(code, 1, "{err}");
     assert!(
         err.contains("no hold-down") && err.contains("`held`"),
+        "{err}"
+    );
+    // A damage resolution out of range is named.
+    let (code, _, err) = honeycut(&[
+        "plan",
+        "--block",
+        b,
+        "--pattern",
+        "builtin:l_bracket",
+        "--scorer",
+        "physics",
+        "--damage-resolution",
+        "1.5",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("damage resolution 1.5") && err.contains("from 0 to 1"),
         "{err}"
     );
     // The machine twin's executed plunges, applied to the block in order, meet the same

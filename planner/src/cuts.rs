@@ -304,6 +304,18 @@ pub fn choose(
             cut,
         )
     };
+    if thorough && scorer.resolution() > 0.0 {
+        let placed: Vec<(usize, f64, Cut)> = us
+            .iter()
+            .map(|&u| {
+                let cut = cut_at(index, part, s, r.wall, r.node_s + dir * u, r.contour, false);
+                (hard_problems(&cut), scorer.score(&cut.candidate), cut)
+            })
+            .collect();
+        if let Some(best) = pick_within(placed, scorer.resolution(), opt) {
+            return best;
+        }
+    }
     let mut best = place(us[0]);
     for &u in &us[1..] {
         if hard_problems(&best.1) == 0 && !thorough {
@@ -315,6 +327,30 @@ pub fn choose(
         }
     }
     best.1
+}
+
+/// Of `placed` (each: hard problems, score, the cut), the fewest hard problems, then the
+/// places whose score is within `resolution` (relative) of the best: of those, the one
+/// nearest the optimal node distance `opt_mm` (the paper's rule), ties by score.
+fn pick_within(placed: Vec<(usize, f64, Cut)>, resolution: f64, opt_mm: f64) -> Option<Cut> {
+    let hard = placed.iter().map(|p| p.0).min()?;
+    let best = placed
+        .iter()
+        .filter(|p| p.0 == hard && p.1.is_finite())
+        .map(|p| p.1)
+        .fold(f64::INFINITY, f64::min);
+    if !best.is_finite() {
+        return None;
+    }
+    let limit = best + resolution * best.abs();
+    placed
+        .into_iter()
+        .filter(|p| p.0 == hard && p.1 <= limit)
+        .min_by(|a, b| {
+            let off = |p: &(usize, f64, Cut)| (p.2.candidate.node_distance_mm - opt_mm).abs();
+            off(a).total_cmp(&off(b)).then(a.1.total_cmp(&b.1))
+        })
+        .map(|p| p.2)
 }
 
 /// Tries to sever the connection at the outside node of `r` instead: cut the node's other
@@ -353,6 +389,7 @@ pub fn relocate(
         let from_a = w.a == node;
         let opt = s.optimal_node_distance_mm();
         let mut best: Option<(f64, Cut)> = None;
+        let mut acceptable_places = Vec::new();
         let mut u = opt;
         while u < len * 0.5 && u <= opt + 2.0 {
             let sa = if from_a { u } else { len - u };
@@ -365,6 +402,9 @@ pub fn relocate(
                 .all(|p| *p == ProblemKind::DoubleWall && hard_original);
             if acceptable && !far && !part.contains(cut.candidate.point) {
                 let k = scorer.score(&cut.candidate);
+                if thorough && scorer.resolution() > 0.0 {
+                    acceptable_places.push((0, k, cut.clone()));
+                }
                 if best.as_ref().is_none_or(|(b, _)| k < *b) {
                     best = Some((k, cut));
                 }
@@ -374,7 +414,68 @@ pub fn relocate(
             }
             u += 0.25;
         }
-        cuts.push(best?.1);
+        match pick_within(acceptable_places, scorer.resolution(), opt) {
+            Some(cut) => cuts.push(cut),
+            None => cuts.push(best?.1),
+        }
     }
     (!cuts.is_empty()).then_some(cuts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cut_at_distance(node_distance_mm: f64) -> Cut {
+        Cut {
+            candidate: Candidate {
+                wall: 0,
+                point: Vec2::ZERO,
+                tangent: Vec2::new(1.0, 0.0),
+                node_distance_mm,
+                deviation_mm: 0.0,
+                angle_offset_deg: 0.0,
+                clearance_mm: 1.0,
+                double: false,
+                knife_rad: 0.0,
+                along_mm: node_distance_mm,
+            },
+            knife_rad: 0.0,
+            along_mm: node_distance_mm,
+            problems: Vec::new(),
+            relocated: false,
+            contour: 0,
+        }
+    }
+
+    #[test]
+    fn places_the_scorer_cannot_tell_apart_go_to_the_one_nearest_the_optimal_node_distance() {
+        let places = |scores: &[(usize, f64, f64)]| -> Vec<(usize, f64, Cut)> {
+            scores
+                .iter()
+                .map(|&(hard, score, d)| (hard, score, cut_at_distance(d)))
+                .collect()
+        };
+        let picked = |scores: &[(usize, f64, f64)], resolution: f64| {
+            pick_within(places(scores), resolution, 0.75).map(|c| c.candidate.node_distance_mm)
+        };
+        // Within 10 % of the least damage (0.043): the place nearest 0.75 mm.
+        let square = [
+            (0, 0.048, 0.5),
+            (0, 0.046, 1.0),
+            (0, 0.043, 2.5),
+            (0, 0.043, 5.0),
+        ];
+        assert_eq!(picked(&square, 0.1), Some(1.0));
+        // Every difference counts: the least damage.
+        assert_eq!(picked(&square, 0.0), Some(2.5));
+        // A turned cut's 2× is evidence: the least damage.
+        let turned = [(0, 0.203, 0.75), (0, 0.275, 2.5), (0, 0.095, 4.0)];
+        assert_eq!(picked(&turned, 0.1), Some(4.0));
+        // Hard problems first, whatever the score; nothing simulated: no pick.
+        let hard = [(1, 0.01, 0.75), (0, 0.5, 3.0)];
+        assert_eq!(picked(&hard, 0.1), Some(3.0));
+        assert_eq!(picked(&[(0, f64::NAN, 0.75)], 0.1), None);
+        assert_eq!(picked(&[], 0.1), None);
+    }
 }

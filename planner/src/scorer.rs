@@ -36,6 +36,13 @@ pub trait CutScorer: Sync {
     fn cheap(&self) -> bool {
         true
     }
+    /// The relative difference of score this scorer cannot tell apart (0: every
+    /// difference counts). When the planner ranks every place of a cut, the places
+    /// within it of the best one are equally good as far as the scorer knows, and the
+    /// paper's rule picks among them: the one nearest the optimal node distance.
+    fn resolution(&self) -> f64 {
+        0.0
+    }
 }
 
 /// Node distance off the optimum dominates (a wall cut far from its junction deforms),

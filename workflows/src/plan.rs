@@ -44,6 +44,9 @@ pub struct PlanRequest {
     /// frame, handing what it cannot follow to rapier) or `held` (rapier on the
     /// hold-down, seconds a cut); `local` and `patch` have no hold-down and are refused.
     pub model: sim::physics::scorer::PlungeModel,
+    /// The relative difference of damage the physics scorer does not act on (its places
+    /// within it of the least damage go by the paper's rule; 0: every difference counts).
+    pub damage_resolution: f64,
     /// The hold-down the physics scorer simulates.
     pub hold_down: HoldDownRequest,
     /// Where to write the plan (JSON), the program and pictures (.svg, .png).
@@ -66,6 +69,7 @@ impl Default for PlanRequest {
             dialect: None,
             scorer: Scorer::Geometric,
             model: sim::physics::scorer::PlungeModel::Fast,
+            damage_resolution: sim::physics::scorer::RESOLUTION,
             hold_down: HoldDownRequest::default(),
             output: None,
             gcode: None,
@@ -138,8 +142,15 @@ pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
                     r.model
                 );
             }
+            if !(r.damage_resolution.is_finite() && (0.0..=1.0).contains(&r.damage_resolution)) {
+                crate::error::refuse!(
+                    "damage resolution {}: must be a number from 0 to 1 (a relative difference of damage; 0: every difference counts)",
+                    r.damage_resolution
+                );
+            }
             let mut p = r.hold_down.scorer(&block, settings.knife())?;
             p.ranking = r.model;
+            p.resolution = r.damage_resolution;
             physics = p;
             &physics
         }

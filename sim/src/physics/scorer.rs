@@ -90,12 +90,24 @@ pub struct PhysicsScorer<'b> {
     /// the fast model (escalating as above) or rapier on the hold-down
     /// ([`PlungeModel::Held`]); the others have no hold-down and are not scorers.
     pub ranking: PlungeModel,
+    /// The relative difference of damage the planner does not act on ([`RESOLUTION`]):
+    /// places of a cut within it of the least damage rank by the paper's rule.
+    pub resolution: f64,
     /// Surroundings of walls of the intact block, condensed once (the planner asks for
     /// many places on the same wall).
     cache: std::sync::Mutex<std::collections::HashMap<usize, std::sync::Arc<Surroundings>>>,
     /// The rapier models' far fields, condensed once for every region that shares one.
     far_fields: FarFieldCache,
 }
+
+/// How far apart two places' damage must be before the scorer prefers one, relative:
+/// 10 %, the agreement of its two models in its own conditions (node force and deflection
+/// within 10 % of rapier on the hold-down, over plans, edges and corners:
+/// `physics::rapier_on_the_hold_down_agrees…`). A difference below it is not evidence
+/// against the paper's rule (cut as close to the node as the clearance allows), which
+/// then decides; a square cut's damage varies by 12 % along a whole wall (0.048 at
+/// 0.5 mm, 0.043 from 2 mm on), a turned cut's by 2× and more.
+pub const RESOLUTION: f64 = 0.1;
 
 /// Why a cut could not be simulated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -125,6 +137,7 @@ impl<'b> PhysicsScorer<'b> {
             weights: DamageWeights::default(),
             escalate: true,
             ranking: PlungeModel::Fast,
+            resolution: RESOLUTION,
             cache: Default::default(),
             far_fields: Default::default(),
         }
@@ -143,6 +156,7 @@ impl<'b> PhysicsScorer<'b> {
             weights: self.weights.clone(),
             escalate: self.escalate,
             ranking: self.ranking,
+            resolution: self.resolution,
             cache: Default::default(),
             far_fields: Default::default(),
         }
@@ -738,6 +752,9 @@ impl CutScorer for PhysicsScorer<'_> {
             Ok(s) if s.damage.is_finite() => s.damage,
             _ => 1e3,
         }
+    }
+    fn resolution(&self) -> f64 {
+        self.resolution
     }
 }
 
