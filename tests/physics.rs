@@ -868,7 +868,8 @@ fn the_physics_scorer_keeps_the_papers_rule_where_its_damage_cannot_tell_places_
         let mean = damage.iter().sum::<f64>() / damage.len().max(1) as f64;
         (nd[nd.len() / 2], doubles, mean, plan.placement.clone())
     };
-    let g = figures(&planner::plan(&block, &pattern, &settings, &geometric).expect("plan"));
+    let geometric_plan = planner::plan(&block, &pattern, &settings, &geometric).expect("plan");
+    let g = figures(&geometric_plan);
     let p = figures(&planner::plan(&block, &pattern, &settings, &sc).expect("plan"));
     let e = figures(&planner::plan(&block, &pattern, &settings, &exact).expect("plan"));
     eprintln!(
@@ -894,6 +895,43 @@ fn the_physics_scorer_keeps_the_papers_rule_where_its_damage_cannot_tell_places_
         g.2
     );
     assert!(p.2 <= 1.05 * e.2, "mean damage {} against {}", p.2, e.2);
+    // This plan cuts one wall at both ends (two relocations onto it): in cutting order
+    // the second plunge meets it severed, and `score` says so, naming the first cut.
+    let twice: Vec<usize> = (0..geometric_plan.cuts.len())
+        .filter(|&k| {
+            geometric_plan.cuts[..k]
+                .iter()
+                .any(|c| c.wall == geometric_plan.cuts[k].wall)
+        })
+        .collect();
+    assert!(!twice.is_empty(), "no wall cut twice in this plan");
+    let dir = crate::util::scratch("cut-twice");
+    let (b, pl) = (dir.join("block.json"), dir.join("plan.json"));
+    block.save(&b).expect("save the block");
+    geometric_plan.save(&pl).expect("save the plan");
+    let (code, out, err) = crate::util::honeycut(&[
+        "--json",
+        "score",
+        "--block",
+        b.to_str().expect("path"),
+        "--plan",
+        pl.to_str().expect("path"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    let failed = v["failed"].as_array().expect("failed");
+    for &k in &twice {
+        let why = failed
+            .iter()
+            .find(|f| f[0].as_u64() == Some(k as u64 + 1))
+            .unwrap_or_else(|| panic!("cut {} is not among the failed: {failed:?}", k + 1));
+        assert!(
+            why[1]
+                .as_str()
+                .is_some_and(|m| m.contains("was severed by cut")),
+            "{why}"
+        );
+    }
 }
 
 #[test]

@@ -189,9 +189,37 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
     assert!(!within(&model, Light::Diffuse, &matte.vision));
     assert!(within(&long_lens, Light::Diffuse, &matte.vision));
     assert!(within(&model, Light::Ring, &default));
-    // At the default 16 mm lens the feet at a frame's corners are past what the
-    // matte-foil recognition handles: the plan takes nodes only within the radius where
-    // they are not (the frames closer, more of them), and that meets the targets too.
+    let ring = perspective(0, Light::Ring, Surface::Aramid).scene;
+    let plan = ScanHeight::plan(
+        &model,
+        40.0,
+        ScanOptions::default().border_mm,
+        ring.parallax_handled_mm(&default),
+    );
+    // Where the camera stands: focused on the top face at 20 px/mm.
+    assert!(
+        (plan.over_top_mm - 16.0 / 0.00375 / 20.0).abs() < 1e-9,
+        "{plan:?}"
+    );
+    assert!(
+        (plan.over_table_mm - plan.over_top_mm - 40.0).abs() < 1e-9,
+        "{plan:?}"
+    );
+}
+
+/// Aramid under the dome through the default 16 mm lens: the feet at a frame's corners
+/// are past what the matte-foil recognition handles, so the plan takes nodes only within
+/// the radius where they are not (the frames closer, five times as many), and that meets
+/// the targets. A tenth of the seeds by default (`HONEYCUT_SCAN_SEEDS=300` for 30 a
+/// preset: `make stress`).
+#[test]
+fn recognition_of_aramid_under_a_dome_at_the_default_lens_meets_the_targets_near_the_frames_centres(
+) {
+    let model = CameraModel::on_lens(16.0, 3.75);
+    let matte = ScanOptions {
+        vision: VisionOptions::matte(),
+        ..ScanOptions::default()
+    };
     let dome = perspective(0, Light::Diffuse, Surface::Aramid).scene;
     let plan = ScanHeight::plan(
         &model,
@@ -208,7 +236,7 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
     );
     let centred = ScanOptions {
         take_within_mm: near.take_within_mm,
-        ..matte.clone()
+        ..matte
     };
     let aramid_dome_near = study_with(seeds().div_ceil(10), &model, &centred, &|seed| {
         perspective(seed, Light::Diffuse, Surface::Aramid)
@@ -216,22 +244,6 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
     assert_targets(
         "perspective, aramid, diffuse light, 16 mm lens, matte-foil recognition, nodes near the frames' centres",
         &aramid_dome_near,
-    );
-    let ring = perspective(0, Light::Ring, Surface::Aramid).scene;
-    let plan = ScanHeight::plan(
-        &model,
-        40.0,
-        ScanOptions::default().border_mm,
-        ring.parallax_handled_mm(&default),
-    );
-    // Where the camera stands: focused on the top face at 20 px/mm.
-    assert!(
-        (plan.over_top_mm - 16.0 / 0.00375 / 20.0).abs() < 1e-9,
-        "{plan:?}"
-    );
-    assert!(
-        (plan.over_table_mm - plan.over_top_mm - 40.0).abs() < 1e-9,
-        "{plan:?}"
     );
 }
 

@@ -199,8 +199,13 @@ pub fn score(r: &ScoreRequest, progress: &dyn Progress) -> Result<ScoreReport> {
     let seconds = t.elapsed().as_secs_f64();
     let mut scored: Vec<(usize, CutScore)> = Vec::new();
     let mut failed: Vec<(usize, String)> = Vec::new();
-    for (c, d) in plan.cuts.iter().zip(done) {
+    for (k, (c, d)) in plan.cuts.iter().zip(done).enumerate() {
         let i = d.plunge + 1;
+        // A wall cut twice (at both ends, by two relocations): in order, the second
+        // plunge meets it severed, and the model leaves severed walls out.
+        let earlier = (!r.independent)
+            .then(|| plan.cuts[..k].iter().position(|e| e.wall == c.wall))
+            .flatten();
         match d.walls.into_iter().find(|s| s.wall == c.wall) {
             Some(s) => scored.push((i, s)),
             None => failed.push((
@@ -209,7 +214,14 @@ pub fn score(r: &ScoreRequest, progress: &dyn Progress) -> Result<ScoreReport> {
                     .into_iter()
                     .find(|u| u.0 == c.wall)
                     .map(|u| u.1)
-                    .unwrap_or_else(|| format!("the blade does not cross wall {}", c.wall)),
+                    .unwrap_or_else(|| match earlier {
+                        Some(e) => format!(
+                            "wall {} was severed by cut {} before; the model leaves a severed wall out (the piece still on this cut's node is not modelled)",
+                            c.wall,
+                            e + 1
+                        ),
+                        None => format!("the blade does not cross wall {}", c.wall),
+                    }),
             )),
         }
     }
