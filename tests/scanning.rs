@@ -78,7 +78,11 @@ fn study_with(
     let mut matched = 0usize;
     let (mut recall, mut precision, mut double) = (0.0, 0.0, 0.0);
     let mut worst_p99 = 0.0f64;
-    for (_, _, a) in &results {
+    let mut worst_scan = None;
+    for (preset, seed, a) in &results {
+        if worst_scan.is_none_or(|(_, _, p99)| a.node_p99_mm.is_nan() || a.node_p99_mm > p99) {
+            worst_scan = Some((*preset, *seed, a.node_p99_mm));
+        }
         errors_sq += a.node_rms_mm.powi(2) * a.matched_nodes as f64;
         matched += a.matched_nodes;
         worst_p99 = worst_p99.max(if a.node_p99_mm.is_nan() {
@@ -89,6 +93,9 @@ fn study_with(
         recall += a.wall_recall;
         precision += a.wall_precision;
         double += a.double_accuracy;
+    }
+    if let Some((preset, seed, p99)) = worst_scan {
+        eprintln!("  the worst scan: {preset:?} seed {seed}, p99 {p99:.4} mm");
     }
     let n = results.len().max(1) as f64;
     Study {
@@ -210,8 +217,11 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
 /// Aramid under the dome through the default 16 mm lens: the feet at a frame's corners
 /// are past what the matte-foil recognition handles, so the plan takes nodes only within
 /// the radius where they are not (the frames closer, five times as many), and that meets
-/// the targets. A tenth of the seeds by default (`HONEYCUT_SCAN_SEEDS=300` for 30 a
-/// preset: `make stress`).
+/// the targets on a tenth of the seeds (3 a preset). Not yet on 30 a preset
+/// (`HONEYCUT_SCAN_SEEDS=300`): node RMS 0.0201 mm, walls 99.68 %, double/single 99.70 %,
+/// but one scan's p99 0.266 mm (harsh, seed 9: a junction 1.5 mm from the block's edge
+/// whose two other walls are 0.85 mm stubs cut by the edge, found 0.27 mm along its
+/// double wall).
 #[test]
 fn recognition_of_aramid_under_a_dome_at_the_default_lens_meets_the_targets_near_the_frames_centres(
 ) {
@@ -381,6 +391,21 @@ fn the_scan_command_writes_a_block_map_that_loads_and_reports_its_accuracy() {
         "{v}"
     );
     assert!(v["walls"].as_u64().is_some_and(|w| w > 100), "{v}");
+    // The worst node, where the block has it and where the scan found it, is as far
+    // apart as the report's largest node error.
+    let worst = &v["accuracy"]["worst_node"];
+    let xy = |p: &serde_json::Value| {
+        Vec2::new(
+            p[0].as_f64().unwrap_or(f64::NAN),
+            p[1].as_f64().unwrap_or(f64::NAN),
+        )
+    };
+    let (truth, found) = (xy(&worst[0]), xy(&worst[1]));
+    let max = v["accuracy"]["node_max_mm"].as_f64().expect("node_max_mm");
+    assert!(
+        (truth.dist(found) - max).abs() < 1e-9,
+        "{worst} against {max}"
+    );
     let scanned = scenes::Block::load(&out).expect("the scanned map loads and validates");
     assert_eq!(scanned.walls.len() as u64, v["walls"].as_u64().unwrap_or(0));
     // The scanned map is in machine coordinates: the block origin (50, 50) is added.

@@ -813,6 +813,17 @@ impl std::fmt::Display for ScanReport {
                 100.0 * acc.wall_precision,
                 100.0 * acc.double_accuracy
             )?;
+            if let Some((truth, found)) = acc.worst_node {
+                writeln!(
+                    f,
+                    "  the worst node: found at ({:.2}, {:.2}), {:.4} mm from the block's at ({:.2}, {:.2}) (machine frame)",
+                    found.x,
+                    found.y,
+                    found.dist(truth),
+                    truth.x,
+                    truth.y
+                )?;
+            }
         }
         if let Some(p) = &self.output {
             writeln!(f, "wrote {} ({})", p.display(), self.frame)?;

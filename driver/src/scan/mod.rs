@@ -521,6 +521,9 @@ pub struct Accuracy {
     /// each by its two ends), for pictures and diagnosis.
     pub missed_walls: Vec<(Vec2, Vec2)>,
     pub false_walls: Vec<(Vec2, Vec2)>,
+    /// The matched node farthest from its truth: where the block has it and where the
+    /// scan found it (machine frame), for diagnosis (`None` with none matched).
+    pub worst_node: Option<(Vec2, Vec2)>,
 }
 
 /// Compares a scan with the block (placed at `origin` in the machine frame).
@@ -596,6 +599,7 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
     // (truth, found − truth) of the matched eligible nodes, for the scale fit.
     let mut matched: Vec<(Vec2, Vec2)> = Vec::new();
     let mut found_inside = 0;
+    let mut worst_node: Option<(f64, Vec2, Vec2)> = None;
     for (k, p) in scan.nodes.iter().enumerate() {
         // Found nodes are matched a little beyond the edge band, so a node found a hair
         // across the band's edge still meets its truth node (which alone decides).
@@ -609,6 +613,9 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
                 if eligible[i] {
                     errors.push(d);
                     matched.push((truth_m[i], *p - truth_m[i]));
+                    if worst_node.is_none_or(|w| d > w.0) {
+                        worst_node = Some((d, truth_m[i], *p));
+                    }
                 }
             }
         }
@@ -707,6 +714,7 @@ pub fn accuracy(scan: &ScanMap, truth: &Block, origin: Vec2, edge_mm: f64) -> Ac
         double_accuracy: classed as f64 / class_known.max(1) as f64,
         missed_walls,
         false_walls,
+        worst_node: worst_node.map(|(_, truth, found)| (truth, found)),
     }
 }
 
