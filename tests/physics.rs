@@ -2369,7 +2369,8 @@ fn a_permanent_set_is_carried_into_the_next_plunges_model() {
 /// as an implicit force on each touched body): against the fast model with the same
 /// friction, square and turned, near the node and at mid-wall, up to the largest friction
 /// the commands take (2) and a face that sticks (50); and, as on the fast model, friction
-/// that holds a turned blade's cut ends back lowers that cut's damage on rapier too.
+/// that holds a turned blade's cut ends back lowers that cut's damage on rapier too. The
+/// free patch takes the same friction and settles with it.
 #[test]
 fn rapier_on_the_hold_down_rubs_the_blade_faces_as_the_fast_model_does() {
     let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
@@ -2457,6 +2458,25 @@ fn rapier_on_the_hold_down_rubs_the_blade_faces_as_the_fast_model_does() {
         }
     }
     eprintln!("mid-wall, 20° (μ, rapier, fast damage): {mid_wall_20:?}");
+    // The free patch (rapier without the hold-down, dynamic) takes the same friction and
+    // settles with it up to the largest the commands take. Measured: all 9 settle in 30
+    // steps, plan-view friction 0.03–0.13 N.
+    for mu in [0.0, 0.5, 2.0] {
+        sc.faces.friction = mu;
+        for (d, turn) in [(0.75, 0.0), (2.5, 20.0), (5.0, 30.0)] {
+            let (p, t) = sim::physics::network::point_at(&w.points, d);
+            let knife = t.perp().angle() + f64::to_radians(turn);
+            let free = sc
+                .simulate(wall, p, knife, &RegionOptions::local())
+                .expect("the free patch");
+            let r = &free.result;
+            assert!(
+                r.converged && free.damage.is_finite() && r.peak_deflection_mm < 0.5,
+                "μ {mu}, {d} mm, {turn}°: {r:?}"
+            );
+            assert_eq!(r.face_friction_n > 0.0, mu > 0.0, "μ {mu}: {r:?}");
+        }
+    }
     // Friction holds the turned blade's cut ends on rapier as on the fast model: the
     // damage falls as μ grows, on both.
     for pair in mid_wall_20.windows(2) {
