@@ -299,39 +299,32 @@ pub fn choose(
     // Hard rules first (fewest problems), then the scorer. `us` always holds the crossing.
     let place = |u: f64| {
         let cut = cut_at(index, part, s, r.wall, r.node_s + dir * u, r.contour, false);
-        (
-            hard_problems(&cut) as f64 * 1e6 + scorer.score(&cut.candidate),
-            cut,
-        )
+        (hard_problems(&cut), scorer.score(&cut.candidate), cut)
     };
     if thorough && scorer.resolution() > 0.0 {
-        let placed: Vec<(usize, f64, Cut)> = us
-            .iter()
-            .map(|&u| {
-                let cut = cut_at(index, part, s, r.wall, r.node_s + dir * u, r.contour, false);
-                (hard_problems(&cut), scorer.score(&cut.candidate), cut)
-            })
-            .collect();
+        let placed: Vec<(usize, f64, Cut)> = us.iter().map(|&u| place(u)).collect();
         if let Some(best) = pick_within(placed, scorer.resolution(), opt) {
             return best;
         }
     }
+    let rank = |p: &(usize, f64, Cut)| p.0 as f64 * 1e6 + p.1;
     let mut best = place(us[0]);
     for &u in &us[1..] {
-        if hard_problems(&best.1) == 0 && !thorough {
+        if best.0 == 0 && !thorough {
             break;
         }
         let next = place(u);
-        if next.0 < best.0 {
+        if rank(&next) < rank(&best) {
             best = next;
         }
     }
-    best.1
+    best.2
 }
 
 /// Of `placed` (each: hard problems, score, the cut), the fewest hard problems, then the
 /// places whose score is within `resolution` (relative) of the best: of those, the one
-/// nearest the optimal node distance `opt_mm` (the paper's rule), ties by score.
+/// nearest the optimal node distance `opt_mm` (the paper's rule), ties by score. With no
+/// finite score among them, the first. `None` only when `placed` is empty.
 fn pick_within(placed: Vec<(usize, f64, Cut)>, resolution: f64, opt_mm: f64) -> Option<Cut> {
     let hard = placed.iter().map(|p| p.0).min()?;
     let best = placed
@@ -339,13 +332,13 @@ fn pick_within(placed: Vec<(usize, f64, Cut)>, resolution: f64, opt_mm: f64) -> 
         .filter(|p| p.0 == hard && p.1.is_finite())
         .map(|p| p.1)
         .fold(f64::INFINITY, f64::min);
+    let mut fewest = placed.into_iter().filter(|p| p.0 == hard);
     if !best.is_finite() {
-        return None;
+        return fewest.next().map(|p| p.2);
     }
     let limit = best + resolution * best.abs();
-    placed
-        .into_iter()
-        .filter(|p| p.0 == hard && p.1 <= limit)
+    fewest
+        .filter(|p| p.1 <= limit)
         .min_by(|a, b| {
             let off = |p: &(usize, f64, Cut)| (p.2.candidate.node_distance_mm - opt_mm).abs();
             off(a).total_cmp(&off(b)).then(a.1.total_cmp(&b.1))
@@ -388,8 +381,9 @@ pub fn relocate(
         let len = w.length_mm();
         let from_a = w.a == node;
         let opt = s.optimal_node_distance_mm();
-        let mut best: Option<(f64, Cut)> = None;
-        let mut acceptable_places = Vec::new();
+        // Every acceptable place (the first alone unless ranking thoroughly): hard
+        // problems 0, score, the cut.
+        let mut acceptable_places: Vec<(usize, f64, Cut)> = Vec::new();
         let mut u = opt;
         while u < len * 0.5 && u <= opt + 2.0 {
             let sa = if from_a { u } else { len - u };
@@ -401,23 +395,23 @@ pub fn relocate(
                 .iter()
                 .all(|p| *p == ProblemKind::DoubleWall && hard_original);
             if acceptable && !far && !part.contains(cut.candidate.point) {
-                let k = scorer.score(&cut.candidate);
-                if thorough && scorer.resolution() > 0.0 {
-                    acceptable_places.push((0, k, cut.clone()));
-                }
-                if best.as_ref().is_none_or(|(b, _)| k < *b) {
-                    best = Some((k, cut));
-                }
+                acceptable_places.push((0, scorer.score(&cut.candidate), cut));
                 if !thorough {
                     break;
                 }
             }
             u += 0.25;
         }
-        match pick_within(acceptable_places, scorer.resolution(), opt) {
-            Some(cut) => cuts.push(cut),
-            None => cuts.push(best?.1),
-        }
+        let best = if thorough && scorer.resolution() > 0.0 {
+            pick_within(acceptable_places, scorer.resolution(), opt)
+        } else {
+            // The least score, the first of equals.
+            acceptable_places
+                .into_iter()
+                .reduce(|best, next| if next.1 < best.1 { next } else { best })
+                .map(|p| p.2)
+        };
+        cuts.push(best?);
     }
     (!cuts.is_empty()).then_some(cuts)
 }
@@ -472,10 +466,14 @@ mod tests {
         // A turned cut's 2× is evidence: the least damage.
         let turned = [(0, 0.203, 0.75), (0, 0.275, 2.5), (0, 0.095, 4.0)];
         assert_eq!(picked(&turned, 0.1), Some(4.0));
-        // Hard problems first, whatever the score; nothing simulated: no pick.
+        // Hard problems first, whatever the score.
         let hard = [(1, 0.01, 0.75), (0, 0.5, 3.0)];
         assert_eq!(picked(&hard, 0.1), Some(3.0));
-        assert_eq!(picked(&[(0, f64::NAN, 0.75)], 0.1), None);
+        // Nothing simulated: the first place; no place: none.
+        assert_eq!(
+            picked(&[(0, f64::NAN, 0.75), (0, f64::NAN, 1.0)], 0.1),
+            Some(0.75)
+        );
         assert_eq!(picked(&[], 0.1), None);
     }
 }
