@@ -336,7 +336,11 @@ fn sample_block(preset: Preset, seed: u64) -> scenes::Block {
 
 /// A single wall well inside the block, its cut at `d` from node a.
 fn inner_single_wall(block: &scenes::Block) -> usize {
-    let c = Vec2::new(60.0, 50.0);
+    single_wall_near(block, Vec2::new(60.0, 50.0))
+}
+
+/// The single wall longer than 6 mm that starts nearest `c` (block frame).
+fn single_wall_near(block: &scenes::Block, c: Vec2) -> usize {
     (0..block.walls.len())
         .filter(|&w| !block.walls[w].double && block.walls[w].length_mm() > 6.0)
         .min_by(|&x, &y| {
@@ -1007,35 +1011,28 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
     let (code, _, err) = picture("99999");
     assert_eq!(code, 1);
     assert!(err.contains("--picture-cut 99999"), "{err}");
-    // A rapier model without a hold-down is a reference, not the planner's scorer.
-    let (code, _, err) = honeycut(&[
-        "plan",
-        "--block",
-        b,
-        "--pattern",
-        "builtin:l_bracket",
-        "--scorer",
-        "physics",
-        "--model",
-        "local",
-    ]);
+    // The physics scorer's settings are checked: a rapier model without a hold-down is a
+    // reference, not the planner's scorer; a damage resolution out of range is named.
+    let physics_plan = |extra: &[&str]| {
+        let mut args = vec![
+            "plan",
+            "--block",
+            b,
+            "--pattern",
+            "builtin:l_bracket",
+            "--scorer",
+            "physics",
+        ];
+        args.extend_from_slice(extra);
+        honeycut(&args)
+    };
+    let (code, _, err) = physics_plan(&["--model", "local"]);
     assert_eq!(code, 1, "{err}");
     assert!(
         err.contains("no hold-down") && err.contains("`held`"),
         "{err}"
     );
-    // A damage resolution out of range is named.
-    let (code, _, err) = honeycut(&[
-        "plan",
-        "--block",
-        b,
-        "--pattern",
-        "builtin:l_bracket",
-        "--scorer",
-        "physics",
-        "--damage-resolution",
-        "1.5",
-    ]);
+    let (code, _, err) = physics_plan(&["--damage-resolution", "1.5"]);
     assert_eq!(code, 1, "{err}");
     assert!(
         err.contains("damage resolution 1.5") && err.contains("from 0 to 1"),
@@ -1891,14 +1888,7 @@ fn the_blade_faces_load_a_turned_cut_more_than_a_square_one_and_friction_holds_t
     let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
         .expect("generate")
         .block;
-    let c = scenes::geom::centroid(&block.outline);
-    let wall = (0..block.walls.len())
-        .filter(|&w| !block.walls[w].double && block.walls[w].length_mm() > 6.0)
-        .min_by(|&x, &y| {
-            let d = |w: usize| block.walls[w].points[0].dist(c);
-            d(x).total_cmp(&d(y))
-        })
-        .expect("an inner single wall");
+    let wall = single_wall_near(&block, scenes::geom::centroid(&block.outline));
     let w = &block.walls[wall];
     let mut sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let plunge_at = |sc: &scorer::PhysicsScorer, d: f64, turn_deg: f64| {
@@ -2376,14 +2366,7 @@ fn rapier_on_the_hold_down_rubs_the_blade_faces_as_the_fast_model_does() {
     let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
         .expect("generate")
         .block;
-    let c = scenes::geom::centroid(&block.outline);
-    let wall = (0..block.walls.len())
-        .filter(|&w| !block.walls[w].double && block.walls[w].length_mm() > 6.0)
-        .min_by(|&x, &y| {
-            let d = |w: usize| block.walls[w].points[0].dist(c);
-            d(x).total_cmp(&d(y))
-        })
-        .expect("an inner single wall");
+    let wall = single_wall_near(&block, scenes::geom::centroid(&block.outline));
     let w = &block.walls[wall];
     let mut sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let none = Default::default();
