@@ -55,10 +55,12 @@ bench: deps
 	HONEYCUT_BENCH_COMPRESS=1 $(CARGO) bench --bench physics
 
 # Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes
-# × 3 presets and 1,000 random plunges (250 blocks × 4) on the physics model (minutes).
+# × 3 presets, 1,000 random plunges (250 blocks × 4) on the physics model, and aramid
+# under the dome at the default lens scanned over 30 seeds × 3 presets (minutes).
 stress: deps
 	HONEYCUT_PLAN_SEEDS=500 $(CARGO) test --release --test integration -- planning::plans_keep
 	HONEYCUT_PHYSICS_SEEDS=250 $(CARGO) test --release --test integration -- physics::fast_plunges_on_random_blocks physics::rapier_plunges_on_random_blocks
+	HONEYCUT_SCAN_SEEDS=300 $(CARGO) test --release --test integration -- scanning::recognition_of_aramid_under_a_dome
 
 check-deps:
 	@sh scripts/check-deps.sh

@@ -217,37 +217,19 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
 /// Aramid under the dome through the default 16 mm lens: the feet at a frame's corners
 /// are past what the matte-foil recognition handles, so the plan takes nodes only within
 /// the radius where they are not (the frames closer, five times as many), and that meets
-/// the targets on a tenth of the seeds (3 a preset). Not yet on 30 a preset
-/// (`HONEYCUT_SCAN_SEEDS=300`): node RMS 0.0201 mm, walls 99.68 %, double/single 99.70 %,
-/// but one scan's p99 0.266 mm (harsh, seed 9: a junction 1.5 mm from the block's edge
-/// whose two other walls are 0.85 mm stubs cut by the edge, found 0.27 mm along its
-/// double wall).
+/// the targets on a tenth of the seeds (3 a preset), and on 30 a preset with
+/// `HONEYCUT_SCAN_SEEDS=300` (the README's accuracy table).
 #[test]
 fn recognition_of_aramid_under_a_dome_at_the_default_lens_meets_the_targets_near_the_frames_centres(
 ) {
     let model = CameraModel::on_lens(16.0, 3.75);
-    let matte = ScanOptions {
-        vision: VisionOptions::matte(),
-        ..ScanOptions::default()
-    };
-    let dome = perspective(0, Light::Diffuse, Surface::Aramid).scene;
-    let plan = ScanHeight::plan(
-        &model,
-        40.0,
-        ScanOptions::default().border_mm,
-        dome.parallax_handled_mm(&matte.vision),
-    );
-    let near = plan.taking_within(plan.radius_handled_mm());
+    let (plan, near, centred) = aramid_under_the_dome(&model);
     assert!(
         !plan.within()
             && near.within()
             && (near.parallax_mm - plan.parallax_handled_mm).abs() < 1e-9,
         "{plan:?} {near:?}"
     );
-    let centred = ScanOptions {
-        take_within_mm: near.take_within_mm,
-        ..matte
-    };
     let aramid_dome_near = study_with(seeds().div_ceil(10), &model, &centred, &|seed| {
         perspective(seed, Light::Diffuse, Surface::Aramid)
     });
@@ -255,6 +237,69 @@ fn recognition_of_aramid_under_a_dome_at_the_default_lens_meets_the_targets_near
         "perspective, aramid, diffuse light, 16 mm lens, matte-foil recognition, nodes near the frames' centres",
         &aramid_dome_near,
     );
+}
+
+/// Aramid under the dome through `model`, a 40 mm block: the plan for whole frames, the
+/// plan taking nodes only within the radius recognition handles, and the scan's options
+/// for that (the matte-foil recognition, nodes near the frames' centres).
+fn aramid_under_the_dome(model: &CameraModel) -> (ScanHeight, ScanHeight, ScanOptions) {
+    let vision = VisionOptions::matte();
+    let dome = perspective(0, Light::Diffuse, Surface::Aramid).scene;
+    let plan = ScanHeight::plan(
+        model,
+        40.0,
+        ScanOptions::default().border_mm,
+        dome.parallax_handled_mm(&vision),
+    );
+    let near = plan.taking_within(plan.radius_handled_mm());
+    let opts = ScanOptions {
+        vision,
+        take_within_mm: near.take_within_mm,
+        ..ScanOptions::default()
+    };
+    (plan, near, opts)
+}
+
+/// The scan that failed the dome study over 30 seeds (harsh, seed 9): a junction 1.5 mm
+/// from the block's ragged edge, its double wall whole and its two other walls 0.85 mm
+/// stubs that the edge cut, with swollen ends. The stubs' few pixels gave lines whose
+/// directions were guesses, and their meeting with the double wall put the junction
+/// 0.5 mm along it in one frame, 0.27 mm in the map; placed by its own pixels along the
+/// one whole wall, it is within the targets.
+#[test]
+fn a_junction_whose_other_walls_are_stubs_cut_by_the_blocks_edge_is_placed_on_its_whole_wall() {
+    let origin = Vec2::new(50.0, 50.0);
+    let size = Vec2::new(100.0, 75.0);
+    let block = generate(&Preset::Harsh.params(), size.x, size.y, 9)
+        .expect("generate")
+        .block;
+    let model = CameraModel::on_lens(16.0, 3.75);
+    let (_, _, opts) = aramid_under_the_dome(&model);
+    let dome = perspective(9, Light::Diffuse, Surface::Aramid);
+    let mut cam = TwinCamera::new(&block, origin, model, dome);
+    let pos = positions_covering(origin, origin + size, &cam.model, &opts);
+    let map = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect("scan");
+    let acc = accuracy(&map, &block, origin, 5.0);
+    // That junction, in the machine frame: the block's node 1.5 mm from its right edge.
+    let junction = origin + Vec2::new(98.46, 7.70);
+    assert!(
+        block
+            .nodes
+            .iter()
+            .any(|n| (origin + *n).dist(junction) < 0.02),
+        "the block has no node at {junction:?}: the generator changed, find the case again"
+    );
+    let found = map
+        .nodes
+        .iter()
+        .map(|n| n.dist(junction))
+        .fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "harsh seed 9 under the dome: the junction by the edge found {found:.4} mm from the block's; node RMS {:.4} mm, p99 {:.4} mm, worst {:?}",
+        acc.node_rms_mm, acc.node_p99_mm, acc.worst_node
+    );
+    assert!(found <= 0.05, "the junction found {found} mm off");
+    assert!(acc.node_rms_mm <= 0.03 && acc.node_p99_mm <= 0.1, "{acc:?}");
 }
 
 #[test]

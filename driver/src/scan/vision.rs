@@ -763,15 +763,31 @@ fn analyse(
             continue;
         }
         let c0 = centre_of(members);
-        let lines: Vec<(Vec2, Vec2)> = chains
+        // Each wall's centre line, and whether the fit had its length: a wall cut short
+        // (a stub the block's edge cut, under a millimetre, its end swollen) gives a
+        // line of a few pixels whose direction is a guess.
+        let fitted: Vec<((Vec2, Vec2), bool)> = chains
             .iter()
             .filter(|ch| ch.0 == c)
-            .filter_map(|(_, path, _)| centre_line(&mut path.iter(), c0))
+            .filter_map(|(_, path, end)| {
+                let reach = path
+                    .last()
+                    .map_or(0.0, |q| Vec2::new(q.0 as f64, q.1 as f64).dist(c0) / ppm);
+                let whole =
+                    end.is_some() || reach >= opts.skip_near_node_mm + 0.5 * opts.fit_length_mm;
+                centre_line(&mut path.iter(), c0).map(|l| (l, whole))
+            })
             .collect();
-        let px = if lines.len() >= 2 {
-            meet(&lines).unwrap_or(c0)
-        } else {
-            c0
+        let lines: Vec<(Vec2, Vec2)> = fitted.iter().map(|f| f.0).collect();
+        let whole: Vec<(Vec2, Vec2)> = fitted.iter().filter(|f| f.1).map(|f| f.0).collect();
+        let px = match (whole.as_slice(), lines.len()) {
+            // Along one whole wall with only stubs beside it, the stubs' lines would
+            // place the node anywhere along it (measured: 0.5 mm off, aramid under the
+            // dome, a junction by the block's edge whose two other walls are 0.85 mm
+            // stubs): the junction's own pixels place it, across the line by the fit.
+            ([(p0, dir)], _) => *p0 + *dir * (c0 - *p0).dot(*dir),
+            (_, 2..) => meet(&lines).unwrap_or(c0),
+            _ => c0,
         };
         node_of[c] = nodes.len();
         nodes.push(SeenNode {
