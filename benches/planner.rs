@@ -1,5 +1,7 @@
-//! Planner figures (issue 3): one of the paper's 0.17 m² shapes on a 1 m × 0.8 m typical
-//! block, placement search included; and three part sizes, to show plan time growing no
+//! Planner figures: the paper's 0.17 m² shapes on a 1 m × 0.8 m typical block, the full
+//! placement search included (corner, refinement, the whole block: none of these finds a
+//! clean placement early, so every stage runs), the quickest and the slowest of the
+//! bundled shapes; and three part sizes at a fixed placement, to show plan time growing no
 //! worse than linearly with the walls crossed. Run with `make bench`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -22,11 +24,16 @@ fn bench_plan(c: &mut Criterion) {
     g.bench_function("panel_rounded_0.17m2_full_search", |b| {
         b.iter(|| black_box(planner::plan(&block, &shape, &s, &scorer).expect("plan")))
     });
+    let flange = scenes::shapes::builtin("flange").expect("shape");
+    g.bench_function("flange_full_search", |b| {
+        b.iter(|| black_box(planner::plan(&block, &flange, &s, &scorer).expect("plan")))
+    });
     // Part sizes: the same shape scaled; a fixed placement, so only the cut work varies.
     let mut fixed = s.clone();
     fixed.search.rotate = false;
     fixed.search.shifts = 1;
     fixed.search.refine_rounds = 0;
+    fixed.search.block_placements = 0;
     for scale in [0.5, 1.0, 1.5] {
         let part = shape.transformed(|q| q * scale);
         let plan = planner::plan(&block, &part, &fixed, &scorer).expect("plan");

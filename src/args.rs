@@ -249,11 +249,11 @@ pub enum ScorerArg {
 #[derive(Args)]
 pub struct PlanArgs {
     /// Block map (.json).
-    #[arg(long)]
-    block: PathBuf,
+    #[arg(long, required_unless_present = "print_settings")]
+    block: Option<PathBuf>,
     /// Part pattern (.dxf, .svg, .json or builtin:NAME).
-    #[arg(long)]
-    pattern: String,
+    #[arg(long, required_unless_present = "print_settings")]
+    pattern: Option<String>,
     #[command(flatten)]
     pattern_opts: PatternArgs,
     /// Planner settings (TOML); see `honeycut plan --print-settings`.
@@ -312,8 +312,9 @@ impl From<&PlanArgs> for workflows::plan::PlanRequest {
     fn from(a: &PlanArgs) -> Self {
         use workflows::plan::Scorer;
         workflows::plan::PlanRequest {
-            block: a.block.clone(),
-            pattern: a.pattern.clone(),
+            // Both are required unless only the settings are printed, which reads neither.
+            block: a.block.clone().unwrap_or_default(),
+            pattern: a.pattern.clone().unwrap_or_default(),
             pattern_options: (&a.pattern_opts).into(),
             settings: SettingsSource {
                 file: a.settings.clone(),
@@ -1277,21 +1278,24 @@ pub struct ValidateArgs {
     /// Trials of the plan's Monte Carlo.
     #[arg(long, default_value_t = 200)]
     trials: usize,
-    /// The scan's node error, mm (standard deviation per axis).
-    #[arg(long, default_value_t = 0.0102)]
-    node_error: f64,
+    /// The scan's node error RMS, mm, as `scan --report` prints it [default: the plan's
+    /// budget.scan_node_rms_mm, 0.0102]
+    #[arg(long)]
+    node_error: Option<f64>,
     /// The share of walls the scan misses (1 − recall).
     #[arg(long, default_value_t = 0.0)]
     miss_rate: f64,
-    /// The knife's width tolerance, ± mm.
-    #[arg(long, default_value_t = 0.05)]
-    width_tolerance: f64,
-    /// Go only when no cut goes wrong in more than this share of trials …
-    #[arg(long, default_value_t = 0.01)]
-    max_cut_risk: f64,
-    /// … and no more than this share of jobs has a cut that goes wrong.
-    #[arg(long, default_value_t = 0.05)]
-    max_job_risk: f64,
+    /// The knife's width tolerance, ± mm [default: the plan's budget.knife_width_tolerance_mm, 0.05]
+    #[arg(long)]
+    width_tolerance: Option<f64>,
+    /// Go only when no cut goes wrong in more than this share of trials … [default: the
+    /// plan's budget.max_cut_risk, 0.01]
+    #[arg(long)]
+    max_cut_risk: Option<f64>,
+    /// … and no more than this share of jobs has a cut that goes wrong [default: the
+    /// plan's budget.max_job_risk, 0.05]
+    #[arg(long)]
+    max_job_risk: Option<f64>,
     /// The plan drawn with its cuts at risk ringed (.svg or .png).
     #[arg(long)]
     picture: Option<PathBuf>,

@@ -23,6 +23,9 @@ fn quick() -> Settings {
     s.search.shifts = 3;
     s.search.refine_rounds = 1;
     s.search.rotate = false;
+    s.search.block_placements = 0;
+    // Never cut short by the clock (the cases share the cores with other tests).
+    s.search.time_budget_s = 1e3;
     s
 }
 
@@ -83,8 +86,11 @@ fn sub_polyline(points: &[Vec2], s0: f64, s1: f64) -> Vec<Vec2> {
 /// broken one.
 fn broken_promise(block: &Block, plan: &Plan) -> Option<String> {
     let s = &plan.settings.cut;
-    let margin =
-        s.positioning_error_mm + 0.5 * s.knife_width_mm * s.angle_error_deg.to_radians().sin();
+    // The error budget's share of each cut for a job of this plan's cuts: the clearance a
+    // blade needs and the nearest a square cut may stand to its node.
+    let settings = Settings::from(&plan.settings);
+    let limits = settings.error_model().limits(plan.cuts.len());
+    let margin = limits.min_clearance_mm;
     for (i, c) in plan.cuts.iter().enumerate() {
         let p = Vec2::new(c.x_mm, c.y_mm);
         // Clearance from every node.
@@ -92,6 +98,20 @@ fn broken_promise(block: &Block, plan: &Plan) -> Option<String> {
             if q.dist(p) < s.node_clearance_mm - 1e-9 {
                 return Some(format!("cut {i} is {:.3} mm from node {n}", q.dist(p)));
             }
+        }
+        // Unless flagged as a risk, at least the budget's distance from its wall's nodes
+        // (a turned knife needs more; this is what any cut needs).
+        let risk_flagged = c
+            .problems
+            .iter()
+            .any(|k| *k == planner::cuts::ProblemKind::NodeZoneRisk);
+        let w = &block.walls[c.wall];
+        let own = block.nodes[w.a].dist(p).min(block.nodes[w.b].dist(p));
+        if !risk_flagged && own < limits.min_node_distance_mm - 1e-6 {
+            return Some(format!(
+                "cut {i} is {own:.3} mm from its wall's node, nearer than the budget's {:.3} mm, unflagged",
+                limits.min_node_distance_mm
+            ));
         }
         // Outside the part (or on its contour) and within the deviation.
         let dev = distance_to_contours(plan, p);
@@ -589,15 +609,7 @@ fn a_straight_side_is_offered_to_a_clean_edge_away_from_the_corner() {
     let s = Settings::default();
     let sc = scorer(&s);
     let index = scenes::index::BlockIndex::new(&block);
-    let search = planner::placement::Search {
-        index: &index,
-        pattern: &pattern,
-        settings: &s,
-        scorer: &sc,
-        final_scorer: &sc,
-        evaluations: 0,
-        bound: None,
-    };
+    let search = planner::placement::Search::new(&index, &pattern, &s, &sc, &sc);
     let frames = search.clean_edge_frames();
     assert_eq!(frames.len(), 2, "both ways round");
     let side = planner::placement::longest_straight(&pattern, 10.0).expect("straight side");
@@ -707,5 +719,178 @@ fn unknown_regions_are_kept_out_of_the_part_and_its_cuts() {
     assert!(
         p.iter().any(|p| p.to_string().contains("unknown[0]")),
         "{p:?}"
+    );
+}
+
+/// Plans at the default settings on the default error budget: every plan without a hard
+/// problem point (double-wall cuts may stand) is a go in `validate --plan`'s Monte Carlo,
+/// and the Monte Carlo's job risk agrees with the planner's closed form. Full-size parts
+/// on 1 m × 0.8 m blocks and small ones (0.4×, where clean plans are common).
+#[test]
+fn plans_without_hard_problems_are_a_go_in_the_monte_carlo() {
+    use workflows::risk::{plan_risk, PlanRiskRequest};
+    let dir = scratch("go");
+    let s = Settings::default();
+    let sc = scorer(&s);
+    let quiet = workflows::Quiet::default();
+    let mut cases = Vec::new();
+    for (k, name) in scenes::shapes::names().enumerate() {
+        for (preset, size, scale) in [
+            (Preset::Typical, (1000.0, 800.0), 1.0),
+            (Preset::Harsh, (1000.0, 800.0), 1.0),
+            (Preset::Typical, (500.0, 400.0), 0.4),
+        ] {
+            cases.push((name.to_string(), preset, size, scale, 200 + k as u64));
+        }
+    }
+    let (mut plans, mut clean) = (0, 0);
+    let mut report = Vec::new();
+    for (name, preset, (w, h), scale, seed) in cases {
+        let block = generate(&preset.params(), w, h, seed).expect("generate").block;
+        let pattern = scenes::shapes::builtin(&name)
+            .expect("shape")
+            .transformed(|q| q * scale);
+        let plan = planner::plan(&block, &pattern, &s, &sc).expect("plan");
+        let o = plan.objective.clone().expect("objective");
+        if o.problem_points > 0 {
+            report.push(format!("{name} {preset} {seed} ×{scale}: {} hard problem(s), not checked", o.problem_points));
+            continue;
+        }
+        let (bf, pf) = (dir.join(format!("b{plans}.json")), dir.join(format!("p{plans}.json")));
+        block.save(&bf).expect("save block");
+        plan.save(&pf).expect("save plan");
+        let r = plan_risk(
+            &PlanRiskRequest {
+                plan: pf,
+                block: bf,
+                ..Default::default()
+            },
+            &quiet,
+        )
+        .expect("risk");
+        plans += 1;
+        clean += usize::from(plan.problems.is_empty());
+        assert!(r.go, "{name} {preset} seed {seed} ×{scale}: {r}");
+        // The closed form inside the Monte Carlo's 95 % interval, widened by one trial.
+        let (lo, hi) = r.job_risk_interval;
+        assert!(
+            r.job_risk_closed_form >= lo - 0.005 && r.job_risk_closed_form <= hi + 0.005,
+            "{name} {preset} seed {seed}: closed form {} outside {lo}..{hi}",
+            r.job_risk_closed_form
+        );
+    }
+    eprintln!("{plans} plans checked, {clean} clean; {report:?}");
+    assert!(plans >= 20, "only {plans} plans without hard problems: {report:?}");
+    assert!(clean >= 3, "only {clean} clean plans among {plans}");
+}
+
+/// The default placement search against a reference of the same planner searching about
+/// twenty times as many placements (finer rotations and translations at the corner, more
+/// refinement, 40× the whole-block placements), on 1 m × 0.8 m blocks. Prints per run the
+/// problem points and double-wall cuts of each; `HONEYCUT_REFERENCE_SEEDS=N` runs the
+/// seven shapes × typical + harsh × seeds 1..=N (the README's table), otherwise a subset.
+///
+/// What it holds (a guard against the search losing reach, not the target, which
+/// today's search does not meet: see the README): the reference is never beaten by more
+/// than chance would allow a shorter search (it may be: it is a search, not an optimum),
+/// and over the runs the default's problems stay within twice the reference's and one a
+/// run; the reference searches at least 15× the default's placements where it does not
+/// stop early on a clean one.
+#[test]
+fn the_default_search_against_a_reference_twenty_times_longer() {
+    let seeds: Option<u64> = std::env::var("HONEYCUT_REFERENCE_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok());
+    let cases: Vec<(Preset, u64, String)> = match seeds {
+        Some(n) => (1..=n)
+            .flat_map(|seed| {
+                [Preset::Typical, Preset::Harsh].into_iter().flat_map(move |p| {
+                    scenes::shapes::names().map(move |s| (p, seed, s.to_string()))
+                })
+            })
+            .collect(),
+        None => vec![
+            (Preset::Typical, 1, "s_panel".into()),
+            (Preset::Typical, 2, "panel_rounded".into()),
+            (Preset::Harsh, 1, "wing_rib".into()),
+        ],
+    };
+    let s = Settings::default();
+    let mut reference = s.clone();
+    reference.search.rotations = 72;
+    reference.search.shifts = 16;
+    reference.search.refine_rounds = 6;
+    reference.search.block_placements = 25000;
+    reference.search.block_rotations = 72;
+    reference.search.time_budget_s = 600.0;
+    let sc = scorer(&s);
+    let (mut total_default, mut total_reference, mut reached, mut clean_ref) = (0, 0, 0, 0);
+    let mut times = Vec::new();
+    let mut evaluations = (0usize, 0usize);
+    let mut rows: std::collections::BTreeMap<(String, String), (usize, usize, usize, usize, usize)> =
+        Default::default();
+    for (preset, seed, shape) in &cases {
+        let block = generate(&preset.params(), 1000.0, 800.0, *seed)
+            .expect("generate")
+            .block;
+        let pattern = scenes::shapes::builtin(shape).expect("shape");
+        let count = |plan: &Plan| {
+            let o = plan.objective.as_ref().expect("objective");
+            o.problem_points + o.double_walls_cut
+        };
+        let d = planner::plan(&block, &pattern, &s, &sc).expect("default");
+        let r = planner::plan(&block, &pattern, &reference, &sc).expect("reference");
+        let (cd, cr) = (count(&d), count(&r));
+        let seconds = d.search.as_ref().map_or(0.0, |x| x.seconds);
+        times.push(seconds);
+        if cr > 0 {
+            evaluations.0 += d.evaluations;
+            evaluations.1 += r.evaluations;
+        }
+        eprintln!(
+            "{preset} seed {seed} {shape}: default {cd} ({} placements, {seconds:.2} s), reference {cr} ({} placements)",
+            d.evaluations, r.evaluations
+        );
+        total_default += cd;
+        total_reference += cr;
+        reached += usize::from(cd <= cr);
+        clean_ref += usize::from(cr == 0);
+        let row = rows
+            .entry((shape.clone(), preset.to_string()))
+            .or_default();
+        row.0 += 1;
+        row.1 += usize::from(cd == 0);
+        row.2 += usize::from(cr == 0);
+        row.3 += cd;
+        row.4 += cr;
+    }
+    times.sort_by(f64::total_cmp);
+    eprintln!(
+        "{} runs: the default reaches the reference's count in {reached}; problems {total_default} against {total_reference}; clean {} default, {clean_ref} reference; placements {}× the default's (where the reference found no clean one); default search median {:.2} s, worst {:.2} s",
+        cases.len(),
+        rows.values().map(|r| r.1).sum::<usize>(),
+        evaluations.1 / evaluations.0.max(1),
+        times[times.len() / 2],
+        times[times.len() - 1]
+    );
+    eprintln!("| shape | preset | runs | clean (default) | clean (reference) | problems per run (default) | (reference) |");
+    for ((shape, preset), r) in &rows {
+        eprintln!(
+            "| {shape} | {preset} | {} | {} | {} | {:.1} | {:.1} |",
+            r.0,
+            r.1,
+            r.2,
+            r.3 as f64 / r.0 as f64,
+            r.4 as f64 / r.0 as f64
+        );
+    }
+    assert!(
+        evaluations.1 >= 15 * evaluations.0,
+        "the reference searched only {}× the default's placements",
+        evaluations.1 / evaluations.0.max(1)
+    );
+    assert!(
+        total_default <= 2 * total_reference + cases.len(),
+        "the default's {total_default} problems against the reference's {total_reference}"
     );
 }

@@ -165,13 +165,10 @@ fn an_operator_plans_simulates_validates_and_cuts_a_part_on_the_twin() {
     run_until(&mut h, "the validation", |c| {
         c.session.current_validation().is_some() && !c.busy()
     });
-    let go = h.state().session.current_validation().unwrap().go;
-    if !go {
-        // A no-go plan can still be started with a reason, which is recorded.
-        type_reason(&mut h, "trial on scrap");
-        click(&mut h, "Override validation");
-        h.step();
-    }
+    // The planner's plan passes its own validation: no override on the normal flow (the
+    // override is tested on its own below).
+    let v = h.state().session.current_validation().unwrap();
+    assert!(v.go, "the plan on screen is a no-go: {}", v.verdict);
     assert!(
         !disabled(&h, "Start"),
         "Start after simulation and validation"

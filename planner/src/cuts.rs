@@ -9,9 +9,10 @@
 //! the wall works, the cut is relocated onto the other walls of the outside node, within
 //! the relocation radius; failing that it stays, marked as a problem point.
 
+use crate::budget::{CutLimits, ErrorModel};
 use crate::knife;
 use crate::scorer::{Candidate, CutScorer};
-use crate::settings::CutSettings;
+use crate::settings::{CutSettings, Settings};
 use scenes::geom::Vec2;
 use scenes::index::{BlockIndex, PlacedPart};
 use serde::{Deserialize, Serialize};
@@ -28,6 +29,39 @@ pub enum ProblemKind {
     KnifeBlocked,
     /// The only places are further than the maximum deviation from the contour.
     TooFar,
+    /// Outside the node zone, but so near it that the error budget lands it inside more
+    /// often than the job's share allows (the deviation limit keeps it nearer).
+    NodeZoneRisk,
+}
+
+/// The rules a cut is chosen under: the settings, the error budget and this job's share of
+/// it ([`crate::budget`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Rules<'a> {
+    pub cut: &'a CutSettings,
+    pub model: ErrorModel,
+    pub limits: CutLimits,
+}
+
+impl<'a> Rules<'a> {
+    /// The rules for a job of `job_cuts` plunges.
+    pub fn new(settings: &'a Settings, job_cuts: usize) -> Rules<'a> {
+        let model = settings.error_model();
+        Rules {
+            cut: &settings.cut,
+            model,
+            limits: model.limits(job_cuts),
+        }
+    }
+}
+
+/// A cut's chances of going wrong under the error budget (closed form).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CutRisk {
+    /// Of landing within the node clearance of one of its wall's nodes (or past it).
+    pub node_zone: f64,
+    /// Of the blade touching its nearest other wall.
+    pub touch: f64,
 }
 
 /// A chosen cut.
@@ -42,6 +76,7 @@ pub struct Cut {
     pub relocated: bool,
     /// The contour it belongs to.
     pub contour: usize,
+    pub risk: CutRisk,
 }
 
 /// A wall's intervals between crossings.
@@ -161,19 +196,33 @@ pub fn required_cuts(index: &BlockIndex, x: &WallCrossing) -> Vec<Required> {
     out
 }
 
-/// Builds a candidate at arc length `s` of `wall`, or `None` when it breaks a hard rule.
+/// Distance from `p` to the part's contour, mm: exact up to a little past the deviation
+/// limit (the query that decides), then up to 4 × the limit + 10 mm (what a report says).
+fn deviation_mm(part: &PlacedPart, p: Vec2, max_deviation_mm: f64) -> f64 {
+    let near = max_deviation_mm + 0.5;
+    let d = part.distance_to_contour(p, near);
+    if d < near {
+        d
+    } else {
+        part.distance_to_contour(p, max_deviation_mm * 4.0 + 10.0)
+    }
+}
+
+/// The candidate at arc length `s` of `wall`, its knife fit and its risks.
 fn candidate(
     index: &BlockIndex,
     part: &PlacedPart,
-    s_cfg: &CutSettings,
+    rules: &Rules,
     wall: usize,
     s: f64,
-) -> (Candidate, knife::KnifeFit) {
+) -> (Candidate, knife::KnifeFit, CutRisk) {
+    let s_cfg = rules.cut;
     let w = &index.block().walls[wall];
     let (p, t) = point_at(&w.points, s);
     let node_distance = index.nearest_node(p).map_or(f64::INFINITY, |(_, d)| d);
-    let deviation = part.distance_to_contour(p, s_cfg.max_deviation_mm * 4.0 + 10.0);
+    let deviation = deviation_mm(part, p, s_cfg.max_deviation_mm);
     let optimal = t.perp().angle();
+    let margin = rules.limits.min_clearance_mm;
     // A place that already breaks the node or deviation rule is not worth an angle
     // search; its clearance square to the wall is enough to rank it.
     let ruled_out = node_distance < s_cfg.node_clearance_mm || deviation > s_cfg.max_deviation_mm;
@@ -183,10 +232,17 @@ fn candidate(
             angle_rad: optimal,
             offset_rad: 0.0,
             clearance_mm: c,
-            clear: c >= s_cfg.clearance_margin_mm(),
+            clear: c >= margin,
         }
     } else {
-        knife::fit(index, s_cfg, wall, p, optimal)
+        knife::fit(index, s_cfg, wall, p, optimal, margin)
+    };
+    let nodes = index.block().nodes.as_slice();
+    let risk = CutRisk {
+        node_zone: rules
+            .model
+            .node_zone_risk(&[p.dist(nodes[w.a]), p.dist(nodes[w.b])], fit.offset_rad),
+        touch: rules.model.touch_risk(fit.clearance_mm),
     };
     (
         Candidate {
@@ -202,13 +258,22 @@ fn candidate(
             along_mm: s,
         },
         fit,
+        risk,
     )
 }
 
-fn problems_of(c: &Candidate, fit: &knife::KnifeFit, s: &CutSettings) -> Vec<ProblemKind> {
+fn problems_of(
+    c: &Candidate,
+    fit: &knife::KnifeFit,
+    risk: &CutRisk,
+    rules: &Rules,
+) -> Vec<ProblemKind> {
+    let s = rules.cut;
     let mut p = Vec::new();
     if c.node_distance_mm < s.node_clearance_mm - 1e-9 {
         p.push(ProblemKind::NodeZone);
+    } else if risk.node_zone > rules.limits.node_zone_risk * (1.0 + 1e-6) {
+        p.push(ProblemKind::NodeZoneRisk);
     }
     if c.deviation_mm > s.max_deviation_mm + 1e-9 {
         p.push(ProblemKind::TooFar);
@@ -222,18 +287,18 @@ fn problems_of(c: &Candidate, fit: &knife::KnifeFit, s: &CutSettings) -> Vec<Pro
     p
 }
 
-/// The cut at arc length `sa` of `wall`: place, knife angle and problems.
+/// The cut at arc length `sa` of `wall`: place, knife angle, risks and problems.
 fn cut_at(
     index: &BlockIndex,
     part: &PlacedPart,
-    s: &CutSettings,
+    rules: &Rules,
     wall: usize,
     sa: f64,
     contour: usize,
     relocated: bool,
 ) -> Cut {
-    let (c, fit) = candidate(index, part, s, wall, sa);
-    let problems = problems_of(&c, &fit, s);
+    let (c, fit, risk) = candidate(index, part, rules, wall, sa);
+    let problems = problems_of(&c, &fit, &risk, rules);
     Cut {
         candidate: c,
         knife_rad: fit.angle_rad,
@@ -241,7 +306,14 @@ fn cut_at(
         problems,
         relocated,
         contour,
+        risk,
     }
+}
+
+/// How far over the job's share a cut's risks are (0 within it): ranks places that all
+/// break the budget.
+fn excess_risk(c: &Cut, limits: &CutLimits) -> f64 {
+    (c.risk.node_zone - limits.node_zone_risk).max(0.0) + (c.risk.touch - limits.touch_risk).max(0.0)
 }
 
 /// Problems other than a double wall (which is reported but may stand).
@@ -252,28 +324,32 @@ fn hard_problems(c: &Cut) -> usize {
         .count()
 }
 
-/// Chooses the cut for one required interval.
+/// Chooses the cut for one required interval: the place nearest the node (the paper's
+/// rule) whose risks stay within the job's share of the error budget, ranked by the scorer
+/// among those within its resolution.
 /// `thorough`: rank every candidate place with the scorer; otherwise stop at the first
 /// place that breaks no rule (the placement search uses that).
 pub fn choose(
     index: &BlockIndex,
     part: &PlacedPart,
-    s: &CutSettings,
+    rules: &Rules,
     scorer: &dyn CutScorer,
     r: &Required,
     thorough: bool,
 ) -> Cut {
+    let s = rules.cut;
     let dir = if r.cross_s >= r.node_s { 1.0 } else { -1.0 };
     let span = (r.cross_s - r.node_s).abs();
-    let opt = s.optimal_node_distance_mm();
+    let aim = rules.limits.min_node_distance_mm;
     // Distance to the contour at `u` from the node; it falls toward the crossing.
     let dev_at = |u: f64| {
         let (p, _) = point_at(&index.block().walls[r.wall].points, r.node_s + dir * u);
-        part.distance_to_contour(p, s.max_deviation_mm * 4.0 + 10.0)
+        deviation_mm(part, p, s.max_deviation_mm)
     };
-    // Start at the optimum, or at the nearest point to the node within the deviation
-    // (bisection); then step outward toward the crossing in 0.25 mm steps.
-    let mut start = opt.min(span);
+    // Start at the budget's nearest distance, or at the nearest point to the node within
+    // the deviation (bisection); then step outward toward the crossing, finely first (a
+    // turned knife needs a little more room) and then in 0.25 mm steps.
+    let mut start = aim.min(span);
     if dev_at(start) > s.max_deviation_mm {
         let (mut lo, mut hi) = (start, span);
         for _ in 0..14 {
@@ -287,46 +363,67 @@ pub fn choose(
         start = hi;
     }
     let mut us: Vec<f64> = Vec::new();
-    let mut u = start;
-    while u <= span + 1e-9 && us.len() < 16 {
+    for extra in [0.0, 0.05, 0.1, 0.2] {
+        if start + extra <= span + 1e-9 {
+            us.push(start + extra);
+        }
+    }
+    let mut u = start + 0.45;
+    while u <= span + 1e-9 && us.len() < 18 {
         us.push(u);
         u += 0.25;
     }
     us.push(span);
-    if opt > span {
+    if aim > span {
         us.push(s.node_clearance_mm.min(span));
     }
-    // Hard rules first (fewest problems), then the scorer. `us` always holds the crossing.
+    // Hard rules first (fewest problems, then the least risk over the budget), then the
+    // scorer. `us` always holds the crossing.
     let place = |u: f64| {
-        let cut = cut_at(index, part, s, r.wall, r.node_s + dir * u, r.contour, false);
+        let cut = cut_at(index, part, rules, r.wall, r.node_s + dir * u, r.contour, false);
         (hard_problems(&cut), scorer.score(&cut.candidate), cut)
     };
     if thorough && scorer.resolution() > 0.0 {
         let placed: Vec<(usize, f64, Cut)> = us.iter().map(|&u| place(u)).collect();
-        if let Some(best) = pick_within(placed, scorer.resolution(), opt) {
+        if let Some(best) = pick_within(placed, scorer.resolution(), aim, &rules.limits) {
             return best;
         }
     }
-    let rank = |p: &(usize, f64, Cut)| p.0 as f64 * 1e6 + p.1;
+    let rank = |p: &(usize, f64, Cut)| (p.0, excess_risk(&p.2, &rules.limits), p.1);
     let mut best = place(us[0]);
     for &u in &us[1..] {
         if best.0 == 0 && !thorough {
             break;
         }
         let next = place(u);
-        if rank(&next) < rank(&best) {
+        if rank(&next).partial_cmp(&rank(&best)) == Some(std::cmp::Ordering::Less) {
             best = next;
         }
     }
     best.2
 }
 
-/// Of `placed` (each: hard problems, score, the cut), the fewest hard problems, then the
-/// places whose score is within `resolution` (relative) of the best: of those, the one
-/// nearest the optimal node distance `opt_mm` (the paper's rule), ties by score. With no
-/// finite score among them, the first. `None` only when `placed` is empty.
-fn pick_within(placed: Vec<(usize, f64, Cut)>, resolution: f64, opt_mm: f64) -> Option<Cut> {
+/// Of `placed` (each: hard problems, score, the cut), the fewest hard problems and of
+/// those the least risk over the budget, then the places whose score is within
+/// `resolution` (relative) of the best: of those, the one nearest the node distance
+/// `opt_mm` (the paper's rule), ties by score. With no finite score among them, the first.
+/// `None` only when `placed` is empty.
+fn pick_within(
+    placed: Vec<(usize, f64, Cut)>,
+    resolution: f64,
+    opt_mm: f64,
+    limits: &CutLimits,
+) -> Option<Cut> {
     let hard = placed.iter().map(|p| p.0).min()?;
+    let least_excess = placed
+        .iter()
+        .filter(|p| p.0 == hard)
+        .map(|p| excess_risk(&p.2, limits))
+        .fold(f64::INFINITY, f64::min);
+    let placed: Vec<(usize, f64, Cut)> = placed
+        .into_iter()
+        .filter(|p| p.0 == hard && excess_risk(&p.2, limits) <= least_excess + 1e-12)
+        .collect();
     let best = placed
         .iter()
         .filter(|p| p.0 == hard && p.1.is_finite())
@@ -354,7 +451,7 @@ fn pick_within(placed: Vec<(usize, f64, Cut)>, resolution: f64, opt_mm: f64) -> 
 pub fn relocate(
     index: &BlockIndex,
     part: &PlacedPart,
-    s: &CutSettings,
+    rules: &Rules,
     scorer: &dyn CutScorer,
     r: &Required,
     original: &Cut,
@@ -362,6 +459,7 @@ pub fn relocate(
     thorough: bool,
 ) -> Option<Vec<Cut>> {
     let block = index.block();
+    let s = rules.cut;
     let node = r.node;
     let hard_original = original
         .problems
@@ -380,14 +478,14 @@ pub fn relocate(
         }
         let len = w.length_mm();
         let from_a = w.a == node;
-        let opt = s.optimal_node_distance_mm();
+        let opt = rules.limits.min_node_distance_mm;
         // Every acceptable place (the first alone unless ranking thoroughly): hard
         // problems 0, score, the cut.
         let mut acceptable_places: Vec<(usize, f64, Cut)> = Vec::new();
         let mut u = opt;
         while u < len * 0.5 && u <= opt + 2.0 {
             let sa = if from_a { u } else { len - u };
-            let cut = cut_at(index, part, s, wi, sa, r.contour, true);
+            let cut = cut_at(index, part, rules, wi, sa, r.contour, true);
             let far = cut.candidate.point.dist(original.candidate.point) > s.relocation_radius_mm;
             // A double wall is acceptable in place of a hard problem, not of a double.
             let acceptable = cut
@@ -403,7 +501,7 @@ pub fn relocate(
             u += 0.25;
         }
         let best = if thorough && scorer.resolution() > 0.0 {
-            pick_within(acceptable_places, scorer.resolution(), opt)
+            pick_within(acceptable_places, scorer.resolution(), opt, &rules.limits)
         } else {
             // The least score, the first of equals.
             acceptable_places
@@ -439,6 +537,7 @@ mod tests {
             problems: Vec::new(),
             relocated: false,
             contour: 0,
+            risk: CutRisk::default(),
         }
     }
 
@@ -451,7 +550,14 @@ mod tests {
                 .collect()
         };
         let picked = |scores: &[(usize, f64, f64)], resolution: f64| {
-            pick_within(places(scores), resolution, 0.75).map(|c| c.candidate.node_distance_mm)
+            let limits = CutLimits {
+                node_zone_risk: 1e-4,
+                touch_risk: 1e-4,
+                min_node_distance_mm: 0.75,
+                min_clearance_mm: 0.2,
+            };
+            pick_within(places(scores), resolution, 0.75, &limits)
+                .map(|c| c.candidate.node_distance_mm)
         };
         // Within 10 % of the least damage (0.043): the place nearest 0.75 mm.
         let square = [

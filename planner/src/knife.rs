@@ -61,15 +61,17 @@ pub fn clearance(index: &BlockIndex, s: &CutSettings, own: usize, at: Vec2, angl
 }
 
 /// The angle nearest the optimal (across the wall, `optimal_rad`) within the limit at
-/// which the blade clears every other wall by the margin; the best effort when none does.
+/// which the blade clears every other wall by `margin_mm` (the error budget's
+/// [`crate::budget::CutLimits::min_clearance_mm`]); the best effort when none does.
 pub fn fit(
     index: &BlockIndex,
     s: &CutSettings,
     own: usize,
     at: Vec2,
     optimal_rad: f64,
+    margin_mm: f64,
 ) -> KnifeFit {
-    let margin = s.clearance_margin_mm();
+    let margin = margin_mm;
     let eval = |off: f64| {
         let c = clearance(index, s, own, at, optimal_rad + off);
         KnifeFit {

@@ -6,6 +6,7 @@
 //! ([`separation`]), orders the cuts ([`order`]) and writes the plan ([`plan`]); [`gcode`]
 //! turns it into a program. The planner does no I/O beyond reading its settings file.
 
+pub mod budget;
 pub mod cuts;
 pub mod gcode;
 pub mod knife;
@@ -65,19 +66,17 @@ pub fn plan(
     let geometric = scorer::GeometricScorer {
         optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
     };
-    let mut search = placement::Search {
-        index: &index,
+    let search = placement::Search::new(
+        &index,
         pattern,
         settings,
-        scorer: if scorer.cheap() { scorer } else { &geometric },
-        final_scorer: scorer,
-        evaluations: 0,
-        bound: None,
-    };
-    let best = if fits_somewhere(pattern, bhi - blo, margin) {
+        if scorer.cheap() { scorer } else { &geometric },
+        scorer,
+    );
+    let (best, record) = if fits_somewhere(pattern, bhi - blo, margin) {
         search.run()
     } else {
-        None
+        (None, plan::SearchRecord::default())
     };
     let Some(best) = best else {
         let (plo, phi) = pattern.bbox().unwrap_or_default();
@@ -91,7 +90,7 @@ pub fn plan(
         });
     };
     let (cuts, order) = ordered_cuts(&best, settings, blo);
-    let mut problems = problems_of(&cuts, settings);
+    let mut problems = problems_of(&cuts, settings, &record);
     if let Some(a) = &best.attached {
         problems.push(Problem {
             x_mm: a.at.x,
@@ -126,7 +125,8 @@ pub fn plan(
         order,
         objective: Some(ObjectiveRecord::from(&best.objective)),
         scorer: scorer.name().into(),
-        evaluations: search.evaluations,
+        evaluations: record.evaluated,
+        search: Some(record),
         block_height_mm: block.height_mm,
         pattern_source: pattern.source.clone(),
     })
@@ -190,6 +190,8 @@ fn ordered_cuts(
                 relocated: c.relocated,
                 problems: c.problems.clone(),
                 contour: c.contour,
+                node_zone_risk: c.risk.node_zone,
+                touch_risk: c.risk.touch,
             }
         })
         .collect();
@@ -203,7 +205,23 @@ fn ordered_cuts(
 }
 
 /// A problem point for every rule a cut breaks, with what it means.
-fn problems_of(cuts: &[PlanCut], settings: &Settings) -> Vec<Problem> {
+fn problems_of(cuts: &[PlanCut], settings: &Settings, search: &plan::SearchRecord) -> Vec<Problem> {
+    let limits = settings.error_model().limits(cuts.len());
+    let searched = if search.stopped.starts_with("the time budget") {
+        format!("none found in {} placements before {}", search.evaluated, search.stopped)
+    } else {
+        format!(
+            "none found in {} placements{}",
+            search.evaluated,
+            if search.whole_block {
+                " (from the corner and over the whole block)"
+            } else {
+                " from the block's corner"
+            }
+        )
+    };
+    let searched = &searched;
+    let limits = &limits;
     cuts.iter()
         .flat_map(|c| {
             c.problems.iter().map(move |p| Problem {
@@ -217,8 +235,16 @@ fn problems_of(cuts: &[PlanCut], settings: &Settings) -> Vec<Problem> {
                         c.wall, settings.cut.node_clearance_mm
                     ),
                     ProblemKind::DoubleWall => format!(
-                        "wall {} is a double wall; no placement found avoids cutting it",
+                        "wall {} is a double wall; a placement that avoids cutting it: {searched}",
                         c.wall
+                    ),
+                    ProblemKind::NodeZoneRisk => format!(
+                        "wall {}: the cut {:.2} mm from its node lands within {:.2} mm of it in {:.3} % of jobs under the error budget (each cut may take {:.4} %); the contour leaves no room farther out",
+                        c.wall,
+                        c.node_distance_mm,
+                        settings.cut.node_clearance_mm,
+                        100.0 * c.node_zone_risk,
+                        100.0 * limits.node_zone_risk
                     ),
                     ProblemKind::KnifeBlocked => format!(
                         "wall {}: no knife angle within ±{}° clears the other walls",

@@ -1,21 +1,44 @@
-//! The placement search: rotations (the paper's heuristic ones and an even sweep) and
-//! translations from the block's lower-left corner over one lattice period, refined around
-//! the best, under an explicit lexicographic objective.
+//! The placement search, under an explicit lexicographic objective, in stages:
+//!
+//! 1. **corner**: the paper's heuristic rotations (the longest straight side along L, both
+//!    ways, and across it) and an even sweep, each from the block's lower-left corner over
+//!    one lattice period, and with the longest side on each clean straight edge;
+//! 2. **refine** around the three best: half a grid step, then a quarter; 2°, then 1°;
+//! 3. **block**, only when the corner leaves problems: placements over the whole block
+//!    (a Halton sequence over the rotations and every translation that fits), then the
+//!    best of them refined.
+//!
+//! Most placements cost little: each is given up as soon as its problem points and
+//! double-wall cuts pass the best so far, and the cuts likely to be problems (double walls,
+//! too little room from the node) are chosen first.
+//!
+//! It stops at the first stage whose best is clean (0 problem points, 0 double-wall cuts;
+//! of clean placements the least material wins, which is the one nearest the corner), or
+//! when the time budget (`search.time_budget_s`) is spent. Placements are evaluated in
+//! parallel in fixed batches, the bound that prunes updated between batches, so the result
+//! does not depend on the number of threads.
 
-use crate::cuts::{self, Cut, ProblemKind, Required};
+use crate::cuts::{self, Cut, ProblemKind, Required, Rules};
+use crate::plan::{SearchRecord, StageRecord};
 use crate::scorer::CutScorer;
 use crate::separation;
 use crate::settings::Settings;
+use rayon::prelude::*;
 use scenes::geom::{bounding_box, Vec2};
 use scenes::index::{BlockIndex, PlacedPart};
 use scenes::pattern::{Contour, Pattern};
 use serde::Serialize;
 use std::collections::BTreeSet;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
 
 /// The objective's terms, compared in this order (smaller is better).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Objective {
+    /// Problem points other than double-wall cuts (node zone, node-zone risk, knife
+    /// blocked, too far, the part still attached).
     pub problem_points: usize,
+    /// Cuts on double walls (each also a problem point of the plan).
     pub double_walls_cut: usize,
     /// Largest distance of a cut from the drawn contour, mm.
     pub max_deviation_mm: f64,
@@ -28,7 +51,7 @@ pub struct Objective {
 impl Objective {
     /// Lexicographic key; deviations compared to 0.1 mm and node errors to 0.01 mm, so
     /// that noise in a later term cannot hide a real gain in an earlier one.
-    fn key(&self) -> (usize, usize, i64, i64, i64) {
+    fn key(&self) -> Key {
         (
             self.problem_points,
             self.double_walls_cut,
@@ -47,10 +70,18 @@ pub struct Evaluation {
     pub cuts: Vec<Cut>,
     pub objective: Objective,
     pub attached: Option<separation::Attachment>,
+    /// The plunges the error budget was shared over.
+    pub job_cuts: usize,
 }
 
+/// The objective as a lexicographic key.
+type Key = (usize, usize, i64, i64, i64);
+
 /// An objective key with the placement it belongs to.
-type Scored = ((usize, usize, i64, i64, i64), f64, Vec2);
+type Scored = (Key, f64, Vec2);
+
+/// Placements evaluated together; the pruning bound is updated between batches.
+const BATCH: usize = 16;
 
 pub struct Search<'a> {
     pub index: &'a BlockIndex<'a>,
@@ -61,10 +92,30 @@ pub struct Search<'a> {
     /// Ranks the final placement's cut places (the same as `scorer` unless that one is
     /// too expensive for the search).
     pub final_scorer: &'a dyn CutScorer,
-    pub evaluations: usize,
-    /// While searching: give up on a placement once its problem points and double walls
-    /// (which only grow as cuts are added) exceed these.
-    pub bound: Option<(usize, usize)>,
+    /// Placements fully evaluated so far.
+    pub evaluations: AtomicUsize,
+    /// Placements given up early (worse than the best so far) among the evaluations.
+    pub given_up: AtomicUsize,
+}
+
+impl<'a> Search<'a> {
+    pub fn new(
+        index: &'a BlockIndex<'a>,
+        pattern: &'a Pattern,
+        settings: &'a Settings,
+        scorer: &'a dyn CutScorer,
+        final_scorer: &'a dyn CutScorer,
+    ) -> Self {
+        Search {
+            index,
+            pattern,
+            settings,
+            scorer,
+            final_scorer,
+            evaluations: AtomicUsize::new(0),
+            given_up: AtomicUsize::new(0),
+        }
+    }
 }
 
 fn rotate_contours(p: &Pattern, angle: f64) -> Vec<Contour> {
@@ -94,6 +145,28 @@ pub fn longest_straight(p: &Pattern, min_len: f64) -> Option<f64> {
     best.map(|(_, a)| a)
 }
 
+/// The part turned by `angle` and moved by `t`.
+fn placed_contours(p: &Pattern, angle: f64, t: Vec2) -> Vec<Contour> {
+    rotate_contours(p, angle)
+        .into_iter()
+        .map(|c| Contour {
+            points: c.points.iter().map(|q| *q + t).collect(),
+            ..c
+        })
+        .collect()
+}
+
+/// The `i`-th point of the Halton sequence in base `b` (in [0, 1)).
+fn halton(mut i: usize, b: usize) -> f64 {
+    let (mut f, mut r) = (1.0, 0.0);
+    while i > 0 {
+        f /= b as f64;
+        r += f * (i % b) as f64;
+        i /= b;
+    }
+    r
+}
+
 impl<'a> Search<'a> {
     fn margin(&self) -> f64 {
         self.settings.cut.max_deviation_mm + 1.0
@@ -118,46 +191,66 @@ impl<'a> Search<'a> {
         })
     }
 
-    /// Evaluates the part turned by `angle` and moved by `t`; `None` when it does not fit.
-    pub fn evaluate(&mut self, angle: f64, t: Vec2, thorough: bool) -> Option<Evaluation> {
-        let contours: Vec<Contour> = rotate_contours(self.pattern, angle)
-            .into_iter()
-            .map(|c| Contour {
-                points: c.points.iter().map(|q| *q + t).collect(),
-                ..c
-            })
-            .collect();
+    /// The part placed at `angle`, `t`, when it fits the block clear of unknown regions.
+    fn place(&self, angle: f64, t: Vec2) -> Option<PlacedPart> {
+        let contours = placed_contours(self.pattern, angle, t);
         if !self.fits(&contours) {
             return None;
         }
         let part = PlacedPart::new(contours);
-        if !self.index.clear_of_unknown(&part, self.margin()) {
-            return None;
-        }
-        self.evaluations += 1;
-        let s = &self.settings.cut;
+        self.index
+            .clear_of_unknown(&part, self.margin())
+            .then_some(part)
+    }
+
+    /// Evaluates the part turned by `angle` and moved by `t`; `None` when it does not fit,
+    /// or when its problem points and double-wall cuts (which only grow as cuts are added)
+    /// pass `bound`. The error budget is shared over `job_cuts` plunges (by default the
+    /// walls it must cut).
+    pub fn evaluate(
+        &self,
+        angle: f64,
+        t: Vec2,
+        thorough: bool,
+        bound: Option<(usize, usize)>,
+        job_cuts: Option<usize>,
+    ) -> Option<Evaluation> {
+        let part = self.place(angle, t)?;
+        self.evaluations.fetch_add(1, Ordering::Relaxed);
         let crossings = cuts::crossings(self.index, &part);
         let crossing_walls: BTreeSet<usize> = crossings.iter().map(|x| x.wall).collect();
-        let required: Vec<Required> = crossings
+        let mut required: Vec<Required> = crossings
             .iter()
             .flat_map(|x| cuts::required_cuts(self.index, x))
             .collect();
+        let rules_job = job_cuts.unwrap_or(required.len());
+        let rules = Rules::new(self.settings, rules_job);
+        if !thorough && bound.is_some() {
+            // The likely problems first (double walls, too little room from the node), so
+            // that a placement worse than the bound is given up after a few cuts. The
+            // cuts are sorted by wall below, so the order changes nothing else.
+            let walls = &self.index.block().walls;
+            let aim = rules.limits.min_node_distance_mm;
+            required.sort_by_key(|r| {
+                !(walls[r.wall].double || (r.cross_s - r.node_s).abs() < aim)
+            });
+        }
         let mut chosen: Vec<Cut> = Vec::with_capacity(required.len());
         let (mut hard, mut doubles) = (0usize, 0usize);
+        let scorer = if thorough {
+            self.final_scorer
+        } else {
+            self.scorer
+        };
         for r in &required {
-            let scorer = if thorough {
-                self.final_scorer
-            } else {
-                self.scorer
-            };
-            let c = cuts::choose(self.index, &part, s, scorer, r, thorough);
+            let c = cuts::choose(self.index, &part, &rules, scorer, r, thorough);
             let added: Vec<Cut> = if c.problems.is_empty() {
                 vec![c]
             } else {
                 match cuts::relocate(
                     self.index,
                     &part,
-                    s,
+                    &rules,
                     scorer,
                     r,
                     &c,
@@ -173,8 +266,9 @@ impl<'a> Search<'a> {
                 doubles += usize::from(c.candidate.double);
             }
             chosen.extend(added);
-            if let (false, Some(b)) = (thorough, self.bound) {
+            if let (false, Some(b)) = (thorough, bound) {
                 if (hard, doubles) > b {
+                    self.given_up.fetch_add(1, Ordering::Relaxed);
                     return None;
                 }
             }
@@ -188,7 +282,7 @@ impl<'a> Search<'a> {
         chosen.dedup_by(|a, b| {
             a.candidate.wall == b.candidate.wall && (a.along_mm - b.along_mm).abs() < 1e-6
         });
-        let opt = s.optimal_node_distance_mm();
+        let aim = rules.limits.min_node_distance_mm;
         let problem_points = chosen
             .iter()
             .filter(|c| c.problems.iter().any(|p| *p != ProblemKind::DoubleWall))
@@ -203,7 +297,7 @@ impl<'a> Search<'a> {
         } else {
             chosen
                 .iter()
-                .map(|c| (c.candidate.node_distance_mm - opt).abs())
+                .map(|c| (c.candidate.node_distance_mm - aim).abs())
                 .sum::<f64>()
                 / chosen.len() as f64
         };
@@ -228,10 +322,11 @@ impl<'a> Search<'a> {
                     .iter()
                     .map(|c| (c.candidate.wall, c.along_mm))
                     .collect::<Vec<_>>(),
-                s.max_deviation_mm,
+                self.settings.cut.max_deviation_mm,
             )
         };
         Some(Evaluation {
+            job_cuts: rules_job,
             angle_rad: angle,
             translation: t,
             objective: Objective {
@@ -248,8 +343,8 @@ impl<'a> Search<'a> {
     }
 
     /// The candidate rotations: the longest straight side along L (both ways) and across
-    /// it, then an even sweep.
-    fn rotations(&self) -> Vec<f64> {
+    /// it, then an even sweep of `n`.
+    fn rotations(&self, n: usize) -> Vec<f64> {
         let mut out = vec![0.0];
         if self.settings.search.rotate {
             if let Some(dir) = longest_straight(self.pattern, self.index.block().cell_mm) {
@@ -263,7 +358,6 @@ impl<'a> Search<'a> {
                     out.push(l - dir + extra);
                 }
             }
-            let n = self.settings.search.rotations;
             for i in 1..n {
                 out.push(std::f64::consts::TAU * i as f64 / n as f64);
             }
@@ -277,12 +371,16 @@ impl<'a> Search<'a> {
         folded
     }
 
+    /// The turned part's bounding box.
+    fn turned_box(&self, angle: f64) -> (Vec2, Vec2) {
+        let pts = rotate_contours(self.pattern, angle);
+        bounding_box(pts.iter().flat_map(|c| c.points.iter().copied())).unwrap_or_default()
+    }
+
     /// Translation that puts the turned part's lower-left corner at the block's lower-left
     /// corner plus the margin.
     fn corner(&self, angle: f64) -> Vec2 {
-        let pts = rotate_contours(self.pattern, angle);
-        let (plo, _) =
-            bounding_box(pts.iter().flat_map(|c| c.points.iter().copied())).unwrap_or_default();
+        let (plo, _) = self.turned_box(angle);
         let (blo, _) = bounding_box(self.index.block().outline.iter().copied()).unwrap_or_default();
         blo + Vec2::new(self.margin(), self.margin()) - plo
     }
@@ -337,88 +435,60 @@ impl<'a> Search<'a> {
         out
     }
 
-    /// Evaluates under the current bound; returns the objective key if not pruned.
-    fn probe(
-        &mut self,
-        angle: f64,
-        t: Vec2,
+    /// Evaluates `placements` in batches, in parallel, pruning on the best so far; adds
+    /// every one not pruned to `pool` and keeps `best`. Stops between batches when the
+    /// clock passes `deadline`; returns whether it got through all of them.
+    fn probe_all(
+        &self,
+        placements: &[(f64, Vec2)],
         best: &mut Option<Scored>,
-    ) -> Option<(usize, usize, i64, i64, i64)> {
-        self.bound = best.as_ref().map(|b| (b.0 .0, b.0 .1));
-        let e = self.evaluate(angle, t, false)?;
-        let key = e.objective.key();
-        if best.as_ref().is_none_or(|b| key < b.0) {
-            *best = Some((key, angle, t));
+        pool: &mut Vec<Scored>,
+        deadline: Instant,
+        slack: usize,
+    ) -> bool {
+        for batch in placements.chunks(BATCH) {
+            if Instant::now() > deadline {
+                return false;
+            }
+            let bound = best.as_ref().map(|b| (b.0 .0, b.0 .1 + slack));
+            let keys: Vec<Option<Key>> = batch
+                .par_iter()
+                .map(|&(a, t)| {
+                    self.evaluate(a, t, false, bound, None)
+                        .map(|e| e.objective.key())
+                })
+                .collect();
+            for (key, &(a, t)) in keys.into_iter().zip(batch) {
+                let Some(key) = key else { continue };
+                if best.as_ref().is_none_or(|b| key < b.0) {
+                    *best = Some((key, a, t));
+                }
+                pool.push((key, a, t));
+            }
         }
-        Some(key)
+        true
     }
 
-    /// The best placement found, or `None` when the part fits nowhere.
-    pub fn run(&mut self) -> Option<Evaluation> {
-        let a = self.index.block().cell_mm;
-        let t0 = 60f64.to_radians();
-        let period = Vec2::new(2.0 * a * (1.0 + t0.cos()), 2.0 * a * t0.sin());
-        let k = self.settings.search.shifts.max(1);
-        let mut best = None;
-        let mut pool: Vec<Scored> = Vec::new();
-        // Start frames: (angle, translation, shift axes). From the block's lower-left
-        // corner at every candidate rotation, and with the part's longest straight side
-        // on each clean straight edge of the block.
-        let mut frames: Vec<(f64, Vec2, Vec2, Vec2)> = self
-            .rotations()
-            .into_iter()
-            .map(|angle| {
-                (
-                    angle,
-                    self.corner(angle),
-                    Vec2::new(1.0, 0.0),
-                    Vec2::new(0.0, 1.0),
-                )
-            })
+    /// Refines around the `search.refine_starts` best of `pool`: translations by half a grid step, then a
+    /// quarter; the angle by 2°, then 1°. Returns whether it finished before `deadline`.
+    fn refine(
+        &self,
+        pool: &mut Vec<Scored>,
+        best: &mut Option<Scored>,
+        step0: Vec2,
+        deadline: Instant,
+    ) -> bool {
+        pool.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        pool.dedup_by(|a, b| a.0 == b.0 && a.1 == b.1 && a.2 == b.2);
+        let starts: Vec<Scored> = pool
+            .iter()
+            .take(self.settings.search.refine_starts)
+            .cloned()
             .collect();
-        frames.extend(self.clean_edge_frames());
-        for (angle, c, u, v) in frames {
-            for i in 0..k {
-                for j in 0..k {
-                    let t = c
-                        + u * (period.x * i as f64 / k as f64)
-                        + v * (period.y * j as f64 / k as f64);
-                    if let Some(key) = self.probe(angle, t, &mut best) {
-                        pool.push((key, angle, t));
-                    }
-                }
-            }
-        }
-        // Nothing fits near the corners (a ragged or notched outline, unknown regions of a
-        // scanned map): look over the whole block on the same grid.
-        if pool.is_empty() {
-            let (blo, bhi) =
-                bounding_box(self.index.block().outline.iter().copied()).unwrap_or_default();
-            let span = bhi - blo;
-            let step = period * (1.0 / k as f64);
-            let (nx, ny) = (
-                (span.x / step.x).ceil() as usize,
-                (span.y / step.y).ceil() as usize,
-            );
-            for angle in self.rotations() {
-                let c = self.corner(angle);
-                for i in 0..nx {
-                    for j in 0..ny {
-                        let t = c + Vec2::new(step.x * i as f64, step.y * j as f64);
-                        if let Some(key) = self.probe(angle, t, &mut best) {
-                            pool.push((key, angle, t));
-                        }
-                    }
-                }
-            }
-        }
-        // Refine around the three best: translations by half a grid step, then a quarter;
-        // the angle by 2°, then 1°.
-        pool.sort_by_key(|x| x.0);
-        pool.truncate(3);
-        for (_, a0, t0) in pool {
+        let mut scratch = Vec::new();
+        for (_, a0, t0) in starts {
             let (mut a_c, mut t_c) = (a0, t0);
-            let mut step = Vec2::new(period.x / k as f64 / 2.0, period.y / k as f64 / 2.0);
+            let mut step = step0 * 0.5;
             let mut da = if self.settings.search.rotate {
                 2f64.to_radians()
             } else {
@@ -437,21 +507,190 @@ impl<'a> Search<'a> {
                     moves.push((a_c + da, t_c));
                     moves.push((a_c - da, t_c));
                 }
-                for (a1, t1) in moves {
-                    let before = best.as_ref().map(|b| b.0);
-                    self.probe(a1, t1, &mut best);
-                    if best.as_ref().map(|b| b.0) != before {
-                        if let Some(b) = best.as_ref() {
-                            (a_c, t_c) = (b.1, b.2);
-                        }
+                let before = best.as_ref().map(|b| b.0);
+                if !self.probe_all(&moves, best, &mut scratch, deadline, 0) {
+                    return false;
+                }
+                if best.as_ref().map(|b| b.0) != before {
+                    if let Some(b) = best.as_ref() {
+                        (a_c, t_c) = (b.1, b.2);
                     }
                 }
                 step = step * 0.5;
                 da *= 0.5;
             }
         }
-        self.bound = None;
-        let b = best?;
-        self.evaluate(b.1, b.2, true)
+        true
+    }
+
+    /// The whole block's placements: a Halton sequence over the rotations and the
+    /// translations at which the turned part's box fits the block's.
+    fn block_placements(&self, rotations: &[f64], n: usize) -> Vec<(f64, Vec2)> {
+        let (blo, bhi) =
+            bounding_box(self.index.block().outline.iter().copied()).unwrap_or_default();
+        let m = self.margin();
+        let ranges: Vec<(f64, Vec2, Vec2)> = rotations
+            .iter()
+            .filter_map(|&a| {
+                let (plo, phi) = self.turned_box(a);
+                let lo = blo + Vec2::new(m, m) - plo;
+                let hi = bhi - Vec2::new(m, m) - phi;
+                (hi.x >= lo.x && hi.y >= lo.y).then_some((a, lo, hi))
+            })
+            .collect();
+        if ranges.is_empty() {
+            return Vec::new();
+        }
+        (1..=n)
+            .map(|i| {
+                let (a, lo, hi) = ranges[(halton(i, 5) * ranges.len() as f64) as usize % ranges.len()];
+                let t = Vec2::new(
+                    lo.x + halton(i, 2) * (hi.x - lo.x),
+                    lo.y + halton(i, 3) * (hi.y - lo.y),
+                );
+                (a, t)
+            })
+            .collect()
+    }
+
+    /// The best placement found, or `None` when the part fits nowhere; with the record of
+    /// the search's stages.
+    pub fn run(&self) -> (Option<Evaluation>, SearchRecord) {
+        let started = Instant::now();
+        let cfg = &self.settings.search;
+        let deadline = started + std::time::Duration::from_secs_f64(cfg.time_budget_s.max(0.0));
+        let a = self.index.block().cell_mm;
+        let t0 = 60f64.to_radians();
+        let period = Vec2::new(2.0 * a * (1.0 + t0.cos()), 2.0 * a * t0.sin());
+        let k = cfg.shifts.max(1);
+        let grid_step = period * (1.0 / k as f64);
+        let mut best: Option<Scored> = None;
+        let mut pool: Vec<Scored> = Vec::new();
+        let mut record = SearchRecord::default();
+        let mut stopped: Option<String> = None;
+        let clean = |b: &Option<Scored>| b.as_ref().is_some_and(|b| b.0 .0 == 0 && b.0 .1 == 0);
+        let stage = |name: &str,
+                         since: Instant,
+                         evaluated0: usize,
+                         given_up0: usize,
+                         best: &Option<Scored>,
+                         record: &mut SearchRecord| {
+            record.stages.push(StageRecord {
+                stage: name.into(),
+                given_up: self.given_up.load(Ordering::Relaxed) - given_up0,
+                evaluated: self.evaluations.load(Ordering::Relaxed) - evaluated0,
+                best_problem_points: best.as_ref().map(|b| b.0 .0),
+                best_double_walls_cut: best.as_ref().map(|b| b.0 .1),
+                seconds: since.elapsed().as_secs_f64(),
+            });
+        };
+        let counts = || {
+            (
+                self.evaluations.load(Ordering::Relaxed),
+                self.given_up.load(Ordering::Relaxed),
+            )
+        };
+
+        // 1. From the block's lower-left corner at every candidate rotation, and with the
+        // part's longest straight side on each clean straight edge of the block.
+        let (since, (e0, s0)) = (Instant::now(), counts());
+        let mut frames: Vec<(f64, Vec2, Vec2, Vec2)> = self
+            .rotations(cfg.rotations)
+            .into_iter()
+            .map(|angle| {
+                (
+                    angle,
+                    self.corner(angle),
+                    Vec2::new(1.0, 0.0),
+                    Vec2::new(0.0, 1.0),
+                )
+            })
+            .collect();
+        frames.extend(self.clean_edge_frames());
+        let mut corner: Vec<(f64, Vec2)> = Vec::new();
+        for (angle, c, u, v) in frames {
+            for i in 0..k {
+                for j in 0..k {
+                    corner.push((
+                        angle,
+                        c + u * (period.x * i as f64 / k as f64)
+                            + v * (period.y * j as f64 / k as f64),
+                    ));
+                }
+            }
+        }
+        if !self.probe_all(&corner, &mut best, &mut pool, deadline, 0) {
+            stopped = Some(format!("the time budget of {} s", cfg.time_budget_s));
+        }
+        stage("corner", since, e0, s0, &best, &mut record);
+
+        if stopped.is_none() && !pool.is_empty() {
+            let (since, (e0, s0)) = (Instant::now(), counts());
+            if !self.refine(&mut pool, &mut best, grid_step, deadline) {
+                stopped = Some(format!("the time budget of {} s", cfg.time_budget_s));
+            }
+            stage("corner refine", since, e0, s0, &best, &mut record);
+        }
+
+        // 3. Over the whole block, when the corner leaves problems.
+        // Nothing fitting near the corners (a ragged or notched outline, unknown regions of
+        // a scanned map) sends the search over the whole block whatever the setting says.
+        let block_placements = if pool.is_empty() {
+            cfg.block_placements.max(600)
+        } else {
+            cfg.block_placements
+        };
+        if stopped.is_none() && !clean(&best) && block_placements > 0 {
+            record.whole_block = true;
+            let (since, (e0, s0)) = (Instant::now(), counts());
+            let rotations = self.rotations(cfg.rotations.max(cfg.block_rotations));
+            let placements = self.block_placements(&rotations, block_placements);
+            let mut block_pool = Vec::new();
+            if !self.probe_all(
+                &placements,
+                &mut best,
+                &mut block_pool,
+                deadline,
+                cfg.block_slack,
+            ) {
+                stopped = Some(format!("the time budget of {} s", cfg.time_budget_s));
+            }
+            stage("block", since, e0, s0, &best, &mut record);
+            if stopped.is_none() && !clean(&best) && !block_pool.is_empty() {
+                let (since, (e0, s0)) = (Instant::now(), counts());
+                if !self.refine(&mut block_pool, &mut best, grid_step, deadline) {
+                    stopped = Some(format!("the time budget of {} s", cfg.time_budget_s));
+                }
+                stage("block refine", since, e0, s0, &best, &mut record);
+            }
+        }
+        record.stopped = stopped.unwrap_or_else(|| {
+            if clean(&best) {
+                "a clean placement was found".into()
+            } else {
+                "every stage was searched".into()
+            }
+        });
+        let Some(b) = best else {
+            record.seconds = started.elapsed().as_secs_f64();
+            record.evaluated = self.evaluations.load(Ordering::Relaxed);
+            record.given_up = self.given_up.load(Ordering::Relaxed);
+            return (None, record);
+        };
+        // The final placement, thoroughly; the budget shared over the cuts it really has.
+        let mut e = self.evaluate(b.1, b.2, true, None, None);
+        for _ in 0..3 {
+            match &e {
+                Some(x) if x.cuts.len() > x.job_cuts => {
+                    let n = x.cuts.len();
+                    e = self.evaluate(b.1, b.2, true, None, Some(n));
+                }
+                _ => break,
+            }
+        }
+        record.seconds = started.elapsed().as_secs_f64();
+        record.evaluated = self.evaluations.load(Ordering::Relaxed);
+        record.given_up = self.given_up.load(Ordering::Relaxed);
+        (e, record)
     }
 }

@@ -2,7 +2,7 @@
 
 use crate::cuts::ProblemKind;
 use crate::placement::Objective;
-use crate::settings::{CutSettings, MachineSettings, SearchSettings};
+use crate::settings::{BudgetSettings, CutSettings, MachineSettings, SearchSettings};
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -43,6 +43,13 @@ pub struct PlanCut {
     pub relocated: bool,
     pub problems: Vec<ProblemKind>,
     pub contour: usize,
+    /// Chance, under the error budget, that the cut lands within the node clearance
+    /// (closed form, [`crate::budget`]).
+    #[serde(default)]
+    pub node_zone_risk: f64,
+    /// Chance, under the error budget, that the blade touches its nearest other wall.
+    #[serde(default)]
+    pub touch_risk: f64,
 }
 
 /// A problem point left in the plan.
@@ -67,6 +74,9 @@ pub enum ProblemReason {
     KnifeBlocked,
     /// The only places are further than the maximum deviation from the contour.
     TooFar,
+    /// The cut is outside the node zone but lands in it more often than the error budget
+    /// allows (the deviation limit keeps it nearer the node).
+    NodeZoneRisk,
     /// The part is still joined to the block after every cut.
     Attached,
 }
@@ -78,6 +88,7 @@ impl From<ProblemKind> for ProblemReason {
             ProblemKind::DoubleWall => ProblemReason::DoubleWall,
             ProblemKind::KnifeBlocked => ProblemReason::KnifeBlocked,
             ProblemKind::TooFar => ProblemReason::TooFar,
+            ProblemKind::NodeZoneRisk => ProblemReason::NodeZoneRisk,
         }
     }
 }
@@ -106,6 +117,9 @@ pub struct PlanSettings {
     pub cut: CutSettings,
     pub search: SearchSettings,
     pub machine: MachineSettings,
+    /// Plans written before the error budget was a setting read as the defaults.
+    #[serde(default)]
+    pub budget: BudgetSettings,
 }
 
 impl From<&crate::Settings> for PlanSettings {
@@ -114,6 +128,7 @@ impl From<&crate::Settings> for PlanSettings {
             cut: s.cut.clone(),
             search: s.search.clone(),
             machine: s.machine.clone(),
+            budget: s.budget.clone(),
         }
     }
 }
@@ -124,6 +139,7 @@ impl From<&PlanSettings> for crate::Settings {
             cut: s.cut.clone(),
             search: s.search.clone(),
             machine: s.machine.clone(),
+            budget: s.budget.clone(),
         }
     }
 }
@@ -143,8 +159,42 @@ pub struct Plan {
     pub scorer: String,
     /// Placements evaluated by the search.
     pub evaluations: usize,
+    /// How the search went: its stages, what each tried and found, why it stopped.
+    #[serde(default)]
+    pub search: Option<SearchRecord>,
     pub block_height_mm: f64,
     pub pattern_source: String,
+}
+
+/// One stage of the placement search as it went.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageRecord {
+    /// "corner", "corner refine", "block" or "block refine".
+    pub stage: String,
+    /// Of those evaluated, the placements given up early (worse than the best so far).
+    pub given_up: usize,
+    /// Placements fully evaluated in this stage.
+    pub evaluated: usize,
+    /// The best placement's problem points besides double-wall cuts, after this stage.
+    pub best_problem_points: Option<usize>,
+    /// The best placement's double-wall cuts, after this stage.
+    pub best_double_walls_cut: Option<usize>,
+    pub seconds: f64,
+}
+
+/// The placement search's record.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SearchRecord {
+    pub stages: Vec<StageRecord>,
+    /// Placements fully evaluated, every stage and the final one.
+    pub evaluated: usize,
+    /// Of those, the placements given up early (worse than the best so far).
+    pub given_up: usize,
+    pub seconds: f64,
+    /// Whether placements over the whole block were tried (not only from its corner).
+    pub whole_block: bool,
+    /// Why the search stopped.
+    pub stopped: String,
 }
 
 /// The objective's terms as saved.
@@ -196,6 +246,16 @@ pub enum PlanFileError {
 }
 
 impl Plan {
+    /// The chance that a job of this plan goes wrong under its error budget, in the
+    /// planner's closed form: 1 − Π (1 − node zone − touch) over the cuts.
+    pub fn job_risk(&self) -> f64 {
+        1.0 - self
+            .cuts
+            .iter()
+            .map(|c| 1.0 - (c.node_zone_risk + c.touch_risk).min(1.0))
+            .product::<f64>()
+    }
+
     /// The plan as pretty JSON (a plan holds only finite numbers, so this cannot fail
     /// on a plan [`crate::plan`] made; a non-finite number is an error, never an empty file).
     pub fn to_json_string(&self) -> Result<String, serde_json::Error> {

@@ -1,6 +1,7 @@
 //! Every number of the planner is a setting with the paper's default, read from TOML and
 //! overridable on the command line.
 
+pub use crate::budget::BudgetSettings;
 pub use scenes::machine::{Dialect, Knife, MachineSettings};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -23,9 +24,10 @@ pub struct CutSettings {
     pub knife_angle_limit_deg: f64,
     /// Resolution of the knife angle search (the rotary head's step), degrees.
     pub knife_angle_step_deg: f64,
-    /// Positioning error of the machine, mm: the blade clears other walls by this.
+    /// Positioning error of the machine, mm: a bound kept 95 % of the time, per axis
+    /// (σ = this / 1.96; [`crate::budget`] says how it is used).
     pub positioning_error_mm: f64,
-    /// Angular error of the rotary head, degrees.
+    /// Angular error of the rotary head, degrees: a bound kept 95 % of the time.
     pub angle_error_deg: f64,
 }
 
@@ -53,16 +55,12 @@ impl CutSettings {
             thickness_mm: self.knife_thickness_mm,
         }
     }
-    /// The node distance a cut aims for: the clearance, plus half the blade so its face
-    /// stays outside the node zone, plus the positioning error.
+    /// The node distance the paper asks cuts to be as near as possible to: the clearance.
+    /// How much nearer than that a cut may not come is the error budget's
+    /// ([`crate::budget::CutLimits::min_node_distance_mm`]); scorers rank places by their
+    /// distance from this.
     pub fn optimal_node_distance_mm(&self) -> f64 {
-        self.node_clearance_mm + 0.5 * self.knife_thickness_mm + self.positioning_error_mm
-    }
-    /// Margin the blade keeps from walls other than its own: the positioning error plus
-    /// what the angle error sweeps at the blade's ends.
-    pub fn clearance_margin_mm(&self) -> f64 {
-        self.positioning_error_mm
-            + 0.5 * self.knife_width_mm * self.angle_error_deg.to_radians().sin()
+        self.node_clearance_mm
     }
 }
 
@@ -74,19 +72,38 @@ pub struct SearchSettings {
     pub rotations: usize,
     /// Translation samples per lattice period along each axis.
     pub shifts: usize,
-    /// Refinement rounds around the best placement.
+    /// Refinement rounds around each of the best placements (each halves the steps).
     pub refine_rounds: usize,
+    /// How many of a stage's best placements are refined.
+    pub refine_starts: usize,
     /// Allow any rotation (false: keep the drawing's orientation).
     pub rotate: bool,
+    /// When the corner leaves problems: placements tried over the whole block …
+    pub block_placements: usize,
+    /// … over this many rotations (evenly over 360°, besides the heuristic ones) …
+    pub block_rotations: usize,
+    /// … keeping for refinement the placements with at most this many double-wall cuts
+    /// more than the best (a wider, more varied set of starts).
+    pub block_slack: usize,
+    /// The search stops at the end of the batch in which this much time has passed, with
+    /// the best found so far, s. The stages are sized to finish in about a second on a
+    /// 2-core machine; the default of 10 s is a guard (a huge part, a slow machine), set
+    /// well above that so that the same inputs give the same plan on a loaded machine too.
+    pub time_budget_s: f64,
 }
 
 impl Default for SearchSettings {
     fn default() -> Self {
         SearchSettings {
-            rotations: 6,
-            shifts: 6,
-            refine_rounds: 2,
+            rotations: 12,
+            shifts: 8,
+            refine_rounds: 4,
+            refine_starts: 12,
             rotate: true,
+            block_placements: 600,
+            block_rotations: 24,
+            block_slack: 3,
+            time_budget_s: 10.0,
         }
     }
 }
@@ -98,6 +115,7 @@ pub struct Settings {
     pub cut: CutSettings,
     pub search: SearchSettings,
     pub machine: MachineSettings,
+    pub budget: BudgetSettings,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -123,6 +141,11 @@ impl Settings {
     /// The knife these settings describe.
     pub fn knife(&self) -> Knife {
         self.cut.knife()
+    }
+
+    /// The error budget of these settings ([`crate::budget`]).
+    pub fn error_model(&self) -> crate::budget::ErrorModel {
+        crate::budget::ErrorModel::new(&self.cut, &self.budget)
     }
 
     pub fn load(path: &Path) -> Result<Settings, SettingsError> {
@@ -158,7 +181,7 @@ impl Settings {
                 bad("write it as section.key=value, e.g. cut.knife_width_mm=4".into())
             })?;
             let (section, name) = key.trim().split_once('.').ok_or_else(|| {
-                bad("the key needs its section: cut., search. or machine.".into())
+                bad("the key needs its section: cut., search., machine. or budget.".into())
             })?;
             // Parse the value as TOML; a bare word is taken as a string (dialect names).
             let parsed: toml::Value =
@@ -171,7 +194,7 @@ impl Settings {
                 .and_then(|v| v.as_table_mut())
                 .ok_or_else(|| {
                     bad(format!(
-                        "there is no settings section {section:?}; use cut, search or machine"
+                        "there is no settings section {section:?}; use cut, search, machine or budget"
                     ))
                 })?;
             if !table.contains_key(name) {
@@ -233,7 +256,10 @@ impl Settings {
             ("cut.relocation_radius_mm", c.relocation_radius_mm),
             ("cut.positioning_error_mm", c.positioning_error_mm),
             ("cut.angle_error_deg", c.angle_error_deg),
+            ("search.time_budget_s", self.search.time_budget_s),
             ("machine.backing_depth_mm", m.backing_depth_mm),
+            ("budget.scan_node_rms_mm", self.budget.scan_node_rms_mm),
+            ("budget.knife_width_tolerance_mm", self.budget.knife_width_tolerance_mm),
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -251,6 +277,19 @@ impl Settings {
                 value: c.knife_angle_limit_deg,
                 why: "must be within 0..90",
             });
+        }
+        for (name, value) in [
+            ("budget.max_cut_risk", self.budget.max_cut_risk),
+            ("budget.max_job_risk", self.budget.max_job_risk),
+            ("budget.planning_share", self.budget.planning_share),
+        ] {
+            if !(value.is_finite() && value > 0.0 && value <= 1.0) {
+                return Err(SettingsError::Range {
+                    name,
+                    value,
+                    why: "must be a share above 0 and at most 1",
+                });
+            }
         }
         for (name, value) in [
             (

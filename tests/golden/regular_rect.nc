@@ -2,148 +2,148 @@
 (dialect Grblhal; knife offset 40.000 0.000 mm; block origin 50.000 50.000 mm)
 G21 G90 G17 G94
 G0 Z5.000 A0.000
-(cut 0: wall 148, node 0.75 mm, deviation 1.38 mm)
-G0 X24.9840 Y56.6302 A30.000
+(cut 0: wall 148, node 0.67 mm, deviation 1.34 mm)
+G0 X25.0216 Y56.5651 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 1: wall 67, node 0.75 mm, deviation 3.20 mm)
-G0 X24.9840 Y39.3097 A30.000
+(cut 1: wall 67, node 0.67 mm, deviation 3.20 mm)
+G0 X25.0216 Y39.2446 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
 (cut 2: wall 28, node 1.15 mm, deviation 5.00 mm)
-G0 X39.7814 Y31.0003 A30.000
+G0 X39.7815 Y31.0003 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
 (cut 3: wall 31, node 1.15 mm, deviation 5.00 mm)
-G0 X69.7814 Y31.0003 A30.000
+G0 X69.7815 Y31.0003 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
 (cut 4: wall 34, node 1.15 mm, deviation 5.00 mm)
-G0 X99.7814 Y31.0003 A30.000
+G0 X99.7815 Y31.0003 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
 (cut 5: wall 37, node 1.15 mm, deviation 5.00 mm)
-G0 X129.7814 Y31.0003 A30.000
+G0 X129.7815 Y31.0003 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 6: wall 40, node 0.75 mm, deviation 2.32 mm)
-G0 X155.7339 Y38.0109 A30.000
+(cut 6: wall 40, node 0.67 mm, deviation 2.25 mm)
+G0 X155.6963 Y38.0760 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 7: wall 121, node 0.75 mm, deviation 3.63 mm)
-G0 X159.9839 Y47.9701 A30.000
+(cut 7: wall 121, node 0.67 mm, deviation 3.66 mm)
+G0 X160.0216 Y47.9050 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 8: wall 202, node 0.75 mm, deviation 3.63 mm)
-G0 X159.9839 Y65.2906 A30.000
+(cut 8: wall 202, node 0.67 mm, deviation 3.66 mm)
+G0 X160.0216 Y65.2255 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 9: wall 283, node 0.75 mm, deviation 3.63 mm)
-G0 X159.9839 Y82.6111 A30.000
+(cut 9: wall 283, node 0.67 mm, deviation 3.66 mm)
+G0 X160.0216 Y82.5460 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 10: wall 364, node 0.75 mm, deviation 3.63 mm)
-G0 X159.9839 Y99.9316 A30.000
+(cut 10: wall 364, node 0.67 mm, deviation 3.66 mm)
+G0 X160.0216 Y99.8665 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 11: wall 404, node 0.75 mm, deviation 3.61 mm)
-G0 X144.9839 Y164.6132 A-30.000
+(cut 11: wall 404, node 0.67 mm, deviation 3.68 mm)
+G0 X145.0216 Y164.6783 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 12: wall 365, node 0.75 mm, deviation 4.50 mm)
-G0 X159.9840 Y155.9531 A-30.000
+(cut 12: wall 365, node 0.67 mm, deviation 4.56 mm)
+G0 X160.0216 Y156.0182 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 13: wall 284, node 0.75 mm, deviation 3.62 mm)
-G0 X159.9840 Y138.6326 A-30.000
+(cut 13: wall 284, node 0.67 mm, deviation 3.66 mm)
+G0 X160.0216 Y138.6977 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 14: wall 203, node 0.75 mm, deviation 3.62 mm)
-G0 X159.9840 Y121.3121 A-30.000
+(cut 14: wall 203, node 0.67 mm, deviation 3.66 mm)
+G0 X160.0216 Y121.3772 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 15: wall 122, node 0.75 mm, deviation 3.62 mm)
-G0 X159.9840 Y103.9916 A-30.000
+(cut 15: wall 122, node 0.67 mm, deviation 3.66 mm)
+G0 X160.0216 Y104.0567 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 16: wall 41, node 0.75 mm, deviation 1.52 mm)
-G0 X155.7340 Y79.3099 A-30.000
+(cut 16: wall 41, node 0.67 mm, deviation 1.52 mm)
+G0 X155.6964 Y79.2448 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
 (cut 17: wall 9, node 1.15 mm, deviation 5.00 mm)
-G0 X140.9364 Y71.0002 A-30.000
+G0 X140.9364 Y71.0001 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
 (cut 18: wall 7, node 1.15 mm, deviation 5.00 mm)
-G0 X110.9364 Y71.0002 A-30.000
+G0 X110.9364 Y71.0001 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
 (cut 19: wall 5, node 1.15 mm, deviation 5.00 mm)
-G0 X80.9364 Y71.0002 A-30.000
+G0 X80.9364 Y71.0001 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
 (cut 20: wall 3, node 1.15 mm, deviation 5.00 mm)
-G0 X50.9364 Y71.0002 A-30.000
+G0 X50.9364 Y71.0001 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 21: wall 1, node 0.75 mm, deviation 3.90 mm)
-G0 X24.9839 Y78.0107 A-30.000
+(cut 21: wall 1, node 0.67 mm, deviation 3.83 mm)
+G0 X25.0216 Y78.0758 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 22: wall 68, node 0.75 mm, deviation 1.37 mm)
-G0 X24.9839 Y95.3312 A-30.000
+(cut 22: wall 68, node 0.67 mm, deviation 1.34 mm)
+G0 X25.0216 Y95.3963 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 23: wall 149, node 0.75 mm, deviation 1.37 mm)
-G0 X24.9839 Y112.6517 A-30.000
+(cut 23: wall 149, node 0.67 mm, deviation 1.34 mm)
+G0 X25.0216 Y112.7168 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 24: wall 230, node 0.75 mm, deviation 1.37 mm)
-G0 X24.9839 Y129.9722 A-30.000
+(cut 24: wall 230, node 0.67 mm, deviation 1.34 mm)
+G0 X25.0216 Y130.0373 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 25: wall 311, node 0.75 mm, deviation 1.37 mm)
-G0 X24.9839 Y147.2927 A-30.000
-G1 Z-42.000 A-30.000 F90000
-G0 Z5.000 A-30.000
-(cut 26: wall 229, node 0.75 mm, deviation 1.38 mm)
-G0 X24.9840 Y73.9507 A30.000
+(cut 25: wall 229, node 0.67 mm, deviation 1.34 mm)
+G0 X25.0216 Y73.8856 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 27: wall 310, node 0.75 mm, deviation 1.38 mm)
-G0 X24.9840 Y91.2712 A30.000
+(cut 26: wall 310, node 0.67 mm, deviation 1.34 mm)
+G0 X25.0216 Y91.2061 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 28: wall 391, node 0.75 mm, deviation 1.38 mm)
-G0 X24.9840 Y108.5917 A30.000
+(cut 27: wall 391, node 0.67 mm, deviation 1.34 mm)
+G0 X25.0216 Y108.5266 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 29: wall 433, node 0.75 mm, deviation 3.63 mm)
-G0 X35.7339 Y124.6134 A30.000
+(cut 28: wall 433, node 0.67 mm, deviation 3.70 mm)
+G0 X35.6963 Y124.6785 A30.000
 G1 Z-42.000 A30.000 F90000
 G0 Z5.000 A30.000
-(cut 30: wall 436, node 0.75 mm, deviation 3.61 mm)
-G0 X65.7339 Y124.6134 A30.000
-G1 Z-42.000 A30.000 F90000
-G0 Z5.000 A30.000
-(cut 31: wall 439, node 0.75 mm, deviation 3.61 mm)
-G0 X95.7339 Y124.6134 A30.000
-G1 Z-42.000 A30.000 F90000
-G0 Z5.000 A30.000
-(cut 32: wall 442, node 0.75 mm, deviation 3.61 mm)
-G0 X125.7339 Y124.6134 A30.000
-G1 Z-42.000 A30.000 F90000
-G0 Z5.000 A30.000
-(cut 33: wall 401, node 0.75 mm, deviation 3.61 mm)
-G0 X114.9839 Y164.6132 A-30.000
+(cut 29: wall 311, node 0.67 mm, deviation 1.34 mm)
+G0 X25.0216 Y147.3578 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 34: wall 398, node 0.75 mm, deviation 3.61 mm)
-G0 X84.9839 Y164.6132 A-30.000
+(cut 30: wall 395, node 0.72 mm, deviation 3.64 mm)
+G0 X54.9966 Y164.6350 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
-(cut 35: wall 395, node 0.75 mm, deviation 3.61 mm)
-G0 X54.9839 Y164.6132 A-30.000
+(cut 31: wall 436, node 0.72 mm, deviation 3.64 mm)
+G0 X65.7213 Y124.6352 A30.000
+G1 Z-42.000 A30.000 F90000
+G0 Z5.000 A30.000
+(cut 32: wall 398, node 0.72 mm, deviation 3.64 mm)
+G0 X84.9966 Y164.6350 A-30.000
 G1 Z-42.000 A-30.000 F90000
 G0 Z5.000 A-30.000
+(cut 33: wall 401, node 0.72 mm, deviation 3.64 mm)
+G0 X114.9966 Y164.6350 A-30.000
+G1 Z-42.000 A-30.000 F90000
+G0 Z5.000 A-30.000
+(cut 34: wall 439, node 0.72 mm, deviation 3.64 mm)
+G0 X95.7213 Y124.6352 A30.000
+G1 Z-42.000 A30.000 F90000
+G0 Z5.000 A30.000
+(cut 35: wall 442, node 0.72 mm, deviation 3.64 mm)
+G0 X125.7213 Y124.6352 A30.000
+G1 Z-42.000 A30.000 F90000
+G0 Z5.000 A30.000
 M2

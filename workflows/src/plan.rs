@@ -111,6 +111,10 @@ pub struct PlanReport {
     pub double_walls_cut: usize,
     pub max_deviation_mm: f64,
     pub evaluations: usize,
+    /// How the placement search went (stages, placements, why it stopped).
+    pub search: Option<planner::plan::SearchRecord>,
+    /// The chance a job goes wrong under the error budget, in the planner's closed form.
+    pub job_risk_closed_form: f64,
     pub seconds: f64,
     /// The machine twin's estimate for the written program, s.
     pub cycle_time_s: Option<f64>,
@@ -197,6 +201,8 @@ pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
         double_walls_cut: plan.cuts.iter().filter(|c| c.double).count(),
         max_deviation_mm: plan.as_cut.max_deviation_mm,
         evaluations: plan.evaluations,
+        search: plan.search.clone(),
+        job_risk_closed_form: plan.job_risk(),
         seconds,
         cycle_time_s,
         written,
@@ -225,7 +231,37 @@ impl std::fmt::Display for PlanReport {
             self.order.rotation_deg
         );
         if let Some(o) = &self.objective {
-            let _ = writeln!(t, "  objective: {} problems, {} double walls, max deviation {:.2} mm, mean node error {:.3} mm, material {:.3} m²", o.problem_points, o.double_walls_cut, o.max_deviation_mm, o.mean_node_error_mm, o.material_mm2 * 1e-6);
+            let _ = writeln!(t, "  objective, in order: {} problem point(s) besides double walls, {} double-wall cut(s), largest deviation {:.2} mm, mean node distance off the budget's nearest {:.3} mm, material {:.3} m²", o.problem_points, o.double_walls_cut, o.max_deviation_mm, o.mean_node_error_mm, o.material_mm2 * 1e-6);
+        }
+        let _ = writeln!(
+            t,
+            "  error budget: a job goes wrong in {:.2} % (closed form; at most {:.1} % planned, {:.1} % allowed; `validate --plan` checks it)",
+            100.0 * self.job_risk_closed_form,
+            100.0 * plan.settings.budget.planning_share * plan.settings.budget.max_job_risk,
+            100.0 * plan.settings.budget.max_job_risk
+        );
+        if let Some(s) = &self.search {
+            let stages: Vec<String> = s
+                .stages
+                .iter()
+                .map(|g| {
+                    format!(
+                        "{} {}{} → {}",
+                        g.stage,
+                        g.evaluated,
+                        if g.given_up > 0 {
+                            format!(" ({} given up early)", g.given_up)
+                        } else {
+                            String::new()
+                        },
+                        match (g.best_problem_points, g.best_double_walls_cut) {
+                            (Some(p), Some(d)) => format!("{p} + {d} double"),
+                            _ => "nothing fits".into(),
+                        }
+                    )
+                })
+                .collect();
+            let _ = writeln!(t, "  search: {}; stopped: {}", stages.join(", "), s.stopped);
         }
         // Double walls no placement avoids are listed briefly; every other problem in full.
         let doubles: Vec<_> = self
@@ -244,7 +280,18 @@ impl std::fmt::Display for PlanReport {
             } else {
                 String::new()
             };
-            let _ = writeln!(t, "  problem: {} cut(s) on double walls no placement avoids (walls {}{more}; see the plan's \"problems\")", doubles.len(), walls.join(", "));
+            let searched = self.search.as_ref().map_or(String::new(), |s| {
+                format!(
+                    "; none found avoiding them in {} placements{}",
+                    s.evaluated,
+                    if s.whole_block {
+                        " from the corner and over the whole block"
+                    } else {
+                        " from the block's corner"
+                    }
+                )
+            });
+            let _ = writeln!(t, "  problem: {} cut(s) on double walls (walls {}{more}{searched}; see the plan's \"problems\")", doubles.len(), walls.join(", "));
         }
         for p in self
             .problems

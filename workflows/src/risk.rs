@@ -1,17 +1,18 @@
 //! `validate --plan`: what one plan meets on the real block, before cutting it. A Monte
-//! Carlo over the scan's error (each node moved by the accuracy the scan measured, its
-//! walls with it), the machine's positioning and angle error (the plan's settings, taken
-//! as bounds kept 95 % of the time: a normal error of half that deviation) and
-//! the knife's width tolerance: per cut, the chance that it lands within the node
-//! clearance of a node, misses its wall (and so fails to sever it), or touches a
-//! neighbour; the chance that a wall the scan missed crosses the part's outline; and a
-//! go / no-go verdict against thresholds.
+//! Carlo over the error budget of [`planner::budget`] — the one the planner chose the cuts
+//! under, with the same meaning of every figure: the scan's node error (each node moved,
+//! its walls with it), the machine's positioning and angle error and the knife's width
+//! tolerance. Per cut, the chance that it lands within the node clearance of a node,
+//! misses its wall (and so fails to sever it), or touches a neighbour; the chance that a
+//! wall the scan missed crosses the part's outline; the closed-form figures the planner
+//! computed beside them; and a go / no-go verdict against the budget's limits.
 
 use crate::error::{load_block, refuse};
 use crate::progress::{Progress, Step};
 use crate::{Error, Result};
 use planner::plan::Plan;
 use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
 use scenes::geom::{point_segment_distance, segment_intersection, Vec2};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -25,17 +26,18 @@ pub struct PlanRiskRequest {
     pub block: PathBuf,
     pub trials: usize,
     pub seed: u64,
-    /// The scan's node error, mm (standard deviation per axis; `scan --report` measures
-    /// it: node error RMS 0.0102 mm on the twin camera).
-    pub node_error_mm: f64,
+    /// The scan's node error RMS, mm (as `scan --report` prints it); by default the plan's
+    /// `budget.scan_node_rms_mm`.
+    pub node_error_mm: Option<f64>,
     /// The share of walls the scan misses (1 − recall).
     pub wall_miss_rate: f64,
-    /// The knife's width tolerance, ± mm (uniform).
-    pub knife_width_tolerance_mm: f64,
-    /// Go only when no cut's risk is above this …
-    pub max_cut_risk: f64,
-    /// … and the chance that any cut goes wrong is below this.
-    pub max_job_risk: f64,
+    /// The knife's width tolerance, ± mm (uniform); by default the plan's.
+    pub knife_width_tolerance_mm: Option<f64>,
+    /// Go only when no cut's risk is above this (by default the plan's
+    /// `budget.max_cut_risk`) …
+    pub max_cut_risk: Option<f64>,
+    /// … and the chance that any cut goes wrong is below this (`budget.max_job_risk`).
+    pub max_job_risk: Option<f64>,
     /// The plan drawn with its cuts at risk ringed (.svg or .png).
     pub picture: Option<PathBuf>,
 }
@@ -47,11 +49,11 @@ impl Default for PlanRiskRequest {
             block: PathBuf::from("scanned.json"),
             trials: 200,
             seed: 1,
-            node_error_mm: 0.0102,
+            node_error_mm: None,
             wall_miss_rate: 0.0,
-            knife_width_tolerance_mm: 0.05,
-            max_cut_risk: 0.01,
-            max_job_risk: 0.05,
+            knife_width_tolerance_mm: None,
+            max_cut_risk: None,
+            max_job_risk: None,
             picture: None,
         }
     }
@@ -73,6 +75,10 @@ pub struct CutRisk {
     pub touches_neighbour: f64,
     /// Chance of any of them.
     pub any: f64,
+    /// The planner's closed form of the node-zone chance ([`planner::budget`]).
+    pub node_zone_closed_form: f64,
+    /// The planner's closed form of the touch chance.
+    pub touch_closed_form: f64,
 }
 
 /// The verdict and the cuts at risk.
@@ -82,6 +88,13 @@ pub struct PlanRiskReport {
     pub cuts: usize,
     /// Chance that at least one cut goes wrong in a job.
     pub job_risk: f64,
+    /// Its 95 % interval (Wilson) from the trials.
+    pub job_risk_interval: (f64, f64),
+    /// The same chance in the planner's closed form: 1 − Π (1 − node zone − touch).
+    pub job_risk_closed_form: f64,
+    /// The limits the verdict used.
+    pub max_cut_risk: f64,
+    pub max_job_risk: f64,
     /// Chance that a wall the scan missed crosses the part's outline (the plan then has
     /// no cut for it).
     pub missed_wall_risk: f64,
@@ -94,12 +107,18 @@ pub struct PlanRiskReport {
 }
 
 fn gauss(rng: &mut impl Rng) -> f64 {
-    // Box–Muller: the polar form is not needed at these counts.
-    let (u1, u2): (f64, f64) = (
-        rng.random_range(f64::EPSILON..1.0),
-        rng.random_range(0.0..1.0),
-    );
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    StandardNormal.sample(rng)
+}
+
+/// The 95 % Wilson interval of `k` successes in `n` trials.
+pub fn wilson(k: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let (n, p, z) = (n as f64, k as f64 / n as f64, planner::budget::Z95);
+    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / (1.0 + z * z / n);
+    ((centre - half).max(0.0), (centre + half).min(1.0))
 }
 
 /// Runs the Monte Carlo.
@@ -108,21 +127,37 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         refuse!("--trials 0: give at least one trial");
     }
     for (name, v) in [
-        ("node error", r.node_error_mm),
-        ("wall miss rate", r.wall_miss_rate),
-        ("knife width tolerance", r.knife_width_tolerance_mm),
+        ("--node-error", r.node_error_mm),
+        ("--miss-rate", Some(r.wall_miss_rate)),
+        ("--width-tolerance", r.knife_width_tolerance_mm),
     ] {
-        if !(v.is_finite() && v >= 0.0) {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
             refuse!("{name} {v}: must be zero or positive");
+        }
+    }
+    for (name, v) in [
+        ("--max-cut-risk", r.max_cut_risk),
+        ("--max-job-risk", r.max_job_risk),
+    ] {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0 && *v <= 1.0)) {
+            refuse!("{name} {v}: must be a share above 0 and at most 1");
         }
     }
     let block = load_block(&r.block)?;
     let plan = Plan::load(&r.plan)?;
     crate::score::check_plan_on_block(&plan, &r.plan, &block, &r.block)?;
     let cut_settings = &plan.settings.cut;
+    let mut budget = plan.settings.budget.clone();
+    budget.scan_node_rms_mm = r.node_error_mm.unwrap_or(budget.scan_node_rms_mm);
+    budget.knife_width_tolerance_mm = r
+        .knife_width_tolerance_mm
+        .unwrap_or(budget.knife_width_tolerance_mm);
+    budget.max_cut_risk = r.max_cut_risk.unwrap_or(budget.max_cut_risk);
+    budget.max_job_risk = r.max_job_risk.unwrap_or(budget.max_job_risk);
+    let model = planner::budget::ErrorModel::new(cut_settings, &budget);
     let index = scenes::index::WallIndex::new(&block);
     // The walls near each cut (unperturbed, with room for every error).
-    let reach = 0.5 * cut_settings.knife_width_mm + r.knife_width_tolerance_mm + 1.0;
+    let reach = 0.5 * cut_settings.knife_width_mm + model.width_tolerance_mm + 1.0;
     let near: Vec<Vec<usize>> = plan
         .cuts
         .iter()
@@ -149,7 +184,7 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
             });
         }
         let moved: Vec<Vec2> = (0..block.nodes.len())
-            .map(|_| Vec2::new(gauss(&mut rng), gauss(&mut rng)) * r.node_error_mm)
+            .map(|_| Vec2::new(gauss(&mut rng), gauss(&mut rng)) * model.node_sigma_mm)
             .collect();
         // A wall's points move with its nodes, by arc length between them.
         let wall_at = |w: usize| -> Vec<Vec2> {
@@ -165,10 +200,9 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         let mut wrong = false;
         for (k, c) in plan.cuts.iter().enumerate() {
             let at = Vec2::new(c.x_mm, c.y_mm)
-                + Vec2::new(gauss(&mut rng), gauss(&mut rng)) * cut_settings.positioning_error_mm;
-            let angle = c.knife_deg.to_radians()
-                + gauss(&mut rng) * cut_settings.angle_error_deg.to_radians();
-            let width = knife.width_mm + rng.random_range(-1.0..=1.0) * r.knife_width_tolerance_mm;
+                + Vec2::new(gauss(&mut rng), gauss(&mut rng)) * model.position_sigma_mm;
+            let angle = c.knife_deg.to_radians() + gauss(&mut rng) * model.angle_sigma_rad;
+            let width = knife.width_mm + rng.random_range(-1.0..=1.0) * model.width_tolerance_mm;
             let blade = scenes::machine::Knife {
                 width_mm: width.max(0.01),
                 thickness_mm: knife.thickness_mm,
@@ -227,23 +261,26 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
             misses_wall: k[1] as f64 / n,
             touches_neighbour: k[2] as f64 / n,
             any: k[3] as f64 / n,
+            node_zone_closed_form: c.node_zone_risk,
+            touch_closed_form: c.touch_risk,
         })
         .collect();
+    let job_risk_closed_form = plan.job_risk();
     at_risk.sort_by(|a, b| b.any.total_cmp(&a.any).then(a.cut.cmp(&b.cut)));
     let crossing_walls = index.walls_crossed_by_rings(&plan.as_cut.outlines).len();
     let missed_wall_risk = 1.0 - (1.0 - r.wall_miss_rate).powi(crossing_walls as i32);
     let job_risk = jobs_wrong as f64 / n;
     let worst_cut = at_risk.first().map_or(0.0, |c| c.any);
-    let go = worst_cut <= r.max_cut_risk
-        && job_risk <= r.max_job_risk
-        && missed_wall_risk <= r.max_job_risk;
+    let (max_cut_risk, max_job_risk) = (budget.max_cut_risk, budget.max_job_risk);
+    let go =
+        worst_cut <= max_cut_risk && job_risk <= max_job_risk && missed_wall_risk <= max_job_risk;
     let verdict = format!(
         "{}: the riskiest cut goes wrong in {:.1} % of trials (at most {:.1} %), a job in {:.1} % (at most {:.1} %), a missed wall crosses the outline in {:.1} %",
         if go { "go" } else { "no-go" },
         100.0 * worst_cut,
-        100.0 * r.max_cut_risk,
+        100.0 * max_cut_risk,
         100.0 * job_risk,
-        100.0 * r.max_job_risk,
+        100.0 * max_job_risk,
         100.0 * missed_wall_risk
     );
     if let Some(path) = &r.picture {
@@ -253,7 +290,7 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         render::plan_layer(&mut pic, &plan);
         let mut svg = String::new();
         let mut extent = Vec::new();
-        for c in at_risk.iter().filter(|c| c.any > r.max_cut_risk) {
+        for c in at_risk.iter().filter(|c| c.any > max_cut_risk) {
             svg += &format!(
                 "<circle cx=\"{:.3}\" cy=\"{:.3}\" r=\"{:.2}\" fill=\"none\" stroke=\"#ff7f00\" stroke-width=\"1.5\"/>\n",
                 c.x_mm,
@@ -270,6 +307,10 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         trials: r.trials,
         cuts: plan.cuts.len(),
         job_risk,
+        job_risk_interval: wilson(jobs_wrong, r.trials),
+        job_risk_closed_form,
+        max_cut_risk,
+        max_job_risk,
         missed_wall_risk,
         go,
         verdict,
@@ -284,6 +325,14 @@ impl std::fmt::Display for PlanRiskReport {
             f,
             "{} cuts over {} trials — {}",
             self.cuts, self.trials, self.verdict
+        )?;
+        writeln!(
+            f,
+            "  job risk {:.1} % (95 % interval {:.1}–{:.1} %); the planner's closed form {:.2} %",
+            100.0 * self.job_risk,
+            100.0 * self.job_risk_interval.0,
+            100.0 * self.job_risk_interval.1,
+            100.0 * self.job_risk_closed_form
         )?;
         for c in self.at_risk.iter().take(10) {
             writeln!(

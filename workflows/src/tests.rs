@@ -69,7 +69,15 @@ fn plan_score_and_simulate_compose_without_the_cli() {
         &quiet,
     )
     .expect("score");
-    assert_eq!(s.simulated, s.cuts, "{s}");
+    // Every cut simulated, but the second plunge on a wall cut at both ends, which meets
+    // its wall severed by the first (and says so).
+    let severed_before = s
+        .failed
+        .iter()
+        .filter(|(_, why)| why.contains("was severed by cut"))
+        .count();
+    assert_eq!(s.simulated + severed_before, s.cuts, "{s}");
+    assert_eq!(s.failed.len(), severed_before, "{s}");
     assert!(s.mean_damage > 0.0 && s.mean_damage.is_finite(), "{s}");
     // A planned part's cuts bend no wall past yield and open no bond.
     assert!(
@@ -77,7 +85,7 @@ fn plan_score_and_simulate_compose_without_the_cli() {
         "{s}"
     );
     let damage = crate::score::read_damage(&dir.join("scores.csv")).expect("csv");
-    assert_eq!(damage.len(), s.cuts);
+    assert_eq!(damage.len(), s.simulated);
     let sim = simulate(
         &SimulateRequest {
             gcode,
@@ -461,8 +469,8 @@ fn a_plan_without_errors_is_a_go_and_a_coarse_scan_makes_it_a_no_go() {
         plan: plan_file,
         block,
         trials: 20,
-        node_error_mm: 0.0,
-        knife_width_tolerance_mm: 0.0,
+        node_error_mm: Some(0.0),
+        knife_width_tolerance_mm: Some(0.0),
         ..Default::default()
     };
     let r = plan_risk(&exact, &quiet).expect("risk");
@@ -470,7 +478,7 @@ fn a_plan_without_errors_is_a_go_and_a_coarse_scan_makes_it_a_no_go() {
     // A scan ten times coarser than a cut's distance from its node: cuts land in the node
     // zone, and the same seed gives the same answer.
     let coarse = PlanRiskRequest {
-        node_error_mm: 0.5,
+        node_error_mm: Some(0.5),
         ..exact
     };
     let r = plan_risk(&coarse, &quiet).expect("risk");
@@ -789,4 +797,96 @@ fn a_scan_on_a_held_link_carries_the_camera_on_that_machine() {
     );
     let cli = scan(&request, &quiet).expect("scan");
     assert_eq!(cli.moved_by, "the machine twin");
+}
+
+/// One error budget, three readings: the planner's closed form of each cut's node-zone
+/// chance is the Monte Carlo's within its sampling error, on cuts moved toward their nodes
+/// to where the chance is large enough to measure; the plan the planner made passes the
+/// rule checker, and the moved cuts it did not flag are named by it.
+#[test]
+fn the_planner_the_checker_and_the_monte_carlo_read_one_error_budget() {
+    use crate::risk::{plan_risk, PlanRiskRequest};
+    let dir = scratch("budget");
+    let quiet = Quiet::default();
+    let (block_file, plan_file, _) = planned(&dir);
+    let block = scenes::Block::load(&block_file).expect("block");
+    let plan = planner::plan::Plan::load(&plan_file).expect("plan");
+    let settings = planner::Settings::from(&plan.settings);
+    assert!(
+        crate::validate::check_rules(&block, &plan, &settings).is_empty()
+            && crate::validate::check_budget(&block, &plan, &settings).is_empty(),
+        "the planner's own plan breaks a rule"
+    );
+    // Every cut the planner left unflagged is within the budget's share.
+    let limits = settings.error_model().limits(plan.cuts.len());
+    for c in plan.cuts.iter().filter(|c| c.problems.is_empty()) {
+        assert!(
+            c.node_zone_risk <= limits.node_zone_risk * 1.001 && c.touch_risk <= limits.touch_risk * 1.001,
+            "cut on wall {} risks {} / {} over the limits {limits:?}",
+            c.wall,
+            c.node_zone_risk,
+            c.touch_risk
+        );
+    }
+    // Move twelve square cuts on straight single walls along their walls to 0.50–0.61 mm from their
+    // nearer node: chances from 50 % down to a few per cent.
+    let model = settings.error_model();
+    let mut moved = plan.clone();
+    let mut picked = Vec::new();
+    for (k, c) in moved.cuts.iter_mut().enumerate() {
+        if picked.len() == 12 || c.double || c.angle_offset_deg > 0.01 || c.relocated {
+            continue;
+        }
+        let w = &block.walls[c.wall];
+        if w.length_mm() < 4.0 {
+            continue;
+        }
+        let (a, b) = (block.nodes[w.a], block.nodes[w.b]);
+        let at = scenes::geom::Vec2::new(c.x_mm, c.y_mm);
+        // Along the wall, from its nearer end, the knife square to it there.
+        let d = 0.50 + 0.01 * picked.len() as f64;
+        let s = if at.dist(a) < at.dist(b) { d } else { w.length_mm() - d };
+        let (p, tangent) = planner::cuts::point_at(&w.points, s);
+        c.x_mm = p.x;
+        c.y_mm = p.y;
+        c.knife_deg = tangent.perp().angle().to_degrees().rem_euclid(180.0);
+        c.node_zone_risk = model.node_zone_risk(&[p.dist(a), p.dist(b)], 0.0);
+        picked.push(k);
+    }
+    assert_eq!(picked.len(), 12, "twelve single walls with square cuts");
+    let broken = crate::validate::check_budget(&block, &moved, &settings);
+    let zone_named = broken
+        .iter()
+        .filter(|m| m.contains("error budget"))
+        .count();
+    assert_eq!(zone_named, 12, "{broken:?}");
+    let moved_file = dir.join("moved.json");
+    moved.save(&moved_file).expect("save");
+    let trials = 3000;
+    let r = plan_risk(
+        &PlanRiskRequest {
+            plan: moved_file,
+            block: block_file,
+            trials,
+            seed: 7,
+            ..Default::default()
+        },
+        &quiet,
+    )
+    .expect("risk");
+    for &k in &picked {
+        let c = &moved.cuts[k];
+        let mc = r
+            .at_risk
+            .iter()
+            .find(|x| x.cut == k + 1)
+            .map_or(0.0, |x| x.node_zone);
+        let p = c.node_zone_risk;
+        let sampling = (p * (1.0 - p) / trials as f64).sqrt();
+        assert!(
+            (mc - p).abs() <= 4.0 * sampling + 0.005,
+            "cut {}: Monte Carlo {mc:.4}, closed form {p:.4} (σ {sampling:.4})",
+            k + 1
+        );
+    }
 }

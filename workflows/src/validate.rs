@@ -575,6 +575,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
     row.min_node_distance_mm = nd.iter().copied().fold(f64::INFINITY, f64::min);
     row.mean_node_distance_mm = nd.iter().sum::<f64>() / nd.len().max(1) as f64;
     row.violations = check_rules(&block, &plan, s.settings);
+    row.violations.extend(check_budget(map, &plan, s.settings));
     // Physics: every cut in cutting order on the fast model.
     let scorer = PhysicsScorer::new(&block, s.settings.knife());
     let plunges: Vec<PlungeAt> = plan.cuts.iter().map(PlungeAt::from).collect();
@@ -747,6 +748,66 @@ pub fn check_rules(block: &Block, plan: &Plan, settings: &planner::Settings) -> 
         }
     }
     out
+}
+
+/// The error budget's rule, checked on `map`, the block map the plan was made on (the
+/// budget already holds the scan's error, so it is not checked again on the truth): every
+/// cut not flagged as a node-zone risk lands within the node clearance no more often than
+/// the job's share allows, by the closed form of [`planner::budget`] — the definition the
+/// planner chose the cuts under — from this map's geometry (the cut point's distances to
+/// its wall's ends, the knife's turn from square to the wall there). Returns what is broken.
+pub fn check_budget(map: &Block, plan: &Plan, settings: &planner::Settings) -> Vec<String> {
+    let model = settings.error_model();
+    let limits = model.limits(plan.cuts.len());
+    let clearance = settings.cut.node_clearance_mm;
+    let mut out = Vec::new();
+    for (i, cut) in plan.cuts.iter().enumerate() {
+        let flagged = cut.problems.iter().any(|p| {
+            matches!(
+                ProblemReason::from(*p),
+                ProblemReason::NodeZone | ProblemReason::NodeZoneRisk
+            )
+        });
+        let Some(wall) = map.walls.get(cut.wall) else {
+            out.push(format!(
+                "cut {}: wall {} is not in this map ({} walls): not the map the plan was made on",
+                i + 1,
+                cut.wall,
+                map.walls.len()
+            ));
+            continue;
+        };
+        if flagged {
+            continue;
+        }
+        let at = Vec2::new(cut.x_mm, cut.y_mm);
+        let square = tangent_near(&wall.points, at).perp().angle();
+        let turn = (cut.knife_deg.to_radians() - square).rem_euclid(std::f64::consts::PI);
+        let turn = turn.min(std::f64::consts::PI - turn);
+        let ends = [at.dist(map.nodes[wall.a]), at.dist(map.nodes[wall.b])];
+        let risk = model.node_zone_risk(&ends, turn);
+        if risk > limits.node_zone_risk * 1.01 + 1e-12 {
+            out.push(format!(
+                "cut {}: lands within {clearance} mm of a node in {:.3} % of jobs under the error budget (each cut may take {:.4} %), unflagged",
+                i + 1,
+                100.0 * risk,
+                100.0 * limits.node_zone_risk
+            ));
+        }
+    }
+    out
+}
+
+/// The direction of the polyline `points` at its segment nearest to `p`.
+fn tangent_near(points: &[Vec2], p: Vec2) -> Vec2 {
+    let mut best = (f64::INFINITY, Vec2::new(1.0, 0.0));
+    for s in points.windows(2) {
+        let d = point_segment_distance(p, s[0], s[1]).0;
+        if d < best.0 && s[0].dist(s[1]) > 0.0 {
+            best = (d, (s[1] - s[0]).normalized());
+        }
+    }
+    best.1
 }
 
 /// Whether the part came free after the twin's plunges, by plain geometry and a
