@@ -981,10 +981,24 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).expect("json");
     let cuts = v["cuts"].as_u64().expect("cuts");
-    assert_eq!(v["simulated"].as_u64(), Some(cuts));
+    // Every cut simulated but the second plunge on a wall cut at both ends, which meets
+    // its wall severed by the first and says so.
+    let failed = v["failed"].as_array().expect("failed");
+    assert!(
+        failed.iter().all(|f| f[1]
+            .as_str()
+            .is_some_and(|w| w.contains("was severed by cut"))),
+        "{failed:?}"
+    );
+    let simulated = v["simulated"].as_u64().expect("simulated");
+    assert_eq!(simulated + failed.len() as u64, cuts);
     assert!(v["worst"].as_array().expect("worst").len() <= 3);
     let rows = std::fs::read_to_string(&csv).expect("csv").lines().count();
-    assert_eq!(rows as u64, cuts + 1, "a header and a row per cut");
+    assert_eq!(
+        rows as u64,
+        simulated + 1,
+        "a header and a row per simulated cut"
+    );
     // A picture of one plunge; a cut the plan does not have is named.
     let pic = dir.join("plunge.svg");
     let picture = |cut: &str| {
@@ -1046,7 +1060,7 @@ fn score_and_compress_commands_report_and_refuse_bad_input() {
     assert_eq!(code, 0, "{err}");
     let sim: serde_json::Value = serde_json::from_str(&out).expect("json");
     let ph = &sim["physics"];
-    assert_eq!(ph["walls_simulated"].as_u64(), Some(cuts), "{ph}");
+    assert_eq!(ph["walls_simulated"].as_u64(), Some(simulated), "{ph}");
     let (m1, m2) = (
         ph["mean_damage"].as_f64().expect("mean"),
         v["mean_damage"].as_f64().expect("mean"),

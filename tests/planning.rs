@@ -103,8 +103,7 @@ fn broken_promise(block: &Block, plan: &Plan) -> Option<String> {
         // (a turned knife needs more; this is what any cut needs).
         let risk_flagged = c
             .problems
-            .iter()
-            .any(|k| *k == planner::cuts::ProblemKind::NodeZoneRisk);
+            .contains(&planner::cuts::ProblemKind::NodeZoneRisk);
         let w = &block.walls[c.wall];
         let own = block.nodes[w.a].dist(p).min(block.nodes[w.b].dist(p));
         if !risk_flagged && own < limits.min_node_distance_mm - 1e-6 {
@@ -746,17 +745,25 @@ fn plans_without_hard_problems_are_a_go_in_the_monte_carlo() {
     let (mut plans, mut clean) = (0, 0);
     let mut report = Vec::new();
     for (name, preset, (w, h), scale, seed) in cases {
-        let block = generate(&preset.params(), w, h, seed).expect("generate").block;
+        let block = generate(&preset.params(), w, h, seed)
+            .expect("generate")
+            .block;
         let pattern = scenes::shapes::builtin(&name)
             .expect("shape")
             .transformed(|q| q * scale);
         let plan = planner::plan(&block, &pattern, &s, &sc).expect("plan");
         let o = plan.objective.clone().expect("objective");
         if o.problem_points > 0 {
-            report.push(format!("{name} {preset} {seed} ×{scale}: {} hard problem(s), not checked", o.problem_points));
+            report.push(format!(
+                "{name} {preset} {seed} ×{scale}: {} hard problem(s), not checked",
+                o.problem_points
+            ));
             continue;
         }
-        let (bf, pf) = (dir.join(format!("b{plans}.json")), dir.join(format!("p{plans}.json")));
+        let (bf, pf) = (
+            dir.join(format!("b{plans}.json")),
+            dir.join(format!("p{plans}.json")),
+        );
         block.save(&bf).expect("save block");
         plan.save(&pf).expect("save plan");
         let r = plan_risk(
@@ -780,7 +787,10 @@ fn plans_without_hard_problems_are_a_go_in_the_monte_carlo() {
         );
     }
     eprintln!("{plans} plans checked, {clean} clean; {report:?}");
-    assert!(plans >= 20, "only {plans} plans without hard problems: {report:?}");
+    assert!(
+        plans >= 20,
+        "only {plans} plans without hard problems: {report:?}"
+    );
     assert!(clean >= 3, "only {clean} clean plans among {plans}");
 }
 
@@ -804,9 +814,11 @@ fn the_default_search_against_a_reference_twenty_times_longer() {
     let cases: Vec<(Preset, u64, String)> = match seeds {
         Some(n) => (1..=n)
             .flat_map(|seed| {
-                [Preset::Typical, Preset::Harsh].into_iter().flat_map(move |p| {
-                    scenes::shapes::names().map(move |s| (p, seed, s.to_string()))
-                })
+                [Preset::Typical, Preset::Harsh]
+                    .into_iter()
+                    .flat_map(move |p| {
+                        scenes::shapes::names().map(move |s| (p, seed, s.to_string()))
+                    })
             })
             .collect(),
         None => vec![
@@ -827,8 +839,9 @@ fn the_default_search_against_a_reference_twenty_times_longer() {
     let (mut total_default, mut total_reference, mut reached, mut clean_ref) = (0, 0, 0, 0);
     let mut times = Vec::new();
     let mut evaluations = (0usize, 0usize);
-    let mut rows: std::collections::BTreeMap<(String, String), (usize, usize, usize, usize, usize)> =
-        Default::default();
+    // Per (shape, preset): runs, clean (default, reference), problems (default, reference).
+    type Row = (usize, usize, usize, usize, usize);
+    let mut rows: std::collections::BTreeMap<(String, String), Row> = Default::default();
     for (preset, seed, shape) in &cases {
         let block = generate(&preset.params(), 1000.0, 800.0, *seed)
             .expect("generate")
@@ -855,9 +868,7 @@ fn the_default_search_against_a_reference_twenty_times_longer() {
         total_reference += cr;
         reached += usize::from(cd <= cr);
         clean_ref += usize::from(cr == 0);
-        let row = rows
-            .entry((shape.clone(), preset.to_string()))
-            .or_default();
+        let row = rows.entry((shape.clone(), preset.to_string())).or_default();
         row.0 += 1;
         row.1 += usize::from(cd == 0);
         row.2 += usize::from(cr == 0);

@@ -313,7 +313,8 @@ fn cut_at(
 /// How far over the job's share a cut's risks are (0 within it): ranks places that all
 /// break the budget.
 fn excess_risk(c: &Cut, limits: &CutLimits) -> f64 {
-    (c.risk.node_zone - limits.node_zone_risk).max(0.0) + (c.risk.touch - limits.touch_risk).max(0.0)
+    (c.risk.node_zone - limits.node_zone_risk).max(0.0)
+        + (c.risk.touch - limits.touch_risk).max(0.0)
 }
 
 /// Problems other than a double wall (which is reported but may stand).
@@ -380,7 +381,15 @@ pub fn choose(
     // Hard rules first (fewest problems, then the least risk over the budget), then the
     // scorer. `us` always holds the crossing.
     let place = |u: f64| {
-        let cut = cut_at(index, part, rules, r.wall, r.node_s + dir * u, r.contour, false);
+        let cut = cut_at(
+            index,
+            part,
+            rules,
+            r.wall,
+            r.node_s + dir * u,
+            r.contour,
+            false,
+        );
         (hard_problems(&cut), scorer.score(&cut.candidate), cut)
     };
     if thorough && scorer.resolution() > 0.0 {

@@ -208,7 +208,10 @@ fn ordered_cuts(
 fn problems_of(cuts: &[PlanCut], settings: &Settings, search: &plan::SearchRecord) -> Vec<Problem> {
     let limits = settings.error_model().limits(cuts.len());
     let searched = if search.stopped.starts_with("the time budget") {
-        format!("none found in {} placements before {}", search.evaluated, search.stopped)
+        format!(
+            "none found in {} placements before {}",
+            search.evaluated, search.stopped
+        )
     } else {
         format!(
             "none found in {} placements{}",

@@ -231,9 +231,7 @@ impl<'a> Search<'a> {
             // cuts are sorted by wall below, so the order changes nothing else.
             let walls = &self.index.block().walls;
             let aim = rules.limits.min_node_distance_mm;
-            required.sort_by_key(|r| {
-                !(walls[r.wall].double || (r.cross_s - r.node_s).abs() < aim)
-            });
+            required.sort_by_key(|r| !(walls[r.wall].double || (r.cross_s - r.node_s).abs() < aim));
         }
         let mut chosen: Vec<Cut> = Vec::with_capacity(required.len());
         let (mut hard, mut doubles) = (0usize, 0usize);
@@ -543,7 +541,8 @@ impl<'a> Search<'a> {
         }
         (1..=n)
             .map(|i| {
-                let (a, lo, hi) = ranges[(halton(i, 5) * ranges.len() as f64) as usize % ranges.len()];
+                let (a, lo, hi) =
+                    ranges[(halton(i, 5) * ranges.len() as f64) as usize % ranges.len()];
                 let t = Vec2::new(
                     lo.x + halton(i, 2) * (hi.x - lo.x),
                     lo.y + halton(i, 3) * (hi.y - lo.y),
@@ -570,11 +569,11 @@ impl<'a> Search<'a> {
         let mut stopped: Option<String> = None;
         let clean = |b: &Option<Scored>| b.as_ref().is_some_and(|b| b.0 .0 == 0 && b.0 .1 == 0);
         let stage = |name: &str,
-                         since: Instant,
-                         evaluated0: usize,
-                         given_up0: usize,
-                         best: &Option<Scored>,
-                         record: &mut SearchRecord| {
+                     since: Instant,
+                     evaluated0: usize,
+                     given_up0: usize,
+                     best: &Option<Scored>,
+                     record: &mut SearchRecord| {
             record.stages.push(StageRecord {
                 stage: name.into(),
                 given_up: self.given_up.load(Ordering::Relaxed) - given_up0,

@@ -259,7 +259,10 @@ impl Settings {
             ("search.time_budget_s", self.search.time_budget_s),
             ("machine.backing_depth_mm", m.backing_depth_mm),
             ("budget.scan_node_rms_mm", self.budget.scan_node_rms_mm),
-            ("budget.knife_width_tolerance_mm", self.budget.knife_width_tolerance_mm),
+            (
+                "budget.knife_width_tolerance_mm",
+                self.budget.knife_width_tolerance_mm,
+            ),
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {

@@ -821,7 +821,8 @@ fn the_planner_the_checker_and_the_monte_carlo_read_one_error_budget() {
     let limits = settings.error_model().limits(plan.cuts.len());
     for c in plan.cuts.iter().filter(|c| c.problems.is_empty()) {
         assert!(
-            c.node_zone_risk <= limits.node_zone_risk * 1.001 && c.touch_risk <= limits.touch_risk * 1.001,
+            c.node_zone_risk <= limits.node_zone_risk * 1.001
+                && c.touch_risk <= limits.touch_risk * 1.001,
             "cut on wall {} risks {} / {} over the limits {limits:?}",
             c.wall,
             c.node_zone_risk,
@@ -845,7 +846,11 @@ fn the_planner_the_checker_and_the_monte_carlo_read_one_error_budget() {
         let at = scenes::geom::Vec2::new(c.x_mm, c.y_mm);
         // Along the wall, from its nearer end, the knife square to it there.
         let d = 0.50 + 0.01 * picked.len() as f64;
-        let s = if at.dist(a) < at.dist(b) { d } else { w.length_mm() - d };
+        let s = if at.dist(a) < at.dist(b) {
+            d
+        } else {
+            w.length_mm() - d
+        };
         let (p, tangent) = planner::cuts::point_at(&w.points, s);
         c.x_mm = p.x;
         c.y_mm = p.y;
@@ -855,10 +860,7 @@ fn the_planner_the_checker_and_the_monte_carlo_read_one_error_budget() {
     }
     assert_eq!(picked.len(), 12, "twelve single walls with square cuts");
     let broken = crate::validate::check_budget(&block, &moved, &settings);
-    let zone_named = broken
-        .iter()
-        .filter(|m| m.contains("error budget"))
-        .count();
+    let zone_named = broken.iter().filter(|m| m.contains("error budget")).count();
     assert_eq!(zone_named, 12, "{broken:?}");
     let moved_file = dir.join("moved.json");
     moved.save(&moved_file).expect("save");
