@@ -22,6 +22,7 @@ fn quick() -> Settings {
     s.search.rotations = 1;
     s.search.shifts = 3;
     s.search.refine_rounds = 1;
+    s.search.refine_starts = 3;
     s.search.rotate = false;
     s.search.block_placements = 0;
     // Never cut short by the clock (the cases share the cores with other tests).
