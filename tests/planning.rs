@@ -780,7 +780,7 @@ fn plans_without_hard_problems_are_a_go_in_the_monte_carlo() {
         clean += usize::from(plan.problems.is_empty());
         assert!(r.go, "{name} {preset} seed {seed} ×{scale}: {r}");
         // The closed form inside the Monte Carlo's 95 % interval, widened by one trial.
-        let (lo, hi) = r.job_risk_interval;
+        let [lo, hi] = r.job_risk_interval;
         assert!(
             r.job_risk_closed_form >= lo - 0.005 && r.job_risk_closed_form <= hi + 0.005,
             "{name} {preset} seed {seed}: closed form {} outside {lo}..{hi}",

@@ -207,20 +207,16 @@ fn ordered_cuts(
 /// A problem point for every rule a cut breaks, with what it means.
 fn problems_of(cuts: &[PlanCut], settings: &Settings, search: &plan::SearchRecord) -> Vec<Problem> {
     let limits = settings.error_model().limits(cuts.len());
-    let searched = if search.stopped.starts_with("the time budget") {
+    let searched = if search.timed_out {
         format!(
             "none found in {} placements before {}",
             search.evaluated, search.stopped
         )
     } else {
         format!(
-            "none found in {} placements{}",
+            "none found in {} placements {}",
             search.evaluated,
-            if search.whole_block {
-                " (from the corner and over the whole block)"
-            } else {
-                " from the block's corner"
-            }
+            search.reach()
         )
     };
     let searched = &searched;

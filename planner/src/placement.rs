@@ -3,7 +3,8 @@
 //! 1. **corner**: the paper's heuristic rotations (the longest straight side along L, both
 //!    ways, and across it) and an even sweep, each from the block's lower-left corner over
 //!    one lattice period, and with the longest side on each clean straight edge;
-//! 2. **refine** around the three best: half a grid step, then a quarter; 2°, then 1°;
+//! 2. **refine** around the `search.refine_starts` best, each round halving the steps
+//!    (half a grid step and 2° first);
 //! 3. **block**, only when the corner leaves problems: placements over the whole block
 //!    (a Halton sequence over the rotations and every translation that fits), then the
 //!    best of them refined.
@@ -12,8 +13,9 @@
 //! double-wall cuts pass the best so far, and the cuts likely to be problems (double walls,
 //! too little room from the node) are chosen first.
 //!
-//! It stops at the first stage whose best is clean (0 problem points, 0 double-wall cuts;
-//! of clean placements the least material wins, which is the one nearest the corner), or
+//! It stops after the first stage (a search and its refinement) whose best is clean (0
+//! problem points, 0 double-wall cuts; of clean placements the least material wins, which
+//! is the one nearest the corner), or
 //! when the time budget (`search.time_budget_s`) is spent. Placements are evaluated in
 //! parallel in fixed batches, the bound that prunes updated between batches, so the result
 //! does not depend on the number of threads.
@@ -467,8 +469,9 @@ impl<'a> Search<'a> {
         true
     }
 
-    /// Refines around the `search.refine_starts` best of `pool`: translations by half a grid step, then a
-    /// quarter; the angle by 2°, then 1°. Returns whether it finished before `deadline`.
+    /// Refines around the `search.refine_starts` best of `pool`: translations by half a
+    /// grid step and the angle by 2°, each halved round by round. Returns whether it
+    /// finished before `deadline`.
     fn refine(
         &self,
         pool: &mut Vec<Scored>,
@@ -567,6 +570,7 @@ impl<'a> Search<'a> {
         let mut pool: Vec<Scored> = Vec::new();
         let mut record = SearchRecord::default();
         let mut stopped: Option<String> = None;
+        let out_of_time = || Some(format!("the time budget of {} s", cfg.time_budget_s));
         let clean = |b: &Option<Scored>| b.as_ref().is_some_and(|b| b.0 .0 == 0 && b.0 .1 == 0);
         let stage = |name: &str,
                      since: Instant,
@@ -619,14 +623,14 @@ impl<'a> Search<'a> {
             }
         }
         if !self.probe_all(&corner, &mut best, &mut pool, deadline, 0) {
-            stopped = Some(format!("the time budget of {} s", cfg.time_budget_s));
+            stopped = out_of_time();
         }
         stage("corner", since, e0, s0, &best, &mut record);
 
         if stopped.is_none() && !pool.is_empty() {
             let (since, (e0, s0)) = (Instant::now(), counts());
             if !self.refine(&mut pool, &mut best, grid_step, deadline) {
-                stopped = Some(format!("the time budget of {} s", cfg.time_budget_s));
+                stopped = out_of_time();
             }
             stage("corner refine", since, e0, s0, &best, &mut record);
         }
@@ -652,17 +656,18 @@ impl<'a> Search<'a> {
                 deadline,
                 cfg.block_slack,
             ) {
-                stopped = Some(format!("the time budget of {} s", cfg.time_budget_s));
+                stopped = out_of_time();
             }
             stage("block", since, e0, s0, &best, &mut record);
             if stopped.is_none() && !clean(&best) && !block_pool.is_empty() {
                 let (since, (e0, s0)) = (Instant::now(), counts());
                 if !self.refine(&mut block_pool, &mut best, grid_step, deadline) {
-                    stopped = Some(format!("the time budget of {} s", cfg.time_budget_s));
+                    stopped = out_of_time();
                 }
                 stage("block refine", since, e0, s0, &best, &mut record);
             }
         }
+        record.timed_out = stopped.is_some();
         record.stopped = stopped.unwrap_or_else(|| {
             if clean(&best) {
                 "a clean placement was found".into()
@@ -670,19 +675,13 @@ impl<'a> Search<'a> {
                 "every stage was searched".into()
             }
         });
-        let Some(b) = best else {
-            record.seconds = started.elapsed().as_secs_f64();
-            record.evaluated = self.evaluations.load(Ordering::Relaxed);
-            record.given_up = self.given_up.load(Ordering::Relaxed);
-            return (None, record);
-        };
         // The final placement, thoroughly; the budget shared over the cuts it really has.
-        let mut e = self.evaluate(b.1, b.2, true, None, None);
+        let mut e = best.and_then(|b| self.evaluate(b.1, b.2, true, None, None).map(|e| (b, e)));
         for _ in 0..3 {
             match &e {
-                Some(x) if x.cuts.len() > x.job_cuts => {
-                    let n = x.cuts.len();
-                    e = self.evaluate(b.1, b.2, true, None, Some(n));
+                Some((b, x)) if x.cuts.len() > x.job_cuts => {
+                    let (b, n) = (*b, x.cuts.len());
+                    e = self.evaluate(b.1, b.2, true, None, Some(n)).map(|e| (b, e));
                 }
                 _ => break,
             }
@@ -690,6 +689,6 @@ impl<'a> Search<'a> {
         record.seconds = started.elapsed().as_secs_f64();
         record.evaluated = self.evaluations.load(Ordering::Relaxed);
         record.given_up = self.given_up.load(Ordering::Relaxed);
-        (e, record)
+        (e.map(|(_, e)| e), record)
     }
 }

@@ -193,8 +193,23 @@ pub struct SearchRecord {
     pub seconds: f64,
     /// Whether placements over the whole block were tried (not only from its corner).
     pub whole_block: bool,
+    /// Whether the time budget cut the search short.
+    #[serde(default)]
+    pub timed_out: bool,
     /// Why the search stopped.
     pub stopped: String,
+}
+
+impl SearchRecord {
+    /// Where the search looked, in words: "from the block's corner", or "from the corner
+    /// and over the whole block".
+    pub fn reach(&self) -> &'static str {
+        if self.whole_block {
+            "from the corner and over the whole block"
+        } else {
+            "from the block's corner"
+        }
+    }
 }
 
 /// The objective's terms as saved.

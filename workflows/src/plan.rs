@@ -282,13 +282,9 @@ impl std::fmt::Display for PlanReport {
             };
             let searched = self.search.as_ref().map_or(String::new(), |s| {
                 format!(
-                    "; none found avoiding them in {} placements{}",
+                    "; none found avoiding them in {} placements {}",
                     s.evaluated,
-                    if s.whole_block {
-                        " from the corner and over the whole block"
-                    } else {
-                        " from the block's corner"
-                    }
+                    s.reach()
                 )
             });
             let _ = writeln!(t, "  problem: {} cut(s) on double walls (walls {}{more}{searched}; see the plan's \"problems\")", doubles.len(), walls.join(", "));

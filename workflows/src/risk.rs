@@ -75,9 +75,9 @@ pub struct CutRisk {
     pub touches_neighbour: f64,
     /// Chance of any of them.
     pub any: f64,
-    /// The planner's closed form of the node-zone chance ([`planner::budget`]).
+    /// The closed form of the node-zone chance ([`planner::budget`], this model).
     pub node_zone_closed_form: f64,
-    /// The planner's closed form of the touch chance.
+    /// The closed form of the touch chance (from the plan's clearance, this model).
     pub touch_closed_form: f64,
 }
 
@@ -89,8 +89,9 @@ pub struct PlanRiskReport {
     /// Chance that at least one cut goes wrong in a job.
     pub job_risk: f64,
     /// Its 95 % interval (Wilson) from the trials.
-    pub job_risk_interval: (f64, f64),
-    /// The same chance in the planner's closed form: 1 − Π (1 − node zone − touch).
+    pub job_risk_interval: [f64; 2],
+    /// The same chance in the closed form of [`planner::budget`] under this Monte Carlo's
+    /// error model (the plan's budget unless overridden): 1 − Π (1 − node zone − touch).
     pub job_risk_closed_form: f64,
     /// The limits the verdict used.
     pub max_cut_risk: f64,
@@ -108,17 +109,6 @@ pub struct PlanRiskReport {
 
 fn gauss(rng: &mut impl Rng) -> f64 {
     StandardNormal.sample(rng)
-}
-
-/// The 95 % Wilson interval of `k` successes in `n` trials.
-pub fn wilson(k: usize, n: usize) -> (f64, f64) {
-    if n == 0 {
-        return (0.0, 1.0);
-    }
-    let (n, p, z) = (n as f64, k as f64 / n as f64, planner::budget::Z95);
-    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
-    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / (1.0 + z * z / n);
-    ((centre - half).max(0.0), (centre + half).min(1.0))
 }
 
 /// Runs the Monte Carlo.
@@ -246,6 +236,18 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
     }
     drop(step);
     let n = r.trials as f64;
+    // The closed form beside the trials, under the same model (so an override of the
+    // scan's error or the width tolerance moves both).
+    let closed: Vec<(f64, f64)> = plan
+        .cuts
+        .iter()
+        .map(|c| {
+            (
+                crate::validate::node_zone_risk(&model, &block, c).unwrap_or(1.0),
+                model.touch_risk(c.clearance_mm),
+            )
+        })
+        .collect();
     let mut at_risk: Vec<CutRisk> = plan
         .cuts
         .iter()
@@ -261,11 +263,15 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
             misses_wall: k[1] as f64 / n,
             touches_neighbour: k[2] as f64 / n,
             any: k[3] as f64 / n,
-            node_zone_closed_form: c.node_zone_risk,
-            touch_closed_form: c.touch_risk,
+            node_zone_closed_form: closed[i].0,
+            touch_closed_form: closed[i].1,
         })
         .collect();
-    let job_risk_closed_form = plan.job_risk();
+    let job_risk_closed_form = 1.0
+        - closed
+            .iter()
+            .map(|(z, t)| 1.0 - (z + t).min(1.0))
+            .product::<f64>();
     at_risk.sort_by(|a, b| b.any.total_cmp(&a.any).then(a.cut.cmp(&b.cut)));
     let crossing_walls = index.walls_crossed_by_rings(&plan.as_cut.outlines).len();
     let missed_wall_risk = 1.0 - (1.0 - r.wall_miss_rate).powi(crossing_walls as i32);
@@ -307,7 +313,7 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         trials: r.trials,
         cuts: plan.cuts.len(),
         job_risk,
-        job_risk_interval: wilson(jobs_wrong, r.trials),
+        job_risk_interval: crate::validate::wilson(jobs_wrong, r.trials, planner::budget::Z95),
         job_risk_closed_form,
         max_cut_risk,
         max_job_risk,
@@ -328,10 +334,10 @@ impl std::fmt::Display for PlanRiskReport {
         )?;
         writeln!(
             f,
-            "  job risk {:.1} % (95 % interval {:.1}–{:.1} %); the planner's closed form {:.2} %",
+            "  job risk {:.1} % (95 % interval {:.1}–{:.1} %); the closed form {:.2} %",
             100.0 * self.job_risk,
-            100.0 * self.job_risk_interval.0,
-            100.0 * self.job_risk_interval.1,
+            100.0 * self.job_risk_interval[0],
+            100.0 * self.job_risk_interval[1],
             100.0 * self.job_risk_closed_form
         )?;
         for c in self.at_risk.iter().take(10) {

@@ -768,7 +768,7 @@ pub fn check_budget(map: &Block, plan: &Plan, settings: &planner::Settings) -> V
                 ProblemReason::NodeZone | ProblemReason::NodeZoneRisk
             )
         });
-        let Some(wall) = map.walls.get(cut.wall) else {
+        let Some(risk) = node_zone_risk(&model, map, cut) else {
             out.push(format!(
                 "cut {}: wall {} is not in this map ({} walls): not the map the plan was made on",
                 i + 1,
@@ -780,12 +780,6 @@ pub fn check_budget(map: &Block, plan: &Plan, settings: &planner::Settings) -> V
         if flagged {
             continue;
         }
-        let at = Vec2::new(cut.x_mm, cut.y_mm);
-        let square = tangent_near(&wall.points, at).perp().angle();
-        let turn = (cut.knife_deg.to_radians() - square).rem_euclid(std::f64::consts::PI);
-        let turn = turn.min(std::f64::consts::PI - turn);
-        let ends = [at.dist(map.nodes[wall.a]), at.dist(map.nodes[wall.b])];
-        let risk = model.node_zone_risk(&ends, turn);
         if risk > limits.node_zone_risk * 1.01 + 1e-12 {
             out.push(format!(
                 "cut {}: lands within {clearance} mm of a node in {:.3} % of jobs under the error budget (each cut may take {:.4} %), unflagged",
@@ -796,6 +790,23 @@ pub fn check_budget(map: &Block, plan: &Plan, settings: &planner::Settings) -> V
         }
     }
     out
+}
+
+/// The closed-form chance ([`planner::budget`]) that `cut` lands within the node clearance,
+/// from `map`'s geometry: the cut point's distances to its wall's ends and the knife's turn
+/// from square to the wall there. `None` when the map has no such wall.
+pub fn node_zone_risk(
+    model: &planner::budget::ErrorModel,
+    map: &Block,
+    cut: &planner::plan::PlanCut,
+) -> Option<f64> {
+    let wall = map.walls.get(cut.wall)?;
+    let at = Vec2::new(cut.x_mm, cut.y_mm);
+    let square = tangent_near(&wall.points, at).perp().angle();
+    let turn = (cut.knife_deg.to_radians() - square).rem_euclid(std::f64::consts::PI);
+    let turn = turn.min(std::f64::consts::PI - turn);
+    let ends = [at.dist(map.nodes[wall.a]), at.dist(map.nodes[wall.b])];
+    Some(model.node_zone_risk(&ends, turn))
 }
 
 /// The direction of the polyline `points` at its segment nearest to `p`.
