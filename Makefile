@@ -8,7 +8,7 @@ export CARGO_TARGET_DIR ?= $(HOME)/.cache/honeycut-target
 # System packages: fonts for the text in PNG pictures; Python for the official Rerun CLI;
 # OpenCV and clang for the scanning (the opencv crate generates its bindings with libclang);
 # a one-node Slurm for the test that runs a validation study as a job array; cmake and socat
-# to build the real grblHAL core (../shared/peers/grblhal) and serve it on a pty for the driver tests;
+# to build the real grblHAL core (third_party/grblhal) and serve it on a pty for the driver tests;
 # an X server in memory, mesa's software Vulkan and ImageMagick for the console's window test
 # and its snapshots (wgpu on lavapipe), and the X libraries winit loads at run time.
 APT_PACKAGES := fonts-dejavu-core python3 python3-venv libopencv-dev libclang-dev clang slurmctld slurmd slurm-client cmake socat \
@@ -39,8 +39,11 @@ deps:
 	  "$(HONEYCUT_RERUN)" analytics disable >/dev/null 2>&1 || true; \
 	fi
 
+# The build first, with cargo's progress (a cold build is ~20 min on 2 cores), then the run,
+# quiet (no second build: the run finds the binary up to date).
 demo: deps
-	$(CARGO) run --release --quiet -- demo --out demo-out
+	$(CARGO) build --release --bin honeycut
+	$(CARGO) run --release --quiet --bin honeycut -- demo --out demo-out
 
 # The real grblHAL core's tests run in a pass of their own, after the rest: its simulator is
 # a CPU-bound loop that stalls past any sensible watchdog beside tests that load every core

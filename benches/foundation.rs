@@ -13,12 +13,12 @@ fn real_patterns() -> Vec<PathBuf> {
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")));
     let dir = [
+        here.join("tests/data/patterns/real"),
         here.join("../shared/patterns/real"),
-        here.join("shared/patterns/real"),
     ]
     .into_iter()
     .find(|d| d.join("MANIFEST.tsv").exists())
-    .expect("../shared/patterns/real beside the project");
+    .expect("tests/data/patterns/real in the checkout");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .expect("read patterns dir")
         .filter_map(|e| e.ok().map(|e| e.path()))

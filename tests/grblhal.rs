@@ -1,5 +1,5 @@
 //! The driver against the real grblHAL core: the public grblHAL Simulator, built from the
-//! core's own sources (`../shared/peers/grblhal`, four axes X Y Z A), served on a
+//! core's own sources (`third_party/grblhal`, four axes X Y Z A), served on a
 //! pseudo-terminal through socat as a controller on a serial port. Nothing here is
 //! honeycut's model of a controller: what the core does is the truth the driver meets.
 //!
@@ -22,15 +22,17 @@ use std::time::Duration;
 /// Steps per mm of the core's factory settings (`$100…$102`).
 const STEPS_PER_MM: f64 = 250.0;
 
-/// The peers folder beside the project.
+/// The folder holding `grblhal/build.sh` and `grblhal/serve.sh`: the repository's pinned
+/// third-party copy (`third_party/grblhal`, see its README), else the shared peers folder
+/// beside the project it was taken from.
 fn peers_dir() -> PathBuf {
     let here = crate::util::repo_dir();
-    for cand in [here.join("../shared/peers"), here.join("shared/peers")] {
+    for cand in [here.join("third_party"), here.join("../shared/peers")] {
         if cand.join("grblhal/build.sh").exists() {
             return cand;
         }
     }
-    panic!("../shared/peers/grblhal/build.sh not found beside the project");
+    panic!("third_party/grblhal/build.sh not found in the checkout");
 }
 
 /// The simulator, built once into a cache outside the repository (about 20 s; later

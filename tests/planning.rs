@@ -799,10 +799,10 @@ fn plans_without_hard_problems_are_a_go_in_the_monte_carlo() {
 /// twenty times as many placements (finer rotations and translations at the corner, more
 /// refinement, 40× the whole-block placements), on 1 m × 0.8 m blocks. Prints per run the
 /// problem points and double-wall cuts of each; `HONEYCUT_REFERENCE_SEEDS=N` runs the
-/// seven shapes × typical + harsh × seeds 1..=N (the README's table), otherwise a subset.
+/// seven shapes × typical + harsh × seeds 1..=N (the table in docs/GUIDE.md), otherwise a subset.
 ///
 /// What it holds (a guard against the search losing reach, not the target, which
-/// today's search does not meet: see the README): the reference is never beaten by more
+/// today's search does not meet: see docs/GUIDE.md): the reference is never beaten by more
 /// than chance would allow a shorter search (it may be: it is a search, not an optimum),
 /// and over the runs the default's problems stay within twice the reference's and one a
 /// run; the reference searches at least 15× the default's placements where it does not

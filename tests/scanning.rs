@@ -218,7 +218,7 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
 /// are past what the matte-foil recognition handles, so the plan takes nodes only within
 /// the radius where they are not (the frames closer, five times as many), and that meets
 /// the targets on a tenth of the seeds (3 a preset), and on 30 a preset with
-/// `HONEYCUT_SCAN_SEEDS=300` (the README's accuracy table).
+/// `HONEYCUT_SCAN_SEEDS=300` (the accuracy table of docs/scanning.md).
 #[test]
 fn recognition_of_aramid_under_a_dome_at_the_default_lens_meets_the_targets_near_the_frames_centres(
 ) {

@@ -23,18 +23,20 @@ pub fn repo_dir() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }
 
-/// The real CAD files shipped beside the project.
+/// The real CAD files the tests load: the repository's copy (`tests/data/patterns/real`,
+/// each file's source and licence in its `SOURCES.md`), else the shared copy beside the
+/// project it was taken from.
 pub fn real_patterns_dir() -> PathBuf {
     let here = repo_dir();
     for cand in [
+        here.join("tests/data/patterns/real"),
         here.join("../shared/patterns/real"),
-        here.join("shared/patterns/real"),
     ] {
         if cand.join("MANIFEST.tsv").exists() {
             return cand;
         }
     }
-    panic!("../shared/patterns/real/MANIFEST.tsv not found beside the project");
+    panic!("tests/data/patterns/real/MANIFEST.tsv not found in the checkout");
 }
 
 /// Runs the honeycut binary; returns (exit code, stdout, stderr).

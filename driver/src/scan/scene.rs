@@ -115,7 +115,7 @@ impl Scene {
     /// How far a wall's foot may appear from its top edge (mm on the top face, at the
     /// farthest place nodes are taken) with recognition (`vision`) still within its
     /// targets (node RMS ≤ 0.03 mm, every wall found), as measured on this twin with
-    /// `honeycut scan --report --camera` on the README's typical 150 × 120 mm block (seed
+    /// `honeycut scan --report --camera` on the typical 150 × 120 mm block (seed
     /// 3) and lenses of 4, 8, 16 and 32 mm, with the default recognition: under the ring
     /// light 26.3 mm (the 4 mm lens: RMS 0.0088 mm); under the dome, aluminium 13.2 mm
     /// (the 8 mm lens: 0.0088 mm). Matte aramid under the dome shows its faces' upper
