@@ -48,6 +48,7 @@ fn bench_validate(c: &mut Criterion) {
     for i in 0..10_000 {
         let mut r = row.clone();
         r.index = i;
+        r.study_runs = 10_000;
         r.max_damage = (i % 97) as f64 / 97.0;
         text += &serde_json::to_string(&r).expect("row");
         text.push('\n');

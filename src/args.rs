@@ -1209,12 +1209,24 @@ pub struct StudyArgs {
     /// A part to plan (.dxf, .svg, .json or builtin:NAME); repeat for several.
     #[arg(long = "pattern")]
     patterns: Vec<String>,
-    /// A block preset (regular, typical, harsh); repeat for several.
-    #[arg(long = "preset", default_value = "typical")]
+    /// A block preset (regular, typical, harsh); repeat for several [default: typical, when
+    /// no --params or --block is given]
+    #[arg(long = "preset")]
     presets: Vec<scenes::generate::Preset>,
-    /// Blocks per pattern and preset.
+    /// The user's own core: a JSON file of generator parameters (as `generate --params`;
+    /// `generate --print-params` shows every field), run like a preset; repeat for several.
+    #[arg(long = "params", value_name = "FILE")]
+    params: Vec<PathBuf>,
+    /// A recorded block map (a scanned or generated block, .json), one run per pattern;
+    /// repeat for several. With --plan: the map the plan was made on.
+    #[arg(long = "block", value_name = "FILE")]
+    blocks: Vec<PathBuf>,
+    /// Blocks per pattern and preset (or parameter file).
     #[arg(long, default_value_t = 10)]
     seeds: usize,
+    /// Trials of each plan's Monte Carlo over the error budget (0: none).
+    #[arg(long, default_value_t = workflows::validate::DEFAULT_TRIALS)]
+    trials: usize,
     /// The study's seed (every block's seed derives from it and the run's index).
     #[arg(long, default_value_t = 1)]
     study_seed: u64,
@@ -1239,10 +1251,19 @@ pub struct StudyArgs {
 
 impl StudyArgs {
     fn request(&self, set: Vec<String>) -> workflows::validate::StudyRequest {
+        let presets = if self.presets.is_empty() && self.params.is_empty() && self.blocks.is_empty()
+        {
+            vec![scenes::generate::Preset::Typical]
+        } else {
+            self.presets.clone()
+        };
         workflows::validate::StudyRequest {
             patterns: self.patterns.clone(),
-            presets: self.presets.clone(),
+            presets,
+            params: self.params.clone(),
+            blocks: self.blocks.clone(),
             seeds: self.seeds,
+            trials: self.trials,
             study_seed: self.study_seed,
             size_mm: self.size,
             settings: SettingsSource {
@@ -1272,12 +1293,6 @@ pub struct ValidateArgs {
     /// Instead of a study: the Monte Carlo of this plan on --block (a scanned map).
     #[arg(long)]
     pub plan: Option<PathBuf>,
-    /// The block map the plan was made on (with --plan).
-    #[arg(long, requires = "plan")]
-    block: Option<PathBuf>,
-    /// Trials of the plan's Monte Carlo.
-    #[arg(long, default_value_t = 200)]
-    trials: usize,
     /// The scan's node error RMS, mm, as `scan --report` prints it [default: the plan's
     /// budget.scan_node_rms_mm, 0.0102]
     #[arg(long)]
@@ -1304,13 +1319,13 @@ pub struct ValidateArgs {
 impl ValidateArgs {
     /// The plan's Monte Carlo this asks for (with --plan).
     pub fn plan_risk(&self) -> Result<workflows::risk::PlanRiskRequest> {
-        let (Some(plan), Some(block)) = (&self.plan, &self.block) else {
-            bail!("--plan needs the block map it was made on: --block scanned.json");
+        let (Some(plan), [block]) = (&self.plan, &self.study.blocks[..]) else {
+            bail!("--plan needs the one block map it was made on: --block scanned.json");
         };
         Ok(workflows::risk::PlanRiskRequest {
             plan: plan.clone(),
             block: block.clone(),
-            trials: self.trials,
+            trials: self.study.trials,
             seed: self.study.study_seed,
             node_error_mm: self.node_error,
             wall_miss_rate: self.miss_rate,

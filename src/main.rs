@@ -53,8 +53,9 @@ enum Command {
     /// Why the physics scorer places a cut where it does: one square plunge at each
     /// distance from a node of a regular block's wall, the damage and its terms.
     NodeDistance(NodeDistanceArgs),
-    /// Validate the planner on synthetic blocks: plan, check, score and cut every run on
-    /// the twin; success rate with its interval, where it fails, one command per failure.
+    /// Validate the planner on blocks of core (presets, your own --params, recorded maps):
+    /// plan, check, Monte Carlo, score and cut every run on the twin; clean, came free with
+    /// flagged problems, failed, with intervals, and one command per run listed.
     Validate(ValidateArgs),
     /// Combine the shards of a study (`validate --shard I/N`) into the study.
     Merge(MergeArgs),

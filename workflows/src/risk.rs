@@ -136,7 +136,6 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
     let block = load_block(&r.block)?;
     let plan = Plan::load(&r.plan)?;
     crate::score::check_plan_on_block(&plan, &r.plan, &block, &r.block)?;
-    let cut_settings = &plan.settings.cut;
     let mut budget = plan.settings.budget.clone();
     budget.scan_node_rms_mm = r.node_error_mm.unwrap_or(budget.scan_node_rms_mm);
     budget.knife_width_tolerance_mm = r
@@ -144,8 +143,72 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         .unwrap_or(budget.knife_width_tolerance_mm);
     budget.max_cut_risk = r.max_cut_risk.unwrap_or(budget.max_cut_risk);
     budget.max_job_risk = r.max_job_risk.unwrap_or(budget.max_job_risk);
-    let model = planner::budget::ErrorModel::new(cut_settings, &budget);
-    let index = scenes::index::WallIndex::new(&block);
+    let mut report = monte_carlo(
+        &plan,
+        &block,
+        &MonteCarlo {
+            budget,
+            trials: r.trials,
+            seed: r.seed,
+            wall_miss_rate: r.wall_miss_rate,
+        },
+        progress,
+    )?;
+    if let Some(path) = &r.picture {
+        let mut pic = render::Picture::new("honeycut plan: cuts at risk");
+        pic.note(format!("{} trials; {}", r.trials, report.verdict));
+        pic.block(&block);
+        render::plan_layer(&mut pic, &plan);
+        let mut svg = String::new();
+        let mut extent = Vec::new();
+        for c in report
+            .at_risk
+            .iter()
+            .filter(|c| c.any > report.max_cut_risk)
+        {
+            svg += &format!(
+                "<circle cx=\"{:.3}\" cy=\"{:.3}\" r=\"{:.2}\" fill=\"none\" stroke=\"#ff7f00\" stroke-width=\"1.5\"/>\n",
+                c.x_mm,
+                c.y_mm,
+                3.0 + 10.0 * c.any
+            );
+            extent.push(Vec2::new(c.x_mm, c.y_mm));
+        }
+        pic.raw(&svg, &extent);
+        pic.legend("cut at risk (over --max-cut-risk)", "#ff7f00", 2.0);
+        pic.save(path, 2.0)?;
+    }
+    report.picture = r.picture.clone();
+    Ok(report)
+}
+
+/// A Monte Carlo's conditions: the error budget (its errors and its limits), the trials
+/// and their seed, and the share of walls the scan misses.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MonteCarlo {
+    pub budget: planner::budget::BudgetSettings,
+    pub trials: usize,
+    pub seed: u64,
+    pub wall_miss_rate: f64,
+}
+
+/// The Monte Carlo of `plan` on `block`, the map it was made on (already checked to be
+/// that map): each trial moves the nodes by the scan's error (only the nodes of the walls
+/// a cut can meet are drawn: the others cannot change a cut's outcome), then plunges every
+/// cut with the machine's errors and a blade width within its tolerance.
+pub fn monte_carlo(
+    plan: &Plan,
+    block: &scenes::Block,
+    mc: &MonteCarlo,
+    progress: &dyn Progress,
+) -> Result<PlanRiskReport> {
+    if mc.trials == 0 {
+        refuse!("--trials 0: give at least one trial");
+    }
+    let cut_settings = &plan.settings.cut;
+    let budget = &mc.budget;
+    let model = planner::budget::ErrorModel::new(cut_settings, budget);
+    let index = scenes::index::WallIndex::new(block);
     // The walls near each cut (unperturbed, with room for every error).
     let reach = 0.5 * cut_settings.knife_width_mm + model.width_tolerance_mm + 1.0;
     let near: Vec<Vec<usize>> = plan
@@ -162,20 +225,32 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
             w
         })
         .collect();
+    // The nodes whose error can matter: the ends of every wall a cut can meet.
+    let mut drawn: Vec<usize> = plan
+        .cuts
+        .iter()
+        .map(|c| c.wall)
+        .chain(near.iter().flatten().copied())
+        .filter(|&w| w < block.walls.len())
+        .flat_map(|w| [block.walls[w].a, block.walls[w].b])
+        .collect();
+    drawn.sort_unstable();
+    drawn.dedup();
     let knife = cut_settings.knife();
     let mut counts = vec![[0usize; 4]; plan.cuts.len()];
     let mut jobs_wrong = 0usize;
-    let step = Step::new(progress, "trials", Some(r.trials as u64));
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(r.seed);
-    for t in 0..r.trials {
+    let step = Step::new(progress, "trials", Some(mc.trials as u64));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(mc.seed);
+    let mut moved = vec![Vec2::new(0.0, 0.0); block.nodes.len()];
+    for t in 0..mc.trials {
         if progress.cancelled() {
             return Err(Error::Cancelled {
                 what: format!("after {t} trials"),
             });
         }
-        let moved: Vec<Vec2> = (0..block.nodes.len())
-            .map(|_| Vec2::new(gauss(&mut rng), gauss(&mut rng)) * model.node_sigma_mm)
-            .collect();
+        for &n in &drawn {
+            moved[n] = Vec2::new(gauss(&mut rng), gauss(&mut rng)) * model.node_sigma_mm;
+        }
         // A wall's points move with its nodes, by arc length between them.
         let wall_at = |w: usize| -> Vec<Vec2> {
             let wall = &block.walls[w];
@@ -235,7 +310,7 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         step.set(t as u64 + 1);
     }
     drop(step);
-    let n = r.trials as f64;
+    let n = mc.trials as f64;
     // The closed form beside the trials, under the same model (so an override of the
     // scan's error or the width tolerance moves both).
     let closed: Vec<(f64, f64)> = plan
@@ -243,7 +318,7 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         .iter()
         .map(|c| {
             (
-                crate::validate::node_zone_risk(&model, &block, c).unwrap_or(1.0),
+                crate::validate::node_zone_risk(&model, block, c).unwrap_or(1.0),
                 model.touch_risk(c.clearance_mm),
             )
         })
@@ -274,7 +349,7 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
             .product::<f64>();
     at_risk.sort_by(|a, b| b.any.total_cmp(&a.any).then(a.cut.cmp(&b.cut)));
     let crossing_walls = index.walls_crossed_by_rings(&plan.as_cut.outlines).len();
-    let missed_wall_risk = 1.0 - (1.0 - r.wall_miss_rate).powi(crossing_walls as i32);
+    let missed_wall_risk = 1.0 - (1.0 - mc.wall_miss_rate).powi(crossing_walls as i32);
     let job_risk = jobs_wrong as f64 / n;
     let worst_cut = at_risk.first().map_or(0.0, |c| c.any);
     let (max_cut_risk, max_job_risk) = (budget.max_cut_risk, budget.max_job_risk);
@@ -289,31 +364,11 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         100.0 * max_job_risk,
         100.0 * missed_wall_risk
     );
-    if let Some(path) = &r.picture {
-        let mut pic = render::Picture::new("honeycut plan: cuts at risk");
-        pic.note(format!("{} trials; {verdict}", r.trials));
-        pic.block(&block);
-        render::plan_layer(&mut pic, &plan);
-        let mut svg = String::new();
-        let mut extent = Vec::new();
-        for c in at_risk.iter().filter(|c| c.any > max_cut_risk) {
-            svg += &format!(
-                "<circle cx=\"{:.3}\" cy=\"{:.3}\" r=\"{:.2}\" fill=\"none\" stroke=\"#ff7f00\" stroke-width=\"1.5\"/>\n",
-                c.x_mm,
-                c.y_mm,
-                3.0 + 10.0 * c.any
-            );
-            extent.push(Vec2::new(c.x_mm, c.y_mm));
-        }
-        pic.raw(&svg, &extent);
-        pic.legend("cut at risk (over --max-cut-risk)", "#ff7f00", 2.0);
-        pic.save(path, 2.0)?;
-    }
     Ok(PlanRiskReport {
-        trials: r.trials,
+        trials: mc.trials,
         cuts: plan.cuts.len(),
         job_risk,
-        job_risk_interval: crate::validate::wilson(jobs_wrong, r.trials, planner::budget::Z95),
+        job_risk_interval: crate::validate::wilson(jobs_wrong, mc.trials, planner::budget::Z95),
         job_risk_closed_form,
         max_cut_risk,
         max_job_risk,
@@ -321,7 +376,7 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
         go,
         verdict,
         at_risk,
-        picture: r.picture.clone(),
+        picture: None,
     })
 }
 

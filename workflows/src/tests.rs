@@ -266,7 +266,8 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
     let whole = validate(&study(dir.join("whole")), &Quiet::default()).expect("study");
     assert_eq!(whole.runs, 4);
     // The report opens offline: one page, its plots inline.
-    let page = std::fs::read_to_string(&whole.report_file).expect("report");
+    let page =
+        std::fs::read_to_string(whole.report_file.as_ref().expect("a report")).expect("report");
     assert!(
         page.matches("<svg").count() >= 8 && page.contains("4 runs"),
         "{page}"
@@ -278,6 +279,21 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
     };
     let rows = sorted(read_rows(&whole.rows_file).expect("rows"));
     assert_eq!(rows.len(), 4);
+    // Every run is in one of the three classes, which the summary counts; every plan had
+    // its Monte Carlo.
+    assert!(rows
+        .iter()
+        .all(|r| r.study_runs == 4 && r.class == r.outcome.class()));
+    assert_eq!(
+        whole.clean.count + whole.came_free_flagged.count + whole.failed,
+        4
+    );
+    assert!(rows.iter().all(|r| r
+        .risk
+        .as_ref()
+        .is_some_and(|k| k.trials == crate::validate::DEFAULT_TRIALS)));
+    assert_eq!(whole.go.as_ref().map(|g| g.runs), Some(4));
+    assert!(page.contains("Came free with flagged problems") && page.contains("Clean"));
     // The rows as Parquet, read back with the parquet crate's own reader.
     {
         use arrow_array::cast::AsArray;
@@ -323,10 +339,25 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
             validate(&r, &Quiet::default()).expect("shard").rows_file
         })
         .collect();
+    // A shard writes only its rows: the study's summary and report are merge's.
+    assert!(
+        !dir.join("sharded/summary.json").exists() && !dir.join("sharded/report.html").exists()
+    );
     let merged = merge(&shards, &dir.join("merged")).expect("merge");
     assert_eq!(sorted(read_rows(&merged.rows_file).expect("rows")), rows);
-    assert_eq!(merged.success, whole.success);
+    assert_eq!(merged.clean, whole.clean);
+    assert_eq!(merged.came_free, whole.came_free);
     assert_eq!(merged.study, whole.study);
+    // A shard whose last run is missing (its rows file cut short): merge names the run.
+    let cut_short = dir.join("cut-short.jsonl");
+    let text = std::fs::read_to_string(&shards[1]).expect("shard");
+    let mut lines: Vec<&str> = text.lines().collect();
+    lines.sort_by_key(|l| {
+        serde_json::from_str::<serde_json::Value>(l).expect("row")["index"].as_u64()
+    });
+    std::fs::write(&cut_short, lines[..lines.len() - 1].join("\n") + "\n").expect("write");
+    let last = merge(&[shards[0].clone(), cut_short], &dir.join("m5")).expect_err("last missing");
+    assert!(last.to_string().contains("(runs 3)"), "{last}");
     // Stopped after one run, then resumed.
     let stop = StopAfter {
         after: 1,
@@ -410,7 +441,7 @@ fn a_sweep_runs_the_same_blocks_at_every_value_and_recommends_with_its_evidence(
     };
     let s = crate::sweep::sweep(&r, &Quiet::default()).expect("sweep");
     assert_eq!(s.points.len(), 2);
-    let seeds = |v: f64| -> Vec<u64> {
+    let seeds = |v: f64| -> Vec<Option<u64>> {
         crate::validate::read_rows(&dir.join(format!("sweep/cut.max_deviation_mm={v}/runs.jsonl")))
             .expect("rows")
             .iter()
@@ -418,8 +449,10 @@ fn a_sweep_runs_the_same_blocks_at_every_value_and_recommends_with_its_evidence(
             .collect()
     };
     assert_eq!(seeds(3.0), seeds(5.0), "every value meets the same blocks");
+    // One run a value resolves nothing: the sweep says so and recommends nothing.
     assert!(
-        s.recommended.is_some() && s.recommendation.contains("from 3 to 5"),
+        s.recommended.is_none()
+            && (s.no_effect || s.recommendation.contains("no value was resolved")),
         "{}",
         s.recommendation
     );
@@ -514,7 +547,7 @@ fn a_two_setting_sweep_runs_every_pair() {
             (5.0, Some(0.7))
         ]
     );
-    assert!(s.recommended.is_some() && s.recommended_second.is_some());
+    assert!(s.recommended.is_none() && s.recommended_second.is_none());
     let csv = std::fs::read_to_string(&s.table_file).expect("csv");
     assert!(
         csv.starts_with("cut.max_deviation_mm,cut.node_clearance_mm,"),
@@ -694,12 +727,24 @@ fn a_held_link_keeps_the_twin_as_the_last_step_left_it_and_runs_the_job_there() 
             target: twin.clone(),
             gcode: Some(gcode),
             journal: Some(dir.join("held.journal.json")),
+            record: crate::machine::RecordRequest {
+                save: Some(dir.join("held.rrd")),
+                ..Default::default()
+            },
             ..Default::default()
         },
         &quiet,
     )
     .expect("run");
     assert_eq!(report.report.cuts_done, report.report.cuts_total);
+    // A clean twin job from where a jog left the head is no deviation from the twin's run
+    // (the console warns at 0.5 mm): the approach is measured from where the head stood,
+    // and the comparison follows the job's progress, not the clock.
+    let worst = report.worst_deviation_mm.expect("a live comparison");
+    assert!(
+        worst < 0.05,
+        "worst deviation {worst} mm on a clean twin job"
+    );
     assert!(!report.report.homed, "the held twin was homed already");
     let after = connect_on(&mut link, &ask(None), &quiet).expect("status");
     assert!(
