@@ -1227,6 +1227,11 @@ pub struct StudyArgs {
     /// Trials of each plan's Monte Carlo over the error budget (0: none).
     #[arg(long, default_value_t = workflows::validate::DEFAULT_TRIALS)]
     trials: usize,
+    /// The twin cuts where the machine's errors put each cut (position and knife angle
+    /// drawn from the error budget, the run's seed): the checker, the physics and the twin
+    /// meet the cuts where they land.
+    #[arg(long)]
+    machine_error: bool,
     /// The study's seed (every block's seed derives from it and the run's index).
     #[arg(long, default_value_t = 1)]
     study_seed: u64,
@@ -1264,6 +1269,7 @@ impl StudyArgs {
             blocks: self.blocks.clone(),
             seeds: self.seeds,
             trials: self.trials,
+            machine_error: self.machine_error,
             study_seed: self.study_seed,
             size_mm: self.size,
             settings: SettingsSource {

@@ -412,6 +412,54 @@ fn a_study_is_the_same_however_it_is_sharded_or_stopped() {
 }
 
 #[test]
+fn with_machine_error_the_cuts_land_where_the_errors_put_them_and_the_checker_sees_it() {
+    use crate::validate::{read_rows, validate, OutcomeClass};
+    let dir = scratch("machine-error");
+    // A machine whose positioning error (a 95 % bound) is 3 mm, its plans made for it:
+    // cut exactly, the checker finds nothing; cut where the errors put the cuts, the same
+    // plans' cuts land off their walls and in nodes' zones, and the checker says so.
+    let exact = crate::validate::StudyRequest {
+        presets: vec![scenes::generate::Preset::Typical],
+        seeds: 1,
+        trials: 0,
+        settings: SettingsSource {
+            file: None,
+            set: vec![
+                "search.shifts=2".into(),
+                "cut.positioning_error_mm=3".into(),
+            ],
+        },
+        ..study(dir.join("exact"))
+    };
+    let sloppy = crate::validate::StudyRequest {
+        machine_error: true,
+        out: dir.join("sloppy"),
+        ..exact.clone()
+    };
+    let rows = |r: &crate::validate::StudyRequest| {
+        read_rows(&validate(r, &Quiet::default()).expect("study").rows_file).expect("rows")
+    };
+    let (a, b) = (rows(&exact), rows(&sloppy));
+    assert_eq!(a[0].plan_digest, b[0].plan_digest, "the same plan");
+    assert!(a[0].violations.is_empty(), "{:?}", a[0].violations);
+    assert_eq!(b[0].class, OutcomeClass::Failed, "{:?}", b[0]);
+    assert!(
+        b[0].violations.len() > 10
+            && b[0]
+                .violations
+                .iter()
+                .any(|v| v.contains("misses its wall") || v.contains("from a node")),
+        "{:?}",
+        b[0].violations
+    );
+    assert!(
+        b[0].reproduce.contains("--machine-error"),
+        "{}",
+        b[0].reproduce
+    );
+}
+
+#[test]
 fn an_unknown_setting_lists_the_valid_ones() {
     let e = SettingsSource {
         file: None,

@@ -52,6 +52,11 @@ pub struct StudyRequest {
     pub scan: bool,
     /// Trials of each run's Monte Carlo over the error budget (0: none).
     pub trials: usize,
+    /// The twin executes each cut where the machine's errors put it: its position and
+    /// knife angle drawn from the error budget's model (the run's own seed), and the
+    /// checker, the physics and the twin meet the cuts where they land.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub machine_error: bool,
     /// Run only this one block seed (reproduces one run of a study alone).
     pub block_seed: Option<u64>,
     /// This process's share: (index, count) — runs whose index ≡ index (mod count).
@@ -75,6 +80,7 @@ impl Default for StudyRequest {
             settings: SettingsSource::default(),
             scan: false,
             trials: DEFAULT_TRIALS,
+            machine_error: false,
             block_seed: None,
             shard: None,
             out: PathBuf::from("study"),
@@ -375,6 +381,10 @@ pub struct StudyReport {
     pub resumed: usize,
 }
 
+/// The placement search's time budget in a study's runs, s: in effect none (see
+/// [`validate`]).
+pub const STUDY_TIME_BUDGET_S: f64 = 1e6;
+
 /// How many runs a report's lists hold at most.
 pub const LISTED: usize = 20;
 
@@ -546,7 +556,11 @@ pub fn validate(r: &StudyRequest, progress: &dyn Progress) -> Result<StudyReport
             refuse!("--shard {i}/{n}: give I/N with 0 ≤ I < N");
         }
     }
-    let settings = r.settings.load()?;
+    let mut settings = r.settings.load()?;
+    // A run must not depend on how loaded the machine is: the placement search's wall-clock
+    // budget (a guard for interactive planning) would stop it at a point that does, so a
+    // study's runs search to the end (the same plans in shards, on a cluster, resumed).
+    settings.search.time_budget_s = STUDY_TIME_BUDGET_S;
     // Every pattern loads before any run starts.
     let patterns: BTreeMap<&String, scenes::pattern::Pattern> = r
         .patterns
@@ -760,6 +774,9 @@ fn reproduce_command(s: &RunSpec) -> String {
     if r.trials != DEFAULT_TRIALS {
         c += &format!(" --trials {}", r.trials);
     }
+    if r.machine_error {
+        c += " --machine-error";
+    }
     if r.scan {
         c += " --scan";
     }
@@ -862,7 +879,15 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
     row.min_node_distance_mm = nd.iter().copied().fold(f64::INFINITY, f64::min);
     row.mean_node_distance_mm = nd.iter().sum::<f64>() / nd.len().max(1) as f64;
     row.plan_digest = plan_digest(&plan);
-    row.violations = check_rules(&block, &plan, s.settings);
+    // What the machine cuts: the plan, or with `machine_error` each cut where the
+    // machine's errors put it. The checker, the physics and the twin meet these cuts.
+    let seed = s.block_seed.unwrap_or(s.index as u64);
+    let executed = if s.request.machine_error {
+        with_machine_error(&plan, &s.settings.error_model(), seed)
+    } else {
+        plan.clone()
+    };
+    row.violations = check_rules(&block, &executed, s.settings);
     row.violations.extend(check_budget(map, &plan, s.settings));
     // The plan under the error budget, on the map it was made on (as `validate --plan`).
     if s.request.trials > 0 {
@@ -872,7 +897,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
             &crate::risk::MonteCarlo {
                 budget: s.settings.budget.clone(),
                 trials: s.request.trials,
-                seed: s.block_seed.unwrap_or(s.index as u64),
+                seed,
                 wall_miss_rate: 0.0,
             },
             &crate::progress::Quiet::default(),
@@ -892,7 +917,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
     }
     // Physics: every cut in cutting order on the fast model.
     let scorer = PhysicsScorer::new(&block, s.settings.knife());
-    let plunges: Vec<PlungeAt> = plan.cuts.iter().map(PlungeAt::from).collect();
+    let plunges: Vec<PlungeAt> = executed.cuts.iter().map(PlungeAt::from).collect();
     let scored = scorer
         .simulate_in_order(&plunges, PlungeModel::Fast, false, &|_, _| {}, &|| false)
         .unwrap_or_default();
@@ -905,7 +930,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
     row.mean_damage = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
     row.max_damage = finite.iter().copied().fold(0.0, f64::max);
     // The twin: the program through the job runner, cutting the true block.
-    let (program, _) = planner::gcode::write(&plan, &s.settings.machine)?;
+    let (program, _) = planner::gcode::write(&executed, &s.settings.machine)?;
     let motion = sim::machine::MotionSettings::for_machine(&s.settings.machine);
     row.cycle_time_s = sim::machine::run(&program, &motion, &s.settings.machine)?.cycle_time_s;
     let job = driver::job::Job::parse("validation run", &program, &motion, [0.0; 4])?;
@@ -932,7 +957,8 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
     )?;
     let _ = std::fs::remove_file(&journal);
     let reach = s.settings.cut.max_deviation_mm + block.cell_mm;
-    row.uncut_walls = still_attached(&block, &plan, twin.controller().severed_walls(), reach).len();
+    row.uncut_walls =
+        still_attached(&block, &executed, twin.controller().severed_walls(), reach).len();
     row.outcome = if !row.violations.is_empty() {
         Outcome::RuleViolated
     } else if row.uncut_walls > 0 {
@@ -945,6 +971,27 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
         Outcome::Ok
     };
     Ok(())
+}
+
+/// The plan as a machine with the error budget's errors cuts it: each cut's position moved
+/// by a normal draw of the positioning error (both axes) and its knife angle by one of the
+/// angle error, from `seed` (the same run, the same errors).
+pub fn with_machine_error(plan: &Plan, model: &planner::budget::ErrorModel, seed: u64) -> Plan {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6d61_6368_696e_6521);
+    let mut out = plan.clone();
+    for c in &mut out.cuts {
+        let (dx, dy, da): (f64, f64, f64) = (
+            StandardNormal.sample(&mut rng),
+            StandardNormal.sample(&mut rng),
+            StandardNormal.sample(&mut rng),
+        );
+        c.x_mm += dx * model.position_sigma_mm;
+        c.y_mm += dy * model.position_sigma_mm;
+        c.knife_deg += (da * model.angle_sigma_rad).to_degrees();
+    }
+    out
 }
 
 /// A digest of the plan's cuts (FNV-1a over each cut's wall, position to a micrometre and
