@@ -1547,12 +1547,7 @@ fn report_page(r: &StudyReport, rows: &[RunRow]) -> String {
         )
     };
     let (clean, flagged) = (pct(&r.clean), pct(&r.came_free_flagged));
-    let failed_rate = Rate {
-        runs: r.runs,
-        count: r.failed,
-        rate: r.failed as f64 / r.runs.max(1) as f64,
-        interval_95: wilson(r.failed, r.runs, 1.959_963_985),
-    };
+    let failed_rate = Rate::of(rows.iter(), |x| x.class == OutcomeClass::Failed);
     let failed = pct(&failed_rate);
     let classes: Vec<Bar> = vec![
         ("clean", clean.0, Some(clean.1)),
@@ -1616,30 +1611,21 @@ fn report_page(r: &StudyReport, rows: &[RunRow]) -> String {
         page += "</table>";
     }
     page += "<h2>Per core and per pattern</h2>";
-    page += &group_bars(
-        "clean, per core (95 % interval)",
-        &r.by_core,
-        &|g| &g.clean,
-        "#1a9641",
-    );
-    page += &group_bars(
-        "came free, per core (95 % interval)",
-        &r.by_core,
-        &|g| &g.came_free,
-        "#a6d96a",
-    );
-    page += &group_bars(
-        "clean, per pattern (95 % interval)",
-        &r.by_pattern,
-        &|g| &g.clean,
-        "#1a9641",
-    );
-    page += &group_bars(
-        "came free, per pattern (95 % interval)",
-        &r.by_pattern,
-        &|g| &g.came_free,
-        "#a6d96a",
-    );
+    for (name, table) in [("core", &r.by_core), ("pattern", &r.by_pattern)] {
+        type Share = (&'static str, fn(&GroupRates) -> &Rate, &'static str);
+        let shares: [Share; 2] = [
+            ("clean", |g| &g.clean, "#1a9641"),
+            ("came free", |g| &g.came_free, "#a6d96a"),
+        ];
+        for (share, of, colour) in shares {
+            page += &group_bars(
+                &format!("{share}, per {name} (95 % interval)"),
+                table,
+                &of,
+                colour,
+            );
+        }
+    }
     if let Some(go) = &r.go {
         page += &format!(
             "<h2>Risk under the error budget</h2><p>Each plan's Monte Carlo (as <code>validate --plan</code>): go in {}.</p>",
