@@ -120,13 +120,13 @@ pub fn crossings(index: &BlockIndex, part: &PlacedPart) -> Vec<WallCrossing> {
     use std::collections::BTreeMap;
     let block = index.block();
     let mut hits: BTreeMap<usize, Vec<(f64, usize)>> = BTreeMap::new();
-    for (ci_seg, &(p, q)) in part.rings.segments.iter().enumerate() {
-        for h in index.walls().crossings(p, q) {
+    index
+        .walls()
+        .crossings_along(&part.rings.segments, |edge, h| {
             hits.entry(h.wall)
                 .or_default()
-                .push((h.wall_s_mm, part.rings.segment_ring[ci_seg]));
-        }
-    }
+                .push((h.wall_s_mm, part.rings.segment_ring[edge]));
+        });
     hits.into_iter()
         .map(|(w, mut cs)| {
             cs.sort_by(|x, y| x.0.total_cmp(&y.0));
@@ -343,19 +343,21 @@ pub fn choose(
     let span = (r.cross_s - r.node_s).abs();
     let aim = rules.limits.min_node_distance_mm;
     // Distance to the contour at `u` from the node; it falls toward the crossing.
-    let dev_at = |u: f64| {
+    // Whether the place at `u` from the node is further from the contour than the
+    // deviation allows.
+    let too_far_at = |u: f64| {
         let (p, _) = point_at(&index.block().walls[r.wall].points, r.node_s + dir * u);
-        deviation_mm(part, p, s.max_deviation_mm)
+        !part.near_contour(p, s.max_deviation_mm)
     };
     // Start at the budget's nearest distance, or at the nearest point to the node within
     // the deviation (bisection); then step outward toward the crossing, finely first (a
     // turned knife needs a little more room) and then in 0.25 mm steps.
     let mut start = aim.min(span);
-    if dev_at(start) > s.max_deviation_mm {
+    if too_far_at(start) {
         let (mut lo, mut hi) = (start, span);
         for _ in 0..14 {
             let mid = 0.5 * (lo + hi);
-            if dev_at(mid) > s.max_deviation_mm {
+            if too_far_at(mid) {
                 lo = mid;
             } else {
                 hi = mid;
@@ -494,6 +496,18 @@ pub fn relocate(
         let mut u = opt;
         while u < len * 0.5 && u <= opt + 2.0 {
             let sa = if from_a { u } else { len - u };
+            // What rules a place out without a knife fit: too far from the original, from
+            // the contour, inside the part, or a double wall where that is not accepted
+            // (the same tests as below, the cheap ones first).
+            let (p, _) = point_at(&w.points, sa);
+            if p.dist(original.candidate.point) > s.relocation_radius_mm
+                || (w.double && !hard_original)
+                || !part.near_contour(p, s.max_deviation_mm + 1e-9)
+                || part.contains(p)
+            {
+                u += 0.25;
+                continue;
+            }
             let cut = cut_at(index, part, rules, wi, sa, r.contour, true);
             let far = cut.candidate.point.dist(original.candidate.point) > s.relocation_radius_mm;
             // A double wall is acceptable in place of a hard problem, not of a double.

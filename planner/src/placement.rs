@@ -27,7 +27,7 @@ use crate::separation;
 use crate::settings::Settings;
 use rayon::prelude::*;
 use scenes::geom::{bounding_box, Vec2};
-use scenes::index::{BlockIndex, PlacedPart};
+use scenes::index::{BlockIndex, PlacedPart, Rings};
 use scenes::pattern::{Contour, Pattern};
 use serde::Serialize;
 use std::collections::BTreeSet;
@@ -98,6 +98,8 @@ pub struct Search<'a> {
     pub evaluations: AtomicUsize,
     /// Placements given up early (worse than the best so far) among the evaluations.
     pub given_up: AtomicUsize,
+    /// The part's contours in its own frame, indexed once: every placement shares it.
+    shape: Rings,
 }
 
 impl<'a> Search<'a> {
@@ -116,6 +118,13 @@ impl<'a> Search<'a> {
             final_scorer,
             evaluations: AtomicUsize::new(0),
             given_up: AtomicUsize::new(0),
+            shape: Rings::new(
+                &pattern
+                    .contours
+                    .iter()
+                    .map(|c| c.points.clone())
+                    .collect::<Vec<_>>(),
+            ),
         }
     }
 }
@@ -199,7 +208,7 @@ impl<'a> Search<'a> {
         if !self.fits(&contours) {
             return None;
         }
-        let part = PlacedPart::new(contours);
+        let part = PlacedPart::moved(&self.shape, contours, angle, t);
         self.index
             .clear_of_unknown(&part, self.margin())
             .then_some(part)

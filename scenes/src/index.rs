@@ -141,24 +141,7 @@ impl WallIndex {
         let hi = Vec2::new(p.x.max(q.x), p.y.max(q.y));
         let mut hits: Vec<WallHit> = self
             .segments_near(lo, hi, 0.0)
-            .filter_map(|si| {
-                let (a, b) = self.segments[si];
-                let (t, u, at) = match segment_intersection(p, q, a, b)? {
-                    SegmentHit::Point { t, u, at } => (t, u, at),
-                    SegmentHit::Overlap { at } => {
-                        let (_, u) = point_segment_distance(at, a, b);
-                        let (_, t) = point_segment_distance(at, p, q);
-                        (t, u, at)
-                    }
-                };
-                Some(WallHit {
-                    wall: self.segment_wall[si],
-                    segment: si,
-                    wall_s_mm: self.segment_start[si] + u * a.dist(b),
-                    t,
-                    at,
-                })
-            })
+            .filter_map(|si| self.hit(p, q, si))
             .collect();
         hits.sort_by(|x, y| {
             x.wall
@@ -166,6 +149,78 @@ impl WallIndex {
                 .then(x.wall_s_mm.total_cmp(&y.wall_s_mm))
         });
         hits
+    }
+
+    /// Where the segment `p..q` crosses wall segment `si`, if it does.
+    fn hit(&self, p: Vec2, q: Vec2, si: usize) -> Option<WallHit> {
+        let (a, b) = self.segments[si];
+        let (t, u, at) = match segment_intersection(p, q, a, b)? {
+            SegmentHit::Point { t, u, at } => (t, u, at),
+            SegmentHit::Overlap { at } => {
+                let (_, u) = point_segment_distance(at, a, b);
+                let (_, t) = point_segment_distance(at, p, q);
+                (t, u, at)
+            }
+        };
+        Some(WallHit {
+            wall: self.segment_wall[si],
+            segment: si,
+            wall_s_mm: self.segment_start[si] + u * a.dist(b),
+            t,
+            at,
+        })
+    }
+
+    /// Every crossing of each of `edges` with a wall segment, as [`WallIndex::crossings`]
+    /// finds them (in no particular order): `found(edge, hit)`. Consecutive edges of a
+    /// path share one tree query per run of about a cell's span, so a contour of many
+    /// short edges costs far fewer queries than an edge at a time.
+    pub fn crossings_along(&self, edges: &[(Vec2, Vec2)], mut found: impl FnMut(usize, WallHit)) {
+        const RUN_SPAN_MM: f64 = 8.0;
+        const RUN_EDGES: usize = 32;
+        let boxed = |(p, q): (Vec2, Vec2)| {
+            (
+                Vec2::new(p.x.min(q.x), p.y.min(q.y)),
+                Vec2::new(p.x.max(q.x), p.y.max(q.y)),
+            )
+        };
+        let mut near: Vec<(usize, Vec2, Vec2)> = Vec::new();
+        let mut first = 0;
+        while first < edges.len() {
+            // The run: edges while their joint box stays within the span.
+            let (mut lo, mut hi) = boxed(edges[first]);
+            let mut end = first + 1;
+            while end < edges.len() && end - first < RUN_EDGES {
+                let (l, h) = boxed(edges[end]);
+                let (l2, h2) = (
+                    Vec2::new(lo.x.min(l.x), lo.y.min(l.y)),
+                    Vec2::new(hi.x.max(h.x), hi.y.max(h.y)),
+                );
+                if (h2.x - l2.x).max(h2.y - l2.y) > RUN_SPAN_MM {
+                    break;
+                }
+                (lo, hi) = (l2, h2);
+                end += 1;
+            }
+            near.clear();
+            near.extend(self.segments_near(lo, hi, 0.0).map(|si| {
+                let (l, h) = boxed(self.segments[si]);
+                (si, l, h)
+            }));
+            for (k, &(p, q)) in edges.iter().enumerate().take(end).skip(first) {
+                let (l, h) = boxed((p, q));
+                // The same boxes the single query would meet (its envelope test is
+                // inclusive).
+                for &(si, sl, sh) in &near {
+                    if sl.x <= h.x && l.x <= sh.x && sl.y <= h.y && l.y <= sh.y {
+                        if let Some(hit) = self.hit(p, q, si) {
+                            found(k, hit);
+                        }
+                    }
+                }
+            }
+            first = end;
+        }
     }
 
     /// The walls the segment `p..q` crosses, each once, in index order.
@@ -203,6 +258,108 @@ pub struct BlockIndex<'b> {
     outline_inner_box: Option<(Vec2, Vec2)>,
     /// The block's unknown regions, indexed (`None` when it has none).
     unknown: Option<Rings>,
+    /// The nodes in a uniform grid, for the nearest-node query the planner asks at every
+    /// candidate cut.
+    node_grid: NodeGrid,
+}
+
+/// Points binned in square cells (a compressed row of indices per cell): the nearest point
+/// by rings of cells around the query's, stopping once no further ring can hold a nearer
+/// one. Exact, as the R-tree's query is; several times cheaper for dense, even points.
+struct NodeGrid {
+    origin: Vec2,
+    cell_mm: f64,
+    nx: usize,
+    ny: usize,
+    /// Cell `c` holds `items[starts[c]..starts[c + 1]]`.
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl NodeGrid {
+    fn new(points: &[Vec2], cell_mm: f64) -> Self {
+        let (lo, hi) = crate::geom::bounding_box(points.iter().copied()).unwrap_or_default();
+        let cell_mm = if cell_mm.is_finite() && cell_mm > 0.0 {
+            cell_mm
+        } else {
+            1.0
+        };
+        // At most about four million cells, however far apart the points lie.
+        let span = (hi - lo).x.max((hi - lo).y);
+        let cell_mm = cell_mm.max(span / 2048.0);
+        let nx = (((hi.x - lo.x) / cell_mm).floor() as usize + 1).max(1);
+        let ny = (((hi.y - lo.y) / cell_mm).floor() as usize + 1).max(1);
+        let cell_of = |p: Vec2| {
+            let i = (((p.x - lo.x) / cell_mm).floor().max(0.0) as usize).min(nx - 1);
+            let j = (((p.y - lo.y) / cell_mm).floor().max(0.0) as usize).min(ny - 1);
+            j * nx + i
+        };
+        let mut starts = vec![0u32; nx * ny + 1];
+        for p in points {
+            starts[cell_of(*p) + 1] += 1;
+        }
+        for c in 0..nx * ny {
+            starts[c + 1] += starts[c];
+        }
+        let mut fill = starts.clone();
+        let mut items = vec![0u32; points.len()];
+        for (k, p) in points.iter().enumerate() {
+            let c = cell_of(*p);
+            items[fill[c] as usize] = k as u32;
+            fill[c] += 1;
+        }
+        NodeGrid {
+            origin: lo,
+            cell_mm,
+            nx,
+            ny,
+            starts,
+            items,
+        }
+    }
+
+    /// The nearest of `points` (those the grid was built from) to `p`, when `p` lies over
+    /// the grid; `None` off it (the caller asks the tree).
+    fn nearest(&self, points: &[Vec2], p: Vec2) -> Option<(usize, f64)> {
+        let fx = (p.x - self.origin.x) / self.cell_mm;
+        let fy = (p.y - self.origin.y) / self.cell_mm;
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+            return None;
+        }
+        let (ci, cj) = (fx as usize, fy as usize);
+        let mut best: Option<(usize, f64)> = None;
+        let max_ring = self.nx.max(self.ny);
+        for ring in 0..=max_ring {
+            let (i0, i1) = (ci as i64 - ring as i64, ci as i64 + ring as i64);
+            let (j0, j1) = (cj as i64 - ring as i64, cj as i64 + ring as i64);
+            for j in j0..=j1 {
+                if j < 0 || j >= self.ny as i64 {
+                    continue;
+                }
+                let edge_row = j == j0 || j == j1;
+                let mut i = i0;
+                while i <= i1 {
+                    if i >= 0 && i < self.nx as i64 {
+                        let c = j as usize * self.nx + i as usize;
+                        for &k in &self.items[self.starts[c] as usize..self.starts[c + 1] as usize]
+                        {
+                            let d = points[k as usize].dist(p);
+                            if best.is_none_or(|(_, b)| d < b) {
+                                best = Some((k as usize, d));
+                            }
+                        }
+                    }
+                    // Inner rows visit only the ring's two end cells.
+                    i = if edge_row || i == i1 { i + 1 } else { i1 };
+                }
+            }
+            // Every cell beyond this ring lies at least `ring` cells from `p`'s.
+            if best.is_some_and(|(_, d)| d <= ring as f64 * self.cell_mm) {
+                break;
+            }
+        }
+        best
+    }
 }
 
 impl<'b> BlockIndex<'b> {
@@ -230,6 +387,7 @@ impl<'b> BlockIndex<'b> {
         let outline = Rings::new(std::slice::from_ref(&block.outline));
         let outline_inner_box = inner_box(&block.outline);
         let unknown = (!block.unknown.is_empty()).then(|| Rings::new(&block.unknown));
+        let node_grid = NodeGrid::new(&block.nodes, 0.5 * block.cell_mm);
         BlockIndex {
             block,
             walls,
@@ -238,6 +396,7 @@ impl<'b> BlockIndex<'b> {
             outline,
             outline_inner_box,
             unknown,
+            node_grid,
         }
     }
 
@@ -305,6 +464,9 @@ impl<'b> BlockIndex<'b> {
 
     /// Distance from `p` to the nearest node.
     pub fn nearest_node(&self, p: Vec2) -> Option<(usize, f64)> {
+        if let Some(hit) = self.node_grid.nearest(&self.block.nodes, p) {
+            return Some(hit);
+        }
         self.nodes
             .nearest_neighbor(&[p.x, p.y])
             .map(|g| (g.data, self.block.nodes[g.data].dist(p)))
@@ -345,11 +507,43 @@ fn inner_box(outline: &[Vec2]) -> Option<(Vec2, Vec2)> {
 
 /// Closed rings (polygon boundaries) with an R-tree over their edges: even-odd
 /// containment by a ray cast and distance to the boundary, each about log n.
+///
+/// The tree is built once in the rings' own frame and shared: the same rings moved
+/// rigidly ([`Rings::moved`], a placed part) answer in that frame, the query point carried
+/// back into it, so a placement costs no tree of its own.
 pub struct Rings {
+    /// The edges where the rings are (moved, when they were).
     pub segments: Vec<(Vec2, Vec2)>,
     pub segment_ring: Vec<usize>,
+    local: std::sync::Arc<LocalRings>,
+    /// From where the rings are into their own frame: (cos, sin) of minus the turn, and
+    /// the move; `None` when they were not moved.
+    to_local: Option<(f64, f64, Vec2)>,
+}
+
+/// The rings in their own frame, indexed.
+struct LocalRings {
+    segments: Vec<(Vec2, Vec2)>,
     tree: RTree<SegmentEnvelope>,
     x_max: f64,
+}
+
+/// The half-width of the box [`Rings::distance`] searches first, mm.
+const NEAR_FIRST_MM: f64 = 1.5;
+
+impl LocalRings {
+    /// The least distance from `p` to an edge whose box meets the square of half-width
+    /// `r` around it (infinite when none does).
+    fn nearest_in_box(&self, p: Vec2, r: f64) -> f64 {
+        let env = aabb(p - Vec2::new(r, r), p + Vec2::new(r, r));
+        self.tree
+            .locate_in_envelope_intersecting(&env)
+            .map(|g| {
+                let (a, b) = self.segments[g.data];
+                point_segment_distance(p, a, b).0
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
 }
 
 impl Rings {
@@ -367,23 +561,61 @@ impl Rings {
         }
         let tree = segment_tree(&segments, 0.0);
         Rings {
-            segments,
+            segments: segments.clone(),
             segment_ring,
-            tree,
-            x_max,
+            local: std::sync::Arc::new(LocalRings {
+                segments,
+                tree,
+                x_max,
+            }),
+            to_local: None,
+        }
+    }
+
+    /// These rings turned by `angle_rad` about their origin, then moved by `t`: the edges
+    /// where they land, the index shared. Only rings that were not moved themselves can
+    /// be moved (a placement is taken from the part's own frame).
+    pub fn moved(&self, angle_rad: f64, t: Vec2) -> Rings {
+        debug_assert!(self.to_local.is_none(), "moved rings moved again");
+        let (s, c) = angle_rad.sin_cos();
+        let place = |p: Vec2| Vec2::new(c * p.x - s * p.y, s * p.x + c * p.y) + t;
+        Rings {
+            segments: self
+                .local
+                .segments
+                .iter()
+                .map(|&(a, b)| (place(a), place(b)))
+                .collect(),
+            segment_ring: self.segment_ring.clone(),
+            local: self.local.clone(),
+            to_local: Some((c, -s, t)),
+        }
+    }
+
+    /// A point where the rings are, in their own frame.
+    fn local_point(&self, p: Vec2) -> Vec2 {
+        match self.to_local {
+            None => p,
+            Some((c, s, t)) => {
+                let q = p - t;
+                Vec2::new(c * q.x - s * q.y, s * q.x + c * q.y)
+            }
         }
     }
 
     /// Inside an odd number of rings (the same rule as [`crate::geom::point_in_polygon`],
-    /// counting crossings of a ray to +x).
+    /// counting crossings of a ray to +x in the rings' own frame: the parity does not
+    /// depend on the ray's direction).
     pub fn contains(&self, p: Vec2) -> bool {
-        if p.x > self.x_max {
+        let p = self.local_point(p);
+        let local = &*self.local;
+        if p.x > local.x_max {
             return false;
         }
-        let env = aabb(p, Vec2::new(self.x_max + 1.0, p.y));
+        let env = aabb(p, Vec2::new(local.x_max + 1.0, p.y));
         let mut inside = false;
-        for g in self.tree.locate_in_envelope_intersecting(&env) {
-            let (a, b) = self.segments[g.data];
+        for g in local.tree.locate_in_envelope_intersecting(&env) {
+            let (a, b) = local.segments[g.data];
             if (a.y > p.y) != (b.y > p.y) {
                 let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
                 if p.x < x {
@@ -396,24 +628,39 @@ impl Rings {
 
     /// Distance to the nearest edge (searching up to `limit`; beyond: `limit`).
     pub fn distance(&self, p: Vec2, limit: f64) -> f64 {
-        let env = aabb(p - Vec2::new(limit, limit), p + Vec2::new(limit, limit));
-        self.tree
-            .locate_in_envelope_intersecting(&env)
-            .map(|g| {
-                let (a, b) = self.segments[g.data];
-                point_segment_distance(p, a, b).0
-            })
-            .fold(limit, f64::min)
+        let p = self.local_point(p);
+        // A small box first: an edge within its half-width of `p` lies in it, so a
+        // distance found there within that is the nearest.
+        let near = NEAR_FIRST_MM.min(limit);
+        let d = self.local.nearest_in_box(p, near);
+        if d <= near || near >= limit {
+            return d.min(limit);
+        }
+        self.local.nearest_in_box(p, limit).min(limit)
+    }
+
+    /// Whether an edge comes within `r` of `p` (the same as `distance(p, l) <= r` for any
+    /// `l > r`, without finding the nearest).
+    pub fn within(&self, p: Vec2, r: f64) -> bool {
+        let p = self.local_point(p);
+        let local = &*self.local;
+        let env = aabb(p - Vec2::new(r, r), p + Vec2::new(r, r));
+        local.tree.locate_in_envelope_intersecting(&env).any(|g| {
+            let (a, b) = local.segments[g.data];
+            point_segment_distance(p, a, b).0 <= r
+        })
     }
 
     /// Whether any edge comes within `r` of the segment `a..b`.
     pub fn near_segment(&self, a: Vec2, b: Vec2, r: f64) -> bool {
+        let (a, b) = (self.local_point(a), self.local_point(b));
+        let local = &*self.local;
         let env = aabb(
             Vec2::new(a.x.min(b.x) - r, a.y.min(b.y) - r),
             Vec2::new(a.x.max(b.x) + r, a.y.max(b.y) + r),
         );
-        self.tree.locate_in_envelope_intersecting(&env).any(|g| {
-            let (c, d) = self.segments[g.data];
+        local.tree.locate_in_envelope_intersecting(&env).any(|g| {
+            let (c, d) = local.segments[g.data];
             crate::geom::segment_intersection(a, b, c, d).is_some()
                 || point_segment_distance(a, c, d).0 < r
                 || point_segment_distance(b, c, d).0 < r
@@ -440,6 +687,16 @@ impl PlacedPart {
         PlacedPart { contours, rings }
     }
 
+    /// The part whose contours in its own frame `shape` indexes (built by
+    /// [`Rings::new`] from them), turned by `angle_rad` and moved by `t`; `contours` are
+    /// those contours so placed. The index is shared, not rebuilt.
+    pub fn moved(shape: &Rings, contours: Vec<Contour>, angle_rad: f64, t: Vec2) -> Self {
+        PlacedPart {
+            contours,
+            rings: shape.moved(angle_rad, t),
+        }
+    }
+
     /// Inside the part's material: inside an odd number of its contours.
     pub fn contains(&self, p: Vec2) -> bool {
         self.rings.contains(p)
@@ -448,6 +705,11 @@ impl PlacedPart {
     /// Distance to the nearest contour (searching up to `limit`; beyond: `limit`).
     pub fn distance_to_contour(&self, p: Vec2, limit: f64) -> f64 {
         self.rings.distance(p, limit)
+    }
+
+    /// Whether a contour comes within `r` of `p`.
+    pub fn near_contour(&self, p: Vec2, r: f64) -> bool {
+        self.rings.within(p, r)
     }
 }
 
@@ -483,6 +745,154 @@ mod tests {
         let mut none = Block::empty(square(100.0, 100.0, 100.0));
         none.unknown.clear();
         assert!(BlockIndex::new(&none).clear_of_unknown(&part, 6.0));
+    }
+
+    #[test]
+    fn crossings_along_a_path_are_those_of_each_edge() {
+        let block =
+            crate::generate::generate(&crate::generate::Preset::Typical.params(), 200.0, 160.0, 7)
+                .expect("generate")
+                .block;
+        let walls = WallIndex::new(&block);
+        // A circle of short edges and a long straight run of a few long ones.
+        let mut edges: Vec<(Vec2, Vec2)> = Vec::new();
+        let ring: Vec<Vec2> = (0..300)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / 300.0;
+                Vec2::new(100.0 + 55.0 * a.cos(), 80.0 + 55.0 * a.sin())
+            })
+            .collect();
+        for i in 0..ring.len() {
+            edges.push((ring[i], ring[(i + 1) % ring.len()]));
+        }
+        edges.push((Vec2::new(5.0, 5.0), Vec2::new(190.0, 150.0)));
+        edges.push((Vec2::new(190.0, 150.0), Vec2::new(20.0, 140.0)));
+        let mut along: Vec<Vec<WallHit>> = vec![Vec::new(); edges.len()];
+        walls.crossings_along(&edges, |k, h| along[k].push(h));
+        let mut total = 0;
+        for (k, &(p, q)) in edges.iter().enumerate() {
+            let mut got = along[k].clone();
+            got.sort_by(|x, y| {
+                x.wall
+                    .cmp(&y.wall)
+                    .then(x.wall_s_mm.total_cmp(&y.wall_s_mm))
+            });
+            assert_eq!(got, walls.crossings(p, q), "edge {k}");
+            total += got.len();
+        }
+        assert!(total > 40, "only {total} crossings");
+    }
+
+    #[test]
+    fn the_node_grid_finds_the_nodes_the_tree_finds() {
+        let block =
+            crate::generate::generate(&crate::generate::Preset::Harsh.params(), 150.0, 120.0, 3)
+                .expect("generate")
+                .block;
+        let index = BlockIndex::new(&block);
+        let mut state = 99u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut on_grid, mut off_grid) = (0, 0);
+        for _ in 0..5000 {
+            // Over the block and a little past it.
+            let p = Vec2::new(-20.0 + 190.0 * next(), -20.0 + 160.0 * next());
+            let by_grid = index.node_grid.nearest(&block.nodes, p);
+            let tree = index
+                .nodes
+                .nearest_neighbor(&[p.x, p.y])
+                .map(|g| block.nodes[g.data].dist(p))
+                .expect("nodes");
+            match by_grid {
+                Some((k, d)) => {
+                    on_grid += 1;
+                    assert_eq!(d, tree, "{p:?}");
+                    assert_eq!(block.nodes[k].dist(p), d);
+                }
+                None => off_grid += 1,
+            }
+            assert_eq!(index.nearest_node(p).map(|h| h.1), Some(tree));
+        }
+        assert!(
+            on_grid > 2000 && off_grid > 100,
+            "{on_grid} on, {off_grid} off the grid"
+        );
+        // No nodes, no nearest.
+        let empty = Block::empty(vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(10.0, 0.0),
+            Vec2::new(10.0, 10.0),
+        ]);
+        assert_eq!(
+            BlockIndex::new(&empty).nearest_node(Vec2::new(1.0, 1.0)),
+            None
+        );
+    }
+
+    #[test]
+    fn moved_rings_answer_as_rings_built_where_they_landed() {
+        // A square with a square hole, and a triangle: turned by 37° and moved.
+        let rings = vec![
+            vec![
+                Vec2::new(0.0, 0.0),
+                Vec2::new(40.0, 0.0),
+                Vec2::new(40.0, 40.0),
+                Vec2::new(0.0, 40.0),
+            ],
+            vec![
+                Vec2::new(10.0, 10.0),
+                Vec2::new(30.0, 10.0),
+                Vec2::new(30.0, 30.0),
+                Vec2::new(10.0, 30.0),
+            ],
+            vec![
+                Vec2::new(60.0, 0.0),
+                Vec2::new(80.0, 5.0),
+                Vec2::new(65.0, 25.0),
+            ],
+        ];
+        let (angle, t) = (37f64.to_radians(), Vec2::new(123.4, -56.7));
+        let landed: Vec<Vec<Vec2>> = rings
+            .iter()
+            .map(|r| r.iter().map(|p| p.rotated(angle) + t).collect())
+            .collect();
+        let built = Rings::new(&landed);
+        let moved = Rings::new(&rings).moved(angle, t);
+        assert_eq!(moved.segments, built.segments);
+        let mut rng_state = 12345u64;
+        let mut next = || {
+            rng_state = rng_state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng_state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..2000 {
+            let p = Vec2::new(40.0 + 120.0 * next(), -90.0 + 120.0 * next());
+            assert_eq!(moved.contains(p), built.contains(p), "{p:?}");
+            let (dm, db) = (moved.distance(p, 8.0), built.distance(p, 8.0));
+            assert!((dm - db).abs() < 1e-9, "{p:?}: {dm} against {db}");
+            for r in [0.5, 1.5, 3.0, 8.0] {
+                assert_eq!(
+                    moved.within(p, r),
+                    built.distance(p, 100.0) <= r,
+                    "{p:?} {r}"
+                );
+            }
+            // The small box first changes nothing: the same as one search of the limit.
+            let limit = 6.0;
+            let full = built
+                .segments
+                .iter()
+                .map(|&(a, b)| point_segment_distance(p, a, b).0)
+                .fold(limit, f64::min);
+            assert!((built.distance(p, limit) - full).abs() < 1e-12, "{p:?}");
+            let q = p + Vec2::new(3.0 * next() - 1.5, 3.0 * next() - 1.5);
+            assert_eq!(moved.near_segment(p, q, 0.7), built.near_segment(p, q, 0.7));
+        }
     }
 
     #[test]
