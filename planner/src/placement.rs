@@ -3,15 +3,19 @@
 //! 1. **corner**: the paper's heuristic rotations (the longest straight side along L, both
 //!    ways, and across it) and an even sweep, each from the block's lower-left corner over
 //!    one lattice period, and with the longest side on each clean straight edge;
-//! 2. **refine** around the `search.refine_starts` best, each round halving the steps
-//!    (half a grid step and 2° first);
+//! 2. **refine**: a descent from each of the `search.refine_starts` best, moving to the
+//!    best neighbour better than where it stands and halving the steps when none is (half
+//!    a grid step and 2° first);
 //! 3. **block**, only when the corner leaves problems: placements over the whole block
 //!    (a Halton sequence over the rotations and every translation that fits), then the
 //!    best of them refined.
 //!
 //! Most placements cost little: each is given up as soon as its problem points and
-//! double-wall cuts pass the best so far, and the cuts likely to be problems (double walls,
-//! too little room from the node) are chosen first.
+//! double-wall cuts pass the best so far by more than `search.block_slack` double-wall
+//! cuts (a descent's neighbours: as soon as they pass where it stands), and the cuts likely
+//! to be problems (double walls, too little room from the node) are chosen first. The
+//! slack keeps near-best placements of other rotations and places as starts: pruned on the
+//! best alone, the starts were the chain of improvements that led to it, all in one spot.
 //!
 //! It stops after the first stage (a search and its refinement) whose best is clean (0
 //! problem points, 0 double-wall cuts; of clean placements the least material wins, which
@@ -478,9 +482,13 @@ impl<'a> Search<'a> {
         true
     }
 
-    /// Refines around the `search.refine_starts` best of `pool`: translations by half a
-    /// grid step and the angle by 2°, each halved round by round. Returns whether it
-    /// finished before `deadline`.
+    /// Refines around the `search.refine_starts` best of `pool`, each start a descent of
+    /// its own: from the start, the eight translations by the step and the two turns by
+    /// the angle step; the best of them better than where the descent stands becomes its
+    /// centre (the same steps tried again from there), and without one the steps halve,
+    /// `search.refine_rounds` times (half a grid step and 2° first). A start's neighbours
+    /// are bounded by where it stands, not by the best so far, so a descent that will not
+    /// beat the best still moves. Returns whether it finished before `deadline`.
     fn refine(
         &self,
         pool: &mut Vec<Scored>,
@@ -495,9 +503,10 @@ impl<'a> Search<'a> {
             .take(self.settings.search.refine_starts)
             .cloned()
             .collect();
-        let mut scratch = Vec::new();
-        for (_, a0, t0) in starts {
-            let (mut a_c, mut t_c) = (a0, t0);
+        // A descent moves at most this many times per halving of its steps.
+        const MOVES_PER_ROUND: usize = 6;
+        for (k0, a0, t0) in starts {
+            let (mut here, mut a_c, mut t_c) = (k0, a0, t0);
             let mut step = step0 * 0.5;
             let mut da = if self.settings.search.rotate {
                 2f64.to_radians()
@@ -505,25 +514,43 @@ impl<'a> Search<'a> {
                 0.0
             };
             for _ in 0..self.settings.search.refine_rounds {
-                let mut moves: Vec<(f64, Vec2)> = Vec::new();
-                for dx in [-1.0, 0.0, 1.0] {
-                    for dy in [-1.0, 0.0, 1.0] {
-                        if dx != 0.0 || dy != 0.0 {
-                            moves.push((a_c, t_c + Vec2::new(dx * step.x, dy * step.y)));
+                for _ in 0..MOVES_PER_ROUND {
+                    if Instant::now() > deadline {
+                        return false;
+                    }
+                    let mut moves: Vec<(f64, Vec2)> = Vec::new();
+                    for dx in [-1.0, 0.0, 1.0] {
+                        for dy in [-1.0, 0.0, 1.0] {
+                            if dx != 0.0 || dy != 0.0 {
+                                moves.push((a_c, t_c + Vec2::new(dx * step.x, dy * step.y)));
+                            }
                         }
                     }
-                }
-                if da > 0.0 {
-                    moves.push((a_c + da, t_c));
-                    moves.push((a_c - da, t_c));
-                }
-                let before = best.as_ref().map(|b| b.0);
-                if !self.probe_all(&moves, best, &mut scratch, deadline, 0) {
-                    return false;
-                }
-                if best.as_ref().map(|b| b.0) != before {
-                    if let Some(b) = best.as_ref() {
-                        (a_c, t_c) = (b.1, b.2);
+                    if da > 0.0 {
+                        moves.push((a_c + da, t_c));
+                        moves.push((a_c - da, t_c));
+                    }
+                    let bound = Some((here.0, here.1));
+                    let keys: Vec<Option<Key>> = moves
+                        .par_iter()
+                        .map(|&(a, t)| {
+                            self.evaluate(a, t, false, bound, None)
+                                .map(|e| e.objective.key())
+                        })
+                        .collect();
+                    let mut moved = false;
+                    for (key, &(a, t)) in keys.into_iter().zip(&moves) {
+                        let Some(key) = key else { continue };
+                        if best.as_ref().is_none_or(|b| key < b.0) {
+                            *best = Some((key, a, t));
+                        }
+                        if key < here {
+                            (here, a_c, t_c) = (key, a, t);
+                            moved = true;
+                        }
+                    }
+                    if !moved {
+                        break;
                     }
                 }
                 step = step * 0.5;
@@ -631,7 +658,7 @@ impl<'a> Search<'a> {
                 }
             }
         }
-        if !self.probe_all(&corner, &mut best, &mut pool, deadline, 0) {
+        if !self.probe_all(&corner, &mut best, &mut pool, deadline, cfg.block_slack) {
             stopped = out_of_time();
         }
         stage("corner", since, e0, s0, &best, &mut record);

@@ -83,7 +83,8 @@ pub struct SearchSettings {
     /// … over this many rotations (evenly over 360°, besides the heuristic ones) …
     pub block_rotations: usize,
     /// … keeping for refinement the placements with at most this many double-wall cuts
-    /// more than the best (a wider, more varied set of starts).
+    /// more than the best (a wider, more varied set of starts; the corner stage keeps its
+    /// starts the same way).
     pub block_slack: usize,
     /// The search stops at the end of the batch in which this much time has passed, with
     /// the best found so far, s. The stages are sized to finish in about a second on a
