@@ -342,9 +342,8 @@ pub fn choose(
     let dir = if r.cross_s >= r.node_s { 1.0 } else { -1.0 };
     let span = (r.cross_s - r.node_s).abs();
     let aim = rules.limits.min_node_distance_mm;
-    // Distance to the contour at `u` from the node; it falls toward the crossing.
     // Whether the place at `u` from the node is further from the contour than the
-    // deviation allows.
+    // deviation allows (the distance falls toward the crossing).
     let too_far_at = |u: f64| {
         let (p, _) = point_at(&index.block().walls[r.wall].points, r.node_s + dir * u);
         !part.near_contour(p, s.max_deviation_mm)
