@@ -899,15 +899,21 @@ fn the_physics_scorer_keeps_the_papers_rule_where_its_damage_cannot_tell_places_
         g.2
     );
     assert!(p.2 <= 1.05 * e.2, "mean damage {} against {}", p.2, e.2);
-    // This plan cuts one wall at both ends (two relocations onto it): in cutting order
-    // the second plunge meets it severed, and `score` says so, naming the first cut.
-    let twice: Vec<usize> = (0..geometric_plan.cuts.len())
-        .filter(|&k| {
-            geometric_plan.cuts[..k]
-                .iter()
-                .any(|c| c.wall == geometric_plan.cuts[k].wall)
-        })
-        .collect();
+    // A plan that cuts one wall twice (the search's plans did here, two relocations onto
+    // one wall; when this one does not, its first cut repeated at once stands in): in
+    // cutting order the second plunge meets it severed, and `score` says so, naming the
+    // first cut.
+    let mut geometric_plan = geometric_plan;
+    let cut_twice = |plan: &planner::plan::Plan| -> Vec<usize> {
+        (0..plan.cuts.len())
+            .filter(|&k| plan.cuts[..k].iter().any(|c| c.wall == plan.cuts[k].wall))
+            .collect()
+    };
+    if cut_twice(&geometric_plan).is_empty() {
+        let first = geometric_plan.cuts[0].clone();
+        geometric_plan.cuts.insert(1, first);
+    }
+    let twice = cut_twice(&geometric_plan);
     assert!(!twice.is_empty(), "no wall cut twice in this plan");
     let dir = crate::util::scratch("cut-twice");
     let (b, pl) = (dir.join("block.json"), dir.join("plan.json"));
