@@ -448,6 +448,18 @@ impl<'a> Search<'a> {
         out
     }
 
+    /// The objective keys of `placements`, evaluated in parallel; `None` for one that does
+    /// not fit or whose problems pass `bound`.
+    fn keys(&self, placements: &[(f64, Vec2)], bound: Option<(usize, usize)>) -> Vec<Option<Key>> {
+        placements
+            .par_iter()
+            .map(|&(a, t)| {
+                self.evaluate(a, t, false, bound, None)
+                    .map(|e| e.objective.key())
+            })
+            .collect()
+    }
+
     /// Evaluates `placements` in batches, in parallel, pruning on the best so far; adds
     /// every one not pruned to `pool` and keeps `best`. Stops between batches when the
     /// clock passes `deadline`; returns whether it got through all of them.
@@ -464,13 +476,7 @@ impl<'a> Search<'a> {
                 return false;
             }
             let bound = best.as_ref().map(|b| (b.0 .0, b.0 .1 + slack));
-            let keys: Vec<Option<Key>> = batch
-                .par_iter()
-                .map(|&(a, t)| {
-                    self.evaluate(a, t, false, bound, None)
-                        .map(|e| e.objective.key())
-                })
-                .collect();
+            let keys = self.keys(batch, bound);
             for (key, &(a, t)) in keys.into_iter().zip(batch) {
                 let Some(key) = key else { continue };
                 if best.as_ref().is_none_or(|b| key < b.0) {
@@ -530,14 +536,7 @@ impl<'a> Search<'a> {
                         moves.push((a_c + da, t_c));
                         moves.push((a_c - da, t_c));
                     }
-                    let bound = Some((here.0, here.1));
-                    let keys: Vec<Option<Key>> = moves
-                        .par_iter()
-                        .map(|&(a, t)| {
-                            self.evaluate(a, t, false, bound, None)
-                                .map(|e| e.objective.key())
-                        })
-                        .collect();
+                    let keys = self.keys(&moves, Some((here.0, here.1)));
                     let mut moved = false;
                     for (key, &(a, t)) in keys.into_iter().zip(&moves) {
                         let Some(key) = key else { continue };
