@@ -523,7 +523,8 @@ pub struct RunArgs {
     /// Planner settings (TOML): the machine section (knife offset, block origin, Z), the knife.
     #[arg(long)]
     settings: Option<PathBuf>,
-    /// Home before starting even when the controller is not locked.
+    /// Home before starting (and, resuming, where the position was lost). Without it a
+    /// controller in alarm is refused, nothing moved: homing moves the machine.
     #[arg(long)]
     home: bool,
     /// Run the program through the controller's check mode (`$C`) first: its own parser
@@ -645,6 +646,10 @@ pub struct TwinServeArgs {
     /// Start unlocked (no homing needed).
     #[arg(long)]
     no_homing_lock: bool,
+    /// Answer as stock GRBL 1.1 on an Arduino: three axes (X Y Z), not listed in `$I`
+    /// (only the status reports' positions say them), 15 planner blocks.
+    #[arg(long)]
+    grbl11: bool,
     /// Stop serving after this many seconds (default: until interrupted).
     #[arg(long, value_name = "SECONDS")]
     serve_for: Option<f64>,
@@ -662,6 +667,7 @@ impl From<&TwinServeArgs> for TwinServeRequest {
             block: a.block.clone(),
             rx_buffer: a.rx_buffer,
             no_homing_lock: a.no_homing_lock,
+            grbl11: a.grbl11,
             serve_for_s: a.serve_for,
             faults: (&a.faults).into(),
         }

@@ -117,8 +117,13 @@ fn run(command: Command, out: &Output) -> Result<()> {
                 } else {
                     "∞".into()
                 };
+                let kind = if r.grbl11 {
+                    "GRBL 1.1 (X Y Z, unlisted)"
+                } else {
+                    "grblHAL"
+                };
                 eprintln!(
-                    "twin-serve: grblHAL twin on {} ({} baud, {speed}× real time); Ctrl-C stops",
+                    "twin-serve: {kind} twin on {} ({} baud, {speed}× real time); Ctrl-C stops",
                     r.link.display(),
                     a.baud
                 );

@@ -715,13 +715,19 @@ fn homing_on_the_real_core_without_switches_is_an_alarm_explained_and_unlock_cle
     m.set_work_origin([-200.0, -200.0, -10.0, 0.0])
         .expect("G10 L2 P1");
     // With the start-up lock on as well (`$22=5`: bits 0 and 2 of grblHAL's homing
-    // flags) the core starts locked; a job homes first, and says why it cannot.
+    // flags) the core starts locked: a job is refused unless homing is asked for (it
+    // moves the machine), and asked, it homes first and says why it cannot.
     m.command("$22=5").expect("start-up lock");
     m.reset().expect("reset");
     let st = m.status().expect("status");
     assert_eq!(st.state, driver::grbl::State::Alarm, "locked at start");
-    let err =
-        run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect_err("homing fails");
+    let err = run_job(&mut m, &job, &options(&dir, &machine), &mut |_| {}).expect_err("locked");
+    assert!(matches!(err, RunError::MustHome { .. }), "{err}");
+    let asked = RunOptions {
+        home_first: true,
+        ..options(&dir, &machine)
+    };
+    let err = run_job(&mut m, &job, &asked, &mut |_| {}).expect_err("homing fails");
     assert!(err.to_string().contains("ALARM:9"), "{err}");
     // grblHAL with the lock refuses `$X` until homed (ALARM:11 again, or error:46;
     // stock GRBL and honeycut's emulator let `$X` through): the error says so.
@@ -933,8 +939,25 @@ fn a_link_lost_with_the_core_restarted_mid_job_keeps_the_journal_and_nothing_mov
     drop(m);
     let mut m = core.machine();
     let e = resume_job(&mut m, &job, &opts.journal, &opts, &mut |_| {}).expect_err("not homed");
+    // The resume must home first, and homing was not asked for.
+    assert!(
+        matches!(
+            e,
+            RunError::MustHome {
+                again: "resume",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(still(&core.steps()), "the refused resume moved the core");
+    // Asked, it homes first; this core has no homing cycle ($22=0), so it refuses.
+    let asked = RunOptions {
+        home_first: true,
+        ..opts.clone()
+    };
+    let e = resume_job(&mut m, &job, &opts.journal, &asked, &mut |_| {}).expect_err("not homed");
     eprintln!("{e}");
-    // The resume homes first; this core has no homing cycle ($22=0), so it refuses.
     assert!(e.to_string().contains("$H refused"), "{e}");
     assert!(still(&core.steps()), "the resume moved the core");
 }

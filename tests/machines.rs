@@ -210,7 +210,9 @@ fn options(dir: &Path) -> RunOptions {
     RunOptions {
         journal: dir.join("job.journal.json"),
         machine: MachineSettings::default(),
-        home_first: false,
+        // The tests' controllers are locked at power-on; refusing without it is tested
+        // on its own (`a_locked_controller_is_not_homed_unless_asked`).
+        home_first: true,
         stop: None,
         check_first: false,
         hold: None,
@@ -337,6 +339,32 @@ fn fault_then_resume_expecting(rig: &mut Rig, dir: &Path, expect: Expect) {
     }
     assert_eq!(journal.needs_homing, expect.homing, "{name}: {err}");
     rig.reopen();
+    if expect.homing {
+        // Homing moves the machine: a resume that needs it is refused unless asked.
+        let at = rig.position();
+        let unasked = RunOptions {
+            home_first: false,
+            ..opts.clone()
+        };
+        let e = resume_job(rig.machine(), &j, &opts.journal, &unasked, &mut |_| {})
+            .expect_err("a resume that must home, not asked to");
+        assert!(
+            matches!(
+                &e,
+                RunError::MustHome {
+                    again: "resume",
+                    ..
+                }
+            ),
+            "{name}: {e}"
+        );
+        assert_eq!(rig.position(), at, "{name}: nothing moved");
+        assert_eq!(
+            Journal::load(&opts.journal).expect("journal"),
+            journal,
+            "{name}"
+        );
+    }
     let report = resume_job(rig.machine(), &j, &opts.journal, &opts, &mut |_| {})
         .unwrap_or_else(|e| panic!("{name}: resume: {e}"));
     assert_eq!(report.cuts_done, 300);
@@ -379,6 +407,48 @@ fn each_rig(faults: Faults, expect_knife_up: bool) {
         Rig::serial(faults.clone(), &dir, 1024),
     ] {
         fault_then_resume(&mut rig, &dir, expect_knife_up);
+    }
+}
+
+#[test]
+fn a_locked_controller_is_not_homed_unless_asked() {
+    // Homing moves the machine: a job on a controller in alarm, or one that check mode
+    // left locked, is refused with what to do, and nothing moves.
+    let dir = scratch("driver-locked");
+    let j = job(5);
+    for mut rig in both_rigs(&dir, || controller(Faults::default(), 1024)) {
+        let name = rig.name();
+        let opts = RunOptions {
+            home_first: false,
+            ..options(&dir)
+        };
+        let _ = std::fs::remove_file(&opts.journal);
+        rig.machine().connect().expect("connect");
+        let at = rig.position();
+        let e = run_job(rig.machine(), &j, &opts, &mut |_| {}).expect_err("locked");
+        assert!(
+            matches!(&e, RunError::MustHome { again: "start", .. }),
+            "{name}: {e}"
+        );
+        let text = e.to_string();
+        assert!(
+            text.contains("in alarm")
+                && text.contains("nothing has moved")
+                && text.contains("--home"),
+            "{name}: {text}"
+        );
+        assert_eq!(rig.position(), at, "{name}: nothing moved");
+        assert!(rig.plunges().is_empty() && !opts.journal.exists(), "{name}");
+        // Homed by the operator, the job (checked first in `$C`) runs without homing
+        // again: leaving check mode resets the controller as GRBL does, keeping the
+        // state it had (a controller that locks then is refused as above).
+        rig.machine().home().expect("home");
+        let checked = RunOptions {
+            check_first: true,
+            ..opts.clone()
+        };
+        let r = run_job(rig.machine(), &j, &checked, &mut |_| {}).expect("run");
+        assert_eq!((r.cuts_done, r.homed), (5, false), "{name}");
     }
 }
 
@@ -819,6 +889,7 @@ fn the_cli_runs_stops_and_resumes_on_the_twin() {
         &gs,
         "--speed",
         "0",
+        "--home",
         "--error-on-line",
         "60:20",
     ]);
@@ -829,8 +900,15 @@ fn the_cli_runs_stops_and_resumes_on_the_twin() {
     );
     let journal = format!("{gs}.journal.json");
     assert!(stderr.contains(&journal), "{stderr}");
+    // A fresh twin powers on locked: without --home the resume is refused, and says so.
+    let (code, _, stderr) = honeycut(&["run", "--twin", "--resume", &journal, "--speed", "0"]);
+    assert_ne!(code, 0);
+    assert!(
+        stderr.contains("in alarm") && stderr.contains("--home") && stderr.contains("resume again"),
+        "{stderr}"
+    );
     let (code, stdout, stderr) = honeycut(&[
-        "--json", "run", "--twin", "--resume", &journal, "--speed", "0",
+        "--json", "run", "--twin", "--resume", &journal, "--speed", "0", "--home",
     ]);
     assert_eq!(code, 0, "{stderr}");
     let v: serde_json::Value = serde_json::from_str(&stdout).expect("json");
@@ -860,6 +938,7 @@ fn any_sender_can_drive_twin_serve() {
         &link.to_string_lossy(),
         "--gcode",
         &g.to_string_lossy(),
+        "--home",
     ]);
     let s = crate::util::stop_twin_serve(server);
     assert_eq!(code, 0, "{stdout}{stderr}");
@@ -1231,5 +1310,60 @@ fn a_held_jog_moves_until_let_go_and_stops_where_it_stands_with_the_knife_up() {
         m.command("G0 Z-5").expect("knife down");
         let why = refused(m, 1, true);
         assert!(why.contains("the knife is down"), "{name}: {why}");
+    }
+}
+
+/// Stock GRBL 1.1 as an Arduino runs it: no `[AXS:` in reply to `$I`, its status
+/// reports carrying the positions of the axes it drives (`axes`).
+fn controller_grbl_unlisted(axes: &str) -> Controller {
+    let mut cfg = ControllerConfig::new(
+        &MachineSettings::default(),
+        scenes::machine::Knife::default(),
+    );
+    cfg.flavour = driver::grbl::Flavour::Grbl;
+    cfg.planner_blocks = 15;
+    cfg.rx_buffer_bytes = 128;
+    cfg.status_mask = 3;
+    cfg.axes = axes.into();
+    cfg.lists_axes = false;
+    Controller::new(cfg, Faults::default())
+}
+
+#[test]
+fn a_controller_that_does_not_list_its_axes_is_read_from_its_status_reports() {
+    let dir = scratch("driver-unlisted-axes");
+    let j = job(5);
+    assert!(
+        j.end.iter().any(|e| e[3].abs() > 1e-9),
+        "the job turns the knife"
+    );
+    // Three axes: the job that turns the knife is refused before its first line.
+    for mut rig in both_rigs(&dir, || controller_grbl_unlisted("XYZ")) {
+        let name = rig.name();
+        let info = rig.machine().connect().expect("connect");
+        assert_eq!(info.axes, None, "{name}: GRBL 1.1 does not list them");
+        let st = rig.machine().status().expect("status");
+        assert_eq!(st.axes_reported, 3, "{name}");
+        let e = run_job(rig.machine(), &j, &options(&dir), &mut |_| {}).expect_err("refused");
+        assert!(
+            matches!(&e, RunError::MissingAxis { axes, axis: 'A', .. } if axes == "XYZ"),
+            "{name}: {e}"
+        );
+        let text = e.to_string();
+        assert!(
+            text.contains("3 positions") && text.contains("nothing was sent"),
+            "{name}: {text}"
+        );
+        assert!(rig.plunges().is_empty(), "{name}: nothing moved");
+    }
+    // Four axes, unlisted: read from the reports, the job runs.
+    for mut rig in both_rigs(&dir, || controller_grbl_unlisted("XYZA")) {
+        let name = rig.name();
+        rig.machine().connect().expect("connect");
+        assert_eq!(rig.machine().status().expect("status").axes_reported, 4);
+        let mut opts = options(&dir);
+        opts.home_first = true;
+        let r = run_job(rig.machine(), &j, &opts, &mut |_| {}).expect("run");
+        assert_eq!(r.cuts_done, 5, "{name}");
     }
 }

@@ -147,6 +147,7 @@ fn a_run_streams_live_to_a_rerun_viewer() {
         &g.to_string_lossy(),
         "--rerun-url",
         &url,
+        "--home",
     ]);
     assert_eq!(c, 0, "{e}");
     let out = viewer.wait_with_output().expect("the viewer ends");
@@ -188,6 +189,7 @@ fn a_run_on_a_port_records_the_reported_head_against_the_twin_and_the_plunges_it
         &g.to_string_lossy(),
         "--save",
         &rrd.to_string_lossy(),
+        "--home",
     ]);
     let _ = crate::util::stop_twin_serve(server);
     assert_eq!(c, 0, "{e}");

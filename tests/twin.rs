@@ -127,6 +127,7 @@ fn the_twin_severs_exactly_the_walls_the_planned_knife_crosses() {
                 gcode: Some(gcode),
                 block: Some(block_path.clone()),
                 plan: Some(plan),
+                home: true,
                 ..Default::default()
             },
             &quiet,

@@ -8,6 +8,7 @@ use crate::view::{self, colour, Camera2, Lines};
 use crate::worker::{self, Event, Outcome, Running, Task};
 
 mod canvas;
+mod machine_bar;
 mod steps;
 use eframe::egui::{self, Color32, Pos2, RichText, Shape, Stroke};
 use scenes::generate::Preset;
@@ -76,6 +77,9 @@ pub enum TargetChoice {
 /// The session's folder of the twin camera's last scan, frame by frame.
 pub const SCAN_FRAMES: &str = "scan-frames";
 
+/// Why Start is off while the connected machine is locked.
+pub const LOCKED: &str = "the machine is in alarm; press Home above, or tick Home before Start";
+
 /// Which camera Scan takes its frames from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CameraChoice {
@@ -128,6 +132,8 @@ pub struct Console {
     pub record_rerun: bool,
     /// What the controller said the last time the console talked to it (Connect).
     pub controller: Option<workflows::controller::ControllerReport>,
+    /// The machine's latest report while a job runs or a jog moves (state, position, line).
+    pub reading: Option<workflows::progress::MachineReading>,
     // Load
     pub preset: Preset,
     pub seed: u64,
@@ -190,6 +196,7 @@ impl Console {
             check_first: false,
             record_rerun: false,
             controller: None,
+            reading: None,
             preset: Preset::Typical,
             seed: options.seed,
             size_mm: [700.0, 560.0],
@@ -445,7 +452,17 @@ impl Console {
             self.say(Level::Warn, format!("Start: {why}"));
             return;
         }
+        if self.locked_without_home() {
+            self.say(Level::Warn, format!("Start: {LOCKED}"));
+            return;
+        }
         self.launch(None);
+    }
+
+    /// The connected machine is in alarm and Home before Start is not ticked: the runner
+    /// would refuse the job (homing moves the machine: only the operator asks for it).
+    pub fn locked_without_home(&self) -> bool {
+        !self.home_first && self.controller.as_ref().is_some_and(|c| c.locked())
     }
 
     /// Finishes a stopped job from its journal.
@@ -563,7 +580,7 @@ impl Console {
                 }
                 Event::End => running.step = None,
                 Event::Warn(w) => self.say(Level::Warn, w),
-                Event::Position(t, work_mm) => self.position(t, work_mm),
+                Event::Status(r) => self.status(r),
                 Event::Frame(f) => {
                     self.frames_seen += 1;
                     self.live_frame = Some(f);
@@ -593,10 +610,14 @@ impl Console {
         )
     }
 
-    fn position(&mut self, t: f64, work_mm: [f64; 4]) {
-        // The readout follows the head (a jog, a job) between the controller's reports.
+    fn status(&mut self, r: workflows::progress::MachineReading) {
+        let (t, work_mm) = (r.time_s, r.work_mm);
+        self.reading = Some(r);
+        // The readout follows the machine (a jog, a job) between the Connect reports.
         if let Some(c) = &mut self.controller {
+            c.state = r.state;
             c.work_mm = work_mm;
+            c.work_offset_mm = r.work_offset_mm;
             c.machine_mm = std::array::from_fn(|i| work_mm[i] + c.work_offset_mm[i]);
         }
         let m = self.machine();
@@ -773,6 +794,8 @@ impl Console {
                 }
             }
         }
+        self.job_keys(ui.ctx());
+        egui::Panel::top("machine").show(ui, |ui| self.machine_bar(ui));
         egui::Panel::bottom("log")
             .resizable(true)
             .default_size(110.0)

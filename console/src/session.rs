@@ -46,12 +46,17 @@ pub struct JobState {
     pub fault: Option<String>,
     /// The journal to resume from.
     pub journal: PathBuf,
+    /// Since when the operator has held it (Feed hold), and how long earlier holds took:
+    /// the time left counts only the time it moved.
+    pub held_since: Option<std::time::Instant>,
+    pub held_s: f64,
 }
 
 impl JobState {
     /// Seconds left, from the pace so far (None before the first cut).
     pub fn eta_s(&self) -> Option<f64> {
-        let t = self.started?.elapsed().as_secs_f64();
+        let held = self.held_s + self.held_since.map_or(0.0, |h| h.elapsed().as_secs_f64());
+        let t = (self.started?.elapsed().as_secs_f64() - held).max(0.0);
         (self.cuts_done > 0 && self.cuts_total >= self.cuts_done)
             .then(|| t / self.cuts_done as f64 * (self.cuts_total - self.cuts_done) as f64)
     }

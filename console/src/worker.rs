@@ -73,8 +73,8 @@ pub enum Event {
     Set(u64),
     End,
     Warn(String),
-    /// The machine's reported position (work coordinates) at its clock's time.
-    Position(f64, [f64; 4]),
+    /// What the machine reported: its state, position (work coordinates) and line.
+    Status(workflows::progress::MachineReading),
     /// A camera frame as the scan took it (scaled down).
     Frame(LiveFrame),
     /// The task ended: its outcome or the error's whole chain.
@@ -148,8 +148,8 @@ impl Progress for ChannelProgress {
     fn warn(&self, message: &str) {
         self.send(Event::Warn(message.to_string()))
     }
-    fn machine_position(&self, time_s: f64, work_mm: [f64; 4]) {
-        self.send(Event::Position(time_s, work_mm))
+    fn machine_status(&self, reading: &workflows::progress::MachineReading) {
+        self.send(Event::Status(*reading))
     }
     fn camera_frame(&self, frame: &workflows::progress::CameraFrame<'_>) {
         self.send(Event::Frame(LiveFrame::of(frame, 4)))

@@ -109,6 +109,13 @@ fn home(h: &mut Harness<'_, Console>) {
     });
 }
 
+/// Ticks a check box, as the operator clicks it.
+fn tick(h: &mut Harness<'_, Console>, label: &str) {
+    h.get_by_role_and_label(eframe::egui::accesskit::Role::CheckBox, label)
+        .click_accesskit();
+    h.step();
+}
+
 fn disabled(h: &Harness<'_, Console>, label: &str) -> bool {
     button(h, label).accesskit_node().is_disabled()
 }
@@ -135,6 +142,11 @@ fn load_and_plan(h: &mut Harness<'_, Console>) -> usize {
 fn an_operator_plans_simulates_validates_and_cuts_a_part_on_the_twin() {
     let (_dir, options) = session("whole");
     let mut h = harness(options);
+    // Connect first: the twin at power-on is locked until homed.
+    click(&mut h, "Connect");
+    run_until(&mut h, "the controller", |c| {
+        c.controller.is_some() && !c.busy()
+    });
     let cuts = load_and_plan(&mut h);
     assert!(cuts > 10, "{cuts} cuts");
     // Start stays off until the plan on screen is simulated and validated.
@@ -169,18 +181,21 @@ fn an_operator_plans_simulates_validates_and_cuts_a_part_on_the_twin() {
     // override is tested on its own below).
     let v = h.state().session.current_validation().unwrap();
     assert!(v.go, "the plan on screen is a no-go: {}", v.verdict);
+    // Locked, and Home before Start not ticked: Start stays off and says why; homing
+    // moves the machine, so only the operator asks for it.
+    assert!(disabled(&h, "Start"), "Start on a machine in alarm");
+    h.get_by_label(
+        "Start is off: the machine is in alarm; press Home above, or tick Home before Start",
+    );
+    tick(&mut h, "Home before Start");
+    assert!(h.state().home_first, "the check box took the click");
     assert!(
         !disabled(&h, "Start"),
         "Start after simulation and validation"
     );
     h.state_mut().twin_speed = 200.0;
     // The program checked in the controller's check mode ($C) before it cuts.
-    h.get_by_role_and_label(
-        eframe::egui::accesskit::Role::CheckBox,
-        "Check in the controller ($C) first",
-    )
-    .click_accesskit();
-    h.step();
+    tick(&mut h, "Check in the controller ($C) first");
     assert!(h.state().check_first, "the check box took the click");
     click(&mut h, "Start");
     run_until(&mut h, "the job", |c| {
@@ -237,6 +252,7 @@ fn a_fault_on_a_twin_serve_link_stops_the_job_knife_up_and_the_resume_finishes_i
     });
     type_reason(&mut h, "testing a fault on the link");
     click(&mut h, "Override validation");
+    tick(&mut h, "Home before Start");
     click(&mut h, "Start");
     run_until(&mut h, "the stop by the fault", |c| {
         c.session.job.as_ref().is_some_and(|j| j.fault.is_some()) && !c.busy()
@@ -333,8 +349,8 @@ fn the_machine_step_says_what_the_controller_is_and_homes_it() {
     h.get_by_label(&advice);
     h.get_by_label("GrblHal 1.1f · axes XYZA · Alarm");
     home(&mut h);
-    h.get_by_label("machine X-1500.000 Y-1200.000 Z0.000 A0.00");
-    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.00");
+    h.get_by_label("machine X-1500.000 Y-1200.000 Z0.000 A0.000");
+    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.000");
     assert!(h.query_by_label(&advice).is_none(), "homed: no advice");
 }
 
@@ -357,13 +373,18 @@ fn a_stopped_job_ends_knife_up_and_resumes_from_its_journal() {
     assert!(!disabled(&h, "Start"));
     // Slow enough to stop in the middle: real time × 2.
     h.state_mut().twin_speed = 2.0;
+    tick(&mut h, "Home before Start");
     click(&mut h, "Start");
     run_until(&mut h, "the first cuts", |c| {
         c.session.job.as_ref().is_some_and(|j| j.cuts_done >= 2)
     });
-    // Feed hold: once it has taken (the twin notices it at the next line), nothing more
-    // is cut while held; Resume motion goes on.
-    click(&mut h, "Feed hold");
+    // The machine bar, never scrolled away, says what the machine does.
+    assert!(h.query_by_label("RUN").is_some(), "the bar says RUN");
+    // Feed hold by its key (Space): once it has taken (the twin notices it at the next
+    // line), nothing more is cut while held, and the bar says HOLD and what it asks;
+    // Resume motion goes on.
+    h.key_press(eframe::egui::Key::Space);
+    h.step();
     assert!(disabled(&h, "Feed hold") && !disabled(&h, "Resume motion"));
     let cuts_done = |h: &Harness<'_, Console>| h.state().session.job.as_ref().unwrap().cuts_done;
     let pause = |h: &mut Harness<'_, Console>, ms: u64| {
@@ -377,6 +398,8 @@ fn a_stopped_job_ends_knife_up_and_resumes_from_its_journal() {
     let held_at = cuts_done(&h);
     pause(&mut h, 800);
     assert_eq!(cuts_done(&h), held_at, "cut while held");
+    assert!(h.query_by_label("HOLD").is_some(), "the bar says HOLD");
+    h.get_by_label("held: Resume motion (Space), or Stop, knife up (Esc)");
     click(&mut h, "Resume motion");
     run_until(&mut h, "a cut after the hold", |c| {
         c.session
@@ -384,8 +407,16 @@ fn a_stopped_job_ends_knife_up_and_resumes_from_its_journal() {
             .as_ref()
             .is_some_and(|j| j.cuts_done > held_at)
     });
-    click(&mut h, "Stop (knife up)");
+    // Stop by its key (Esc): the safe stop, knife up.
+    h.key_press(eframe::egui::Key::Escape);
     run_until(&mut h, "the stop", |c| !c.busy());
+    // The bar reads the machine as the stop left it, not the last report from the job.
+    let r = h.state().reading.unwrap();
+    assert!(
+        r.work_mm[2] >= 5.0 - 1e-6 && r.state.format() == "Idle",
+        "after the stop: {r:?}"
+    );
+    assert!(h.query_by_label("IDLE").is_some(), "the bar says IDLE");
     let job = h.state().session.job.clone().unwrap();
     let done_before = job.cuts_done as usize;
     assert!(job.fault.is_some(), "a stop is reported as the job's end");
@@ -608,14 +639,14 @@ fn the_jog_buttons_move_a_controller_on_a_link_with_the_knife_up() {
     h.state_mut().baud = 115_200;
     h.step();
     home(&mut h);
-    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.00");
+    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.000");
     h.state_mut().jog_step_mm = 10.0;
     h.step();
     for (label, want) in [
-        ("X+", "work    X10.000 Y0.000 Z100.000 A0.00"),
-        ("Y+", "work    X10.000 Y10.000 Z100.000 A0.00"),
-        ("A−", "work    X10.000 Y10.000 Z100.000 A-10.00"),
-        ("X−", "work    X0.000 Y10.000 Z100.000 A-10.00"),
+        ("X+", "work    X10.000 Y0.000 Z100.000 A0.000"),
+        ("Y+", "work    X10.000 Y10.000 Z100.000 A0.000"),
+        ("A−", "work    X10.000 Y10.000 Z100.000 A-10.000"),
+        ("X−", "work    X0.000 Y10.000 Z100.000 A-10.000"),
     ] {
         click(&mut h, label);
         run_until(&mut h, label, |c| !c.busy());
@@ -661,14 +692,14 @@ fn the_in_process_twin_stays_between_steps_and_a_held_jog_moves_until_let_go() {
     let mut h = harness(options);
     h.step();
     home(&mut h);
-    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.00");
+    h.get_by_label("work    X0.000 Y0.000 Z100.000 A0.000");
     h.state_mut().jog_step_mm = 10.0;
     h.step();
     click(&mut h, "Y+");
     run_until(&mut h, "Y+", |c| !c.busy());
     click(&mut h, "Connect");
     run_until(&mut h, "connect", |c| !c.busy());
-    h.get_by_label("work    X0.000 Y10.000 Z100.000 A0.00");
+    h.get_by_label("work    X0.000 Y10.000 Z100.000 A0.000");
     // Held: the twin moves in real time (2000 mm/min) while the button is down, and
     // stops where it stands when it is let go.
     h.state_mut().jog_hold = true;

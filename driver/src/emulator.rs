@@ -48,8 +48,11 @@ pub struct ControllerConfig {
     pub block: Option<Block>,
     /// The knife: a plunge severs the walls its cutting edge crosses.
     pub knife: Knife,
-    /// The axes it says it drives (`[AXS:N:…]` in reply to `$I`).
+    /// The axes it drives: their positions in its status reports (3 without A), and
+    /// `[AXS:N:…]` in reply to `$I` when it lists them.
     pub axes: String,
+    /// Whether `$I` lists the axes (grblHAL does; GRBL 1.1 does not).
+    pub lists_axes: bool,
     /// `$10`, what the status reports carry (grblHAL's bits: 1 `Bf:`, 2 `Ln:`; the rest
     /// are always sent here). An operator can change it (`$10=…`).
     pub status_mask: u32,
@@ -67,6 +70,7 @@ impl ControllerConfig {
             rx_buffer_bytes: 1024,
             homing_required: true,
             axes: "XYZA".into(),
+            lists_axes: true,
             status_mask: 511,
             block: None,
             knife,
@@ -226,6 +230,16 @@ fn ends_program(line: &str) -> bool {
     let u = words.to_ascii_uppercase();
     let w = u.split_whitespace().next().unwrap_or("");
     matches!(w, "M2" | "M02" | "M30")
+}
+
+/// Whether a line gives a word for `axis` (`A5`, `a-1.5`), outside comments.
+fn names_axis(line: &str, axis: char) -> bool {
+    let words = std::panic::catch_unwind(|| {
+        gcode::parse(line)
+            .flat_map(|c| c.arguments().iter().map(|w| w.letter).collect::<Vec<_>>())
+            .collect::<Vec<_>>()
+    });
+    words.is_ok_and(|w| w.iter().any(|l| l.eq_ignore_ascii_case(&axis)))
 }
 
 fn twin_error_code(e: &TwinError) -> u16 {
@@ -440,9 +454,11 @@ impl Controller {
         };
         self.reports += 1;
         let mask = self.cfg.status_mask;
+        // Positions for the axes it drives: a three-axis build reports X, Y, Z.
+        let axes = if self.cfg.axes.contains('A') { 4 } else { 3 };
         StatusReport {
             state: Some(self.state()),
-            mpos: Some(self.pos.to_vec()),
+            mpos: Some(self.pos[..axes].to_vec()),
             buffer: (mask & 2 != 0).then_some((
                 (self.usable_blocks() - self.queue.len().min(self.usable_blocks())) as u32,
                 rx_free as u32,
@@ -454,7 +470,7 @@ impl Controller {
                 .filter(|_| mask & 4 != 0),
             feed_speed: Some((feed, 0.0)),
             wco: (self.reports % 10 == 1 || std::mem::take(&mut self.wco_news))
-                .then(|| self.wco.to_vec()),
+                .then(|| self.wco[..axes].to_vec()),
             overrides: (self.reports % 10 == 1).then_some((100, 100, 100)),
             ..StatusReport::default()
         }
@@ -587,8 +603,10 @@ impl Controller {
                     self.cfg.planner_blocks, self.cfg.rx_buffer_bytes
                 );
                 self.say(&opt);
-                let axes = format!("[AXS:{}:{}]", self.cfg.axes.len(), self.cfg.axes);
-                self.say(&axes);
+                if self.cfg.lists_axes {
+                    let axes = format!("[AXS:{}:{}]", self.cfg.axes.len(), self.cfg.axes);
+                    self.say(&axes);
+                }
                 self.say("ok");
             }
             "$#" => {
@@ -683,6 +701,13 @@ impl Controller {
         let mut trial = self.interp.clone();
         let parsed = if g10 {
             Ok(None)
+        } else if !self.cfg.axes.contains('A') && names_axis(t, 'A') {
+            // A build without A has no such word: GRBL refuses the line (error:20).
+            Err(TwinError::Unsupported {
+                line: self.lines + 1,
+                code: "0".into(),
+                why: "an A word on a controller without an A axis",
+            })
         } else {
             trial.line(t, self.lines + 1, &self.work_motion)
         };
@@ -950,6 +975,35 @@ mod tests {
 
     fn replies(c: &mut Controller) -> Vec<Reply> {
         c.take_output().iter().map(|l| Reply::parse(l)).collect()
+    }
+
+    #[test]
+    fn a_three_axis_build_refuses_a_words_and_reports_three_positions() {
+        let mut cfg = ControllerConfig::new(&MachineSettings::default(), Knife::default());
+        cfg.axes = "XYZ".into();
+        cfg.lists_axes = false;
+        cfg.homing_required = false;
+        let mut c = Controller::new(cfg, Faults::default());
+        c.take_output();
+        c.line("$I");
+        let info = c.take_output();
+        assert!(!info.iter().any(|l| l.contains("AXS")), "{info:?}");
+        c.line("G0 Z5 (turn A1 later)");
+        assert_eq!(
+            replies(&mut c),
+            vec![Reply::Ok],
+            "A in a comment is no word"
+        );
+        c.line("G0 Z5.000 A0.000");
+        assert_eq!(replies(&mut c), vec![Reply::Error(20)]);
+        c.realtime(0x18, 1024);
+        c.take_output();
+        c.realtime(b'?', 1024);
+        let out = replies(&mut c);
+        let Some(Reply::Status(s)) = out.last() else {
+            panic!("{out:?}")
+        };
+        assert_eq!(s.mpos.as_ref().map(Vec::len), Some(3));
     }
 
     #[test]

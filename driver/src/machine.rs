@@ -106,6 +106,9 @@ pub struct MachineStatus {
     pub feed: f64,
     /// Machine time (twin) or wall time since connecting (serial), s.
     pub time_s: f64,
+    /// How many axes the report carried positions for (3 for a three-axis GRBL, 4 with
+    /// A); the rest of `mpos` is 0, not read.
+    pub axes_reported: usize,
 }
 
 impl MachineStatus {
@@ -326,6 +329,7 @@ pub fn machine_status(
         line: r.line,
         feed: r.feed_speed.map_or(0.0, |f| f.0),
         time_s,
+        axes_reported: p.len().min(4),
     })
 }
 

@@ -124,11 +124,22 @@ pub enum RunError {
     Journal(#[from] JournalError),
     #[error("{0}")]
     Machine(#[from] MachineError),
-    #[error("{machine}: the controller drives axes {axes} only, and this program turns the knife on {axis}: use a controller built with a rotary {axis} axis (grblHAL with N_AXIS=4)")]
+    #[error("{machine}: the controller drives axes {axes} only ({basis}), and this program turns the knife on {axis}: nothing was sent; use a controller built with a rotary {axis} axis (grblHAL with N_AXIS=4)")]
     MissingAxis {
         machine: String,
         axes: String,
+        /// How the axes were known.
+        basis: String,
         axis: char,
+    },
+    /// Homing would move the machine, and the operator did not ask for it.
+    #[error("{machine}: {why}; nothing has moved. Home it first (Home in the console, --home with `honeycut run`), then {again} again")]
+    MustHome {
+        machine: String,
+        /// Why only homing lets the job go on.
+        why: String,
+        /// "start" or "resume".
+        again: &'static str,
     },
     #[error("{journal}: the job ran with the work offset {was} and the controller now has {now}: the rest of the part would be cut somewhere else; set the offset back (G10 L2 P1 X… Y… Z…) and resume, or start the job again", journal = journal.display(), was = fmt_offset(was), now = fmt_offset(now))]
     WorkOffsetChanged {
@@ -407,16 +418,32 @@ fn counting(
 }
 
 /// Refuses a program that turns the knife (A) on a controller that says it has no A.
-fn check_axes(m: &dyn Machine, info: &ControllerInfo, job: &Job) -> Result<(), RunError> {
+fn check_axes(m: &mut dyn Machine, info: &ControllerInfo, job: &Job) -> Result<(), RunError> {
     let turns = job.end.iter().any(|e| e[3].abs() > 1e-9);
-    match &info.axes {
-        Some(axes) if turns && !axes.contains('A') => Err(RunError::MissingAxis {
-            machine: m.name(),
-            axes: axes.clone(),
-            axis: 'A',
-        }),
-        _ => Ok(()),
+    if !turns {
+        return Ok(());
     }
+    // A controller that does not list its axes (GRBL 1.1 has no `[AXS:`) says them by the
+    // positions its status reports carry.
+    let (axes, basis) = match &info.axes {
+        Some(axes) => (axes.clone(), "as it lists them".to_string()),
+        None => {
+            let n = m.status()?.axes_reported;
+            (
+                "XYZA".chars().take(n).collect(),
+                format!("its status reports carry {n} positions; it does not list its axes"),
+            )
+        }
+    };
+    if axes.contains('A') {
+        return Ok(());
+    }
+    Err(RunError::MissingAxis {
+        machine: m.name(),
+        axes,
+        basis,
+        axis: 'A',
+    })
 }
 
 /// Options of a run.
@@ -424,7 +451,10 @@ fn check_axes(m: &dyn Machine, info: &ControllerInfo, job: &Job) -> Result<(), R
 pub struct RunOptions {
     pub journal: PathBuf,
     pub machine: MachineSettings,
-    /// Home at the start even when the controller is not locked.
+    /// Home at the start of a job (a resume homes only where it must). Without it, a
+    /// controller that must be homed (in alarm, locked again by check mode, or a resume
+    /// that lost its position) refuses the job with [`RunError::MustHome`]: homing moves
+    /// the machine, and only the operator asks for motion.
     pub home_first: bool,
     /// Set by the operator (Stop, Ctrl-C) to end the job with the safe stop: feed hold,
     /// reset, knife up, the journal kept for a resume.
@@ -503,7 +533,16 @@ pub fn run_job(
     let mut homed = false;
     let st = m.status()?;
     check_travel(job, &info, &st, &opts.machine)?;
-    if opts.home_first || st.state == State::Alarm {
+    let name = m.name();
+    let must_home = |why: &str| RunError::MustHome {
+        machine: name.clone(),
+        why: why.into(),
+        again: "start",
+    };
+    if st.state == State::Alarm && !opts.home_first {
+        return Err(must_home("the controller is in alarm (locked until homed)"));
+    }
+    if opts.home_first {
         m.home()?;
         homed = true;
     }
@@ -513,6 +552,11 @@ pub fn run_job(
         // Leaving check mode resets the controller: one that homes at power-on may be
         // locked again.
         if m.status()?.state == State::Alarm {
+            if !opts.home_first {
+                return Err(must_home(
+                    "leaving check mode reset the controller, and it is locked until homed",
+                ));
+            }
             m.home()?;
             homed = true;
         }
@@ -588,6 +632,19 @@ pub fn resume_job(
         }
     }
     let mut homed = false;
+    let must_home = |m: &dyn Machine, why: String| RunError::MustHome {
+        machine: m.name(),
+        why,
+        again: "resume",
+    };
+    if (st.state == State::Alarm || journal.needs_homing) && !opts.home_first {
+        let why = if st.state == State::Alarm {
+            "the controller is in alarm (locked until homed)"
+        } else {
+            "the journal says the machine lost its position at the stop"
+        };
+        return Err(must_home(m, why.into()));
+    }
     if st.state == State::Alarm || journal.needs_homing {
         m.home()?;
         homed = true;
@@ -605,6 +662,16 @@ pub fn resume_job(
                 Some(lines) => journal.cuts_done = journal.cuts_done.max(job.cuts_done(lines)),
                 None => {
                     // Somewhere the job never goes: trust nothing but homing.
+                    if !opts.home_first {
+                        let at = st.work();
+                        return Err(must_home(
+                            m,
+                            format!(
+                                "the machine stands at X{:.3} Y{:.3} Z{:.3}, where this job never goes: only homing says where it is",
+                                at[0], at[1], at[2]
+                            ),
+                        ));
+                    }
                     m.home()?;
                     homed = true;
                     st = m.status()?;
@@ -1001,6 +1068,7 @@ mod tests {
             line,
             feed: 0.0,
             time_s: 0.0,
+            axes_reported: 4,
         }
     }
 

@@ -89,6 +89,9 @@ pub struct ControllerReport {
     pub version: String,
     /// The axes it drives (`[AXS:]`; None when it does not say).
     pub axes: Option<String>,
+    /// How many axes its status reports carry positions for (3 or 4): the positions
+    /// below hold 0 for an axis not read.
+    pub axes_reported: usize,
     pub planner_blocks: u32,
     pub rx_buffer_bytes: u32,
     /// What its status reports carry (`$10`).
@@ -163,7 +166,7 @@ fn connect_held(
             MachineAction::JogHeld { axis, positive } => {
                 let stop = || progress.cancelled();
                 let mut seen = |s: &driver::machine::MachineStatus| {
-                    progress.machine_position(s.time_s, s.work())
+                    progress.machine_status(&crate::progress::MachineReading::of(s))
                 };
                 runner::jog_until(
                     machine, &info, &m, axis, positive, r.jog_feed, &stop, &mut seen,
@@ -182,6 +185,7 @@ fn connect_held(
         flavour: info.flavour,
         version: info.version.clone(),
         axes: info.axes.clone(),
+        axes_reported: st.axes_reported,
         planner_blocks: info.planner_blocks,
         rx_buffer_bytes: info.rx_buffer_bytes,
         status_fields: info.status_fields(),
@@ -214,24 +218,48 @@ fn advice(state: State) -> Option<String> {
     }
 }
 
+impl ControllerReport {
+    /// The axes it drives, and how that is known: as it lists them, or (GRBL 1.1 lists
+    /// none) by the positions its status reports carry.
+    pub fn axes_said(&self) -> String {
+        self.axes.clone().unwrap_or_else(|| {
+            format!(
+                "{} (not listed: its status reports carry {} positions)",
+                "XYZA".chars().take(self.axes_reported).collect::<String>(),
+                self.axes_reported
+            )
+        })
+    }
+
+    /// A position as `X… Y… Z…`, with `A…` only where the controller reported A.
+    pub fn position_text(&self, v: &[f64], decimals: usize) -> String {
+        let a = v
+            .get(3)
+            .filter(|_| self.axes_reported >= 4)
+            .map(|a| format!(" A{a:.decimals$}"))
+            .unwrap_or_default();
+        format!(
+            "X{:.decimals$} Y{:.decimals$} Z{:.decimals$}{a}",
+            v[0], v[1], v[2]
+        )
+    }
+
+    /// In alarm: locked until homed (or unlocked), so a job would be refused.
+    pub fn locked(&self) -> bool {
+        self.state == State::Alarm
+    }
+}
+
 impl std::fmt::Display for ControllerReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let xyz = |v: &[f64]| {
-            format!(
-                "X{:.3} Y{:.3} Z{:.3}{}",
-                v[0],
-                v[1],
-                v[2],
-                v.get(3).map(|a| format!(" A{a:.3}")).unwrap_or_default()
-            )
-        };
+        let xyz = |v: &[f64]| self.position_text(v, 3);
         writeln!(
             f,
             "{}: {:?} {} — axes {}, {} planner blocks, {}-byte receive buffer",
             self.machine,
             self.flavour,
             self.version,
-            self.axes.as_deref().unwrap_or("not said"),
+            self.axes_said(),
             self.planner_blocks,
             self.rx_buffer_bytes
         )?;

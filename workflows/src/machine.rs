@@ -81,7 +81,8 @@ pub struct RunRequest {
     pub journal: Option<PathBuf>,
     /// The settings: the machine section (knife offset, block origin, Z) and the knife.
     pub settings: SettingsSource,
-    /// Home before starting even when the controller is not locked.
+    /// Home before starting (and, resuming, where the position was lost); without it a
+    /// locked controller is refused (`RunError::MustHome`).
     pub home: bool,
     /// Run the program through the controller's check mode (`$C`) before cutting.
     pub check: bool,
@@ -349,7 +350,7 @@ fn run_held(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<
         let mut on_progress = |p: &runner::Progress| {
             step.set(p.cuts_done as u64);
             if let Some(s) = &p.status {
-                progress.machine_position(s.time_s, s.work());
+                progress.machine_status(&crate::progress::MachineReading::of(s));
             }
             if let (Some(rec), Some(s)) = (&rec, &p.status) {
                 warn.check(rec.head(s.time_s, s.work(), s.feed));
@@ -369,6 +370,11 @@ fn run_held(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<
         }
     });
     drop(step);
+    // Where the job left the machine (the safe stop raised the knife, a hold ended): a
+    // live readout must not keep the last report from inside the job.
+    if let Ok(s) = machine.status() {
+        progress.machine_status(&crate::progress::MachineReading::of(&s));
+    }
     let twin_state = held.opened.twin().map(|t| {
         let c = t.controller();
         (
@@ -481,6 +487,9 @@ pub struct TwinServeRequest {
     pub rx_buffer: usize,
     /// Start unlocked (no homing needed).
     pub no_homing_lock: bool,
+    /// As stock GRBL 1.1 on an Arduino: three axes (X Y Z), not listed in `$I`, 15
+    /// planner blocks (the receive buffer stays `rx_buffer`).
+    pub grbl11: bool,
     /// Stop serving after this many seconds (default: until stopped).
     pub serve_for_s: Option<f64>,
     pub faults: Faults,
@@ -496,6 +505,7 @@ impl Default for TwinServeRequest {
             block: None,
             rx_buffer: 1024,
             no_homing_lock: false,
+            grbl11: false,
             serve_for_s: None,
             faults: Faults::default(),
         }
@@ -522,6 +532,12 @@ pub fn twin_serve(r: &TwinServeRequest, progress: &dyn Progress) -> Result<TwinS
     cfg.block = optional_block(&r.block)?;
     cfg.rx_buffer_bytes = r.rx_buffer.max(16);
     cfg.homing_required = !r.no_homing_lock;
+    if r.grbl11 {
+        cfg.flavour = driver::grbl::Flavour::Grbl;
+        cfg.axes = "XYZ".into();
+        cfg.lists_axes = false;
+        cfg.planner_blocks = 15;
+    }
     let ctl = Controller::new(cfg, r.faults.clone());
     let state = Arc::new(Mutex::new(driver::pty::ServeState::default()));
     let serve = driver::pty::ServeConfig {
@@ -635,7 +651,7 @@ pub fn record_twin_run(
         let opts = RunOptions {
             journal: r.journal.to_path_buf(),
             machine: r.machine.clone(),
-            home_first: false,
+            home_first: true,
             stop: Some(stop),
             check_first: false,
             hold: None,

@@ -8,6 +8,35 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
+pub use driver::grbl::State as MachineState;
+
+/// What a running machine says of itself at one status report.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MachineReading {
+    /// Its clock (twin: machine time; serial: since connecting), s.
+    pub time_s: f64,
+    /// Idle, Run, Hold, Alarm, Door, …
+    pub state: MachineState,
+    /// The head in work coordinates (the program's frame: X, Y, Z mm, A degrees).
+    pub work_mm: [f64; 4],
+    /// The work coordinate offset (machine = work + offset).
+    pub work_offset_mm: [f64; 4],
+    /// The program line it is carrying out (`Ln:`), where it says.
+    pub line: Option<u32>,
+}
+
+impl MachineReading {
+    pub fn of(s: &driver::machine::MachineStatus) -> Self {
+        MachineReading {
+            time_s: s.time_s,
+            state: s.state,
+            work_mm: s.work(),
+            work_offset_mm: s.wco,
+            line: s.line,
+        }
+    }
+}
+
 /// What a workflow reports while it runs. Every method has a default that ignores it.
 pub trait Progress: Send + Sync {
     /// A step begins: `total` items to do, or `None` for a step without a count.
@@ -19,10 +48,9 @@ pub trait Progress: Send + Sync {
     /// Something went wrong that does not stop the workflow (a Rerun viewer that went
     /// away, say): said once, the work goes on.
     fn warn(&self, _message: &str) {}
-    /// Where a running machine says its head is, in work coordinates (the program's
-    /// frame: X, Y, Z mm and A degrees), at `time_s` of its clock: the console draws it
-    /// live. Sent at the rate the controller is polled.
-    fn machine_position(&self, _time_s: f64, _work_mm: [f64; 4]) {}
+    /// What a running machine says of itself: its state, where its head is and the line it
+    /// runs; the console draws it live. Sent at the rate the controller is polled.
+    fn machine_status(&self, _reading: &MachineReading) {}
     /// A camera frame as a scan takes it: frame `frame` (from 1) of `total`, where its
     /// optical axis met the block (machine frame, mm), what it covers there (mm), and its
     /// grey picture, `width` × `height` pixels row by row: the console shows it live.

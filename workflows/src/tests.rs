@@ -142,7 +142,7 @@ fn a_stopped_twin_job_ends_knife_up_and_resumes_from_its_journal() {
         stop.set();
     });
     let journal = dir.join("job.journal.json");
-    let r = RunRequest {
+    let mut r = RunRequest {
         target: Target::Twin {
             speed: 1.0,
             faults: Default::default(),
@@ -151,6 +151,15 @@ fn a_stopped_twin_job_ends_knife_up_and_resumes_from_its_journal() {
         journal: Some(journal.clone()),
         ..Default::default()
     };
+    // A fresh twin is locked until homed, as a controller at power-on: without Home it
+    // refuses, and nothing moves.
+    let e = run(&r, &Quiet::default()).expect_err("locked");
+    assert!(
+        matches!(&e, Error::Run(driver::runner::RunError::MustHome { .. }))
+            && e.to_string().contains("nothing has moved"),
+        "{e}"
+    );
+    r.home = true;
     let e = run(&r, &quiet).expect_err("stopped");
     stopper.join().expect("stopper");
     match &e {
@@ -172,6 +181,7 @@ fn a_stopped_twin_job_ends_knife_up_and_resumes_from_its_journal() {
             },
             gcode: Some(gcode),
             resume: Some(journal),
+            home: true,
             ..Default::default()
         },
         &Quiet::default(),

@@ -948,7 +948,7 @@ fn run_into(s: &RunSpec, pattern: &scenes::pattern::Pattern, row: &mut RunRow) -
         &RunOptions {
             journal: journal.clone(),
             machine: s.settings.machine.clone(),
-            home_first: false,
+            home_first: true,
             stop: None,
             check_first: false,
             hold: None,

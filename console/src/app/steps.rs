@@ -60,12 +60,12 @@ impl Console {
         });
         self.jog_ui(ui, idle);
         if let Some(c) = &self.controller {
-            let xyz = |v: &[f64; 4]| format!("X{:.3} Y{:.3} Z{:.3} A{:.2}", v[0], v[1], v[2], v[3]);
+            let xyz = |v: &[f64; 4]| c.position_text(v, 3);
             ui.label(format!(
                 "{:?} {} · axes {} · {}",
                 c.flavour,
                 c.version,
-                c.axes.as_deref().unwrap_or("?"),
+                c.axes_said(),
                 c.state.format()
             ));
             if let Some(a) = &c.advice {
@@ -386,6 +386,12 @@ impl Console {
         if let Some(why) = &blocked {
             ui.label(RichText::new(format!("Start is off: {why}")).italics());
         }
+        // Homing moves the machine: only the operator asks for it (the runner refuses a
+        // locked controller without it).
+        let locked = self.locked_without_home();
+        if locked && blocked.is_none() {
+            ui.label(RichText::new(format!("Start is off: {LOCKED}")).italics());
+        }
         let overridable = matches!(
             blocked,
             Some(StartBlocked::NotValidated | StartBlocked::ValidationFailed)
@@ -408,39 +414,15 @@ impl Console {
         }
         ui.horizontal(|ui| {
             if ui
-                .add_enabled(idle && blocked.is_none(), egui::Button::new("Start"))
+                .add_enabled(
+                    idle && blocked.is_none() && !locked,
+                    egui::Button::new("Start"),
+                )
                 .clicked()
             {
                 self.start();
             }
-            let job_running = self.session.job_running();
-            if ui
-                .add_enabled(job_running, egui::Button::new("Stop (knife up)"))
-                .clicked()
-            {
-                if let Some(r) = &self.running {
-                    r.cancel.set();
-                }
-            }
-            // Feed hold and resume: the motion decelerates to a stop and waits, the
-            // buffer kept (nothing more is sent); resume goes on where it was.
-            let held = self.running.as_ref().is_some_and(|r| r.hold.is_set());
-            if ui
-                .add_enabled(job_running && !held, egui::Button::new("Feed hold"))
-                .clicked()
-            {
-                if let Some(r) = &self.running {
-                    r.hold.set();
-                }
-            }
-            if ui
-                .add_enabled(job_running && held, egui::Button::new("Resume motion"))
-                .clicked()
-            {
-                if let Some(r) = &self.running {
-                    r.hold.clear();
-                }
-            }
+            // Feed hold, Resume motion and Stop are in the machine bar (always in view).
             let can_resume = idle
                 && self
                     .session
@@ -455,21 +437,7 @@ impl Console {
             }
         });
         if let Some(j) = &self.session.job {
-            ui.label(format!(
-                "cut {} of {}{}",
-                j.cuts_done,
-                j.cuts_total,
-                j.eta_s()
-                    .filter(|_| j.summary.is_none() && j.fault.is_none())
-                    .map(|e| format!(", about {e:.0} s left"))
-                    .unwrap_or_default()
-            ));
-            if let Some((t, p)) = j.position {
-                ui.label(format!(
-                    "machine X {:.2} Y {:.2} Z {:.2} A {:.1}° at {t:.1} s",
-                    p[0], p[1], p[2], p[3]
-                ));
-            }
+            // Cut k of n, the time left and where the head stands: the machine bar.
             if let Some(&(_, d)) = self.deviation.last() {
                 let worst = self.deviation.iter().map(|x| x.1).fold(0.0, f64::max);
                 let text = format!("deviation from the twin: now {d:.3} mm, worst {worst:.3} mm");
