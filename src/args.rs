@@ -462,6 +462,21 @@ pub struct FaultArgs {
     /// a reply lost on the wire.
     #[arg(long, value_name = "LINE")]
     lose_reply_to: Option<String>,
+    /// From line LINE on, every move lands DX, DY mm off where the program sends it, and
+    /// the reports say so: a positioning fault for the live comparison with the twin.
+    #[arg(long, value_name = "LINE:DX,DY", value_parser = parse_shift)]
+    shift_after: Option<(usize, [f64; 2])>,
+}
+
+fn parse_shift(s: &str) -> Result<(usize, [f64; 2]), String> {
+    let bad = || format!("{s:?}: give LINE:DX,DY in mm, e.g. 60:2,0");
+    let (line, d) = s.split_once(':').ok_or_else(bad)?;
+    let (dx, dy) = d.split_once(',').ok_or_else(bad)?;
+    let num = |t: &str| t.trim().parse::<f64>().ok().filter(|v| v.is_finite());
+    match (line.trim().parse::<usize>(), num(dx), num(dy)) {
+        (Ok(l), Some(x), Some(y)) => Ok((l, [x, y])),
+        _ => Err(bad()),
+    }
 }
 
 impl From<&FaultArgs> for driver::emulator::Faults {
@@ -476,6 +491,7 @@ impl From<&FaultArgs> for driver::emulator::Faults {
             lose_status_request: a.lose_status,
             starve_after_lines: a.starve_after,
             lose_reply_to: a.lose_reply_to.clone(),
+            shift_after_lines: a.shift_after,
         }
     }
 }
@@ -698,6 +714,10 @@ pub struct ScanArgs {
     /// Baud rate of --port.
     #[arg(long, default_value_t = 115_200)]
     baud: u32,
+    /// Home the controller on --port before the scan. Without it one in alarm is refused,
+    /// nothing moved; one that is not carries the camera from where it stands.
+    #[arg(long, requires = "port")]
+    home: bool,
     /// The block the twin camera looks at (and the truth for --report).
     #[arg(long)]
     block: Option<PathBuf>,
@@ -828,6 +848,7 @@ impl From<&ScanArgs> for workflows::scan::ScanRequest {
             },
             port: a.port.clone(),
             baud: a.baud,
+            home: a.home,
             block: a.block.clone(),
             region_mm: a.region,
             output: a.output.clone(),

@@ -1367,3 +1367,103 @@ fn a_controller_that_does_not_list_its_axes_is_read_from_its_status_reports() {
         assert_eq!(r.cuts_done, 5, "{name}");
     }
 }
+
+/// A job's reports set against the twin's run of its program (`workflows::live`), as the
+/// console and `run --save` do: (executing line, deviation mm) a report.
+fn live_deviations(rig: &mut Rig, cuts: usize, hold: bool, dir: &Path) -> Vec<(Option<u32>, f64)> {
+    let m = MachineSettings::default();
+    let text = program(cuts);
+    let twin = sim::machine::run(&text, &MotionSettings::for_machine(&m), &m).expect("twin run");
+    let mut live = workflows::live::LiveView::new(twin, &m);
+    let mut seen = Vec::new();
+    let held = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let opts = RunOptions {
+        hold: Some(held.clone()),
+        ..options(dir)
+    };
+    // The operator's hold: 0.6 s in, for 0.8 s.
+    let holder = hold.then(|| {
+        let held = held.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(600));
+            held.store(true, std::sync::atomic::Ordering::SeqCst);
+            std::thread::sleep(Duration::from_millis(800));
+            held.store(false, std::sync::atomic::Ordering::SeqCst);
+        })
+    });
+    let report = run_job(rig.machine(), &job(cuts), &opts, &mut |p| {
+        if let Some(s) = &p.status {
+            seen.push((s.line, live.observe(s.time_s, s.work()).deviation_mm));
+        }
+    })
+    .expect("run");
+    if let Some(h) = holder {
+        h.join().expect("holder");
+    }
+    assert_eq!(report.cuts_done, cuts);
+    seen
+}
+
+#[test]
+fn the_live_comparison_warns_of_a_positioning_fault_and_never_of_a_clean_job_or_a_hold() {
+    // The console warns at 0.5 mm off the twin's path. A clean job must never reach it,
+    // in process and through a pty as `twin-serve --speed 8` serves it (it read 36 to
+    // 419 mm there, the twin's run matched only within a report's interval of wall time);
+    // nor must a job held mid-way (in process: through the pty at 8x a hold still reads
+    // up to 55 mm, issue 37). A head set 2 mm off mid-job (each axis) must warn at the
+    // first report after the first move that landed off, and say about how far.
+    const WARN_MM: f64 = 0.5;
+    let cuts = 24;
+    let dir = scratch("driver-live");
+    let twin = |faults: Faults| {
+        let mut t = TwinMachine::new(controller(faults, 1024));
+        t.speed = 8.0;
+        Rig::Twin(t)
+    };
+    let served = || Rig::serial_paced(controller(Faults::default(), 1024), &dir, 8.0);
+    for (mut rig, hold) in [
+        (twin(Faults::default()), false),
+        (twin(Faults::default()), true),
+        (served(), false),
+    ] {
+        let name = rig.name();
+        let seen = live_deviations(&mut rig, cuts, hold, &dir);
+        let worst = seen.iter().map(|s| s.1).fold(0.0, f64::max);
+        assert!(seen.len() > 20, "{name}: {} reports", seen.len());
+        assert!(
+            worst < 0.05,
+            "{name} (hold {hold}): {worst} mm off a clean job: {:?}",
+            seen.iter().filter(|s| s.1 > 0.01).collect::<Vec<_>>()
+        );
+    }
+    let mut rig = twin(Faults {
+        shift_after_lines: Some((40, [2.0, 2.0])),
+        ..Faults::default()
+    });
+    let seen = live_deviations(&mut rig, cuts, false, &dir);
+    let Rig::Twin(t) = &rig else { unreachable!() };
+    let n = t
+        .controller()
+        .shifted_from_line()
+        .expect("the fault set a move off");
+    // No warning before the move that landed off began, one at the first report after it.
+    let before = seen.iter().take_while(|s| s.0.is_some_and(|l| l < n));
+    assert!(
+        before.clone().count() > 3 && before.clone().all(|s| s.1 < WARN_MM),
+        "warned before the fault: {seen:?}"
+    );
+    let after = seen
+        .iter()
+        .find(|s| s.0.is_some_and(|l| l > n))
+        .unwrap_or_else(|| panic!("no report after line {n}"));
+    assert!(
+        after.1 > WARN_MM,
+        "{} mm at the first report after line {n}",
+        after.1
+    );
+    let worst = seen.iter().map(|s| s.1).fold(0.0, f64::max);
+    assert!(
+        (2.0..3.0).contains(&worst),
+        "worst {worst} mm for a 2 mm, 2 mm shift"
+    );
+}

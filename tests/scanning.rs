@@ -951,8 +951,10 @@ fn a_scan_moves_a_controller_on_a_serial_port_and_a_real_camera_is_named() {
     let link = dir.join("tty");
     let server = crate::util::twin_serve(&link, 30);
     let port = link.to_str().expect("path");
+    // Locked at power-on: without --home the scan is refused, and says what to do.
+    let (code0, _, stderr0) = honeycut(&["scan", "--twin", "--block", b, "--port", port]);
     let (code, stdout, stderr) = honeycut(&[
-        "--json", "scan", "--twin", "--block", b, "--port", port, "--report",
+        "--json", "scan", "--twin", "--block", b, "--port", port, "--report", "--home",
     ]);
     // A real camera that is not there: named, before anything moves.
     let (code2, _, stderr2) = honeycut(&[
@@ -965,6 +967,13 @@ fn a_scan_moves_a_controller_on_a_serial_port_and_a_real_camera_is_named() {
         "0,0,50,50",
     ]);
     let s = crate::util::stop_twin_serve(server);
+    assert_ne!(code0, 0);
+    assert!(
+        stderr0.contains("in alarm")
+            && stderr0.contains("--home")
+            && stderr0.contains("scan again"),
+        "{stderr0}"
+    );
     assert_eq!(code, 0, "{stderr}");
     let r: serde_json::Value = serde_json::from_str(&stdout).expect("json");
     let frames = r["frames"].as_u64().expect("frames");

@@ -673,7 +673,7 @@ impl Console {
                     ),
                 );
                 for i in &pattern.issues {
-                    self.say(Level::Warn, format!("pattern issue: {i:?}"));
+                    self.say(Level::Warn, format!("pattern issue: {i}"));
                 }
                 self.session.pattern = Some((spec, pattern));
                 self.session.forget_plan();

@@ -230,6 +230,18 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
         }
         Task::LoadPattern(spec) => {
             let pattern = workflows::inspect::PatternOptions::default().load(&spec)?;
+            // Nothing to cut: refused, so the pattern and plan on screen are kept.
+            if pattern.contours.is_empty() {
+                let why: Vec<String> = pattern.issues.iter().map(|i| i.to_string()).collect();
+                anyhow::bail!(
+                    "{spec}: no closed contour to cut{}; the pattern and plan loaded before are kept",
+                    if why.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" ({})", why.join("; "))
+                    }
+                );
+            }
             Outcome::Pattern(spec, pattern)
         }
         Task::Scan(r) => {

@@ -770,3 +770,39 @@ fn the_in_process_twin_stays_between_steps_and_a_held_jog_moves_until_let_go() {
         after.work_mm
     );
 }
+
+#[test]
+fn a_pattern_with_no_closed_contour_is_refused_and_the_plan_is_kept() {
+    // An SVG whose only path is open: nothing to cut. Loading it must not discard the
+    // pattern and plan on screen, and the log says where the contour breaks, in words.
+    let (dir, options) = session("open-pattern");
+    let mut h = harness(options);
+    load_and_plan(&mut h);
+    let open = dir.join("open.svg");
+    std::fs::write(
+        &open,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="100mm" height="100mm" viewBox="0 0 100 100"><path d="M 10 10 L 90 10 L 90 90" fill="none" stroke="black"/></svg>"#,
+    )
+    .unwrap();
+    let before = h.state().session.pattern.as_ref().unwrap().0.clone();
+    h.state_mut().pattern_spec = open.display().to_string();
+    h.step();
+    let seen = h.state().log.len();
+    click(&mut h, "Load pattern");
+    run_until(&mut h, "the refusal", |c| !c.busy());
+    let c = h.state();
+    assert_eq!(
+        c.session.pattern.as_ref().unwrap().0,
+        before,
+        "the pattern kept"
+    );
+    assert!(c.session.plan.is_some(), "the plan kept");
+    let said: Vec<&(console::Level, String)> = c.log[seen..].iter().collect();
+    assert!(
+        said.iter().any(|(l, t)| matches!(l, console::Level::Error)
+            && t.contains("no closed contour")
+            && t.contains("open contour")
+            && !t.contains("OpenChain")),
+        "{said:?}"
+    );
+}

@@ -132,6 +132,11 @@ pub struct Faults {
     /// out all the same), as a reply lost on the wire or one that comes too late.
     #[serde(default)]
     pub lose_reply_to: Option<String>,
+    /// From this line on (counted from 1), every move lands `(dx, dy)` mm off where the
+    /// program sends it, and the reports say so: a positioning fault (a head knocked
+    /// aside, a zero set wrong mid-job) for the live comparison with the twin to catch.
+    #[serde(default)]
+    pub shift_after_lines: Option<(usize, [f64; 2])>,
 }
 
 impl Faults {
@@ -218,6 +223,12 @@ pub struct Controller {
     severed: BTreeSet<usize>,
     /// The block's walls, indexed (empty without a block).
     walls: WallIndex,
+    /// Where moves land off the program's (X, Y mm, [`Faults::shift_after_lines`]), and
+    /// where the last queued move ends off it (the next one starts there).
+    shift_mm: [f64; 2],
+    queued_shift_mm: [f64; 2],
+    /// The program line (`N…`) of the first move that landed off.
+    shifted_from_line: Option<u32>,
 }
 
 /// `M2` or `M30` (after an optional line number): the program's end, which GRBL answers
@@ -291,6 +302,9 @@ impl Controller {
             starve_pending: false,
             starved: false,
             plunges: Vec::new(),
+            shift_mm: [0.0; 2],
+            queued_shift_mm: [0.0; 2],
+            shifted_from_line: None,
             severed: BTreeSet::new(),
             walls,
         };
@@ -374,6 +388,12 @@ impl Controller {
     /// A fault the link must act on (drop or stall), once.
     pub fn take_link_fault(&mut self) -> Option<LinkFault> {
         self.link_fault.take()
+    }
+
+    /// The program line (`N…`) of the first move a positioning fault set off
+    /// ([`Faults::shift_after_lines`]).
+    pub fn shifted_from_line(&self) -> Option<u32> {
+        self.shifted_from_line
     }
 
     pub fn plunges(&self) -> &[ExecutedPlunge] {
@@ -726,6 +746,12 @@ impl Controller {
         }
         self.lines += 1;
         let n = self.lines;
+        if let Some((m, d)) = self.faults.shift_after_lines {
+            if m == n {
+                self.faults.shift_after_lines = None;
+                self.shift_mm = d;
+            }
+        }
         if self.faults.starve_after_lines == Some(n) {
             self.faults.starve_after_lines = None;
             self.starve_pending = true;
@@ -814,6 +840,14 @@ impl Controller {
             mv.from[i] += self.wco[i];
             mv.to[i] += self.wco[i];
         }
+        for i in 0..2 {
+            mv.from[i] += self.queued_shift_mm[i];
+            mv.to[i] += self.shift_mm[i];
+        }
+        if self.shift_mm != self.queued_shift_mm && self.shifted_from_line.is_none() {
+            self.shifted_from_line = number;
+        }
+        self.queued_shift_mm = self.shift_mm;
         let d: Vec<f64> = (0..4).map(|i| mv.to[i] - mv.from[i]).collect();
         let l = mv.length();
         let unit = [d[0] / l, d[1] / l, d[2] / l, d[3] / l];

@@ -133,12 +133,12 @@ pub enum RunError {
         axis: char,
     },
     /// Homing would move the machine, and the operator did not ask for it.
-    #[error("{machine}: {why}; nothing has moved. Home it first (Home in the console, --home with `honeycut run`), then {again} again")]
+    #[error("{machine}: {why}; nothing has moved. Home it first (Home in the console, --home on the command line), then {again} again")]
     MustHome {
         machine: String,
         /// Why only homing lets the job go on.
         why: String,
-        /// "start" or "resume".
+        /// "start", "resume" or "scan".
         again: &'static str,
     },
     #[error("{journal}: the job ran with the work offset {was} and the controller now has {now}: the rest of the part would be cut somewhere else; set the offset back (G10 L2 P1 X… Y… Z…) and resume, or start the job again", journal = journal.display(), was = fmt_offset(was), now = fmt_offset(now))]

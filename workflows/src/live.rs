@@ -6,7 +6,9 @@
 //! The comparison follows the job's progress, not the wall clock: each report is matched
 //! to the nearest point (X, Y, Z) of the twin's run a little ahead of the last match, so a
 //! feed hold, a late start or a slower controller does not read as the head being off its
-//! path; how far the machine is behind the twin is reported apart (`behind_s`). Until the
+//! path; how far the machine is behind the twin is reported apart (`behind_s`). A machine
+//! faster than the twin (a higher speed factor or rates) is found further on, where it is
+//! on the twin's path. Until the
 //! head first reaches the program's first X/Y target it comes from wherever it stood when
 //! the job started (after a scan or a jog), not from the twin's origin: that approach is
 //! measured against the straight line from there.
@@ -14,6 +16,10 @@
 use scenes::geom::Vec2;
 use scenes::machine::MachineSettings;
 use sim::machine::Run;
+
+/// How near the twin's path a head further on than the report's interval allows must be
+/// for it to be matched there, mm.
+const ON_PATH_MM: f64 = 0.05;
 
 /// What one reported position means.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -108,17 +114,22 @@ impl LiveView {
     /// past it: sampled, then narrowed by ternary search about the best sample; the
     /// earliest of equal distances.
     fn track(&self, work_mm: [f64; 4], ahead_s: f64) -> f64 {
-        let end = (self.cursor_s + ahead_s).min(self.twin.cycle_time_s.max(self.cursor_s));
+        self.track_from(self.cursor_s, work_mm, ahead_s)
+    }
+
+    /// [`track`](Self::track) from `from_s` of the twin's run.
+    fn track_from(&self, from_s: f64, work_mm: [f64; 4], ahead_s: f64) -> f64 {
+        let end = (from_s + ahead_s).min(self.twin.cycle_time_s.max(from_s));
         let gap = |t: f64| {
             let e = self.twin.state_at(t);
             (0..3).map(|i| (e[i] - work_mm[i]).powi(2)).sum::<f64>()
         };
-        let span = end - self.cursor_s;
+        let span = end - from_s;
         let samples = ((span / 0.002).ceil() as usize).clamp(1, 4000);
         let step = span / samples as f64;
         let gaps: Vec<(f64, f64)> = (0..=samples)
             .map(|k| {
-                let t = self.cursor_s + step * k as f64;
+                let t = from_s + step * k as f64;
                 (gap(t), t)
             })
             .collect();
@@ -136,7 +147,7 @@ impl LiveView {
         }
         let mut best = gaps[k];
         if step > 0.0 {
-            let (mut lo, mut hi) = ((best.1 - step).max(self.cursor_s), (best.1 + step).min(end));
+            let (mut lo, mut hi) = ((best.1 - step).max(from_s), (best.1 + step).min(end));
             for _ in 0..60 {
                 let (a, b) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
                 if gap(a) <= gap(b) {
@@ -151,6 +162,26 @@ impl LiveView {
             }
         }
         best.1
+    }
+
+    /// The nearest the twin's run past `from_s` comes to the head (X/Y): its time and the
+    /// distance, looking four times further each time from `ahead_s` until within
+    /// [`ON_PATH_MM`] or to the end of the run.
+    fn nearest_ahead(&self, from_s: f64, work_mm: [f64; 4], ahead_s: f64) -> (f64, f64) {
+        let mut ahead_s = ahead_s.max(0.1);
+        let mut best = (from_s, f64::INFINITY);
+        loop {
+            ahead_s *= 4.0;
+            let t = self.track_from(from_s, work_mm, ahead_s);
+            let e = self.twin.state_at(t);
+            let d = Vec2::new(e[0], e[1]).dist(Vec2::new(work_mm[0], work_mm[1]));
+            if d < best.1 {
+                best = (t, d);
+            }
+            if d <= ON_PATH_MM || from_s + ahead_s >= self.twin.cycle_time_s {
+                return best;
+            }
+        }
     }
 
     /// Takes in a report: the controller's time and position in work coordinates (the program's frame).
@@ -192,9 +223,40 @@ impl LiveView {
             }
             _ => None,
         };
+        // Still on the approach by its own test, but on the twin's path past it: a machine
+        // faster than the twin has arrived and gone on between two reports.
+        let approach = match (approach, self.approach_end_s) {
+            (Some((_, d)), Some(end)) if d > ON_PATH_MM => {
+                match self.nearest_ahead(end, work_mm, since_s + SLACK_S) {
+                    (t, d) if d <= ON_PATH_MM => {
+                        self.arrived = true;
+                        self.cursor_s = t;
+                        since_s = 0.0;
+                        None
+                    }
+                    _ => approach,
+                }
+            }
+            _ => approach,
+        };
         let (expected, deviation_mm) = approach.unwrap_or_else(|| {
-            self.cursor_s = self.track(work_mm, since_s + SLACK_S);
-            let e = self.twin.state_at(self.cursor_s);
+            let ahead_s = since_s + SLACK_S;
+            let t = self.track(work_mm, ahead_s);
+            let near = self.twin.state_at(t);
+            let d = xy(near).dist(xy(work_mm));
+            // Off the path within the report's interval: a machine faster than the twin
+            // (`twin-serve --speed 8`, a controller with higher rates) may be further on,
+            // where it is on the path. Only there: a nearer point off the path further on
+            // would carry the match past where a head knocked off its path still is.
+            let t = match d > ON_PATH_MM {
+                true => match self.nearest_ahead(self.cursor_s, work_mm, ahead_s) {
+                    (further, on) if on <= ON_PATH_MM => further,
+                    _ => t,
+                },
+                false => t,
+            };
+            self.cursor_s = t;
+            let e = self.twin.state_at(t);
             (e, xy(e).dist(xy(work_mm)))
         });
         let behind_s = job_time_s - self.cursor_s;

@@ -53,6 +53,10 @@ pub struct ScanRequest {
     /// Move the camera with the controller on this serial port (default: the twin).
     pub port: Option<String>,
     pub baud: u32,
+    /// Home the machine before the scan. Without it a controller in alarm is refused
+    /// (homing moves the machine: only the operator asks for it); one that is not scans
+    /// from where it stands. A twin of the scan's own is homed as it powers on locked.
+    pub home: bool,
     /// The block the twin camera looks at (and the truth for `report`).
     pub block: Option<PathBuf>,
     /// Region to scan, block frame: x0, y0, x1, y1 mm (default: the whole block).
@@ -96,6 +100,7 @@ impl Default for ScanRequest {
             camera: ScanCamera::Twin,
             port: None,
             baud: 115_200,
+            home: false,
             block: None,
             region_mm: None,
             output: None,
@@ -474,9 +479,19 @@ fn scan_with(
     let mut mover = match machine {
         Some(machine) => {
             machine.connect()?;
-            // A held machine stays where the operator left it unless it is locked.
-            if !from_link || machine.status()?.state == driver::grbl::State::Alarm {
+            // A machine the operator drives moves only as asked: homed when asked, refused
+            // in alarm, else it carries the camera from where it stands. The scan's own
+            // twin (no link, no port) is homed: it powers on locked and nobody else moves it.
+            let own_twin = !from_link && r.port.is_none();
+            if r.home || own_twin {
                 machine.home()?;
+            } else if machine.status()?.state == driver::grbl::State::Alarm {
+                return Err(driver::runner::RunError::MustHome {
+                    machine: machine.name(),
+                    why: "the controller is in alarm (locked until homed)".into(),
+                    again: "scan",
+                }
+                .into());
             }
             Some(move |centre: Vec2| -> Result<(), driver::MachineError> {
                 let head = ms.head_for_camera(centre, 0.0);
