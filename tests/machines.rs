@@ -1406,12 +1406,14 @@ fn live_deviations(rig: &mut Rig, cuts: usize, hold: bool, dir: &Path) -> Vec<(O
 
 #[test]
 fn the_live_comparison_warns_of_a_positioning_fault_and_never_of_a_clean_job_or_a_hold() {
-    // The console warns at 0.5 mm off the twin's path. A clean job must never reach it,
-    // in process and through a pty as `twin-serve --speed 8` serves it (it read 36 to
-    // 419 mm there, the twin's run matched only within a report's interval of wall time);
-    // nor must a job held mid-way (in process: through the pty at 8x a hold still reads
-    // up to 55 mm, issue 37). A head set 2 mm off mid-job (each axis) must warn at the
-    // first report after the first move that landed off, and say about how far.
+    // The console warns at 0.5 mm off the twin's path. A clean job must stay well under it
+    // (0.15 mm: a head just past a plunge is matched to the plunge, 0.1 mm), in process
+    // held mid-way or not, and through a pty as `twin-serve --speed 8` serves it (it read
+    // 36 to 419 mm there: the twin's run was matched only within a report's interval of
+    // wall time). Not tested: a hold through the pty at 8x, which still reads tens of mm
+    // now and then (about one run in eight while this was written; issue 37). A head set
+    // 2 mm off mid-job (each axis) must warn at the first report after the first move that
+    // landed off, and say about how far.
     const WARN_MM: f64 = 0.5;
     let cuts = 24;
     let dir = scratch("driver-live");
@@ -1420,18 +1422,19 @@ fn the_live_comparison_warns_of_a_positioning_fault_and_never_of_a_clean_job_or_
         t.speed = 8.0;
         Rig::Twin(t)
     };
-    let served = || Rig::serial_paced(controller(Faults::default(), 1024), &dir, 8.0);
-    for (mut rig, hold) in [
-        (twin(Faults::default()), false),
-        (twin(Faults::default()), true),
-        (served(), false),
-    ] {
+    for (served, hold) in [(false, false), (false, true), (true, false)] {
+        // One rig at a time: each served twin links the same path.
+        let mut rig = match served {
+            true => Rig::serial_paced(controller(Faults::default(), 1024), &dir, 8.0),
+            false => twin(Faults::default()),
+        };
         let name = rig.name();
         let seen = live_deviations(&mut rig, cuts, hold, &dir);
         let worst = seen.iter().map(|s| s.1).fold(0.0, f64::max);
         assert!(seen.len() > 20, "{name}: {} reports", seen.len());
+        eprintln!("{name}, hold {hold}: worst {worst:.4} mm off the twin");
         assert!(
-            worst < 0.05,
+            worst < 0.15,
             "{name} (hold {hold}): {worst} mm off a clean job: {:?}",
             seen.iter().filter(|s| s.1 > 0.01).collect::<Vec<_>>()
         );
@@ -1462,6 +1465,10 @@ fn the_live_comparison_warns_of_a_positioning_fault_and_never_of_a_clean_job_or_
         after.1
     );
     let worst = seen.iter().map(|s| s.1).fold(0.0, f64::max);
+    eprintln!(
+        "shifted 2 mm, 2 mm: {} mm at the first report after it, worst {worst:.3} mm",
+        after.1
+    );
     assert!(
         (2.0..3.0).contains(&worst),
         "worst {worst} mm for a 2 mm, 2 mm shift"

@@ -8,18 +8,18 @@
 //! feed hold, a late start or a slower controller does not read as the head being off its
 //! path; how far the machine is behind the twin is reported apart (`behind_s`). A machine
 //! faster than the twin (a higher speed factor or rates) is found further on, where it is
-//! on the twin's path. Until the
-//! head first reaches the program's first X/Y target it comes from wherever it stood when
-//! the job started (after a scan or a jog), not from the twin's origin: that approach is
-//! measured against the straight line from there.
+//! on the twin's path. Until the head first reaches the program's first X/Y target it
+//! comes from wherever it stood when the job started (after a scan or a jog), not from
+//! the twin's origin: that approach is measured against the straight line from there.
 
 use scenes::geom::Vec2;
 use scenes::machine::MachineSettings;
 use sim::machine::Run;
 
 /// How near the twin's path a head further on than the report's interval allows must be
-/// for it to be matched there, mm.
-const ON_PATH_MM: f64 = 0.05;
+/// for it to be matched there, mm: twice the 0.1 mm within which [`LiveView::track`]
+/// takes the earliest passage (a head just past a plunge is matched to the plunge).
+const ON_PATH_MM: f64 = 0.2;
 
 /// What one reported position means.
 #[derive(Clone, Copy, Debug, PartialEq)]
