@@ -10,15 +10,21 @@ use workflows::progress::MachineState;
 pub const KEYS_HINT: &str = "Space hold/resume · Esc stop";
 
 impl Console {
-    /// The machine's state as the bar shows it: the job's last report while one runs or
-    /// a jog moves, else what the controller said when the console last talked to it.
+    /// The machine's state as the bar shows it: the connected controller's (its report
+    /// follows every status a job or jog reads), else a job's last report.
     pub fn machine_state(&self) -> Option<MachineState> {
-        match (&self.reading, &self.controller) {
-            (Some(r), _) if self.busy() => Some(r.state),
-            (_, Some(c)) => Some(c.state),
-            (Some(r), None) => Some(r.state),
-            (None, None) => None,
-        }
+        self.controller
+            .as_ref()
+            .map(|c| c.state)
+            .or(self.reading.map(|r| r.state))
+    }
+
+    /// Where the head stands, work coordinates, and the work offset: as for the state.
+    fn machine_position(&self) -> Option<([f64; 4], [f64; 4])> {
+        self.controller
+            .as_ref()
+            .map(|c| (c.work_mm, c.work_offset_mm))
+            .or(self.reading.map(|r| (r.work_mm, r.work_offset_mm)))
     }
 
     /// Whether the operator has held the running job (Feed hold).
@@ -100,13 +106,8 @@ impl Console {
                 .controller
                 .as_ref()
                 .is_none_or(|c| c.axes_reported >= 4);
-            let (work, offset) = match (&self.reading, &self.controller) {
-                (Some(r), _) => (Some(r.work_mm), Some(r.work_offset_mm)),
-                (None, Some(c)) => (Some(c.work_mm), Some(c.work_offset_mm)),
-                (None, None) => (None, None),
-            };
-            ui.vertical(|ui| match (work, offset) {
-                (Some(w), Some(o)) => {
+            ui.vertical(|ui| match self.machine_position() {
+                Some((w, o)) => {
                     let text = |v: [f64; 4]| {
                         let a = if reported_a {
                             format!("  A {:>8.2}", v[3])
@@ -127,7 +128,7 @@ impl Console {
                             .weak(),
                     );
                 }
-                _ => {
+                None => {
                     ui.label(RichText::new("position not read yet").weak());
                 }
             });
