@@ -1,5 +1,5 @@
 //! Planner figures: the paper's 0.17 m² shapes on a 1 m × 0.8 m typical block, the full
-//! placement search included (corner, refinement, the whole block: none of these finds a
+//! placement search included (corner, refinement, the whole block, polish: none of these finds a
 //! clean placement early, so every stage runs), the quickest and the slowest of the
 //! bundled shapes; and three part sizes at a fixed placement, to show plan time growing no
 //! worse than linearly with the walls crossed. Run with `make bench`.
@@ -34,6 +34,7 @@ fn bench_plan(c: &mut Criterion) {
     fixed.search.shifts = 1;
     fixed.search.refine_rounds = 0;
     fixed.search.block_placements = 0;
+    fixed.search.polish_rounds = 0;
     for scale in [0.5, 1.0, 1.5] {
         let part = shape.transformed(|q| q * scale);
         let plan = planner::plan(&block, &part, &fixed, &scorer).expect("plan");

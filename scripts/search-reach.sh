@@ -17,8 +17,11 @@ B=${HONEYCUT:-${CARGO_TARGET_DIR:-target}/debug/honeycut}
 R=${2:-$B}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-reference=(--set search.rotations=72 --set search.shifts=16 --set search.refine_rounds=6
-  --set search.block_placements=25000 --set search.block_rotations=72 --set search.time_budget_s=600)
+# The reference's settings: those of the test (override with REFERENCE_ARGS, e.g. for a
+# build before the screened search, 450caf4's: --set search.rotations=72 --set
+# search.shifts=16 --set search.refine_rounds=6 --set search.block_placements=25000
+# --set search.block_rotations=72 --set search.time_budget_s=600).
+read -r -a reference <<< "${REFERENCE_ARGS:---set search.rotations=72 --set search.shifts=16 --set search.refine_starts=48 --set search.block_placements=80000 --set search.block_rotations=72 --set search.check_placements=96 --set search.time_budget_s=600}"
 count() { python3 -c "import json,sys;p=json.load(open(sys.argv[1]));o=p['objective'];print(o['problem_points']+o['double_walls_cut'], round(p['search']['seconds'],2))" "$1"; }
 rows=()
 for seed in $(seq 1 "$seeds"); do

@@ -182,22 +182,9 @@ fn main() -> ExitCode {
     }
 }
 
-/// The error and its causes, each said once: a library error's message often ends with its
-/// source's already (`file: cannot write: No such file or directory`), and anyhow's chain
-/// would say it twice.
+/// The error and its causes, each said once ([`workflows::in_words`]).
 fn describe(e: &anyhow::Error) -> String {
-    let mut text = String::new();
-    for cause in e.chain() {
-        let c = cause.to_string();
-        if text.contains(&c) {
-            continue;
-        }
-        if !text.is_empty() {
-            text.push_str(": ");
-        }
-        text.push_str(&c);
-    }
-    text
+    workflows::in_words(e.as_ref())
 }
 
 #[cfg(test)]

@@ -644,6 +644,75 @@ fn a_straight_side_is_offered_to_a_clean_edge_away_from_the_corner() {
     assert!(on_edge >= 1);
 }
 
+/// The search ranks most placements by its screen (the double-wall cuts expected, no cut
+/// chosen); the screen must say what the full evaluation says: on random placements over
+/// typical and harsh blocks, the same count in nine of ten, within one in 97 %.
+#[test]
+fn the_screen_expects_the_double_wall_cuts_the_full_evaluation_makes() {
+    let s = Settings::default();
+    let sc = scorer(&s);
+    let (mut same, mut within_one, mut total, mut worst) = (0, 0, 0, 0i64);
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
+    let mut next = || rng.random::<f64>();
+    for (preset, seed, shape) in [
+        (Preset::Typical, 3, "flange"),
+        (Preset::Harsh, 4, "l_bracket"),
+        (Preset::Typical, 5, "window_frame"),
+    ] {
+        let block = generate(&preset.params(), 800.0, 650.0, seed)
+            .expect("generate")
+            .block;
+        let pattern = scenes::shapes::builtin(shape).expect("shape");
+        let index = scenes::index::BlockIndex::new(&block);
+        let search = planner::placement::Search::new(&index, &pattern, &s, &sc, &sc);
+        let mut tried = 0;
+        while tried < 120 {
+            let angle = next() * std::f64::consts::TAU;
+            let t = Vec2::new(100.0 + 600.0 * next(), 100.0 + 450.0 * next());
+            let Some(expected) = search.screen(angle, t) else {
+                continue;
+            };
+            let full = search
+                .evaluate(angle, t, false, None, None)
+                .expect("it fits: the screen placed it");
+            let off = expected as i64 - full.objective.double_walls_cut as i64;
+            same += usize::from(off == 0);
+            within_one += usize::from(off.abs() <= 1);
+            worst = worst.max(off.abs());
+            tried += 1;
+            total += 1;
+        }
+    }
+    eprintln!(
+        "screen against the full evaluation over {total} placements: the same count in {same}, within one in {within_one}, worst {worst} off"
+    );
+    assert!(10 * same >= 9 * total, "the same in only {same} of {total}");
+    assert!(
+        100 * within_one >= 97 * total,
+        "within one in only {within_one} of {total}"
+    );
+    assert!(worst <= 4, "{worst} off");
+}
+
+/// A search the clock cuts short still plans: what it screened is checked in full, and
+/// the plan says the time budget stopped it (not that the part does not fit).
+#[test]
+fn a_search_out_of_time_still_plans_and_says_so() {
+    let block = generate(&Preset::Typical.params(), 1000.0, 800.0, 8)
+        .expect("generate")
+        .block;
+    let pattern = scenes::shapes::builtin("wing_rib").expect("shape");
+    let mut s = Settings::default();
+    s.search.time_budget_s = 0.0;
+    let plan = planner::plan(&block, &pattern, &s, &scorer(&s)).expect("a plan, out of time");
+    let search = plan.search.as_ref().expect("search record");
+    assert!(search.timed_out, "{search:?}");
+    assert!(search.stopped.contains("time budget"), "{}", search.stopped);
+    assert!(plan.cuts.len() > 50, "{} cuts", plan.cuts.len());
+    assert!(search.evaluated >= 1 && search.screened >= 1, "{search:?}");
+}
+
 #[test]
 fn unknown_regions_are_kept_out_of_the_part_and_its_cuts() {
     // Plan once; then mark two regions on that plan's contour unknown: the new plan keeps
@@ -796,8 +865,9 @@ fn plans_without_hard_problems_are_a_go_in_the_monte_carlo() {
 }
 
 /// The default placement search against a reference of the same planner searching about
-/// twenty times as many placements (finer rotations and translations at the corner, more
-/// refinement, 40× the whole-block placements), on 1 m × 0.8 m blocks. Prints per run the
+/// twenty times as many placements (finer rotations and translations at the corner, twice
+/// the descents, 40× the whole-block placements over three times the rotations, four times
+/// the placements checked in full), on 1 m × 0.8 m blocks. Prints per run the
 /// problem points and double-wall cuts of each; `HONEYCUT_REFERENCE_SEEDS=N` runs the
 /// seven shapes × typical + harsh × seeds 1..=N (the table in docs/GUIDE.md), otherwise a subset.
 ///
@@ -832,9 +902,10 @@ fn the_default_search_against_a_reference_twenty_times_longer() {
     let mut reference = s.clone();
     reference.search.rotations = 72;
     reference.search.shifts = 16;
-    reference.search.refine_rounds = 6;
-    reference.search.block_placements = 25000;
+    reference.search.refine_starts = 48;
+    reference.search.block_placements = 80000;
     reference.search.block_rotations = 72;
+    reference.search.check_placements = 96;
     reference.search.time_budget_s = 600.0;
     let sc = scorer(&s);
     let (mut total_default, mut total_reference, mut reached, mut clean_ref) = (0, 0, 0, 0);
@@ -858,6 +929,7 @@ fn the_default_search_against_a_reference_twenty_times_longer() {
         let seconds = d.search.as_ref().map_or(0.0, |x| x.seconds);
         times.push(seconds);
         if cr > 0 {
+            // Placements tried: screened or in full.
             evaluations.0 += d.evaluations;
             evaluations.1 += r.evaluations;
         }

@@ -140,6 +140,8 @@ pub struct Console {
     pub size_mm: [f64; 2],
     pub block_path: String,
     pub pattern_spec: String,
+    /// Gaps in the pattern's contours bridged when it loads, mm (0: none).
+    pub close_gaps_mm: f64,
     // Plan
     pub knife_angle_limit_deg: f64,
     pub node_clearance_mm: f64,
@@ -206,6 +208,7 @@ impl Console {
                 .map(|p| p.display().to_string())
                 .unwrap_or_default(),
             pattern_spec: options.pattern.clone(),
+            close_gaps_mm: 0.0,
             knife_angle_limit_deg: defaults.cut.knife_angle_limit_deg,
             node_clearance_mm: defaults.cut.node_clearance_mm,
             max_deviation_mm: defaults.cut.max_deviation_mm,
@@ -531,9 +534,7 @@ impl Console {
         }
         let line = format!(
             "{} plan {} override: {}\n",
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
+            chrono::Utc::now().format("%Y-%m-%d %H:%M:%S UTC"),
             self.session
                 .plan
                 .as_ref()
@@ -567,7 +568,10 @@ impl Console {
         let mut done = None;
         while let Ok(e) = running.rx.try_recv() {
             match e {
-                Event::Begin(step, total) => running.step = Some((step, total, 0)),
+                Event::Begin(step, total) => {
+                    running.step = Some((step, total, 0));
+                    running.step_began = Some(std::time::Instant::now());
+                }
                 Event::Set(n) => {
                     if let Some(s) = &mut running.step {
                         s.2 = n;
@@ -751,7 +755,10 @@ impl Console {
         let task = if s.block.is_none() {
             Some(self.load_block_task())
         } else if s.pattern.is_none() {
-            Some(Task::LoadPattern(self.pattern_spec.clone()))
+            Some(Task::LoadPattern(
+                self.pattern_spec.clone(),
+                self.close_gaps_mm,
+            ))
         } else if s.plan.is_none() {
             self.plan_task()
         } else if s.current_validation().is_none() {
@@ -838,17 +845,20 @@ impl Console {
     }
 
     fn log_panel(&mut self, ui: &mut egui::Ui) {
+        if self.running.as_ref().is_some_and(|r| r.step.is_some()) {
+            // The time left counts down between the worker's news.
+            ui.ctx()
+                .request_repaint_after(std::time::Duration::from_millis(500));
+        }
         ui.horizontal(|ui| {
             match &self.running {
                 Some(r) => {
                     ui.spinner();
-                    let (text, frac) = match &r.step {
-                        Some((step, Some(total), done)) if *total > 0 => (
-                            format!("{}: {step} {done}/{total}", r.what),
-                            *done as f32 / *total as f32,
-                        ),
-                        Some((step, _, _)) => (format!("{}: {step}", r.what), 0.0),
-                        None => (r.what.to_string(), 0.0),
+                    let elapsed_s = r.step_began.map_or(0.0, |t| t.elapsed().as_secs_f64());
+                    let text = progress_text(r.what, r.step.as_ref(), elapsed_s);
+                    let frac = match &r.step {
+                        Some((_, Some(total), done)) if *total > 0 => *done as f32 / *total as f32,
+                        _ => 0.0,
                     };
                     ui.add(egui::ProgressBar::new(frac).text(text).desired_width(420.0));
                     if ui.button("Cancel").clicked() {
@@ -885,5 +895,68 @@ pub struct ConsoleApp(pub Console);
 impl eframe::App for ConsoleApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.0.ui(ui)
+    }
+}
+
+/// The progress bar's words: what runs, its step (unless it says the same), done of
+/// total, and the time left at the pace so far once a tenth is done or five seconds have
+/// passed ("scanning 52/360, 1 min 40 s left").
+pub(crate) fn progress_text(
+    what: &str,
+    step: Option<&(String, Option<u64>, u64)>,
+    elapsed_s: f64,
+) -> String {
+    let Some((name, total, done)) = step else {
+        return what.to_string();
+    };
+    let label = if name == what {
+        what.to_string()
+    } else {
+        format!("{what}: {name}")
+    };
+    match total {
+        Some(total) if *total > 0 => {
+            let left = if *done > 0 && *done < *total && (10 * done >= *total || elapsed_s >= 5.0) {
+                let s = elapsed_s / *done as f64 * (*total - *done) as f64;
+                format!(", {} left", machine_bar::clock(s))
+            } else {
+                String::new()
+            };
+            format!("{label} {done}/{total}{left}")
+        }
+        _ => label,
+    }
+}
+
+#[cfg(test)]
+mod progress_tests {
+    use super::progress_text;
+
+    #[test]
+    fn the_progress_bar_says_the_step_once_and_the_time_left() {
+        let step = |name: &str, total, done| Some((name.to_string(), total, done));
+        assert_eq!(progress_text("scanning", None, 0.0), "scanning");
+        assert_eq!(
+            progress_text("scanning", step("scanning", Some(360), 0).as_ref(), 0.0),
+            "scanning 0/360"
+        );
+        // 52 frames in 20 s: 308 more at that pace.
+        assert_eq!(
+            progress_text("scanning", step("scanning", Some(360), 52).as_ref(), 20.0),
+            "scanning 52/360, 1 min 58 s left"
+        );
+        assert_eq!(
+            progress_text("planning", step("searching", None, 0).as_ref(), 3.0),
+            "planning: searching"
+        );
+        // Too early to tell; and nothing left once done.
+        assert_eq!(
+            progress_text("validating", step("runs", Some(100), 2).as_ref(), 1.0),
+            "validating: runs 2/100"
+        );
+        assert_eq!(
+            progress_text("validating", step("runs", Some(100), 100).as_ref(), 60.0),
+            "validating: runs 100/100"
+        );
     }
 }

@@ -19,7 +19,8 @@ use workflows::{Cancel, Progress};
 pub enum Task {
     Generate(GenerateRequest),
     LoadBlock(PathBuf),
-    LoadPattern(String),
+    /// A pattern, and the gaps to bridge in its contours, mm.
+    LoadPattern(String, f64),
     Scan(Box<ScanRequest>),
     Plan(Box<PlanRequest>),
     Validate(PlanRiskRequest),
@@ -37,7 +38,7 @@ impl Task {
         match self {
             Task::Generate(_) => "generating a block",
             Task::LoadBlock(_) => "loading the block map",
-            Task::LoadPattern(_) => "loading the pattern",
+            Task::LoadPattern(..) => "loading the pattern",
             Task::Scan(_) => "scanning",
             Task::Plan(_) => "planning",
             Task::Validate(_) => "validating the plan",
@@ -170,6 +171,8 @@ pub struct Running {
     /// The operator's feed hold on a running job: set, it holds; cleared, it resumes.
     pub hold: Cancel,
     pub step: Option<(String, Option<u64>, u64)>,
+    /// When the step began (for its time left).
+    pub step_began: Option<std::time::Instant>,
 }
 
 /// Starts `task` on a new thread; `wake` asks the window for a repaint.
@@ -196,7 +199,7 @@ pub fn spawn_on(task: Task, link: SharedLink, wake: impl Fn() + Send + Sync + 's
     std::thread::spawn(move || {
         let result = perform(task, &link, &progress)
             .map(Box::new)
-            .map_err(|e| format!("{e:#}"));
+            .map_err(|e| workflows::in_words(e.as_ref()));
         progress.send(Event::Done(result));
     });
     Running {
@@ -205,6 +208,7 @@ pub fn spawn_on(task: Task, link: SharedLink, wake: impl Fn() + Send + Sync + 's
         cancel,
         hold,
         step: None,
+        step_began: None,
     }
 }
 
@@ -228,17 +232,30 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
             let source = path.display().to_string();
             Outcome::Block(block, path, source)
         }
-        Task::LoadPattern(spec) => {
-            let pattern = workflows::inspect::PatternOptions::default().load(&spec)?;
+        Task::LoadPattern(spec, close_gaps_mm) => {
+            let pattern = workflows::inspect::PatternOptions {
+                close_gaps_mm,
+                ..Default::default()
+            }
+            .load(&spec)?;
             // Nothing to cut: refused, so the pattern and plan on screen are kept.
             if pattern.contours.is_empty() {
                 let why: Vec<String> = pattern.issues.iter().map(|i| i.to_string()).collect();
+                let open = pattern
+                    .issues
+                    .iter()
+                    .any(|i| matches!(i, scenes::pattern::ContourIssue::Open(_)));
                 anyhow::bail!(
-                    "{spec}: no closed contour to cut{}; the pattern and plan loaded before are kept",
+                    "{spec}: no closed contour to cut{}; the pattern and plan loaded before are kept{}",
                     if why.is_empty() {
                         String::new()
                     } else {
                         format!(" ({})", why.join("; "))
+                    },
+                    if open {
+                        " (to bridge a small gap: close gaps in the console, above the gap's size, then Load pattern again)"
+                    } else {
+                        ""
                     }
                 );
             }
@@ -290,6 +307,46 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
 mod tests {
     use super::*;
 
+    #[test]
+    fn an_error_chain_is_said_once() {
+        #[derive(Debug)]
+        struct Inner;
+        impl std::fmt::Display for Inner {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "no closed contour")
+            }
+        }
+        impl std::error::Error for Inner {}
+        #[derive(Debug)]
+        struct Outer(Inner);
+        impl std::fmt::Display for Outer {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "part.svg: {}", self.0)
+            }
+        }
+        impl std::error::Error for Outer {
+            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+                Some(&self.0)
+            }
+        }
+        // `{:#}` says the cause twice; in words, once.
+        let e = anyhow::Error::new(Outer(Inner));
+        assert_eq!(
+            format!("{e:#}"),
+            "part.svg: no closed contour: no closed contour"
+        );
+        assert_eq!(
+            workflows::in_words(e.as_ref()),
+            "part.svg: no closed contour"
+        );
+        // Context that adds words keeps them.
+        let e = e.context("loading the pattern");
+        assert_eq!(
+            workflows::in_words(e.as_ref()),
+            "loading the pattern: part.svg: no closed contour"
+        );
+    }
+
     fn finish(r: Running) -> (Vec<Event>, Result<Box<Outcome>, String>) {
         let mut seen = Vec::new();
         loop {
@@ -313,7 +370,10 @@ mod tests {
         let (_, done) = finish(r);
         let e = done.unwrap_err();
         assert!(e.contains("/nonexistent/block.json"), "{e}");
-        let r = spawn(Task::LoadPattern("builtin:no_such_shape".into()), || {});
+        let r = spawn(
+            Task::LoadPattern("builtin:no_such_shape".into(), 0.0),
+            || {},
+        );
         let e = finish(r).1.unwrap_err();
         assert!(e.contains("no_such_shape"), "{e}");
     }

@@ -429,6 +429,12 @@ fn a_stopped_job_ends_knife_up_and_resumes_from_its_journal() {
     assert_eq!(journal["cuts_done"], done_before as u64, "{journal}");
     let overrides = std::fs::read_to_string(h.state().session.dir.join("overrides.log")).unwrap();
     assert!(overrides.contains("testing the stop"), "{overrides}");
+    // Stamped readably: "2026-12-25 09:14:03 UTC plan …".
+    let stamp = overrides.split(" plan ").next().unwrap_or_default();
+    assert!(
+        stamp.len() == 23 && stamp.ends_with(" UTC") && stamp.as_bytes()[4] == b'-',
+        "{overrides}"
+    );
     h.state_mut().twin_speed = 200.0;
     let summary = resume_to_the_end(&mut h);
     assert_eq!(summary.report.cuts_done, cuts, "every cut done in the end");
@@ -805,4 +811,37 @@ fn a_pattern_with_no_closed_contour_is_refused_and_the_plan_is_kept() {
             && !t.contains("OpenChain")),
         "{said:?}"
     );
+}
+
+#[test]
+fn a_contour_with_a_small_gap_loads_once_close_gaps_is_set() {
+    // A rectangle drawn with a 0.5 mm gap: refused as open, with advice that names the
+    // console's own control; with "close gaps up to" 1 mm it loads, one closed contour.
+    let (dir, options) = session("gap-pattern");
+    let mut h = harness(options);
+    let gap = dir.join("gap.svg");
+    std::fs::write(
+        &gap,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="100mm" height="100mm" viewBox="0 0 100 100"><path d="M 10 10 L 90 10 L 90 90 L 10 90 L 10 10.5" fill="none" stroke="black"/></svg>"#,
+    )
+    .unwrap();
+    h.state_mut().pattern_spec = gap.display().to_string();
+    h.step();
+    let seen = h.state().log.len();
+    click(&mut h, "Load pattern");
+    run_until(&mut h, "the refusal", |c| !c.busy());
+    assert!(h.state().session.pattern.is_none());
+    let said: Vec<&(console::Level, String)> = h.state().log[seen..].iter().collect();
+    assert!(
+        said.iter()
+            .any(|(l, t)| matches!(l, console::Level::Error)
+                && t.contains("close gaps in the console")),
+        "{said:?}"
+    );
+    h.state_mut().close_gaps_mm = 1.0;
+    h.step();
+    click(&mut h, "Load pattern");
+    run_until(&mut h, "the pattern", |c| !c.busy());
+    let (_, p) = h.state().session.pattern.as_ref().expect("loaded");
+    assert_eq!(p.contours.len(), 1, "one closed contour");
 }

@@ -132,15 +132,41 @@ pub fn crossings(index: &BlockIndex, part: &PlacedPart) -> Vec<WallCrossing> {
             cs.sort_by(|x, y| x.0.total_cmp(&y.0));
             // A crossing exactly at a segment joint is found twice.
             cs.dedup_by(|x, y| (x.0 - y.0).abs() < 1e-9);
-            let wall = &block.walls[w];
+            let length = index.wall_length_mm(w);
             WallCrossing {
                 wall: w,
+                a_inside: a_inside(part, &block.walls[w].points, length, &cs),
                 crossings: cs,
-                a_inside: part.contains(block.nodes[wall.a]),
-                length: wall.length_mm(),
+                length,
             }
         })
         .collect()
+}
+
+/// Whether the stretch of a wall (its `points`, `length` mm long) at its node `a` is inside
+/// the part, its `crossings` with the contour known: read at the middle of the first
+/// stretch between crossings that has a length, then carried back over the crossings
+/// before it. A node exactly on the contour has no side of its own: read there, a wall
+/// running from it into the part would count as outside after its crossing at 0.
+pub fn a_inside(
+    part: &PlacedPart,
+    points: &[Vec2],
+    length: f64,
+    crossings: &[(f64, usize)],
+) -> bool {
+    let mut from = 0.0;
+    for (k, &(s, _)) in crossings
+        .iter()
+        .chain(std::iter::once(&(length, 0)))
+        .enumerate()
+    {
+        if s - from > 1e-9 {
+            let (mid, _) = point_at(points, 0.5 * (from + s));
+            return part.contains(mid) ^ (k % 2 == 1);
+        }
+        from = s;
+    }
+    points.first().is_some_and(|&p| part.contains(p))
 }
 
 /// An outside interval that must be cut: from the node at `node_end` (0 or the wall's
@@ -486,7 +512,7 @@ pub fn relocate(
         if crossing_walls.contains(&wi) {
             continue;
         }
-        let len = w.length_mm();
+        let len = index.wall_length_mm(wi);
         let from_a = w.a == node;
         let opt = rules.limits.min_node_distance_mm;
         // Every acceptable place (the first alone unless ranking thoroughly): hard

@@ -125,7 +125,7 @@ pub fn plan(
         order,
         objective: Some(ObjectiveRecord::from(&best.objective)),
         scorer: scorer.name().into(),
-        evaluations: record.evaluated,
+        evaluations: record.placements(),
         search: Some(record),
         block_height_mm: block.height_mm,
         pattern_source: pattern.source.clone(),
@@ -208,16 +208,9 @@ fn ordered_cuts(
 fn problems_of(cuts: &[PlanCut], settings: &Settings, search: &plan::SearchRecord) -> Vec<Problem> {
     let limits = settings.error_model().limits(cuts.len());
     let searched = if search.timed_out {
-        format!(
-            "none found in {} placements before {}",
-            search.evaluated, search.stopped
-        )
+        format!("none found in {} before {}", search.tried(), search.stopped)
     } else {
-        format!(
-            "none found in {} placements {}",
-            search.evaluated,
-            search.reach()
-        )
+        format!("none found in {} {}", search.tried(), search.reach())
     };
     let searched = &searched;
     let limits = &limits;

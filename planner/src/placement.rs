@@ -3,26 +3,33 @@
 //! 1. **corner**: the paper's heuristic rotations (the longest straight side along L, both
 //!    ways, and across it) and an even sweep, each from the block's lower-left corner over
 //!    one lattice period, and with the longest side on each clean straight edge;
-//! 2. **refine**: a descent from each of the `search.refine_starts` best, moving to the
-//!    best neighbour better than where it stands and halving the steps when none is (half
-//!    a grid step and 2° first);
-//! 3. **block**, only when the corner leaves problems: placements over the whole block
-//!    (a Halton sequence over the rotations and every translation that fits), then the
-//!    best of them refined.
+//! 2. **corner refine**: a descent from each of the `search.refine_starts` best, moving to
+//!    the best neighbour better than where it stands and halving the steps when none is
+//!    (half a grid step and 2° first); then the `search.check_placements` best of all it
+//!    saw evaluated in full;
+//! 3. **block** and **block refine**, only when the corner leaves problems: the same over
+//!    the whole block (a Halton sequence over the rotations and every translation that
+//!    fits);
+//! 4. **polish**: a descent from the best by the full objective (its later terms, and what
+//!    the screen does not see);
+//! 5. **final**: the best few evaluated thoroughly (every cut place ranked by the final
+//!    scorer, the error budget shared over the cuts each really has), the best of them.
 //!
-//! Most placements cost little: each is given up as soon as its problem points and
-//! double-wall cuts pass the best so far by more than `search.block_slack` double-wall
-//! cuts (a descent's neighbours: as soon as they pass where it stands), and the cuts likely
-//! to be problems (double walls, too little room from the node) are chosen first. The
-//! slack keeps near-best placements of other rotations and places as starts: pruned on the
-//! best alone, the starts were the chain of improvements that led to it, all in one spot.
+//! Stages 1–3 rank placements by the **screen** ([`Search::screen`]): the double-wall cuts
+//! a placement will have, from the crossings of the contour with the double walls and with
+//! the single walls' stubs at their nodes, without choosing a cut (about a quarter of a
+//! full evaluation's cost, the same count in about 97 placements of 100, within one in
+//! 99). Ties go to the placement whose expected double-wall cuts miss being avoided by
+//! the least (a slope for the descents on the count's plateaus), then to the least
+//! material. The full evaluations prune: each is given up as soon as its problem points
+//! and double-wall cuts pass the best so far (in a descent: where it stands), the cuts
+//! likely to be problems (double walls, too little room from the node) chosen first.
 //!
-//! It stops after the first stage (a search and its refinement) whose best is clean (0
-//! problem points, 0 double-wall cuts; of clean placements the least material wins, which
-//! is the one nearest the corner), or
-//! when the time budget (`search.time_budget_s`) is spent. Placements are evaluated in
-//! parallel in fixed batches, the bound that prunes updated between batches, so the result
-//! does not depend on the number of threads.
+//! The block stages run only when the corner's best is not clean (0 problem points, 0
+//! double-wall cuts; of clean placements the least material wins, which is the one nearest
+//! the corner). The time budget (`search.time_budget_s`) stops any stage between batches.
+//! Placements are evaluated in parallel in fixed batches, the bound that prunes updated
+//! between batches, so the result does not depend on the number of threads.
 
 use crate::cuts::{self, Cut, ProblemKind, Required, Rules};
 use crate::plan::{SearchRecord, StageRecord};
@@ -31,7 +38,7 @@ use crate::separation;
 use crate::settings::Settings;
 use rayon::prelude::*;
 use scenes::geom::{bounding_box, Vec2};
-use scenes::index::{BlockIndex, PlacedPart, Rings};
+use scenes::index::{BlockIndex, PlacedPart, Rings, WallIndex};
 use scenes::pattern::{Contour, Pattern};
 use serde::Serialize;
 use std::collections::BTreeSet;
@@ -89,6 +96,29 @@ type Scored = (Key, f64, Vec2);
 /// Placements evaluated together; the pruning bound is updated between batches.
 const BATCH: usize = 16;
 
+/// How many of the best fully evaluated placements the final, thorough evaluation ranks.
+const FINALISTS: usize = 4;
+
+/// How a stage ranks placements.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum How {
+    /// [`Search::screen`]: the expected double-wall cuts, no cut chosen.
+    Screen,
+    /// [`Search::evaluate`]: every cut chosen, the objective.
+    Full,
+}
+
+/// Best first (by key, then angle), each placement once.
+fn sort_pool(pool: &mut Vec<Scored>) {
+    pool.sort_by(|a, b| {
+        a.0.cmp(&b.0)
+            .then(a.1.total_cmp(&b.1))
+            .then(a.2.x.total_cmp(&b.2.x))
+            .then(a.2.y.total_cmp(&b.2.y))
+    });
+    pool.dedup_by(|a, b| a.1 == b.1 && a.2 == b.2);
+}
+
 pub struct Search<'a> {
     pub index: &'a BlockIndex<'a>,
     pub pattern: &'a Pattern,
@@ -104,6 +134,20 @@ pub struct Search<'a> {
     pub given_up: AtomicUsize,
     /// The part's contours in its own frame, indexed once: every placement shares it.
     shape: Rings,
+    /// The block's double walls and the single walls' stubs at their nodes, for
+    /// [`Search::screen`].
+    doubles: WallIndex,
+    /// Placements screened so far.
+    pub screened: AtomicUsize,
+    /// The block outline's lower-left corner.
+    block_lo: Vec2,
+}
+
+/// What [`Search::screen_detail`] found.
+struct Screened {
+    walls: Vec<(usize, usize)>,
+    excess_mm: f64,
+    material_mm2: f64,
 }
 
 impl<'a> Search<'a> {
@@ -122,6 +166,11 @@ impl<'a> Search<'a> {
             final_scorer,
             evaluations: AtomicUsize::new(0),
             given_up: AtomicUsize::new(0),
+            doubles: screen_index(index, settings),
+            screened: AtomicUsize::new(0),
+            block_lo: bounding_box(index.block().outline.iter().copied())
+                .map(|b| b.0)
+                .unwrap_or_default(),
             shape: Rings::new(
                 &pattern
                     .contours
@@ -133,14 +182,44 @@ impl<'a> Search<'a> {
     }
 }
 
+/// How near a node a crossing leaves no place on the wall for a cut (about the budget's
+/// nearest node distance for a job of a few hundred cuts), mm.
+fn stub_mm(settings: &Settings) -> f64 {
+    settings.cut.node_clearance_mm + 0.2
+}
+
+/// The double walls, and the first [`stub_mm`] of every single wall at their nodes: a
+/// contour crossing a stub leaves its cut no room on that wall, and the cut moved to the
+/// node's other walls lands on the double wall.
+fn screen_index(index: &BlockIndex, settings: &Settings) -> WallIndex {
+    let block = index.block();
+    let stub = stub_mm(settings);
+    let mut stretches: Vec<(usize, f64, f64)> = Vec::new();
+    for (i, w) in block.walls.iter().enumerate() {
+        if w.double {
+            stretches.push((i, 0.0, f64::INFINITY));
+            continue;
+        }
+        let at_double = |n: usize| {
+            index
+                .walls_at(n)
+                .iter()
+                .any(|&o| o != i && block.walls[o].double)
+        };
+        let len = index.wall_length_mm(i);
+        if at_double(w.a) {
+            stretches.push((i, 0.0, stub.min(len)));
+        }
+        if at_double(w.b) {
+            stretches.push((i, (len - stub).max(0.0), len));
+        }
+    }
+    // Bins of most of a cell: the stubs are short, and a query meets fewer bins.
+    WallIndex::of_stretches(block, &stretches, 0.8 * block.cell_mm)
+}
+
 fn rotate_contours(p: &Pattern, angle: f64) -> Vec<Contour> {
-    p.contours
-        .iter()
-        .map(|c| Contour {
-            points: c.points.iter().map(|q| q.rotated(angle)).collect(),
-            ..c.clone()
-        })
-        .collect()
+    placed_contours(p, angle, Vec2::ZERO)
 }
 
 /// The direction of the outer contour's longest straight run, if it has one of at least
@@ -162,11 +241,19 @@ pub fn longest_straight(p: &Pattern, min_len: f64) -> Option<f64> {
 
 /// The part turned by `angle` and moved by `t`.
 fn placed_contours(p: &Pattern, angle: f64, t: Vec2) -> Vec<Contour> {
-    rotate_contours(p, angle)
-        .into_iter()
-        .map(|c| Contour {
-            points: c.points.iter().map(|q| *q + t).collect(),
-            ..c
+    // `Vec2::rotated`, its sine and cosine found once.
+    let (s, c) = angle.sin_cos();
+    p.contours
+        .iter()
+        .map(|k| Contour {
+            points: k
+                .points
+                .iter()
+                .map(|q| Vec2::new(c * q.x - s * q.y, s * q.x + c * q.y) + t)
+                .collect(),
+            hole: k.hole,
+            depth: k.depth,
+            origin: k.origin.clone(),
         })
         .collect()
 }
@@ -230,6 +317,24 @@ impl<'a> Search<'a> {
         bound: Option<(usize, usize)>,
         job_cuts: Option<usize>,
     ) -> Option<Evaluation> {
+        let scorer = if thorough {
+            self.final_scorer
+        } else {
+            self.scorer
+        };
+        self.evaluate_with(angle, t, thorough, scorer, bound, job_cuts)
+    }
+
+    /// [`Search::evaluate`] with the cut places ranked by `scorer`.
+    fn evaluate_with(
+        &self,
+        angle: f64,
+        t: Vec2,
+        thorough: bool,
+        scorer: &dyn CutScorer,
+        bound: Option<(usize, usize)>,
+        job_cuts: Option<usize>,
+    ) -> Option<Evaluation> {
         let part = self.place(angle, t)?;
         self.evaluations.fetch_add(1, Ordering::Relaxed);
         let crossings = cuts::crossings(self.index, &part);
@@ -250,11 +355,6 @@ impl<'a> Search<'a> {
         }
         let mut chosen: Vec<Cut> = Vec::with_capacity(required.len());
         let (mut hard, mut doubles) = (0usize, 0usize);
-        let scorer = if thorough {
-            self.final_scorer
-        } else {
-            self.scorer
-        };
         for r in &required {
             let c = cuts::choose(self.index, &part, &rules, scorer, r, thorough);
             let added: Vec<Cut> = if c.problems.is_empty() {
@@ -314,14 +414,7 @@ impl<'a> Search<'a> {
                 .sum::<f64>()
                 / chosen.len() as f64
         };
-        let lo = bounding_box(self.index.block().outline.iter().copied())
-            .map(|b| b.0)
-            .unwrap_or_default();
-        let hi = part
-            .contours
-            .iter()
-            .flat_map(|c| c.points.iter().copied())
-            .fold(lo, |m, p| Vec2::new(m.x.max(p.x), m.y.max(p.y)));
+        let material_mm2 = self.material_mm2(&part);
         // The search trusts the cut rules; the final, thorough evaluation checks on the wall
         // graph that the part comes free.
         let attached = if !thorough {
@@ -347,11 +440,122 @@ impl<'a> Search<'a> {
                 double_walls_cut,
                 max_deviation_mm: max_dev,
                 mean_node_error_mm: node_err,
-                material_mm2: (hi.x - lo.x) * (hi.y - lo.y),
+                material_mm2,
             },
             part,
             cuts: chosen,
             attached,
+        })
+    }
+
+    /// A quick estimate of the placement's double-wall cuts, without choosing a cut (see
+    /// `screen_detail`). `None` when the part does not fit.
+    pub fn screen(&self, angle: f64, t: Vec2) -> Option<usize> {
+        self.screen_detail(angle, t).map(|s| s.walls.len())
+    }
+
+    /// The screen's estimate: the double walls it expects cut, how far in all they miss
+    /// being avoided, and the material the placement uses.
+    ///
+    /// A double wall is expected cut where it crosses the contour and its outside node's
+    /// connection cannot be severed on the node's single walls instead (one of them, at
+    /// the nearest node distance, further than the deviation limit from the contour, or
+    /// double), or where a single wall at one of its nodes crosses the contour within
+    /// [`stub_mm`] of that node (no room for a cut there: the cut moves to the node's
+    /// other walls, the double one among them, unless it crosses the contour too). On 360
+    /// random placements it gave the full evaluation's double-wall cuts in 350, within one
+    /// in 358, three off at worst
+    /// (`planning::the_screen_expects_the_double_wall_cuts_the_full_evaluation_makes` in
+    /// `tests/`).
+    fn screen_detail(&self, angle: f64, t: Vec2) -> Option<Screened> {
+        let part = self.place(angle, t)?;
+        self.screened.fetch_add(1, Ordering::Relaxed);
+        let block = self.index.block();
+        let mut hits: Vec<(usize, f64, usize)> = Vec::new();
+        self.doubles
+            .crossings_along(&part.rings.segments, |edge, h| {
+                hits.push((h.wall, h.wall_s_mm, part.rings.segment_ring[edge]));
+            });
+        hits.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
+        let reach = self.settings.cut.max_deviation_mm;
+        let stub = stub_mm(self.settings);
+        let mut walls = Vec::new();
+        let mut excess_mm = 0.0;
+        let crossing_doubles: BTreeSet<usize> = hits
+            .iter()
+            .filter(|h| block.walls[h.0].double)
+            .map(|h| h.0)
+            .collect();
+        for run in hits.chunk_by(|x, y| x.0 == y.0) {
+            let w = run[0].0;
+            let wall = &block.walls[w];
+            if !wall.double {
+                let len = self.index.wall_length_mm(w);
+                let (first, last) = (run[0].1, run[run.len() - 1].1);
+                for (node, room) in [(wall.a, first), (wall.b, len - last)] {
+                    if room <= stub && !part.contains(block.nodes[node]) {
+                        for &o in self.index.walls_at(node) {
+                            if block.walls[o].double && !crossing_doubles.contains(&o) {
+                                walls.push((o, node));
+                                excess_mm += stub - room;
+                            }
+                        }
+                    }
+                }
+                continue;
+            }
+            let mut crossings: Vec<(f64, usize)> = run.iter().map(|h| (h.1, h.2)).collect();
+            crossings.dedup_by(|x, y| (x.0 - y.0).abs() < 1e-9);
+            let length = self.index.wall_length_mm(w);
+            let x = cuts::WallCrossing {
+                wall: w,
+                a_inside: cuts::a_inside(&part, &wall.points, length, &crossings),
+                crossings,
+                length,
+            };
+            for r in cuts::required_cuts(self.index, &x) {
+                if !self.severable_at_node(&part, &r, reach) {
+                    walls.push((r.wall, r.node));
+                    let d = part.distance_to_contour(block.nodes[r.node], reach + 10.0);
+                    excess_mm += (d - reach).max(0.0);
+                }
+            }
+        }
+        walls.sort_unstable();
+        walls.dedup();
+        Some(Screened {
+            walls,
+            excess_mm,
+            material_mm2: self.material_mm2(&part),
+        })
+    }
+
+    /// Block area from its lower-left corner to the part's far corner, mm².
+    fn material_mm2(&self, part: &PlacedPart) -> f64 {
+        let lo = self.block_lo;
+        let hi = part
+            .contours
+            .iter()
+            .flat_map(|c| c.points.iter().copied())
+            .fold(lo, |m, p| Vec2::new(m.x.max(p.x), m.y.max(p.y)));
+        (hi.x - lo.x) * (hi.y - lo.y)
+    }
+
+    /// Whether the connection `r` looks severable on its outside node's other walls
+    /// instead: each of them, at the budget's nearest node distance from the node, lies
+    /// within `reach` of the contour and on a single wall, or inside the part (a wall
+    /// that crosses the contour too rides along with the node).
+    fn severable_at_node(&self, part: &PlacedPart, r: &Required, reach: f64) -> bool {
+        let block = self.index.block();
+        let opt = stub_mm(self.settings);
+        self.index.walls_at(r.node).iter().all(|&wi| {
+            if wi == r.wall {
+                return true;
+            }
+            let w = &block.walls[wi];
+            let len = self.index.wall_length_mm(wi);
+            let (p, _) = cuts::point_at(&w.points, if w.a == r.node { opt } else { len - opt });
+            part.contains(p) || (!w.double && part.near_contour(p, reach))
         })
     }
 
@@ -448,14 +652,31 @@ impl<'a> Search<'a> {
         out
     }
 
-    /// The objective keys of `placements`, evaluated in parallel; `None` for one that does
-    /// not fit or whose problems pass `bound`.
-    fn keys(&self, placements: &[(f64, Vec2)], bound: Option<(usize, usize)>) -> Vec<Option<Key>> {
+    /// The keys of `placements`, in parallel: by the screen (its estimate of the double-wall
+    /// cuts, then how far they miss being avoided, then material) or by the full
+    /// evaluation (the objective); `None` for one that does not fit or, fully evaluated,
+    /// whose problems pass `bound`.
+    fn keys(
+        &self,
+        placements: &[(f64, Vec2)],
+        bound: Option<(usize, usize)>,
+        how: How,
+    ) -> Vec<Option<Key>> {
         placements
             .par_iter()
-            .map(|&(a, t)| {
-                self.evaluate(a, t, false, bound, None)
-                    .map(|e| e.objective.key())
+            .map(|&(a, t)| match how {
+                How::Full => self
+                    .evaluate(a, t, false, bound, None)
+                    .map(|e| e.objective.key()),
+                How::Screen => self.screen_detail(a, t).map(|s| {
+                    (
+                        0,
+                        s.walls.len(),
+                        (s.excess_mm * 10.0).round() as i64,
+                        0,
+                        s.material_mm2.round() as i64,
+                    )
+                }),
             })
             .collect()
     }
@@ -470,13 +691,20 @@ impl<'a> Search<'a> {
         pool: &mut Vec<Scored>,
         deadline: Instant,
         slack: usize,
+        how: How,
     ) -> bool {
-        for batch in placements.chunks(BATCH) {
-            if Instant::now() > deadline {
+        let batch_size = match how {
+            How::Full => BATCH,
+            How::Screen => 4 * BATCH,
+        };
+        for batch in placements.chunks(batch_size) {
+            // Past the deadline only once something fits: a stage the clock cuts short
+            // still has its best.
+            if Instant::now() > deadline && best.is_some() {
                 return false;
             }
             let bound = best.as_ref().map(|b| (b.0 .0, b.0 .1 + slack));
-            let keys = self.keys(batch, bound);
+            let keys = self.keys(batch, bound, how);
             for (key, &(a, t)) in keys.into_iter().zip(batch) {
                 let Some(key) = key else { continue };
                 if best.as_ref().is_none_or(|b| key < b.0) {
@@ -488,6 +716,21 @@ impl<'a> Search<'a> {
         true
     }
 
+    /// Fully evaluates the `n` best distinct placements of `pool` (by their screen keys),
+    /// in parallel, pruned on the best so far: the screen's candidates checked.
+    fn check(
+        &self,
+        pool: &mut Vec<Scored>,
+        n: usize,
+        best: &mut Option<Scored>,
+        checked: &mut Vec<Scored>,
+        deadline: Instant,
+    ) -> bool {
+        sort_pool(pool);
+        let top: Vec<(f64, Vec2)> = pool.iter().take(n).map(|p| (p.1, p.2)).collect();
+        self.probe_all(&top, best, checked, deadline, 0, How::Full)
+    }
+
     /// Refines around the `search.refine_starts` best of `pool`, each start a descent of
     /// its own: from the start, the eight translations by the step and the two turns by
     /// the angle step; the best of them better than where the descent stands becomes its
@@ -495,20 +738,20 @@ impl<'a> Search<'a> {
     /// `search.refine_rounds` times (half a grid step and 2° first). A start's neighbours
     /// are bounded by where it stands, not by the best so far, so a descent that will not
     /// beat the best still moves. Returns whether it finished before `deadline`.
+    #[allow(clippy::too_many_arguments)]
     fn refine(
         &self,
         pool: &mut Vec<Scored>,
         best: &mut Option<Scored>,
         step0: Vec2,
         deadline: Instant,
+        starts: usize,
+        rounds: usize,
+        found: &mut Vec<Scored>,
+        how: How,
     ) -> bool {
-        pool.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-        pool.dedup_by(|a, b| a.0 == b.0 && a.1 == b.1 && a.2 == b.2);
-        let starts: Vec<Scored> = pool
-            .iter()
-            .take(self.settings.search.refine_starts)
-            .cloned()
-            .collect();
+        sort_pool(pool);
+        let starts: Vec<Scored> = pool.iter().take(starts).cloned().collect();
         // A descent moves at most this many times per halving of its steps.
         const MOVES_PER_ROUND: usize = 6;
         for (k0, a0, t0) in starts {
@@ -519,7 +762,7 @@ impl<'a> Search<'a> {
             } else {
                 0.0
             };
-            for _ in 0..self.settings.search.refine_rounds {
+            for _ in 0..rounds {
                 for _ in 0..MOVES_PER_ROUND {
                     if Instant::now() > deadline {
                         return false;
@@ -536,7 +779,7 @@ impl<'a> Search<'a> {
                         moves.push((a_c + da, t_c));
                         moves.push((a_c - da, t_c));
                     }
-                    let keys = self.keys(&moves, Some((here.0, here.1)));
+                    let keys = self.keys(&moves, Some((here.0, here.1)), how);
                     let mut moved = false;
                     for (key, &(a, t)) in keys.into_iter().zip(&moves) {
                         let Some(key) = key else { continue };
@@ -555,6 +798,7 @@ impl<'a> Search<'a> {
                 step = step * 0.5;
                 da *= 0.5;
             }
+            found.push((here, a_c, t_c));
         }
         true
     }
@@ -601,37 +845,89 @@ impl<'a> Search<'a> {
         let period = Vec2::new(2.0 * a * (1.0 + t0.cos()), 2.0 * a * t0.sin());
         let k = cfg.shifts.max(1);
         let grid_step = period * (1.0 / k as f64);
+        // The best fully evaluated, and the best screened.
         let mut best: Option<Scored> = None;
-        let mut pool: Vec<Scored> = Vec::new();
         let mut record = SearchRecord::default();
         let mut stopped: Option<String> = None;
         let out_of_time = || Some(format!("the time budget of {} s", cfg.time_budget_s));
         let clean = |b: &Option<Scored>| b.as_ref().is_some_and(|b| b.0 .0 == 0 && b.0 .1 == 0);
+        let counts = || {
+            (
+                self.evaluations.load(Ordering::Relaxed),
+                self.given_up.load(Ordering::Relaxed),
+                self.screened.load(Ordering::Relaxed),
+            )
+        };
         let stage = |name: &str,
                      since: Instant,
-                     evaluated0: usize,
-                     given_up0: usize,
+                     (e0, g0, s0): (usize, usize, usize),
                      best: &Option<Scored>,
+                     screened_best: Option<usize>,
                      record: &mut SearchRecord| {
+            let (e, g, sc) = counts();
             record.stages.push(StageRecord {
                 stage: name.into(),
-                given_up: self.given_up.load(Ordering::Relaxed) - given_up0,
-                evaluated: self.evaluations.load(Ordering::Relaxed) - evaluated0,
+                given_up: g - g0,
+                evaluated: e - e0,
+                screened: sc - s0,
+                best_screened_double_walls: screened_best,
                 best_problem_points: best.as_ref().map(|b| b.0 .0),
                 best_double_walls_cut: best.as_ref().map(|b| b.0 .1),
                 seconds: since.elapsed().as_secs_f64(),
             });
         };
-        let counts = || {
-            (
-                self.evaluations.load(Ordering::Relaxed),
-                self.given_up.load(Ordering::Relaxed),
-            )
+        // A screened stage: screen `placements`, descend from the best by the screen, then
+        // check the best of everything screened by the full evaluation.
+        let screened_stage = |name: &str,
+                              placements: &[(f64, Vec2)],
+                              best: &mut Option<Scored>,
+                              finalists: &mut Vec<Scored>,
+                              record: &mut SearchRecord|
+         -> Result<(), ()> {
+            let (since, c0) = (Instant::now(), counts());
+            let mut pool = Vec::new();
+            let mut top: Option<Scored> = None;
+            let screened_all =
+                self.probe_all(placements, &mut top, &mut pool, deadline, 0, How::Screen);
+            stage(name, since, c0, best, top.as_ref().map(|b| b.0 .1), record);
+            if pool.is_empty() {
+                return if screened_all { Ok(()) } else { Err(()) };
+            }
+            let (since, c0) = (Instant::now(), counts());
+            let mut ends = Vec::new();
+            let done = screened_all
+                && self.refine(
+                    &mut pool,
+                    &mut top,
+                    grid_step,
+                    deadline,
+                    cfg.refine_starts,
+                    cfg.refine_rounds,
+                    &mut ends,
+                    How::Screen,
+                );
+            pool.extend(ends);
+            // What was screened is checked in full even past the time budget (a few
+            // dozen evaluations), so a search the clock cut short still has a placement.
+            let unbounded = Instant::now() + std::time::Duration::from_secs(3600);
+            self.check(&mut pool, cfg.check_placements, best, finalists, unbounded);
+            stage(
+                &format!("{name} refine"),
+                since,
+                c0,
+                best,
+                top.as_ref().map(|b| b.0 .1),
+                record,
+            );
+            if done {
+                Ok(())
+            } else {
+                Err(())
+            }
         };
 
         // 1. From the block's lower-left corner at every candidate rotation, and with the
         // part's longest straight side on each clean straight edge of the block.
-        let (since, (e0, s0)) = (Instant::now(), counts());
         let mut frames: Vec<(f64, Vec2, Vec2, Vec2)> = self
             .rotations(cfg.rotations)
             .into_iter()
@@ -657,50 +953,47 @@ impl<'a> Search<'a> {
                 }
             }
         }
-        if !self.probe_all(&corner, &mut best, &mut pool, deadline, cfg.block_slack) {
+        let mut finalists: Vec<Scored> = Vec::new();
+        if screened_stage("corner", &corner, &mut best, &mut finalists, &mut record).is_err() {
             stopped = out_of_time();
         }
-        stage("corner", since, e0, s0, &best, &mut record);
 
-        if stopped.is_none() && !pool.is_empty() {
-            let (since, (e0, s0)) = (Instant::now(), counts());
-            if !self.refine(&mut pool, &mut best, grid_step, deadline) {
-                stopped = out_of_time();
-            }
-            stage("corner refine", since, e0, s0, &best, &mut record);
-        }
-
-        // 3. Over the whole block, when the corner leaves problems.
+        // 2. Over the whole block, when the corner leaves problems.
         // Nothing fitting near the corners (a ragged or notched outline, unknown regions of
         // a scanned map) sends the search over the whole block whatever the setting says.
-        let block_placements = if pool.is_empty() {
+        let block_placements = if best.is_none() {
             cfg.block_placements.max(600)
         } else {
             cfg.block_placements
         };
         if stopped.is_none() && !clean(&best) && block_placements > 0 {
             record.whole_block = true;
-            let (since, (e0, s0)) = (Instant::now(), counts());
             let rotations = self.rotations(cfg.rotations.max(cfg.block_rotations));
             let placements = self.block_placements(&rotations, block_placements);
-            let mut block_pool = Vec::new();
-            if !self.probe_all(
-                &placements,
+            if screened_stage("block", &placements, &mut best, &mut finalists, &mut record).is_err()
+            {
+                stopped = out_of_time();
+            }
+        }
+
+        // 3. The best fully evaluated, refined by the full objective (its later terms: the
+        // deviation, the node distances, the material; and what the screen does not see).
+        if stopped.is_none() && best.is_some() && cfg.polish_rounds > 0 {
+            let (since, c0) = (Instant::now(), counts());
+            let mut pool: Vec<Scored> = best.iter().cloned().collect();
+            if !self.refine(
+                &mut pool,
                 &mut best,
-                &mut block_pool,
+                grid_step * 0.5,
                 deadline,
-                cfg.block_slack,
+                1,
+                cfg.polish_rounds,
+                &mut finalists,
+                How::Full,
             ) {
                 stopped = out_of_time();
             }
-            stage("block", since, e0, s0, &best, &mut record);
-            if stopped.is_none() && !clean(&best) && !block_pool.is_empty() {
-                let (since, (e0, s0)) = (Instant::now(), counts());
-                if !self.refine(&mut block_pool, &mut best, grid_step, deadline) {
-                    stopped = out_of_time();
-                }
-                stage("block refine", since, e0, s0, &best, &mut record);
-            }
+            stage("polish", since, c0, &best, None, &mut record);
         }
         record.timed_out = stopped.is_some();
         record.stopped = stopped.unwrap_or_else(|| {
@@ -710,20 +1003,54 @@ impl<'a> Search<'a> {
                 "every stage was searched".into()
             }
         });
-        // The final placement, thoroughly; the budget shared over the cuts it really has.
-        let mut e = best.and_then(|b| self.evaluate(b.1, b.2, true, None, None).map(|e| (b, e)));
-        for _ in 0..3 {
-            match &e {
-                Some((b, x)) if x.cuts.len() > x.job_cuts => {
-                    let (b, n) = (*b, x.cuts.len());
-                    e = self.evaluate(b.1, b.2, true, None, Some(n)).map(|e| (b, e));
-                }
-                _ => break,
-            }
+        // The final placement: the best few fully evaluated, thoroughly (every cut place
+        // ranked by the final scorer, the budget shared over the cuts each really has),
+        // the best of them by the same objective.
+        if let Some(b) = best {
+            finalists.push(b);
         }
+        sort_pool(&mut finalists);
+        finalists.truncate(FINALISTS);
+        let (since, c0) = (Instant::now(), counts());
+        // Ranked with the search's scorer; the winner then with the final one, when that
+        // is another (a physics scorer: too costly for every finalist).
+        let thorough = |a: f64, t: Vec2, scorer: &dyn CutScorer| {
+            let mut e = self.evaluate_with(a, t, true, scorer, None, None);
+            for _ in 0..3 {
+                match &e {
+                    Some(x) if x.cuts.len() > x.job_cuts => {
+                        let n = x.cuts.len();
+                        e = self.evaluate_with(a, t, true, scorer, None, Some(n));
+                    }
+                    _ => break,
+                }
+            }
+            e
+        };
+        let ranked = finalists
+            .par_iter()
+            .filter_map(|b| thorough(b.1, b.2, self.scorer))
+            .collect::<Vec<Evaluation>>()
+            .into_iter()
+            .min_by(|x, y| x.objective.key().cmp(&y.objective.key()));
+        let same_scorer = std::ptr::addr_eq(
+            self.scorer as *const dyn CutScorer,
+            self.final_scorer as *const dyn CutScorer,
+        );
+        let e = match ranked {
+            Some(r) if !same_scorer => {
+                thorough(r.angle_rad, r.translation, self.final_scorer).or(Some(r))
+            }
+            r => r,
+        };
+        let last = e
+            .as_ref()
+            .map(|x| (x.objective.key(), x.angle_rad, x.translation));
+        stage("final", since, c0, &last, None, &mut record);
         record.seconds = started.elapsed().as_secs_f64();
         record.evaluated = self.evaluations.load(Ordering::Relaxed);
         record.given_up = self.given_up.load(Ordering::Relaxed);
-        (e.map(|(_, e)| e), record)
+        record.screened = self.screened.load(Ordering::Relaxed);
+        (e, record)
     }
 }

@@ -157,7 +157,8 @@ pub struct Plan {
     pub order: OrderStats,
     pub objective: Option<ObjectiveRecord>,
     pub scorer: String,
-    /// Placements evaluated by the search.
+    /// Placements the search tried: screened, or evaluated in full
+    /// ([`SearchRecord::placements`]).
     pub evaluations: usize,
     /// How the search went: its stages, what each tried and found, why it stopped.
     #[serde(default)]
@@ -169,12 +170,19 @@ pub struct Plan {
 /// One stage of the placement search as it went.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageRecord {
-    /// "corner", "corner refine", "block" or "block refine".
+    /// "corner", "corner refine", "block", "block refine" or "polish".
     pub stage: String,
     /// Of those evaluated, the placements given up early (worse than the best so far).
     pub given_up: usize,
     /// Placements fully evaluated in this stage.
     pub evaluated: usize,
+    /// Placements screened in this stage (their double-wall cuts estimated, no cut
+    /// chosen: [`crate::placement::Search::screen`]).
+    #[serde(default)]
+    pub screened: usize,
+    /// The fewest double-wall cuts the screen expected of a placement in this stage.
+    #[serde(default)]
+    pub best_screened_double_walls: Option<usize>,
     /// The best placement's problem points besides double-wall cuts, after this stage.
     pub best_problem_points: Option<usize>,
     /// The best placement's double-wall cuts, after this stage.
@@ -190,6 +198,9 @@ pub struct SearchRecord {
     pub evaluated: usize,
     /// Of those, the placements given up early (worse than the best so far).
     pub given_up: usize,
+    /// Placements screened, every stage.
+    #[serde(default)]
+    pub screened: usize,
     pub seconds: f64,
     /// Whether placements over the whole block were tried (not only from its corner).
     pub whole_block: bool,
@@ -201,6 +212,25 @@ pub struct SearchRecord {
 }
 
 impl SearchRecord {
+    /// Placements tried: screened, or evaluated in full.
+    pub fn placements(&self) -> usize {
+        self.screened + self.evaluated
+    }
+
+    /// The placements tried, in words: "5210 placements (5140 screened, 70 in full)".
+    pub fn tried(&self) -> String {
+        if self.screened == 0 {
+            format!("{} placements", self.evaluated)
+        } else {
+            format!(
+                "{} placements ({} screened, {} in full)",
+                self.placements(),
+                self.screened,
+                self.evaluated
+            )
+        }
+    }
+
     /// Where the search looked, in words: "from the block's corner", or "from the corner
     /// and over the whole block".
     pub fn reach(&self) -> &'static str {

@@ -78,14 +78,15 @@ pub struct SearchSettings {
     pub refine_starts: usize,
     /// Allow any rotation (false: keep the drawing's orientation).
     pub rotate: bool,
-    /// When the corner leaves problems: placements tried over the whole block …
+    /// When the corner leaves problems: placements screened over the whole block …
     pub block_placements: usize,
-    /// … over this many rotations (evenly over 360°, besides the heuristic ones) …
+    /// … over this many rotations (evenly over 360°, besides the heuristic ones).
     pub block_rotations: usize,
-    /// … keeping for refinement the placements with at most this many double-wall cuts
-    /// more than the best (a wider, more varied set of starts; the corner stage keeps its
-    /// starts the same way).
-    pub block_slack: usize,
+    /// Of each stage's screened placements (and where its descents ended), the best this
+    /// many are fully evaluated.
+    pub check_placements: usize,
+    /// Rounds of the last refinement, by the full objective, around the best placement.
+    pub polish_rounds: usize,
     /// The search stops at the end of the batch in which this much time has passed, with
     /// the best found so far, s. The stages are sized to finish in about a second on a
     /// 2-core machine; the default of 10 s is a guard (a huge part, a slow machine), set
@@ -99,11 +100,12 @@ impl Default for SearchSettings {
             rotations: 12,
             shifts: 8,
             refine_rounds: 4,
-            refine_starts: 12,
+            refine_starts: 24,
             rotate: true,
-            block_placements: 600,
+            block_placements: 2000,
             block_rotations: 24,
-            block_slack: 3,
+            check_placements: 24,
+            polish_rounds: 2,
             time_budget_s: 10.0,
         }
     }

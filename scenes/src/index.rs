@@ -63,7 +63,218 @@ pub fn first_crossing(
     None
 }
 
-/// The block's wall segments in an R-tree, owning what it indexes: the one "walls crossed
+/// Segments' bounding boxes binned on a uniform grid: for the block's walls (many short
+/// segments, evenly spread) a box query costs a few bins, several times less than the
+/// R-tree's descent. Each segment is listed in every bin its box meets and reported once,
+/// from the first bin of the query its box meets.
+#[derive(Clone)]
+struct SegmentGrid {
+    lo: Vec2,
+    /// A bin's width and height, mm.
+    cell: Vec2,
+    nx: usize,
+    ny: usize,
+    /// Bin `b` holds `items[start[b]..start[b + 1]]`.
+    start: Vec<u32>,
+    items: Vec<u32>,
+    /// Each segment's box, and its first bin.
+    boxes: Vec<(Vec2, Vec2, usize, usize)>,
+}
+
+impl SegmentGrid {
+    /// Square bins of about the mean segment's length, at most about four per segment.
+    fn new(segments: &[(Vec2, Vec2)]) -> Self {
+        Self::binned(segments, false, 0.0)
+    }
+
+    /// Horizontal strips (one bin across) of about the mean segment's height: for
+    /// queries along a horizontal ray.
+    fn strips(segments: &[(Vec2, Vec2)]) -> Self {
+        Self::binned(segments, true, 0.0)
+    }
+
+    fn binned(segments: &[(Vec2, Vec2)], strips: bool, min_bin_mm: f64) -> Self {
+        let finite = |p: Vec2| p.x.is_finite() && p.y.is_finite();
+        let kept = || segments.iter().filter(|(a, b)| finite(*a) && finite(*b));
+        let (mut lo, mut hi) = (Vec2::new(f64::MAX, f64::MAX), Vec2::new(f64::MIN, f64::MIN));
+        let (mut n, mut length) = (0usize, 0.0);
+        for &(a, b) in kept() {
+            lo = Vec2::new(lo.x.min(a.x.min(b.x)), lo.y.min(a.y.min(b.y)));
+            hi = Vec2::new(hi.x.max(a.x.max(b.x)), hi.y.max(a.y.max(b.y)));
+            n += 1;
+            length += if strips { (a.y - b.y).abs() } else { a.dist(b) };
+        }
+        if n == 0 {
+            lo = Vec2::ZERO;
+            hi = Vec2::ZERO;
+        }
+        let span = hi - lo;
+        let mut cell_mm = (length / n.max(1) as f64).max(min_bin_mm).max(1e-3);
+        // Keep the bins within a few per segment whatever the spread.
+        let bins_for = |c: f64| {
+            let across = if strips {
+                1.0
+            } else {
+                (span.x / c).floor() + 1.0
+            };
+            across * ((span.y / c).floor() + 1.0)
+        };
+        while bins_for(cell_mm) > 4.0 * n.max(1) as f64 + 16.0 {
+            cell_mm *= 2.0;
+        }
+        let cell = Vec2::new(if strips { span.x + 1.0 } else { cell_mm }, cell_mm);
+        let nx = (span.x / cell.x).floor() as usize + 1;
+        let ny = (span.y / cell.y).floor() as usize + 1;
+        let bin = |v: f64, lo: f64, c: f64, n: usize| {
+            (((v - lo) / c).floor().max(0.0) as usize).min(n - 1)
+        };
+        let boxes: Vec<(Vec2, Vec2, usize, usize)> = segments
+            .iter()
+            .map(|&(a, b)| {
+                let (l, h) = (
+                    Vec2::new(a.x.min(b.x), a.y.min(b.y)),
+                    Vec2::new(a.x.max(b.x), a.y.max(b.y)),
+                );
+                (l, h, bin(l.x, lo.x, cell.x, nx), bin(l.y, lo.y, cell.y, ny))
+            })
+            .collect();
+        let mut counts = vec![0u32; nx * ny + 1];
+        let spans: Vec<Option<(usize, usize, usize, usize)>> = segments
+            .iter()
+            .zip(&boxes)
+            .map(|(&(a, b), &(_, h, x0, y0))| {
+                (finite(a) && finite(b)).then(|| {
+                    (
+                        x0,
+                        bin(h.x, lo.x, cell.x, nx),
+                        y0,
+                        bin(h.y, lo.y, cell.y, ny),
+                    )
+                })
+            })
+            .collect();
+        for &(x0, x1, y0, y1) in spans.iter().flatten() {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    counts[y * nx + x + 1] += 1;
+                }
+            }
+        }
+        for b in 1..counts.len() {
+            counts[b] += counts[b - 1];
+        }
+        let mut fill = counts.clone();
+        let mut items = vec![0u32; counts[nx * ny] as usize];
+        for (si, span) in spans.iter().enumerate() {
+            let Some((x0, x1, y0, y1)) = *span else {
+                continue;
+            };
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let b = y * nx + x;
+                    items[fill[b] as usize] = si as u32;
+                    fill[b] += 1;
+                }
+            }
+        }
+        SegmentGrid {
+            lo,
+            cell,
+            nx,
+            ny,
+            start: counts,
+            items,
+            boxes,
+        }
+    }
+
+    /// Segments whose boxes meet the box `lo..hi` (edges included), each once.
+    fn query(&self, lo: Vec2, hi: Vec2) -> GridQuery<'_> {
+        let bin = |v: f64, o: f64, c: f64, n: usize| {
+            let b = ((v - o) / c).floor();
+            if b.is_nan() {
+                0
+            } else {
+                (b.max(0.0) as usize).min(n - 1)
+            }
+        };
+        let (cx, cy) = (self.cell.x, self.cell.y);
+        let (x0, x1) = (
+            bin(lo.x, self.lo.x, cx, self.nx),
+            bin(hi.x, self.lo.x, cx, self.nx),
+        );
+        let (y0, y1) = (
+            bin(lo.y, self.lo.y, cy, self.ny),
+            bin(hi.y, self.lo.y, cy, self.ny),
+        );
+        let first = y0 * self.nx + x0;
+        GridQuery {
+            grid: self,
+            lo,
+            hi,
+            x0,
+            x1,
+            y0,
+            y1,
+            x: x0,
+            y: y0,
+            at: self.start[first] as usize,
+            end: self.start[first + 1] as usize,
+        }
+    }
+}
+
+/// The walk of a [`SegmentGrid`] query over its bins.
+struct GridQuery<'g> {
+    grid: &'g SegmentGrid,
+    lo: Vec2,
+    hi: Vec2,
+    x0: usize,
+    x1: usize,
+    y0: usize,
+    y1: usize,
+    x: usize,
+    y: usize,
+    at: usize,
+    end: usize,
+}
+
+impl Iterator for GridQuery<'_> {
+    type Item = usize;
+
+    fn next(&mut self) -> Option<usize> {
+        let g = self.grid;
+        loop {
+            while self.at < self.end {
+                let si = g.items[self.at] as usize;
+                self.at += 1;
+                let (l, h, sx, sy) = g.boxes[si];
+                if sx.max(self.x0) == self.x
+                    && sy.max(self.y0) == self.y
+                    && l.x <= self.hi.x
+                    && self.lo.x <= h.x
+                    && l.y <= self.hi.y
+                    && self.lo.y <= h.y
+                {
+                    return Some(si);
+                }
+            }
+            if self.x < self.x1 {
+                self.x += 1;
+            } else if self.y < self.y1 {
+                self.x = self.x0;
+                self.y += 1;
+            } else {
+                return None;
+            }
+            let b = self.y * g.nx + self.x;
+            self.at = g.start[b] as usize;
+            self.end = g.start[b + 1] as usize;
+        }
+    }
+}
+
+/// The block's wall segments binned on a grid, owning what it indexes: the one "walls crossed
 /// by a segment" query the planner's crossings, the twin's plunges and the physics share.
 #[derive(Clone)]
 pub struct WallIndex {
@@ -72,7 +283,7 @@ pub struct WallIndex {
     segment_wall: Vec<usize>,
     /// Arc length along its wall at the start of each segment.
     segment_start: Vec<f64>,
-    tree: RTree<SegmentEnvelope>,
+    grid: SegmentGrid,
 }
 
 /// Where a segment crosses a wall.
@@ -90,24 +301,57 @@ pub struct WallHit {
 
 impl WallIndex {
     pub fn new(block: &Block) -> Self {
+        Self::of_walls(block, |_| true)
+    }
+
+    /// The index of the walls `keep` accepts (wall indices stay the block's).
+    pub fn of_walls(block: &Block, keep: impl Fn(usize) -> bool) -> Self {
+        let all: Vec<(usize, f64, f64)> = (0..block.walls.len())
+            .filter(|&i| keep(i))
+            .map(|i| (i, 0.0, f64::INFINITY))
+            .collect();
+        Self::of_stretches(block, &all, 0.0)
+    }
+
+    /// The index of stretches of walls: (wall, from, to) in arc length from its node `a`,
+    /// mm (wall indices and arc lengths stay the wall's), in bins of at least
+    /// `min_bin_mm` (short stretches among long ones: fewer bins a query).
+    pub fn of_stretches(block: &Block, stretches: &[(usize, f64, f64)], min_bin_mm: f64) -> Self {
         let mut segments = Vec::new();
         let mut segment_wall = Vec::new();
         let mut segment_start = Vec::new();
-        for (i, w) in block.walls.iter().enumerate() {
+        for &(i, from, to) in stretches {
+            let Some(w) = block.walls.get(i) else {
+                continue;
+            };
             let mut acc = 0.0;
             for s in w.points.windows(2) {
-                segments.push((s[0], s[1]));
-                segment_wall.push(i);
-                segment_start.push(acc);
-                acc += s[0].dist(s[1]);
+                let l = s[0].dist(s[1]);
+                let (u0, u1) = (from.max(acc), to.min(acc + l));
+                if u1 > u0 || (l == 0.0 && from <= acc && acc <= to) {
+                    // Whole segments exactly as they are.
+                    let at = |u: f64| {
+                        if u <= acc || l == 0.0 {
+                            s[0]
+                        } else if u >= acc + l {
+                            s[1]
+                        } else {
+                            s[0].lerp(s[1], (u - acc) / l)
+                        }
+                    };
+                    segments.push((at(u0), at(u1)));
+                    segment_wall.push(i);
+                    segment_start.push(u0);
+                }
+                acc += l;
             }
         }
-        let tree = segment_tree(&segments, 0.0);
+        let grid = SegmentGrid::binned(&segments, false, min_bin_mm);
         WallIndex {
             segments,
             segment_wall,
             segment_start,
-            tree,
+            grid,
         }
     }
 
@@ -128,10 +372,7 @@ impl WallIndex {
 
     /// Segments whose boxes come within `r` of the box `lo..hi`.
     pub fn segments_near(&self, lo: Vec2, hi: Vec2, r: f64) -> impl Iterator<Item = usize> + '_ {
-        let env = aabb(lo - Vec2::new(r, r), hi + Vec2::new(r, r));
-        self.tree
-            .locate_in_envelope_intersecting(&env)
-            .map(|g| g.data)
+        self.grid.query(lo - Vec2::new(r, r), hi + Vec2::new(r, r))
     }
 
     /// Every crossing of the segment `p..q` with a wall segment (a collinear overlap counts,
@@ -246,6 +487,8 @@ impl WallIndex {
 /// The block's walls and nodes, indexed.
 pub struct BlockIndex<'b> {
     block: &'b Block,
+    /// Each wall's length, mm.
+    wall_lengths: Vec<f64>,
     walls: WallIndex,
     nodes: RTree<GeomWithData<[f64; 2], usize>>,
     /// Walls meeting at each node.
@@ -390,6 +633,7 @@ impl<'b> BlockIndex<'b> {
         let node_grid = NodeGrid::new(&block.nodes, 0.5 * block.cell_mm);
         BlockIndex {
             block,
+            wall_lengths: block.walls.iter().map(|w| w.length_mm()).collect(),
             walls,
             nodes,
             node_walls,
@@ -445,6 +689,11 @@ impl<'b> BlockIndex<'b> {
     /// The wall segment `si` belongs to.
     pub fn segment_wall(&self, si: usize) -> usize {
         self.walls.segment_wall(si)
+    }
+
+    /// Wall `w`'s length ([`crate::block::Wall::length_mm`]), mm.
+    pub fn wall_length_mm(&self, w: usize) -> f64 {
+        self.wall_lengths[w]
     }
 
     /// The walls meeting at `node`.
@@ -524,7 +773,10 @@ pub struct Rings {
 /// The rings in their own frame, indexed.
 struct LocalRings {
     segments: Vec<(Vec2, Vec2)>,
-    tree: RTree<SegmentEnvelope>,
+    /// For the box queries (distance, proximity).
+    grid: SegmentGrid,
+    /// For the ray of [`Rings::contains`].
+    strips: SegmentGrid,
     x_max: f64,
 }
 
@@ -535,11 +787,10 @@ impl LocalRings {
     /// The least distance from `p` to an edge whose box meets the square of half-width
     /// `r` around it (infinite when none does).
     fn nearest_in_box(&self, p: Vec2, r: f64) -> f64 {
-        let env = aabb(p - Vec2::new(r, r), p + Vec2::new(r, r));
-        self.tree
-            .locate_in_envelope_intersecting(&env)
-            .map(|g| {
-                let (a, b) = self.segments[g.data];
+        self.grid
+            .query(p - Vec2::new(r, r), p + Vec2::new(r, r))
+            .map(|si| {
+                let (a, b) = self.segments[si];
                 point_segment_distance(p, a, b).0
             })
             .fold(f64::INFINITY, f64::min)
@@ -559,13 +810,14 @@ impl Rings {
                 x_max = x_max.max(r[i].x);
             }
         }
-        let tree = segment_tree(&segments, 0.0);
+        let (grid, strips) = (SegmentGrid::new(&segments), SegmentGrid::strips(&segments));
         Rings {
             segments: segments.clone(),
             segment_ring,
             local: std::sync::Arc::new(LocalRings {
                 segments,
-                tree,
+                grid,
+                strips,
                 x_max,
             }),
             to_local: None,
@@ -612,10 +864,9 @@ impl Rings {
         if p.x > local.x_max {
             return false;
         }
-        let env = aabb(p, Vec2::new(local.x_max + 1.0, p.y));
         let mut inside = false;
-        for g in local.tree.locate_in_envelope_intersecting(&env) {
-            let (a, b) = local.segments[g.data];
+        for si in local.strips.query(p, Vec2::new(local.x_max + 1.0, p.y)) {
+            let (a, b) = local.segments[si];
             if (a.y > p.y) != (b.y > p.y) {
                 let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
                 if p.x < x {
@@ -644,23 +895,25 @@ impl Rings {
     pub fn within(&self, p: Vec2, r: f64) -> bool {
         let p = self.local_point(p);
         let local = &*self.local;
-        let env = aabb(p - Vec2::new(r, r), p + Vec2::new(r, r));
-        local.tree.locate_in_envelope_intersecting(&env).any(|g| {
-            let (a, b) = local.segments[g.data];
-            point_segment_distance(p, a, b).0 <= r
-        })
+        local
+            .grid
+            .query(p - Vec2::new(r, r), p + Vec2::new(r, r))
+            .any(|si| {
+                let (a, b) = local.segments[si];
+                point_segment_distance(p, a, b).0 <= r
+            })
     }
 
     /// Whether any edge comes within `r` of the segment `a..b`.
     pub fn near_segment(&self, a: Vec2, b: Vec2, r: f64) -> bool {
         let (a, b) = (self.local_point(a), self.local_point(b));
         let local = &*self.local;
-        let env = aabb(
+        let (lo, hi) = (
             Vec2::new(a.x.min(b.x) - r, a.y.min(b.y) - r),
             Vec2::new(a.x.max(b.x) + r, a.y.max(b.y) + r),
         );
-        local.tree.locate_in_envelope_intersecting(&env).any(|g| {
-            let (c, d) = local.segments[g.data];
+        local.grid.query(lo, hi).any(|si| {
+            let (c, d) = local.segments[si];
             crate::geom::segment_intersection(a, b, c, d).is_some()
                 || point_segment_distance(a, c, d).0 < r
                 || point_segment_distance(b, c, d).0 < r
@@ -784,6 +1037,64 @@ mod tests {
     }
 
     #[test]
+    fn the_segment_grid_finds_the_segments_the_tree_finds() {
+        let block =
+            crate::generate::generate(&crate::generate::Preset::Harsh.params(), 150.0, 120.0, 5)
+                .expect("generate")
+                .block;
+        let walls = WallIndex::new(&block);
+        let tree = segment_tree(&walls.segments, 0.0);
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut next = || rng.random::<f64>();
+        let mut found = 0;
+        for k in 0..4000 {
+            // Boxes from points to larger than the block, over it and past its edges; a
+            // segment's own box (edges touching) every tenth.
+            let (lo, hi) = if k % 10 == 0 {
+                let (a, b) = walls.segments[(next() * walls.segments.len() as f64) as usize];
+                (
+                    Vec2::new(a.x.min(b.x), a.y.min(b.y)),
+                    Vec2::new(a.x.max(b.x), a.y.max(b.y)),
+                )
+            } else {
+                let lo = Vec2::new(-30.0 + 210.0 * next(), -30.0 + 180.0 * next());
+                let size = if k % 97 == 0 { 300.0 } else { 12.0 };
+                (lo, lo + Vec2::new(size * next(), size * next()))
+            };
+            let mut by_grid: Vec<usize> = walls.segments_near(lo, hi, 0.0).collect();
+            let n = by_grid.len();
+            by_grid.sort_unstable();
+            by_grid.dedup();
+            assert_eq!(
+                by_grid.len(),
+                n,
+                "a segment reported twice for {lo:?}..{hi:?}"
+            );
+            let mut by_tree: Vec<usize> = tree
+                .locate_in_envelope_intersecting(&aabb(lo, hi))
+                .map(|g| g.data)
+                .collect();
+            by_tree.sort_unstable();
+            assert_eq!(by_grid, by_tree, "{lo:?}..{hi:?}");
+            found += n;
+        }
+        assert!(found > 5_000, "{found} segments found in all");
+        // No segments: nothing found anywhere.
+        let empty = WallIndex::new(&Block::empty(vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(10.0, 0.0),
+            Vec2::new(10.0, 10.0),
+        ]));
+        assert_eq!(
+            empty
+                .segments_near(Vec2::ZERO, Vec2::new(5.0, 5.0), 1.0)
+                .count(),
+            0
+        );
+    }
+
+    #[test]
     fn the_node_grid_finds_the_nodes_the_tree_finds() {
         let block =
             crate::generate::generate(&crate::generate::Preset::Harsh.params(), 150.0, 120.0, 3)
@@ -873,6 +1184,13 @@ mod tests {
         for _ in 0..2000 {
             let p = Vec2::new(40.0 + 120.0 * next(), -90.0 + 120.0 * next());
             assert_eq!(moved.contains(p), built.contains(p), "{p:?}");
+            let odd = landed
+                .iter()
+                .filter(|r| crate::geom::point_in_polygon(p, r))
+                .count()
+                % 2
+                == 1;
+            assert_eq!(built.contains(p), odd, "{p:?}");
             let (dm, db) = (moved.distance(p, 8.0), built.distance(p, 8.0));
             assert!((dm - db).abs() < 1e-9, "{p:?}: {dm} against {db}");
             for r in [0.5, 1.5, 3.0, 8.0] {

@@ -125,3 +125,22 @@ pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str)
         ),
     })
 }
+
+/// An error and its causes, each said once (the CLI's and the console's words for any
+/// error): a library error's message often ends with its source's already (`file: cannot
+/// write: No such file or directory`), and printing the whole chain would say it twice.
+pub fn in_words(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = String::new();
+    let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(e);
+    while let Some(c) = cause {
+        let words = c.to_string();
+        if !text.contains(&words) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&words);
+        }
+        cause = c.source();
+    }
+    text
+}

@@ -45,7 +45,7 @@ pub mod sweep;
 mod text;
 pub mod validate;
 
-pub use error::{Error, Result};
+pub use error::{in_words, Error, Result};
 pub use progress::{Cancel, Progress, Quiet};
 
 #[cfg(test)]

@@ -215,7 +215,7 @@ impl std::fmt::Display for PlanReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let plan = &self.plan;
         let mut t = format!(
-            "planned {} on {}: {} cuts ({} on double walls), {} problem point(s)\n  placement x {:.2} mm, y {:.2} mm, angle {:.2}°  ({} placements evaluated, {:.2} s)\n  largest deviation {:.2} mm; travel {:.0} mm, rotation {:.0}°\n",
+            "planned {} on {}: {} cuts ({} on double walls), {} problem point(s)\n  placement x {:.2} mm, y {:.2} mm, angle {:.2}°  ({}, {:.2} s)\n  largest deviation {:.2} mm; travel {:.0} mm, rotation {:.0}°\n",
             plan.pattern_source,
             self.block_file.display(),
             self.cuts,
@@ -224,7 +224,10 @@ impl std::fmt::Display for PlanReport {
             self.placement.x_mm,
             self.placement.y_mm,
             self.placement.angle_deg,
-            self.evaluations,
+            self.search.as_ref().map_or_else(
+                || format!("{} placements", self.evaluations),
+                |s| s.tried()
+            ),
             self.seconds,
             self.max_deviation_mm,
             self.order.travel_mm,
@@ -245,20 +248,36 @@ impl std::fmt::Display for PlanReport {
                 .stages
                 .iter()
                 .map(|g| {
-                    format!(
-                        "{} {}{} → {}",
-                        g.stage,
+                    let mut tried = Vec::new();
+                    if g.screened > 0 {
+                        tried.push(format!("{} screened", g.screened));
+                    }
+                    if g.evaluated > 0 {
+                        tried.push(format!(
+                            "{} in full{}",
+                            g.evaluated,
+                            if g.given_up > 0 {
+                                format!(" ({} given up early)", g.given_up)
+                            } else {
+                                String::new()
+                            }
+                        ));
+                    }
+                    let found = match (
                         g.evaluated,
-                        if g.given_up > 0 {
-                            format!(" ({} given up early)", g.given_up)
-                        } else {
-                            String::new()
-                        },
-                        match (g.best_problem_points, g.best_double_walls_cut) {
-                            (Some(p), Some(d)) => format!("{p} + {d} double"),
-                            _ => "nothing fits".into(),
-                        }
-                    )
+                        g.best_problem_points,
+                        g.best_double_walls_cut,
+                        g.best_screened_double_walls,
+                    ) {
+                        (0, _, _, Some(n)) => format!("{n} double expected at best"),
+                        (_, Some(p), Some(d), _) => format!("best {p} + {d} double"),
+                        _ => "nothing fits".into(),
+                    };
+                    if tried.is_empty() {
+                        format!("{} nothing tried → {found}", g.stage)
+                    } else {
+                        format!("{} {} → {found}", g.stage, tried.join(" + "))
+                    }
                 })
                 .collect();
             let _ = writeln!(t, "  search: {}; stopped: {}", stages.join(", "), s.stopped);
@@ -281,11 +300,7 @@ impl std::fmt::Display for PlanReport {
                 String::new()
             };
             let searched = self.search.as_ref().map_or(String::new(), |s| {
-                format!(
-                    "; none found avoiding them in {} placements {}",
-                    s.evaluated,
-                    s.reach()
-                )
+                format!("; none found avoiding them in {} {}", s.tried(), s.reach())
             });
             let _ = writeln!(t, "  problem: {} cut(s) on double walls (walls {}{more}{searched}; see the plan's \"problems\")", doubles.len(), walls.join(", "));
         }

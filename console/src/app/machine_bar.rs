@@ -236,7 +236,7 @@ fn state_word(state: Option<MachineState>) -> (&'static str, Color32) {
 }
 
 /// Seconds as `1 h 02 min`, `3 min 05 s` or `12 s`.
-fn clock(s: f64) -> String {
+pub(crate) fn clock(s: f64) -> String {
     let s = s.max(0.0).round() as u64;
     match s {
         0..60 => format!("{s} s"),

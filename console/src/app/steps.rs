@@ -153,11 +153,25 @@ impl Console {
             ui.text_edit_singleline(&mut self.pattern_spec)
                 .labelled_by(l.id);
         });
+        ui.horizontal(|ui| {
+            let l = ui.label("close gaps up to");
+            ui.add(
+                egui::DragValue::new(&mut self.close_gaps_mm)
+                    .range(0.0..=10.0)
+                    .speed(0.05)
+                    .suffix(" mm"),
+            )
+            .labelled_by(l.id)
+            .on_hover_text("bridges gaps this small between the ends of a drawing's lines, so an open contour closes (0: none)");
+        });
         if ui
             .add_enabled(idle, egui::Button::new("Load pattern"))
             .clicked()
         {
-            self.submit(Task::LoadPattern(self.pattern_spec.clone()));
+            self.submit(Task::LoadPattern(
+                self.pattern_spec.clone(),
+                self.close_gaps_mm,
+            ));
         }
         if let Some(b) = &self.session.block {
             ui.label(format!("block: {}", b.source));

@@ -189,7 +189,7 @@ fn summarize(issues: &[ContourIssue]) -> String {
         s.push(format!("and {} more", issues.len() - 4));
     }
     let hint = if issues.iter().any(|i| matches!(i, ContourIssue::Open(_))) {
-        " (to bridge small gaps, load with a gap-closing size, e.g. --close-gaps 1.0)"
+        " (to bridge small gaps, load it again closing gaps up to a size, e.g. 1 mm: close gaps in the console, --close-gaps 1.0 on the command line)"
     } else {
         ""
     };
