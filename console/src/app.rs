@@ -900,7 +900,8 @@ impl eframe::App for ConsoleApp {
 
 /// The progress bar's words: what runs, its step (unless it says the same), done of
 /// total, and the time left at the pace so far once a tenth is done or five seconds have
-/// passed ("scanning 52/360, 1 min 40 s left").
+/// passed ("scanning 52/360, 1 min 40 s left"); not for a job's cutting, whose time left
+/// the machine bar says (holds left out, which a pace so far would count).
 pub(crate) fn progress_text(
     what: &str,
     step: Option<&(String, Option<u64>, u64)>,
@@ -916,7 +917,11 @@ pub(crate) fn progress_text(
     };
     match total {
         Some(total) if *total > 0 => {
-            let left = if *done > 0 && *done < *total && (10 * done >= *total || elapsed_s >= 5.0) {
+            let left = if name != "cutting"
+                && *done > 0
+                && *done < *total
+                && (10 * done >= *total || elapsed_s >= 5.0)
+            {
                 let s = elapsed_s / *done as f64 * (*total - *done) as f64;
                 format!(", {} left", machine_bar::clock(s))
             } else {
@@ -957,6 +962,15 @@ mod progress_tests {
         assert_eq!(
             progress_text("validating", step("runs", Some(100), 100).as_ref(), 60.0),
             "validating: runs 100/100"
+        );
+        // A job's time left is the machine bar's.
+        assert_eq!(
+            progress_text(
+                "running the job",
+                step("cutting", Some(200), 50).as_ref(),
+                60.0
+            ),
+            "running the job: cutting 50/200"
         );
     }
 }

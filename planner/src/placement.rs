@@ -717,25 +717,26 @@ impl<'a> Search<'a> {
     }
 
     /// Fully evaluates the `n` best distinct placements of `pool` (by their screen keys),
-    /// in parallel, pruned on the best so far: the screen's candidates checked.
+    /// in parallel, pruned on the best so far, whatever the clock says (a few dozen
+    /// evaluations): the screen's candidates checked, added to `checked`.
     fn check(
         &self,
         pool: &mut Vec<Scored>,
         n: usize,
         best: &mut Option<Scored>,
         checked: &mut Vec<Scored>,
-        deadline: Instant,
-    ) -> bool {
+    ) {
         sort_pool(pool);
         let top: Vec<(f64, Vec2)> = pool.iter().take(n).map(|p| (p.1, p.2)).collect();
-        self.probe_all(&top, best, checked, deadline, 0, How::Full)
+        let unbounded = Instant::now() + std::time::Duration::from_secs(3600);
+        self.probe_all(&top, best, checked, unbounded, 0, How::Full);
     }
 
-    /// Refines around the `search.refine_starts` best of `pool`, each start a descent of
-    /// its own: from the start, the eight translations by the step and the two turns by
+    /// Refines around the `starts` best of `pool`, each start a descent of its own (where
+    /// each ends added to `found`), ranking by `how`: from the start, the eight translations by the step and the two turns by
     /// the angle step; the best of them better than where the descent stands becomes its
     /// centre (the same steps tried again from there), and without one the steps halve,
-    /// `search.refine_rounds` times (half a grid step and 2° first). A start's neighbours
+    /// `rounds` times (half a grid step and 2° first). A start's neighbours
     /// are bounded by where it stands, not by the best so far, so a descent that will not
     /// beat the best still moves. Returns whether it finished before `deadline`.
     #[allow(clippy::too_many_arguments)]
@@ -907,10 +908,9 @@ impl<'a> Search<'a> {
                     How::Screen,
                 );
             pool.extend(ends);
-            // What was screened is checked in full even past the time budget (a few
-            // dozen evaluations), so a search the clock cut short still has a placement.
-            let unbounded = Instant::now() + std::time::Duration::from_secs(3600);
-            self.check(&mut pool, cfg.check_placements, best, finalists, unbounded);
+            // What was screened is checked in full even past the time budget, so a search
+            // the clock cut short still has a placement.
+            self.check(&mut pool, cfg.check_placements, best, finalists);
             stage(
                 &format!("{name} refine"),
                 since,
