@@ -180,6 +180,9 @@ pub struct Console {
     auto_done: bool,
 }
 
+/// What the log says when the console opens: the steps in order, by the controls' names.
+pub const FIRST_STEPS: &str = "To begin: Generate block (or give a map and Load block), Load pattern, then Plan, Validate, Simulate and Start, top to bottom on the left; to drive a machine, choose Serial port and Connect first";
+
 impl Console {
     pub fn new(options: ConsoleOptions) -> Self {
         let defaults = planner::Settings::default();
@@ -189,7 +192,7 @@ impl Console {
             link: worker::SharedLink::default(),
             held_jog: None,
             jog_hold: false,
-            log: Vec::new(),
+            log: vec![(Level::Info, FIRST_STEPS.to_string())],
             target: TargetChoice::Twin,
             port: String::from("/dev/ttyUSB0"),
             baud: 115_200,

@@ -20,7 +20,8 @@ pub mod view;
 pub mod worker;
 
 pub use app::{
-    CameraChoice, Console, ConsoleApp, ConsoleOptions, Level, Playback, TargetChoice, SCAN_FRAMES,
+    CameraChoice, Console, ConsoleApp, ConsoleOptions, Level, Playback, TargetChoice, FIRST_STEPS,
+    SCAN_FRAMES,
 };
 
 /// Opens the console's window and runs it until it is closed.

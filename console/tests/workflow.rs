@@ -142,6 +142,8 @@ fn load_and_plan(h: &mut Harness<'_, Console>) -> usize {
 fn an_operator_plans_simulates_validates_and_cuts_a_part_on_the_twin() {
     let (_dir, options) = session("whole");
     let mut h = harness(options);
+    // The console opens saying what to do first, by the controls' names.
+    assert_eq!(h.state().log[0].1, console::FIRST_STEPS);
     // Connect first: the twin at power-on is locked until homed.
     click(&mut h, "Connect");
     run_until(&mut h, "the controller", |c| {
