@@ -690,7 +690,6 @@ impl<'a> Search<'a> {
         best: &mut Option<Scored>,
         pool: &mut Vec<Scored>,
         deadline: Instant,
-        slack: usize,
         how: How,
     ) -> bool {
         let batch_size = match how {
@@ -703,7 +702,7 @@ impl<'a> Search<'a> {
             if Instant::now() > deadline && best.is_some() {
                 return false;
             }
-            let bound = best.as_ref().map(|b| (b.0 .0, b.0 .1 + slack));
+            let bound = best.as_ref().map(|b| (b.0 .0, b.0 .1));
             let keys = self.keys(batch, bound, how);
             for (key, &(a, t)) in keys.into_iter().zip(batch) {
                 let Some(key) = key else { continue };
@@ -729,7 +728,7 @@ impl<'a> Search<'a> {
         sort_pool(pool);
         let top: Vec<(f64, Vec2)> = pool.iter().take(n).map(|p| (p.1, p.2)).collect();
         let unbounded = Instant::now() + std::time::Duration::from_secs(3600);
-        self.probe_all(&top, best, checked, unbounded, 0, How::Full);
+        self.probe_all(&top, best, checked, unbounded, How::Full);
     }
 
     /// Refines around the `starts` best of `pool`, each start a descent of its own (where
@@ -889,7 +888,7 @@ impl<'a> Search<'a> {
             let mut pool = Vec::new();
             let mut top: Option<Scored> = None;
             let screened_all =
-                self.probe_all(placements, &mut top, &mut pool, deadline, 0, How::Screen);
+                self.probe_all(placements, &mut top, &mut pool, deadline, How::Screen);
             stage(name, since, c0, best, top.as_ref().map(|b| b.0 .1), record);
             if pool.is_empty() {
                 return if screened_all { Ok(()) } else { Err(()) };

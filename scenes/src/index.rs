@@ -1,6 +1,6 @@
-//! Spatial indexes over segments (R-trees from `rstar`), so crossing and proximity
-//! queries cost about log n each however large the block is: the raw segment tree, the
-//! block's walls ([`WallIndex`], with the one "walls crossed by a segment" query), the
+//! Spatial indexes over segments, so crossing and proximity queries cost about the same
+//! however large the block is: the raw segment tree (`rstar`, for one-off queries), uniform
+//! grids of segments' boxes for the repeated ones, the block's walls ([`WallIndex`], with the one "walls crossed by a segment" query), the
 //! block with its nodes and outline ([`BlockIndex`]), closed rings ([`Rings`]) and a placed
 //! part ([`PlacedPart`]).
 
@@ -81,6 +81,13 @@ struct SegmentGrid {
     boxes: Vec<(Vec2, Vec2, usize, usize)>,
 }
 
+/// The bin of coordinate `v` on an axis from `lo` in bins of `c`, clamped to the `n` bins
+/// (a coordinate that is not a number: the first).
+fn bin_of(v: f64, lo: f64, c: f64, n: usize) -> usize {
+    // `max` takes 0 over NaN.
+    (((v - lo) / c).floor().max(0.0) as usize).min(n - 1)
+}
+
 impl SegmentGrid {
     /// Square bins of about the mean segment's length, at most about four per segment.
     fn new(segments: &[(Vec2, Vec2)]) -> Self {
@@ -125,9 +132,7 @@ impl SegmentGrid {
         let cell = Vec2::new(if strips { span.x + 1.0 } else { cell_mm }, cell_mm);
         let nx = (span.x / cell.x).floor() as usize + 1;
         let ny = (span.y / cell.y).floor() as usize + 1;
-        let bin = |v: f64, lo: f64, c: f64, n: usize| {
-            (((v - lo) / c).floor().max(0.0) as usize).min(n - 1)
-        };
+        let bin = bin_of;
         let boxes: Vec<(Vec2, Vec2, usize, usize)> = segments
             .iter()
             .map(|&(a, b)| {
@@ -190,14 +195,7 @@ impl SegmentGrid {
 
     /// Segments whose boxes meet the box `lo..hi` (edges included), each once.
     fn query(&self, lo: Vec2, hi: Vec2) -> GridQuery<'_> {
-        let bin = |v: f64, o: f64, c: f64, n: usize| {
-            let b = ((v - o) / c).floor();
-            if b.is_nan() {
-                0
-            } else {
-                (b.max(0.0) as usize).min(n - 1)
-            }
-        };
+        let bin = bin_of;
         let (cx, cy) = (self.cell.x, self.cell.y);
         let (x0, x1) = (
             bin(lo.x, self.lo.x, cx, self.nx),
@@ -301,13 +299,7 @@ pub struct WallHit {
 
 impl WallIndex {
     pub fn new(block: &Block) -> Self {
-        Self::of_walls(block, |_| true)
-    }
-
-    /// The index of the walls `keep` accepts (wall indices stay the block's).
-    pub fn of_walls(block: &Block, keep: impl Fn(usize) -> bool) -> Self {
         let all: Vec<(usize, f64, f64)> = (0..block.walls.len())
-            .filter(|&i| keep(i))
             .map(|i| (i, 0.0, f64::INFINITY))
             .collect();
         Self::of_stretches(block, &all, 0.0)
@@ -414,7 +406,7 @@ impl WallIndex {
 
     /// Every crossing of each of `edges` with a wall segment, as [`WallIndex::crossings`]
     /// finds them (in no particular order): `found(edge, hit)`. Consecutive edges of a
-    /// path share one tree query per run of about a cell's span, so a contour of many
+    /// path share one grid query per run of about a cell's span, so a contour of many
     /// short edges costs far fewer queries than an edge at a time.
     pub fn crossings_along(&self, edges: &[(Vec2, Vec2)], mut found: impl FnMut(usize, WallHit)) {
         const RUN_SPAN_MM: f64 = 8.0;
@@ -754,10 +746,10 @@ fn inner_box(outline: &[Vec2]) -> Option<(Vec2, Vec2)> {
     Some((blo, bhi))
 }
 
-/// Closed rings (polygon boundaries) with an R-tree over their edges: even-odd
-/// containment by a ray cast and distance to the boundary, each about log n.
+/// Closed rings (polygon boundaries) with grids over their edges: even-odd
+/// containment by a ray cast and distance to the boundary, each a few bins.
 ///
-/// The tree is built once in the rings' own frame and shared: the same rings moved
+/// The index is built once in the rings' own frame and shared: the same rings moved
 /// rigidly ([`Rings::moved`], a placed part) answer in that frame, the query point carried
 /// back into it, so a placement costs no tree of its own.
 pub struct Rings {
