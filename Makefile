@@ -54,7 +54,7 @@ test: deps check-deps
 
 bench: deps
 	$(CARGO) bench --bench foundation --bench planner --bench twin --bench driver --bench scanning --bench validate
-	$(CARGO) bench -p sim --bench rapier
+	$(CARGO) bench -p physics --bench rapier
 	HONEYCUT_BENCH_COMPRESS=1 $(CARGO) bench --bench physics
 
 # Longer randomised runs than `make test`: the planner's promises over 500 seeds × 7 shapes

@@ -32,7 +32,7 @@ fn planned_console(dir: &std::path::Path) -> Console {
     )
     .expect("generate");
     let req = workflows::plan::PlanRequest {
-        block: block_path.clone(),
+        block: block_path.clone().into(),
         output: Some(dir.join("plan.json")),
         gcode: Some(dir.join("plan.nc")),
         ..Default::default()

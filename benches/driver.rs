@@ -12,8 +12,8 @@ use driver::machine::Machine;
 use driver::pty::{ServeConfig, TwinServer};
 use driver::serial::{SerialConfig, SerialMachine};
 use scenes::machine::MachineSettings;
-use sim::machine::MotionSettings;
 use std::time::{Duration, Instant};
+use twin::MotionSettings;
 
 const BAUD: u32 = 115_200;
 

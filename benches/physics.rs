@@ -3,13 +3,13 @@
 //! test with its defaults (a periodic strip of 2 × 7 cells). Run with `make bench`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use physics::compress::{compress, CompressionOptions};
+use physics::plunge::Knife;
+use physics::region::RegionOptions;
+use physics::scorer::PhysicsScorer;
+use physics::scorer::{PlungeAt, PlungeModel};
 use scenes::generate::{generate, params::Preset};
 use scenes::geom::Vec2;
-use sim::physics::compress::{compress, CompressionOptions};
-use sim::physics::plunge::Knife;
-use sim::physics::region::RegionOptions;
-use sim::physics::scorer::PhysicsScorer;
-use sim::physics::scorer::{PlungeAt, PlungeModel};
 use std::collections::BTreeSet;
 use std::hint::black_box;
 use std::time::Duration;
@@ -34,7 +34,7 @@ fn planner_candidates(block: &scenes::Block, n_walls: usize) -> Vec<(usize, Vec2
         let half = 0.5 * block.walls[w].length_mm();
         let mut u = 0.75;
         while u < half && u <= 0.75 + 15.0 * 0.25 + 1e-9 {
-            let (p, t) = sim::physics::network::point_at(pts, u);
+            let (p, t) = physics::network::point_at(pts, u);
             out.push((w, p, t.perp().angle()));
             u += 0.25;
         }
@@ -97,7 +97,7 @@ fn bench_physics(c: &mut Criterion) {
     let plan: Vec<(usize, Vec2, f64)> = walls(&block, 300)
         .into_iter()
         .map(|w| {
-            let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
+            let (p, t) = physics::network::point_at(&block.walls[w].points, 0.75);
             (w, p, t.perp().angle())
         })
         .collect();
@@ -124,7 +124,7 @@ fn bench_physics(c: &mut Criterion) {
     g.bench_function("one_cut_local", |b| {
         b.iter(|| black_box(sc.simulate(one.0, one.1, one.2, &RegionOptions::local())))
     });
-    // The held model and candidates on it: `cargo bench -p sim --bench rapier`.
+    // The held model and candidates on it: `cargo bench -p physics --bench rapier`.
     g.finish();
     if std::env::var_os("HONEYCUT_BENCH_COMPRESS").is_some() {
         let regular = generate(&Preset::Regular.params(), 200.0, 200.0, 1)

@@ -5,11 +5,12 @@
 //! `cargo bench --bench scanning`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
-use driver::scan::vision::{recognise, recognise_evened, VisionOptions};
-use driver::scan::ScanOptions;
 use scenes::generate::{generate, Preset};
 use scenes::geom::Vec2;
+use vision::camera::CameraModel;
+use vision::recognise::{recognise, recognise_evened, VisionOptions};
+use vision::scan::ScanOptions;
+use vision::twin::{Imaging, TwinCamera};
 
 fn bench(c: &mut Criterion) {
     let block = generate(&Preset::Typical.params(), 300.0, 200.0, 7)
@@ -73,12 +74,12 @@ fn bench(c: &mut Criterion) {
         .map(|f| recognise_evened(f, &model, &opts).expect("recognise").1)
         .collect();
     let refs: Vec<Option<&_>> = evened.iter().map(Some).collect();
-    let ro = driver::scan::registration::RegistrationOptions::default();
+    let ro = vision::registration::RegistrationOptions::default();
     let t = std::time::Instant::now();
     let mut rounds = 0;
     let mut pairs = 0;
     while t.elapsed().as_secs_f64() < 3.0 {
-        pairs = driver::scan::registration::register(&refs, &centres, &model, &ro)
+        pairs = vision::registration::register(&refs, &centres, &model, &ro)
             .expect("register")
             .pairs;
         rounds += 1;
@@ -93,9 +94,7 @@ fn bench(c: &mut Criterion) {
         new_area / both
     );
     g.bench_function("register_12_frames_all_cores", |b| {
-        b.iter(|| {
-            driver::scan::registration::register(&refs, &centres, &model, &ro).expect("register")
-        })
+        b.iter(|| vision::registration::register(&refs, &centres, &model, &ro).expect("register"))
     });
     g.finish();
     eprintln!("block area per frame at overlap {overlap}: {new_area:.0} mm²");

@@ -3,9 +3,9 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use scenes::machine::MachineSettings;
-use sim::machine::{run, MotionSettings};
 use std::fmt::Write as _;
 use std::hint::black_box;
+use twin::{run, MotionSettings};
 
 /// A 300-cut program in the planner's form: travel with the knife turned, plunge, retract.
 fn program(cuts: usize) -> String {

@@ -197,7 +197,7 @@ impl From<&RenderArgs> for workflows::picture::RenderRequest {
 }
 
 /// The spring-loaded hold-down the physics simulates (a friction foundation under every
-/// wall; see `sim::physics::fast::HoldDown`).
+/// wall; see `physics::fast::HoldDown`).
 #[derive(Args, Clone, Debug)]
 pub struct HoldDownArgs {
     /// Hold-down pressure on the block, kPa (0: no hold-down; the block is then held
@@ -302,7 +302,7 @@ pub struct PlanArgs {
     /// With `--scorer physics`: the relative difference of damage it does not act on;
     /// places within it of the least damage go to the one nearest the optimal node
     /// distance (0: every difference counts).
-    #[arg(long, default_value_t = sim::physics::scorer::RESOLUTION)]
+    #[arg(long, default_value_t = physics::scorer::RESOLUTION)]
     damage_resolution: f64,
     #[command(flatten)]
     hold_down: HoldDownArgs,
@@ -313,7 +313,7 @@ impl From<&PlanArgs> for workflows::plan::PlanRequest {
         use workflows::plan::Scorer;
         workflows::plan::PlanRequest {
             // Both are required unless only the settings are printed, which reads neither.
-            block: a.block.clone().unwrap_or_default(),
+            block: a.block.clone().unwrap_or_default().into(),
             pattern: a.pattern.clone().unwrap_or_default(),
             pattern_options: (&a.pattern_opts).into(),
             settings: SettingsSource {
@@ -393,9 +393,9 @@ impl From<&SimulateArgs> for workflows::simulate::SimulateRequest {
     fn from(a: &SimulateArgs) -> Self {
         workflows::simulate::SimulateRequest {
             gcode: a.gcode.clone(),
-            plan: a.plan.clone(),
+            plan: a.plan.clone().map(Into::into),
             settings: SettingsSource::file(a.settings.clone()),
-            block: a.block.clone(),
+            block: a.block.clone().map(Into::into),
             scores: a.scores.clone(),
             record: (&a.record).into(),
             hold_down: (&a.hold_down).into(),
@@ -582,8 +582,8 @@ impl TryFrom<&RunArgs> for RunRequest {
             settings: SettingsSource::file(a.settings.clone()),
             home: a.home,
             check: a.check,
-            block: a.block.clone(),
-            plan: a.plan.clone(),
+            block: a.block.clone().map(Into::into),
+            plan: a.plan.clone().map(Into::into),
             watchdog_s: a.watchdog,
             record: (&a.record).into(),
         })
@@ -809,9 +809,9 @@ pub struct TwinPoseArgs {
     roll: f64,
 }
 
-impl From<&TwinPoseArgs> for driver::scan::optics::Pose {
+impl From<&TwinPoseArgs> for vision::optics::Pose {
     fn from(a: &TwinPoseArgs) -> Self {
-        driver::scan::optics::Pose {
+        vision::optics::Pose {
             tilt_x_deg: a.tilt[0],
             tilt_y_deg: a.tilt[1],
             roll_deg: a.roll,
@@ -862,7 +862,7 @@ impl From<&ScanArgs> for workflows::scan::ScanRequest {
             camera_model: a.camera.clone(),
             save_camera: a.save_camera.clone(),
             twin: {
-                use driver::scan::scene::{Light, Optics, Surface};
+                use vision::twin::scene::{Light, Optics, Surface};
                 workflows::scan::TwinScene {
                     optics: match a.optics {
                         OpticsArg::Perspective => Optics::Perspective,
@@ -882,7 +882,7 @@ impl From<&ScanArgs> for workflows::scan::ScanRequest {
             save_frames: a.save_frames.clone(),
             settings: SettingsSource::file(a.settings.clone()),
             record: (&a.record).into(),
-            vision: driver::scan::vision::VisionOptions {
+            vision: vision::recognise::VisionOptions {
                 tophat_mm: a.tophat_mm,
                 width_tophat_mm: a.width_tophat_mm,
                 ..Default::default()
@@ -942,9 +942,9 @@ impl From<&CalibrateArgs> for workflows::scan::CalibrateRequest {
     }
 }
 
-impl From<ModelArg> for sim::physics::scorer::PlungeModel {
+impl From<ModelArg> for physics::scorer::PlungeModel {
     fn from(m: ModelArg) -> Self {
-        use sim::physics::scorer::PlungeModel;
+        use physics::scorer::PlungeModel;
         match m {
             ModelArg::Fast => PlungeModel::Fast,
             ModelArg::Local => PlungeModel::Local,
@@ -1173,7 +1173,7 @@ pub struct CompressArgs {
 
 impl From<&CompressArgs> for workflows::compress::CompressRequest {
     fn from(a: &CompressArgs) -> Self {
-        use sim::physics::compress::Axis;
+        use physics::compress::Axis;
         workflows::compress::CompressRequest {
             block: a.block.clone(),
             preset: a.preset,
@@ -1191,22 +1191,22 @@ impl From<&CompressArgs> for workflows::compress::CompressRequest {
             cells_across: a.cells_across,
             cells_along: a.cells_along,
             sides: match a.sides {
-                SidesArg::Auto => sim::physics::compress::Sides::Auto,
-                SidesArg::Periodic => sim::physics::compress::Sides::Periodic,
-                SidesArg::Free => sim::physics::compress::Sides::Free,
+                SidesArg::Auto => physics::compress::Sides::Auto,
+                SidesArg::Periodic => physics::compress::Sides::Periodic,
+                SidesArg::Free => physics::compress::Sides::Free,
             },
             segments: a.segments,
             hinges: match a.hinges {
-                HingeArg::Midpoint => sim::physics::network::HingeRule::Midpoint,
-                HingeArg::Gauss => sim::physics::network::HingeRule::Gauss,
+                HingeArg::Midpoint => physics::network::HingeRule::Midpoint,
+                HingeArg::Gauss => physics::network::HingeRule::Gauss,
             },
             max_strain: a.max_strain,
             solver_iterations: a.solver_iterations,
             max_steps: a.max_steps,
             tolerance: a.tolerance,
             model: match a.model {
-                CompressModelArg::Rapier => sim::physics::compress::CompressionModel::Rapier,
-                CompressModelArg::Linear => sim::physics::compress::CompressionModel::Linear,
+                CompressModelArg::Rapier => physics::compress::CompressionModel::Rapier,
+                CompressModelArg::Linear => physics::compress::CompressionModel::Linear,
             },
             csv: a.csv.clone(),
             plot: a.plot.clone(),
@@ -1356,8 +1356,8 @@ impl ValidateArgs {
             bail!("--plan needs the one block map it was made on: --block scanned.json");
         };
         Ok(workflows::risk::PlanRiskRequest {
-            plan: plan.clone(),
-            block: block.clone(),
+            plan: plan.clone().into(),
+            block: block.clone().into(),
             trials: self.study.trials,
             seed: self.study.study_seed,
             node_error_mm: self.node_error,

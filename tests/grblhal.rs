@@ -13,11 +13,11 @@ use driver::machine::Machine;
 use driver::runner::{resume_job, run_job, RunError, RunOptions};
 use driver::serial::{SerialConfig, SerialMachine};
 use scenes::machine::MachineSettings;
-use sim::machine::MotionSettings;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
+use twin::MotionSettings;
 
 /// Steps per mm of the core's factory settings (`$100…$102`).
 const STEPS_PER_MM: f64 = 250.0;
@@ -647,7 +647,7 @@ fn a_feed_hold_on_the_real_core_stops_its_motion_and_the_resume_finishes_every_c
 #[test]
 fn the_twin_times_a_planned_job_as_the_real_core_runs_it() {
     // The core in real time with the machine's settings: its own simulated motion time
-    // for the program against the twin's estimate (sim::machine) for the same program
+    // for the program against the twin's estimate (the machine twin, the twin crate) for the same program
     // and settings.
     let dir = scratch("grblhal-time");
     let (core, machine, mut m) = configured_core(&dir, 1);
@@ -662,7 +662,7 @@ fn the_twin_times_a_planned_job_as_the_real_core_runs_it() {
         moving.last().expect("motion"),
     );
     let core_s = last.t_s - first.t_s;
-    let twin_s = sim::machine::run(&program, &MotionSettings::for_machine(&machine), &machine)
+    let twin_s = twin::run(&program, &MotionSettings::for_machine(&machine), &machine)
         .expect("twin")
         .cycle_time_s;
     let ratio = twin_s / core_s;

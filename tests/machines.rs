@@ -11,9 +11,9 @@ use driver::runner::{resume_job, run_job, RunError, RunOptions};
 use driver::serial::{SerialConfig, SerialMachine};
 use driver::twin::TwinMachine;
 use scenes::machine::MachineSettings;
-use sim::machine::MotionSettings;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+use twin::MotionSettings;
 
 /// A job of `cuts` cuts on a grid, every knife angle different.
 pub fn program(cuts: usize) -> String {
@@ -1373,7 +1373,7 @@ fn a_controller_that_does_not_list_its_axes_is_read_from_its_status_reports() {
 fn live_deviations(rig: &mut Rig, cuts: usize, hold: bool, dir: &Path) -> Vec<(Option<u32>, f64)> {
     let m = MachineSettings::default();
     let text = program(cuts);
-    let twin = sim::machine::run(&text, &MotionSettings::for_machine(&m), &m).expect("twin run");
+    let twin = twin::run(&text, &MotionSettings::for_machine(&m), &m).expect("twin run");
     let mut live = workflows::live::LiveView::new(twin, &m);
     let mut seen = Vec::new();
     let held = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));

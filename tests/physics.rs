@@ -1,12 +1,12 @@
-//! The honeycomb physics (sim::physics) against closed forms, and its reliability.
+//! The honeycomb physics (the physics crate) against closed forms, and its reliability.
 
+use physics::network::{graded_segments, uniform_segments, HingeRule};
+use physics::plunge::{plunge, BladeFaces, Knife, PlungeSteps};
+use physics::region::{around_cut, RegionOptions};
+use physics::*;
 use scenes::generate::{generate, params::Preset};
 use scenes::geom::Vec2;
 use scenes::index::BlockIndex;
-use sim::physics::network::{graded_segments, uniform_segments, HingeRule};
-use sim::physics::plunge::{plunge, BladeFaces, Knife, PlungeSteps};
-use sim::physics::region::{around_cut, RegionOptions};
-use sim::physics::*;
 
 /// A straight wall of span `l` from (-l/2, 0) to (l/2, 0): node a clamped, node b held in
 /// rotation and across but free to slide along the wall (beam theory's clamped-clamped).
@@ -358,7 +358,7 @@ fn a_square_blade_pushes_the_cut_ends_apart_by_its_thickness() {
     let w = inner_single_wall(&block);
     let wall = &block.walls[w];
     let d = 0.75;
-    let (_, t) = sim::physics::network::point_at(&wall.points, d);
+    let (_, t) = physics::network::point_at(&wall.points, d);
     let region = around_cut(
         &index,
         &Material::aluminium(),
@@ -413,7 +413,7 @@ fn obliquity_bends_the_stub_and_loads_the_node_in_moment() {
     let block = sample_block(Preset::Regular, 1);
     let index = BlockIndex::new(&block);
     let w = inner_single_wall(&block);
-    let (_, t) = sim::physics::network::point_at(&block.walls[w].points, 2.0);
+    let (_, t) = physics::network::point_at(&block.walls[w].points, 2.0);
     let run = |off_deg: f64| {
         let region = around_cut(
             &index,
@@ -454,7 +454,7 @@ fn a_blade_that_touches_a_neighbour_reports_collateral_force() {
     let block = sample_block(Preset::Regular, 1);
     let index = BlockIndex::new(&block);
     let w = inner_single_wall(&block);
-    let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
+    let (p, t) = physics::network::point_at(&block.walls[w].points, 0.75);
     let cut = planner::settings::CutSettings::default();
     let square = t.perp().angle();
     let first_overlap = (1..=60)
@@ -649,7 +649,7 @@ fn random_plunges(n: usize, mut each: impl FnMut(u64, &scorer::PhysicsScorer, us
             let wall = &block.walls[w];
             let l = wall.length_mm();
             let s = rng.random_range(0.3..(l - 0.3).max(0.31));
-            let (p, t) = sim::physics::network::point_at(&wall.points, s.min(l - 0.05));
+            let (p, t) = physics::network::point_at(&wall.points, s.min(l - 0.05));
             let angle = t.perp().angle() + rng.random_range(-0.6..0.6);
             each(seed, &sc, w, p, angle);
         }
@@ -737,7 +737,7 @@ fn fixed_plunges() -> serde_json::Value {
     {
         let wall = &block.walls[w];
         for (k, (s_mm, turn)) in [(0.75, 0.0), (2.5, 0.3)].into_iter().enumerate() {
-            let (p, t) = sim::physics::network::point_at(&wall.points, s_mm);
+            let (p, t) = physics::network::point_at(&wall.points, s_mm);
             let knife = t.perp().angle() + turn;
             let json = |r: Result<scorer::CutScore, scorer::ScoreError>| match r {
                 Ok(r) => serde_json::to_value(&r).expect("json"),
@@ -824,7 +824,13 @@ fn physics_scorer_plans_a_part() {
     let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     // The bundled shapes are ~0.17 m²; scale this one down to fit the small block.
     let small = pattern.transformed(|p| p * 0.3);
-    let plan = planner::plan(&block, &small, &settings, &sc).expect("plan");
+    let plan = planner::plan(
+        &block,
+        &small,
+        &settings,
+        &workflows::physics_scorer::PhysicsCutScorer(&sc),
+    )
+    .expect("plan");
     assert_eq!(plan.scorer, "physics");
     assert!(!plan.cuts.is_empty());
 }
@@ -855,7 +861,7 @@ fn the_physics_scorer_keeps_the_papers_rule_where_its_damage_cannot_tell_places_
         let mut nd: Vec<f64> = plan.cuts.iter().map(|c| c.node_distance_mm).collect();
         nd.sort_by(f64::total_cmp);
         let doubles = plan.cuts.iter().filter(|c| c.double).count();
-        let plunges: Vec<scorer::PlungeAt> = plan.cuts.iter().map(scorer::PlungeAt::from).collect();
+        let plunges: Vec<scorer::PlungeAt> = workflows::physics_scorer::plunges_of(plan);
         let damage: Vec<f64> = sc
             .simulate_in_order(
                 &plunges,
@@ -874,8 +880,24 @@ fn the_physics_scorer_keeps_the_papers_rule_where_its_damage_cannot_tell_places_
     };
     let geometric_plan = planner::plan(&block, &pattern, &settings, &geometric).expect("plan");
     let g = figures(&geometric_plan);
-    let p = figures(&planner::plan(&block, &pattern, &settings, &sc).expect("plan"));
-    let e = figures(&planner::plan(&block, &pattern, &settings, &exact).expect("plan"));
+    let p = figures(
+        &planner::plan(
+            &block,
+            &pattern,
+            &settings,
+            &workflows::physics_scorer::PhysicsCutScorer(&sc),
+        )
+        .expect("plan"),
+    );
+    let e = figures(
+        &planner::plan(
+            &block,
+            &pattern,
+            &settings,
+            &workflows::physics_scorer::PhysicsCutScorer(&exact),
+        )
+        .expect("plan"),
+    );
     eprintln!(
         "(median node distance mm, double walls, mean damage): geometric {:?}, physics {:?}, physics on every difference {:?}",
         (g.0, g.1, g.2),
@@ -1147,7 +1169,7 @@ fn a_wall_severed_by_an_earlier_plunge_carries_no_load() {
     };
     let intact = region(&Default::default());
     let after = region(&severed);
-    let tags = |r: &sim::physics::region::Region| -> Vec<usize> {
+    let tags = |r: &physics::region::Region| -> Vec<usize> {
         r.spec.walls.iter().map(|w| w.tag).collect()
     };
     assert!(tags(&intact).contains(&first));
@@ -1157,13 +1179,10 @@ fn a_wall_severed_by_an_earlier_plunge_carries_no_load() {
         .iter()
         .position(|&n| n == shared)
         .expect("shared node in the model");
-    assert_eq!(
-        after.spec.nodes[k].support,
-        sim::physics::network::Support::Free
-    );
+    assert_eq!(after.spec.nodes[k].support, physics::network::Support::Free);
     let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let w = &block.walls[second];
-    let (p, t) = sim::physics::network::point_at(&w.points, s);
+    let (p, t) = physics::network::point_at(&w.points, s);
     let angle = t.angle() + std::f64::consts::FRAC_PI_2;
     let a = sc
         .simulate(second, p, angle, &RegionOptions::local())
@@ -1199,7 +1218,7 @@ fn spread_cuts(block: &scenes::Block, n: usize, off: f64) -> Vec<(usize, Vec2, f
         .filter(|&w| block.walls[w].length_mm() > 2.0)
         .take(n)
         .map(|w| {
-            let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
+            let (p, t) = physics::network::point_at(&block.walls[w].points, 0.75);
             (w, p, t.perp().angle() + off)
         })
         .collect()
@@ -1242,7 +1261,7 @@ fn the_fast_models_far_field_is_within_10_percent_of_twice_the_rings() {
 fn the_fast_model_pushes_the_cut_ends_apart_and_the_hold_down_holds_them() {
     let block = sample_block(Preset::Regular, 1);
     let w = inner_single_wall(&block);
-    let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
+    let (p, t) = physics::network::point_at(&block.walls[w].points, 0.75);
     let run = |kpa: f64| {
         let fast = if kpa > 0.0 {
             fast::FastOptions::with_hold_down(fast::HoldDown {
@@ -1290,7 +1309,7 @@ fn a_blade_that_overlaps_a_neighbour_presses_it_on_the_fast_model() {
     let block = sample_block(Preset::Regular, 1);
     let index = BlockIndex::new(&block);
     let w = inner_single_wall(&block);
-    let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
+    let (p, t) = physics::network::point_at(&block.walls[w].points, 0.75);
     let cut = planner::settings::CutSettings::default();
     let square = t.perp().angle();
     let sc = scorer::PhysicsScorer::new(&block, Knife::default());
@@ -1319,7 +1338,7 @@ fn a_wall_severed_earlier_carries_no_load_on_the_fast_model() {
     let block = sample_block(Preset::Regular, 1);
     let (first, shared, second, s) = neighbours_at_a_node(&block);
     let sc = scorer::PhysicsScorer::new(&block, Knife::default());
-    let (p, t) = sim::physics::network::point_at(&block.walls[second].points, s);
+    let (p, t) = physics::network::point_at(&block.walls[second].points, s);
     let angle = t.perp().angle();
     let severed: std::collections::BTreeSet<usize> = [first].into_iter().collect();
     let a = sc
@@ -1471,7 +1490,7 @@ fn the_intact_wall_between_rigid_nodes_gives_as_a_clamped_clamped_beam_under_a_p
     // strongly") is the intact wall's compliance across it, a³b³/(3EIL³) between rigid
     // nodes: 0.5 mm from a node of a 6 mm wall it is 1/35 of mid-span. The fast model's intact wall
     // (the severed pieces tied back together in its condensed surroundings) must give it.
-    use sim::physics::fast::{intact_compliance_mm_per_n, FastOptions, Surroundings};
+    use physics::fast::{intact_compliance_mm_per_n, FastOptions, Surroundings};
     let l = 6.0;
     let block = wall_on_stiff_spiders(l);
     let index = BlockIndex::new(&block);
@@ -1649,7 +1668,7 @@ fn rapier_on_the_hold_down_settles_every_plunge_of_a_plan_and_agrees_with_the_fa
     };
     let plan =
         planner::plan(&block, &small, &planner::Settings::default(), &geometric).expect("plan");
-    let plunges: Vec<scorer::PlungeAt> = plan.cuts.iter().map(scorer::PlungeAt::from).collect();
+    let plunges: Vec<scorer::PlungeAt> = workflows::physics_scorer::plunges_of(&plan);
     let sc = scorer::PhysicsScorer::new(&block, Knife::default());
     // The fast model alone (it hands nothing to rapier).
     let mut linear_only = scorer::PhysicsScorer::new(&block, Knife::default());
@@ -1736,7 +1755,7 @@ fn a_cut_the_fast_model_cannot_follow_goes_to_rapier_on_the_hold_down() {
     // (6.0), settled in 17 steps and left the wall 0.119 mm from where it was.
     let block = sample_block(Preset::Regular, 1);
     let w = inner_single_wall(&block);
-    let (p, t) = sim::physics::network::point_at(&block.walls[w].points, 0.75);
+    let (p, t) = physics::network::point_at(&block.walls[w].points, 0.75);
     let knife = t.perp().angle();
     let none = Default::default();
     let scorer_at = |presliding_mm: f64| {
@@ -1797,7 +1816,13 @@ fn the_planner_ranks_candidate_places_on_rapier_on_the_hold_down() {
     let mut sc = scorer::PhysicsScorer::new(&block, Knife::default());
     sc.ranking = scorer::PlungeModel::Held;
     let t0 = std::time::Instant::now();
-    let plan = planner::plan(&block, &small, &planner::Settings::default(), &sc).expect("plan");
+    let plan = planner::plan(
+        &block,
+        &small,
+        &planner::Settings::default(),
+        &workflows::physics_scorer::PhysicsCutScorer(&sc),
+    )
+    .expect("plan");
     eprintln!(
         "{} cuts ranked on rapier in {:.1} s",
         plan.cuts.len(),
@@ -1840,7 +1865,7 @@ fn one_ring_of_rapier_with_the_far_field_agrees_with_the_fast_model_along_and_ac
         .flat_map(|w| {
             let points = &block.walls[w].points;
             [0.75, 2.0].map(|d| {
-                let (p, t) = sim::physics::network::point_at(points, d);
+                let (p, t) = physics::network::point_at(points, d);
                 (w, p, t.perp().angle())
             })
         })
@@ -1872,7 +1897,7 @@ fn rapier_on_the_hold_down_agrees_with_the_fast_model_on_every_preset_edges_incl
             .flat_map(|w| {
                 let points = &block.walls[w].points;
                 [(0.75, 0.0), (1.5, 0.35)].map(|(d, turn)| {
-                    let (p, t) = sim::physics::network::point_at(points, d);
+                    let (p, t) = physics::network::point_at(points, d);
                     (w, p, t.perp().angle() + turn)
                 })
             })
@@ -1904,7 +1929,7 @@ fn rapier_on_the_hold_down_agrees_with_the_fast_model_on_every_preset_edges_incl
 #[test]
 fn the_blade_faces_load_a_turned_cut_more_than_a_square_one_and_friction_holds_the_ends() {
     use crate::util::honeycut;
-    use sim::physics::plunge::cutting_force_n;
+    use physics::plunge::cutting_force_n;
     let block = generate(&Preset::Regular.params(), 200.0, 200.0, 1)
         .expect("generate")
         .block;
@@ -1912,7 +1937,7 @@ fn the_blade_faces_load_a_turned_cut_more_than_a_square_one_and_friction_holds_t
     let w = &block.walls[wall];
     let mut sc = scorer::PhysicsScorer::new(&block, Knife::default());
     let plunge_at = |sc: &scorer::PhysicsScorer, d: f64, turn_deg: f64| {
-        let (p, t) = sim::physics::network::point_at(&w.points, d);
+        let (p, t) = physics::network::point_at(&w.points, d);
         let knife = t.perp().angle() + turn_deg.to_radians();
         let (s, _, fp) = sc
             .simulate_fast_with(wall, p, knife, &Default::default(), &sc.fast)
@@ -2048,7 +2073,7 @@ fn planned_cuts_leave_no_permanent_set_and_open_no_bond_for_the_next_plunge() {
         };
         let plan =
             planner::plan(&block, &small, &planner::Settings::default(), &geometric).expect("plan");
-        let plunges: Vec<scorer::PlungeAt> = plan.cuts.iter().map(scorer::PlungeAt::from).collect();
+        let plunges: Vec<scorer::PlungeAt> = workflows::physics_scorer::plunges_of(&plan);
         let sc = scorer::PhysicsScorer::new(&block, Knife::default());
         for model in [scorer::PlungeModel::Held, scorer::PlungeModel::Fast] {
             let run = sc
@@ -2096,7 +2121,7 @@ fn planned_cuts_leave_no_permanent_set_and_open_no_bond_for_the_next_plunge() {
             if len < 2.0 {
                 continue;
             }
-            let (p, t) = sim::physics::network::point_at(&wall.points, s);
+            let (p, t) = physics::network::point_at(&wall.points, s);
             let knife = t.perp().angle() + turn.to_radians();
             let Ok(f) = sc.simulate_fast(w, p, knife, &Default::default()) else {
                 continue;
@@ -2137,7 +2162,7 @@ fn rapier_is_not_handed_a_blade_that_presses_a_neighbour() {
         (556, 9.66, 44.9),
     ] {
         let wall = &block.walls[w];
-        let (p, t) = sim::physics::network::point_at(&wall.points, s);
+        let (p, t) = physics::network::point_at(&wall.points, s);
         let knife = t.perp().angle() + turn_deg.to_radians();
         let fast = sc
             .simulate_fast(w, p, knife, &Default::default())
@@ -2186,14 +2211,14 @@ fn a_permanent_set_is_carried_into_the_next_plunges_model() {
         .block;
     let mut sc = scorer::PhysicsScorer::new(&block, Knife::default());
     sc.knife.thickness_mm = 1.0;
-    sc.fast.hold_down = Some(sim::physics::fast::HoldDown {
+    sc.fast.hold_down = Some(physics::fast::HoldDown {
         pressure_kpa: 400.0,
         friction: 0.5,
         presliding_mm: 0.05,
     });
     let square_at_mid = |w: usize| {
         let wall = &block.walls[w];
-        let (p, t) = sim::physics::network::point_at(&wall.points, 0.5 * wall.length_mm());
+        let (p, t) = physics::network::point_at(&wall.points, 0.5 * wall.length_mm());
         scorer::PlungeAt {
             at: p,
             knife_rad: t.perp().angle(),
@@ -2276,8 +2301,8 @@ fn a_permanent_set_is_carried_into_the_next_plunges_model() {
             .points
             .iter()
             .map(|p| {
-                let s = sim::physics::region::arc_length_of(&followed, *p);
-                sim::physics::network::point_at(&followed, s).0.dist(*p)
+                let s = physics::region::arc_length_of(&followed, *p);
+                physics::network::point_at(&followed, s).0.dist(*p)
             })
             .fold(0.0f64, f64::max);
         eprintln!("set wall {w}: {bend:.4} mm off the drawn wall carried by its ends");
@@ -2406,7 +2431,7 @@ fn rapier_on_the_hold_down_rubs_the_blade_faces_as_the_fast_model_does() {
         let mut worst = [0.0f64; 5];
         for d in [0.75, 2.5, 5.0] {
             for turn in [0.0, 10.0, 20.0, 30.0] {
-                let (p, t) = sim::physics::network::point_at(&w.points, d);
+                let (p, t) = physics::network::point_at(&w.points, d);
                 let knife = t.perp().angle() + f64::to_radians(turn);
                 let fast = sc.simulate_fast(wall, p, knife, &none).expect("fast");
                 let rapier = sc.simulate_held(wall, p, knife, &none).expect("rapier");
@@ -2467,7 +2492,7 @@ fn rapier_on_the_hold_down_rubs_the_blade_faces_as_the_fast_model_does() {
     for mu in [0.0, 0.5, 2.0] {
         sc.faces.friction = mu;
         for (d, turn) in [(0.75, 0.0), (2.5, 20.0), (5.0, 30.0)] {
-            let (p, t) = sim::physics::network::point_at(&w.points, d);
+            let (p, t) = physics::network::point_at(&w.points, d);
             let knife = t.perp().angle() + f64::to_radians(turn);
             let free = sc
                 .simulate(wall, p, knife, &RegionOptions::local())

@@ -838,8 +838,8 @@ fn plans_without_hard_problems_are_a_go_in_the_monte_carlo() {
         plan.save(&pf).expect("save plan");
         let r = plan_risk(
             &PlanRiskRequest {
-                plan: pf,
-                block: bf,
+                plan: pf.into(),
+                block: bf.into(),
                 ..Default::default()
             },
             &quiet,

@@ -65,7 +65,7 @@ fn mutated_inputs_never_panic() {
     cases.push(("block".into(), block));
     cases.push(("nc".into(), program));
     let m = scenes::machine::MachineSettings::default();
-    let motion = sim::machine::MotionSettings::for_machine(&m);
+    let motion = twin::MotionSettings::for_machine(&m);
     let opts = scenes::pattern::LoadOptions::default();
     for (kind, original) in &cases {
         for k in 0..150 {
@@ -79,7 +79,7 @@ fn mutated_inputs_never_panic() {
                 }
                 "nc" => {
                     let text = String::from_utf8_lossy(&bytes);
-                    let _ = sim::machine::run(&text, &motion, &m);
+                    let _ = twin::run(&text, &motion, &m);
                     // The driver's reading of a program, and the emulated controller (and
                     // the protocol parser) fed it line by line.
                     let _ = driver::job::Job::parse("fuzz.nc", &text, &motion, [0.0; 4]);

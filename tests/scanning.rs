@@ -1,12 +1,16 @@
 //! Scanning with the twin camera: recognition against the generator's ground truth.
 
-use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
-use driver::scan::optics::{Pose, ScanHeight};
-use driver::scan::scene::{Light, Optics, Surface};
-use driver::scan::vision::VisionOptions;
-use driver::scan::{accuracy, positions_covering, scan, scan_positions, ScanOptions};
+use vision::camera::CameraModel;
+
 use scenes::generate::{generate, Preset};
 use scenes::geom::Vec2;
+use vision::accuracy::accuracy;
+use vision::height::ScanHeight;
+use vision::optics::Pose;
+use vision::recognise::VisionOptions;
+use vision::scan::{positions_covering, scan, scan_positions, ScanOptions};
+use vision::twin::scene::{Light, Optics, Surface};
+use vision::twin::{Imaging, TwinCamera};
 
 /// Seeds per preset (`HONEYCUT_SCAN_SEEDS`, default 30).
 fn seeds() -> u64 {
@@ -186,7 +190,7 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
             model,
             40.0,
             ScanOptions::default().border_mm,
-            scene.parallax_handled_mm(vision),
+            vision.parallax_handled_mm(scene.light, scene.surface),
         );
         plan.within()
     };
@@ -201,7 +205,7 @@ fn recognition_in_perspective_meets_the_accuracy_targets_over_seeds_and_presets(
         &model,
         40.0,
         ScanOptions::default().border_mm,
-        ring.parallax_handled_mm(&default),
+        default.parallax_handled_mm(ring.light, ring.surface),
     );
     // Where the camera stands: focused on the top face at 20 px/mm.
     assert!(
@@ -249,7 +253,7 @@ fn aramid_under_the_dome(model: &CameraModel) -> (ScanHeight, ScanHeight, ScanOp
         model,
         40.0,
         ScanOptions::default().border_mm,
-        dome.parallax_handled_mm(&vision),
+        vision.parallax_handled_mm(dome.light, dome.surface),
     );
     let near = plan.taking_within(plan.radius_handled_mm());
     let opts = ScanOptions {
@@ -367,7 +371,7 @@ fn calibration_finds_the_cameras_pose_and_a_scan_is_true_only_with_it() {
 
 #[test]
 fn blank_frames_and_a_block_without_lattice_are_clear_errors() {
-    use driver::scan::ScanError;
+    use vision::scan::ScanError;
     let origin = Vec2::new(50.0, 50.0);
     let block = generate(&Preset::Typical.params(), 100.0, 75.0, 1)
         .expect("generate")
@@ -393,7 +397,7 @@ fn blank_frames_and_a_block_without_lattice_are_clear_errors() {
     let e = scan(&mut cam, &pos, &opts, None, &mut |_, _| {}).expect_err("no lattice");
     assert!(matches!(e, ScanError::NoLattice { .. }), "{e}");
     // No such camera.
-    let e = driver::scan::camera::RealCamera::open("/dev/video-none", CameraModel::default())
+    let e = driver::camera::RealCamera::open("/dev/video-none", CameraModel::default())
         .err()
         .expect("no device");
     assert!(e.to_string().contains("/dev/video-none"), "{e}");
@@ -474,8 +478,8 @@ fn calibrated(
     imaging: &Imaging,
     z_mm: f64,
 ) -> (
-    Vec<driver::scan::camera::GrayImage>,
-    driver::scan::calibrate::Calibration,
+    Vec<vision::camera::GrayImage>,
+    vision::calibrate::Calibration,
 ) {
     let views = checkerboard_views(model, imaging, z_mm);
     let guess = CameraModel {
@@ -483,7 +487,7 @@ fn calibrated(
         k2: 0.0,
         ..model.clone()
     };
-    let c = driver::scan::calibrate::calibrate(&views, (8, 6), 4.0, &guess).expect("calibrate");
+    let c = vision::calibrate::calibrate(&views, (8, 6), 4.0, &guess).expect("calibrate");
     eprintln!("{c:?}");
     (views, c)
 }
@@ -496,7 +500,7 @@ fn checkerboard_views(
     model: &CameraModel,
     imaging: &Imaging,
     z_mm: f64,
-) -> Vec<driver::scan::camera::GrayImage> {
+) -> Vec<vision::camera::GrayImage> {
     let cam = TwinCamera::without_block(model.clone(), imaging.clone());
     let spread = (model.working_distance_mm() - z_mm) / model.working_distance_mm();
     [
@@ -517,7 +521,7 @@ fn checkerboard_views(
 
 #[test]
 fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
-    use driver::scan::calibrate::calibrate;
+    use vision::calibrate::calibrate;
     let model = CameraModel {
         k1: -0.08,
         k2: 0.02,
@@ -578,14 +582,15 @@ fn checkerboard_calibration_recovers_the_twin_cameras_distortion() {
     );
     // A blank view is refused, naming it.
     let mut bad = views.clone();
-    bad[2] = driver::scan::camera::GrayImage::new(model.width_px, model.height_px, 40);
+    bad[2] = vision::camera::GrayImage::new(model.width_px, model.height_px, 40);
     let e = calibrate(&bad, (8, 6), 4.0, &guess).expect_err("no board");
     assert!(e.to_string().contains("view 2"), "{e}");
 }
 
 #[test]
 fn an_out_of_focus_frame_leaves_its_area_unknown_and_a_blurred_scan_is_an_error() {
-    use driver::scan::{positions_covering, to_block, ScanError};
+    use vision::map::to_block;
+    use vision::scan::{positions_covering, ScanError};
     let origin = Vec2::new(50.0, 50.0);
     let size = Vec2::new(150.0, 120.0);
     let block = generate(&Preset::Typical.params(), size.x, size.y, 5)
@@ -727,7 +732,7 @@ fn registration_takes_the_walls_scale_from_the_machines_moves() {
         // 0.05 mm it takes a larger scan: ± 67 ppm here, ± 12 ppm over 640 × 520 mm).
         cam.position_error_mm = 0.02;
         let opts = ScanOptions {
-            registration: Some(driver::scan::registration::RegistrationOptions {
+            registration: Some(vision::registration::RegistrationOptions {
                 scale_from_moves: take,
                 ..Default::default()
             }),
@@ -924,7 +929,7 @@ fn the_calibrate_command_measures_a_lens_from_pictures_of_a_checkerboard() {
     assert_eq!(written.k1, k1);
     // A picture without the board is named; too few pictures are refused.
     let blank = dir.join("blank.png");
-    driver::scan::camera::GrayImage::new(1280, 960, 40)
+    vision::camera::GrayImage::new(1280, 960, 40)
         .save(&blank)
         .expect("save");
     let mut args = vec!["calibrate"];
@@ -1034,7 +1039,7 @@ fn saved_frames_are_recognised_again_without_a_machine_and_bad_ones_are_named() 
     assert!(!dir.join("measured.json").exists());
     assert_eq!(live["saved_camera"], serde_json::Value::Null, "{live}");
     assert_eq!(live["feature_scale"], 0.0, "{live}");
-    let manifest: driver::scan::recorded::FrameManifest = serde_json::from_str(
+    let manifest: vision::recorded::FrameManifest = serde_json::from_str(
         &std::fs::read_to_string(frames.join("manifest.json")).expect("manifest"),
     )
     .expect("a frames manifest");
@@ -1124,7 +1129,7 @@ fn saved_frames_are_recognised_again_without_a_machine_and_bad_ones_are_named() 
     };
     let jpeg = copy("jpeg");
     let first = &manifest.frames[0].file;
-    let image = driver::scan::camera::read_image(&jpeg.join(first)).expect("png");
+    let image = vision::camera::read_image(&jpeg.join(first)).expect("png");
     image.save(&jpeg.join("frame-0001.jpg")).expect("jpeg");
     let text = std::fs::read_to_string(jpeg.join("manifest.json")).expect("manifest");
     std::fs::write(
@@ -1152,7 +1157,7 @@ fn saved_frames_are_recognised_again_without_a_machine_and_bad_ones_are_named() 
         "{e}"
     );
     let small = copy("small");
-    let half = driver::scan::camera::GrayImage::new(image.width / 2, image.height / 2, 128);
+    let half = vision::camera::GrayImage::new(image.width / 2, image.height / 2, 128);
     half.save(&small.join(&manifest.frames[1].file))
         .expect("save");
     let (c, _, e) = replay(&small, None);

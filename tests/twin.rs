@@ -22,8 +22,8 @@ fn the_twin_plunges_where_the_plan_cuts() {
     };
     let plan = planner::plan(&block, &pattern, &s, &sc).expect("plan");
     let (program, _) = planner::gcode::write(&plan, &s.machine).expect("gcode");
-    let motion = sim::machine::MotionSettings::for_machine(&s.machine);
-    let run = sim::machine::run(&program, &motion, &s.machine).expect("twin run");
+    let motion = twin::MotionSettings::for_machine(&s.machine);
+    let run = twin::run(&program, &motion, &s.machine).expect("twin run");
     assert_eq!(run.plunges.len(), plan.cuts.len());
     for (i, (p, c)) in run.plunges.iter().zip(&plan.cuts).enumerate() {
         let d = p.knife_in_block.dist(Vec2::new(c.x_mm, c.y_mm));
@@ -99,7 +99,7 @@ fn the_twin_severs_exactly_the_walls_the_planned_knife_crosses() {
         );
         workflows::plan::plan(
             &workflows::plan::PlanRequest {
-                block: block_path.clone(),
+                block: block_path.clone().into(),
                 pattern: "builtin:flange".into(),
                 settings: SettingsSource {
                     file: None,
@@ -125,8 +125,8 @@ fn the_twin_severs_exactly_the_walls_the_planned_knife_crosses() {
                     faults: Default::default(),
                 },
                 gcode: Some(gcode),
-                block: Some(block_path.clone()),
-                plan: Some(plan),
+                block: Some(block_path.clone().into()),
+                plan: Some(plan.into()),
                 home: true,
                 ..Default::default()
             },

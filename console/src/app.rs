@@ -301,7 +301,7 @@ impl Console {
         let (spec, _) = self.session.pattern.as_ref()?;
         let n = self.session.generation().unwrap_or(0) + 1;
         Some(Task::Plan(Box::new(PlanRequest {
-            block: map.path.clone(),
+            block: map.input(),
             pattern: spec.clone(),
             knife_angle_limit_deg: Some(self.knife_angle_limit_deg),
             node_clearance_mm: Some(self.node_clearance_mm),
@@ -383,8 +383,8 @@ impl Console {
         let plan = self.session.plan.as_ref()?;
         let map = self.session.map.as_ref().or(self.session.block.as_ref())?;
         Some(Task::Validate(PlanRiskRequest {
-            plan: plan.plan_path.clone(),
-            block: map.path.clone(),
+            plan: plan.input(),
+            block: map.input(),
             picture: Some(self.path(&format!("risk-{}.svg", plan.generation))),
             ..PlanRiskRequest::default()
         }))
@@ -395,8 +395,8 @@ impl Console {
         let block = self.session.block.as_ref()?;
         Some(Task::Simulate(Box::new(SimulateRequest {
             gcode: plan.gcode_path.clone(),
-            plan: Some(plan.plan_path.clone()),
-            block: Some(block.path.clone()),
+            plan: Some(plan.input()),
+            block: Some(block.input()),
             ..SimulateRequest::default()
         })))
     }
@@ -440,8 +440,8 @@ impl Console {
             resume,
             home: self.home_first,
             check,
-            block: Some(block.path.clone()),
-            plan: Some(plan.plan_path.clone()),
+            block: Some(block.input()),
+            plan: Some(plan.input()),
             record: RecordRequest {
                 save: self
                     .record_rerun

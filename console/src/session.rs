@@ -18,6 +18,13 @@ pub struct LoadedBlock {
     pub source: String,
 }
 
+impl LoadedBlock {
+    /// The block as a request's input: handed over as loaded, not read again.
+    pub fn input(&self) -> workflows::input::Input<Block> {
+        workflows::input::Input::loaded(self.path.clone(), self.block.clone())
+    }
+}
+
 /// A plan made in this session, with the files the workflows wrote for it.
 #[derive(Clone, Debug)]
 pub struct PlannedPart {
@@ -28,6 +35,13 @@ pub struct PlannedPart {
     /// Which plan of the session this is: a validation or simulation counts for the
     /// plan of its own generation only.
     pub generation: u64,
+}
+
+impl PlannedPart {
+    /// The plan as a request's input: handed over as planned, not read again.
+    pub fn input(&self) -> workflows::input::Input<planner::plan::Plan> {
+        workflows::input::Input::loaded(self.plan_path.clone(), self.report.plan.clone())
+    }
 }
 
 /// A job started from the console.

@@ -218,14 +218,13 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
     Ok(match task {
         Task::Generate(r) => {
             let report = workflows::generate::generate(&r, progress)?;
-            let block = Block::load(&r.output)?;
             let source = format!(
                 "generated ({}, seed {}, {} walls)",
                 format!("{:?}", r.preset).to_lowercase(),
                 r.seed,
                 report.stats.walls
             );
-            Outcome::Block(block, r.output, source)
+            Outcome::Block(report.block, r.output, source)
         }
         Task::LoadBlock(path) => {
             let block = Block::load(&path)?;
@@ -269,12 +268,12 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
                 .output
                 .clone()
                 .ok_or_else(|| anyhow::anyhow!("the scan request names no output map"))?;
-            let block = Block::load(&path)?;
+            let block = report.map.clone();
             Outcome::Scanned(Box::new(report), block, path)
         }
         Task::Plan(r) => {
-            let settings = workflows::plan::settings_of(&r)?;
             let report = workflows::plan::plan(&r, progress)?;
+            let settings = report.settings.clone();
             let plan = r.output.clone().unwrap_or_default();
             let gcode = r.gcode.clone().unwrap_or_default();
             Outcome::Planned(Box::new(report), Box::new(settings), plan, gcode)

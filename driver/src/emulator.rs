@@ -6,7 +6,7 @@
 //! ([`crate::twin`]) feed it lines and time.
 //!
 //! Simplifications, all on the side of a slower or stricter controller: each planner block
-//! runs from rest to rest (no look-ahead between blocks: [`sim::machine::run`] gives the
+//! runs from rest to rest (no look-ahead between blocks: [`twin::run`] gives the
 //! honest cycle-time estimate); a feed hold stops at once; an error latches until a soft
 //! reset, as grblHAL does.
 
@@ -17,11 +17,11 @@ use scenes::machine::Knife;
 use scenes::machine::MachineSettings;
 use scenes::Block;
 use serde::{Deserialize, Serialize};
-use sim::machine::{
+use std::collections::{BTreeSet, VecDeque};
+use twin::{
     nominal_and_accel, profile_distance, profile_time, Interpreter, LineMove, MotionSettings,
     TwinError,
 };
-use std::collections::{BTreeSet, VecDeque};
 
 /// What the emulated controller is.
 ///
@@ -284,7 +284,7 @@ impl Controller {
             machine_motion,
             wco_news: false,
             work_motion: MotionSettings {
-                axes: [sim::machine::Axis {
+                axes: [twin::Axis {
                     max_rate: 0.0,
                     accel: 0.0,
                     min: 0.0,

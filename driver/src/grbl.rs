@@ -514,7 +514,7 @@ pub fn work_offset_from(replies: &[Reply]) -> Option<[f64; 4]> {
 /// `$110…$113` (units/min), accelerations `$120…$123` (units/s²), travel `$130…$132` (mm;
 /// a rotary A has none) and the junction deviation `$11` (mm). What the emulator reports
 /// and what `honeycut` writes to a real controller so that it moves as the twin plans.
-pub fn motion_settings(motion: &sim::machine::MotionSettings) -> Vec<(u16, f64)> {
+pub fn motion_settings(motion: &twin::MotionSettings) -> Vec<(u16, f64)> {
     let mut v = vec![(11, motion.junction_deviation_mm)];
     for (i, a) in motion.axes.iter().enumerate() {
         v.push((110 + i as u16, a.max_rate));

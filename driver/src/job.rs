@@ -5,7 +5,7 @@
 //! down (the plunge) and the next move that raises the knife (the retract).
 
 use serde::Serialize;
-use sim::machine::{Interpreter, MotionSettings, TwinError};
+use twin::{Interpreter, MotionSettings, TwinError};
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum JobError {

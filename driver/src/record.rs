@@ -16,11 +16,10 @@
 //!   image pixels) on the `frame` timeline, and `scan/nodes`, `scan/walls` (the map);
 //! - `log`: status and fault messages.
 
-use planner::plan::Plan;
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
 use re_sdk_types::archetypes::{Image, LineStrips2D, Points2D, Scalars, TextLog};
 use scenes::geom::Vec2;
-use scenes::machine::MachineSettings;
+use scenes::machine::{Knife, MachineSettings};
 use scenes::Block;
 use std::path::Path;
 
@@ -30,6 +29,24 @@ pub enum RecordError {
     Start { what: String, why: String },
     #[error("cannot log {entity} to Rerun: {why}")]
     Log { entity: String, why: String },
+}
+
+/// What a plan shows, in the block frame: the part's contours, each cut's knife point,
+/// angle and wall, the knife that makes them, and the problem points with their messages.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PlanMarks {
+    pub contours_mm: Vec<Vec<Vec2>>,
+    pub cuts: Vec<CutMark>,
+    pub knife: Knife,
+    pub problems: Vec<(Vec2, String)>,
+}
+
+/// One cut: where the knife's point goes down, the blade's direction, the wall it severs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CutMark {
+    pub at_mm: Vec2,
+    pub knife_deg: f64,
+    pub wall: usize,
 }
 
 pub const APP_ID: &str = "honeycut";
@@ -133,12 +150,12 @@ impl Recorder {
     }
 
     /// The plan: contours, cuts with knife footprints and angles, problem points.
-    pub fn plan(&self, plan: &Plan) -> Result<(), RecordError> {
+    pub fn plan(&self, plan: &PlanMarks) -> Result<(), RecordError> {
         let contours: Vec<Vec<[f32; 2]>> = plan
             .contours_mm
             .iter()
             .map(|c| {
-                let mut v: Vec<[f32; 2]> = c.points.iter().map(|p| pt(*p)).collect();
+                let mut v: Vec<[f32; 2]> = c.iter().map(|p| pt(*p)).collect();
                 if let Some(f) = v.first().copied() {
                     v.push(f);
                 }
@@ -150,12 +167,7 @@ impl Recorder {
             &LineStrips2D::new(contours).with_colors([CONTOUR]),
             true,
         )?;
-        let cut = &plan.settings.cut;
-        let points: Vec<[f32; 2]> = plan
-            .cuts
-            .iter()
-            .map(|c| pt(Vec2::new(c.x_mm, c.y_mm)))
-            .collect();
+        let points: Vec<[f32; 2]> = plan.cuts.iter().map(|c| pt(c.at_mm)).collect();
         let labels: Vec<String> = plan
             .cuts
             .iter()
@@ -175,11 +187,11 @@ impl Recorder {
             .cuts
             .iter()
             .map(|c| {
-                let centre = Vec2::new(c.x_mm, c.y_mm);
+                let centre = c.at_mm;
                 let along = Vec2::from_angle(c.knife_deg.to_radians());
                 let (u, v) = (
-                    along * (0.5 * cut.knife_width_mm),
-                    along.perp() * (0.5 * cut.knife_thickness_mm),
+                    along * (0.5 * plan.knife.width_mm),
+                    along.perp() * (0.5 * plan.knife.thickness_mm),
                 );
                 [u + v, u - v, -u - v, -u + v, u + v]
                     .iter()
@@ -192,12 +204,8 @@ impl Recorder {
             &LineStrips2D::new(footprints).with_colors([CUT]),
             true,
         )?;
-        let problems: Vec<[f32; 2]> = plan
-            .problems
-            .iter()
-            .map(|p| pt(Vec2::new(p.x_mm, p.y_mm)))
-            .collect();
-        let messages: Vec<String> = plan.problems.iter().map(|p| p.message.clone()).collect();
+        let problems: Vec<[f32; 2]> = plan.problems.iter().map(|(at, _)| pt(*at)).collect();
+        let messages: Vec<String> = plan.problems.iter().map(|(_, m)| m.clone()).collect();
         self.log(
             "plan/problems",
             &Points2D::new(problems)

@@ -92,7 +92,7 @@ pub fn check_settings(
     job: &Job,
     m: &MachineSettings,
 ) -> Option<SettingsCheck> {
-    let planned = sim::machine::MotionSettings::for_machine(m);
+    let planned = twin::MotionSettings::for_machine(m);
     let differences = grbl::settings_differences(&info.settings, &grbl::motion_settings(&planned));
     if differences.is_empty() {
         return None;
@@ -106,8 +106,8 @@ pub fn check_settings(
     }
     theirs.junction_deviation_mm = s.get(11).unwrap_or(theirs.junction_deviation_mm);
     let program = job.lines.join("\n");
-    let time = |motion: &sim::machine::MotionSettings| {
-        sim::machine::run(&program, motion, m).map_or(f64::NAN, |r| r.cycle_time_s)
+    let time = |motion: &twin::MotionSettings| {
+        twin::run(&program, motion, m).map_or(f64::NAN, |r| r.cycle_time_s)
     };
     Some(SettingsCheck {
         differences,
@@ -1049,7 +1049,7 @@ fn safe_stop(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use sim::machine::MotionSettings;
+    use twin::MotionSettings;
 
     const PROGRAM: &str = "G21 G90 G17 G94\nG0 Z5 A0\nG0 X100 Y100 A0\nG1 Z-12 A0 F9000\nG0 Z5 A0\nG0 X120 Y100 A0\nG1 Z-12 A0 F9000\nG0 Z5 A0\nM2\n";
 

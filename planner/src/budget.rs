@@ -36,41 +36,11 @@
 //! clean goes wrong in at most that share of the job limit, and the Monte Carlo's own
 //! sampling error (200 trials by default) does not turn it into a no-go.
 
-use crate::settings::CutSettings;
-use serde::{Deserialize, Serialize};
+pub use crate::settings::BudgetSettings;
+use crate::settings::{CutSettings, Settings};
 
 /// A 95 % two-sided bound of a normal error is this many standard deviations.
 pub const Z95: f64 = 1.959_963_984_540_054;
-
-/// The error budget's settings besides the machine's (`[budget]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct BudgetSettings {
-    /// The scan's node error RMS, mm (radial, as `scan --report` prints it; the twin
-    /// camera measures 0.0102 mm).
-    pub scan_node_rms_mm: f64,
-    /// The blade's width tolerance, ± mm (uniform).
-    pub knife_width_tolerance_mm: f64,
-    /// Go only when no cut goes wrong in more than this share of jobs …
-    pub max_cut_risk: f64,
-    /// … and no more than this share of jobs has a cut that goes wrong.
-    pub max_job_risk: f64,
-    /// The share of `max_job_risk` the planner plans to (the rest is headroom for the
-    /// model's and the Monte Carlo's errors).
-    pub planning_share: f64,
-}
-
-impl Default for BudgetSettings {
-    fn default() -> Self {
-        BudgetSettings {
-            scan_node_rms_mm: 0.0102,
-            knife_width_tolerance_mm: 0.05,
-            max_cut_risk: 0.01,
-            max_job_risk: 0.05,
-            planning_share: 0.5,
-        }
-    }
-}
 
 /// The standard normal's cumulative distribution.
 pub fn normal_cdf(z: f64) -> f64 {
@@ -195,6 +165,13 @@ impl ErrorModel {
             min_node_distance_mm: self.node_clearance_mm + z * self.along_sigma_mm(0.0),
             min_clearance_mm: 0.5 * self.width_tolerance_mm + z * self.clearance_sigma_mm(),
         }
+    }
+}
+
+impl Settings {
+    /// The error budget of these settings ([`crate::budget`]).
+    pub fn error_model(&self) -> ErrorModel {
+        ErrorModel::new(&self.cut, &self.budget)
     }
 }
 

@@ -32,7 +32,7 @@
 //! between batches, so the result does not depend on the number of threads.
 
 use crate::cuts::{self, Cut, ProblemKind, Required, Rules};
-use crate::plan::{SearchRecord, StageRecord};
+use crate::plan::{ObjectiveRecord, SearchRecord, StageRecord};
 use crate::scorer::CutScorer;
 use crate::separation;
 use crate::settings::Settings;
@@ -1051,5 +1051,17 @@ impl<'a> Search<'a> {
         record.given_up = self.given_up.load(Ordering::Relaxed);
         record.screened = self.screened.load(Ordering::Relaxed);
         (e, record)
+    }
+}
+
+impl From<&Objective> for ObjectiveRecord {
+    fn from(o: &Objective) -> Self {
+        ObjectiveRecord {
+            problem_points: o.problem_points,
+            double_walls_cut: o.double_walls_cut,
+            max_deviation_mm: o.max_deviation_mm,
+            mean_node_error_mm: o.mean_node_error_mm,
+            material_mm2: o.material_mm2,
+        }
     }
 }

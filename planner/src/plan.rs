@@ -1,7 +1,6 @@
 //! The plan as other tools read it (JSON).
 
 use crate::cuts::ProblemKind;
-use crate::placement::Objective;
 use crate::settings::{BudgetSettings, CutSettings, MachineSettings, SearchSettings};
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
@@ -250,18 +249,6 @@ pub struct ObjectiveRecord {
     pub max_deviation_mm: f64,
     pub mean_node_error_mm: f64,
     pub material_mm2: f64,
-}
-
-impl From<&Objective> for ObjectiveRecord {
-    fn from(o: &Objective) -> Self {
-        ObjectiveRecord {
-            problem_points: o.problem_points,
-            double_walls_cut: o.double_walls_cut,
-            max_deviation_mm: o.max_deviation_mm,
-            mean_node_error_mm: o.mean_node_error_mm,
-            material_mm2: o.material_mm2,
-        }
-    }
 }
 
 #[derive(Debug, thiserror::Error)]

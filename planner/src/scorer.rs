@@ -1,6 +1,6 @@
 //! Ranking candidate cuts. The planner asks a [`CutScorer`] which of the feasible places
-//! on a wall is best; this crate's scorer is geometric, the physics twin (sim) adds one
-//! that ranks by simulated damage through the same trait.
+//! on a wall is best; this crate's scorer is geometric, and the application layer hands it
+//! another through the same trait that ranks by simulated damage (the physics crate's).
 
 use scenes::geom::Vec2;
 

@@ -1,7 +1,6 @@
 //! Every number of the planner is a setting with the paper's default, read from TOML and
 //! overridable on the command line.
 
-pub use crate::budget::BudgetSettings;
 pub use scenes::machine::{Dialect, Knife, MachineSettings};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -144,11 +143,6 @@ impl Settings {
     /// The knife these settings describe.
     pub fn knife(&self) -> Knife {
         self.cut.knife()
-    }
-
-    /// The error budget of these settings ([`crate::budget`]).
-    pub fn error_model(&self) -> crate::budget::ErrorModel {
-        crate::budget::ErrorModel::new(&self.cut, &self.budget)
     }
 
     pub fn load(path: &Path) -> Result<Settings, SettingsError> {
@@ -321,6 +315,36 @@ impl Settings {
             }
         }
         Ok(())
+    }
+}
+
+/// The error budget's settings besides the machine's (`[budget]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BudgetSettings {
+    /// The scan's node error RMS, mm (radial, as `scan --report` prints it; the twin
+    /// camera measures 0.0102 mm).
+    pub scan_node_rms_mm: f64,
+    /// The blade's width tolerance, ± mm (uniform).
+    pub knife_width_tolerance_mm: f64,
+    /// Go only when no cut goes wrong in more than this share of jobs …
+    pub max_cut_risk: f64,
+    /// … and no more than this share of jobs has a cut that goes wrong.
+    pub max_job_risk: f64,
+    /// The share of `max_job_risk` the planner plans to (the rest is headroom for the
+    /// model's and the Monte Carlo's errors).
+    pub planning_share: f64,
+}
+
+impl Default for BudgetSettings {
+    fn default() -> Self {
+        BudgetSettings {
+            scan_node_rms_mm: 0.0102,
+            knife_width_tolerance_mm: 0.05,
+            max_cut_risk: 0.01,
+            max_job_risk: 0.05,
+            planning_share: 0.5,
+        }
     }
 }
 

@@ -4,11 +4,9 @@
 //! Frame: the block map's own frame, millimetres, x along the first outline edge by
 //! convention, y up. `ribbon_deg` says where the ribbon direction L points in that frame.
 
-use crate::geom::{
-    point_in_polygon, polygon_self_intersection, polyline_length, polyline_self_intersection,
-    segment_intersection, SegmentHit, Vec2,
-};
-use crate::index::{aabb, segment_tree};
+use crate::crossings::{aabb, polygon_self_intersection, polyline_self_intersection, segment_tree};
+use crate::geom::{point_in_polygon, polyline_length, segment_intersection, SegmentHit, Vec2};
+use crate::json::explain_json_error;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::fmt;
@@ -19,7 +17,7 @@ pub const BLOCK_FORMAT_VERSION: u32 = 1;
 /// The `format` tag of a block file.
 pub const BLOCK_FORMAT: &str = "honeycut-block";
 
-/// Foil material of the core. Mechanical constants live with the physics (sim).
+/// Foil material of the core. Mechanical constants live with the physics (the physics crate).
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Material {
@@ -573,21 +571,6 @@ impl Block {
             }
         }
         out
-    }
-}
-
-/// A JSON parse error in words a person can act on.
-pub(crate) fn explain_json_error(e: &serde_json::Error) -> String {
-    let msg = e.to_string();
-    // serde_json appends " at line L column C"; the caller reports those itself.
-    let msg = match msg.rfind(" at line ") {
-        Some(i) => msg[..i].to_string(),
-        None => msg,
-    };
-    if msg.contains("expected value") {
-        format!("{msg} (NaN, Infinity and trailing commas are not JSON)")
-    } else {
-        msg
     }
 }
 

@@ -333,30 +333,6 @@ pub fn bounding_box(points: impl IntoIterator<Item = Vec2>) -> Option<(Vec2, Vec
     Some((lo, hi))
 }
 
-/// First place where a closed polygon crosses itself, if any: two non-adjacent edges
-/// that meet, or adjacent edges that fold back over each other. Uses an R-tree over edges,
-/// so the cost is about n·log n.
-pub fn polygon_self_intersection(poly: &[Vec2]) -> Option<Vec2> {
-    let n = poly.len();
-    if n < 3 {
-        return None;
-    }
-    let segs: Vec<(Vec2, Vec2)> = (0..n).map(|i| (poly[i], poly[(i + 1) % n])).collect();
-    crate::index::first_crossing(&segs, |i, j| {
-        // Adjacent edges share a vertex; only report them when they overlap.
-        (i + 1) % n == j || (j + 1) % n == i
-    })
-}
-
-/// First place where an open polyline crosses itself, if any.
-pub fn polyline_self_intersection(points: &[Vec2]) -> Option<Vec2> {
-    if points.len() < 3 {
-        return None;
-    }
-    let segs: Vec<(Vec2, Vec2)> = points.windows(2).map(|w| (w[0], w[1])).collect();
-    crate::index::first_crossing(&segs, |i, j| i + 1 == j || j + 1 == i)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -408,24 +384,6 @@ mod tests {
             ),
             Some(SegmentHit::Overlap { .. })
         ));
-    }
-
-    #[test]
-    fn bow_tie_self_intersects_and_square_does_not() {
-        let bow = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(1.0, 1.0),
-            Vec2::new(1.0, 0.0),
-            Vec2::new(0.0, 1.0),
-        ];
-        assert!(polygon_self_intersection(&bow).is_some());
-        let sq = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(1.0, 0.0),
-            Vec2::new(1.0, 1.0),
-            Vec2::new(0.0, 1.0),
-        ];
-        assert!(polygon_self_intersection(&sq).is_none());
     }
 
     #[test]

@@ -1,67 +1,15 @@
 //! Spatial indexes over segments, so crossing and proximity queries cost about the same
-//! however large the block is: the raw segment tree (`rstar`, for one-off queries), uniform
+//! however large the block is: the raw segment tree (`rstar`, for one-off queries, in
+//! [`crate::crossings`]), uniform
 //! grids of segments' boxes for the repeated ones, the block's walls ([`WallIndex`], with the one "walls crossed by a segment" query), the
 //! block with its nodes and outline ([`BlockIndex`]), closed rings ([`Rings`]) and a placed
 //! part ([`PlacedPart`]).
 
 use crate::block::Block;
+pub use crate::crossings::{aabb, segment_tree, SegmentEnvelope};
+use rstar::{primitives::GeomWithData, RTree};
 use crate::geom::{point_segment_distance, segment_intersection, SegmentHit, Vec2};
 use crate::pattern::Contour;
-use rstar::{primitives::GeomWithData, RTree, AABB};
-
-/// A segment's bounding box in the tree, carrying the segment's index.
-pub type SegmentEnvelope = GeomWithData<rstar::primitives::Rectangle<[f64; 2]>, usize>;
-
-/// Builds an R-tree over segments' bounding boxes, each grown by `margin_mm`.
-pub fn segment_tree(segments: &[(Vec2, Vec2)], margin_mm: f64) -> RTree<SegmentEnvelope> {
-    let items = segments
-        .iter()
-        .enumerate()
-        .map(|(i, (a, b))| {
-            let lo = [a.x.min(b.x) - margin_mm, a.y.min(b.y) - margin_mm];
-            let hi = [a.x.max(b.x) + margin_mm, a.y.max(b.y) + margin_mm];
-            GeomWithData::new(rstar::primitives::Rectangle::from_corners(lo, hi), i)
-        })
-        .collect();
-    RTree::bulk_load(items)
-}
-
-/// Envelope of a box given by its corners.
-pub fn aabb(lo: Vec2, hi: Vec2) -> AABB<[f64; 2]> {
-    AABB::from_corners([lo.x, lo.y], [hi.x, hi.y])
-}
-
-/// The first crossing between two segments of the set (in index order of the first
-/// segment), skipping pairs for which `touching_allowed(i, j)` says they may share an end
-/// point: those are reported only when they overlap along a length.
-pub fn first_crossing(
-    segments: &[(Vec2, Vec2)],
-    touching_allowed: impl Fn(usize, usize) -> bool,
-) -> Option<Vec2> {
-    let tree = segment_tree(segments, 0.0);
-    for (i, &(a, b)) in segments.iter().enumerate() {
-        let env = aabb(
-            Vec2::new(a.x.min(b.x), a.y.min(b.y)),
-            Vec2::new(a.x.max(b.x), a.y.max(b.y)),
-        );
-        let mut hits: Vec<usize> = tree
-            .locate_in_envelope_intersecting(&env)
-            .map(|g| g.data)
-            .filter(|&j| j > i)
-            .collect();
-        hits.sort_unstable();
-        for j in hits {
-            let (c, d) = segments[j];
-            match segment_intersection(a, b, c, d) {
-                None => {}
-                Some(SegmentHit::Overlap { at }) => return Some(at),
-                Some(SegmentHit::Point { at, .. }) if !touching_allowed(i, j) => return Some(at),
-                Some(SegmentHit::Point { .. }) => {}
-            }
-        }
-    }
-    None
-}
 
 /// Segments' bounding boxes binned on a uniform grid: for the block's walls (many short
 /// segments, evenly spread) a box query costs a few bins, several times less than the

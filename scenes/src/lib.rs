@@ -12,9 +12,11 @@
 
 pub mod block;
 pub mod cells;
+pub mod crossings;
 pub mod generate;
 pub mod geom;
 pub mod index;
+mod json;
 pub mod machine;
 pub mod pattern;
 pub mod shapes;

@@ -4,12 +4,12 @@
 use crate::error::{load_block, refuse, write_file};
 use crate::progress::{Progress, Step};
 use crate::Result;
-use scenes::generate::Preset;
-use serde::{Deserialize, Serialize};
-use sim::physics::compress::{
+use physics::compress::{
     compress as run, compress_linear, Axis, CompressionModel, CompressionOptions,
     CompressionResult, Sides,
 };
+use scenes::generate::Preset;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -34,7 +34,7 @@ pub struct CompressRequest {
     /// Bending segments per wall.
     pub segments: usize,
     /// Where the hinges sit in them.
-    pub hinges: sim::physics::network::HingeRule,
+    pub hinges: physics::network::HingeRule,
     pub max_strain: f64,
     /// Solver iterations a step.
     pub solver_iterations: usize,
@@ -126,8 +126,8 @@ pub fn compress(r: &CompressRequest, progress: &dyn Progress) -> Result<Compress
         );
     }
     let least = match r.hinges {
-        sim::physics::network::HingeRule::Midpoint => 2,
-        sim::physics::network::HingeRule::Gauss => 1,
+        physics::network::HingeRule::Midpoint => 2,
+        physics::network::HingeRule::Gauss => 1,
     };
     if r.cells_across < 2 || r.cells_along < 2 || r.segments < least || r.segments > 40 {
         refuse!("--cells-across and --cells-along must be at least 2, --segments from {least} to 40 (from 1 with --hinges gauss)");

@@ -176,7 +176,7 @@ fn connect_held(
     }
     let st = machine.status()?;
     let travel = runner::travel_limits(&info, &m, st.wco);
-    let planned = sim::machine::MotionSettings::for_machine(&m);
+    let planned = twin::MotionSettings::for_machine(&m);
     let settings_differ =
         grbl::settings_differences(&info.settings, &grbl::motion_settings(&planned));
     let three = |v: [f64; 4]| [v[0], v[1], v[2]];

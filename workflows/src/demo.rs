@@ -71,7 +71,7 @@ impl DemoRequests {
                 ..ScanRequest::default()
             },
             plan: PlanRequest {
-                block: scanned.clone(),
+                block: scanned.clone().into(),
                 pattern: shape.clone(),
                 output: Some(dir.join("plan.json")),
                 gcode: Some(dir.join("part.nc")),
@@ -89,8 +89,8 @@ impl DemoRequests {
             // The part on the twin, through the same job runner as a real machine, recorded.
             simulate: SimulateRequest {
                 gcode: dir.join("part.nc"),
-                plan: Some(dir.join("plan.json")),
-                block: Some(block.clone()),
+                plan: Some(dir.join("plan.json").into()),
+                block: Some(block.clone().into()),
                 scores: Some(dir.join("scores.csv")),
                 record: RecordRequest {
                     save: Some(dir.join("run.rrd")),

@@ -39,9 +39,9 @@ pub enum Error {
     #[error(transparent)]
     Gcode(#[from] planner::gcode::GcodeError),
     #[error(transparent)]
-    Twin(#[from] sim::machine::TwinError),
+    Twin(#[from] twin::TwinError),
     #[error(transparent)]
-    Compression(#[from] sim::physics::compress::CompressionError),
+    Compression(#[from] physics::compress::CompressionError),
     #[error(transparent)]
     Picture(#[from] render::RenderError),
     #[error(transparent)]
@@ -57,17 +57,17 @@ pub enum Error {
     #[error(transparent)]
     Pty(#[from] driver::pty::PtyError),
     #[error(transparent)]
-    Scan(#[from] driver::scan::ScanError),
+    Scan(#[from] vision::scan::ScanError),
     #[error(transparent)]
-    Map(#[from] driver::scan::MapError),
+    Map(#[from] vision::map::MapError),
     #[error(transparent)]
-    Camera(#[from] driver::scan::camera::CameraError),
+    Camera(#[from] vision::camera::CameraError),
     #[error(transparent)]
-    Panorama(#[from] driver::scan::panorama::PanoramaError),
+    Panorama(#[from] vision::panorama::PanoramaError),
     #[error(transparent)]
-    Frames(#[from] driver::scan::recorded::FramesError),
+    Frames(#[from] vision::recorded::FramesError),
     #[error(transparent)]
-    Calibration(#[from] driver::scan::calibrate::CalibrationError),
+    Calibration(#[from] vision::calibrate::CalibrationError),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

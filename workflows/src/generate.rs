@@ -6,6 +6,7 @@ use crate::text::stats_text;
 use crate::Result;
 use scenes::generate::{GeneratorParams, Preset};
 use scenes::stats::BlockStats;
+use scenes::Block;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -45,6 +46,9 @@ pub struct GenerateReport {
     pub size_mm: [f64; 2],
     pub dents: usize,
     pub stats: BlockStats,
+    /// The block itself, as written to `output` (a caller holding it need not read it back).
+    #[serde(skip)]
+    pub block: Block,
 }
 
 /// The generator parameters a request means: its file's, or its preset's.
@@ -79,6 +83,7 @@ pub fn generate(r: &GenerateRequest, progress: &dyn Progress) -> Result<Generate
         size_mm: r.size_mm,
         dents: g.dents.len(),
         stats: BlockStats::of(&g.block),
+        block: g.block,
     })
 }
 

@@ -23,16 +23,19 @@
 //! console its own widgets; a workflow asks [`Progress::cancelled`] between its steps.
 //! The CLI and the console differ only in how they ask and how they show.
 
+pub mod checker;
 pub mod compress;
 pub mod controller;
 pub mod demo;
 mod error;
 pub mod generate;
+pub mod input;
 pub mod inspect;
 pub mod link;
 pub mod live;
 pub mod machine;
 pub mod node_distance;
+pub mod physics_scorer;
 pub mod picture;
 pub mod plan;
 pub mod progress;
@@ -41,7 +44,9 @@ pub mod scan;
 pub mod score;
 pub mod settings;
 pub mod simulate;
+pub mod statistics;
 pub mod sweep;
+mod target;
 mod text;
 pub mod validate;
 

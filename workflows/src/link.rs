@@ -5,7 +5,7 @@
 //! was homed to and the walls it has severed. The CLI's commands are one step each and
 //! open a link of their own ([`Link::default`]).
 
-use crate::machine::{Opened, Target};
+use crate::target::{Opened, Target};
 use driver::machine::{AlreadyConnected, ControllerInfo};
 use scenes::machine::{Knife, MachineSettings};
 use scenes::Block;

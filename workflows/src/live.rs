@@ -14,7 +14,7 @@
 
 use scenes::geom::Vec2;
 use scenes::machine::MachineSettings;
-use sim::machine::Run;
+use twin::Run;
 
 /// How near the twin's path a head further on than the report's interval allows must be
 /// for it to be matched there, mm: twice the 0.1 mm within which [`LiveView::track`]
@@ -69,7 +69,7 @@ pub struct LiveView {
 }
 
 impl LiveView {
-    /// `twin`: the twin's run of the same program (`sim::machine::run`).
+    /// `twin`: the twin's run of the same program (`twin::run`).
     pub fn new(twin: Run, machine: &MachineSettings) -> Self {
         // Half way down to the shallowest plunge the program makes (the machine's
         // bottom when it makes none).
@@ -308,8 +308,8 @@ mod tests {
     /// The twin's run of [`program`].
     fn twin_run() -> (Run, MachineSettings) {
         let (text, m) = program();
-        let motion = sim::machine::MotionSettings::for_machine(&m);
-        (sim::machine::run(&text, &motion, &m).unwrap(), m)
+        let motion = twin::MotionSettings::for_machine(&m);
+        (twin::run(&text, &motion, &m).unwrap(), m)
     }
 
     #[test]

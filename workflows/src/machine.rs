@@ -3,9 +3,11 @@
 //! pseudo-terminal) and the recorded twin run `simulate` makes.
 
 use crate::error::{load_block, read_text, refuse};
+use crate::input::Input;
 use crate::link::Link;
 use crate::progress::{Progress, Step, WarnOnce};
 use crate::settings::SettingsSource;
+pub use crate::target::{twin_controller, Target};
 use crate::Result;
 /// The faults the twin's controller can be given (the requests name them).
 pub use driver::emulator::Faults;
@@ -15,7 +17,7 @@ use driver::journal::Journal;
 use driver::machine::Machine;
 use driver::record::{Recorder, Sink};
 use driver::runner::{self, RunOptions};
-use driver::serial::{SerialConfig, SerialMachine};
+
 use driver::twin::TwinMachine;
 use scenes::machine::{Knife, MachineSettings};
 use scenes::Block;
@@ -53,21 +55,6 @@ impl RecordRequest {
     }
 }
 
-/// Which machine a job runs on.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Target {
-    /// The machine twin, in process.
-    Twin {
-        /// Machine seconds per wall second (1 = real time; 0 = as fast as possible).
-        speed: f64,
-        /// Faults injected into the twin's controller.
-        faults: Faults,
-    },
-    /// A GRBL/grblHAL controller on a serial port (or a `twin-serve` link).
-    Port { port: String, baud: u32 },
-}
-
 /// A job to run or resume.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -87,9 +74,9 @@ pub struct RunRequest {
     /// Run the program through the controller's check mode (`$C`) before cutting.
     pub check: bool,
     /// The block being cut (the twin's plunges sever its walls; drawn in Rerun).
-    pub block: Option<PathBuf>,
+    pub block: Option<Input<Block>>,
     /// The plan the program came from (drawn in Rerun; its knife is the twin's).
-    pub plan: Option<PathBuf>,
+    pub plan: Option<Input<planner::plan::Plan>>,
     /// Seconds without a status reply before the watchdog stops the job.
     pub watchdog_s: f64,
     pub record: RecordRequest,
@@ -137,82 +124,6 @@ pub struct RunSummary {
     /// The twin's plunges as it made them (knife point, angle, walls severed).
     #[serde(skip)]
     pub twin_plunges: Vec<driver::emulator::ExecutedPlunge>,
-}
-
-/// The twin's controller for `machine`, cutting `block` with `knife`.
-pub fn twin_controller(
-    machine: &MachineSettings,
-    knife: Knife,
-    block: Option<Block>,
-    faults: Faults,
-) -> Controller {
-    let mut cfg = ControllerConfig::new(machine, knife);
-    cfg.block = block;
-    Controller::new(cfg, faults)
-}
-
-/// A machine a workflow opened: the twin in process (kept, to read what it did) or a
-/// controller on a serial port.
-pub(crate) enum Opened {
-    Twin(Box<TwinMachine>),
-    Serial(Box<SerialMachine>),
-}
-
-impl Opened {
-    /// The machine `target` names: the twin cutting `block` with `knife` (at its speed;
-    /// 0 = as fast as possible), or the port; both with the watchdog `watchdog_s`.
-    pub(crate) fn open(
-        target: &Target,
-        machine: &MachineSettings,
-        knife: Knife,
-        block: Option<Block>,
-        watchdog_s: f64,
-    ) -> Opened {
-        match target {
-            Target::Twin { speed, faults } => {
-                let ctl = twin_controller(machine, knife, block, faults.clone());
-                let mut t = TwinMachine::new(ctl);
-                t.speed = if *speed > 0.0 { *speed } else { f64::INFINITY };
-                t.watchdog_s = watchdog_s;
-                Opened::Twin(Box::new(t))
-            }
-            Target::Port { port, baud } => {
-                let mut cfg = SerialConfig::new(port);
-                cfg.baud = *baud;
-                cfg.watchdog_s = watchdog_s;
-                Opened::Serial(Box::new(SerialMachine::new(cfg)))
-            }
-        }
-    }
-
-    pub(crate) fn machine(&mut self) -> &mut dyn Machine {
-        match self {
-            Opened::Twin(t) => t.as_mut(),
-            Opened::Serial(s) => s.as_mut(),
-        }
-    }
-
-    /// The twin's pace and watchdog from `target` (a held twin given a new pace).
-    pub(crate) fn pace(&mut self, target: &Target, watchdog_s: f64) {
-        if let (Opened::Twin(t), Target::Twin { speed, .. }) = (self, target) {
-            t.speed = if *speed > 0.0 { *speed } else { f64::INFINITY };
-            t.watchdog_s = watchdog_s;
-        }
-    }
-
-    /// The twin no faster than real time.
-    pub(crate) fn no_faster_than_real_time(&mut self) {
-        if let Opened::Twin(t) = self {
-            t.speed = t.speed.min(1.0);
-        }
-    }
-
-    pub(crate) fn twin(&self) -> Option<&TwinMachine> {
-        match self {
-            Opened::Twin(t) => Some(t),
-            Opened::Serial(_) => None,
-        }
-    }
 }
 
 /// Runs `work` with a stop flag that follows `progress.cancelled()` (polled every 50 ms).
@@ -283,7 +194,7 @@ fn run_held(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<
         (None, None) => refuse!("give --gcode (or --resume JOURNAL)"),
     };
     let text = read_text(&gcode, "cannot read the program")?;
-    let motion = sim::machine::MotionSettings::for_machine(&m);
+    let motion = twin::MotionSettings::for_machine(&m);
     let job = Job::parse(&gcode.to_string_lossy(), &text, &motion, [0.0; 4])?;
     let journal_path = r
         .journal
@@ -294,12 +205,8 @@ fn run_held(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<
             p.push(".journal.json");
             PathBuf::from(p)
         });
-    let block = optional_block(&r.block)?;
-    let plan = r
-        .plan
-        .as_deref()
-        .map(planner::plan::Plan::load)
-        .transpose()?;
+    let block = r.block.as_ref().map(Input::block).transpose()?;
+    let plan = r.plan.as_ref().map(Input::plan).transpose()?;
     let rec = r.record.recorder(&m)?;
     let warn = WarnOnce::new(progress, "the recording");
     if let Some(rec) = &rec {
@@ -307,14 +214,14 @@ fn run_held(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<
             warn.check(rec.block(b));
         }
         if let Some(p) = &plan {
-            warn.check(rec.plan(p));
+            warn.check(rec.plan(&plan_marks(p)));
         }
     }
     let held = link.machine_for(
         &r.target,
         &m,
-        knife_for(&settings, plan.as_ref()),
-        block,
+        knife_for(&settings, plan.as_deref()),
+        block.as_deref().cloned(),
         r.watchdog_s,
     );
     // A held twin has plunged before (a stopped job): this run's plunges come after those.
@@ -332,7 +239,7 @@ fn run_held(link: &mut Link, r: &RunRequest, progress: &dyn Progress) -> Result<
     // The live view against the twin's run of the same program (a fresh job only: a
     // resume starts part way through it).
     let mut live = match (&r.resume, &rec) {
-        (None, Some(_)) => sim::machine::run(&text, &motion, &m)
+        (None, Some(_)) => twin::run(&text, &motion, &m)
             .ok()
             .map(|run| crate::live::LiveView::new(run, &m)),
         _ => None,
@@ -637,9 +544,9 @@ pub fn record_twin_run(
         warn.check(rec.block(b));
     }
     if let Some(p) = r.plan {
-        warn.check(rec.plan(p));
+        warn.check(rec.plan(&plan_marks(p)));
     }
-    let motion = sim::machine::MotionSettings::for_machine(r.machine);
+    let motion = twin::MotionSettings::for_machine(r.machine);
     let job = Job::parse(&r.gcode.to_string_lossy(), r.text, &motion, [0.0; 4])?;
     let mut twin = TwinMachine::new(twin_controller(
         r.machine,
@@ -674,4 +581,28 @@ pub fn record_twin_run(
     ));
     rec.flush();
     Ok(Some((report.cuts_done, c.severed_walls().clone())))
+}
+
+/// A plan as the recording draws it (scene-level geometry: the recorder knows no plans).
+pub(crate) fn plan_marks(plan: &planner::plan::Plan) -> driver::record::PlanMarks {
+    use driver::record::{CutMark, PlanMarks};
+    use scenes::geom::Vec2;
+    PlanMarks {
+        contours_mm: plan.contours_mm.iter().map(|c| c.points.clone()).collect(),
+        cuts: plan
+            .cuts
+            .iter()
+            .map(|c| CutMark {
+                at_mm: Vec2::new(c.x_mm, c.y_mm),
+                knife_deg: c.knife_deg,
+                wall: c.wall,
+            })
+            .collect(),
+        knife: plan.settings.cut.knife(),
+        problems: plan
+            .problems
+            .iter()
+            .map(|p| (Vec2::new(p.x_mm, p.y_mm), p.message.clone()))
+            .collect(),
+    }
 }

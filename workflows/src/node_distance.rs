@@ -5,11 +5,11 @@
 use crate::error::{refuse, write_file};
 use crate::progress::{Progress, Step};
 use crate::{Error, Result};
+use physics::plunge::Knife;
+use physics::scorer::CutScore;
 use scenes::generate::Preset;
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
-use sim::physics::plunge::Knife;
-use sim::physics::scorer::CutScore;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -147,8 +147,7 @@ pub fn node_distance(
         );
     }
     let sc = r.hold_down.scorer(&block, Knife::default())?;
-    let ei =
-        sim::physics::Section::of(&sc.material, block.foil_mm, block.height_mm, false).ei_n_mm2;
+    let ei = physics::Section::of(&sc.material, block.foil_mm, block.height_mm, false).ei_n_mm2;
     let n = ((r.to_mm - r.from_mm) / r.step_mm + 1e-9).floor() as usize + 1;
     let step = Step::new(progress, "plunging along the wall", Some(n as u64));
     let t0 = std::time::Instant::now();
@@ -156,16 +155,16 @@ pub fn node_distance(
     let mut foundation = 0.0;
     for i in 0..n {
         let d = r.from_mm + i as f64 * r.step_mm;
-        let (p, t): (Vec2, Vec2) = sim::physics::network::point_at(&w.points, d);
+        let (p, t): (Vec2, Vec2) = physics::network::point_at(&w.points, d);
         let knife = t.perp().angle() + r.turn_deg.to_radians();
         let (s, sur, fp): (CutScore, _, _) = sc
             .simulate_fast_with(wall, p, knife, &Default::default(), &sc.fast)
             .map_err(|e| Error::Request(format!("the plunge {d} mm from the node: {e}")))?;
         // The arc length from node a of the place (d from the nearer node a).
-        let intact = sim::physics::fast::intact_compliance_mm_per_n(&sur, &block, &sc.material, d)
+        let intact = physics::fast::intact_compliance_mm_per_n(&sur, &block, &sc.material, d)
             .map_err(|e| Error::Request(format!("the intact wall {d} mm from the node: {e}")))?;
         foundation = sur.foundation_n_per_mm2();
-        let clamped = sim::physics::beam::clamped_clamped_deflection_at_load(1.0, d, length, ei);
+        let clamped = physics::beam::clamped_clamped_deflection_at_load(1.0, d, length, ei);
         let res = &s.result;
         // The node nearer the plunge is node a of the wall (distance d from it).
         let (near, far) = (&res.node_loads[0], &res.node_loads[1]);

@@ -1,13 +1,15 @@
 //! `plan`: place a part on a block map, choose every cut and knife angle, and write the
 //! plan, its program and its pictures.
 
-use crate::error::{load_block, write_file};
+use crate::error::write_file;
+use crate::input::Input;
 use crate::inspect::PatternOptions;
 use crate::progress::{Progress, Step};
 use crate::settings::{HoldDownRequest, SettingsSource};
 use crate::Result;
 use planner::plan::{Plan, ProblemReason};
 use planner::settings::Dialect;
+use scenes::Block;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -27,7 +29,7 @@ pub enum Scorer {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlanRequest {
-    pub block: PathBuf,
+    pub block: Input<Block>,
     /// The part: a file (.dxf, .svg, .json) or `builtin:NAME`.
     pub pattern: String,
     pub pattern_options: PatternOptions,
@@ -43,7 +45,7 @@ pub struct PlanRequest {
     /// The model the physics scorer simulates each candidate on: `fast` (the linear
     /// frame, handing what it cannot follow to rapier) or `held` (rapier on the
     /// hold-down, seconds a cut); `local` and `patch` have no hold-down and are refused.
-    pub model: sim::physics::scorer::PlungeModel,
+    pub model: physics::scorer::PlungeModel,
     /// The relative difference of damage the physics scorer does not act on (its places
     /// within it of the least damage go by the paper's rule; 0: every difference counts).
     pub damage_resolution: f64,
@@ -58,7 +60,7 @@ pub struct PlanRequest {
 impl Default for PlanRequest {
     fn default() -> Self {
         PlanRequest {
-            block: PathBuf::from("block.json"),
+            block: PathBuf::from("block.json").into(),
             pattern: format!("builtin:{}", scenes::shapes::DEFAULT_SHAPE),
             pattern_options: PatternOptions::default(),
             settings: SettingsSource::default(),
@@ -68,8 +70,8 @@ impl Default for PlanRequest {
             no_rotate: false,
             dialect: None,
             scorer: Scorer::Geometric,
-            model: sim::physics::scorer::PlungeModel::Fast,
-            damage_resolution: sim::physics::scorer::RESOLUTION,
+            model: physics::scorer::PlungeModel::Fast,
+            damage_resolution: physics::scorer::RESOLUTION,
             hold_down: HoldDownRequest::default(),
             output: None,
             gcode: None,
@@ -122,6 +124,9 @@ pub struct PlanReport {
     /// The plan itself.
     #[serde(skip)]
     pub plan: Plan,
+    /// The settings it was planned with (the request's, read once).
+    #[serde(skip)]
+    pub settings: planner::Settings,
     #[serde(skip)]
     block_file: PathBuf,
 }
@@ -129,7 +134,7 @@ pub struct PlanReport {
 /// Plans the part on the block and writes what the request asks for.
 pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
     let settings = settings_of(r)?;
-    let block = load_block(&r.block)?;
+    let block = r.block.block()?;
     let pattern = r.pattern_options.load(&r.pattern)?;
     let step = Step::new(progress, "planning (placement search)", None);
     let t = std::time::Instant::now();
@@ -137,9 +142,10 @@ pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
         optimal_node_distance_mm: settings.cut.optimal_node_distance_mm(),
     };
     let physics;
+    let ranked;
     let scorer: &dyn planner::scorer::CutScorer = match r.scorer {
         Scorer::Physics => {
-            use sim::physics::scorer::PlungeModel;
+            use physics::scorer::PlungeModel;
             if matches!(r.model, PlungeModel::Local | PlungeModel::Patch) {
                 crate::error::refuse!(
                     "the physics scorer's model {:?} has no hold-down and is a reference, not a scorer: choose `fast` or `held`",
@@ -156,7 +162,8 @@ pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
             p.ranking = r.model;
             p.resolution = r.damage_resolution;
             physics = p;
-            &physics
+            ranked = crate::physics_scorer::PhysicsCutScorer(&physics);
+            &ranked
         }
         Scorer::Geometric => &geometric,
     };
@@ -171,8 +178,8 @@ pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
     let mut cycle_time_s = None;
     if let Some(p) = &r.gcode {
         let (text, _) = planner::gcode::write(&plan, &settings.machine)?;
-        let motion = sim::machine::MotionSettings::for_machine(&settings.machine);
-        cycle_time_s = Some(sim::machine::run(&text, &motion, &settings.machine)?.cycle_time_s);
+        let motion = twin::MotionSettings::for_machine(&settings.machine);
+        cycle_time_s = Some(twin::run(&text, &motion, &settings.machine)?.cycle_time_s);
         write_file(p, text)?;
         written.push(p.clone());
     }
@@ -181,7 +188,7 @@ pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
         pic.note(format!(
             "{} on {}: {} cuts, {} problem point(s)",
             pattern.source,
-            r.block.display(),
+            r.block.path().display(),
             plan.cuts.len(),
             plan.problems.len()
         ));
@@ -207,7 +214,8 @@ pub fn plan(r: &PlanRequest, progress: &dyn Progress) -> Result<PlanReport> {
         cycle_time_s,
         written,
         plan,
-        block_file: r.block.clone(),
+        settings,
+        block_file: r.block.path().to_path_buf(),
     })
 }
 

@@ -7,13 +7,15 @@
 //! wall the scan missed crosses the part's outline; the closed-form figures the planner
 //! computed beside them; and a go / no-go verdict against the budget's limits.
 
-use crate::error::{load_block, refuse};
+use crate::error::refuse;
+use crate::input::Input;
 use crate::progress::{Progress, Step};
 use crate::{Error, Result};
 use planner::plan::Plan;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use scenes::geom::{point_segment_distance, segment_intersection, Vec2};
+use scenes::Block;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -21,9 +23,9 @@ use std::path::PathBuf;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlanRiskRequest {
-    pub plan: PathBuf,
+    pub plan: Input<Plan>,
     /// The block map the plan was made on (a scanned map).
-    pub block: PathBuf,
+    pub block: Input<Block>,
     pub trials: usize,
     pub seed: u64,
     /// The scan's node error RMS, mm (as `scan --report` prints it); by default the plan's
@@ -45,8 +47,8 @@ pub struct PlanRiskRequest {
 impl Default for PlanRiskRequest {
     fn default() -> Self {
         PlanRiskRequest {
-            plan: PathBuf::from("plan.json"),
-            block: PathBuf::from("scanned.json"),
+            plan: PathBuf::from("plan.json").into(),
+            block: PathBuf::from("scanned.json").into(),
             trials: 200,
             seed: 1,
             node_error_mm: None,
@@ -133,9 +135,9 @@ pub fn plan_risk(r: &PlanRiskRequest, progress: &dyn Progress) -> Result<PlanRis
             refuse!("{name} {v}: must be a share above 0 and at most 1");
         }
     }
-    let block = load_block(&r.block)?;
-    let plan = Plan::load(&r.plan)?;
-    crate::score::check_plan_on_block(&plan, &r.plan, &block, &r.block)?;
+    let block = r.block.block()?;
+    let plan = r.plan.plan()?;
+    crate::score::check_plan_on_block(&plan, r.plan.path(), &block, r.block.path())?;
     let mut budget = plan.settings.budget.clone();
     budget.scan_node_rms_mm = r.node_error_mm.unwrap_or(budget.scan_node_rms_mm);
     budget.knife_width_tolerance_mm = r
@@ -318,7 +320,7 @@ pub fn monte_carlo(
         .iter()
         .map(|c| {
             (
-                crate::validate::node_zone_risk(&model, block, c).unwrap_or(1.0),
+                crate::checker::node_zone_risk(&model, block, c).unwrap_or(1.0),
                 model.touch_risk(c.clearance_mm),
             )
         })
@@ -368,7 +370,7 @@ pub fn monte_carlo(
         trials: mc.trials,
         cuts: plan.cuts.len(),
         job_risk,
-        job_risk_interval: crate::validate::wilson(jobs_wrong, mc.trials, planner::budget::Z95),
+        job_risk_interval: crate::statistics::wilson(jobs_wrong, mc.trials, planner::budget::Z95),
         job_risk_closed_form,
         max_cut_risk,
         max_job_risk,

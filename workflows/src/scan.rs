@@ -10,14 +10,17 @@ use crate::settings::SettingsSource;
 use crate::{Error, Result};
 use driver::emulator::Faults;
 use driver::machine::Machine;
-use driver::scan::camera::{CameraModel, Imaging, TwinCamera};
-use driver::scan::{accuracy, positions_covering, to_block, ScanOptions};
 use driver::serial::{SerialConfig, SerialMachine};
 use driver::twin::TwinMachine;
 use scenes::geom::Vec2;
 use scenes::Block;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use vision::accuracy::accuracy;
+use vision::camera::CameraModel;
+use vision::map::to_block;
+use vision::scan::{positions_covering, ScanOptions};
+use vision::twin::{Imaging, TwinCamera};
 
 /// A camera's model from JSON (`calibrate` writes it), checked the same way wherever it
 /// is read.
@@ -91,7 +94,7 @@ pub struct ScanRequest {
     pub record: RecordRequest,
     /// How frames are recognised (the top-hats' kernels and the rest).
     #[serde(default)]
-    pub vision: driver::scan::vision::VisionOptions,
+    pub vision: vision::recognise::VisionOptions,
 }
 
 impl Default for ScanRequest {
@@ -122,26 +125,26 @@ impl Default for ScanRequest {
     }
 }
 
+pub use vision::recognise::VisionOptions;
 /// The twin scene's light and foil, and how frames are recognised: the console picks them.
-pub use driver::scan::scene::{Light, Surface};
-pub use driver::scan::vision::VisionOptions;
+pub use vision::twin::scene::{Light, Surface};
 
 /// How the twin camera sees the block (the real camera sees what it sees).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TwinScene {
-    pub optics: driver::scan::scene::Optics,
-    pub light: driver::scan::scene::Light,
-    pub surface: driver::scan::scene::Surface,
+    pub optics: vision::twin::scene::Optics,
+    pub light: vision::twin::scene::Light,
+    pub surface: vision::twin::scene::Surface,
     /// How the twin camera really sits on the head: a camera model whose pose differs
     /// (an uncalibrated one, pose zero) maps the block off by what it does not know.
-    pub pose: driver::scan::optics::Pose,
+    pub pose: vision::optics::Pose,
 }
 
 impl Default for TwinScene {
     fn default() -> Self {
         TwinScene {
-            optics: driver::scan::scene::Optics::Perspective,
+            optics: vision::twin::scene::Optics::Perspective,
             light: Default::default(),
             surface: Default::default(),
             pose: Default::default(),
@@ -154,8 +157,8 @@ impl Default for TwinScene {
 pub struct ScanReport {
     /// The twin camera's optics, and for one in perspective where it stands over the
     /// block and the parallax where nodes are taken.
-    pub optics: Option<driver::scan::scene::Optics>,
-    pub height: Option<driver::scan::optics::ScanHeight>,
+    pub optics: Option<vision::twin::scene::Optics>,
+    pub height: Option<vision::height::ScanHeight>,
     pub frames: usize,
     pub seconds: f64,
     pub area_mm2: f64,
@@ -180,7 +183,7 @@ pub struct ScanReport {
     /// Where the camera with this scan's walls' scale was written (`save_camera`; `None`
     /// when not asked, or when this scan could not measure it).
     pub saved_camera: Option<PathBuf>,
-    pub accuracy: Option<driver::scan::Accuracy>,
+    pub accuracy: Option<vision::accuracy::Accuracy>,
     pub output: Option<PathBuf>,
     pub frame: &'static str,
     pub picture: Option<PathBuf>,
@@ -275,7 +278,7 @@ fn scan_with(
     }
     let origin = m.machine_from_block();
     let recorded = match &r.camera {
-        ScanCamera::Frames(dir) => Some(driver::scan::recorded::RecordedCamera::open(
+        ScanCamera::Frames(dir) => Some(vision::recorded::RecordedCamera::open(
             dir,
             r.camera_model.as_deref().map(load_camera).transpose()?,
         )?),
@@ -319,7 +322,7 @@ fn scan_with(
             );
         }
     }
-    let perspective = r.twin.optics == driver::scan::scene::Optics::Perspective;
+    let perspective = r.twin.optics == vision::twin::scene::Optics::Perspective;
     let model = match &r.camera_model {
         Some(p) => load_camera(p)?,
         None if perspective => CameraModel::on_lens(16.0, 3.75),
@@ -341,7 +344,7 @@ fn scan_with(
         );
     }
     let wall_height_mm = block.as_ref().map_or(40.0, |b| b.height_mm);
-    let scene = driver::scan::scene::Scene {
+    let scene = vision::twin::scene::Scene {
         wall_height_mm,
         light: r.twin.light,
         surface: r.twin.surface,
@@ -350,11 +353,11 @@ fn scan_with(
     };
     let border_mm = ScanOptions::default().border_mm;
     let height = (r.camera == ScanCamera::Twin && perspective).then(|| {
-        let h = driver::scan::optics::ScanHeight::plan(
+        let h = vision::height::ScanHeight::plan(
             &model,
             wall_height_mm,
             border_mm,
-            scene.parallax_handled_mm(&r.vision),
+            r.vision.parallax_handled_mm(scene.light, scene.surface),
         );
         // Feet farther out than recognition handles: take nodes only near each frame's
         // centre, where they are within it, and stand the frames closer (more of them),
@@ -375,12 +378,12 @@ fn scan_with(
             )
         } else {
             // Only matte foil under the dome has no limit, and only with the default top-hat.
-            let matte = driver::scan::vision::VisionOptions::matte();
+            let matte = vision::recognise::VisionOptions::matte();
             format!(
                 "none with this top-hat: it missed its targets at every lens tried): use the ring light, or the matte-foil recognition (--tophat-mm {} --width-tophat-mm {}), which handles {:.1} mm: the scan then takes nodes only where the feet stay within that, near each frame's centre (more frames)",
                 matte.tophat_mm,
                 matte.width_tophat_mm.unwrap_or(matte.tophat_mm),
-                scene.parallax_handled_mm(&matte)
+                matte.parallax_handled_mm(scene.light, scene.surface)
             )
         };
         progress.warn(&format!(
@@ -404,10 +407,10 @@ fn scan_with(
     let frames_take_within_mm = recorded
         .as_ref()
         .and_then(|rec| rec.manifest().take_within_mm);
-    let mut camera: Box<dyn driver::scan::camera::Camera> = match (&r.camera, &block) {
+    let mut camera: Box<dyn vision::camera::Camera> = match (&r.camera, &block) {
         (ScanCamera::Frames(_), _) => Box::new(recorded.expect("opened above")),
         (ScanCamera::Device(device), _) => {
-            Box::new(driver::scan::camera::RealCamera::open(device, model)?)
+            Box::new(driver::camera::RealCamera::open(device, model)?)
         }
         (ScanCamera::Twin, Some(b)) => {
             let mut c = TwinCamera::new(b, origin, model, imaging);
@@ -493,17 +496,19 @@ fn scan_with(
                 }
                 .into());
             }
-            Some(move |centre: Vec2| -> Result<(), driver::MachineError> {
+            Some(move |centre: Vec2| -> Result<(), vision::scan::MoveError> {
                 let head = ms.head_for_camera(centre, 0.0);
-                machine.command(&planner::gcode::rapid_to(head, ms.safe_z_mm, 0.0))
+                machine
+                    .command(&planner::gcode::rapid_to(head, ms.safe_z_mm, 0.0))
+                    .map_err(Into::into)
             })
         }
         None => None,
     };
     let mut saving;
-    let camera: &mut dyn driver::scan::camera::Camera = match &r.save_frames {
+    let camera: &mut dyn vision::camera::Camera = match &r.save_frames {
         Some(dir) => {
-            saving = driver::scan::recorded::FrameRecorder::new(
+            saving = vision::recorded::FrameRecorder::new(
                 camera.as_mut(),
                 dir,
                 ribbon_deg,
@@ -519,7 +524,7 @@ fn scan_with(
         frames: 0,
         total: positions.len(),
     };
-    let camera: &mut dyn driver::scan::camera::Camera = &mut shown;
+    let camera: &mut dyn vision::camera::Camera = &mut shown;
     let rec = r.record.recorder(&m)?;
     let warn = WarnOnce::new(progress, "the recording");
     if let (Some(rec), Some(b)) = (&rec, &block) {
@@ -533,13 +538,13 @@ fn scan_with(
     let mut picture_error = None;
     let step = Step::new(progress, "scanning", Some(positions.len() as u64));
     let t = std::time::Instant::now();
-    let map = driver::scan::scan_watched(
+    let map = vision::scan::scan_watched(
         camera,
         &positions,
         &opts,
         mover
             .as_mut()
-            .map(|m| m as &mut dyn FnMut(Vec2) -> Result<(), driver::MachineError>),
+            .map(|m| m as &mut dyn FnMut(Vec2) -> Result<(), vision::scan::MoveError>),
         &mut |done, _| step.set(done as u64),
         &mut |f, centre, image, det| {
             if let Some(rec) = &rec {
@@ -674,13 +679,13 @@ fn describe_target(t: &crate::machine::Target) -> String {
 /// A camera whose every frame is also handed to [`Progress::camera_frame`] as it is
 /// taken (the console shows it).
 struct Shown<'a> {
-    camera: &'a mut dyn driver::scan::camera::Camera,
+    camera: &'a mut dyn vision::camera::Camera,
     progress: &'a dyn Progress,
     frames: usize,
     total: usize,
 }
 
-impl driver::scan::camera::Camera for Shown<'_> {
+impl vision::camera::Camera for Shown<'_> {
     fn model(&self) -> &CameraModel {
         self.camera.model()
     }
@@ -688,7 +693,7 @@ impl driver::scan::camera::Camera for Shown<'_> {
     fn grab(
         &mut self,
         centre_in_machine: Vec2,
-    ) -> std::result::Result<driver::scan::camera::Frame, driver::scan::camera::CameraError> {
+    ) -> std::result::Result<vision::camera::Frame, vision::camera::CameraError> {
         let f = self.camera.grab(centre_in_machine)?;
         self.frames += 1;
         let view = self.camera.model().view_mm();
@@ -709,10 +714,7 @@ impl driver::scan::camera::Camera for Shown<'_> {
 
 /// A panorama covering every frame, at most ~3000 px across (a large scan's picture
 /// stays a few MB).
-fn panorama_for(
-    positions: &[Vec2],
-    model: &CameraModel,
-) -> Result<driver::scan::panorama::Panorama> {
+fn panorama_for(positions: &[Vec2], model: &CameraModel) -> Result<vision::panorama::Panorama> {
     let half = model.view_mm() * 0.5;
     let lo = positions
         .iter()
@@ -727,7 +729,7 @@ fn panorama_for(
         })
         + half;
     let ppm = (3000.0 / (hi.x - lo.x).max(hi.y - lo.y)).clamp(1.0, 10.0);
-    Ok(driver::scan::panorama::Panorama::new(lo, hi, ppm)?)
+    Ok(vision::panorama::Panorama::new(lo, hi, ppm)?)
 }
 
 impl std::fmt::Display for ScanReport {
@@ -761,7 +763,7 @@ impl std::fmt::Display for ScanReport {
                     format!("more than the {:.1} mm recognition was measured to handle with this light and foil", h.parallax_handled_mm)
                 }
             )?,
-            (Some(driver::scan::scene::Optics::Flat), None) => {
+            (Some(vision::twin::scene::Optics::Flat), None) => {
                 writeln!(f, "  twin camera: flat (the walls' top edges only, orthographic)")?
             }
             _ => {}
@@ -879,7 +881,7 @@ pub struct CalibrateRequest {
     /// there) is the measured height over the board less this.
     pub board_depth_mm: f64,
     /// For the twin: how its camera really sits (what the calibration should find).
-    pub twin_pose: driver::scan::optics::Pose,
+    pub twin_pose: vision::optics::Pose,
 }
 
 impl Default for CalibrateRequest {
@@ -912,10 +914,10 @@ pub struct CalibrateReport {
     pub height_spread_mm: f64,
     pub height_over_top_mm: f64,
     pub px_per_mm: f64,
-    pub pose: driver::scan::optics::Pose,
+    pub pose: vision::optics::Pose,
     /// For the twin: its true height over the top face and pose.
     pub twin_height_over_top_mm: Option<f64>,
-    pub twin_pose: Option<driver::scan::optics::Pose>,
+    pub twin_pose: Option<vision::optics::Pose>,
     pub output: Option<PathBuf>,
     #[serde(skip)]
     board: [i32; 2],
@@ -927,8 +929,8 @@ pub struct CalibrateReport {
 
 /// Calibrates the camera's lens.
 pub fn calibrate(r: &CalibrateRequest, progress: &dyn Progress) -> Result<CalibrateReport> {
-    use driver::scan::calibrate::{calibrate as run_calibration, CalibrationError};
-    use driver::scan::camera::read_image;
+    use vision::calibrate::{calibrate as run_calibration, CalibrationError};
+    use vision::camera::read_image;
     let [cols, rows] = r.board;
     if cols < 3 || rows < 3 {
         refuse!("--board {cols}x{rows}: give the squares as COLSxROWS, each at least 3 (e.g. 9x7)");
@@ -1066,10 +1068,10 @@ fn twin_checkerboard_views(
     rows: i32,
     square_mm: f64,
     depth_mm: f64,
-    pose: &driver::scan::optics::Pose,
-) -> Vec<driver::scan::camera::GrayImage> {
+    pose: &vision::optics::Pose,
+) -> Vec<vision::camera::GrayImage> {
     let mut imaging = Imaging {
-        optics: driver::scan::scene::Optics::Perspective,
+        optics: vision::twin::scene::Optics::Perspective,
         ..Imaging::default()
     };
     imaging.scene.pose = *pose;

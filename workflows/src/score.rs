@@ -5,14 +5,14 @@ use crate::error::{load_block, read_text, refuse, write_file};
 use crate::progress::{Progress, Step};
 use crate::settings::HoldDownRequest;
 use crate::{Error, Result};
+use physics::scorer::{
+    compare, compare_far_field, compare_held, Agreement, CutScore, PhysicsScorer, PlungeAt,
+    PlungeModel,
+};
 use planner::plan::Plan;
 use scenes::geom::Vec2;
 use scenes::Block;
 use serde::{Deserialize, Serialize};
-use sim::physics::scorer::{
-    compare, compare_far_field, compare_held, Agreement, CutScore, PhysicsScorer, PlungeAt,
-    PlungeModel,
-};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -83,7 +83,7 @@ pub struct ScoreReport {
     pub seconds: f64,
     pub cuts_per_second: f64,
     pub worst: Vec<WorstCut>,
-    pub hold_down: Option<sim::physics::fast::HoldDown>,
+    pub hold_down: Option<physics::fast::HoldDown>,
     pub agreement: Option<Vec<Agreement>>,
     /// Walls that cuts left bent past yield (rapier's hinges): in cutting order, each
     /// carried into the later plunges' models unless they were simulated independently.
@@ -181,7 +181,7 @@ pub fn score(r: &ScoreRequest, progress: &dyn Progress) -> Result<ScoreReport> {
         refuse!("{}: the plan has no cuts to draw", r.plan.display());
     }
     let scorer = r.hold_down.scorer(&block, settings.knife())?;
-    let plunges: Vec<PlungeAt> = plan.cuts.iter().map(PlungeAt::from).collect();
+    let plunges: Vec<PlungeAt> = crate::physics_scorer::plunges_of(&plan);
     let step = Step::new(progress, "simulating plunges", Some(plan.cuts.len() as u64));
     let t = std::time::Instant::now();
     let done = scorer

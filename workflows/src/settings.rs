@@ -38,8 +38,8 @@ impl SettingsSource {
 }
 
 /// The spring-loaded hold-down, as the physics sees it: a friction foundation under every
-/// wall (see `sim::physics::fast::HoldDown`); and the blade's faces on the foil
-/// (`sim::physics::plunge::BladeFaces`).
+/// wall (see `physics::fast::HoldDown`); and the blade's faces on the foil
+/// (`physics::plunge::BladeFaces`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HoldDownRequest {
@@ -59,8 +59,8 @@ pub struct HoldDownRequest {
 
 impl Default for HoldDownRequest {
     fn default() -> Self {
-        let h = sim::physics::fast::HoldDown::default();
-        let f = sim::physics::plunge::BladeFaces::default();
+        let h = physics::fast::HoldDown::default();
+        let f = physics::plunge::BladeFaces::default();
         HoldDownRequest {
             pressure_kpa: h.pressure_kpa,
             friction: h.friction,
@@ -77,15 +77,14 @@ impl HoldDownRequest {
         &self,
         block: &'b scenes::Block,
         knife: scenes::machine::Knife,
-    ) -> Result<sim::physics::scorer::PhysicsScorer<'b>> {
-        let mut sc =
-            sim::physics::scorer::PhysicsScorer::with_fast(block, knife, self.fast_options()?);
+    ) -> Result<physics::scorer::PhysicsScorer<'b>> {
+        let mut sc = physics::scorer::PhysicsScorer::with_fast(block, knife, self.fast_options()?);
         sc.faces = self.faces()?;
         Ok(sc)
     }
 
     /// The blade's faces, checked.
-    pub fn faces(&self) -> Result<sim::physics::plunge::BladeFaces> {
+    pub fn faces(&self) -> Result<physics::plunge::BladeFaces> {
         if !(self.blade_friction.is_finite() && (0.0..=2.0).contains(&self.blade_friction)) {
             crate::error::refuse!(
                 "blade friction {}: must be a number from 0 to 2",
@@ -101,15 +100,15 @@ impl HoldDownRequest {
                 self.blade_bevel_deg
             );
         }
-        Ok(sim::physics::plunge::BladeFaces {
+        Ok(physics::plunge::BladeFaces {
             friction: self.blade_friction,
             bevel_deg: self.blade_bevel_deg,
         })
     }
 
     /// The fast model's options for this hold-down, checked.
-    pub fn fast_options(&self) -> Result<sim::physics::fast::FastOptions> {
-        use sim::physics::fast::{FastOptions, HoldDown};
+    pub fn fast_options(&self) -> Result<physics::fast::FastOptions> {
+        use physics::fast::{FastOptions, HoldDown};
         for (name, v) in [
             ("hold-down pressure (kPa)", self.pressure_kpa),
             ("friction", self.friction),

@@ -2,15 +2,16 @@
 //! job runner against a block (its walls severed, recorded) and with every executed
 //! plunge simulated on the physics.
 
-use crate::error::{load_block, read_text};
+use crate::error::read_text;
+use crate::input::Input;
 use crate::machine::{record_twin_run, RecordRequest, Recording};
 use crate::progress::{Progress, Step};
 use crate::settings::{HoldDownRequest, SettingsSource};
 use crate::{Error, Result};
+use physics::scorer::{PlungeAt, PlungeModel};
 use scenes::geom::Vec2;
 use scenes::Block;
 use serde::{Deserialize, Serialize};
-use sim::physics::scorer::{PlungeAt, PlungeModel};
 use std::path::{Path, PathBuf};
 
 /// What to simulate.
@@ -19,11 +20,11 @@ use std::path::{Path, PathBuf};
 pub struct SimulateRequest {
     pub gcode: PathBuf,
     /// A plan to compare the plunges with (its knife is the twin's).
-    pub plan: Option<PathBuf>,
+    pub plan: Option<Input<planner::plan::Plan>>,
     /// The machine section of these settings (and the knife, without a plan).
     pub settings: SettingsSource,
     /// The block being cut (its walls severed by the plunges; drawn in the recording).
-    pub block: Option<PathBuf>,
+    pub block: Option<Input<Block>>,
     /// Damage scores to add to the recording (`score`'s CSV).
     pub scores: Option<PathBuf>,
     pub record: RecordRequest,
@@ -72,7 +73,7 @@ pub struct SimulateReport {
     pub physics: Option<PlungePhysics>,
     /// The twin's run itself (every move timed, every plunge): the console animates it.
     #[serde(skip)]
-    pub run: sim::machine::Run,
+    pub run: twin::Run,
     #[serde(skip)]
     gcode: PathBuf,
 }
@@ -82,7 +83,7 @@ fn plunge_physics(
     block: &Block,
     knife: scenes::machine::Knife,
     hold_down: &HoldDownRequest,
-    run: &sim::machine::Run,
+    run: &twin::Run,
     progress: &dyn Progress,
 ) -> Result<PlungePhysics> {
     let scorer = hold_down.scorer(block, knife)?;
@@ -152,24 +153,20 @@ fn plunge_physics(
 pub fn simulate(r: &SimulateRequest, progress: &dyn Progress) -> Result<SimulateReport> {
     let settings = r.settings.load()?;
     let text = read_text(&r.gcode, "cannot read")?;
-    let motion = sim::machine::MotionSettings::for_machine(&settings.machine);
+    let motion = twin::MotionSettings::for_machine(&settings.machine);
     let t = std::time::Instant::now();
-    let run = sim::machine::run(&text, &motion, &settings.machine).map_err(|e| Error::Content {
+    let run = twin::run(&text, &motion, &settings.machine).map_err(|e| Error::Content {
         path: r.gcode.clone(),
         message: e.to_string(),
     })?;
     let wall_s = t.elapsed().as_secs_f64();
-    let plan = r
-        .plan
-        .as_deref()
-        .map(planner::plan::Plan::load)
-        .transpose()?;
+    let plan = r.plan.as_ref().map(Input::plan).transpose()?;
     let mut worst = None;
     if let (Some(p), Some(plan)) = (&r.plan, &plan) {
         if plan.cuts.len() != run.plunges.len() {
             crate::error::refuse!(
                 "{} has {} cuts but the program plunges {} times",
-                p.display(),
+                p.path().display(),
                 plan.cuts.len(),
                 run.plunges.len()
             );
@@ -185,7 +182,7 @@ pub fn simulate(r: &SimulateRequest, progress: &dyn Progress) -> Result<Simulate
     let knife = plan
         .as_ref()
         .map_or(settings.knife(), |p| p.settings.cut.knife());
-    let block = r.block.as_deref().map(load_block).transpose()?;
+    let block = r.block.as_ref().map(Input::block).transpose()?;
     let mut journal = r.gcode.clone().into_os_string();
     journal.push(".sim-journal.json");
     let recorded = record_twin_run(
@@ -194,8 +191,8 @@ pub fn simulate(r: &SimulateRequest, progress: &dyn Progress) -> Result<Simulate
             text: &text,
             machine: &settings.machine,
             knife,
-            block: block.clone(),
-            plan: plan.as_ref(),
+            block: block.as_deref().cloned(),
+            plan: plan.as_deref(),
             scores: r.scores.as_deref(),
             journal: Path::new(&journal),
         },

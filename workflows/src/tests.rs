@@ -34,7 +34,7 @@ fn planned(dir: &std::path::Path) -> (PathBuf, PathBuf, PathBuf) {
     let (plan_file, gcode) = (dir.join("plan.json"), dir.join("part.nc"));
     let r = plan(
         &PlanRequest {
-            block: block.clone(),
+            block: block.clone().into(),
             pattern: "builtin:flange".into(),
             settings: SettingsSource {
                 file: None,
@@ -89,8 +89,8 @@ fn plan_score_and_simulate_compose_without_the_cli() {
     let sim = simulate(
         &SimulateRequest {
             gcode,
-            plan: Some(plan_file),
-            block: Some(block),
+            plan: Some(plan_file.into()),
+            block: Some(block.into()),
             ..Default::default()
         },
         &quiet,
@@ -198,7 +198,7 @@ fn bad_settings_and_files_are_named() {
     let quiet = Quiet::default();
     let e = plan(
         &PlanRequest {
-            block: block.clone(),
+            block: block.clone().into(),
             settings: SettingsSource {
                 file: None,
                 set: vec!["cut.knife_widht_mm=4".into()],
@@ -540,7 +540,7 @@ fn a_plan_without_errors_is_a_go_and_a_coarse_scan_makes_it_a_no_go() {
     let plan_file = dir.join("exact.json");
     plan(
         &PlanRequest {
-            block: block.clone(),
+            block: block.clone().into(),
             pattern: "builtin:flange".into(),
             settings: SettingsSource {
                 file: None,
@@ -557,8 +557,8 @@ fn a_plan_without_errors_is_a_go_and_a_coarse_scan_makes_it_a_no_go() {
     )
     .expect("plan");
     let exact = PlanRiskRequest {
-        plan: plan_file,
-        block,
+        plan: plan_file.into(),
+        block: block.into(),
         trials: 20,
         node_error_mm: Some(0.0),
         knife_width_tolerance_mm: Some(0.0),
@@ -694,7 +694,7 @@ fn the_checker_finds_the_cuts_a_plan_misses_on_a_block_that_is_not_its_map() {
     let plan = planner::plan(&g.block, &pattern, &settings, &geometric).expect("plan");
     let clean = plan.cuts.iter().filter(|c| c.problems.is_empty()).count();
     assert!(clean > 10);
-    assert!(crate::validate::check_rules(&g.block, &plan, &settings).is_empty());
+    assert!(crate::checker::check_rules(&g.block, &plan, &settings).is_empty());
     let mut moved = g.block.clone();
     let shift = scenes::geom::Vec2::new(2.0, 1.5);
     for n in &mut moved.nodes {
@@ -705,7 +705,7 @@ fn the_checker_finds_the_cuts_a_plan_misses_on_a_block_that_is_not_its_map() {
             *p = *p + shift;
         }
     }
-    let broken = crate::validate::check_rules(&moved, &plan, &settings);
+    let broken = crate::checker::check_rules(&moved, &plan, &settings);
     assert!(
         broken.len() >= clean / 4
             && broken
@@ -848,7 +848,7 @@ fn a_scan_on_a_held_link_carries_the_camera_on_that_machine() {
         output: Some(dir.join("map.json")),
         report: true,
         twin: TwinScene {
-            optics: driver::scan::scene::Optics::Flat,
+            optics: vision::twin::scene::Optics::Flat,
             ..Default::default()
         },
         ..Default::default()
@@ -916,8 +916,8 @@ fn the_planner_the_checker_and_the_monte_carlo_read_one_error_budget() {
     let plan = planner::plan::Plan::load(&plan_file).expect("plan");
     let settings = planner::Settings::from(&plan.settings);
     assert!(
-        crate::validate::check_rules(&block, &plan, &settings).is_empty()
-            && crate::validate::check_budget(&block, &plan, &settings).is_empty(),
+        crate::checker::check_rules(&block, &plan, &settings).is_empty()
+            && crate::checker::check_budget(&block, &plan, &settings).is_empty(),
         "the planner's own plan breaks a rule"
     );
     // Every cut the planner left unflagged is within the budget's share.
@@ -962,7 +962,7 @@ fn the_planner_the_checker_and_the_monte_carlo_read_one_error_budget() {
         picked.push(k);
     }
     assert_eq!(picked.len(), 12, "twelve single walls with square cuts");
-    let broken = crate::validate::check_budget(&block, &moved, &settings);
+    let broken = crate::checker::check_budget(&block, &moved, &settings);
     let zone_named = broken.iter().filter(|m| m.contains("error budget")).count();
     assert_eq!(zone_named, 12, "{broken:?}");
     let moved_file = dir.join("moved.json");
@@ -970,8 +970,8 @@ fn the_planner_the_checker_and_the_monte_carlo_read_one_error_budget() {
     let trials = 3000;
     let r = plan_risk(
         &PlanRiskRequest {
-            plan: moved_file,
-            block: block_file,
+            plan: moved_file.into(),
+            block: block_file.into(),
             trials,
             seed: 7,
             ..Default::default()

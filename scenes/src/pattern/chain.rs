@@ -2,7 +2,8 @@
 //! clean-up, validation, nesting and orientation.
 
 use super::{Contour, LoadOptions, Pattern, Piece, Pieces};
-use crate::geom::{polygon_self_intersection, signed_area, Vec2};
+use crate::crossings::polygon_self_intersection;
+use crate::geom::{signed_area, Vec2};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::fmt;

@@ -46,7 +46,7 @@ pub(super) fn read(bytes: &[u8], path: &Path, opts: &LoadOptions) -> Result<Piec
         path: path.to_path_buf(),
         line: e.line(),
         column: e.column(),
-        message: crate::block::explain_json_error(&e),
+        message: crate::json::explain_json_error(&e),
     })?;
     let _ = (&file.name, &file.description);
     let element = |element: String, message: String| PatternError::Element {

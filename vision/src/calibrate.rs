@@ -6,8 +6,8 @@
 //! of its optical axis (every view), and its roll (from the first view, whose board must
 //! lie square to the machine's X axis, against the table's fence).
 
-use super::camera::{CameraModel, GrayImage};
-use super::optics::{Pinhole, Pose};
+use crate::camera::{CameraModel, GrayImage};
+use crate::optics::{Pinhole, Pose};
 use opencv::calib3d;
 use opencv::core::{self, Mat, Point2f, Point3f, Size, TermCriteria, Vector};
 use opencv::prelude::*;

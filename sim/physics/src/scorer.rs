@@ -1,5 +1,6 @@
-//! The physics scorer: ranks candidate cuts by simulated damage, through the planner's
-//! [`CutScorer`] trait, and scores a whole plan.
+//! The physics scorer: ranks candidate cuts by simulated damage ([`PhysicsScorer::rank`],
+//! which the application layer hands the planner as its cut scorer), and scores a whole
+//! plan.
 //!
 //! Hierarchy: each candidate runs the fast model ([`super::fast`]: the block around the
 //! cut wall as a linear frame of twelve rings on the hold-down, condensed once per wall to
@@ -13,7 +14,6 @@ use super::material::Material;
 use super::network::Network;
 use super::plunge::{plunge, BladeFaces, Knife, PlungeResult, PlungeSteps, SetShape};
 use super::region::{arc_length_of, around_cut_cached, FarFieldCache, RegionOptions};
-use planner::scorer::{Candidate, CutScorer};
 use rayon::prelude::*;
 use scenes::block::Block;
 use scenes::geom::Vec2;
@@ -86,7 +86,7 @@ pub struct PhysicsScorer<'b> {
     /// hold-down ([`PlungeModel::Held`]), in the planner's ranking and in
     /// [`Self::simulate_in_order`] on the fast model.
     pub escalate: bool,
-    /// The model the planner's ranking ([`CutScorer::score`]) simulates each candidate on:
+    /// The model the planner's ranking ([`PhysicsScorer::rank`]) simulates each candidate on:
     /// the fast model (escalating as above) or rapier on the hold-down
     /// ([`PlungeModel::Held`]); the others have no hold-down and are not scorers.
     pub ranking: PlungeModel,
@@ -499,16 +499,6 @@ struct Severing {
     before: BTreeSet<usize>,
 }
 
-impl From<&planner::plan::PlanCut> for PlungeAt {
-    /// A plan's cut as the plunge that makes it.
-    fn from(c: &planner::plan::PlanCut) -> Self {
-        PlungeAt {
-            at: Vec2::new(c.x_mm, c.y_mm),
-            knife_rad: c.knife_deg.to_radians(),
-        }
-    }
-}
-
 impl PhysicsScorer<'_> {
     /// What each plunge meets, in order.
     fn severing(&self, plunges: &[PlungeAt]) -> Vec<Severing> {
@@ -729,32 +719,29 @@ pub fn carry_set(block: &Block, shapes: &[SetShape], nodes: &[(usize, Vec2)]) ->
     out
 }
 
-impl CutScorer for PhysicsScorer<'_> {
-    fn name(&self) -> &'static str {
+impl PhysicsScorer<'_> {
+    /// What the ranking is called (the plan records it).
+    pub fn ranking_name(&self) -> &'static str {
         match self.ranking {
             PlungeModel::Held => "physics (rapier on the hold-down)",
             _ => "physics",
         }
     }
-    fn cheap(&self) -> bool {
-        false
-    }
-    fn score(&self, c: &Candidate) -> f64 {
-        // A place that cannot be simulated, or whose simulation did not settle, ranks
-        // behind every one that did (but ahead of nothing that breaks a hard rule: the
-        // planner adds those penalties itself).
+
+    /// A candidate place's rank, lower better: its simulated damage on the ranking's
+    /// model. A place that cannot be simulated, or whose simulation did not settle, ranks
+    /// behind every one that did (1000; the planner adds the penalties of the hard rules
+    /// itself).
+    pub fn rank(&self, wall: usize, point: Vec2, knife_rad: f64) -> f64 {
         let none = BTreeSet::new();
         let simulated = match self.ranking {
-            PlungeModel::Held => self.simulate_held(c.wall, c.point, c.knife_rad, &none),
-            _ => self.simulate_escalating(c.wall, c.point, c.knife_rad, &none),
+            PlungeModel::Held => self.simulate_held(wall, point, knife_rad, &none),
+            _ => self.simulate_escalating(wall, point, knife_rad, &none),
         };
         match simulated {
             Ok(s) if s.damage.is_finite() => s.damage,
             _ => 1e3,
         }
-    }
-    fn resolution(&self) -> f64 {
-        self.resolution
     }
 }
 

@@ -1,4 +1,6 @@
-//! The machine twin: executes G-code as a GRBL-family controller does.
+//! # twin — the machine twin
+//!
+//! Executes G-code as a GRBL-family controller does. Depends on `scenes` only.
 //!
 //! Model (GRBL 1.1 / grblHAL planner): every line is a straight move in (X, Y, Z, A) with
 //! the rotary axis counted like a linear one (degrees as millimetres), as GRBL does for

@@ -4,8 +4,8 @@
 //! offset against that, and a least-squares fit of all pairs (held to the commanded
 //! positions on average) gives each frame's correction.
 
-use super::camera::CameraModel;
-use super::vision::VisionError;
+use crate::camera::CameraModel;
+use crate::recognise::VisionError;
 use opencv::core::{self, Mat, Point, Rect, Size, CV_32F};
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -147,7 +147,7 @@ fn pair_offset(
 }
 
 /// Registers the frames, given as recognition evened them
-/// ([`super::vision::recognise_evened`]: undistorted, the light evened out, so vignetting,
+/// ([`crate::recognise::recognise_evened`]: undistorted, the light evened out, so vignetting,
 /// which does not move with the block, does not pull the match); `None` for a frame not
 /// to be used (out of focus, empty).
 pub fn register(

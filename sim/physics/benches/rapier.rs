@@ -1,4 +1,4 @@
-//! The rapier models' cost, built without the rest of the workspace (`cargo bench -p sim
+//! The rapier models' cost, built without the rest of the workspace (`cargo bench -p physics
 //! --bench rapier`, part of `make bench`): one cut on the local model (no hold-down), on
 //! the held model (`PlungeModel::Held`: the hold-down, one ring of rapier walls, the far
 //! field condensed onto its edge) and on it at three rings (what a plunge that slides
@@ -7,12 +7,12 @@
 //! fields condensed once (the scorer keeps them) and afresh.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use physics::plunge::Knife;
+use physics::region::RegionOptions;
+use physics::scorer::PhysicsScorer;
 use rayon::prelude::*;
 use scenes::generate::{generate, params::Preset};
 use scenes::geom::Vec2;
-use sim::physics::plunge::Knife;
-use sim::physics::region::RegionOptions;
-use sim::physics::scorer::PhysicsScorer;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -29,7 +29,7 @@ fn candidates(block: &scenes::Block, n_walls: usize, per_wall: usize) -> Vec<(us
         .flat_map(|w| {
             (0..per_wall).map(move |k| {
                 let (p, t) =
-                    sim::physics::network::point_at(&block.walls[w].points, 0.75 + 0.25 * k as f64);
+                    physics::network::point_at(&block.walls[w].points, 0.75 + 0.25 * k as f64);
                 (w, p, t.perp().angle())
             })
         })

@@ -1,5 +1,5 @@
 //! The twin camera's 3-D scene: the block as walls of its height standing on the table,
-//! seen in perspective through a pinhole ([`super::optics`]) and lit by a ring light
+//! seen in perspective through a pinhole ([`crate::optics`]) and lit by a ring light
 //! round the lens or by a diffuse dome — a CPU ray caster.
 //!
 //! Each ideal pixel's ray meets the block's top face; where it lands on a wall's top edge
@@ -26,9 +26,9 @@
 //! bounced between walls, the depth of field (faces and the table below the focused top
 //! face are as sharp as the edges), the glue fillet's shape below the top face.
 
-use super::camera::CameraModel;
-use super::optics::{Pinhole, Pose};
-use super::vision::VisionOptions;
+use crate::camera::CameraModel;
+pub use crate::lighting::{Light, Surface};
+use crate::optics::{Pinhole, Pose};
 use rayon::prelude::*;
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
@@ -45,31 +45,11 @@ pub enum Optics {
     Perspective,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Light {
-    /// A ring light round the lens.
-    #[default]
-    Ring,
-    /// A diffuse dome over the block.
-    Diffuse,
-}
-
-/// The foil's surface.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Surface {
-    /// Aluminium: top edges glint, faces darker.
-    #[default]
-    Aluminium,
-    /// Aramid paper (Nomex): matte.
-    Aramid,
-}
-
-impl Surface {
-    /// (top edge, face) reflectance, relative to an aluminium edge's glint.
-    fn reflectance(self, light: Light) -> (f64, f64) {
-        match (self, light) {
+/// A surface's (top edge, face) reflectance under a light, relative to an aluminium
+/// edge's glint.
+fn reflectance(surface: Surface, light: Light) -> (f64, f64) {
+    {
+        match (surface, light) {
             (Surface::Aluminium, Light::Ring) => (1.0, 0.35),
             // The dome's glint off the edge is weaker than the ring's straight back.
             (Surface::Aluminium, Light::Diffuse) => (0.85, 0.35),
@@ -107,30 +87,6 @@ impl Default for Scene {
             ring_radius_mm: 40.0,
             pose: Pose::default(),
             height_error_mm: 0.0,
-        }
-    }
-}
-
-impl Scene {
-    /// How far a wall's foot may appear from its top edge (mm on the top face, at the
-    /// farthest place nodes are taken) with recognition (`vision`) still within its
-    /// targets (node RMS ≤ 0.03 mm, every wall found), as measured on this twin with
-    /// `honeycut scan --report --camera` on the typical 150 × 120 mm block (seed
-    /// 3) and lenses of 4, 8, 16 and 32 mm, with the default recognition: under the ring
-    /// light 26.3 mm (the 4 mm lens: RMS 0.0088 mm); under the dome, aluminium 13.2 mm
-    /// (the 8 mm lens: 0.0088 mm). Matte aramid under the dome shows its faces' upper
-    /// parts nearly as bright as the edges: the default 0.8 mm top-hat misses walls at
-    /// every lens (3.3 mm, the 32 mm lens: 98.95 % of the walls), so none. The matte-foil
-    /// recognition ([`VisionOptions::matte`]: a 0.5 mm top-hat to find the walls, widths
-    /// from 0.8 mm) finds them all there at 3.3 mm and 6.6 mm; over 6 seeds × 3 presets
-    /// it finds 99.73 % at 3.3 mm (the 32 mm lens, `scanning::recognition_in_perspective_…`)
-    /// and, in a one-off study, 98.75 % at 6.6 mm: 3.3 mm.
-    pub fn parallax_handled_mm(&self, vision: &VisionOptions) -> f64 {
-        match (self.light, self.surface) {
-            (Light::Ring, _) => 26.3,
-            (Light::Diffuse, Surface::Aluminium) => 13.2,
-            (Light::Diffuse, Surface::Aramid) if vision.finds_matte_walls() => 3.3,
-            (Light::Diffuse, Surface::Aramid) => 0.0,
         }
     }
 }
@@ -253,7 +209,7 @@ pub(crate) fn radiance(
     }
     let margin = Vec2::new(1.0, 1.0);
     let bins = Bins::new(items, lo - margin, hi + margin, 1.0);
-    let (top_r, face_r) = scene.surface.reflectance(scene.light);
+    let (top_r, face_r) = reflectance(scene.surface, scene.light);
     let ppm = model.focal_px / height;
     let under = pin.nadir(axis_at);
     let lens = nalgebra::Vector3::new(under.x, under.y, height);

@@ -164,7 +164,7 @@ pub struct PlungeResult {
     pub set_walls: Vec<(usize, f64)>,
     /// The centre line each wall of `set_walls` is left with, blade withdrawn: its
     /// permanent set as a shape, in the frame of the model (the caller moves it to the
-    /// block's), end nodes included. [`crate::physics::scorer::PhysicsScorer::simulate_in_order`]
+    /// block's), end nodes included. [`crate::scorer::PhysicsScorer::simulate_in_order`]
     /// carries it into the next plunges.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub set_shapes: Vec<SetShape>,

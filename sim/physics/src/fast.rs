@@ -17,7 +17,7 @@ use super::frame::{element_stiffness, end_forces, Element, Factored, Frame, Fram
 use super::material::{Material, Section};
 use super::network::{point_at, sub_polyline, Support};
 use super::plunge::{cutting_force_n, BladeFaces, Knife, NodeLoad, PlungeResult};
-use super::region::RegionError;
+use crate::around::RegionError;
 use scenes::block::Block;
 use scenes::geom::{polyline_length, Vec2};
 use scenes::index::BlockIndex;
@@ -324,9 +324,9 @@ impl Surroundings {
         opt: &FastOptions,
     ) -> Result<Surroundings, FastError> {
         let block = index.block();
-        let w = super::region::wall_of(block, wall)?;
+        let w = crate::around::wall_of(block, wall)?;
         let skip = |wi: usize| wi == wall || severed.contains(&wi);
-        let mut walls = super::region::walls_in_rings(index, wall, opt.rings, severed);
+        let mut walls = crate::around::walls_in_rings(index, wall, opt.rings, severed);
         // A pressed wall is in the model, whatever the rings.
         for t in touches {
             if !skip(t.wall) && t.wall < block.walls.len() {
@@ -426,7 +426,7 @@ impl Surroundings {
         // A free edge without a hold-down: held against rigid motion only.
         if opt.boundary == Support::Free && kf == 0.0 {
             let (mid, _) = point_at(&w.points, 0.5 * w.length_mm());
-            if let Some((pin, held, axis)) = super::region::rigid_hold(&edge, mid) {
+            if let Some((pin, held, axis)) = crate::around::rigid_hold(&edge, mid) {
                 frame.held[point_of_node[&pin]] = [true, true, false];
                 frame.held[point_of_node[&held]] = if axis.x != 0.0 {
                     [false, true, false]
@@ -610,7 +610,7 @@ pub fn blade_touches(
             continue;
         }
         let point = a.lerp(b, t);
-        let s = super::region::arc_length_of(&block.walls[wi].points, point);
+        let s = crate::around::arc_length_of(&block.walls[wi].points, point);
         let touch = Touch {
             wall: wi,
             s_mm: s,

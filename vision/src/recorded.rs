@@ -8,7 +8,7 @@
 //! machine frame, mm, in the order taken. It is rewritten after every frame, so a scan
 //! that stops half way leaves the frames it took, usable.
 
-use super::camera::{check_frame, read_image, Camera, CameraError, CameraModel, Frame};
+use crate::camera::{check_frame, read_image, Camera, CameraError, CameraModel, Frame};
 use scenes::geom::Vec2;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -5,7 +5,8 @@
 //! (each refined across the line on the grey image), each wall's thickness from the
 //! distance transform.
 
-use super::camera::{CameraModel, GrayImage};
+use crate::camera::{CameraModel, GrayImage};
+use crate::lighting::{Light, Surface};
 use opencv::core::{self, Mat, Point, Size, CV_32F, CV_64F};
 use opencv::prelude::*;
 use opencv::{calib3d, imgproc};
@@ -113,6 +114,28 @@ impl VisionOptions {
     pub fn finds_matte_walls(&self) -> bool {
         self.tophat_mm <= 0.5 && self.width_tophat_mm.is_some_and(|w| w >= 0.8)
     }
+
+    /// How far a wall's foot may appear from its top edge (mm on the top face, at the
+    /// farthest place nodes are taken) with recognition (these options) still within its
+    /// targets (node RMS ≤ 0.03 mm, every wall found), as measured on the twin camera with
+    /// `honeycut scan --report --camera` on the typical 150 × 120 mm block (seed
+    /// 3) and lenses of 4, 8, 16 and 32 mm, with the default recognition: under the ring
+    /// light 26.3 mm (the 4 mm lens: RMS 0.0088 mm); under the dome, aluminium 13.2 mm
+    /// (the 8 mm lens: 0.0088 mm). Matte aramid under the dome shows its faces' upper
+    /// parts nearly as bright as the edges: the default 0.8 mm top-hat misses walls at
+    /// every lens (3.3 mm, the 32 mm lens: 98.95 % of the walls), so none. The matte-foil
+    /// recognition ([`VisionOptions::matte`]: a 0.5 mm top-hat to find the walls, widths
+    /// from 0.8 mm) finds them all there at 3.3 mm and 6.6 mm; over 6 seeds × 3 presets
+    /// it finds 99.73 % at 3.3 mm (the 32 mm lens, `scanning::recognition_in_perspective_…`)
+    /// and, in a one-off study, 98.75 % at 6.6 mm: 3.3 mm.
+    pub fn parallax_handled_mm(&self, light: Light, surface: Surface) -> f64 {
+        match (light, surface) {
+            (Light::Ring, _) => 26.3,
+            (Light::Diffuse, Surface::Aluminium) => 13.2,
+            (Light::Diffuse, Surface::Aramid) if self.finds_matte_walls() => 3.3,
+            (Light::Diffuse, Surface::Aramid) => 0.0,
+        }
+    }
 }
 
 fn to_mat(img: &GrayImage) -> Result<Mat, VisionError> {
@@ -190,7 +213,7 @@ pub fn recognise(
 }
 
 /// [`recognise`], also giving the frame as it was evened out ([`evened`]), for
-/// [`super::registration::register`].
+/// [`crate::registration::register`].
 pub fn recognise_evened(
     img: &GrayImage,
     model: &CameraModel,
@@ -696,7 +719,7 @@ fn analyse(
     let branches = trace_branches(&sk, &clusters, &zone);
     // Each node: fit the centre line of every incident branch near it, refined across
     // the line on the grey image, and meet them.
-    let sample = |p: Vec2| super::camera::bilinear(grey, w, h, p);
+    let sample = |p: Vec2| crate::camera::bilinear(grey, w, h, p);
     let long = (0.5 * ppm) as usize;
     let (long_degree, corner) = node_kinds(&clusters, &branches, ppm);
     let is_node = |c: usize| long_degree[c] >= 3 || corner[c];

@@ -2,9 +2,9 @@
 //! taken (machine frame) at a reduced scale; and a picture of what was recognised drawn
 //! over it (OpenCV drawing, PNG).
 
-use super::camera::{CameraModel, GrayImage};
-use super::vision::{undistort, VisionError};
-use super::ScanMap;
+use crate::camera::{CameraModel, GrayImage};
+use crate::map::ScanMap;
+use crate::recognise::{undistort, VisionError};
 use opencv::core::{self, Mat, Point, Rect, Scalar, Size};
 use opencv::prelude::*;
 use opencv::{imgcodecs, imgproc};
