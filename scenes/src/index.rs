@@ -7,9 +7,9 @@
 
 use crate::block::Block;
 pub use crate::crossings::{aabb, segment_tree, SegmentEnvelope};
-use rstar::{primitives::GeomWithData, RTree};
 use crate::geom::{point_segment_distance, segment_intersection, SegmentHit, Vec2};
 use crate::pattern::Contour;
+use rstar::{primitives::GeomWithData, RTree};
 
 /// Segments' bounding boxes binned on a uniform grid: for the block's walls (many short
 /// segments, evenly spread) a box query costs a few bins, several times less than the
