@@ -224,58 +224,10 @@ fn scan_with(
     r: &ScanRequest,
     progress: &dyn Progress,
 ) -> Result<ScanReport> {
-    for (what, mm) in [
-        ("--tophat-mm", Some(r.vision.tophat_mm)),
-        ("--width-tophat-mm", r.vision.width_tophat_mm),
-    ] {
-        if let Some(mm) = mm.filter(|mm| !(mm.is_finite() && *mm > 0.0 && *mm <= 5.0)) {
-            refuse!("{what} {mm}: a top-hat's kernel is a width in mm, above 0 and at most 5 (walls are 0.1-0.3 mm wide; the default is 0.8)");
-        }
-    }
     let link = link.filter(|l| l.connected());
-    if let (Some(l), Some(port)) = (&link, &r.port) {
-        refuse!(
-            "--port {port}: the scan goes over the link the session holds ({}); leave out --port, or disconnect first",
-            l.target().map_or_else(String::new, describe_target)
-        );
-    }
-    let held_port = link
-        .as_ref()
-        .and_then(|l| l.target())
-        .is_some_and(|t| matches!(t, crate::machine::Target::Port { .. }));
+    refuse_what_cannot_scan(r, link.as_deref())?;
     let m = r.settings.load()?.machine;
     let block = r.block.as_deref().map(load_block).transpose()?;
-    if r.camera == ScanCamera::Twin && block.is_none() {
-        refuse!("--twin: give the block the twin camera looks at (--block block.json)");
-    }
-    if r.report && block.is_none() {
-        refuse!("--report compares with the block: give it (--block block.json)");
-    }
-    if matches!(r.camera, ScanCamera::Device(_)) && r.port.is_none() && !held_port {
-        refuse!(
-            "--device: a real camera is carried by the real machine; give its controller's --port"
-        );
-    }
-    if let ScanCamera::Frames(dir) = &r.camera {
-        if r.port.is_some() {
-            refuse!(
-                "--frames {}: saved frames are recognised without a machine; leave out --port",
-                dir.display()
-            );
-        }
-        if r.region_mm.is_some() {
-            refuse!(
-                "--frames {}: the saved frames decide where the scan is; leave out --region",
-                dir.display()
-            );
-        }
-        if r.save_frames.is_some() {
-            refuse!(
-                "--frames {}: the frames are saved already; leave out --save-frames",
-                dir.display()
-            );
-        }
-    }
     let origin = m.machine_from_block();
     let recorded = match &r.camera {
         ScanCamera::Frames(dir) => Some(vision::recorded::RecordedCamera::open(
@@ -284,65 +236,13 @@ fn scan_with(
         )?),
         _ => None,
     };
-    let (lo, hi) = match (&recorded, r.region_mm) {
-        // The frames' own area, block frame.
-        (Some(rec), _) => {
-            let half = rec.manifest().camera.view_mm() * 0.5;
-            let (lo, hi) = scenes::geom::bounding_box(rec.positions())
-                .ok_or_else(|| Error::Request("the saved scan has no frames".into()))?;
-            (lo - half - origin, hi + half - origin)
-        }
-        (None, region) => match region {
-            Some(v) => {
-                if !(v.iter().all(|x| x.is_finite()) && v[2] > v[0] && v[3] > v[1]) {
-                    refuse!("--region {v:?}: give X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0");
-                }
-                (Vec2::new(v[0], v[1]), Vec2::new(v[2], v[3]))
-            }
-            None => match &block {
-                Some(b) => scenes::geom::bounding_box(b.outline.iter().copied())
-                    .ok_or_else(|| Error::Request("the block has no outline".into()))?,
-                None => refuse!("--region X0,Y0,X1,Y1: where to scan (block frame, mm)"),
-            },
-        },
-    };
-    if let Some(p) = &r.save_camera {
-        if p.extension().and_then(|e| e.to_str()) != Some("json") {
-            refuse!(
-                "--save-camera {}: the camera is written as JSON; name it .json",
-                p.display()
-            );
-        }
-    }
-    if let Some(p) = &r.picture {
-        if p.extension().and_then(|e| e.to_str()) != Some("png") {
-            refuse!(
-                "--picture {}: the panorama is written as PNG; name it .png",
-                p.display()
-            );
-        }
-    }
+    let (lo, hi) = scan_area(r, recorded.as_ref(), block.as_ref(), origin)?;
     let perspective = r.twin.optics == vision::twin::scene::Optics::Perspective;
     let model = match &r.camera_model {
         Some(p) => load_camera(p)?,
         None if perspective => CameraModel::on_lens(16.0, 3.75),
         None => CameraModel::default(),
     };
-    for (what, v) in [
-        ("tilt X", r.twin.pose.tilt_x_deg),
-        ("tilt Y", r.twin.pose.tilt_y_deg),
-        ("roll", r.twin.pose.roll_deg),
-    ] {
-        if !(v.is_finite() && v.abs() <= 10.0) {
-            refuse!("the twin camera's {what} {v}°: give −10° to 10°");
-        }
-    }
-    if !(r.position_error_mm >= 0.0 && r.position_error_mm <= 1.0) {
-        refuse!(
-            "--position-error {}: give a standard deviation from 0 to 1 mm",
-            r.position_error_mm
-        );
-    }
     let wall_height_mm = block.as_ref().map_or(40.0, |b| b.height_mm);
     let scene = vision::twin::scene::Scene {
         wall_height_mm,
@@ -351,46 +251,7 @@ fn scan_with(
         pose: r.twin.pose,
         ..Default::default()
     };
-    let border_mm = ScanOptions::default().border_mm;
-    let height = (r.camera == ScanCamera::Twin && perspective).then(|| {
-        let h = vision::height::ScanHeight::plan(
-            &model,
-            wall_height_mm,
-            border_mm,
-            r.vision.parallax_handled_mm(scene.light, scene.surface),
-        );
-        // Feet farther out than recognition handles: take nodes only near each frame's
-        // centre, where they are within it, and stand the frames closer (more of them),
-        // when that still leaves room for a wall.
-        let half = model.view_mm() * 0.5;
-        let radius_mm = h.radius_handled_mm().min(half.x.min(half.y) - border_mm);
-        if !h.within() && radius_mm >= ScanOptions::LEAST_TAKE_WITHIN_MM {
-            h.taking_within(radius_mm)
-        } else {
-            h
-        }
-    });
-    if let Some(h) = height.as_ref().filter(|h| !h.within()) {
-        let handled = if h.parallax_handled_mm > 0.0 {
-            format!(
-                "{:.1} mm): a longer lens (the camera higher), or the ring light",
-                h.parallax_handled_mm
-            )
-        } else {
-            // Only matte foil under the dome has no limit, and only with the default top-hat.
-            let matte = vision::recognise::VisionOptions::matte();
-            format!(
-                "none with this top-hat: it missed its targets at every lens tried): use the ring light, or the matte-foil recognition (--tophat-mm {} --width-tophat-mm {}), which handles {:.1} mm: the scan then takes nodes only where the feet stay within that, near each frame's centre (more frames)",
-                matte.tophat_mm,
-                matte.width_tophat_mm.unwrap_or(matte.tophat_mm),
-                matte.parallax_handled_mm(scene.light, scene.surface)
-            )
-        };
-        progress.warn(&format!(
-            "the walls' feet appear up to {:.1} mm from their top edges where nodes are taken, more than recognition was measured to handle with this light and foil ({handled}",
-            h.parallax_mm
-        ));
-    }
+    let height = plan_height(r, &model, &scene, progress);
     let imaging = Imaging {
         noise: r.noise,
         seed: r.seed,
@@ -584,40 +445,7 @@ fn scan_with(
         .as_ref()
         .filter(|_| r.report)
         .map(|b| accuracy(&map, b, origin, 5.0));
-    let saved_camera = match &r.save_camera {
-        Some(p) if map.registration.scale != 0.0 && !map.registration.scale_from_camera => {
-            let camera = CameraModel {
-                walls_scale: map.registration.scale,
-                ..model.clone()
-            };
-            let text =
-                serde_json::to_string_pretty(&camera).map_err(|e| Error::Request(e.to_string()))?;
-            write_file(p, text + "\n")?;
-            Some(p.clone())
-        }
-        Some(p) => {
-            progress.warn(&format!(
-                "--save-camera {}: not written: {} (scan a larger area, or with less scatter in the moves)",
-                p.display(),
-                if !r.registration {
-                    "the frames were not registered, so the walls' scale was not measured".to_string()
-                } else if map.registration.scale_from_camera {
-                    format!(
-                        "this scan took the camera's walls' scale ({:+.1} ppm); its own growth (± {:.1} ppm) did not stand out of the machine's scatter",
-                        map.registration.scale * 1e6,
-                        map.registration.scale_sigma * 1e6
-                    )
-                } else {
-                    format!(
-                        "the walls' growth across this scan did not stand out of the machine's scatter (± {:.1} ppm)",
-                        map.registration.scale_sigma * 1e6
-                    )
-                }
-            ));
-            None
-        }
-        None => None,
-    };
+    let saved_camera = save_camera(r, &map, &model, progress)?;
     if let (Some(p), Some(path)) = (&panorama, &r.picture) {
         let (missed, false_walls) = match &acc {
             Some(acc) => (acc.missed_walls.clone(), acc.false_walls.clone()),
@@ -666,6 +494,221 @@ fn scan_with(
             (ScanCamera::Twin, None) => "the block".into(),
         },
     })
+}
+
+/// Where to scan, block frame: the saved frames' own area, the region asked for, or the
+/// block's outline.
+fn scan_area(
+    r: &ScanRequest,
+    recorded: Option<&vision::recorded::RecordedCamera>,
+    block: Option<&Block>,
+    origin: Vec2,
+) -> Result<(Vec2, Vec2)> {
+    Ok(match (recorded, r.region_mm) {
+        // The frames' own area, block frame.
+        (Some(rec), _) => {
+            let half = rec.manifest().camera.view_mm() * 0.5;
+            let (lo, hi) = scenes::geom::bounding_box(rec.positions())
+                .ok_or_else(|| Error::Request("the saved scan has no frames".into()))?;
+            (lo - half - origin, hi + half - origin)
+        }
+        (None, region) => match region {
+            Some(v) => {
+                if !(v.iter().all(|x| x.is_finite()) && v[2] > v[0] && v[3] > v[1]) {
+                    refuse!("--region {v:?}: give X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0");
+                }
+                (Vec2::new(v[0], v[1]), Vec2::new(v[2], v[3]))
+            }
+            None => match block {
+                Some(b) => scenes::geom::bounding_box(b.outline.iter().copied())
+                    .ok_or_else(|| Error::Request("the block has no outline".into()))?,
+                None => refuse!("--region X0,Y0,X1,Y1: where to scan (block frame, mm)"),
+            },
+        },
+    })
+}
+
+/// Where the twin camera in perspective stands for the block's height, taking nodes only
+/// near each frame's centre where the walls' feet would appear farther out than
+/// recognition handles; warns when even that is more than it handles.
+fn plan_height(
+    r: &ScanRequest,
+    model: &CameraModel,
+    scene: &vision::twin::scene::Scene,
+    progress: &dyn Progress,
+) -> Option<vision::height::ScanHeight> {
+    let border_mm = ScanOptions::default().border_mm;
+    let perspective = r.twin.optics == vision::twin::scene::Optics::Perspective;
+    let height = (r.camera == ScanCamera::Twin && perspective).then(|| {
+        let h = vision::height::ScanHeight::plan(
+            model,
+            scene.wall_height_mm,
+            border_mm,
+            r.vision.parallax_handled_mm(scene.light, scene.surface),
+        );
+        // Feet farther out than recognition handles: take nodes only near each frame's
+        // centre, where they are within it, and stand the frames closer (more of them),
+        // when that still leaves room for a wall.
+        let half = model.view_mm() * 0.5;
+        let radius_mm = h.radius_handled_mm().min(half.x.min(half.y) - border_mm);
+        if !h.within() && radius_mm >= ScanOptions::LEAST_TAKE_WITHIN_MM {
+            h.taking_within(radius_mm)
+        } else {
+            h
+        }
+    });
+    if let Some(h) = height.as_ref().filter(|h| !h.within()) {
+        let handled = if h.parallax_handled_mm > 0.0 {
+            format!(
+                "{:.1} mm): a longer lens (the camera higher), or the ring light",
+                h.parallax_handled_mm
+            )
+        } else {
+            // Only matte foil under the dome has no limit, and only with the default top-hat.
+            let matte = vision::recognise::VisionOptions::matte();
+            format!(
+                "none with this top-hat: it missed its targets at every lens tried): use the ring light, or the matte-foil recognition (--tophat-mm {} --width-tophat-mm {}), which handles {:.1} mm: the scan then takes nodes only where the feet stay within that, near each frame's centre (more frames)",
+                matte.tophat_mm,
+                matte.width_tophat_mm.unwrap_or(matte.tophat_mm),
+                matte.parallax_handled_mm(scene.light, scene.surface)
+            )
+        };
+        progress.warn(&format!(
+            "the walls' feet appear up to {:.1} mm from their top edges where nodes are taken, more than recognition was measured to handle with this light and foil ({handled}",
+            h.parallax_mm
+        ));
+    }
+    height
+}
+
+/// Writes the camera with this scan's walls' scale where the request asks, when the scan
+/// measured it (else says why not): the file later scans take the scale from.
+fn save_camera(
+    r: &ScanRequest,
+    map: &vision::map::ScanMap,
+    model: &CameraModel,
+    progress: &dyn Progress,
+) -> Result<Option<PathBuf>> {
+    Ok(match &r.save_camera {
+        Some(p) if map.registration.scale != 0.0 && !map.registration.scale_from_camera => {
+            let camera = CameraModel {
+                walls_scale: map.registration.scale,
+                ..model.clone()
+            };
+            let text =
+                serde_json::to_string_pretty(&camera).map_err(|e| Error::Request(e.to_string()))?;
+            write_file(p, text + "\n")?;
+            Some(p.clone())
+        }
+        Some(p) => {
+            progress.warn(&format!(
+                "--save-camera {}: not written: {} (scan a larger area, or with less scatter in the moves)",
+                p.display(),
+                if !r.registration {
+                    "the frames were not registered, so the walls' scale was not measured".to_string()
+                } else if map.registration.scale_from_camera {
+                    format!(
+                        "this scan took the camera's walls' scale ({:+.1} ppm); its own growth (± {:.1} ppm) did not stand out of the machine's scatter",
+                        map.registration.scale * 1e6,
+                        map.registration.scale_sigma * 1e6
+                    )
+                } else {
+                    format!(
+                        "the walls' growth across this scan did not stand out of the machine's scatter (± {:.1} ppm)",
+                        map.registration.scale_sigma * 1e6
+                    )
+                }
+            ));
+            None
+        }
+        None => None,
+    })
+}
+
+/// Refuses a scan request that cannot be carried out, before anything is read or moved:
+/// what each camera needs (a block for the twin, a port for a real camera, no machine and
+/// no region for saved frames), the files' kinds, the twin's pose and error in range.
+fn refuse_what_cannot_scan(r: &ScanRequest, link: Option<&Link>) -> Result<()> {
+    for (what, mm) in [
+        ("--tophat-mm", Some(r.vision.tophat_mm)),
+        ("--width-tophat-mm", r.vision.width_tophat_mm),
+    ] {
+        if let Some(mm) = mm.filter(|mm| !(mm.is_finite() && *mm > 0.0 && *mm <= 5.0)) {
+            refuse!("{what} {mm}: a top-hat's kernel is a width in mm, above 0 and at most 5 (walls are 0.1-0.3 mm wide; the default is 0.8)");
+        }
+    }
+    if let (Some(l), Some(port)) = (link, &r.port) {
+        refuse!(
+            "--port {port}: the scan goes over the link the session holds ({}); leave out --port, or disconnect first",
+            l.target().map_or_else(String::new, describe_target)
+        );
+    }
+    let held_port = link
+        .and_then(|l| l.target())
+        .is_some_and(|t| matches!(t, crate::machine::Target::Port { .. }));
+    if r.camera == ScanCamera::Twin && r.block.is_none() {
+        refuse!("--twin: give the block the twin camera looks at (--block block.json)");
+    }
+    if r.report && r.block.is_none() {
+        refuse!("--report compares with the block: give it (--block block.json)");
+    }
+    if matches!(r.camera, ScanCamera::Device(_)) && r.port.is_none() && !held_port {
+        refuse!(
+            "--device: a real camera is carried by the real machine; give its controller's --port"
+        );
+    }
+    if let ScanCamera::Frames(dir) = &r.camera {
+        if r.port.is_some() {
+            refuse!(
+                "--frames {}: saved frames are recognised without a machine; leave out --port",
+                dir.display()
+            );
+        }
+        if r.region_mm.is_some() {
+            refuse!(
+                "--frames {}: the saved frames decide where the scan is; leave out --region",
+                dir.display()
+            );
+        }
+        if r.save_frames.is_some() {
+            refuse!(
+                "--frames {}: the frames are saved already; leave out --save-frames",
+                dir.display()
+            );
+        }
+    }
+    if let Some(p) = &r.save_camera {
+        if p.extension().and_then(|e| e.to_str()) != Some("json") {
+            refuse!(
+                "--save-camera {}: the camera is written as JSON; name it .json",
+                p.display()
+            );
+        }
+    }
+    if let Some(p) = &r.picture {
+        if p.extension().and_then(|e| e.to_str()) != Some("png") {
+            refuse!(
+                "--picture {}: the panorama is written as PNG; name it .png",
+                p.display()
+            );
+        }
+    }
+    for (what, v) in [
+        ("tilt X", r.twin.pose.tilt_x_deg),
+        ("tilt Y", r.twin.pose.tilt_y_deg),
+        ("roll", r.twin.pose.roll_deg),
+    ] {
+        if !(v.is_finite() && v.abs() <= 10.0) {
+            refuse!("the twin camera's {what} {v}°: give −10° to 10°");
+        }
+    }
+    if !(r.position_error_mm >= 0.0 && r.position_error_mm <= 1.0) {
+        refuse!(
+            "--position-error {}: give a standard deviation from 0 to 1 mm",
+            r.position_error_mm
+        );
+    }
+    Ok(())
 }
 
 /// The machine a link holds, in words.
