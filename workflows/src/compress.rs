@@ -163,21 +163,22 @@ pub fn compress(r: &CompressRequest, progress: &dyn Progress) -> Result<Compress
     drop(step);
     let seconds = t.elapsed().as_secs_f64();
     if let Some(p) = &r.csv {
-        let mut csv = String::from("displacement_mm,force_n,strain,stress_mpa,interior_strain,interior_lateral_strain,steps,converged\n");
-        for c in &result.curve {
-            let _ = writeln!(
-                csv,
-                "{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{},{}",
-                c.displacement_mm,
-                c.force_n,
-                c.strain,
-                c.stress_mpa,
-                c.interior_strain,
-                c.interior_lateral_strain,
-                c.steps,
-                c.converged
-            );
-        }
+        let header: Vec<&str> = "displacement_mm,force_n,strain,stress_mpa,interior_strain,interior_lateral_strain,steps,converged".split(',').collect();
+        let csv = crate::table::csv_text(
+            &header,
+            result.curve.iter().map(|c| {
+                vec![
+                    format!("{:.6e}", c.displacement_mm),
+                    format!("{:.6e}", c.force_n),
+                    format!("{:.6e}", c.strain),
+                    format!("{:.6e}", c.stress_mpa),
+                    format!("{:.6e}", c.interior_strain),
+                    format!("{:.6e}", c.interior_lateral_strain),
+                    c.steps.to_string(),
+                    c.converged.to_string(),
+                ]
+            }),
+        )?;
         write_file(p, csv)?;
     }
     if let Some(p) = &r.plot {

@@ -46,6 +46,7 @@ pub mod settings;
 pub mod simulate;
 pub mod statistics;
 pub mod sweep;
+mod table;
 mod target;
 mod text;
 pub mod validate;

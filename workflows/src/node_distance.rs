@@ -241,32 +241,34 @@ pub fn node_distance(
         plots: Vec::new(),
     };
     if let Some(p) = &r.csv {
-        let mut csv = String::from("distance_mm,damage,bond_term,set_term,collateral_term,worst_bond,near_push_n,far_push_n,near_bond_force_n,far_bond_force_n,near_bond_moment_n_mm,far_bond_moment_n_mm,peak_deflection_mm,intact_compliance_um_per_n,clamped_compliance_um_per_n,rapier_damage,knife_force_n,face_friction_n\n");
-        for row in &report.rows {
-            let _ = writeln!(
-                csv,
-                "{},{:.6},{:.6},{:.6},{:.6},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{},{:.6},{:.6}",
-                row.distance_mm,
-                row.damage,
-                row.bond_term,
-                row.set_term,
-                row.collateral_term,
-                row.worst_bond,
-                row.near_push_n,
-                row.far_push_n,
-                row.near_bond_force_n,
-                row.far_bond_force_n,
-                row.near_bond_moment_n_mm,
-                row.far_bond_moment_n_mm,
-                row.peak_deflection_mm,
-                row.intact_compliance_um_per_n,
-                row.clamped_compliance_um_per_n,
-                row.rapier_damage
-                    .map_or(String::new(), |d| format!("{d:.6}")),
-                row.knife_force_n,
-                row.face_friction_n
-            );
-        }
+        let header: Vec<&str> = "distance_mm,damage,bond_term,set_term,collateral_term,worst_bond,near_push_n,far_push_n,near_bond_force_n,far_bond_force_n,near_bond_moment_n_mm,far_bond_moment_n_mm,peak_deflection_mm,intact_compliance_um_per_n,clamped_compliance_um_per_n,rapier_damage,knife_force_n,face_friction_n".split(',').collect();
+        let csv = crate::table::csv_text(
+            &header,
+            report.rows.iter().map(|row| {
+                vec![
+                    row.distance_mm.to_string(),
+                    format!("{:.6}", row.damage),
+                    format!("{:.6}", row.bond_term),
+                    format!("{:.6}", row.set_term),
+                    format!("{:.6}", row.collateral_term),
+                    row.worst_bond.to_string(),
+                    format!("{:.6}", row.near_push_n),
+                    format!("{:.6}", row.far_push_n),
+                    format!("{:.6}", row.near_bond_force_n),
+                    format!("{:.6}", row.far_bond_force_n),
+                    format!("{:.6}", row.near_bond_moment_n_mm),
+                    format!("{:.6}", row.far_bond_moment_n_mm),
+                    format!("{:.6}", row.peak_deflection_mm),
+                    format!("{:.4}", row.intact_compliance_um_per_n),
+                    format!("{:.4}", row.clamped_compliance_um_per_n),
+                    row.rapier_damage
+                        .map_or(String::new(), |d| format!("{d:.6}"))
+                        .to_string(),
+                    format!("{:.6}", row.knife_force_n),
+                    format!("{:.6}", row.face_friction_n),
+                ]
+            }),
+        )?;
         write_file(p, csv)?;
     }
     if let Some(p) = &r.plot {

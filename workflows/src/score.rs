@@ -247,7 +247,7 @@ pub fn score(r: &ScoreRequest, progress: &dyn Progress) -> Result<ScoreReport> {
         draw_plunge(&scorer, &plan, pick, &block, !r.independent, path)?;
     }
     if let Some(p) = &r.csv {
-        write_file(p, scores_csv(&scored))?;
+        write_file(p, scores_csv(&scored)?)?;
     }
     let agreement = (r.compare > 0 && !plan.cuts.is_empty()).then(|| {
         let n = r.compare.min(plan.cuts.len());
@@ -375,20 +375,33 @@ fn draw_plunge(
 const CSV_HEADER: &str = "cut,wall,x_mm,y_mm,knife_deg,damage,converged,peak_deflection_mm,residual_deflection_mm,node_a,node_a_force_n,node_a_moment_n_mm,node_b,node_b_force_n,node_b_moment_n_mm,collateral_n,energy_mj";
 
 /// Every scored cut as CSV.
-pub fn scores_csv(scored: &[(usize, CutScore)]) -> String {
-    let mut csv = format!("{CSV_HEADER}\n");
-    for (i, s) in scored {
-        let r = &s.result;
-        let _ = writeln!(
-            csv,
-            "{i},{},{:.4},{:.4},{:.2},{:.5},{},{:.5},{:.5},{},{:.5},{:.5},{},{:.5},{:.5},{:.5},{:.6}",
-            s.wall, s.x_mm, s.y_mm, s.knife_deg, s.damage, r.converged, r.peak_deflection_mm,
-            r.residual_deflection_mm, r.node_loads[0].node, r.node_loads[0].force_n,
-            r.node_loads[0].moment_n_mm, r.node_loads[1].node, r.node_loads[1].force_n,
-            r.node_loads[1].moment_n_mm, r.max_collateral_n(), r.energy_mj
-        );
-    }
-    csv
+pub fn scores_csv(scored: &[(usize, CutScore)]) -> Result<String> {
+    let header: Vec<&str> = CSV_HEADER.split(',').collect();
+    crate::table::csv_text(
+        &header,
+        scored.iter().map(|(i, s)| {
+            let r = &s.result;
+            vec![
+                i.to_string(),
+                s.wall.to_string(),
+                format!("{:.4}", s.x_mm),
+                format!("{:.4}", s.y_mm),
+                format!("{:.2}", s.knife_deg),
+                format!("{:.5}", s.damage),
+                r.converged.to_string(),
+                format!("{:.5}", r.peak_deflection_mm),
+                format!("{:.5}", r.residual_deflection_mm),
+                r.node_loads[0].node.to_string(),
+                format!("{:.5}", r.node_loads[0].force_n),
+                format!("{:.5}", r.node_loads[0].moment_n_mm),
+                r.node_loads[1].node.to_string(),
+                format!("{:.5}", r.node_loads[1].force_n),
+                format!("{:.5}", r.node_loads[1].moment_n_mm),
+                format!("{:.5}", r.max_collateral_n()),
+                format!("{:.6}", r.energy_mj),
+            ]
+        }),
+    )
 }
 
 /// The damage column of a scores CSV ([`scores_csv`]): (cut, damage) where simulated.
@@ -398,8 +411,11 @@ pub fn read_damage(path: &Path) -> Result<Vec<(usize, f64)>> {
         path: path.to_path_buf(),
         message,
     };
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    let header = reader
+        .headers()
+        .map_err(|e| bad(format!("not a CSV table: {e}")))?
+        .clone();
     let col = |name: &str| {
         header.iter().position(|h| h.trim() == name).ok_or_else(|| {
             bad(format!(
@@ -409,12 +425,13 @@ pub fn read_damage(path: &Path) -> Result<Vec<(usize, f64)>> {
     };
     let (c_cut, c_damage) = (col("cut")?, col("damage")?);
     let mut out = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let f: Vec<&str> = line.split(',').collect();
+    for (i, record) in reader.records().enumerate() {
+        let line = i + 2;
+        let f = record.map_err(|e| bad(format!("line {line}: {e}")))?;
         let cut = f
             .get(c_cut)
             .and_then(|v| v.trim().parse::<usize>().ok())
-            .ok_or_else(|| bad(format!("line {}: no cut number", i + 2)))?;
+            .ok_or_else(|| bad(format!("line {line}: no cut number")))?;
         if let Some(d) = f.get(c_damage).and_then(|v| v.trim().parse::<f64>().ok()) {
             if d.is_finite() {
                 out.push((cut, d));

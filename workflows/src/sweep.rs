@@ -277,36 +277,57 @@ pub fn sweep(r: &SweepRequest, progress: &dyn Progress) -> Result<SweepReport> {
         what: "cannot create the sweep folder",
         source,
     })?;
-    let mut csv = format!(
-        "{}{},runs,clean,clean_rate,clean_lo,clean_hi,came_free,came_free_rate,came_free_lo,came_free_hi,failed,runs_with_problems,mean_problem_points,mean_double_wall_cuts,go_rate,mean_job_risk,mean_worst_damage,worst_damage,mean_cycle_time_s\n",
-        r.setting,
-        second_key.as_ref().map(|k| format!(",{k}")).unwrap_or_default()
-    );
-    for p in &points {
-        csv += &format!(
-            "{}{},{},{},{:.4},{:.4},{:.4},{},{:.4},{:.4},{:.4},{},{},{:.3},{:.3},{},{:.4},{:.4},{:.4},{:.2}\n",
-            p.value,
-            p.second_value.map(|w| format!(",{w}")).unwrap_or_default(),
-            p.runs,
-            p.clean.count,
-            p.clean.rate,
-            p.clean.interval_95[0],
-            p.clean.interval_95[1],
-            p.came_free.count,
-            p.came_free.rate,
-            p.came_free.interval_95[0],
-            p.came_free.interval_95[1],
-            p.failed,
-            p.runs_with_problems,
-            p.mean_problem_points,
-            p.mean_double_wall_cuts,
-            p.go.as_ref().map_or(String::new(), |g| format!("{:.4}", g.rate)),
-            p.mean_job_risk,
-            p.mean_worst_damage,
-            p.worst_damage,
-            p.mean_cycle_time_s
-        );
-    }
+    let mut header = vec![r.setting.as_str()];
+    header.extend(second_key.as_deref());
+    header.extend([
+        "runs",
+        "clean",
+        "clean_rate",
+        "clean_lo",
+        "clean_hi",
+        "came_free",
+        "came_free_rate",
+        "came_free_lo",
+        "came_free_hi",
+        "failed",
+        "runs_with_problems",
+        "mean_problem_points",
+        "mean_double_wall_cuts",
+        "go_rate",
+        "mean_job_risk",
+        "mean_worst_damage",
+        "worst_damage",
+        "mean_cycle_time_s",
+    ]);
+    let csv = crate::table::csv_text(
+        &header,
+        points.iter().map(|p| {
+            let mut row = vec![p.value.to_string()];
+            row.extend(p.second_value.map(|w| w.to_string()));
+            row.extend([
+                p.runs.to_string(),
+                p.clean.count.to_string(),
+                format!("{:.4}", p.clean.rate),
+                format!("{:.4}", p.clean.interval_95[0]),
+                format!("{:.4}", p.clean.interval_95[1]),
+                p.came_free.count.to_string(),
+                format!("{:.4}", p.came_free.rate),
+                format!("{:.4}", p.came_free.interval_95[0]),
+                format!("{:.4}", p.came_free.interval_95[1]),
+                p.failed.to_string(),
+                p.runs_with_problems.to_string(),
+                format!("{:.3}", p.mean_problem_points),
+                format!("{:.3}", p.mean_double_wall_cuts),
+                p.go.as_ref()
+                    .map_or(String::new(), |g| format!("{:.4}", g.rate)),
+                format!("{:.4}", p.mean_job_risk),
+                format!("{:.4}", p.mean_worst_damage),
+                format!("{:.4}", p.worst_damage),
+                format!("{:.2}", p.mean_cycle_time_s),
+            ]);
+            row
+        }),
+    )?;
     let table_file = r.study.out.join("sweep.csv");
     write_file(&table_file, csv)?;
     type Measure<'f> = (&'f str, &'f str, &'f dyn Fn(&SweepPoint) -> f64);
