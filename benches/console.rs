@@ -44,7 +44,7 @@ fn planned_console(dir: &std::path::Path) -> Console {
         ..ConsoleOptions::default()
     });
     c.session.block = Some(LoadedBlock {
-        block: scenes::Block::load(&block_path).expect("block"),
+        block: std::sync::Arc::new(scenes::Block::load(&block_path).expect("block")),
         path: block_path,
         source: "bench".into(),
     });

@@ -660,7 +660,7 @@ impl Console {
                     ),
                 );
                 self.session.block = Some(LoadedBlock {
-                    block,
+                    block: std::sync::Arc::new(block),
                     path,
                     source,
                 });
@@ -688,7 +688,7 @@ impl Console {
             Outcome::Scanned(report, block, path) => {
                 self.say(Level::Info, report.to_string());
                 self.session.map = Some(LoadedBlock {
-                    block,
+                    block: std::sync::Arc::new(block),
                     path,
                     source: format!("scanned (twin camera, carried by {})", report.moved_by),
                 });

@@ -12,7 +12,8 @@ use workflows::simulate::SimulateReport;
 /// A block map and the file it is in.
 #[derive(Clone, Debug)]
 pub struct LoadedBlock {
-    pub block: Block,
+    /// Shared with the requests that take it (`input`): handing it over copies nothing.
+    pub block: std::sync::Arc<Block>,
     pub path: PathBuf,
     /// Where it came from, in words ("generated, seed 1", "scanned", a file).
     pub source: String,
@@ -21,7 +22,10 @@ pub struct LoadedBlock {
 impl LoadedBlock {
     /// The block as a request's input: handed over as loaded, not read again.
     pub fn input(&self) -> workflows::input::Input<Block> {
-        workflows::input::Input::loaded(self.path.clone(), self.block.clone())
+        workflows::input::Input::Loaded {
+            from: self.path.clone(),
+            value: std::sync::Arc::clone(&self.block),
+        }
     }
 }
 

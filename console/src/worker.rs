@@ -263,12 +263,13 @@ fn perform(task: Task, link: &SharedLink, progress: &dyn Progress) -> anyhow::Re
         Task::Scan(r) => {
             // Over the link the console holds, when it has connected (the camera rides on
             // that machine); else on a twin of its own.
-            let report = workflows::scan::scan_on(&mut held(), &r, progress)?;
+            let mut report = workflows::scan::scan_on(&mut held(), &r, progress)?;
             let path = r
                 .output
                 .clone()
                 .ok_or_else(|| anyhow::anyhow!("the scan request names no output map"))?;
-            let block = report.map.clone();
+            // The map moves to the session; the report keeps its figures.
+            let block = std::mem::replace(&mut report.map, Block::empty(Vec::new()));
             Outcome::Scanned(Box::new(report), block, path)
         }
         Task::Plan(r) => {

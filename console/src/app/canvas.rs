@@ -11,7 +11,7 @@ impl Console {
         } else {
             self.session.block.as_ref()
         }
-        .map(|b| &b.block);
+        .map(|b| &*b.block);
         if self.fit_pending && ui.available_width() > 10.0 {
             if let Some((lo, hi)) =
                 block.and_then(|b| scenes::geom::bounding_box(b.outline.iter().copied()))
